@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from mosaic.catalog import BEHAVIORS, load_catalog
-from mosaic.data.features import load_behavior, load_features
+from mosaic.data.layouts.features import load_behavior, load_features
 
 REPO = Path(__file__).resolve().parents[1]
 

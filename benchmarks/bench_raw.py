@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mosaic.data.raw.binary import BinaryDataset
-from mosaic.data.raw.extract import ExtractOptions, extract, load_frozen_encoder
+from mosaic.config import ModelConfig
+from mosaic.data.layouts.binary import BinaryDataset
+from mosaic.data.raw.extract import ExtractOptions, extract
 from mosaic.data.raw.preprocess import resample_time, resample_video, to_mono
-from mosaic.data.raw.synthesize import SynthConfig, choose_objects, synthesize
-from mosaic.encoders.frozen import FrozenEncoder
+from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, synthesize
+from mosaic.encoders.frozen.base import FrozenEncoder, load_frozen_encoder
 from mosaic.models.losses import info_nce
-from mosaic.models.mosaic import ModelConfig, MosaicModel
+from mosaic.models.mosaic import MosaicModel
 
 
 class Counting:

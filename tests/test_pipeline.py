@@ -16,26 +16,22 @@ import yaml
 from mosaic import __version__
 from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold
 from mosaic.cli import main
-from mosaic.data.sources import load_dataset
+from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
+from mosaic.data.loading import load_dataset
 from mosaic.data.transforms import standardize_modalities
-from mosaic.models.mosaic import ModelConfig, MosaicModel
-from mosaic.pipeline import (
-    RunConfig,
-    evaluate_category,
-    evaluate_fetch,
-    load_run_config,
-    rank_objects,
-    train_run,
-)
-from mosaic.rundir import RunDir
-from mosaic.tasks.probe import ProbeConfig
+from mosaic.models.mosaic import MosaicModel
+from mosaic.pipeline import train_run
+from mosaic.rundir import RunDir, load_run_config
+from mosaic.tasks.category import evaluate_category
+from mosaic.tasks.fetch import evaluate_fetch
+from mosaic.tasks.ranking import rank_objects
 from mosaic.text.commands import generate_command_set, load_commands, save_commands
-from mosaic.training.config import TrainConfig
 from mosaic.training.trainer import embed
 
 BEHAVIORS = ["look", "tap", "push"]
 FOLDS = [0, 1]
-TRAIN = TrainConfig(model=ModelConfig(dim=32, heads=2, hidden=64), epochs=10, n_descriptions=2, threads=1)
+TRAIN = TrainConfig(model=ModelConfig(dim=32, fusion_options={"heads": 2}, hidden=64), epochs=10, n_descriptions=2,
+                    threads=1)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +41,8 @@ def text_cache(tmp_path_factory) -> str:
 
 @pytest.fixture(scope="module")
 def cfg(tmp_path_factory, real_data: Path, text_cache: str) -> RunConfig:
-    return RunConfig(out=str(tmp_path_factory.mktemp("run") / "run"), data=str(real_data), fusions=["attention"],
+    return RunConfig(out=str(tmp_path_factory.mktemp("run") / "run"),
+                     dataset=DatasetConfig(root=str(real_data)), fusions=["attention"],
                      folds=FOLDS, behaviors=BEHAVIORS, train=TRAIN, probe=ProbeConfig(epochs=20), probes=["mlp"],
                      commands_per_fold=4, text_cache=text_cache)
 
@@ -76,7 +73,8 @@ def l1_file(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def mini(tmp_path_factory, real_data: Path, text_cache: str) -> RunConfig:
     """A second, tiny run (concat fusion, one fold, look only) that tests may modify."""
-    cfg = RunConfig(out=str(tmp_path_factory.mktemp("mini") / "run"), data=str(real_data), fusions=["concat"],
+    cfg = RunConfig(out=str(tmp_path_factory.mktemp("mini") / "run"),
+                    dataset=DatasetConfig(root=str(real_data)), fusions=["concat"],
                     folds=[0], behaviors=["look"], train=dataclasses.replace(TRAIN, epochs=2),
                     probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=2, text_cache=text_cache)
     train_run(cfg, progress=False)
@@ -164,7 +162,7 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
 def test_saved_model_reproduces_saved_representations(run: RunDir, cfg: RunConfig) -> None:
     from safetensors.torch import load_file
 
-    data = load_dataset("features", cfg.data, ["tap"])["tap"]
+    data = load_dataset(cfg.dataset, ["tap"])["tap"]
     objects, trials, reps = run.load_unit("mosaic", 1, "tap")
     np.testing.assert_array_equal(objects, data.objects)
     np.testing.assert_array_equal(trials, data.trials)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mosaic.config import RunConfig
 from mosaic.io import atomic_path, read_json, write_json, write_text
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
@@ -128,6 +129,27 @@ class RunDir:
     def read_rows(self, name: str) -> list[dict]:
         p = self.results_dir / f"{name}.json"
         return read_json(p) if p.exists() else []
+
+
+def write_run_config(cfg: RunConfig) -> None:
+    """``RUN/config.json``: the configuration, the package versions and when it was written."""
+    import time
+
+    write_json(RunDir(cfg.out).config_path, {"config": cfg.to_dict(), "versions": versions(),
+                                             "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+
+
+def load_run_config(run: str | Path) -> RunConfig:
+    """The ``RunConfig`` a run directory was made with."""
+    p = RunDir(run).config_path
+    if not p.exists():
+        raise FileNotFoundError(f"{run} is not a run directory (no config.json); create one with mosaic train")
+    return RunConfig.from_dict(read_json(p)["config"])
+
+
+def method_of_fusion(fusion: str) -> str:
+    """The method name of a fusion: the paper's two, else ``mosaic-<fusion>`` (e.g. a registered fusion)."""
+    return METHOD_OF_FUSION.get(fusion, f"mosaic-{fusion}")
 
 
 def rows_to_csv(rows: list[dict]) -> str:

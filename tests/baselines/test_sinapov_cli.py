@@ -50,22 +50,23 @@ def test_json_output_is_one_document_with_behavior_and_context_rows(real_data, t
 
 def test_run_directory_holds_config_results_and_tables(tap_look_run):
     run = tap_look_run
-    config = read_json(run / "config.json")
-    assert config["seed"] == 0 and config["args"]["folds"] == [0]
-    assert config["args"]["behaviors"] == ["look", "tap"]
+    doc = read_json(run / "config.json")  # the run-directory conventions of MOSAIC's runs
+    config = doc["config"]
+    assert config["seed"] == 0 and config["folds"] == [0]
+    assert config["behaviors"] == ["look", "tap"]
     assert config["all_combines"] == ["tap"]
-    assert {"python", "numpy", "scikit-learn", "mosaic"} <= set(config["versions"])
-    category = read_json(run / "category.json")
+    assert {"python", "numpy", "scikit-learn", "mosaic"} <= set(doc["versions"])
+    category = read_json(run / "results" / "category.json")
     by = {r["behavior"]: r for r in category}
     assert list(by) == ["look", "tap", "all"]
     assert by["all"]["mean"] == by["tap"]["mean"]  # "all" of one interactive behavior is that behavior
-    with open(run / "category.csv") as f:
+    with open(run / "results" / "category.csv") as f:
         table = list(csv.DictReader(f))
     assert [r["behavior"] for r in table] == ["look", "tap", "all"]
-    assert float(table[1]["fold_0"]) == pytest.approx(by["tap"]["folds"][0], abs=1e-4)
-    contexts = read_json(run / "contexts.json")
+    assert float(table[1]["folds"]) == pytest.approx(by["tap"]["folds"][0], abs=1e-4)
+    contexts = read_json(run / "results" / "contexts.json")
     assert {(r["behavior"], r["modality"]) for r in contexts} >= {("look", "color"), ("look", "surf"), ("tap", "vibro")}
-    with open(run / "contexts.csv") as f:
+    with open(run / "results" / "contexts.csv") as f:
         assert len(list(csv.DictReader(f))) == len(contexts) == 7
     md = (run / "tables.md").read_text()
     assert "| tap | 82.4 | " in md and "| look | 67.7 | " in md
@@ -77,11 +78,11 @@ def test_run_directory_holds_config_results_and_tables(tap_look_run):
 def test_finished_folds_are_reused_and_a_new_seed_recomputes(real_data, tap_look_run, capsys):
     run = tap_look_run
     fold_file = run / "folds" / "fold_0.json"
-    before = fold_file.stat().st_mtime_ns, read_json(run / "category.json")
+    before = fold_file.stat().st_mtime_ns, read_json(run / "results" / "category.json")
     rc, stdout, stderr = _run(capsys, "--data", str(real_data), "--out", str(run), "--folds", "0",
                               "--behaviors", "look,tap")
     assert rc == 0 and "fold 0: reused" in stderr and "fold 0: done" not in stderr
-    assert (fold_file.stat().st_mtime_ns, read_json(run / "category.json")) == before
+    assert (fold_file.stat().st_mtime_ns, read_json(run / "results" / "category.json")) == before
     assert "Sinapov 2014 (paper)" in stdout and "| tap | 82.4 |" in stdout  # text mode prints the table
     rc, _, stderr = _run(capsys, "--data", str(real_data), "--out", str(run), "--folds", "0",
                          "--behaviors", "look,tap", "--seed", "3")

@@ -174,7 +174,7 @@ def test_full_download_through_the_cli_matches_the_shared_copy(
 
 
 def test_download_then_load(mirror: Mirror, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mosaic.data.features import load_behavior
+    from mosaic.data.layouts.features import load_behavior
 
     _only(monkeypatch, "features/look_color.txt", "features/look_surf.txt")
     status = download(tmp_path, mirror.url)

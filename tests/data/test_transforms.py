@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mosaic.catalog import get_fold
-from mosaic.data.features import load_behavior
+from mosaic.data.layouts.features import load_behavior
 from mosaic.data.transforms import Standardizer, standardize_modalities
 
 

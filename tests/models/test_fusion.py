@@ -6,7 +6,8 @@ import pytest
 import torch
 from torch import nn
 
-from mosaic.models.fusion import AttentionFusion, ConcatFusion, create_fusion
+from mosaic.models.fusion import AttentionFusion, ConcatFusion
+from mosaic.registry import FUSIONS
 
 
 def _tokens(b: int = 3, m: int = 4, d: int = 8, seed: int = 0) -> torch.Tensor:
@@ -87,7 +88,7 @@ def test_attention_weights_rows_sum_to_one() -> None:
 
 
 def test_create_fusion_by_name() -> None:
-    assert isinstance(create_fusion("concat", 2, 4), ConcatFusion)
-    assert isinstance(create_fusion("attention", 2, 4, heads=2), AttentionFusion)
+    assert isinstance(FUSIONS.create("concat", 2, 4), ConcatFusion)
+    assert isinstance(FUSIONS.create("attention", 2, 4, heads=2), AttentionFusion)
     with pytest.raises(ValueError, match="unknown fusion 'sum'"):
-        create_fusion("sum", 2, 4)
+        FUSIONS.create("sum", 2, 4)

@@ -7,12 +7,13 @@ import logging
 import pytest
 import torch
 
-from mosaic.encoders.registry import MLPEncoder
-from mosaic.encoders.resnet import SignalResNet18
+from mosaic.config import ModelConfig
+from mosaic.encoders.trainable.mlp import MLPEncoder
+from mosaic.encoders.trainable.resnet import SignalResNet18
 from mosaic.models.fusion import AttentionFusion, ConcatFusion
-from mosaic.models.mosaic import ModelConfig, MosaicModel
+from mosaic.models.mosaic import MosaicModel
 
-SMALL = ModelConfig(dim=8, heads=2, hidden=16, dropout=0.0)
+SMALL = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0)
 
 
 def _n_params(module: torch.nn.Module) -> int:
@@ -50,12 +51,12 @@ def test_signal_modality_gets_resnet18(caplog: pytest.LogCaptureFixture) -> None
 
 
 def test_encoder_override() -> None:
-    cfg = ModelConfig(dim=8, heads=2, hidden=16, encoders={"audio": "linear"})
+    cfg = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, encoders={"audio": "linear"})
     model = MosaicModel({"audio": (4,), "vision": (3,)}, text_dim=5, config=cfg)
     assert isinstance(model.encoders["audio"], torch.nn.Linear)
     assert isinstance(model.encoders["vision"], MLPEncoder)
     with pytest.raises(ValueError, match="unknown modality encoder 'nope'"):
-        MosaicModel({"audio": (4,)}, 5, ModelConfig(dim=8, heads=2, encoders={"audio": "nope"}))
+        MosaicModel({"audio": (4,)}, 5, ModelConfig(dim=8, fusion_options={"heads": 2}, encoders={"audio": "nope"}))
 
 
 def test_missing_modality_raises() -> None:
@@ -71,8 +72,8 @@ def test_no_modality_raises() -> None:
 
 def test_concat_and_attention_differ_by_exactly_the_attention_block() -> None:
     shapes = {"audio": (4,), "vision": (3,), "haptic": (6,)}
-    att = MosaicModel(shapes, 5, ModelConfig(dim=8, heads=2, hidden=16, fusion="attention"))
-    cat = MosaicModel(shapes, 5, ModelConfig(dim=8, heads=2, hidden=16, fusion="concat"))
+    att = MosaicModel(shapes, 5, ModelConfig(dim=8, hidden=16, fusion="attention", fusion_options={"heads": 2}))
+    cat = MosaicModel(shapes, 5, ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, fusion="concat"))
     assert isinstance(att.fusion, AttentionFusion) and isinstance(cat.fusion, ConcatFusion)
     assert _n_params(cat.fusion) == 0
     d = 8  # in-projection 3 d x d + 3 d, out-projection d x d + d, LayerNorm 2 d
@@ -82,10 +83,11 @@ def test_concat_and_attention_differ_by_exactly_the_attention_block() -> None:
 
 
 def test_encoder_options_reach_the_encoder() -> None:
-    narrow = ModelConfig(dim=8, heads=2, hidden=16, encoder_options={"haptic": {"width": 4}})
-    wide = ModelConfig(dim=8, heads=2, hidden=16, encoder_options={"haptic": {"width": 8}})
+    narrow = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, encoder_options={"haptic": {"width": 4}})
+    wide = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, encoder_options={"haptic": {"width": 8}})
     n_narrow = sum(p.numel() for p in MosaicModel({"haptic": (16, 7)}, 5, narrow).encoders["haptic"].parameters())
     n_wide = sum(p.numel() for p in MosaicModel({"haptic": (16, 7)}, 5, wide).encoders["haptic"].parameters())
     assert n_wide > 3 * n_narrow  # conv weights grow with the square of the width
-    mlp = MosaicModel({"audio": (4,)}, 5, ModelConfig(dim=8, heads=2, encoder_options={"audio": {"hidden": 3}}))
+    mlp = MosaicModel({"audio": (4,)}, 5, ModelConfig(dim=8, fusion_options={"heads": 2},
+                                                         encoder_options={"audio": {"hidden": 3}}))
     assert mlp.encoders["audio"].net[0].out_features == 3

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mosaic.config import ProbeConfig
 from mosaic.tasks.category import FoldPrediction, combine_behaviors, probe_folds, summary_row
-from mosaic.tasks.probe import ProbeConfig
 
 
 def _pred(keys: list[tuple[str, int]], proba: list[list[float]], labels: list[int], train_acc: float):

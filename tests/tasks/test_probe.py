@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from mosaic.tasks.probe import BatchedProbe, ProbeConfig, fit_probes, predict_proba
+from mosaic.config import ProbeConfig
+from mosaic.tasks.probe import BatchedProbe, fit_probes, predict_proba
 
 
 def _separable(n_per_class: int, seed: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -10,11 +10,10 @@ import pytest
 import torch
 
 from mosaic.catalog import Fold, get_fold, load_catalog
+from mosaic.config import ModelConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
-from mosaic.encoders.registry import register_modality_encoder
-from mosaic.models.mosaic import ModelConfig
-from mosaic.training.config import TrainConfig
+from mosaic.registry import MODALITY_ENCODERS
 from mosaic.training.trainer import embed, split_holdout, train_behavior, train_folds
 
 CATALOG = load_catalog()
@@ -22,7 +21,8 @@ CATEGORIES = CATALOG.categories[:4]
 OBJECTS = [o for c in CATEGORIES for o in CATALOG.objects_of(c)]  # 4 categories x 5 real CY101 objects
 N_TRIALS = 5
 TEXT_DIM = 8
-CONFIG = TrainConfig(model=ModelConfig(dim=8, heads=2, hidden=16, dropout=0.0), epochs=6, batch_size=16,
+CONFIG = TrainConfig(model=ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0), epochs=6,
+                     batch_size=16,
                      lr=3e-3, n_descriptions=3, seed=0)
 
 
@@ -177,11 +177,18 @@ def test_holdout_model_is_the_best_epochs(data: BehaviorData, bank: np.ndarray) 
     assert _states_equal(full.model, short.model, atol=1e-6)
 
 
-@register_modality_encoder("test-linear-batchnorm")
 def _linear_batchnorm(input_shape: tuple[int, ...], dim: int) -> torch.nn.Module:
     return torch.nn.Sequential(torch.nn.Linear(input_shape[0], dim), torch.nn.BatchNorm1d(dim))
 
 
+@pytest.fixture()
+def linear_batchnorm():
+    MODALITY_ENCODERS.register("test-linear-batchnorm", _linear_batchnorm)
+    yield
+    MODALITY_ENCODERS.unregister("test-linear-batchnorm")
+
+
+@pytest.mark.usefixtures("linear_batchnorm")
 def test_best_epoch_restores_buffers_too(data: BehaviorData, bank: np.ndarray) -> None:
     """BatchNorm running statistics come from the best holdout epoch, like the parameters."""
     model = dataclasses.replace(CONFIG.model, encoders={"audio": "test-linear-batchnorm"})

@@ -1,17 +1,16 @@
 """Run the Sinapov et al. (2014) baseline into a resumable run directory.
 
-RUN holds ``config.json``, ``folds/fold_<k>.json`` (one per finished fold, reused when the configuration
-matches), ``category.json/.csv``, ``contexts.json/.csv`` and ``tables.md``; every file is written atomically.
+The run directory follows MOSAIC's conventions (``mosaic.rundir``): ``config.json`` (settings and versions),
+``results/{category,contexts}.{json,csv}`` and ``tables.md``, plus ``folds/fold_<k>.json`` (one per finished
+fold, reused when the configuration matches); every file is written atomically.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Callable
 from pathlib import Path
 
-from mosaic.rundir import versions
+from mosaic.rundir import RunDir, versions
 
 SCHEMA = 1
 
@@ -33,16 +32,6 @@ def _load_fold(path: Path, key: dict):
         return FoldResult.from_json(doc["result"]) if doc.get("key") == key else None
     except (OSError, ValueError, KeyError, TypeError):
         return None
-
-
-def _csv(rows: list[dict], first: list[str]) -> str:
-    folds = [f"fold_{k}" for k in range(len(rows[0]["folds"]))] if rows else []
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(first + ["mean", "std"] + folds)
-    for r in rows:
-        w.writerow([r[c] for c in first] + [f"{r['mean']:.4f}", f"{r['std']:.4f}"] + [f"{v:.4f}" for v in r["folds"]])
-    return buf.getvalue()
 
 
 def _pm(row: dict | None) -> str:
@@ -81,37 +70,36 @@ def format_tables(category: list[dict], contexts: list[dict], folds: list[int], 
 def run_sinapov2014(
     data: str | Path | None,
     out: str | Path,
-    folds: str | None = None,
-    behaviors: str | None = None,
+    folds: list[int] | None = None,
+    behaviors: list[str] | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Run (or resume) the baseline into ``out``; returns the rows, the Markdown tables and what "all" combines."""
     from mosaic.baselines.sinapov import SinapovConfig, category_rows, context_rows, run_fold
-    from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, load_catalog, make_folds, parse_behaviors
-    from mosaic.catalog import parse_folds as _parse_folds
-    from mosaic.data.features import load_features
+    from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, N_FOLDS, check_behavior, load_catalog, make_folds
+    from mosaic.data.layouts.features import load_features
     from mosaic.io import write_json, write_text
     from mosaic.paths import require_features_dir
 
     say = progress or (lambda msg: None)
     features_dir = require_features_dir(data)
-    chosen = set(parse_behaviors(behaviors))
+    chosen = {check_behavior(b) for b in (BEHAVIORS if behaviors is None else behaviors)}
     names = [b for b in BEHAVIORS if b in chosen]
     if not names:
-        raise ValueError(f"no behaviors selected by {behaviors!r}")
-    fold_ids = sorted(set(_parse_folds(folds)))
+        raise ValueError("no behaviors selected")
+    fold_ids = sorted(set(range(N_FOLDS) if folds is None else folds))
+    for k in fold_ids:
+        if not 0 <= k < N_FOLDS:
+            raise ValueError(f"fold {k} out of range 0..{N_FOLDS - 1}")
     combine = [b for b in names if b in INTERACTIVE_BEHAVIORS]
     config = SinapovConfig(seed=seed)
     key = _fingerprint(features_dir, names, config.to_json())
-    out = Path(out)
-    write_json(out / "config.json", {
-        "method": "sinapov2014",
-        "args": {"data": str(features_dir.parent), "out": str(out), "folds": fold_ids, "behaviors": names,
-                 "seed": seed},
-        "seed": seed,
-        "svm": config.to_json(),
-        "all_combines": combine,
+    run = RunDir(out)
+    out = run.root
+    write_json(run.config_path, {
+        "config": {"method": "sinapov2014", "data": str(features_dir.parent), "out": str(out), "folds": fold_ids,
+                   "behaviors": names, "seed": seed, "svm": config.to_json(), "all_combines": combine},
         "versions": versions(),
         "fingerprint": key,
     })
@@ -134,10 +122,8 @@ def run_sinapov2014(
             say(f"fold {k}: done")
         results.append(result)
     category, contexts = category_rows(results), context_rows(results)
-    write_json(out / "category.json", category)
-    write_text(out / "category.csv", _csv(category, ["method", "behavior", "probe"]))
-    write_json(out / "contexts.json", contexts)
-    write_text(out / "contexts.csv", _csv(contexts, ["method", "behavior", "modality"]))
+    run.write_rows("category", category)
+    run.write_rows("contexts", contexts)
     tables = format_tables(category, contexts, fold_ids, combine)
     write_text(out / "tables.md", tables)
     return {"category": category, "contexts": contexts, "tables": tables, "all_combines": combine}

@@ -4,6 +4,7 @@ from mosaic.catalog.folds import N_FOLDS, Fold, get_fold, make_folds, parse_fold
 from mosaic.catalog.names import (
     BEHAVIORS,
     INTERACTIVE_BEHAVIORS,
+    N_TRIALS,
     behavior_display,
     category_phrase,
     check_behavior,
@@ -12,7 +13,7 @@ from mosaic.catalog.names import (
 from mosaic.catalog.objects import PROPERTY_TYPES, Catalog, ObjectInfo, load_catalog, load_catalog_from
 
 __all__ = [
-    "BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "PROPERTY_TYPES", "Catalog", "Fold", "ObjectInfo",
+    "BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", "PROPERTY_TYPES", "Catalog", "Fold", "ObjectInfo",
     "behavior_display", "category_phrase", "check_behavior", "get_fold", "load_catalog", "load_catalog_from",
     "make_folds", "parse_behaviors", "parse_folds",
 ]

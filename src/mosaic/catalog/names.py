@@ -6,6 +6,8 @@ from __future__ import annotations
 BEHAVIORS: tuple[str, ...] = (
     "look", "crush", "grasp", "hold", "lift_slow", "low_drop", "poke", "push", "shake", "tap",
 )
+#: Trials per (object, behavior) in CY101.
+N_TRIALS = 5
 #: The 9 behaviors that touch the object (all but ``look``).
 INTERACTIVE_BEHAVIORS: tuple[str, ...] = tuple(b for b in BEHAVIORS if b != "look")
 

@@ -1,11 +1,27 @@
-"""``mosaic data check``: what the feature files hold and what is wrong with them, by name."""
+"""``mosaic data check``: what a dataset holds and what is wrong with it, by name.
+
+Features (the CY101 hand-crafted features): modalities, trials kept, NaN values, dropped / missing / excluded
+rows. Recordings (``binary``, ``native``, ``raw``): every file is read; exit codes 0 when every present file is
+usable (missing recordings are reported, not fatal), 1 when a file is unusable (truncated, corrupt, wrong
+shape), 3 when a file was refused as unsafe (a pickle naming code).
+"""
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+from tqdm import tqdm
+
 from mosaic.catalog import BEHAVIORS, behavior_display, check_behavior
-from mosaic.data.features import load_behavior
+from mosaic.data.layouts.features import load_behavior
+from mosaic.data.layouts.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet
+from mosaic.data.layouts.unpickle import CorruptPickleError, UnsafePickleError
+from mosaic.paths import resolve_data_dir
+
+EXIT_OK, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 3
 
 
 def check_features(data: str | Path | None = None, behaviors: list[str] | None = None) -> dict:
@@ -27,4 +43,102 @@ def format_check(result: dict) -> str:
             items = r[key]
             shown = ", ".join(items[:8]) + (f", ... (+{len(items) - 8})" if len(items) > 8 else "")
             lines.append(f"  {label}: {len(items)}" + (f": {shown}" if items else ""))
+    return "\n".join(lines)
+
+
+def _validate(modality: str, a: np.ndarray) -> str | None:
+    """Why an array cannot be that modality, or None."""
+    if modality == "vision":
+        if a.ndim != 4 or a.shape[-1] != 3 or a.dtype != np.uint8 or a.shape[0] == 0:
+            return f"vision must be (frames >= 1, H, W, 3) uint8, got {a.shape} {a.dtype}"
+    elif modality == "audio":
+        if a.ndim not in (1, 2) or a.shape[0] == 0:
+            return f"audio must be (samples,) or (samples, channels), got {a.shape}"
+    elif modality == "haptic":
+        if a.ndim != 2 or a.shape[1] != HAPTIC_CHANNELS or a.shape[0] < 2:
+            return f"haptic must be (samples >= 2, {HAPTIC_CHANNELS}), got {a.shape}"
+    return None
+
+
+def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progress: bool = True) -> tuple[dict, int]:
+    """Read every recording of ``rs``; ``({"format", "root", "behaviors": {b: report}, "totals"}, exit code)``."""
+    result: dict = {"format": rs.format, "root": str(rs.root), "behaviors": {}}
+    totals = {"trials": 0, "usable": 0, "missing": 0, "defective": 0, "refused": 0, "repaired": 0, "excluded": 0}
+    for b in rs.select(behaviors):
+        trials = rs.trials(b)
+        issues = rs.issues(b)
+        mods = rs.modalities(b)
+        lengths: dict[str, list[int]] = {m: [] for m in mods}
+        shapes: dict[str, set] = {m: set() for m in mods}
+        nan_values = 0
+        usable = 0
+        for t in tqdm(trials, desc=f"check {b}", file=sys.stderr, disable=not progress, leave=False):
+            ok = True
+            for m in mods:
+                try:
+                    a = np.asarray(rs.read(t, m))
+                except RecordingError as e:
+                    (issues.refused if e.kind == "refused" else issues.defective).append(f"{m}:{t.name} ({e})")
+                    ok = False
+                    continue
+                why = _validate(m, a)
+                if why:
+                    issues.defective.append(f"{m}:{t.name} ({why})")
+                    ok = False
+                    continue
+                lengths[m].append(int(a.shape[0]))
+                shapes[m].add(tuple(int(s) for s in a.shape[1:]))
+                if a.dtype.kind == "f":
+                    nan_values += int((~np.isfinite(a)).sum())
+            usable += ok
+        texts = {o for o in {t.object for t in trials} if rs.texts(b, o) is not None}
+        entry = {
+            "modalities": {m: {"mean_length": float(np.mean(v)) if v else None,
+                               "min_length": min(v) if v else None, "max_length": max(v) if v else None,
+                               "shapes": sorted(list(s) for s in shapes[m])} for m, v in lengths.items()},
+            "trials": len(trials), "usable_trials": usable, "nan_values": nan_values,
+            "objects_with_text": len(texts),
+            **issues.to_json(),
+        }
+        result["behaviors"][b] = entry
+        totals["trials"] += len(trials)
+        totals["usable"] += usable
+        for k in ("missing", "defective", "refused", "repaired", "excluded"):
+            totals[k] += len(entry[k])
+    result["totals"] = totals
+    rc = EXIT_REFUSED if totals["refused"] else EXIT_UNUSABLE if totals["defective"] else EXIT_OK
+    result["exit_code"] = rc
+    return result, rc
+
+
+def check_dataset_dir(open_fn: Callable[[Path], RecordingSet], data: str | Path | None, fmt: str) -> tuple[dict, int]:
+    """Open and check a dataset; an unsafe or unreadable metadata file is a report, not a traceback."""
+    root = resolve_data_dir(data)
+    try:
+        rs = open_fn(root)
+    except UnsafePickleError as e:
+        return {"format": fmt, "root": str(root), "error": str(e), "refused": [f"{e.path} ({e.refused})"],
+                "exit_code": EXIT_REFUSED}, EXIT_REFUSED
+    except (CorruptPickleError, ValueError) as e:
+        return {"format": fmt, "root": str(root), "error": str(e), "exit_code": EXIT_UNUSABLE}, EXIT_UNUSABLE
+    return check_recordings(rs)
+
+
+def format_raw_check(result: dict) -> str:
+    """Human text of a ``check_recordings`` / ``check_dataset_dir`` result."""
+    if "behaviors" not in result:
+        return f"{result['format']} dataset {result['root']}: {result.get('error', 'unusable')}"
+    lines = [f"{result['format']} dataset {result['root']}"]
+    for b, r in result["behaviors"].items():
+        mods = ", ".join(f"{m} (mean length {v['mean_length']:.1f})" if v["mean_length"] is not None else f"{m} (-)"
+                         for m, v in r["modalities"].items())
+        lines.append(f"{b}: {r['usable_trials']} of {r['trials']} trials usable; {mods}")
+        for key in ("missing", "defective", "refused", "repaired", "excluded"):
+            items = r[key]
+            shown = "; ".join(items[:5]) + (f"; ... (+{len(items) - 5})" if len(items) > 5 else "")
+            lines.append(f"  {key}: {len(items)}" + (f": {shown}" if items else ""))
+    t = result["totals"]
+    lines.append(f"totals: {t['usable']} of {t['trials']} trials usable, {t['missing']} missing, "
+                 f"{t['defective']} defective, {t['refused']} refused, {t['repaired']} repaired "
+                 f"(exit code {result['exit_code']})")
     return "\n".join(lines)

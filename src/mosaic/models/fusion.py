@@ -1,4 +1,8 @@
-"""Fusions of modality tokens ``(B, M, D)`` into one vector ``(B, M * D)``, behind one interface."""
+"""Fusions of modality tokens ``(B, M, D)`` into one vector, behind one interface.
+
+Registered in ``mosaic.registry.FUSIONS``; a fusion is built as ``cls(n_tokens, dim, **ModelConfig.fusion_options)``
+and exposes ``out_dim``. Register your own with ``FUSIONS.register("name", MyFusion)``.
+"""
 
 from __future__ import annotations
 
@@ -44,12 +48,3 @@ class AttentionFusion(Fusion):
     def attention_weights(self, tokens: torch.Tensor) -> torch.Tensor:
         """``(B, M, M)`` attention of each modality token over the others (averaged over heads)."""
         return self.attn(tokens, tokens, tokens, need_weights=True)[1]
-
-
-FUSIONS: dict[str, type[Fusion]] = {"concat": ConcatFusion, "attention": AttentionFusion}
-
-
-def create_fusion(name: str, n_tokens: int, dim: int, **options) -> Fusion:
-    if name not in FUSIONS:
-        raise ValueError(f"unknown fusion {name!r}; known: {', '.join(FUSIONS)}")
-    return FUSIONS[name](n_tokens, dim, **options)

@@ -1,4 +1,8 @@
-"""Contrastive losses between unified representations and text embeddings."""
+"""Contrastive losses between unified representations and text embeddings.
+
+Registered in ``mosaic.registry.LOSSES`` with one signature, ``loss(reps, targets, groups, scale) -> scalar``
+(``groups``: an object id per row, for losses with several positives).
+"""
 
 from __future__ import annotations
 
@@ -10,15 +14,22 @@ from torch import nn
 
 
 class LearnableTemperature(nn.Module):
-    """``exp(log_scale)`` as the logit scale, clamped to at most 100 (as CLIP)."""
+    """``exp(log_scale)`` as the logit scale, clamped to at most 100 (as CLIP); one per model when ``n`` is
+    given (the trainer's stacked folds), else a scalar."""
 
-    def __init__(self, init_temperature: float = 0.07, max_scale: float = 100.0) -> None:
+    def __init__(self, init_temperature: float = 0.07, max_scale: float = 100.0, n: int | None = None) -> None:
         super().__init__()
-        self.log_scale = nn.Parameter(torch.tensor(math.log(1.0 / init_temperature)))
+        shape = () if n is None else (n,)
+        self.log_scale = nn.Parameter(torch.full(shape, float(math.log(1.0 / init_temperature))))
         self.max_scale = max_scale
 
     def forward(self) -> torch.Tensor:
         return self.log_scale.exp().clamp(max=self.max_scale)
+
+    def temperature(self) -> list[float] | float:
+        """``1 / scale`` as plain floats (per model when stacked)."""
+        t = (1.0 / self().detach())
+        return t.tolist() if t.ndim else float(t)
 
 
 def info_nce(x: torch.Tensor, t: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
@@ -29,6 +40,11 @@ def info_nce(x: torch.Tensor, t: torch.Tensor, scale: torch.Tensor | float) -> t
     logits = scale * F.normalize(x, dim=-1) @ F.normalize(t, dim=-1).T
     target = torch.arange(len(x), device=x.device)
     return 0.5 * (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target))
+
+
+def info_nce_loss(x: torch.Tensor, t: torch.Tensor, groups: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
+    """``info_nce`` with the common loss signature (``groups`` unused: only row i of ``t`` is positive)."""
+    return info_nce(x, t, scale)
 
 
 def multi_positive_info_nce(
@@ -50,5 +66,3 @@ def multi_positive_info_nce(
     loss_t = (neg_entropy - (tgt * F.log_softmax(logits.T, dim=1)).sum(1)).mean()
     return 0.5 * (loss_x + loss_t)
 
-
-LOSSES = ("infonce", "multi-positive")

@@ -2,26 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import torch
 from torch import nn
 
-from mosaic.encoders.registry import create_modality_encoder, default_encoder_for
-from mosaic.models.fusion import create_fusion
-
-
-@dataclass
-class ModelConfig:
-    """Architecture of one MOSAIC model. ``encoders`` overrides the encoder chosen per modality."""
-
-    dim: int = 128
-    fusion: str = "attention"
-    heads: int = 4
-    hidden: int = 256
-    dropout: float = 0.1
-    encoders: dict[str, str] = field(default_factory=dict)
-    encoder_options: dict[str, dict] = field(default_factory=dict)  # e.g. {"haptic": {"width": 16}}
+from mosaic.config import ModelConfig
+from mosaic.encoders.trainable.mlp import default_encoder_for
+from mosaic.registry import FUSIONS, MODALITY_ENCODERS
 
 
 class MosaicModel(nn.Module):
@@ -36,11 +22,11 @@ class MosaicModel(nn.Module):
         encoders = {}
         for m, shape in input_shapes.items():
             kind = config.encoders.get(m, default_encoder_for(tuple(shape)))
+            # the head's dropout also regularises the feature-vector MLPs (the one encoder that takes it)
             options = ({"dropout": config.dropout} if kind == "mlp" else {}) | config.encoder_options.get(m, {})
-            encoders[m] = create_modality_encoder(kind, tuple(shape), config.dim, **options)
+            encoders[m] = MODALITY_ENCODERS.create(kind, tuple(shape), config.dim, **options)
         self.encoders = nn.ModuleDict(encoders)
-        fusion_opts = {"heads": config.heads} if config.fusion == "attention" else {}
-        self.fusion = create_fusion(config.fusion, len(self.modalities), config.dim, **fusion_opts)
+        self.fusion = FUSIONS.create(config.fusion, len(self.modalities), config.dim, **config.fusion_options)
         self.head = nn.Sequential(
             nn.Linear(self.fusion.out_dim, config.hidden), nn.GELU(), nn.Dropout(config.dropout),
             nn.Linear(config.hidden, text_dim),

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from mosaic.tasks.probe import ProbeConfig, fit_probes, predict_proba
+from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, get_fold, load_catalog
+from mosaic.config import ProbeConfig
+from mosaic.rundir import RunDir, load_run_config
+from mosaic.tasks.probe import fit_probes, predict_proba
 
 
 @dataclass
@@ -71,3 +76,47 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
     a = np.array(accuracies, dtype=float) * 100
     return {"method": method, "behavior": behavior, "probe": probe, "mean": round(float(a.mean()), 2),
             "std": round(float(a.std()), 2), "folds": [round(float(v), 2) for v in a]}
+
+
+def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
+                      probe_config: ProbeConfig | None = None) -> list[dict]:
+    """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
+    ``RUN/results/category*.{json,csv}``."""
+    run = RunDir(run_path)
+    cfg = load_run_config(run_path)
+    catalog = load_catalog()
+    probes = probes or cfg.probes
+    base = probe_config or cfg.probe
+    rows, per_fold = [], []
+    for method in run.methods():
+        units = run.trained_units(method)
+        folds = sorted(units)
+        behaviors = [b for b in BEHAVIORS if all(b in units[k] for k in folds)]
+        if not folds or not behaviors:
+            continue
+        for kind in probes:
+            pc = dataclasses.replace(base, kind=kind)
+            preds: dict[str, list[FoldPrediction]] = {}
+            for b in behaviors:
+                loaded = [run.load_unit(method, k, b) for k in folds]
+                objects = loaded[0][0]
+                keys = list(zip(objects.tolist(), loaded[0][1].tolist(), strict=True))
+                labels = np.array([catalog.category_index(o) for o in objects])
+                fl = [get_fold(k, catalog) for k in folds]
+                preds[b] = probe_folds([x[2] for x in loaded], labels, keys,
+                                       [np.flatnonzero(np.isin(objects, f.train)) for f in fl],
+                                       [np.flatnonzero(np.isin(objects, f.test)) for f in fl],
+                                       len(catalog.categories), pc)
+                rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
+            inter = [b for b in behaviors if b in INTERACTIVE_BEHAVIORS]
+            if inter:
+                combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
+                rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))
+            for b, ps in preds.items():
+                for k, p in zip(folds, ps, strict=True):
+                    per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
+                                     "accuracy": round(p.accuracy * 100, 2),
+                                     "train_accuracy": round(p.train_accuracy * 100, 2)})
+    run.write_rows("category", rows)
+    run.write_rows("category_folds", per_fold)
+    return rows

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from mosaic.text.commands import Command
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, load_catalog
+from mosaic.rundir import RunDir, load_run_config
+from mosaic.text.commands import Command, generate_for_objects, load_commands
+from mosaic.text.encoders import load_text_encoder
 
 
 @dataclass
@@ -81,3 +86,86 @@ def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOu
     return {"method": method, "condition": condition, "commands": commands, "target": round(float(t), 2),
             "distractors": [round(float(x), 2) for x in d],
             "folds": [round(o.target * 100, 2) for o in outcomes]}
+
+
+#: the behaviors of each fetch condition: the paper's two
+CONDITIONS = {"look": ["look"], "interactive": list(INTERACTIVE_BEHAVIORS)}
+
+
+def check_condition(condition: str) -> list[str]:
+    """The conditions ``condition`` names ("both": the paper's two)."""
+    conds = list(CONDITIONS) if condition == "both" else [condition]
+    for c in conds:
+        if c not in CONDITIONS:
+            raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITIONS)}, both")
+    return conds
+
+
+def fold_reps(run: RunDir, method: str, fold: int, behaviors: list[str]) -> dict[str, ObjectReps]:
+    """The fold's representations of each trained behavior among ``behaviors``."""
+    return {b: ObjectReps(o, r) for b in behaviors if run.has_unit(method, fold, b)
+            for o, _t, r in [run.load_unit(method, fold, b)]}
+
+
+def trained_objects(run: RunDir) -> list[str]:
+    """Objects that have representations in the run (all CY101 objects for the features layout)."""
+    for method in run.methods():
+        for k, behaviors in sorted(run.trained_units(method).items()):
+            return sorted(set(run.load_unit(method, k, behaviors[0])[0].tolist()))
+    return []
+
+
+def run_commands(run_path: str | Path, seed: int = 0, n: int = 20) -> dict[str, dict[int, list[Command]]]:
+    """The run's generated L1-L5 commands over its objects, made once into ``RUN/commands``."""
+    run = RunDir(run_path)
+    objects = trained_objects(run) or load_catalog().names
+    sets, notes = generate_for_objects(run.commands_dir, objects, seed, n)
+    if notes:
+        print(f"fetch commands over {len(objects)} objects: {'; '.join(notes)} (too few distinct commands)",
+              file=sys.stderr, flush=True)
+    return sets
+
+
+def command_files(commands: str | Path) -> dict[str, dict[int, list[Command]]]:
+    """A command file, or every ``*.yaml`` under a folder, by name."""
+    p = Path(commands)
+    if p.is_dir():
+        files = sorted(list(p.rglob("*.yaml")) + list(p.rglob("*.yml")))
+        if not files:
+            raise FileNotFoundError(f"no command files (*.yaml) in {p}")
+        return {str(f.relative_to(p)): load_commands(f) for f in files}
+    if not p.exists():
+        raise FileNotFoundError(f"command file {p} does not exist")
+    return {p.name: load_commands(p)}
+
+
+def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str = "both",
+                   seed: int | None = None) -> list[dict]:
+    """Target and distractor selection rates per command set and condition, mean over folds; written to
+    ``RUN/results/fetch*.{json,csv}``."""
+    run = RunDir(run_path)
+    cfg = load_run_config(run_path)
+    sets = command_files(commands) if commands else run_commands(run_path, cfg.fetch_seed, cfg.commands_per_fold)
+    conds = check_condition(condition)
+    queries = sorted({c.query for s in sets.values() for cmds in s.values() for c in cmds})
+    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
+    seed = cfg.fetch_seed if seed is None else seed
+    rows = []
+    for method in run.methods():
+        units = run.trained_units(method)
+        for cond in conds:
+            for name, by_fold in sets.items():
+                outcomes = []
+                for k, cmds in sorted(by_fold.items()):
+                    if k not in units or not cmds:
+                        continue
+                    reps = fold_reps(run, method, k, [b for b in CONDITIONS[cond] if b in units[k]])
+                    if not reps:
+                        continue
+                    q = np.stack([emb[c.query] for c in cmds])
+                    outcomes.append(evaluate_fold(cmds, q, reps, seed=seed + k))
+                if outcomes:
+                    rows.append(fetch_row(method, cond, name, outcomes))
+    run.write_rows("fetch" if not commands else "fetch_" + Path(commands).stem, rows)
+    return rows

@@ -3,30 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mosaic.config import ProbeConfig
 
-@dataclass
-class ProbeConfig:
-    """``mlp`` is the paper's probe: Linear(d, 256), ReLU, Linear(256, n_classes); Adam; ``linear`` a true
-    linear probe. The paper trains the MLP with lr 1e-4 for 50 epochs."""
-
-    kind: str = "mlp"
-    hidden: int = 256
-    epochs: int = 50
-    lr: float = 1e-3
-    batch_size: int = 32
-    weight_decay: float = 0.0
-    seed: int = 0
-
-    @classmethod
-    def paper(cls) -> ProbeConfig:
-        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10)
+#: the probe kinds ``ProbeConfig.kind`` takes
+PROBES = ("mlp", "linear")
 
 
 class BatchedProbe(nn.Module):
@@ -55,7 +41,7 @@ def fit_probes(
     xs: list[np.ndarray], ys: list[np.ndarray], n_classes: int, config: ProbeConfig
 ) -> BatchedProbe:
     """One probe per (x, y) pair, trained together; each sees only its own rows."""
-    if config.kind not in ("mlp", "linear"):
+    if config.kind not in PROBES:
         raise ValueError(f"unknown probe {config.kind!r}; known: mlp, linear")
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)

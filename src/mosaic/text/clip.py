@@ -1,6 +1,6 @@
 """CLIP ViT-B/32 text tower (512-d, L2-normalised), the paper's text encoder, from local files only.
 
-Weights are found as for the image tower (``mosaic.encoders.clip.resolve_clip_dir``: ``path=``,
+Weights are found as for the image tower (``mosaic.encoders.frozen.clip.resolve_clip_dir``: ``path=``,
 ``$MOSAIC_CLIP_PATH``, or the Hugging Face cache entry of ``openai/clip-vit-base-patch32``). The tokenizer is
 read from the same directory; when it has no tokenizer files, ``build_clip_tokenizer_files`` makes them from the
 BPE vocabulary bundled with ``open_clip_torch`` (read as a file: open_clip itself is never imported).
@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from mosaic.encoders.builtin import sha256_of_files
-from mosaic.encoders.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
+from mosaic.encoders.frozen.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
+from mosaic.encoders.weights import sha256_of_files
 from mosaic.paths import user_cache_dir
-from mosaic.text.encoders import TextEncoder, _normalise, register_text_encoder
+from mosaic.text.encoders import normalise
 
 if TYPE_CHECKING:
     from transformers import CLIPTokenizer
@@ -121,9 +121,4 @@ class ClipTextEncoder:
                 tok = self.tokenize(texts[i:i + self.batch_size])
                 out.append(self.model(input_ids=tok["input_ids"], attention_mask=tok["attention_mask"])
                            .text_embeds.float().numpy())
-        return _normalise(np.concatenate(out))
-
-
-@register_text_encoder("clip-vit-b32")
-def _clip_vit_b32(path: str | None = None, **kw) -> TextEncoder:
-    return ClipTextEncoder(path, **kw)
+        return normalise(np.concatenate(out))

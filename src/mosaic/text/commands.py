@@ -225,3 +225,35 @@ def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int,
                     raise CommandError(f"{path}: {key}: unknown object {o!r}")
         out[int(key[5:])] = cmds
     return out
+
+
+def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, n: int = 20,
+                         catalog: Catalog | None = None) -> tuple[dict[str, dict[int, list[Command]]], list[str]]:
+    """L1-L4 and L5 per property type over ``objects``, generated once into ``commands_dir`` (one YAML per
+    level) and read back; ``(command sets by level name, notes)``.
+
+    With fewer objects than the catalog's (e.g. a synthetic subset), a level that has fewer than ``n`` distinct
+    valid commands per fold gets as many as exist, and one with none is skipped; both are named in the notes.
+    """
+    full = catalog or load_catalog()
+    catalog = full if len(objects) == len(full.names) else Catalog(
+        objects={o: full.get(o) for o in objects}, synonyms=full.synonyms)
+    out, notes = {}, []
+    for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in L5_TYPES]:
+        name = level_name(level, ptype)
+        path = Path(commands_dir) / f"{name.replace('/', '_')}.yaml"
+        if not path.exists():
+            k = n
+            while k >= 1:
+                try:
+                    save_commands(path, generate_command_set(level, seed, ptype, k, catalog=catalog))
+                    break
+                except CommandError:
+                    k //= 2
+            if k < 1:
+                notes.append(f"{name} skipped")
+                continue
+            if k < n:
+                notes.append(f"{name} {k} per fold")
+        out[name] = load_commands(path)
+    return out, notes

@@ -1,9 +1,8 @@
-"""Frozen text encoders in a registry, each behind an embedding cache."""
+"""Frozen text encoders (registered in ``mosaic.registry.TEXT_ENCODERS``), each behind an embedding cache."""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
 
@@ -22,43 +21,14 @@ class TextEncoder(Protocol):
     def encode(self, texts: list[str]) -> np.ndarray: ...
 
 
-_REGISTRY: dict[str, Callable[..., TextEncoder]] = {}
-
-
-def register_text_encoder(name: str) -> Callable:
-    def deco(factory: Callable[..., TextEncoder]) -> Callable[..., TextEncoder]:
-        _REGISTRY[name] = factory
-        return factory
-    return deco
-
-
-_PLUGINS = ("mosaic.text.clip",)
-
-
-def _load_plugins() -> None:
-    import importlib
-
-    for mod in _PLUGINS:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as e:
-            if e.name != mod:
-                raise
-
-
-def text_encoder_names() -> list[str]:
-    _load_plugins()
-    return sorted(_REGISTRY)
-
-
 def create_text_encoder(name: str, **kwargs) -> TextEncoder:
-    _load_plugins()
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown text encoder {name!r}; known: {', '.join(text_encoder_names())}")
-    return _REGISTRY[name](**kwargs)
+    """The registered text encoder ``name`` (see ``mosaic.registry.TEXT_ENCODERS``), without a cache."""
+    from mosaic.registry import TEXT_ENCODERS
+
+    return TEXT_ENCODERS.create(name, **kwargs)
 
 
-def _normalise(x: np.ndarray) -> np.ndarray:
+def normalise(x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=np.float32)
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
@@ -88,12 +58,7 @@ class MiniLMEncoder:
             self._model = SentenceTransformer(self.path, device="cpu", local_files_only=True)
         out = self._model.encode(texts, batch_size=self.batch_size, convert_to_numpy=True,
                                  normalize_embeddings=True, show_progress_bar=len(texts) > 2000)
-        return _normalise(out)
-
-
-@register_text_encoder("minilm")
-def _minilm(path: str | None = None, **kw) -> TextEncoder:
-    return MiniLMEncoder(path, **kw)
+        return normalise(out)
 
 
 class CachedTextEncoder:

@@ -21,11 +21,12 @@ import torch.nn.functional as F
 from torch.func import functional_call, stack_module_state, vmap
 
 from mosaic.catalog import Catalog, Fold, load_catalog
+from mosaic.config import TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
-from mosaic.models.losses import info_nce, multi_positive_info_nce
+from mosaic.models.losses import LearnableTemperature
 from mosaic.models.mosaic import MosaicModel
-from mosaic.training.config import TrainConfig
+from mosaic.registry import LOSSES
 
 
 @dataclass
@@ -79,12 +80,73 @@ def _no_mha_fastpath() -> Iterator[None]:
         torch.backends.mha.set_fastpath_enabled(before)
 
 
-def _loss(kind: str, x: torch.Tensor, t: torch.Tensor, g: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-    if kind == "infonce":
-        return info_nce(x, t, scale)
-    if kind == "multi-positive":
-        return multi_positive_info_nce(x, t, g, scale)
-    raise ValueError(f"unknown loss {kind!r}; known: infonce, multi-positive")
+@dataclass
+class _Prepared:
+    """Everything the folds' training shares: standardised inputs stacked per fold, rows, description ids."""
+
+    rngs: list[np.random.Generator]  # one stream per fold: its batches do not depend on the folds beside it
+    groups: torch.Tensor  # (n_rows,) row -> index of its object in the description bank
+    bank: torch.Tensor  # (n_objects, n_descriptions, text_dim)
+    splits: list[tuple[list[str], list[str]]]  # per fold: (fit objects, holdout objects)
+    fit_rows: list[np.ndarray]
+    held_rows: list[np.ndarray]
+    per_fold: list[dict[str, np.ndarray]]  # inputs standardised with each fold's training statistics
+    inputs: dict[str, torch.Tensor]  # modality -> (n_folds, n_rows, ...)
+    shapes: dict[str, tuple[int, ...]]
+
+
+def _prepare(data: BehaviorData, folds: list[Fold], bank: np.ndarray, bank_objects: list[str],
+             config: TrainConfig, catalog: Catalog) -> _Prepared:
+    pos = {o: i for i, o in enumerate(bank_objects)}
+    missing = sorted(set(data.objects.tolist()) - set(pos))
+    if missing:
+        raise ValueError(f"no descriptions for objects {missing[:5]}")
+    splits = [split_holdout(f.train, config.holdout_per_category, config.seed + f.index, catalog) for f in folds]
+    fit_rows = [data.rows_of(fit) for fit, _ in splits]
+    for f, r in zip(folds, fit_rows, strict=True):
+        if len(r) < 2:
+            raise ValueError(f"{data.behavior} fold {f.index}: {len(r)} training rows")
+    per_fold = [standardize_modalities(data.modalities, r) for r in fit_rows]  # training-fold statistics only
+    return _Prepared(
+        rngs=[np.random.default_rng([config.seed, f.index]) for f in folds],
+        groups=torch.from_numpy(np.array([pos[o] for o in data.objects])),
+        bank=torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32)),
+        splits=splits, fit_rows=fit_rows, held_rows=[data.rows_of(held) for _, held in splits], per_fold=per_fold,
+        inputs={m: torch.from_numpy(np.stack([p[m] for p in per_fold])) for m in data.modalities},
+        shapes={m: tuple(a.shape[1:]) for m, a in data.modalities.items()},
+    )
+
+
+def _stack_models(prep: _Prepared, folds: list[Fold], text_dim: int, config: TrainConfig):
+    """One model per fold (seeded by fold), their parameters stacked for vmap, and a meta-device skeleton."""
+    models = []
+    for f in folds:
+        torch.manual_seed(config.seed * 1000 + f.index)
+        models.append(MosaicModel(prep.shapes, text_dim, config.model))
+    params, buffers = stack_module_state(models)
+    return models, params, buffers, copy.deepcopy(models[0]).to("meta")
+
+
+class _EarlyStopping:
+    """Per fold: the best holdout loss so far, its epoch and parameters, and epochs since it improved."""
+
+    def __init__(self, n: int, patience: int) -> None:
+        self.best_val = np.full(n, np.inf)
+        self.best_epoch: list[int | None] = [None] * n
+        self.best_state: list[dict | None] = [None] * n
+        self.stale = np.zeros(n, int)
+        self.patience = patience
+
+    def update(self, epoch: int, val: np.ndarray, state: dict[str, torch.Tensor]) -> None:
+        for e in range(len(val)):
+            if val[e] < self.best_val[e]:
+                self.best_val[e], self.best_epoch[e], self.stale[e] = val[e], epoch, 0
+                self.best_state[e] = {k: v[e].detach().clone() for k, v in state.items()}
+            else:
+                self.stale[e] += 1
+
+    def done(self) -> bool:
+        return bool((self.stale >= self.patience).all())
 
 
 def train_folds(
@@ -103,71 +165,44 @@ def train_folds(
     catalog = catalog or load_catalog()
     if not folds:
         return []
-    if config.loss not in ("infonce", "multi-positive"):
-        raise ValueError(f"unknown loss {config.loss!r}; known: infonce, multi-positive")
+    loss_fn = LOSSES.get(config.loss)
     if config.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
-    # one stream per fold: a fold's batches and descriptions do not depend on the folds trained beside it
-    rngs = [np.random.default_rng([config.seed, f.index]) for f in folds]
-    pos = {o: i for i, o in enumerate(bank_objects)}
-    missing = sorted(set(data.objects.tolist()) - set(pos))
-    if missing:
-        raise ValueError(f"no descriptions for objects {missing[:5]}")
-    groups = torch.from_numpy(np.array([pos[o] for o in data.objects]))
-    bank_t = torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32))
-    n_desc = bank.shape[1]
-
-    splits = [split_holdout(f.train, config.holdout_per_category, config.seed + f.index, catalog) for f in folds]
-    fit_rows = [data.rows_of(fit) for fit, _ in splits]
-    held_rows = [data.rows_of(held) for _, held in splits]
-    for f, r in zip(folds, fit_rows, strict=True):
-        if len(r) < 2:
-            raise ValueError(f"{data.behavior} fold {f.index}: {len(r)} training rows")
-    per_fold = [standardize_modalities(data.modalities, r) for r in fit_rows]  # training-fold statistics only
-    inputs = {m: torch.from_numpy(np.stack([p[m] for p in per_fold])) for m in data.modalities}  # (E, n, ...)
-    shapes = {m: tuple(a.shape[1:]) for m, a in data.modalities.items()}
-
-    models = []
-    for f in folds:
-        torch.manual_seed(config.seed * 1000 + f.index)
-        models.append(MosaicModel(shapes, bank.shape[-1], config.model))
-    params, buffers = stack_module_state(models)
-    base = copy.deepcopy(models[0]).to("meta")
-    log_scale = torch.full((len(folds),), float(np.log(1.0 / config.init_temperature)), requires_grad=True)
+    prep = _prepare(data, folds, bank, bank_objects, config, catalog)
+    models, params, buffers, base = _stack_models(prep, folds, bank.shape[-1], config)
+    temperature = LearnableTemperature(config.init_temperature, n=len(folds))
     opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
-                             {"params": [log_scale], "weight_decay": 0.0}], lr=config.lr)
+                             {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr)
 
     def member_loss(p, b, x, t, g, ls):
-        return _loss(config.loss, functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=100.0))
+        return loss_fn(functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=temperature.max_scale))
 
     step_loss = vmap(member_loss, randomness="different")
     ar = torch.arange(len(folds))[:, None]
 
     def batch_loss(idx: np.ndarray, desc: np.ndarray) -> torch.Tensor:
         it = torch.from_numpy(idx)
-        x = {m: a[ar, it] for m, a in inputs.items()}
-        g = groups[it]
-        return step_loss(params, buffers, x, bank_t[g, torch.from_numpy(desc)], g, log_scale)
+        x = {m: a[ar, it] for m, a in prep.inputs.items()}
+        g = prep.groups[it]
+        return step_loss(params, buffers, x, prep.bank[g, torch.from_numpy(desc)], g, temperature.log_scale)
 
-    n_max = max(len(r) for r in fit_rows)
-    bsz = min(config.batch_size, min(len(r) for r in fit_rows))
+    n_desc = bank.shape[1]
+    n_max = max(len(r) for r in prep.fit_rows)
+    bsz = min(config.batch_size, min(len(r) for r in prep.fit_rows))
     steps = max(1, n_max // bsz)
-    has_val = all(len(r) > 1 for r in held_rows)
-    n_val = min(len(r) for r in held_rows) if has_val else 0
-    val_idx = np.stack([r[:n_val] for r in held_rows]) if has_val else None
-    val_desc = np.stack([g.integers(0, n_desc, n_val) for g in rngs]) if has_val else None
+    has_val = all(len(r) > 1 for r in prep.held_rows)
+    n_val = min(len(r) for r in prep.held_rows) if has_val else 0
+    val_idx = np.stack([r[:n_val] for r in prep.held_rows]) if has_val else None
+    val_desc = np.stack([g.integers(0, n_desc, n_val) for g in prep.rngs]) if has_val else None
     history: list[list[dict]] = [[] for _ in folds]
-    best_val = np.full(len(folds), np.inf)
-    best_epoch: list[int | None] = [None] * len(folds)
-    best_state = [None] * len(folds)
-    stale = np.zeros(len(folds), int)
+    stopping = _EarlyStopping(len(folds), config.patience)
 
     for epoch in range(config.epochs):
         base.train()
         orders = [np.resize(g.permutation(r), steps * bsz).reshape(steps, bsz)
-                  for g, r in zip(rngs, fit_rows, strict=True)]
+                  for g, r in zip(prep.rngs, prep.fit_rows, strict=True)]
         order = np.stack(orders, axis=1)  # (steps, E, B)
-        descs = np.stack([g.integers(0, n_desc, (steps, bsz)) for g in rngs], axis=1)  # (steps, E, B)
+        descs = np.stack([g.integers(0, n_desc, (steps, bsz)) for g in prep.rngs], axis=1)  # (steps, E, B)
         totals = torch.zeros(len(folds))
         for s in range(steps):
             losses = batch_loss(order[s], descs[s])
@@ -175,7 +210,7 @@ def train_folds(
             losses.sum().backward()
             opt.step()
             totals += losses.detach()
-        temps = (1.0 / log_scale.detach().exp().clamp(max=100.0)).tolist()
+        temps = temperature.temperature()
         rows = [{"epoch": epoch + 1, "train_loss": float(totals[e] / steps), "temperature": temps[e]}
                 for e in range(len(folds))]
         if has_val:
@@ -184,25 +219,25 @@ def train_folds(
                 val = batch_loss(val_idx, val_desc).numpy()
             for e in range(len(folds)):
                 rows[e]["val_loss"] = float(val[e])
-                if val[e] < best_val[e]:
-                    best_val[e], best_epoch[e], stale[e] = val[e], epoch + 1, 0
-                    best_state[e] = {k: v[e].detach().clone() for k, v in (*params.items(), *buffers.items())}
-                else:
-                    stale[e] += 1
+            stopping.update(epoch + 1, val, {**params, **buffers})
         for e, r in enumerate(rows):
             history[e].append(r)
-        if has_val and (stale >= config.patience).all():
+        if has_val and stopping.done():
             break
+    return _assemble(folds, models, {**params, **buffers}, stopping, history, prep)
 
+
+def _assemble(folds: list[Fold], models: list[MosaicModel], state: dict[str, torch.Tensor],
+              stopping: _EarlyStopping, history: list[list[dict]], prep: _Prepared) -> list[TrainResult]:
+    """Each fold's model with the best holdout epoch's parameters *and* buffers (e.g. BatchNorm statistics),
+    else the last epoch's, and the representations of every row."""
     results = []
     for e, (f, model) in enumerate(zip(folds, models, strict=True)):
-        # the best holdout epoch's parameters *and* buffers (e.g. BatchNorm statistics), else the last epoch's
-        state = best_state[e] or {k: v[e].detach() for k, v in (*params.items(), *buffers.items())}
-        model.load_state_dict(state)
-        at = history[e][(best_epoch[e] or len(history[e])) - 1]
+        model.load_state_dict(stopping.best_state[e] or {k: v[e].detach() for k, v in state.items()})
+        at = history[e][(stopping.best_epoch[e] or len(history[e])) - 1]
         results.append(TrainResult(
-            fold=f.index, model=model, reps=embed(model, per_fold[e]), history=history[e],
-            best_epoch=best_epoch[e], holdout=splits[e][1], temperature=at["temperature"],
+            fold=f.index, model=model, reps=embed(model, prep.per_fold[e]), history=history[e],
+            best_epoch=stopping.best_epoch[e], holdout=prep.splits[e][1], temperature=at["temperature"],
         ))
     return results
 

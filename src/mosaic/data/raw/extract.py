@@ -8,7 +8,6 @@ count and encoded as one clip (``audio``), torques resampled to 50 Hz over the d
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import sys
 from dataclasses import dataclass, field
@@ -18,11 +17,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from mosaic.data.behavior_data import BehaviorData, BehaviorReport
+from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
+from mosaic.data.layouts.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet, Trial
 from mosaic.data.raw.preprocess import BehaviorTiming, fill_nan_time, resample_time, resample_video, to_mono
-from mosaic.data.raw.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet, Trial
-from mosaic.encoders.cache import CacheKey, FeatureCache
-from mosaic.encoders.frozen import FrozenEncoder, create_frozen_encoder, frozen_encoder_names
+from mosaic.encoders.frozen.base import FrozenEncoder, load_frozen_encoder
+from mosaic.encoders.frozen.cache import CacheKey, FeatureCache
 
 HAPTIC_ID = "haptic-resample"
 HAPTIC_VERSION = "1"
@@ -37,20 +36,6 @@ class ExtractOptions:
     antialias: bool = True
     batch_size: int = 64
     progress: bool = True
-
-
-def load_frozen_encoder(name: str, modality: str, **options) -> FrozenEncoder:
-    """``create_frozen_encoder`` after importing the built-in registrations; checks the modality."""
-    if name not in frozen_encoder_names():
-        try:
-            importlib.import_module("mosaic.encoders.builtin")
-        except ModuleNotFoundError as e:
-            if e.name != "mosaic.encoders.builtin":
-                raise
-    enc = create_frozen_encoder(name, **options)
-    if enc.modality != modality:
-        raise ValueError(f"frozen encoder {name!r} encodes {enc.modality}, not {modality}")
-    return enc
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -120,69 +105,68 @@ class _Acc:
         self.dropped.setdefault(trial.name, f"{modality}:{trial.name} ({err.kind}: {err})")
 
 
-def _extract_vision(rs: RecordingSet, trials: list[Trial], enc: FrozenEncoder, cache: FeatureCache,
+def _read_vision(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> np.ndarray:
+    frames = rs.read(t, "vision")
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise RecordingError(f"vision must be (frames, H, W, 3) uint8, got {frames.shape} {frames.dtype}", "corrupt")
+    return resample_video(frames, timing.video_frames, opts.antialias)
+
+
+def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> np.ndarray:
+    try:
+        wave = to_mono(rs.read(t, "audio"))
+        if not np.isfinite(wave).all():  # repaired by interpolation (silence if none is finite), counted
+            acc.nan_values += int((~np.isfinite(wave)).sum())
+            wave = np.nan_to_num(fill_nan_time(wave)[0])
+        return resample_time(wave, timing.audio_samples, opts.antialias)
+    except RecordingError:
+        raise
+    except ValueError as e:  # e.g. a waveform too short to resample: that recording is unusable
+        raise RecordingError(str(e), "corrupt") from e
+
+
+#: per frozen modality: how to read a recording, its cache key, its batch size, the unit its progress counts,
+#: and the automatic ``preprocess`` arguments
+_FROZEN = {
+    "vision": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
+    "audio": (_read_audio, audio_key, lambda n: max(1, n // 4), "clip",
+              lambda timing: {"sample_rate": timing.audio_rate}),
+}
+
+
+def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: FrozenEncoder, cache: FeatureCache,
                     timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
+    """Frozen embeddings of one modality for ``trials``: from the cache, else read, preprocess and encode in
+    batches (then cached)."""
+    read, key_of, batch_of, unit, auto = _FROZEN[modality]
+    params = opts.vision_params if modality == "vision" else opts.audio_params
     todo = []
     for t in trials:
-        v = cache.get(vision_key(enc, t, timing, opts))
+        v = cache.get(key_of(enc, t, timing, opts))
         if v is None:
             todo.append(t)
         else:
-            acc.values.setdefault(t.name, {})["vision"] = v
+            acc.values.setdefault(t.name, {})[modality] = v
     if not todo:
         return
-    batcher = _Batcher(enc, opts.batch_size)
-    bar = tqdm(todo, desc=f"{todo[0].behavior}: {enc.id}", unit="trial", file=sys.stderr,
+    batcher = _Batcher(enc, batch_of(opts.batch_size))
+    bar = tqdm(todo, desc=f"{todo[0].behavior}: {enc.id}", unit=unit, file=sys.stderr,
                disable=not opts.progress, leave=False)
     for t in bar:
         try:
-            frames = rs.read(t, "vision")
-            if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
-                raise RecordingError(f"vision must be (frames, H, W, 3) uint8, got {frames.shape} {frames.dtype}",
-                                     "corrupt")
-            frames = resample_video(frames, timing.video_frames, opts.antialias)
+            x = read(rs, t, timing, opts, acc)
         except RecordingError as e:
-            acc.fail(t, "vision", e)
+            acc.fail(t, modality, e)
             continue
-        batcher.add(t, _preprocess(enc, frames, opts.vision_params))
-        _drain(batcher, cache, "vision", enc, timing, opts, acc)
+        batcher.add(t, _preprocess(enc, x, params, **auto(timing)))
+        _drain(batcher, cache, modality, enc, timing, opts, acc)
     batcher.flush()
-    _drain(batcher, cache, "vision", enc, timing, opts, acc)
-
-
-def _extract_audio(rs: RecordingSet, trials: list[Trial], enc: FrozenEncoder, cache: FeatureCache,
-                   timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
-    todo = []
-    for t in trials:
-        v = cache.get(audio_key(enc, t, timing, opts))
-        if v is None:
-            todo.append(t)
-        else:
-            acc.values.setdefault(t.name, {})["audio"] = v
-    if not todo:
-        return
-    batcher = _Batcher(enc, max(1, opts.batch_size // 4))
-    bar = tqdm(todo, desc=f"{todo[0].behavior}: {enc.id}", unit="clip", file=sys.stderr,
-               disable=not opts.progress, leave=False)
-    for t in bar:
-        try:
-            wave = to_mono(rs.read(t, "audio"))
-            if not np.isfinite(wave).all():  # repaired by interpolation (silence if none is finite), counted
-                acc.nan_values += int((~np.isfinite(wave)).sum())
-                wave = np.nan_to_num(fill_nan_time(wave)[0])
-            wave = resample_time(wave, timing.audio_samples, opts.antialias)
-        except (RecordingError, ValueError) as e:
-            acc.fail(t, "audio", e if isinstance(e, RecordingError) else RecordingError(str(e), "corrupt"))
-            continue
-        batcher.add(t, _preprocess(enc, wave, opts.audio_params, sample_rate=timing.audio_rate))
-        _drain(batcher, cache, "audio", enc, timing, opts, acc)
-    batcher.flush()
-    _drain(batcher, cache, "audio", enc, timing, opts, acc)
+    _drain(batcher, cache, modality, enc, timing, opts, acc)
 
 
 def _drain(batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder, timing: BehaviorTiming,
            opts: ExtractOptions, acc: _Acc) -> None:
-    key_of = vision_key if modality == "vision" else audio_key
+    key_of = _FROZEN[modality][1]
     for t, emb in batcher.done:
         cache.put(key_of(enc, t, timing, opts), emb)
         acc.values.setdefault(t.name, {})[modality] = emb
@@ -220,27 +204,23 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
     acc = _Acc()
     if trials:
         timing = rs.timing(behavior)
-        if "vision" in mods:
-            _extract_vision(rs, trials, encoders["vision"], cache, timing, opts, acc)
-        if "audio" in mods:
-            _extract_audio(rs, trials, encoders["audio"], cache, timing, opts, acc)
+        for m in ("vision", "audio"):
+            if m in mods:
+                _extract_frozen(rs, m, trials, encoders[m], cache, timing, opts, acc)
         if "haptic" in mods:
             _extract_haptic(rs, trials, cache, timing, opts, acc)
     kept = [t for t in trials if t.name not in acc.dropped and set(mods) <= set(acc.values.get(t.name, {}))]
-    arrays: dict[str, np.ndarray] = {}
+    rows: dict[str, list[np.ndarray]] = {}
+    shapes: dict[str, tuple[int, ...]] = {}
     for m in mods:
         if m == "haptic":
-            shape = (timing.haptic_samples, HAPTIC_CHANNELS) if trials else (0, HAPTIC_CHANNELS)
-            rows = [acc.values[t.name]["haptic"] for t in kept]
-        else:
-            shape = (encoders[m].dim,)
-            rows = [acc.values[t.name][m].mean(axis=0) for t in kept]
-        arrays[m] = np.stack(rows).astype(np.float32) if rows else np.zeros((0, *shape), np.float32)
+            shapes[m] = (timing.haptic_samples, HAPTIC_CHANNELS) if trials else (0, HAPTIC_CHANNELS)
+            rows[m] = [acc.values[t.name]["haptic"] for t in kept]
+        else:  # the per-frame (per-clip) embeddings' time average is the modality's vector
+            shapes[m] = (encoders[m].dim,)
+            rows[m] = [acc.values[t.name][m].mean(axis=0) for t in kept]
     report = BehaviorReport(
-        modalities={m: list(a.shape[1:]) for m, a in arrays.items()},
-        trials=len(kept),
         nan_values=acc.nan_values,
-        nan_values_kept=int(sum(np.isnan(a).sum() for a in arrays.values())),
         dropped_rows=issues.defective + issues.refused + list(acc.dropped.values()),
         missing_trials=list(issues.missing),
         excluded_rows=list(issues.excluded),
@@ -249,13 +229,7 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
         shown = "; ".join(issues.repaired[:5]) + (f"; ... (+{len(issues.repaired) - 5})" if len(issues.repaired) > 5
                                                    else "")
         print(f"{behavior}: {len(issues.repaired)} recordings repaired: {shown}", file=sys.stderr)
-    return BehaviorData(
-        behavior=behavior,
-        objects=np.array([t.object for t in kept], dtype=str),
-        trials=np.array([t.trial for t in kept], dtype=np.int64),
-        modalities=arrays,
-        report=report,
-    )
+    return assemble(behavior, [(t.object, t.trial) for t in kept], rows, shapes, report)
 
 
 def extract(rs: RecordingSet, behaviors: list[str] | None = None, vision_encoder: str | FrozenEncoder =

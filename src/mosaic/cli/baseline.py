@@ -1,0 +1,33 @@
+"""``mosaic baseline sinapov2014``: the Sinapov et al. (2014) baseline from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mosaic.cli import emit
+
+
+def _sinapov2014(args: argparse.Namespace) -> int:
+    from mosaic.baselines.run import run_sinapov2014
+    from mosaic.catalog import parse_behaviors, parse_folds
+
+    folds = parse_folds(args.folds) if args.folds else None
+    behaviors = parse_behaviors(args.behaviors) if args.behaviors else None
+    res = run_sinapov2014(args.data, args.out, folds, behaviors, args.seed,
+                          progress=lambda msg: print(msg, file=sys.stderr))
+    emit({"category": res["category"], "contexts": res["contexts"]}, args.json, res["tables"].rstrip("\n"))
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline", help="published baselines on the CY101 features")
+    bs = p.add_subparsers(dest="baseline_command", required=True)
+    s = bs.add_parser("sinapov2014", help="per-context RBF SVMs combined by inner-CV accuracy (Sinapov et al. 2014)")
+    s.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
+    s.add_argument("--out", required=True, help="run directory (results are reused from a finished run)")
+    s.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
+    s.add_argument("--behaviors", help="e.g. tap,push (default: all 10; 'all' combines the interactive ones)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the inner cross-validation's object split")
+    s.add_argument("--json", action="store_true", help='print {"category": [...], "contexts": [...]}')
+    s.set_defaults(func=_sinapov2014)

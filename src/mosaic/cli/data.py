@@ -1,0 +1,101 @@
+"""``mosaic data download | check | synthesize | convert``: get, check, make and convert datasets."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mosaic.cli import emit
+from mosaic.registry import LAYOUTS
+
+
+def _download(args) -> int:
+    from mosaic.data.download import download
+    from mosaic.paths import resolve_data_dir
+
+    dest = resolve_data_dir(args.dest)
+    status = download(dest, args.url_base, progress=lambda f, s: print(f"{s} {f}", file=sys.stderr))
+    n_new = sum(v == "downloaded" for v in status.values())
+    print(f"{len(status)} files verified in {dest} ({n_new} downloaded, {len(status) - n_new} already there)")
+    return 0
+
+
+def _check(args) -> int:
+    layout = LAYOUTS.get(args.dataset)
+    result, rc = layout.check(args.data)
+    emit(result, args.json, layout.format_check(result))
+    return rc
+
+
+def _synthesize(args) -> int:
+    from mosaic.catalog import parse_behaviors
+    from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
+
+    w, h = parse_size(args.size)
+    cfg = SynthConfig(width=w, height=h, time_scale=args.time_scale, audio_rate=args.audio_rate, seed=args.seed)
+    cats = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
+    objects = choose_objects(args.objects, categories=cats)
+    s = synthesize(args.out, args.format, objects, parse_behaviors(args.behaviors), cfg, progress=not args.quiet)
+    print(f"wrote a synthetic CY101 ({args.format} layout) to {args.out}: {len(s['objects'])} objects in "
+          f"{len(s['categories'])} categories ({', '.join(s['categories'])}), {len(s['behaviors'])} behaviors, "
+          f"{s['trials']} trials, {w}x{h} frames")
+    return 0
+
+
+def _convert(args) -> int:
+    from mosaic.catalog import parse_behaviors
+    from mosaic.data.loading import open_recordings
+    from mosaic.data.writers import convert_to_native
+
+    if args.dataset not in ("binary", "raw"):
+        raise ValueError(f"--dataset must be binary or raw (the layouts converted to native), got {args.dataset!r}")
+    rs = open_recordings(args.dataset, args.data)
+    behaviors = None if args.behaviors == "all" else parse_behaviors(args.behaviors)
+    report = convert_to_native(rs, args.out, behaviors, progress=not args.json)
+    lines = [f"converted {rs.root} ({args.dataset}) to the native layout in {args.out}"]
+    for b, r in report["behaviors"].items():
+        lines.append(f"  {b}: {r['trials']} trials; missing {len(r['missing'])}, defective {len(r['defective'])}, "
+                     f"refused {len(r['refused'])}, repaired {len(r['repaired'])}")
+    emit(report, args.json, "\n".join(lines))
+    refused = any(r["refused"] for r in report["behaviors"].values())
+    return 3 if refused else 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    data = sub.add_parser("data", help="get, check, synthesize and convert data").add_subparsers(
+        dest="data_command", required=True)
+    d = data.add_parser("download", help="fetch the public CY101 feature files (sha256-verified, resumable)")
+    d.add_argument("--dest", help="target directory (default: $MOSAIC_DATA or the per-user cache)")
+    d.add_argument("--url-base", help="mirror to fetch from instead of the public GitHub source")
+    d.set_defaults(func=_download)
+
+    c = data.add_parser("check", help="report modalities, trials and defects per behavior")
+    c.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
+    c.add_argument("--dataset", default="features", choices=LAYOUTS.names(), help="dataset layout")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_check)
+
+    s = data.add_parser("synthesize", help="write a synthetic CY101 (binary or raw layout) whose signals follow "
+                        "the objects' properties")
+    s.add_argument("--out", required=True, help="folder to write")
+    s.add_argument("--format", choices=["binary", "raw"], default="binary")
+    s.add_argument("--objects", type=int, default=25,
+                   help="objects, taken as whole categories of 5 (N // 5 categories) so the 5 folds work; "
+                        "default 25; 100 = all")
+    s.add_argument("--categories", help="comma-separated categories instead of --objects")
+    s.add_argument("--behaviors", default="all", help="e.g. look,tap; default all 10")
+    s.add_argument("--size", default="64x48", help="frame size WIDTHxHEIGHT (default 64x48; CY101: 320x240)")
+    s.add_argument("--time-scale", type=float, default=0.25,
+                   help="durations as a fraction of CY101's (default 0.25)")
+    s.add_argument("--audio-rate", type=int, default=44100, help="audio sample rate (default 44100)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_synthesize)
+
+    v = data.add_parser("convert", help="convert a binary or raw CY101 dataset to the native layout")
+    v.add_argument("--dataset", required=True, help="source layout: binary or raw")
+    v.add_argument("--data", help="source folder (default: $MOSAIC_DATA or the per-user cache)")
+    v.add_argument("--out", required=True, help="native dataset folder to write")
+    v.add_argument("--behaviors", default="all")
+    v.add_argument("--json", action="store_true")
+    v.set_defaults(func=_convert)

@@ -1,0 +1,103 @@
+"""``mosaic demo``: synthesize a small CY101 and run the raw-sensor pipeline on it (no data, no network)."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mosaic.cli import emit
+from mosaic.cli.options import run_config_from_args
+
+DEMO_BEHAVIORS = "look,lift_slow,shake"
+#: heavy full metal cans, light soft foam noodles, light empty metal tins: weight, hardness, material, fullness
+#: and colour all differ, and 12 of the 14 fetch levels can be formed from their 15 objects.
+DEMO_CATEGORIES = "cannedfood,noodle,tin"
+
+
+def _demo(args) -> int:
+    """Synthesize a small CY101, then train and evaluate MOSAIC on it through the raw pipeline."""
+    from mosaic.catalog import load_catalog, parse_behaviors
+    from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
+    from mosaic.io import write_text
+    from mosaic.pipeline import train_run
+    from mosaic.report.tables import render_tables
+    from mosaic.tasks.category import evaluate_category
+    from mosaic.tasks.fetch import evaluate_fetch
+
+    t0 = time.time()
+    out = Path(args.out or f"mosaic-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    args.out = str(out)
+    behaviors = parse_behaviors(args.behaviors)
+    w, h = parse_size(args.size)
+    if args.objects:
+        objects = choose_objects(args.objects)
+    else:
+        objects = choose_objects(5, categories=[c.strip() for c in args.categories.split(",") if c.strip()])
+    tmp = Path(tempfile.mkdtemp(prefix="mosaic-demo-"))
+    try:
+        data = tmp / "cy101-synthetic"
+        _log(f"[demo] synthesizing {len(objects)} objects x {len(behaviors)} behaviors x 5 trials in {data}")
+        synthesize(data, "binary", objects, behaviors,
+                   SynthConfig(width=w, height=h, time_scale=args.time_scale, seed=args.seed), progress=True)
+        cfg = run_config_from_args(args, demo_config(out, data, tmp / "frozen-features"))
+        _log(f"[demo] frozen features ({args.vision_encoder}, {args.audio_encoder}), then training "
+             f"{len(cfg.fusions)} fusions x {len(cfg.folds)} folds x {len(behaviors)} behaviors")
+        train_run(cfg, progress=True)
+        _log(f"[demo] trained after {time.time() - t0:.0f}s; category recognition")
+        category = evaluate_category(out)
+        _log("[demo] fetch object")
+        fetch = evaluate_fetch(out)
+    finally:
+        if args.keep_data:
+            _log(f"[demo] synthetic data kept in {tmp}")
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+    tables = render_tables(category, fetch, [])
+    write_text(out / "tables.md", tables)
+    n_cats = len({load_catalog().category_of(o) for o in objects})
+    emit({"category": category, "fetch": fetch, "run": str(out), "seconds": round(time.time() - t0, 1)},
+         args.json, tables + f"\nSynthetic CY101 ({len(objects)} objects in {n_cats} categories; "
+         f"{', '.join(behaviors)}): category chance is {100 / n_cats:.0f}%.\n"
+         f"run directory: {out} (tables.md, results/, config.json); {time.time() - t0:.0f}s")
+    return 0
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def demo_config(out: Path, data: Path, cache: Path):
+    """The demo's defaults: a small, fast run on the synthetic binary set; its flags override them."""
+    from mosaic.config import DatasetConfig, RunConfig, TrainConfig
+
+    return RunConfig(out=str(out), dataset=DatasetConfig(layout="binary", root=str(data), cache_dir=str(cache)),
+                     fusions=["attention", "concat"], behaviors=DEMO_BEHAVIORS.split(","),
+                     train=TrainConfig(epochs=5, batch_size=32, threads=2, n_descriptions=10), commands_per_fold=10)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    d = sub.add_parser("demo", help="synthesize a small CY101 and run the whole raw pipeline on it (no data, "
+                       "no network; a few minutes on 2 cores)")
+    d.add_argument("--out", help="run directory (default: ./mosaic-demo-<date>-<time>)")
+    d.add_argument("--categories", default=DEMO_CATEGORIES, help=f"object categories (default {DEMO_CATEGORIES})")
+    d.add_argument("--objects", type=int, help="instead of --categories: N objects as whole categories of 5")
+    d.add_argument("--behaviors", default=DEMO_BEHAVIORS, help=f"default {DEMO_BEHAVIORS}")
+    d.add_argument("--size", default="32x24", help="frame size (default 32x24)")
+    d.add_argument("--time-scale", type=float, default=0.05, help="durations as a fraction of CY101's")
+    d.add_argument("--vision-encoder", default="efficientnet-lite0")
+    d.add_argument("--audio-encoder", default="aisfx")
+    d.add_argument("--folds", help="default all 5")
+    d.add_argument("--epochs", type=int, help="default 5")
+    d.add_argument("--batch-size", type=int, help="default 32")
+    d.add_argument("--descriptions", type=int, help="default 10")
+    d.add_argument("--commands", dest="commands_per_fold", type=int, help="fetch commands per fold and level "
+                   "(default 10)")
+    d.add_argument("--threads", type=int, help="torch threads (default 2; 1 is steadier on a busy machine)")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--keep-data", action="store_true", help="keep the synthetic data folder")
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=_demo)

@@ -1,0 +1,57 @@
+"""``mosaic evaluate category | fetch``: the two tasks on a trained run."""
+
+from __future__ import annotations
+
+import argparse
+
+from mosaic.cli import emit
+
+
+def parse_probes(spec: str | None) -> list[str] | None:
+    """``"mlp"``, ``"linear"``, ``"mlp,linear"`` or ``"both"`` -> probe kinds; None/empty -> the run's own."""
+    from mosaic.tasks.probe import PROBES
+
+    if not spec:
+        return None
+    kinds = list(PROBES) if spec.strip() == "both" else [k.strip() for k in spec.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in PROBES]
+    if unknown or not kinds:
+        raise ValueError(f"unknown probe {', '.join(unknown) or spec!r}; known: {', '.join(PROBES)}, both")
+    return kinds
+
+
+def _category(args) -> int:
+    from mosaic.report.tables import table_probes
+    from mosaic.tasks.category import evaluate_category
+
+    rows = evaluate_category(args.run, probes=parse_probes(args.probe))
+    emit(rows, args.json, table_probes(rows))
+    return 0
+
+
+def _fetch(args) -> int:
+    from mosaic.report.tables import markdown_table
+    from mosaic.tasks.fetch import evaluate_fetch
+
+    rows = evaluate_fetch(args.run, args.commands, args.condition)
+    text = markdown_table(["method", "condition", "commands", "target %", "distractors %"],
+                          [[r["method"], r["condition"], r["commands"], f"{r['target']:.1f}",
+                            ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
+    emit(rows, args.json, text)
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    ev = sub.add_parser("evaluate", help="evaluate a run").add_subparsers(dest="task", required=True)
+    c = ev.add_parser("category", help="category recognition with probes on the frozen representations")
+    c.add_argument("--run", required=True)
+    c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_category)
+    f = ev.add_parser("fetch", help="zero-shot fetch object")
+    f.add_argument("--run", required=True)
+    f.add_argument("--commands", help="a command file (original MOSAIC format) or a folder of them; "
+                                      "default: the run's generated L1-L5 commands")
+    f.add_argument("--condition", choices=["look", "interactive", "both"], default="both")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=_fetch)

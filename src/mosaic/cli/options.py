@@ -1,0 +1,90 @@
+"""Arguments shared by the commands that make a run, and the one path from them to a ``RunConfig``.
+
+A run's settings come from, in order: the command's defaults (or ``--paper``), then ``--config FILE`` (YAML
+or JSON; a run's own ``config.json`` works and reproduces that run), then every flag given on the command line.
+Flags default to ``None`` so that only the ones given override the config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+from mosaic.catalog import parse_behaviors, parse_folds
+from mosaic.config import ProbeConfig, RunConfig, TrainConfig, load_config, with_overrides
+from mosaic.registry import FROZEN_ENCODERS, FUSIONS, LAYOUTS, LOSSES, TEXT_ENCODERS
+
+#: argparse destination -> the config fields it sets (and how its text becomes a value)
+FLAGS: dict[str, tuple[list[str], Any]] = {
+    "data": (["dataset.root"], str),
+    "dataset": (["dataset.layout"], str),
+    "vision_encoder": (["dataset.vision_encoder"], str),
+    "audio_encoder": (["dataset.audio_encoder"], str),
+    "fusion": (["fusions"], lambda f: [f]),
+    "folds": (["folds"], parse_folds),
+    "behaviors": (["behaviors"], parse_behaviors),
+    "text_encoder": (["train.text_encoder"], str),
+    "epochs": (["train.epochs"], int),
+    "batch_size": (["train.batch_size"], int),
+    "lr": (["train.lr"], float),
+    "dim": (["train.model.dim"], int),
+    "loss": (["train.loss"], str),
+    "descriptions": (["train.n_descriptions"], int),
+    "holdout": (["train.holdout_per_category"], int),
+    "threads": (["train.threads"], int),
+    "commands_per_fold": (["commands_per_fold"], int),
+    "seed": (["train.seed", "probe.seed", "fetch_seed"], int),
+}
+
+
+def add_dataset_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
+    p.add_argument("--dataset", choices=LAYOUTS.names(),
+                   help="input layout: features (CY101 hand-crafted, default), binary (MOSAIC .bin), native, raw")
+    p.add_argument("--vision-encoder", choices=FROZEN_ENCODERS.names(),
+                   help="frozen image encoder for raw layouts (default efficientnet-lite0)")
+    p.add_argument("--audio-encoder", choices=FROZEN_ENCODERS.names(),
+                   help="frozen audio encoder for raw layouts (default aisfx)")
+    p.add_argument("--haptic-encoder", help="trainable encoder of raw torques (default resnet18)")
+    p.add_argument("--haptic-width", type=int, help="base channels of the haptic ResNet-18 (default 64)")
+
+
+def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
+    p.add_argument("--config", help="a run config (YAML or JSON, e.g. RUN/config.json); flags override it")
+    if fusion:
+        p.add_argument("--fusion", choices=FUSIONS.names(), help="default attention")
+    p.add_argument("--folds", help="e.g. 0,1 (default all 5)")
+    p.add_argument("--behaviors", help="e.g. tap,push; 'interactive'; default all 10")
+    p.add_argument("--text-encoder", choices=TEXT_ENCODERS.names(), help="default minilm (offline)")
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--lr", type=float)
+    p.add_argument("--dim", type=int, help="token dimension D")
+    p.add_argument("--loss", choices=LOSSES.names())
+    p.add_argument("--descriptions", type=int, help="descriptions per (object, behavior)")
+    p.add_argument("--holdout", type=int, help="training objects per category held out for early stopping")
+    p.add_argument("--threads", type=int, help="torch threads for training (default 1; 0 = torch's default)")
+    p.add_argument("--paper", action="store_true", help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512)")
+    p.add_argument("--seed", type=int, help="seed of training, probes and fetch commands (default 0)")
+
+
+def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:
+    """``base`` (the command's defaults), then ``--paper``, ``--config`` and the flags given, in that order."""
+    cfg = load_config(args.config) if getattr(args, "config", None) else base
+    overrides: dict[str, Any] = {}
+    if getattr(args, "paper", False):
+        overrides["train"] = dataclasses.asdict(TrainConfig.paper())
+        overrides["probe"] = dataclasses.asdict(ProbeConfig.paper())
+    for dest, (paths, convert) in FLAGS.items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            overrides.update({p: convert(value) for p in paths})
+    model = cfg.train.model if "train" not in overrides else TrainConfig.paper().model
+    if getattr(args, "haptic_encoder", None):
+        overrides["train.model.encoders"] = {**model.encoders, "haptic": args.haptic_encoder}
+    if getattr(args, "haptic_width", None):
+        overrides["train.model.encoder_options"] = {**model.encoder_options, "haptic": {"width": args.haptic_width}}
+    if getattr(args, "out", None):
+        overrides["out"] = str(args.out)
+    return with_overrides(cfg, overrides)

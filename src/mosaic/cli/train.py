@@ -1,0 +1,25 @@
+"""``mosaic train``: one MOSAIC model per (fold, behavior) into a run directory."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mosaic.cli.options import add_dataset_args, add_train_args, run_config_from_args
+
+
+def _train(args) -> int:
+    from mosaic.config import RunConfig
+    from mosaic.pipeline import train_run
+
+    run = train_run(run_config_from_args(args, RunConfig(out=args.out, fusions=["attention"])))
+    print(f"trained models and representations are in {run.root}", file=sys.stderr)
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    t = sub.add_parser("train", help="train MOSAIC per (fold, behavior)")
+    add_dataset_args(t)
+    t.add_argument("--out", required=True, help="run directory")
+    add_train_args(t, fusion=True)
+    t.set_defaults(func=_train)

@@ -1,0 +1,194 @@
+"""Every configuration of a run, typed and in one place; saved as ``RUN/config.json`` and loaded back.
+
+``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a ``TrainConfig``
+(with its ``ModelConfig``) and a ``ProbeConfig``. Unknown keys are refused wherever a config is read, so a
+typo or a file from another version is an error, not a silently ignored setting. ``load_config`` reads YAML or
+JSON (a bare config, or a run's ``config.json``); ``with_overrides`` applies dotted-path settings such as
+``{"train.epochs": 5}``, which is how the command line's flags reach a config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mosaic.catalog.folds import N_FOLDS
+from mosaic.catalog.names import BEHAVIORS
+
+
+@dataclass
+class ModelConfig:
+    """Architecture of one MOSAIC model: per-modality encoders -> fusion -> MLP head."""
+
+    dim: int = 128  # token dimension D of every modality encoder
+    fusion: str = "attention"  # a name in mosaic.registry.FUSIONS
+    fusion_options: dict[str, Any] = field(default_factory=dict)  # passed to the fusion, e.g. {"heads": 8}
+    hidden: int = 256  # width of the MLP head after the fusion
+    dropout: float = 0.1  # dropout of the head (and of the ``mlp`` modality encoders)
+    encoders: dict[str, str] = field(default_factory=dict)  # modality -> encoder name (default by input shape)
+    encoder_options: dict[str, dict] = field(default_factory=dict)  # per modality, e.g. {"haptic": {"width": 16}}
+
+
+@dataclass
+class TrainConfig:
+    """How one MOSAIC model per (fold, behavior) is trained. ``paper()`` gives the paper's settings."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)  # the architecture
+    epochs: int = 40  # passes over the training rows (fewer with early stopping)
+    batch_size: int = 128  # samples per contrastive batch (the negatives of each other)
+    lr: float = 1e-3  # AdamW learning rate
+    weight_decay: float = 1e-2  # AdamW weight decay (not on the temperature)
+    loss: str = "infonce"  # a name in mosaic.registry.LOSSES: "infonce" (the paper's) or "multi-positive"
+    init_temperature: float = 0.07  # initial temperature of the learnable logit scale
+    n_descriptions: int = 20  # descriptions per (object, behavior) sampled from during training
+    holdout_per_category: int = 0  # training objects per category held out for early stopping (0: none)
+    patience: int = 10  # epochs without a better holdout loss before stopping
+    seed: int = 0  # seeds the initialisation, batches and descriptions of every fold
+    text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
+    threads: int = 1  # torch threads for training (small matrices: one thread measured fastest); 0 = default
+
+    @classmethod
+    def paper(cls) -> TrainConfig:
+        """The paper's settings: Adam, lr 1e-4, batch 10, 50 epochs, D=512, standard InfoNCE."""
+        return cls(model=ModelConfig(dim=512, hidden=512), epochs=50, batch_size=10, lr=1e-4, weight_decay=0.0,
+                   loss="infonce", n_descriptions=100)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        return from_dict(cls, d, "train")
+
+
+@dataclass
+class ProbeConfig:
+    """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256, classes); Adam,
+    lr 1e-4, 50 epochs), ``linear`` a true linear probe."""
+
+    kind: str = "mlp"  # "mlp" or "linear"
+    hidden: int = 256  # hidden width of the mlp probe
+    epochs: int = 50  # passes over the training rows
+    lr: float = 1e-3  # Adam learning rate
+    batch_size: int = 32  # rows per step
+    weight_decay: float = 0.0  # Adam weight decay
+    seed: int = 0  # initialisation and batch order
+
+    @classmethod
+    def paper(cls) -> ProbeConfig:
+        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10)
+
+
+@dataclass
+class DatasetConfig:
+    """What to read and how raw recordings become model inputs (the extraction options enter cache keys)."""
+
+    layout: str = "features"  # a name in mosaic.registry.LAYOUTS: features, binary, native, raw
+    root: str | None = None  # data folder (None: $MOSAIC_DATA, else the per-user data folder)
+    vision_encoder: str = "efficientnet-lite0"  # frozen image encoder of raw layouts (mosaic.registry.FROZEN_ENCODERS)
+    audio_encoder: str = "aisfx"  # frozen audio encoder of raw layouts
+    vision_options: dict[str, Any] = field(default_factory=dict)  # passed to the image encoder, e.g. {"path": DIR}
+    audio_options: dict[str, Any] = field(default_factory=dict)  # passed to the audio encoder
+    vision_params: dict[str, Any] = field(default_factory=dict)  # passed to the image encoder's preprocess
+    audio_params: dict[str, Any] = field(default_factory=dict)  # passed to the audio encoder's preprocess
+    antialias: bool = True  # low-pass before resampling recordings in time
+    batch_size: int = 64  # frames per frozen-encoder batch (clips: a quarter of it)
+    cache_dir: str | None = None  # frozen-feature cache (None: $MOSAIC_CACHE/features)
+
+
+@dataclass
+class RunConfig:
+    """Everything a run depends on; saved as ``config.json`` in the run directory."""
+
+    out: str  # the run directory
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)  # the input data
+    fusions: list[str] = field(default_factory=lambda: ["attention", "concat"])  # one method per fusion
+    folds: list[int] = field(default_factory=lambda: list(range(N_FOLDS)))  # object folds to train
+    behaviors: list[str] = field(default_factory=lambda: list(BEHAVIORS))  # one model per (fold, behavior)
+    train: TrainConfig = field(default_factory=TrainConfig)  # training of every model
+    probe: ProbeConfig = field(default_factory=ProbeConfig)  # category-recognition probe settings
+    probes: list[str] = field(default_factory=lambda: ["mlp", "linear"])  # probe kinds evaluated
+    fetch_seed: int = 0  # seeds the generated fetch commands and the trial drawn per candidate
+    commands_per_fold: int = 20  # generated fetch commands per fold and level
+    text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
+
+    @classmethod
+    def paper(cls, out: str) -> RunConfig:
+        """The paper's training and probe settings."""
+        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper())
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RunConfig:
+        return from_dict(cls, d, "")
+
+
+def from_dict(cls: type, d: Any, where: str) -> Any:
+    """``cls`` from a dict, nested dataclasses included; unknown keys raise naming their path."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where or 'config'}: expected a mapping, got {type(d).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"unknown options {', '.join(_join(where, k) for k in unknown)} "
+                         "(a config written by another mosaic version?)")
+    kwargs = {}
+    for k, v in d.items():
+        t = hints[k]
+        kwargs[k] = from_dict(t, v, _join(where, k)) if dataclasses.is_dataclass(t) else v
+    try:
+        return cls(**kwargs)
+    except TypeError as e:  # a required field missing
+        raise ValueError(f"{where or 'config'}: {e}") from e
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def with_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
+    """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out": "RUN"}``."""
+    d = cfg.to_dict()
+    for path, value in overrides.items():
+        node = d
+        *parents, leaf = path.split(".")
+        for p in parents:
+            if not isinstance(node.get(p), dict):
+                raise ValueError(f"unknown option {path}")
+            node = node[p]
+        if leaf not in node:
+            raise ValueError(f"unknown option {path}")
+        node[leaf] = value
+    return RunConfig.from_dict(d)
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """A ``RunConfig`` from YAML or JSON: a bare config, or a run's ``config.json`` (``{"config": ...}``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"config file {p} does not exist")
+    text = p.read_text()
+    try:
+        if p.suffix in (".yaml", ".yml"):
+            import yaml
+
+            doc = yaml.safe_load(text)
+        else:
+            doc = json.loads(text)
+    except Exception as e:  # any parse error means the same to the user: the file is not a config
+        raise ValueError(f"cannot parse config file {p}: {e}") from e
+    if isinstance(doc, dict) and isinstance(doc.get("config"), dict):
+        doc = doc["config"]
+    if isinstance(doc, dict) and "out" not in doc:
+        doc = {**doc, "out": ""}
+    try:
+        return RunConfig.from_dict(doc)
+    except ValueError as e:
+        raise ValueError(f"{p}: {e}") from e

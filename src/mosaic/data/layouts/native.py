@@ -1,0 +1,153 @@
+"""The native layout: mosaic's own pickle-free format for recordings of any robot.
+
+::
+
+    <root>/mosaic_dataset.json
+        {"format": "mosaic-native", "version": 1,
+         "video_fps": 10, "audio_rate": 44100, "haptic_rate": 500,
+         "haptic_channels": ["joint_1", ..., "joint_7"],
+         "behaviors": {"<behavior>": {"modalities": ["vision", "audio", "haptic"],
+                                      "objects": ["<object>", ...], "trials": [1, 2, 3, 4, 5]}},
+         "categories": {"<object>": "<category>"}}            (optional)
+    <root>/<behavior>/<object>/trial_<k>.npz                  one trial, k = 1..5, members:
+        vision  (frames, H, W, 3) uint8     camera frames at ``video_fps``
+        audio   (samples,) or (samples, channels)   waveform at ``audio_rate`` (float in [-1, 1] or int16)
+        haptic  (samples, channels) float   joint torques at ``haptic_rate`` (any rate: resampled by length)
+    <root>/<behavior>/<object>/text.txt                       descriptions, one per line (optional)
+
+A behavior lists the modalities it has (``look``: vision only). Files are read with
+``np.load(allow_pickle=False)``; lengths come from the ``.npy`` headers, cache identities from each
+member's CRC, so re-writing one modality of a trial invalidates only that modality's cached features.
+The full description is ``docs/dataset-format.md``; converters from the binary and raw CY101 layouts are
+:func:`convert_to_native`.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from mosaic.catalog import Catalog
+from mosaic.data.layouts.recordings import (
+    MODALITIES,
+    LayoutIssues,
+    RecordingError,
+    RecordingSet,
+    Source,
+    Trial,
+    behavior_modalities,
+    canonical_order,
+)
+from mosaic.io import read_json
+
+METADATA = "mosaic_dataset.json"
+FORMAT = "mosaic-native"
+VERSION = 1
+
+
+def trial_file(root: Path, behavior: str, obj: str, k: int) -> Path:
+    return Path(root) / behavior / obj / f"trial_{k}.npz"
+
+
+def read_native_metadata(root: Path) -> dict:
+    path = Path(root) / METADATA
+    if not path.is_file():
+        raise FileNotFoundError(f"not a mosaic native dataset: {path} is missing")
+    try:
+        meta = read_json(path)
+    except ValueError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from e
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ValueError(f"{path}: 'format' must be {FORMAT!r}")
+    if meta.get("version") != VERSION:
+        raise ValueError(f"{path}: version {meta.get('version')!r} not supported (this mosaic reads {VERSION})")
+    behaviors = meta.get("behaviors")
+    if not isinstance(behaviors, dict) or not behaviors:
+        raise ValueError(f"{path}: 'behaviors' must map behavior names to their objects and trials")
+    for b, entry in behaviors.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("objects"), list):
+            raise ValueError(f"{path}: behavior {b!r} needs an 'objects' list")
+        unknown = set(entry.get("modalities", behavior_modalities(b))) - set(MODALITIES)
+        if unknown:
+            raise ValueError(f"{path}: behavior {b!r} has unknown modalities {sorted(unknown)}")
+    return meta
+
+
+def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
+    """Shape of an ``.npy`` member read from its header only."""
+    with zf.open(member) as f:
+        major, _ = np.lib.format.read_magic(f)
+        read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+        shape, _, _ = read(f)
+    return tuple(shape)
+
+
+class NativeDataset(RecordingSet):
+    """A dataset in the native layout."""
+
+    format = "native"
+
+    def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
+        super().__init__(root, catalog)
+        self.metadata = read_native_metadata(self.root)
+        self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
+
+    def behaviors(self) -> list[str]:
+        return canonical_order(self.metadata["behaviors"])
+
+    def modalities(self, behavior: str) -> list[str]:
+        mods = self.metadata["behaviors"][behavior].get("modalities", behavior_modalities(behavior))
+        return [m for m in MODALITIES if m in mods]
+
+    def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
+        entry = self.metadata["behaviors"][behavior]
+        mods = self.modalities(behavior)
+        out = []
+        for obj in sorted(map(str, entry["objects"])):
+            if not self.keep_object(obj, issues, obj):
+                continue
+            for k in sorted(int(t) for t in entry.get("trials", range(1, 6))):
+                path = trial_file(self.root, behavior, obj, k)
+                if not path.is_file():
+                    issues.missing.append(f"{obj}_t{k} ({path.name} missing)")
+                    continue
+                try:
+                    with zipfile.ZipFile(path) as zf:
+                        infos = {i.filename[:-4]: i for i in zf.infolist() if i.filename.endswith(".npy")}
+                        absent = [m for m in mods if m not in infos]
+                        shapes = {m: npy_member_shape(zf, f"{m}.npy") for m in mods if m in infos}
+                except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+                    issues.defective.append(f"{obj}_t{k} ({path.name} unreadable: {e})")
+                    continue
+                if absent:
+                    issues.missing.append(f"{obj}_t{k} ({', '.join(absent)} missing in {path.name})")
+                    continue
+                self._shapes[path] = shapes
+                srcs = {m: Source(path, f"{path.resolve()}:{m}:{infos[m].CRC:08x}:{infos[m].file_size}", m)
+                        for m in mods}
+                out.append(Trial(behavior, obj, k, srcs))
+        return out
+
+    def read(self, trial: Trial, modality: str) -> np.ndarray:
+        src = trial.sources[modality]
+        try:
+            with np.load(src.path, allow_pickle=False) as z:
+                a = z[modality]
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as e:
+            raise RecordingError(f"{src.path}: cannot read {modality} ({type(e).__name__}: {e})", "corrupt") from e
+        if a.dtype.kind not in "biuf":
+            raise RecordingError(f"{src.path}: {modality} has dtype {a.dtype}, expected numbers", "corrupt")
+        return a
+
+    def length(self, trial: Trial, modality: str) -> int:
+        shape = self._shapes[trial.sources[modality].path][modality]
+        return int(shape[0]) if shape else 0
+
+    def audio_rate(self, trial: Trial) -> int:
+        return int(self.metadata.get("audio_rate", 44100))
+
+    def texts(self, behavior: str, obj: str) -> list[str] | None:
+        p = self.root / behavior / obj / "text.txt"
+        return [ln.rstrip() for ln in p.read_text().splitlines() if ln.strip()] if p.is_file() else None

@@ -1,0 +1,184 @@
+"""What every raw layout offers: the trials of a behavior, where each modality lives, and how to read it.
+
+A layout (binary, native, raw CY101) is a :class:`RecordingSet`; the one extraction path in
+``mosaic.data.raw.extract`` turns any of them into ``{behavior: BehaviorData}``. Missing recordings are
+named in :class:`LayoutIssues`, defective ones (truncated, corrupt) raise :class:`RecordingError` when read
+and are reported and dropped, never fatal.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mosaic.catalog import BEHAVIORS, Catalog, load_catalog
+from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, BehaviorTiming
+
+MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
+#: Behaviors recorded with the camera only.
+VISION_ONLY: tuple[str, ...] = ("look",)
+HAPTIC_CHANNELS = 7
+
+
+def behavior_modalities(behavior: str) -> list[str]:
+    """``["vision"]`` for look, all three modalities otherwise."""
+    return ["vision"] if behavior in VISION_ONLY else list(MODALITIES)
+
+
+class RecordingError(ValueError):
+    """One recording cannot be used (truncated, corrupt, wrong shape); ``kind`` is a short tag."""
+
+    def __init__(self, message: str, kind: str = "defective") -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where one modality of one trial lives; ``identity`` names its content for the feature cache."""
+
+    path: Path
+    identity: str
+    member: str | None = None
+
+
+@dataclass
+class Trial:
+    """One execution of a behavior on an object (``trial`` is 1..5) and its per-modality sources."""
+
+    behavior: str
+    object: str
+    trial: int
+    sources: dict[str, Source]
+
+    @property
+    def name(self) -> str:
+        return f"{self.object}_t{self.trial}"
+
+
+@dataclass
+class LayoutIssues:
+    """What a behavior's files lack or had repaired, each item named (``<modality>:<object>_t<k> (why)``)."""
+
+    missing: list[str] = field(default_factory=list)
+    defective: list[str] = field(default_factory=list)
+    refused: list[str] = field(default_factory=list)
+    repaired: list[str] = field(default_factory=list)
+    excluded: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {k: list(v) for k, v in self.__dict__.items()}
+
+
+def stat_identity(path: Path) -> str:
+    """``path:size:mtime_ns`` of a file: changes whenever the file is rewritten."""
+    st = path.stat()
+    return f"{path.resolve()}:{st.st_size}:{st.st_mtime_ns}"
+
+
+def files_identity(paths: list[Path]) -> str:
+    """One identity for a set of files (e.g. a folder of frames): hash of names, sizes and mtimes."""
+    h = hashlib.sha256()
+    for p in paths:
+        st = os.stat(p)
+        h.update(f"{p.name}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    root = paths[0].parent.resolve() if paths else ""
+    return f"{root}:{len(paths)}:{h.hexdigest()[:32]}"
+
+
+class RecordingSet(ABC):
+    """A dataset on disk in one layout; subclasses index it and read single recordings."""
+
+    format: str = ""
+
+    def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"{self.format} dataset not found: {self.root} is not a directory")
+        self.catalog = catalog or load_catalog()
+        self._issues: dict[str, LayoutIssues] = {}
+        self._trials: dict[str, list[Trial]] = {}
+
+    # --- to implement -------------------------------------------------------------------------------------
+    @abstractmethod
+    def behaviors(self) -> list[str]:
+        """The CY101 behaviors this dataset has, in canonical order."""
+
+    @abstractmethod
+    def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
+        """All trials of ``behavior`` whose every modality file exists; the others named in ``issues``."""
+
+    @abstractmethod
+    def read(self, trial: Trial, modality: str) -> np.ndarray:
+        """The recording as stored: vision ``(F, H, W, 3)`` uint8, audio ``(S,)``/``(S, C)``, haptic ``(N, 7)``."""
+
+    @abstractmethod
+    def length(self, trial: Trial, modality: str) -> int:
+        """Frames / samples of a recording, read cheaply (headers, file counts)."""
+
+    def audio_rate(self, trial: Trial) -> int:
+        return DEFAULT_AUDIO_RATE
+
+    def texts(self, behavior: str, obj: str) -> list[str] | None:
+        """The stored descriptions of an object under a behavior (``text.txt``), None where there are none."""
+        return None
+
+    # --- shared -------------------------------------------------------------------------------------------
+    def modalities(self, behavior: str) -> list[str]:
+        return behavior_modalities(behavior)
+
+    def trials(self, behavior: str) -> list[Trial]:
+        if behavior not in self._trials:
+            issues = LayoutIssues()
+            self._trials[behavior] = self._index(behavior, issues)
+            self._issues[behavior] = issues
+        return self._trials[behavior]
+
+    def issues(self, behavior: str) -> LayoutIssues:
+        self.trials(behavior)
+        return self._issues[behavior]
+
+    def timing(self, behavior: str) -> BehaviorTiming:
+        """Average lengths over the behavior's trials (the paper's per-behavior targets)."""
+        trials = self.trials(behavior)
+        if not trials:
+            raise ValueError(f"{self.format} dataset {self.root}: no usable trial of {behavior}")
+        frames = [self.length(t, "vision") for t in trials]
+        audio = [self.length(t, "audio") for t in trials] if "audio" in self.modalities(behavior) else None
+        rates = {self.audio_rate(t) for t in trials} if audio else {DEFAULT_AUDIO_RATE}
+        if len(rates) > 1:
+            raise ValueError(f"{behavior}: audio recorded at several rates {sorted(rates)}; convert them first")
+        return BehaviorTiming(avg_frames=float(np.mean(frames)),
+                              avg_audio_samples=float(np.mean(audio)) if audio else None,
+                              audio_rate=int(rates.pop()))
+
+    def keep_object(self, obj: str, issues: LayoutIssues, what: str) -> bool:
+        """False (and reported as excluded) for ``no_object`` and objects outside the catalog."""
+        if obj in self.catalog.objects:
+            return True
+        issues.excluded.append(f"{what} ({'no object' if obj == 'no_object' else 'not in the catalog'})")
+        return False
+
+    def select(self, behaviors: list[str] | None) -> list[str]:
+        from mosaic.catalog import check_behavior
+
+        have = self.behaviors()
+        if behaviors is None:
+            return have
+        wanted = [check_behavior(b) for b in behaviors]
+        absent = [b for b in wanted if b not in have]
+        if absent:
+            raise ValueError(f"{self.format} dataset {self.root} has no {', '.join(absent)} "
+                             f"(it has: {', '.join(have) or 'none'})")
+        return wanted
+
+
+def canonical_order(names) -> list[str]:
+    """CY101 behaviors among ``names``, in the catalog's order."""
+    s = set(names)
+    return [b for b in BEHAVIORS if b in s]

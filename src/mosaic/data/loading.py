@@ -1,0 +1,117 @@
+"""Every dataset layout yields ``{behavior: BehaviorData}`` for the same model and tasks.
+
+A layout (registered in ``mosaic.registry.LAYOUTS``) pairs a loader with a checker: ``features`` (the CY101
+hand-crafted features) reads vectors directly; ``binary``, ``native`` and ``raw`` open a
+:class:`~mosaic.data.layouts.recordings.RecordingSet` whose recordings go through the one raw extraction
+path (resampling, frozen encoders behind the feature cache).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mosaic.catalog import Catalog
+from mosaic.config import DatasetConfig
+from mosaic.data.behavior_data import BehaviorData
+from mosaic.data.layouts.recordings import RecordingSet
+from mosaic.paths import DataMissingError, resolve_data_dir
+from mosaic.registry import LAYOUTS
+
+Loader = Callable[[DatasetConfig, "list[str] | None", "Catalog | None", bool], dict[str, BehaviorData]]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How to load and check one layout; ``check(data) -> (report, exit code)``, ``format_check(report)``."""
+
+    name: str
+    load: Loader
+    check: Callable[[str | Path | None], tuple[dict, int]]
+    format_check: Callable[[dict], str]
+
+
+def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, catalog: Catalog | None = None,
+                 progress: bool = True) -> dict[str, BehaviorData]:
+    """``{behavior: BehaviorData}`` of the dataset ``config`` describes (all its behaviors by default)."""
+    return LAYOUTS.get(config.layout).load(config, behaviors, catalog, progress)
+
+
+def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
+    """Validate a dataset without training anything: ``(report, exit code)``, non-zero where a file is refused
+    or unusable."""
+    return LAYOUTS.get(layout).check(data)
+
+
+# --- features -------------------------------------------------------------------------------------------------
+def _load_features(config: DatasetConfig, behaviors, catalog, progress) -> dict[str, BehaviorData]:
+    from mosaic.data.layouts.features import load_features
+
+    return load_features(config.root, behaviors, catalog)
+
+
+def _check_features(data) -> tuple[dict, int]:
+    from mosaic.data.check import check_features
+
+    return check_features(data), 0
+
+
+def _format_features(result: dict) -> str:
+    from mosaic.data.check import format_check
+
+    return format_check(result)
+
+
+FEATURES = Layout("features", _load_features, _check_features, _format_features)
+
+
+# --- recordings (binary, native, raw) ------------------------------------------------------------------------
+def _recording_class(name: str) -> type[RecordingSet]:
+    if name == "binary":
+        from mosaic.data.layouts.binary import BinaryDataset as cls
+    elif name == "native":
+        from mosaic.data.layouts.native import NativeDataset as cls
+    else:
+        from mosaic.data.layouts.cy101_raw import RawCY101Dataset as cls
+    return cls
+
+
+def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | None = None) -> RecordingSet:
+    """The recordings at ``data`` (default: ``$MOSAIC_DATA`` / the per-user data folder) in ``layout``."""
+    if layout not in ("binary", "native", "raw"):
+        raise ValueError(f"unknown recording layout {layout!r}; known: binary, native, raw")
+    root = resolve_data_dir(data)
+    if not root.is_dir():
+        raise DataMissingError(f"{layout} dataset not found: {root} does not exist.\n"
+                               f"Make a synthetic one with:  mosaic data synthesize --out {root} --format "
+                               f"{'binary' if layout != 'raw' else 'raw'}")
+    return _recording_class(layout)(root, catalog)
+
+
+def _recordings_layout(name: str) -> Layout:
+    def load(config: DatasetConfig, behaviors, catalog, progress) -> dict[str, BehaviorData]:
+        from mosaic.data.raw.extract import ExtractOptions, extract
+
+        rs = open_recordings(name, config.root, catalog)
+        opts = ExtractOptions(vision_params=dict(config.vision_params), audio_params=dict(config.audio_params),
+                              antialias=config.antialias, batch_size=config.batch_size, progress=progress)
+        return extract(rs, behaviors, config.vision_encoder, config.audio_encoder, config.cache_dir, opts,
+                       config.vision_options, config.audio_options)
+
+    def check(data) -> tuple[dict, int]:
+        from mosaic.data.check import check_dataset_dir
+
+        return check_dataset_dir(_recording_class(name), data, name)
+
+    def format_check(result: dict) -> str:
+        from mosaic.data.check import format_raw_check
+
+        return format_raw_check(result)
+
+    return Layout(name, load, check, format_check)
+
+
+BINARY = _recordings_layout("binary")  # the MOSAIC binary layout (dataset_metadata.bin + pickles, read safely)
+NATIVE = _recordings_layout("native")  # mosaic_dataset.json + one .npz per trial
+RAW = _recordings_layout("raw")  # the raw CY101 download (JPEG frames, WAV, torque text files)

@@ -1,0 +1,59 @@
+"""Batching of frozen-encoder inputs: RGB frames and mono waveforms to tensors, chunked inference."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from math import gcd
+
+import numpy as np
+import torch
+
+
+def run_batched(fn: Callable[[torch.Tensor], torch.Tensor], batch: np.ndarray, batch_size: int) -> np.ndarray:
+    """``fn`` over ``batch`` in chunks, under ``torch.inference_mode``; ``(N, dim)`` float32."""
+    x = torch.as_tensor(np.ascontiguousarray(batch, dtype=np.float32))
+    outs = []
+    with torch.inference_mode():
+        for i in range(0, x.shape[0], batch_size):
+            outs.append(fn(x[i:i + batch_size]).float().cpu().numpy())
+    if not outs:
+        raise ValueError("encode got an empty batch")
+    return np.concatenate(outs).astype(np.float32)
+
+
+def image_batch(x: np.ndarray) -> torch.Tensor:
+    """RGB frames ``(H, W, 3)`` or ``(N, H, W, 3)`` (uint8 0-255, or float 0-1) -> ``(N, 3, H, W)`` float 0-1."""
+    a = np.asarray(x)
+    if a.ndim == 3:
+        a = a[None]
+    if a.ndim != 4 or a.shape[-1] != 3:
+        raise ValueError(f"expected RGB frames (H, W, 3) or (N, H, W, 3), got shape {a.shape}")
+    a = np.ascontiguousarray(a) if a.flags.writeable else a.copy()
+    t = torch.from_numpy(a).permute(0, 3, 1, 2)
+    return t.float() / 255.0 if a.dtype == np.uint8 else t.float()
+
+
+def resize_center_crop(x: torch.Tensor, size: int, mode: str) -> torch.Tensor:
+    """Resize ``(N, C, H, W)`` so the shorter side is ``size`` (antialiased), then crop the centre square."""
+    h, w = x.shape[-2:]
+    scale = size / min(h, w)
+    nh, nw = max(size, int(h * scale)), max(size, int(w * scale))  # floor, as torchvision and CLIP do
+    if (nh, nw) != (h, w):
+        x = torch.nn.functional.interpolate(x, size=(nh, nw), mode=mode, antialias=True, align_corners=False)
+    top, left = (nh - size) // 2, (nw - size) // 2
+    return x[..., top:top + size, left:left + size].clamp(0.0, 1.0)
+
+
+def audio_batch(x: np.ndarray, sample_rate: int, target_rate: int) -> np.ndarray:
+    """Mono waveforms ``(S,)`` or ``(N, S)`` at ``sample_rate`` -> ``(N, S')`` float32 at ``target_rate``."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2:
+        raise ValueError(f"expected mono waveforms (S,) or (N, S), got shape {a.shape}")
+    if int(sample_rate) != int(target_rate):
+        from scipy.signal import resample_poly
+
+        g = gcd(int(sample_rate), int(target_rate))
+        a = resample_poly(a, int(target_rate) // g, int(sample_rate) // g, axis=-1)
+    return a.astype(np.float32)

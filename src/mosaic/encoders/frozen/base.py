@@ -1,0 +1,34 @@
+"""The protocol of frozen pretrained encoders (image, audio); they are registered in ``mosaic.registry``.
+
+A frozen encoder runs once per frame / clip, ahead of training; its outputs are cached on disk keyed by
+``id``, ``weights_hash`` and the preprocessing parameters, so an epoch costs only the trainable parts.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class FrozenEncoder(Protocol):
+    """``encode`` maps a batch of preprocessed inputs to ``(N, dim)`` float32 embeddings."""
+
+    id: str  # e.g. "efficientnet-lite0"
+    modality: str  # "vision" or "audio"
+    dim: int
+    weights_hash: str  # sha256 (prefix) of the weights actually loaded
+
+    def preprocess(self, x: np.ndarray, **params) -> np.ndarray: ...
+
+    def encode(self, batch: np.ndarray) -> np.ndarray: ...
+
+
+def load_frozen_encoder(name: str, modality: str, **options) -> FrozenEncoder:
+    """The registered frozen encoder ``name``, checked to encode ``modality`` ("vision" or "audio")."""
+    from mosaic.registry import FROZEN_ENCODERS
+
+    enc = FROZEN_ENCODERS.create(name, **options)
+    if enc.modality != modality:
+        raise ValueError(f"frozen encoder {name!r} encodes {enc.modality}, not {modality}")
+    return enc

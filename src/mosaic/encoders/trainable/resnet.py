@@ -1,0 +1,125 @@
+"""ResNet-18 (BasicBlock [2, 2, 2, 2]) for time x channel signals, e.g. (T, 7) joint torques.
+
+The signal is read as a 1-channel image ``(B, 1, T, C)``. Parameter names follow torchvision's ``resnet18``
+(``conv1``, ``bn1``, ``layer1.0.conv1``, ..., ``fc``), so an ImageNet state dict in torchvision format loads
+directly: conv1's RGB filters are averaged into one channel and ``fc`` (1000 classes) is skipped.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from mosaic.encoders.weights import load_weights_file
+
+log = logging.getLogger(__name__)
+
+NO_PRETRAINED_MESSAGE = "resnet18: no pretrained weights given, starting from random initialisation"
+
+
+class BasicBlock(nn.Module):
+    """Two 3x3 convolutions with a residual connection (1x1 projection when the shape changes)."""
+
+    def __init__(self, inplanes: int, planes: int, stride: int = 1) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(inplanes, planes, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(planes)
+        self.relu = nn.ReLU(inplace=True)
+        self.conv2 = nn.Conv2d(planes, planes, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(planes)
+        self.downsample: nn.Module | None = None
+        if stride != 1 or inplanes != planes:
+            self.downsample = nn.Sequential(nn.Conv2d(inplanes, planes, 1, stride, bias=False), nn.BatchNorm2d(planes))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        identity = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return self.relu(out + identity)
+
+
+class ResNet18Trunk(nn.Module):
+    """Stem and the four stages of ResNet-18; ``features`` maps ``(B, in_channels, H, W)`` to ``(B, 8 * width)``."""
+
+    def __init__(self, in_channels: int = 1, width: int = 64) -> None:
+        super().__init__()
+        self.width = width
+        self.conv1 = nn.Conv2d(in_channels, width, 7, 2, 3, bias=False)
+        self.bn1 = nn.BatchNorm2d(width)
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(3, 2, 1)
+        chans = [width, 2 * width, 4 * width, 8 * width]
+        self.layer1 = nn.Sequential(BasicBlock(width, chans[0]), BasicBlock(chans[0], chans[0]))
+        self.layer2 = nn.Sequential(BasicBlock(chans[0], chans[1], 2), BasicBlock(chans[1], chans[1]))
+        self.layer3 = nn.Sequential(BasicBlock(chans[1], chans[2], 2), BasicBlock(chans[2], chans[2]))
+        self.layer4 = nn.Sequential(BasicBlock(chans[2], chans[3], 2), BasicBlock(chans[3], chans[3]))
+        self.avgpool = nn.AdaptiveAvgPool2d(1)
+        self.out_features = chans[3]
+        for m in self.modules():  # torchvision's initialisation
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            elif isinstance(m, nn.BatchNorm2d):
+                nn.init.ones_(m.weight)
+                nn.init.zeros_(m.bias)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
+        x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        return torch.flatten(self.avgpool(x), 1)
+
+
+class SignalResNet18(ResNet18Trunk):
+    """``(B, T, C)`` signal -> 1-channel image -> ResNet-18 -> global average pool -> ``fc`` -> ``(B, dim)``."""
+
+    def __init__(self, dim: int, width: int = 64) -> None:
+        super().__init__(in_channels=1, width=width)
+        self.fc = nn.Linear(self.out_features, dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() != 3:
+            raise ValueError(f"resnet18 expects (B, T, C) signals, got shape {tuple(x.shape)}")
+        return self.fc(self.features(x.unsqueeze(1)))
+
+
+def load_torchvision_resnet18(model: ResNet18Trunk, path: str | Path) -> None:
+    """Load a torchvision-format ResNet-18 state dict (``.pth``/``.pt`` or ``.safetensors``) into ``model``.
+
+    RGB ``conv1`` filters are averaged to the model's input channels (1); ``fc.*`` is skipped. Raises
+    ``ValueError`` naming the file when keys or shapes do not match (e.g. another ``width`` or architecture).
+    """
+    state = load_weights_file(path)
+    state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+    conv1 = state.get("conv1.weight")
+    want_in = model.conv1.weight.shape[1]
+    if conv1 is not None and conv1.dim() == 4 and conv1.shape[1] != want_in and want_in == 1:
+        state["conv1.weight"] = conv1.mean(dim=1, keepdim=True)
+    own = {k: v for k, v in model.state_dict().items() if not k.startswith("fc.")}
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    if missing or unexpected:
+        raise ValueError(
+            f"{path}: not a torchvision-format resnet18 state dict "
+            f"(missing keys: {missing[:5]}{'...' if len(missing) > 5 else ''}; "
+            f"unexpected keys: {unexpected[:5]}{'...' if len(unexpected) > 5 else ''})"
+        )
+    bad = [(k, tuple(state[k].shape), tuple(v.shape)) for k, v in own.items() if state[k].shape != v.shape]
+    if bad:
+        k, got, want = bad[0]
+        raise ValueError(f"{path}: shape of {k} is {got}, the model (width={model.width}) needs {want}")
+    model.load_state_dict(state, strict=False)
+
+
+def resnet18_encoder(input_shape: tuple[int, ...], dim: int, pretrained: str | Path | None = None,
+              width: int = 64) -> nn.Module:
+    """Trainable ResNet-18 for ``(T, C)`` inputs; ``pretrained`` = local torchvision ImageNet weights file."""
+    if len(input_shape) != 2:
+        raise ValueError(f"resnet18 encoder takes (time, channel) signals, got input shape {input_shape}")
+    model = SignalResNet18(dim, width=width)
+    if pretrained:
+        load_torchvision_resnet18(model, pretrained)
+    else:
+        log.warning(NO_PRETRAINED_MESSAGE)
+    return model

@@ -1,0 +1,40 @@
+"""Rank a handful of objects for one command with a run's models (``mosaic fetch``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mosaic.catalog import get_fold, load_catalog
+from mosaic.rundir import RunDir, load_run_config
+from mosaic.tasks.fetch import CONDITIONS, fold_reps, score_candidates
+from mosaic.text.encoders import load_text_encoder
+
+
+def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: str, method: str | None = None,
+                 condition: str = "interactive", seed: int = 0) -> dict:
+    """Score ``objects`` for one command with the fold's models: totals and per-behavior similarities."""
+    run = RunDir(run_path)
+    cfg = load_run_config(run_path)
+    catalog = load_catalog()
+    for o in objects:
+        catalog.get(o)
+    method = method or (run.methods() or [None])[0]
+    if method is None:
+        raise FileNotFoundError(f"{run_path} holds no trained model")
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    reps = fold_reps(run, method, fold, CONDITIONS[condition])
+    if not reps:
+        raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
+    behaviors = list(reps)
+    q = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache).encode([command])[0]
+    totals, sims = score_candidates(q, objects, reps, np.random.default_rng(seed))
+    test = set(get_fold(fold, catalog).test)
+    ranked = sorted(range(len(objects)), key=lambda i: -totals[i])
+    return {"command": command, "method": method, "fold": fold, "condition": condition,
+            "ranking": [{"object": objects[i], "total": round(float(totals[i]), 4),
+                         "seen_in_training": objects[i] not in test,
+                         "behaviors": {b: round(float(sims[i, j]), 4) for j, b in enumerate(behaviors)}}
+                        for i in ranked]}

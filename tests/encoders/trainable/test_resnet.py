@@ -1,0 +1,167 @@
+"""The trainable ResNet-18 signal encoder: shapes, torchvision key layout, pretrained loading, errors."""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from mosaic.encoders.trainable.mlp import default_encoder_for
+from mosaic.encoders.trainable.resnet import NO_PRETRAINED_MESSAGE, SignalResNet18
+from mosaic.encoders.weights import WeightsFileError
+from mosaic.registry import MODALITY_ENCODERS
+
+BN = ("weight", "bias", "running_mean", "running_var", "num_batches_tracked")
+
+
+def torchvision_resnet18_shapes() -> dict[str, tuple[int, ...]]:
+    """torchvision ``resnet18().state_dict()`` key -> shape, written out from its architecture."""
+    shapes: dict[str, tuple[int, ...]] = {"conv1.weight": (64, 3, 7, 7)}
+    shapes.update({f"bn1.{b}": (64,) if b != "num_batches_tracked" else () for b in BN})
+    stages = [(1, 64, 64), (2, 64, 128), (3, 128, 256), (4, 256, 512)]  # (layer, in, out)
+    for layer, cin, cout in stages:
+        for block in (0, 1):
+            p = f"layer{layer}.{block}"
+            shapes[f"{p}.conv1.weight"] = (cout, cin if block == 0 else cout, 3, 3)
+            shapes[f"{p}.conv2.weight"] = (cout, cout, 3, 3)
+            for bn in ("bn1", "bn2"):
+                shapes.update({f"{p}.{bn}.{b}": (cout,) if b != "num_batches_tracked" else () for b in BN})
+            if block == 0 and layer > 1:
+                shapes[f"{p}.downsample.0.weight"] = (cout, cin, 1, 1)
+                shapes.update({f"{p}.downsample.1.{b}": (cout,) if b != "num_batches_tracked" else () for b in BN})
+    shapes["fc.weight"] = (1000, 512)
+    shapes["fc.bias"] = (1000,)
+    return shapes
+
+
+TV_SHAPES = torchvision_resnet18_shapes()
+
+
+def test_expected_table_is_torchvision_resnet18() -> None:
+    assert len(TV_SHAPES) == 122  # torchvision resnet18: 62 parameters + 60 BatchNorm buffers
+    assert TV_SHAPES["layer2.0.downsample.0.weight"] == (128, 64, 1, 1)
+    assert TV_SHAPES["layer4.1.conv2.weight"] == (512, 512, 3, 3)
+    assert "layer1.0.downsample.0.weight" not in TV_SHAPES
+    params = sum(torch.Size(s).numel() for k, s in TV_SHAPES.items() if not k.endswith(("running_mean",
+                 "running_var", "num_batches_tracked")))
+    assert params == 11_689_512  # the published parameter count of ResNet-18
+
+
+def test_key_names_and_shapes_match_torchvision() -> None:
+    model = SignalResNet18(dim=1000)
+    own = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+    assert set(own) == set(TV_SHAPES)
+    diff = {k: (own[k], TV_SHAPES[k]) for k in own if own[k] != TV_SHAPES[k]}
+    assert diff == {"conv1.weight": ((64, 1, 7, 7), (64, 3, 7, 7))}  # one input channel instead of RGB
+
+
+@pytest.mark.parametrize("shape", [(50, 7), (8, 3), (1, 1)])
+def test_output_shape(shape: tuple[int, int]) -> None:
+    enc = MODALITY_ENCODERS.create("resnet18", shape, 16, width=8)
+    out = enc(torch.randn(3, *shape))
+    assert out.shape == (3, 16)
+    assert torch.isfinite(out).all()
+
+
+def test_registered_and_default_for_signals() -> None:
+    assert "resnet18" in MODALITY_ENCODERS.names()
+    assert default_encoder_for((100, 7)) == "resnet18"
+    with pytest.raises(ValueError, match="time, channel"):
+        MODALITY_ENCODERS.create("resnet18", (7,), 16)
+    enc = MODALITY_ENCODERS.create("resnet18", (20, 7), 16, width=8)
+    with pytest.raises(ValueError, match=r"\(B, T, C\)"):
+        enc(torch.randn(2, 1, 20, 7))
+
+
+def test_trainable_gradients_reach_first_conv() -> None:
+    enc = MODALITY_ENCODERS.create("resnet18", (32, 7), 8, width=8)
+    enc(torch.randn(4, 32, 7)).pow(2).mean().backward()
+    assert enc.conv1.weight.grad is not None and enc.conv1.weight.grad.abs().sum() > 0
+
+
+def test_random_init_warns(caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.WARNING, logger="mosaic.encoders.trainable.resnet"):
+        MODALITY_ENCODERS.create("resnet18", (20, 7), 8, width=8)
+    assert NO_PRETRAINED_MESSAGE in caplog.text
+    assert NO_PRETRAINED_MESSAGE == "resnet18: no pretrained weights given, starting from random initialisation"
+
+
+def fake_imagenet_state() -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    state = {}
+    for k, s in TV_SHAPES.items():
+        state[k] = torch.tensor(7) if k.endswith("num_batches_tracked") else torch.randn(s, generator=g)
+    for k in state:
+        if k.endswith("running_var"):
+            state[k] = state[k].abs() + 0.5
+    return state
+
+
+@pytest.mark.parametrize("suffix", [".pth", ".safetensors"])
+def test_pretrained_torchvision_format(tmp_path, suffix: str, caplog: pytest.LogCaptureFixture) -> None:
+    state = fake_imagenet_state()
+    path = tmp_path / f"resnet18-imagenet{suffix}"
+    if suffix == ".pth":
+        torch.save(state, path)
+    else:
+        save_file(state, str(path))
+    with caplog.at_level(logging.WARNING, logger="mosaic.encoders.trainable.resnet"):
+        enc = MODALITY_ENCODERS.create("resnet18", (40, 7), 32, pretrained=str(path))
+    assert NO_PRETRAINED_MESSAGE not in caplog.text
+    sd = enc.state_dict()
+    assert torch.allclose(sd["conv1.weight"], state["conv1.weight"].mean(dim=1, keepdim=True))
+    assert sd["conv1.weight"].shape == (64, 1, 7, 7)
+    for k in ("layer1.0.conv1.weight", "layer3.0.downsample.0.weight", "layer4.1.bn2.running_var", "bn1.bias"):
+        assert torch.equal(sd[k], state[k]), k
+    assert sd["fc.weight"].shape == (32, 512)  # the ImageNet classifier is skipped
+    enc.eval()
+    assert enc(torch.randn(2, 40, 7)).shape == (2, 32)
+
+
+def test_own_state_dict_round_trip(tmp_path) -> None:
+    a = MODALITY_ENCODERS.create("resnet18", (30, 7), 12, width=8)
+    with torch.no_grad():  # make BN statistics non-trivial
+        for m in a.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    path = tmp_path / "own.pth"
+    torch.save(a.state_dict(), path)
+    b = MODALITY_ENCODERS.create("resnet18", (30, 7), 12, width=8, pretrained=path)
+    for k, v in a.state_dict().items():
+        if not k.startswith("fc."):
+            assert torch.equal(b.state_dict()[k], v), k
+    assert not torch.equal(a.fc.weight, b.fc.weight)
+    b.fc.load_state_dict(a.fc.state_dict())
+    a.eval()
+    b.eval()
+    x = torch.randn(3, 30, 7)
+    assert torch.allclose(a(x), b(x))
+
+
+def test_pretrained_wrong_width_names_file(tmp_path) -> None:
+    path = tmp_path / "imagenet.pth"
+    torch.save(fake_imagenet_state(), path)
+    with pytest.raises(ValueError, match=r"imagenet\.pth.*width=8"):
+        MODALITY_ENCODERS.create("resnet18", (30, 7), 12, width=8, pretrained=path)
+
+
+def test_pretrained_not_a_resnet(tmp_path) -> None:
+    path = tmp_path / "other.pth"
+    torch.save({"encoder.weight": torch.zeros(3)}, path)
+    with pytest.raises(ValueError, match=r"other\.pth: not a torchvision-format resnet18"):
+        MODALITY_ENCODERS.create("resnet18", (30, 7), 12, pretrained=path)
+
+
+def test_pretrained_missing_and_truncated(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="nope.pth"):
+        MODALITY_ENCODERS.create("resnet18", (30, 7), 12, pretrained=tmp_path / "nope.pth")
+    good = tmp_path / "good.pth"
+    torch.save(fake_imagenet_state(), good)
+    for name in ("cut.pth", "cut.safetensors"):
+        cut = tmp_path / name
+        cut.write_bytes(good.read_bytes()[:100_000])
+        with pytest.raises(WeightsFileError, match=name.replace(".", r"\.")):
+            MODALITY_ENCODERS.create("resnet18", (30, 7), 12, pretrained=cut)

@@ -1,0 +1,112 @@
+"""One config module: typed configs from files and flags, and a run's config.json reproducing that run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from mosaic.cli import main
+from mosaic.config import DatasetConfig, ModelConfig, RunConfig, TrainConfig, load_config, with_overrides
+from mosaic.models.fusion import Fusion
+from mosaic.registry import FUSIONS
+from mosaic.rundir import RunDir, load_run_config
+
+SMALL = ["--behaviors", "tap", "--folds", "0", "--epochs", "2", "--dim", "16", "--descriptions", "2"]
+
+
+def test_round_trip_and_unknown_keys_are_named_by_path() -> None:
+    cfg = RunConfig(out="r", dataset=DatasetConfig(layout="binary", root="/d"),
+                    train=TrainConfig(epochs=3, model=ModelConfig(dim=8, fusion_options={"heads": 2})))
+    assert RunConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    with pytest.raises(ValueError, match=r"unknown options train\.model\.depth"):
+        RunConfig.from_dict({"out": "r", "train": {"model": {"depth": 3}}})
+    with pytest.raises(ValueError, match="expected a mapping"):
+        RunConfig.from_dict({"out": "r", "dataset": "features"})
+
+
+def test_overrides_by_dotted_path() -> None:
+    cfg = with_overrides(RunConfig(out="a"), {"train.model.dim": 64, "out": "b", "dataset.layout": "native"})
+    assert (cfg.train.model.dim, cfg.out, cfg.dataset.layout) == (64, "b", "native")
+    assert cfg.train.epochs == TrainConfig().epochs
+    with pytest.raises(ValueError, match="unknown option train.nope"):
+        with_overrides(cfg, {"train.nope": 1})
+
+
+def test_yaml_json_and_a_run_config_json_load(tmp_path) -> None:
+    (tmp_path / "c.yaml").write_text("train:\n  epochs: 7\nfolds: [1]\n")
+    assert load_config(tmp_path / "c.yaml").train.epochs == 7
+    (tmp_path / "config.json").write_text(json.dumps({"config": RunConfig(out="x", folds=[2]).to_dict(),
+                                                       "versions": {}}))
+    assert load_config(tmp_path / "config.json").folds == [2]
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot parse config file"):
+        load_config(tmp_path / "bad.json")
+    with pytest.raises(FileNotFoundError):
+        load_config(tmp_path / "none.yaml")
+
+
+def test_flags_override_the_config_file(tmp_path) -> None:
+    from mosaic.cli import build_parser
+    from mosaic.cli.options import run_config_from_args
+
+    (tmp_path / "c.yaml").write_text("train:\n  epochs: 7\n  lr: 0.5\nfusions: [concat]\n")
+    args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.yaml"), "--out", "o", "--epochs", "9"])
+    cfg = run_config_from_args(args, RunConfig(out="o", fusions=["attention"]))
+    assert (cfg.train.epochs, cfg.train.lr, cfg.fusions, cfg.out) == (9, 0.5, ["concat"], "o")
+    args = build_parser().parse_args(["train", "--out", "o", "--paper", "--seed", "4"])
+    cfg = run_config_from_args(args, RunConfig(out="o"))
+    assert (cfg.train.batch_size, cfg.train.seed, cfg.probe.seed, cfg.fetch_seed) == (10, 4, 4, 4)
+
+
+class ToyFusion(Fusion):
+    """Mean of the modality tokens, scaled: a fusion the package has never heard of."""
+
+    def __init__(self, n_tokens: int, dim: int, scale: float = 1.0) -> None:
+        super().__init__()
+        self.scale = torch.nn.Parameter(torch.tensor(float(scale)))
+        self.out_dim = dim
+
+    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        return self.scale * tokens.mean(1)
+
+
+@pytest.fixture()
+def toy_fusion():
+    FUSIONS.register("toy", ToyFusion)
+    yield
+    FUSIONS.unregister("toy")
+
+
+@pytest.mark.usefixtures("toy_fusion")
+def test_a_fusion_registered_outside_the_package_trains_from_a_config_file(real_data, tmp_path) -> None:
+    cfg_file = tmp_path / "toy.yaml"
+    cfg_file.write_text(yaml.safe_dump({
+        "dataset": {"root": str(real_data)}, "fusions": ["toy"], "behaviors": ["tap"], "folds": [0],
+        "train": {"epochs": 2, "n_descriptions": 2, "model": {"dim": 16, "fusion_options": {"scale": 2.0}}},
+    }))
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(cfg_file), "--out", str(run)]) == 0
+    rd = RunDir(run)
+    assert rd.methods() == ["mosaic-toy"] and rd.trained_units("mosaic-toy") == {0: ["tap"]}
+    from safetensors.torch import load_file
+
+    state = load_file(str(rd.unit("mosaic-toy", 0, "tap").with_suffix(".safetensors")))
+    assert "fusion.scale" in state and float(state["fusion.scale"]) != 2.0  # trained from its option's value
+    assert load_run_config(run).train.model.fusion_options == {"scale": 2.0}
+
+
+def test_a_runs_config_json_reproduces_the_run_exactly(real_data, tmp_path) -> None:
+    first, second = tmp_path / "run1", tmp_path / "run2"
+    assert main(["train", "--data", str(real_data), "--out", str(first), "--seed", "3", *SMALL]) == 0
+    assert main(["train", "--config", str(first / "config.json"), "--out", str(second)]) == 0
+    a, b = RunDir(first), RunDir(second)
+    assert load_run_config(first).train == load_run_config(second).train
+    for (oa, ta, ra), (ob, tb, rb) in [(a.load_unit("mosaic", 0, "tap"), b.load_unit("mosaic", 0, "tap"))]:
+        assert (oa == ob).all() and (ta == tb).all() and np.array_equal(ra, rb)
+    ha = json.loads(a.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["history"]
+    hb = json.loads(b.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["history"]
+    assert ha == hb and len(ha) == 2
