@@ -72,7 +72,7 @@ def test_the_builtin_names() -> None:
     assert LOSSES.names() == ["infonce", "multi-positive"]
     assert LAYOUTS.names() == ["binary", "features", "native", "raw"]
     assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "fetch",
-                                     "reproduce", "train"}
+                                     "plot", "report", "reproduce", "train"}
 
 
 def test_cli_choices_come_from_the_registries(capsys) -> None:

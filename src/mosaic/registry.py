@@ -140,6 +140,8 @@ COMMANDS: Registry = _builtin(Registry("command"), {
     "fetch": "mosaic.cli.fetch:add_parser",
     "baseline": "mosaic.cli.baseline:add_parser",
     "demo": "mosaic.cli.demo:add_parser",
+    "report": "mosaic.cli.report:add_parser",
+    "plot": "mosaic.cli.report:add_plot_parser",
 })
 
 Factory = Callable[..., Any]

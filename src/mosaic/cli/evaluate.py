@@ -41,6 +41,18 @@ def _fetch(args) -> int:
     return 0
 
 
+def _behaviors(args) -> int:
+    from mosaic.report.tables import markdown_table
+    from mosaic.tasks.behaviors import evaluate_behaviors
+
+    rows = evaluate_behaviors(args.run, args.probe or "mlp")
+    text = markdown_table(["task", "method", "commands", "behaviors", "accuracy %"],
+                          [[r["task"], r["method"], r.get("commands", "-"), str(r["behaviors"]), f"{r['mean']:.1f}"]
+                           for r in rows])
+    emit(rows, args.json, text)
+    return 0
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     ev = sub.add_parser("evaluate", help="evaluate a run").add_subparsers(dest="task", required=True)
     c = ev.add_parser("category", help="category recognition with probes on the frozen representations")
@@ -55,3 +67,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--condition", choices=["look", "interactive", "both"], default="both")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=_fetch)
+    s = ev.add_parser("behaviors", help="accuracy vs the number of behaviors performed (behavior selection)")
+    s.add_argument("--run", required=True)
+    s.add_argument("--probe", help="probe of the category curve (default mlp)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_behaviors)

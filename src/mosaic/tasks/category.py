@@ -10,7 +10,8 @@ import numpy as np
 
 from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, get_fold, load_catalog
 from mosaic.config import ProbeConfig
-from mosaic.rundir import RunDir, load_run_config
+from mosaic.io import atomic_path
+from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 
 
@@ -112,6 +113,7 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
             if inter:
                 combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
                 rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))
+            save_predictions(run, method, kind, folds, preds)
             for b, ps in preds.items():
                 for k, p in zip(folds, ps, strict=True):
                     per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
@@ -120,3 +122,39 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
     run.write_rows("category", rows)
     run.write_rows("category_folds", per_fold)
     return rows
+
+
+def save_predictions(run: RunDir, method: str, probe: str, folds: list[int],
+                     preds: dict[str, list[FoldPrediction]]) -> None:
+    """Every test trial's class probabilities, per behavior and fold, for reports and behavior selection:
+    ``RUN/results/predictions/<method>_<probe>.npz`` (arrays ``<behavior>/<fold>/{objects,trials,proba,labels,
+    train_accuracy}``)."""
+    arrays = {}
+    for b, ps in preds.items():
+        for k, p in zip(folds, ps, strict=True):
+            arrays[f"{b}/{k}/objects"] = np.array([o for o, _ in p.keys], dtype=str)
+            arrays[f"{b}/{k}/trials"] = np.array([t for _, t in p.keys], dtype=np.int64)
+            arrays[f"{b}/{k}/proba"] = p.proba.astype(np.float32)
+            arrays[f"{b}/{k}/labels"] = p.labels.astype(np.int64)
+            arrays[f"{b}/{k}/train_accuracy"] = np.array(p.train_accuracy)
+    with atomic_path(run.results_dir / "predictions" / f"{method_slug(method)}_{probe}.npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+
+def load_predictions(run: RunDir, method: str, probe: str) -> dict[str, dict[int, FoldPrediction]]:
+    """``{behavior: {fold: FoldPrediction}}`` as saved by ``evaluate_category``."""
+    p = run.results_dir / "predictions" / f"{method_slug(method)}_{probe}.npz"
+    if not p.exists():
+        raise FileNotFoundError(f"{p} does not exist; run mosaic evaluate category --run {run.root} first")
+    out: dict[str, dict[int, FoldPrediction]] = {}
+    with np.load(p, allow_pickle=False) as z:
+        for name in z.files:
+            b, k, field = name.rsplit("/", 2)
+            if field != "proba":
+                continue
+            pre = f"{b}/{k}/"
+            keys = list(zip(z[pre + "objects"].tolist(), z[pre + "trials"].tolist(), strict=True))
+            out.setdefault(b, {})[int(k)] = FoldPrediction(keys, z[pre + "proba"], z[pre + "labels"],
+                                                           float(z[pre + "train_accuracy"]))
+    return out
