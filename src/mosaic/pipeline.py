@@ -107,7 +107,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         t = time.time()
         baseline = _sinapov_rows(cfg)
         timing["baseline"] = time.time() - t
-    tables = render_tables(category, fetch, baseline)
+    tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
     write_text(Path(cfg.out) / "tables.md", tables)
     try:
         from mosaic.report.plots import plot_results
@@ -115,6 +115,14 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         plot_results(category, fetch, Path(cfg.out))
     except ImportError:  # matplotlib is a dependency; a broken install only loses the figures
         _log("matplotlib not importable: no figures written")
+    try:
+        from mosaic.report.html import build_report
+
+        t = time.time()
+        _log(f"report: {build_report(cfg.out)}")
+        timing["report"] = time.time() - t
+    except ImportError:
+        _log("matplotlib not importable: no report written")
     timing["total"] = time.time() - t0
     write_json(Path(cfg.out) / "results" / "reproduce.json",
                {"category": category, "fetch": fetch, "baseline": baseline,

@@ -22,7 +22,9 @@ def test_demo_runs_the_whole_raw_pipeline(tmp_path, capsys, monkeypatch):
                "--descriptions", "3", "--json"])
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
-    assert res["run"] == str(out) and (out / "tables.md").read_text().startswith("## Table I")
+    tables = (out / "tables.md").read_text()
+    assert res["run"] == str(out) and tables.startswith("## Table I")
+    assert "(paper)" not in tables and "(ours)" in tables  # synthetic data: no CY101 numbers beside it
     cat = {(r["method"], r["behavior"], r["probe"]) for r in res["category"]}
     assert {("mosaic", "look", "mlp"), ("mosaic-w/o-sa", "tap", "linear"), ("mosaic", "all", "mlp")} <= cat
     levels = {r["commands"] for r in res["fetch"]}

@@ -56,7 +56,7 @@ def _demo(args) -> int:
             _log(f"[demo] synthetic data kept in {tmp}")
         else:
             shutil.rmtree(tmp, ignore_errors=True)
-    tables = render_tables(category, fetch, [])
+    tables = render_tables(category, fetch, [], paper=False)  # synthetic data: the paper's CY101 numbers do not apply
     write_text(out / "tables.md", tables)
     n_cats = len({load_catalog().category_of(o) for o in objects})
     emit({"category": category, "fetch": fetch, "run": str(out), "seconds": round(time.time() - t0, 1)},

@@ -9,9 +9,14 @@ from pathlib import Path
 
 def _report(args) -> int:
     from mosaic.report.html import build_report
+    from mosaic.report.render import find_browser, screenshot
 
     out = build_report(args.run, args.out, args.latent_behavior)
     print(f"wrote {out} (figures as PNG and SVG in {Path(args.run) / 'report'})", file=sys.stderr)
+    if find_browser():
+        shot = Path(args.run) / "report" / "screenshot.png"
+        errors = screenshot(out, shot)
+        print(f"screenshot: {shot}" + (f"; console: {errors}" if errors else ""), file=sys.stderr)
     return 0
 
 

@@ -49,7 +49,10 @@ def plot_results(category: list[dict], fetch: list[dict], out: Path, probe: str 
                       rotation=30)
         ax.set_ylabel("target selected (%)")
         ax.set_ylim(0, 100)
-        ax.axhline(50, color="grey", lw=0.8, ls="--")  # chance with one distractor
+        n_d = {r["commands"]: len(r["distractors"]) for r in fetch}
+        for j, lvl in enumerate(FETCH_LEVELS):  # chance per level: one target among 1 + its distractors
+            if lvl in n_d:
+                ax.hlines(100 / (1 + n_d[lvl]), j - 0.1, j + 0.9, colors="grey", linestyles="--", lw=0.8)
         ax.legend(fontsize=8, ncol=len(keys), loc="upper center", bbox_to_anchor=(0.5, 1.12), frameon=False)
         fig.tight_layout()
         written.append(_save(fig, out / "fetch.png"))

@@ -25,8 +25,9 @@ def _index(rows: list[dict], probe: str) -> dict[tuple[str, str], dict]:
     return {(r["method"], r["behavior"]): r for r in rows if r.get("probe", probe) == probe}
 
 
-def table_one(category: list[dict], baseline: list[dict] | None = None, probe: str = "mlp") -> str:
-    """Table I: category recognition accuracy (%) per behavior; (paper) = published, (ours) = this run."""
+def table_one(category: list[dict], baseline: list[dict] | None = None, probe: str = "mlp", paper: bool = True) -> str:
+    """Table I: category recognition accuracy (%) per behavior; (paper) = published, (ours) = this run.
+    ``paper=False`` (data that is not the real CY101 features) leaves the published columns out."""
     pub = published_category()
     ours = _index(category, probe)
     base = {r["behavior"]: r for r in (baseline or []) if "modality" not in r}
@@ -45,6 +46,9 @@ def table_one(category: list[dict], baseline: list[dict] | None = None, probe: s
             r = ours.get((method, b))
             row.append(_cell(r["mean"], r["std"]) if r else "-")
         rows.append(row)
+    if not paper:
+        keep = [i for i, h in enumerate(header) if "(paper)" not in h]
+        header, rows = [header[i] for i in keep], [[r[i] for i in keep] for r in rows]
     return markdown_table(header, rows)
 
 
@@ -63,30 +67,38 @@ def table_probes(category: list[dict]) -> str:
     return markdown_table(header, rows)
 
 
-def table_two(fetch: list[dict]) -> str:
-    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run."""
+def table_two(fetch: list[dict], paper: bool = True) -> str:
+    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run;
+    ``paper=False`` leaves the published columns out. ``chance`` is 1 / (1 + the level's distractors)."""
     pub = published_fetch()
     ours = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
     cols = [(c, m) for c in ("look", "interactive") for m in ("mosaic-w/o-sa", "mosaic")]
-    header = ["Level"]
+    header = ["Level", "chance"]
     for c, m in cols:
         label = f"{c.capitalize()} {'w/o-SA' if m == 'mosaic-w/o-sa' else 'MOSAIC'}"
         header += [f"{label} (paper)", f"{label} (ours)"]
+    n_distractors = {r["commands"]: len(r["distractors"]) for r in fetch}
     rows = []
     for lvl in FETCH_LEVELS:
         row = [lvl.replace("_", " ")]
+        row.append(f"{100 / (1 + n_distractors[lvl]):.0f}" if lvl in n_distractors else "-")
         for c, m in cols:
             row.append(_cell(pub.get((c, m), {}).get(lvl)))
             r = ours.get((c, m, lvl))
             row.append(_cell(r["target"]) if r else "-")
         rows.append(row)
+    if not paper:
+        keep = [i for i, h in enumerate(header) if "(paper)" not in h]
+        header, rows = [header[i] for i in keep], [[r[i] for i in keep] for r in rows]
     return markdown_table(header, rows)
 
 
-def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None) -> str:
+def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None,
+                  paper: bool = True) -> str:
+    """Both tables; ``paper=False`` for data whose numbers are not comparable with the paper's (not CY101)."""
     parts = ["## Table I: category recognition accuracy (%), mean ± std over 5 object folds (MLP probe)", "",
-             table_one(category, baseline), ""]
+             table_one(category, baseline, paper=paper), ""]
     if len({r["probe"] for r in category}) > 1:
         parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
-    parts += ["## Table II: fetch object, target selection (%), mean over folds", "", table_two(fetch), ""]
+    parts += ["## Table II: fetch object, target selection (%), mean over folds", "", table_two(fetch, paper), ""]
     return "\n".join(parts)
