@@ -21,7 +21,8 @@ def _sinapov2014(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("baseline", help="published baselines on the CY101 features")
+    p = sub.add_parser("baseline", help="the paper's baselines (Sinapov 2014 on the features, Tatiya 2019 on "
+                       "raw recordings)")
     bs = p.add_subparsers(dest="baseline_command", required=True)
     s = bs.add_parser("sinapov2014", help="per-context RBF SVMs combined by inner-CV accuracy (Sinapov et al. 2014)")
     s.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
@@ -31,3 +32,29 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--seed", type=int, default=0, help="seed of the inner cross-validation's object split")
     s.add_argument("--json", action="store_true", help='print {"category": [...], "contexts": [...]}')
     s.set_defaults(func=_sinapov2014)
+    add_tatiya_parser(bs)
+
+
+def _tatiya2019(args: argparse.Namespace) -> int:
+    from mosaic.baselines.tatiya import run_tatiya2019
+    from mosaic.catalog import parse_behaviors, parse_folds
+
+    res = run_tatiya2019(args.dataset, args.data, args.out, parse_folds(args.folds) if args.folds else None,
+                         parse_behaviors(args.behaviors) if args.behaviors else None, args.seed, args.epochs,
+                         progress=not args.json)
+    emit({"category": res["category"]}, args.json, res["tables"].rstrip("\n"))
+    return 0
+
+
+def add_tatiya_parser(bs: argparse._SubParsersAction) -> None:
+    t = bs.add_parser("tatiya2019", help="deep multisensory network on raw recordings, end to end per behavior "
+                      "(Tatiya & Sinapov 2019)")
+    t.add_argument("--dataset", required=True, choices=["binary", "native", "raw"], help="recordings layout")
+    t.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
+    t.add_argument("--behaviors", help="e.g. look,lift_slow (default: all the dataset has)")
+    t.add_argument("--epochs", type=int, help="training epochs (default 30)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=_tatiya2019)
