@@ -1,7 +1,8 @@
 """Every configuration of a run, typed and in one place; saved as ``RUN/config.json`` and loaded back.
 
 ``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a ``TrainConfig``
-(with its ``ModelConfig``) and a ``ProbeConfig``. Unknown keys are refused wherever a config is read, so a
+(with its ``ModelConfig``), a ``ProbeConfig`` and a ``ComputeConfig`` (where it runs: device, engine; never what
+it computes, so a run trained on one machine resumes on another). Unknown keys are refused wherever a config is read, so a
 typo or a file from another version is an error, not a silently ignored setting. ``load_config`` reads YAML or
 JSON (a bare config, or a run's ``config.json``); ``with_overrides`` applies dotted-path settings such as
 ``{"train.epochs": 5}``, which is how the command line's flags reach a config.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,6 +102,34 @@ class DatasetConfig:
     cache_dir: str | None = None  # frozen-feature cache (None: $MOSAIC_CACHE/features)
 
 
+#: the engines ``ComputeConfig.engine`` takes
+ENGINES = ("local", "ray")
+#: what ``ComputeConfig.device`` takes (``meta``, shapes without values, is for tests)
+DEVICE_PATTERN = re.compile(r"^(auto|cpu|mps|meta|cuda(:\d+)?)$")
+
+
+def check_device(name: str) -> str:
+    """``name`` if it is a device mosaic accepts, else a ``ValueError`` listing the accepted forms."""
+    if not isinstance(name, str) or not DEVICE_PATTERN.match(name):
+        raise ValueError(f"unknown device {name!r}; use auto, cpu, cuda, cuda:N or mps")
+    return name
+
+
+@dataclass
+class ComputeConfig:
+    """Where a run's work executes; results on CPU are the same whatever is chosen here."""
+
+    device: str = "auto"  # auto (a GPU when present, resolved where the work runs), cpu, cuda, cuda:N, mps
+    half: bool = False  # frozen-encoder extraction in float16 on a CUDA GPU (enters the feature-cache key)
+    engine: str = "local"  # "local" (this process) or "ray" (training units, probes, extraction as Ray tasks)
+    ray_address: str | None = None  # Ray cluster to join (None: $RAY_ADDRESS, else a local Ray started here)
+
+    def __post_init__(self) -> None:
+        check_device(self.device)
+        if self.engine not in ENGINES:
+            raise ValueError(f"unknown engine {self.engine!r}; use {' or '.join(ENGINES)}")
+
+
 @dataclass
 class RunConfig:
     """Everything a run depends on; saved as ``config.json`` in the run directory."""
@@ -115,6 +145,7 @@ class RunConfig:
     fetch_seed: int = 0  # seeds the generated fetch commands and the trial drawn per candidate
     commands_per_fold: int = 20  # generated fetch commands per fold and level
     text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
+    compute: ComputeConfig = field(default_factory=ComputeConfig)  # device and engine (not part of the results)
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:

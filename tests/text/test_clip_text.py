@@ -1,4 +1,4 @@
-"""CLIP text encoder: tokenizer files built from open_clip's BPE, true-architecture model with random weights."""
+"""CLIP text encoder: tokenizer files built from the shipped CLIP BPE, true-architecture model with random weights."""
 
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ import dataclasses
 from typing import Any
 
 from mosaic.catalog import parse_behaviors, parse_folds
-from mosaic.config import ProbeConfig, RunConfig, TrainConfig, load_config, with_overrides
+from mosaic.config import ENGINES, ProbeConfig, RunConfig, TrainConfig, check_device, load_config, with_overrides
 from mosaic.registry import FROZEN_ENCODERS, FUSIONS, LAYOUTS, LOSSES, TEXT_ENCODERS
 
 #: argparse destination -> the config fields it sets (and how its text becomes a value)
@@ -35,6 +35,10 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "threads": (["train.threads"], int),
     "commands_per_fold": (["commands_per_fold"], int),
     "seed": (["train.seed", "probe.seed", "fetch_seed"], int),
+    "device": (["compute.device"], str),
+    "half": (["compute.half"], bool),
+    "engine": (["compute.engine"], str),
+    "ray_address": (["compute.ray_address"], str),
 }
 
 
@@ -67,6 +71,18 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     p.add_argument("--threads", type=int, help="torch threads for training (default 1; 0 = torch's default)")
     p.add_argument("--paper", action="store_true", help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512)")
     p.add_argument("--seed", type=int, help="seed of training, probes and fetch commands (default 0)")
+    add_compute_args(p)
+
+
+def add_compute_args(p: argparse.ArgumentParser) -> None:
+    """Where the work runs: ``--device``, ``--half``, ``--engine``, ``--ray-address`` (config ``compute.*``)."""
+    p.add_argument("--device", type=check_device, metavar="auto|cpu|cuda|cuda:N|mps",
+                   help="where training, probes and frozen encoders run (default auto: a GPU when present)")
+    p.add_argument("--half", action="store_true", default=None,
+                   help="frozen-encoder extraction in float16 on a CUDA GPU (training stays float32)")
+    p.add_argument("--engine", choices=ENGINES, help="local (default) or ray: units as Ray tasks (pip install "
+                   "'mosaic-multisensory[ray]')")
+    p.add_argument("--ray-address", help="Ray cluster address for --engine ray (default $RAY_ADDRESS, else local)")
 
 
 def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:

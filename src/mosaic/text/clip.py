@@ -3,13 +3,13 @@
 Weights are found as for the image tower (``mosaic.encoders.frozen.clip.resolve_clip_dir``: ``path=``,
 ``$MOSAIC_CLIP_PATH``, or the Hugging Face cache entry of ``openai/clip-vit-base-patch32``). The tokenizer is
 read from the same directory; when it has no tokenizer files, ``build_clip_tokenizer_files`` makes them from the
-BPE vocabulary bundled with ``open_clip_torch`` (read as a file: open_clip itself is never imported).
+BPE vocabulary shipped inside mosaic (``text/resources/bpe_simple_vocab_16e6.txt.gz``, OpenAI CLIP's file as
+redistributed by open_clip_torch; MIT, notices in ``LICENSE-CLIP-BPE.txt`` beside it).
 """
 
 from __future__ import annotations
 
 import gzip
-import importlib.util
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,14 +44,8 @@ def bytes_to_unicode() -> dict[int, str]:
 
 
 def bundled_bpe_path() -> Path:
-    """``open_clip/bpe_simple_vocab_16e6.txt.gz`` of the installed ``open_clip_torch``, found without importing it."""
-    spec = importlib.util.find_spec("open_clip")
-    if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError(
-            "building the CLIP tokenizer needs the BPE vocabulary of open_clip_torch: "
-            "pip install --no-deps open_clip_torch==3.3.0 (or give a CLIP directory that has tokenizer files)"
-        )
-    return Path(next(iter(spec.submodule_search_locations))) / "bpe_simple_vocab_16e6.txt.gz"
+    """CLIP's BPE vocabulary shipped with mosaic (1.3 MB; the only file mosaic needed from open_clip_torch)."""
+    return Path(__file__).parent / "resources" / "bpe_simple_vocab_16e6.txt.gz"
 
 
 def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = None) -> Path:
@@ -80,7 +74,7 @@ def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = N
 
 
 def load_clip_tokenizer(directory: str | Path) -> CLIPTokenizer:
-    """CLIP's tokenizer from ``directory``, or built from open_clip's BPE file when it has no tokenizer files."""
+    """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no tokenizer files."""
     from transformers import CLIPTokenizer
 
     directory = Path(directory)

@@ -6,6 +6,10 @@ still sees only its own training objects; the result is the same set of independ
 Each fold draws its batches and descriptions from its own random stream, so (folds of equal size, no dropout)
 a fold's model is the same whether it is trained alone or beside others; dropout masks are drawn for all
 folds at once.
+
+``device``: the inputs, the description bank, the stacked models and the temperature live there; models are
+initialised on the CPU (the same initial weights on every device) and come back to the CPU with their
+representations as numpy arrays.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from mosaic.catalog import Catalog, Fold, load_catalog
 from mosaic.config import TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
+from mosaic.devices import resolve_device, to_host
 from mosaic.models.losses import LearnableTemperature
 from mosaic.models.mosaic import MosaicModel
 from mosaic.registry import LOSSES
@@ -57,14 +62,20 @@ def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog:
 
 @torch.no_grad()
 def embed(model: MosaicModel, mods: dict[str, np.ndarray], batch: int = 1024) -> np.ndarray:
-    """Unified representations (L2-normalised) of every row, in eval mode."""
+    """Unified representations (L2-normalised) of every row, in eval mode, on the model's device."""
     model.eval()
+    device = next(model.parameters()).device
     n = next(iter(mods.values())).shape[0]
     out = []
     for i in range(0, n, batch):
-        x = {m: torch.from_numpy(np.ascontiguousarray(a[i:i + batch])) for m, a in mods.items()}
+        x = {m: torch.from_numpy(np.ascontiguousarray(a[i:i + batch])).to(device) for m, a in mods.items()}
         out.append(F.normalize(model(x), dim=-1))
-    return torch.cat(out).numpy()
+    return to_host(torch.cat(out))
+
+
+def _host_model(model: MosaicModel) -> MosaicModel:
+    """The trained model on the CPU, so results and saved state dicts do not depend on the device."""
+    return model.cpu()
 
 
 @contextmanager
@@ -96,7 +107,7 @@ class _Prepared:
 
 
 def _prepare(data: BehaviorData, folds: list[Fold], bank: np.ndarray, bank_objects: list[str],
-             config: TrainConfig, catalog: Catalog) -> _Prepared:
+             config: TrainConfig, catalog: Catalog, device: torch.device) -> _Prepared:
     pos = {o: i for i, o in enumerate(bank_objects)}
     missing = sorted(set(data.objects.tolist()) - set(pos))
     if missing:
@@ -109,20 +120,21 @@ def _prepare(data: BehaviorData, folds: list[Fold], bank: np.ndarray, bank_objec
     per_fold = [standardize_modalities(data.modalities, r) for r in fit_rows]  # training-fold statistics only
     return _Prepared(
         rngs=[np.random.default_rng([config.seed, f.index]) for f in folds],
-        groups=torch.from_numpy(np.array([pos[o] for o in data.objects])),
-        bank=torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32)),
+        groups=torch.from_numpy(np.array([pos[o] for o in data.objects])).to(device),
+        bank=torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32)).to(device),
         splits=splits, fit_rows=fit_rows, held_rows=[data.rows_of(held) for _, held in splits], per_fold=per_fold,
-        inputs={m: torch.from_numpy(np.stack([p[m] for p in per_fold])) for m in data.modalities},
+        inputs={m: torch.from_numpy(np.stack([p[m] for p in per_fold])).to(device) for m in data.modalities},
         shapes={m: tuple(a.shape[1:]) for m, a in data.modalities.items()},
     )
 
 
-def _stack_models(prep: _Prepared, folds: list[Fold], text_dim: int, config: TrainConfig):
-    """One model per fold (seeded by fold), their parameters stacked for vmap, and a meta-device skeleton."""
+def _stack_models(prep: _Prepared, folds: list[Fold], text_dim: int, config: TrainConfig, device: torch.device):
+    """One model per fold (seeded by fold, initialised on the CPU: the same weights whatever the device), moved
+    to ``device``, their parameters stacked for vmap, and a meta-device skeleton."""
     models = []
     for f in folds:
         torch.manual_seed(config.seed * 1000 + f.index)
-        models.append(MosaicModel(prep.shapes, text_dim, config.model))
+        models.append(MosaicModel(prep.shapes, text_dim, config.model).to(device))
     params, buffers = stack_module_state(models)
     return models, params, buffers, copy.deepcopy(models[0]).to("meta")
 
@@ -156,11 +168,13 @@ def train_folds(
     bank_objects: list[str],
     config: TrainConfig,
     catalog: Catalog | None = None,
+    device: str | torch.device = "cpu",
 ) -> list[TrainResult]:
     """Train one model per fold on that fold's training objects; test objects are embedded, never trained on.
 
     ``bank`` is ``(n_objects, n_descriptions, text_dim)``, row i holding ``bank_objects[i]``'s descriptions;
-    each step pairs every sample with one of its object's descriptions drawn at random.
+    each step pairs every sample with one of its object's descriptions drawn at random. ``device``: where the
+    training runs (``auto``, ``cpu``, ``cuda[:N]``, ``mps``); results come back on the CPU.
     """
     catalog = catalog or load_catalog()
     if not folds:
@@ -168,9 +182,10 @@ def train_folds(
     loss_fn = LOSSES.get(config.loss)
     if config.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
-    prep = _prepare(data, folds, bank, bank_objects, config, catalog)
-    models, params, buffers, base = _stack_models(prep, folds, bank.shape[-1], config)
-    temperature = LearnableTemperature(config.init_temperature, n=len(folds))
+    dev = resolve_device(device)
+    prep = _prepare(data, folds, bank, bank_objects, config, catalog, dev)
+    models, params, buffers, base = _stack_models(prep, folds, bank.shape[-1], config, dev)
+    temperature = LearnableTemperature(config.init_temperature, n=len(folds)).to(dev)
     opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
                              {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr)
 
@@ -178,13 +193,13 @@ def train_folds(
         return loss_fn(functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=temperature.max_scale))
 
     step_loss = vmap(member_loss, randomness="different")
-    ar = torch.arange(len(folds))[:, None]
+    ar = torch.arange(len(folds), device=dev)[:, None]
 
     def batch_loss(idx: np.ndarray, desc: np.ndarray) -> torch.Tensor:
-        it = torch.from_numpy(idx)
+        it = torch.from_numpy(idx).to(dev)
         x = {m: a[ar, it] for m, a in prep.inputs.items()}
         g = prep.groups[it]
-        return step_loss(params, buffers, x, prep.bank[g, torch.from_numpy(desc)], g, temperature.log_scale)
+        return step_loss(params, buffers, x, prep.bank[g, torch.from_numpy(desc).to(dev)], g, temperature.log_scale)
 
     n_desc = bank.shape[1]
     n_max = max(len(r) for r in prep.fit_rows)
@@ -203,20 +218,20 @@ def train_folds(
                   for g, r in zip(prep.rngs, prep.fit_rows, strict=True)]
         order = np.stack(orders, axis=1)  # (steps, E, B)
         descs = np.stack([g.integers(0, n_desc, (steps, bsz)) for g in prep.rngs], axis=1)  # (steps, E, B)
-        totals = torch.zeros(len(folds))
+        totals = torch.zeros(len(folds), device=dev)
         for s in range(steps):
             losses = batch_loss(order[s], descs[s])
             opt.zero_grad(set_to_none=True)
             losses.sum().backward()
             opt.step()
             totals += losses.detach()
-        temps = temperature.temperature()
-        rows = [{"epoch": epoch + 1, "train_loss": float(totals[e] / steps), "temperature": temps[e]}
-                for e in range(len(folds))]
+        temps = to_host(1.0 / temperature().detach()).tolist()  # one device -> host copy per epoch
+        mean_loss = to_host(totals / steps).tolist()
+        rows = [{"epoch": epoch + 1, "train_loss": mean_loss[e], "temperature": temps[e]} for e in range(len(folds))]
         if has_val:
             base.eval()
             with torch.no_grad(), _no_mha_fastpath():
-                val = batch_loss(val_idx, val_desc).numpy()
+                val = to_host(batch_loss(val_idx, val_desc))
             for e in range(len(folds)):
                 rows[e]["val_loss"] = float(val[e])
             stopping.update(epoch + 1, val, {**params, **buffers})
@@ -235,14 +250,16 @@ def _assemble(folds: list[Fold], models: list[MosaicModel], state: dict[str, tor
     for e, (f, model) in enumerate(zip(folds, models, strict=True)):
         model.load_state_dict(stopping.best_state[e] or {k: v[e].detach() for k, v in state.items()})
         at = history[e][(stopping.best_epoch[e] or len(history[e])) - 1]
+        reps = embed(model, prep.per_fold[e])
         results.append(TrainResult(
-            fold=f.index, model=model, reps=embed(model, prep.per_fold[e]), history=history[e],
+            fold=f.index, model=_host_model(model), reps=reps, history=history[e],
             best_epoch=stopping.best_epoch[e], holdout=prep.splits[e][1], temperature=at["temperature"],
         ))
     return results
 
 
 def train_behavior(data: BehaviorData, fold: Fold, bank: np.ndarray, bank_objects: list[str],
-                   config: TrainConfig, catalog: Catalog | None = None) -> TrainResult:
+                   config: TrainConfig, catalog: Catalog | None = None,
+                   device: str | torch.device = "cpu") -> TrainResult:
     """One fold's model (see ``train_folds``)."""
-    return train_folds(data, [fold], bank, bank_objects, config, catalog)[0]
+    return train_folds(data, [fold], bank, bank_objects, config, catalog, device)[0]
