@@ -2,9 +2,9 @@
 
 ``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a ``TrainConfig``
 (with its ``ModelConfig``), a ``ProbeConfig`` and a ``ComputeConfig`` (where it runs: device, engine; never what
-it computes, so a run trained on one machine resumes on another). Unknown keys are refused wherever a config is read, so a
-typo or a file from another version is an error, not a silently ignored setting. ``load_config`` reads YAML or
-JSON (a bare config, or a run's ``config.json``); ``with_overrides`` applies dotted-path settings such as
+it computes, so a run trained on one machine resumes on another). Unknown keys are refused wherever a config is
+read, so a typo or a file from another version is an error, not a silently ignored setting. ``load_config`` reads
+YAML or JSON (a bare config, or a run's ``config.json``); ``with_overrides`` applies dotted-path settings such as
 ``{"train.epochs": 5}``, which is how the command line's flags reach a config.
 """
 

@@ -11,12 +11,14 @@ import sys
 import time
 from pathlib import Path
 
-import torch
+import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import check_behavior, get_fold, load_catalog
+from mosaic.catalog import Fold, check_behavior, get_fold, load_catalog
 from mosaic.config import RunConfig, TrainConfig
+from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.loading import load_dataset
+from mosaic.engines import make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.registry import FUSIONS
 from mosaic.rundir import RunDir, method_of_fusion, write_run_config
@@ -24,7 +26,7 @@ from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
 from mosaic.training.text_targets import description_bank
-from mosaic.training.trainer import train_folds
+from mosaic.training.trainer import TrainResult, train_folds
 
 
 def _log(msg: str) -> None:
@@ -66,24 +68,34 @@ def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
     if not todo:
         return run
     needed = sorted({t[2] for t in todo})
-    data = load_dataset(cfg.dataset, needed, progress=progress)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
+    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device)
     banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
-    bar = tqdm(todo, desc="training", unit="model set", disable=not progress, file=sys.stderr)
-    threads = torch.get_num_threads()
-    if cfg.train.threads:
-        torch.set_num_threads(cfg.train.threads)
-    try:
-        for method, tc, b, missing in bar:
-            bar.set_postfix_str(f"{method} {b} folds {[f.index for f in missing]}")
-            for r in train_folds(data[b], missing, banks[b], catalog.names, tc, catalog):
-                info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
-                        "temperature": r.temperature, "modalities": data[b].modality_names}
-                run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(),
-                              info)
-    finally:
-        torch.set_num_threads(threads)
+    engine = make_engine(cfg.compute)
+    shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
+    calls = [(*shared[b], missing, catalog.names, tc, cfg.compute.device) for _m, tc, b, missing in todo]
+    bar = tqdm(total=len(todo), desc="training", unit="model set", disable=not progress, file=sys.stderr)
+    for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
+        method, _tc, b, missing = todo[i]  # saved as each unit finishes: a stopped run keeps what is done
+        bar.set_postfix_str(f"{method} {b} folds {[f.index for f in missing]}")
+        for r in results:
+            info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
+                    "temperature": r.temperature, "modalities": data[b].modality_names}
+            run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info)
+        bar.update()
+    bar.close()
     return run
+
+
+def train_unit(data: BehaviorData, bank: np.ndarray, folds: list[Fold], bank_objects: list[str], tc: TrainConfig,
+               device: str) -> list[TrainResult]:
+    """One training unit, (fusion, behavior) with its folds vmapped: what every engine runs, in any process.
+
+    It sets its own torch threads and every fold seeds itself, so a unit gives the same models in this
+    process and on a Ray worker; ``device`` (``auto`` too) is resolved where it runs.
+    """
+    with torch_threads(tc.threads):
+        return train_folds(data, folds, bank, bank_objects, tc, device=device)
 
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:

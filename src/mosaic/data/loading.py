@@ -8,12 +8,13 @@ path (resampling, frozen encoders behind the feature cache).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from mosaic.catalog import Catalog
-from mosaic.config import DatasetConfig
+from mosaic.config import ComputeConfig, DatasetConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.layouts.recordings import RecordingSet
 from mosaic.paths import DataMissingError, resolve_data_dir
@@ -33,9 +34,16 @@ class Layout:
 
 
 def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, catalog: Catalog | None = None,
-                 progress: bool = True) -> dict[str, BehaviorData]:
-    """``{behavior: BehaviorData}`` of the dataset ``config`` describes (all its behaviors by default)."""
-    return LAYOUTS.get(config.layout).load(config, behaviors, catalog, progress)
+                 progress: bool = True, compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
+    """``{behavior: BehaviorData}`` of the dataset ``config`` describes (all its behaviors by default).
+
+    ``compute`` (device, engine) reaches the layouts whose loader takes it (the recording layouts, whose frozen
+    encoders run there); a layout registered without it loads as before.
+    """
+    load = LAYOUTS.get(config.layout).load
+    if compute is not None and "compute" in inspect.signature(load).parameters:
+        return load(config, behaviors, catalog, progress, compute=compute)
+    return load(config, behaviors, catalog, progress)
 
 
 def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
@@ -90,14 +98,18 @@ def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | Non
 
 
 def _recordings_layout(name: str) -> Layout:
-    def load(config: DatasetConfig, behaviors, catalog, progress) -> dict[str, BehaviorData]:
+    def load(config: DatasetConfig, behaviors, catalog, progress,
+             compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
         from mosaic.data.raw.extract import ExtractOptions, extract
+        from mosaic.engines import make_engine
 
+        compute = compute or ComputeConfig(device="cpu")
         rs = open_recordings(name, config.root, catalog)
         opts = ExtractOptions(vision_params=dict(config.vision_params), audio_params=dict(config.audio_params),
-                              antialias=config.antialias, batch_size=config.batch_size, progress=progress)
+                              antialias=config.antialias, batch_size=config.batch_size, progress=progress,
+                              device=compute.device, half=compute.half)
         return extract(rs, behaviors, config.vision_encoder, config.audio_encoder, config.cache_dir, opts,
-                       config.vision_options, config.audio_options)
+                       config.vision_options, config.audio_options, engine=make_engine(compute))
 
     def check(data) -> tuple[dict, int]:
         from mosaic.data.check import check_dataset_dir

@@ -8,17 +8,32 @@ from math import gcd
 import numpy as np
 import torch
 
+from mosaic.devices import resolve_device, to_host, uses_half
 
-def run_batched(fn: Callable[[torch.Tensor], torch.Tensor], batch: np.ndarray, batch_size: int) -> np.ndarray:
-    """``fn`` over ``batch`` in chunks, under ``torch.inference_mode``; ``(N, dim)`` float32."""
+
+def run_batched(fn: Callable[[torch.Tensor], torch.Tensor], batch: np.ndarray, batch_size: int,
+                device: str | torch.device = "cpu", half: bool = False) -> np.ndarray:
+    """``fn`` over ``batch`` in chunks of ``batch_size`` on ``device`` (each chunk copied there, in float16 when
+    ``half``), under ``torch.inference_mode``; ``(N, dim)`` float32 on the CPU."""
     x = torch.as_tensor(np.ascontiguousarray(batch, dtype=np.float32))
     outs = []
     with torch.inference_mode():
         for i in range(0, x.shape[0], batch_size):
-            outs.append(fn(x[i:i + batch_size]).float().cpu().numpy())
+            chunk = x[i:i + batch_size].to(device)
+            outs.append(to_host(fn(chunk.half() if half else chunk).float()))
     if not outs:
         raise ValueError("encode got an empty batch")
     return np.concatenate(outs).astype(np.float32)
+
+
+def place(model: torch.nn.Module, device: str | torch.device, half: bool) -> tuple[torch.device, bool]:
+    """Move a frozen network to ``device`` (float16 when ``half`` and it is a CUDA GPU) -> (device, half used)."""
+    dev = resolve_device(device)
+    use_half = uses_half(dev, half)
+    model.to(dev)
+    if use_half:
+        model.half()
+    return dev, use_half
 
 
 def image_batch(x: np.ndarray) -> torch.Tensor:

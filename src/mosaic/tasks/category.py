@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, get_fold, load_catalog
-from mosaic.config import ProbeConfig
+from mosaic.config import ComputeConfig, ProbeConfig
+from mosaic.engines import make_engine, wants_gpu
 from mosaic.rundir import RunDir, load_run_config
 from mosaic.tasks.probe import fit_probes, predict_proba
 
@@ -31,6 +32,7 @@ class FoldPrediction:
 def probe_folds(
     reps: list[np.ndarray], labels: np.ndarray, keys: list[tuple[str, int]],
     train_rows: list[np.ndarray], test_rows: list[np.ndarray], n_classes: int, config: ProbeConfig,
+    device: str = "cpu",
 ) -> list[FoldPrediction]:
     """Fit one probe per fold on its training rows (representations standardised with training statistics)."""
     xs_train, xs_test = [], []
@@ -38,7 +40,7 @@ def probe_folds(
         mu, sd = r[tr].mean(0), r[tr].std(0) + 1e-6
         xs_train.append((r[tr] - mu) / sd)
         xs_test.append((r[te] - mu) / sd)
-    probe = fit_probes(xs_train, [labels[tr] for tr in train_rows], n_classes, config)
+    probe = fit_probes(xs_train, [labels[tr] for tr in train_rows], n_classes, config, device)
     p_train = predict_proba(probe, xs_train)
     p_test = predict_proba(probe, xs_test)
     out = []
@@ -48,6 +50,18 @@ def probe_folds(
             train_accuracy=float((p_train[i].argmax(1) == labels[tr]).mean()),
         ))
     return out
+
+
+def _probe_call(run: RunDir, method: str, folds: list[int], behavior: str, catalog, config: ProbeConfig,
+                device: str) -> tuple:
+    """The arguments of ``probe_folds`` for one (method, behavior): representations, labels, rows per fold."""
+    loaded = [run.load_unit(method, k, behavior) for k in folds]
+    objects = loaded[0][0]
+    keys = list(zip(objects.tolist(), loaded[0][1].tolist(), strict=True))
+    labels = np.array([catalog.category_index(o) for o in objects])
+    fl = [get_fold(k, catalog) for k in folds]
+    return ([x[2] for x in loaded], labels, keys, [np.flatnonzero(np.isin(objects, f.train)) for f in fl],
+            [np.flatnonzero(np.isin(objects, f.test)) for f in fl], len(catalog.categories), config, device)
 
 
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
@@ -79,11 +93,14 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
 
 
 def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
-                      probe_config: ProbeConfig | None = None) -> list[dict]:
+                      probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None) -> list[dict]:
     """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
-    ``RUN/results/category*.{json,csv}``."""
+    ``RUN/results/category*.{json,csv}``. ``compute`` (default: the run's): the device and engine of the probes,
+    one task per behavior."""
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
+    compute = compute or cfg.compute
+    engine = make_engine(compute)
     catalog = load_catalog()
     probes = probes or cfg.probes
     base = probe_config or cfg.probe
@@ -96,17 +113,10 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
             continue
         for kind in probes:
             pc = dataclasses.replace(base, kind=kind)
-            preds: dict[str, list[FoldPrediction]] = {}
+            calls = [_probe_call(run, method, folds, b, catalog, pc, compute.device) for b in behaviors]
+            done = dict(engine.map(probe_folds, calls, gpu=wants_gpu(compute)))
+            preds = {b: done[i] for i, b in enumerate(behaviors)}
             for b in behaviors:
-                loaded = [run.load_unit(method, k, b) for k in folds]
-                objects = loaded[0][0]
-                keys = list(zip(objects.tolist(), loaded[0][1].tolist(), strict=True))
-                labels = np.array([catalog.category_index(o) for o in objects])
-                fl = [get_fold(k, catalog) for k in folds]
-                preds[b] = probe_folds([x[2] for x in loaded], labels, keys,
-                                       [np.flatnonzero(np.isin(objects, f.train)) for f in fl],
-                                       [np.flatnonzero(np.isin(objects, f.test)) for f in fl],
-                                       len(catalog.categories), pc)
                 rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
             inter = [b for b in behaviors if b in INTERACTIVE_BEHAVIORS]
             if inter:

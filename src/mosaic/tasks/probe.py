@@ -1,4 +1,8 @@
-"""Small classifiers on frozen representations, trained for several folds at once (batched weights)."""
+"""Small classifiers on frozen representations, trained for several folds at once (batched weights).
+
+``device``: probes are initialised on the CPU (the same weights everywhere), then trained there; probabilities
+come back as CPU numpy arrays.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mosaic.config import ProbeConfig
+from mosaic.devices import resolve_device, to_host
 
 #: the probe kinds ``ProbeConfig.kind`` takes
 PROBES = ("mlp", "linear")
@@ -38,7 +43,8 @@ class BatchedProbe(nn.Module):
 
 
 def fit_probes(
-    xs: list[np.ndarray], ys: list[np.ndarray], n_classes: int, config: ProbeConfig
+    xs: list[np.ndarray], ys: list[np.ndarray], n_classes: int, config: ProbeConfig,
+    device: str | torch.device = "cpu",
 ) -> BatchedProbe:
     """One probe per (x, y) pair, trained together; each sees only its own rows."""
     if config.kind not in PROBES:
@@ -46,18 +52,20 @@ def fit_probes(
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     e, d = len(xs), xs[0].shape[1]
-    probe = BatchedProbe(e, d, n_classes, config.hidden if config.kind == "mlp" else None)
+    dev = resolve_device(device)
+    probe = BatchedProbe(e, d, n_classes, config.hidden if config.kind == "mlp" else None).to(dev)
     opt = torch.optim.Adam(probe.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     n_max = max(len(x) for x in xs)
     bsz = min(config.batch_size, min(len(x) for x in xs))
     steps = max(1, math.ceil(n_max / bsz))
-    xt = [torch.from_numpy(np.asarray(x, np.float32)) for x in xs]
-    yt = [torch.from_numpy(np.asarray(y, np.int64)) for y in ys]
+    xt = [torch.from_numpy(np.asarray(x, np.float32)).to(dev) for x in xs]
+    yt = [torch.from_numpy(np.asarray(y, np.int64)).to(dev) for y in ys]
     for _ in range(config.epochs):
         order = [np.resize(rng.permutation(len(x)), steps * bsz).reshape(steps, bsz) for x in xs]
         for s in range(steps):
-            xb = torch.stack([xt[i][order[i][s]] for i in range(e)])
-            yb = torch.stack([yt[i][order[i][s]] for i in range(e)])
+            idx = [torch.from_numpy(order[i][s]).to(dev) for i in range(e)]
+            xb = torch.stack([xt[i][idx[i]] for i in range(e)])
+            yb = torch.stack([yt[i][idx[i]] for i in range(e)])
             loss = F.cross_entropy(probe(xb).flatten(0, 1), yb.flatten())
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -67,9 +75,10 @@ def fit_probes(
 
 @torch.no_grad()
 def predict_proba(probe: BatchedProbe, xs: list[np.ndarray]) -> list[np.ndarray]:
-    """Class probabilities of each probe on its own rows."""
+    """Class probabilities of each probe on its own rows (computed on the probe's device, returned on the CPU)."""
+    dev = probe.weights[0].device
     out = []
     for i, x in enumerate(xs):  # rows differ in number per probe: one probe at a time
-        logits = probe(torch.from_numpy(np.asarray(x, np.float32))[None], slice(i, i + 1))[0]
-        out.append(torch.softmax(logits, dim=-1).numpy())
+        logits = probe(torch.from_numpy(np.asarray(x, np.float32)).to(dev)[None], slice(i, i + 1))[0]
+        out.append(to_host(torch.softmax(logits, dim=-1)))
     return out

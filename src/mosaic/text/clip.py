@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from mosaic.devices import to_host
 from mosaic.encoders.frozen.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
 from mosaic.encoders.weights import sha256_of_files
 from mosaic.paths import user_cache_dir
@@ -89,8 +90,10 @@ class ClipTextEncoder:
     """Frozen CLIP text tower: texts -> L2-normalised projected embeddings ``(N, 512)``."""
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
-                 batch_size: int = 256) -> None:
+                 batch_size: int = 256, device: str = "cpu") -> None:
         from transformers import CLIPTextModelWithProjection
+
+        from mosaic.devices import resolve_device
 
         directory = resolve_clip_dir(path, model_id, cache_dir)
         self.weights_hash = sha256_of_files(weight_files(directory))
@@ -100,6 +103,8 @@ class ClipTextEncoder:
         self.max_length = min(CONTEXT_LENGTH, int(self.model.config.max_position_embeddings))
         self.id = f"clip-vit-b32:{self.weights_hash[:12]}"
         self.batch_size = batch_size
+        self.device = resolve_device(device)
+        self.model.to(self.device)
 
     def tokenize(self, texts: list[str]) -> dict[str, torch.Tensor]:
         """``input_ids``/``attention_mask`` padded to the longest text, truncated to 77 tokens."""
@@ -113,6 +118,6 @@ class ClipTextEncoder:
         with torch.inference_mode():
             for i in range(0, len(texts), self.batch_size):
                 tok = self.tokenize(texts[i:i + self.batch_size])
-                out.append(self.model(input_ids=tok["input_ids"], attention_mask=tok["attention_mask"])
-                           .text_embeds.float().numpy())
+                ids, mask = tok["input_ids"].to(self.device), tok["attention_mask"].to(self.device)
+                out.append(to_host(self.model(input_ids=ids, attention_mask=mask).text_embeds.float()))
         return normalise(np.concatenate(out))

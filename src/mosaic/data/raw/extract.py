@@ -36,6 +36,8 @@ class ExtractOptions:
     antialias: bool = True
     batch_size: int = 64
     progress: bool = True
+    device: str = "cpu"  # where the frozen encoders run (not in the keys: float32 results agree across devices)
+    half: bool = False  # float16 on a CUDA GPU (in the keys, as "precision", when it is used)
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -75,15 +77,21 @@ class _Batcher:
         self.items, self.rows = [], 0
 
 
+def _precision(enc: FrozenEncoder) -> dict[str, str]:
+    """``{"precision": "float16"}`` for an encoder running in half precision: its features differ, so do its keys
+    (float32 keys stay as they were)."""
+    return {"precision": "float16"} if getattr(enc, "half", False) else {}
+
+
 def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions) -> CacheKey:
     params = {"frames": timing.video_frames, "antialias": opts.antialias, "resample": "linear-centre",
-              "preprocess": opts.vision_params}
+              "preprocess": opts.vision_params, **_precision(enc)}
     return CacheKey(enc.id, enc.weights_hash, params, trial.sources["vision"].identity)
 
 
 def audio_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions) -> CacheKey:
     params = {"samples": timing.audio_samples, "sample_rate": timing.audio_rate, "antialias": opts.antialias,
-              "resample": "linear-centre", "mono": "mean", "preprocess": opts.audio_params}
+              "resample": "linear-centre", "mono": "mean", "preprocess": opts.audio_params, **_precision(enc)}
     return CacheKey(enc.id, enc.weights_hash, params, trial.sources["audio"].identity)
 
 
@@ -232,21 +240,42 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
     return assemble(behavior, [(t.object, t.trial) for t in kept], rows, shapes, report)
 
 
+def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | FrozenEncoder,
+              audio_encoder: str | FrozenEncoder, opts: ExtractOptions, vision_options: dict | None,
+              audio_options: dict | None) -> dict[str, FrozenEncoder]:
+    """The frozen encoders ``behaviors`` need, built on ``opts.device`` (instances are used as given)."""
+    needs = {m for b in behaviors for m in rs.modalities(b)}
+    chosen = {"vision": (vision_encoder, vision_options), "audio": (audio_encoder, audio_options)}
+    return {m: enc if not isinstance(enc, str) else load_frozen_encoder(enc, m, opts.device, opts.half, **(o or {}))
+            for m, (enc, o) in chosen.items() if m in needs}
+
+
+def extract_one(rs: RecordingSet, behavior: str, vision_encoder: str, audio_encoder: str,
+                cache_dir: str | Path | None, opts: ExtractOptions, vision_options: dict | None,
+                audio_options: dict | None) -> BehaviorData:
+    """One behavior with its own encoders and cache handle: what a Ray task runs (on the worker's device)."""
+    encoders = _encoders(rs, [behavior], vision_encoder, audio_encoder, opts, vision_options, audio_options)
+    return extract_behavior(rs, behavior, encoders, FeatureCache(cache_dir), opts)
+
+
 def extract(rs: RecordingSet, behaviors: list[str] | None = None, vision_encoder: str | FrozenEncoder =
             "efficientnet-lite0", audio_encoder: str | FrozenEncoder = "aisfx", cache_dir: str | Path | None = None,
             opts: ExtractOptions | None = None, vision_options: dict | None = None,
-            audio_options: dict | None = None) -> dict[str, BehaviorData]:
-    """``{behavior: BehaviorData}`` of a dataset in any raw layout, frozen features from (and into) the cache."""
+            audio_options: dict | None = None, engine: Any = None) -> dict[str, BehaviorData]:
+    """``{behavior: BehaviorData}`` of a dataset in any raw layout, frozen features from (and into) the cache.
+
+    ``engine`` (a ``mosaic.engines`` engine other than the local one): one task per behavior, each building its
+    encoders where it runs; the cache folder must then be one every worker can reach (a shared file system).
+    """
     opts = opts or ExtractOptions()
     chosen = rs.select(behaviors)
-    needs = {m for b in chosen for m in rs.modalities(b)}
-    encoders: dict[str, FrozenEncoder] = {}
-    if "vision" in needs:
-        encoders["vision"] = (vision_encoder if not isinstance(vision_encoder, str)
-                              else load_frozen_encoder(vision_encoder, "vision", **(vision_options or {})))
-    if "audio" in needs:
-        encoders["audio"] = (audio_encoder if not isinstance(audio_encoder, str)
-                             else load_frozen_encoder(audio_encoder, "audio", **(audio_options or {})))
+    if engine is not None and engine.name != "local" and isinstance(vision_encoder, str) \
+            and isinstance(audio_encoder, str):
+        calls = [(rs, b, vision_encoder, audio_encoder, cache_dir, opts, vision_options, audio_options)
+                 for b in chosen]
+        done = dict(engine.map(extract_one, calls, gpu=opts.device not in ("cpu", "meta")))
+        return {b: done[i] for i, b in enumerate(chosen)}
+    encoders = _encoders(rs, chosen, vision_encoder, audio_encoder, opts, vision_options, audio_options)
     cache = FeatureCache(cache_dir)
     out = {b: extract_behavior(rs, b, encoders, cache, opts) for b in chosen}
     if opts.progress:

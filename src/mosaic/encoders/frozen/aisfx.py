@@ -1,7 +1,14 @@
 """aiSFX sound-effects embeddings (Ma et al., ISMIR 2022; 512-d): the default offline audio encoder.
 
-Network and weights come from the ``aisfx`` package (``EmbeddingNet('max', 3, 1, 64)`` of its best
-"X-Sequential-CE" checkpoint). The front end re-implements aisfx's librosa spectrogram in numpy: audio at
+The network is aisfx's ``EmbeddingNet('max', 3, 1, 64)`` (itself the DCASE cross-task baseline CNN), written
+here with the same parameter names and operations (aisfx is CC BY 4.0, (c) 2022 A. B. Ma and A. Lerch; notice
+in ``LICENSE-aisfx.txt`` beside this file), so aisfx's code is never imported. The weights, its best
+"X-Sequential-CE" checkpoint (19 MB), are read from ``weights=FILE``, else ``$MOSAIC_AISFX_WEIGHTS``, else the
+installed ``aisfx`` package's ``models/checkpoint.pth``. aisfx pins numpy==1.23 / librosa==0.9.2, which no
+current environment can satisfy beside mosaic, so it is installed without its requirements:
+``pip install --no-deps aisfx==0.1.2`` (install.sh does it).
+
+The front end re-implements aisfx's librosa spectrogram in numpy: audio at
 44.1 kHz, peak-normalised, STFT 2048/1024 (Hann, centred, zero padding), power, 96 HTK mel bands (0-22050 Hz,
 each filter summing to 1), ``log10(1e4 * mel + 1)``, divided by the paper's maximum 9.4578 ("original" norm).
 
@@ -15,12 +22,15 @@ edge effects.
 from __future__ import annotations
 
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
+from torch import nn
 
-from mosaic.encoders.batching import audio_batch, run_batched
+from mosaic.encoders.batching import audio_batch, place, run_batched
 from mosaic.encoders.weights import WeightsFileError, sha256_of_files
 
 SAMPLE_RATE = 44100
@@ -28,14 +38,60 @@ N_FFT, HOP = 2048, 1024
 N_MELS, F_MIN, F_MAX = 96, 0.0, 22050.0
 SPEC_MAX = 9.457798957824707  # aisfx spectrogram_normalize(spec_norm="original"): (spec - 0) / (max - 0)
 BLOCK_FRAMES = 100  # aisfx EMB_BLOCK_LENGTH
+WEIGHTS_ENV = "MOSAIC_AISFX_WEIGHTS"
+INSTALL_HINT = ("pip install --no-deps aisfx==0.1.2 (mosaic reads only its checkpoint file; --no-deps because "
+                "its pins numpy==1.23 / librosa==0.9.2 cannot be met beside mosaic)")
 
 
 def packaged_checkpoint_path() -> Path:
     """``aisfx/models/checkpoint.pth`` inside the installed package, found without importing it."""
     spec = importlib.util.find_spec("aisfx")
     if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError("the aisfx encoder needs the aisfx package: pip install --no-deps aisfx==0.1.2")
+        raise ModuleNotFoundError(f"the aisfx audio encoder needs the aisfx weights: {INSTALL_HINT}, or set "
+                                  f"${WEIGHTS_ENV}=FILE, or choose another --audio-encoder (e.g. wav2clip)")
     return Path(next(iter(spec.submodule_search_locations))) / "models" / "checkpoint.pth"
+
+
+def default_checkpoint_path() -> Path:
+    """``$MOSAIC_AISFX_WEIGHTS``, else the checkpoint inside the installed aisfx package."""
+    env = os.environ.get(WEIGHTS_ENV)
+    return Path(env) if env else packaged_checkpoint_path()
+
+
+class ConvBlock(nn.Module):
+    """Two 3x3 convolutions (no bias) with batch norm and ReLU, then max pooling (aisfx ``ConvBlock``)."""
+
+    def __init__(self, in_channels: int, out_channels: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, out_channels, (3, 3), (1, 1), (1, 1), bias=False)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, (3, 3), (1, 1), (1, 1), bias=False)
+        self.bn1 = nn.BatchNorm2d(out_channels)
+        self.bn2 = nn.BatchNorm2d(out_channels)
+
+    def forward(self, x: torch.Tensor, pool: tuple[int, int]) -> torch.Tensor:
+        x = F.relu_(self.bn1(self.conv1(x)))
+        x = F.relu_(self.bn2(self.conv2(x)))
+        return F.max_pool2d(x, kernel_size=pool)
+
+
+class EmbeddingNet(nn.Module):
+    """aisfx ``EmbeddingNet('max', 3, 1, 64)``: ``(N, frames, mels)`` -> ``(N, 512)``, mean over mels then max
+    over time of the last block."""
+
+    def __init__(self, width: int = 64) -> None:
+        super().__init__()
+        self.conv_block1 = ConvBlock(1, width)
+        self.conv_block2 = ConvBlock(width, width * 2)
+        self.conv_block3 = ConvBlock(width * 2, width * 4)
+        self.conv_block4 = ConvBlock(width * 4, width * 8)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.unsqueeze(1)
+        x = self.conv_block1(x, (2, 2))
+        x = self.conv_block2(x, (2, 2))
+        x = self.conv_block3(x, (2, 2))
+        x = self.conv_block4(x, (1, 1))
+        return x.mean(dim=3).max(dim=2)[0]
 
 
 def load_aisfx_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
@@ -115,16 +171,16 @@ class AisfxEncoder:
     modality = "audio"
     dim = 512
 
-    def __init__(self, weights: str | Path | None = None, batch_size: int = 16) -> None:
-        from aisfx.models.cnn2d import EmbeddingNet
-
-        path = Path(weights) if weights else packaged_checkpoint_path()
-        self.model = EmbeddingNet("max", 3, 1, 64)
+    def __init__(self, weights: str | Path | None = None, batch_size: int = 16,
+                 device: str = "cpu", half: bool = False) -> None:
+        path = Path(weights) if weights else default_checkpoint_path()
+        self.model = EmbeddingNet()
         try:
             self.model.load_state_dict(load_aisfx_checkpoint(path))
         except RuntimeError as e:
             raise ValueError(f"{path}: not an aisfx EmbeddingNet checkpoint: {e}") from e
         self.model.eval().requires_grad_(False)
+        self.device, self.half = place(self.model, device, half)
         self.weights_path = path
         self.weights_hash = sha256_of_files([path])
         self.batch_size = batch_size
@@ -135,4 +191,4 @@ class AisfxEncoder:
 
     def encode(self, batch: np.ndarray) -> np.ndarray:
         """``(N, frames, 96)`` spectrograms -> ``(N, 512)`` float32."""
-        return run_batched(self.model, batch, self.batch_size)
+        return run_batched(self.model, batch, self.batch_size, self.device, self.half)

@@ -6,6 +6,7 @@ A frozen encoder runs once per frame / clip, ahead of training; its outputs are 
 
 from __future__ import annotations
 
+import inspect
 from typing import Protocol
 
 import numpy as np
@@ -24,11 +25,22 @@ class FrozenEncoder(Protocol):
     def encode(self, batch: np.ndarray) -> np.ndarray: ...
 
 
-def load_frozen_encoder(name: str, modality: str, **options) -> FrozenEncoder:
-    """The registered frozen encoder ``name``, checked to encode ``modality`` ("vision" or "audio")."""
+def load_frozen_encoder(name: str, modality: str, device: str = "cpu", half: bool = False,
+                        **options) -> FrozenEncoder:
+    """The registered frozen encoder ``name``, checked to encode ``modality`` ("vision" or "audio").
+
+    ``device`` / ``half`` reach the encoders that take them (every built-in one); an encoder registered without
+    them runs where it chooses.
+    """
     from mosaic.registry import FROZEN_ENCODERS
 
-    enc = FROZEN_ENCODERS.create(name, **options)
+    cls = FROZEN_ENCODERS.get(name)
+    try:
+        params = inspect.signature(cls).parameters
+    except (TypeError, ValueError):  # a builtin or C callable: no signature to read
+        params = {}
+    placement = {k: v for k, v in (("device", device), ("half", half)) if k in params}
+    enc = FROZEN_ENCODERS.create(name, **placement, **options)
     if enc.modality != modality:
         raise ValueError(f"frozen encoder {name!r} encodes {enc.modality}, not {modality}")
     return enc

@@ -18,7 +18,7 @@ from typing import TypeVar
 import numpy as np
 import torch
 
-from mosaic.encoders.batching import image_batch, resize_center_crop, run_batched
+from mosaic.encoders.batching import image_batch, place, resize_center_crop, run_batched
 from mosaic.encoders.weights import sha256_of_files, sha256_of_state_dict
 
 MODEL_ID = "openai/clip-vit-base-patch32"
@@ -109,7 +109,8 @@ class ClipVisionEncoder:
     modality = "vision"
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
-                 random_init: bool = False, seed: int = 0, batch_size: int = 32) -> None:
+                 random_init: bool = False, seed: int = 0, batch_size: int = 32,
+                 device: str = "cpu", half: bool = False) -> None:
         from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
 
         if random_init:  # tests and demos: the true ViT-B/32 architecture (config defaults), seeded random weights
@@ -125,6 +126,7 @@ class ClipVisionEncoder:
             self.weights_path = directory
             self.weights_hash = sha256_of_files(files)
         self.model.eval().requires_grad_(False)
+        self.device, self.half = place(self.model, device, half)
         self.dim = int(self.model.config.projection_dim)
         self.batch_size = batch_size
         self._mean = torch.tensor(CLIP_MEAN).view(1, 3, 1, 1)
@@ -140,4 +142,4 @@ class ClipVisionEncoder:
 
     def encode(self, batch: np.ndarray) -> np.ndarray:
         """``(N, 3, 224, 224)`` preprocessed frames -> ``(N, 512)`` float32."""
-        return run_batched(self._embed, batch, self.batch_size)
+        return run_batched(self._embed, batch, self.batch_size, self.device, self.half)

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mosaic.encoders.batching import audio_batch, run_batched
+from mosaic.encoders.batching import audio_batch, place, run_batched
 from mosaic.encoders.trainable.resnet import ResNet18Trunk
 from mosaic.encoders.weights import load_weights_file, sha256_of_files, sha256_of_state_dict
 from mosaic.paths import user_cache_dir
@@ -110,7 +110,8 @@ class Wav2ClipEncoder:
     dim = 512
 
     def __init__(self, path: str | Path | None = None, transform: bool = True, random_init: bool = False,
-                 seed: int = 0, batch_size: int = 16) -> None:
+                 seed: int = 0, batch_size: int = 16,
+                 device: str = "cpu", half: bool = False) -> None:
         if random_init:  # tests and demos: the true architecture with seeded random weights
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
@@ -133,6 +134,7 @@ class Wav2ClipEncoder:
         if not transform:
             self.id = "wav2clip-encoder"
         self.model.eval().requires_grad_(False)
+        self.device, self.half = place(self.model, device, half)
         self.batch_size = batch_size
 
     def preprocess(self, x: np.ndarray, *, sample_rate: int) -> np.ndarray:
@@ -144,4 +146,4 @@ class Wav2ClipEncoder:
 
     def encode(self, batch: np.ndarray) -> np.ndarray:
         """``(N, S)`` 16 kHz waveforms -> ``(N, 512)`` float32."""
-        return run_batched(self.model, batch, self.batch_size)
+        return run_batched(self.model, batch, self.batch_size, self.device, self.half)

@@ -1,0 +1,92 @@
+"""Engines: a Ray run equals the local run bit for bit, done units are not resubmitted, a killed worker's task is
+retried, and a missing Ray says which extra to install. Ray runs locally, started here with 2 CPUs."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pytest
+import ray
+import ray.cloudpickle
+
+from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
+from mosaic.engines import LocalEngine, RayEngine, make_engine, require_ray
+from mosaic.pipeline import train_run
+from mosaic.rundir import RunDir
+from mosaic.tasks.category import evaluate_category
+
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _tiny(out, data, engine: str, text_cache) -> RunConfig:
+    """``--behaviors tap,push --folds 0 --epochs 1 --dim 16 --descriptions 2`` on the real features."""
+    return RunConfig(out=str(out), dataset=DatasetConfig(root=str(data)), fusions=["attention"], folds=[0],
+                     behaviors=["tap", "push"], text_cache=str(text_cache), probes=["linear"],
+                     train=TrainConfig(model=ModelConfig(dim=16), epochs=1, n_descriptions=2),
+                     compute=ComputeConfig(device="cpu", engine=engine))
+
+
+def _unit_files(run: RunDir) -> dict[str, bytes]:
+    return {str(p.relative_to(run.root)): p.read_bytes() for p in sorted((run.root / "methods").rglob("fold*/*"))}
+
+
+def test_ray_run_is_bit_identical_to_local_and_resumes(local_ray, real_data, tmp_path) -> None:
+    local = train_run(_tiny(tmp_path / "local", real_data, "local", tmp_path / "text"), progress=False)
+    remote = train_run(_tiny(tmp_path / "ray", real_data, "ray", tmp_path / "text"), progress=False)
+    files = _unit_files(local)
+    assert len(files) == 6 and files == _unit_files(remote)  # npz, safetensors, json of tap and push
+
+    push = remote.unit("mosaic", 0, "push").with_suffix(".npz")
+    tap = remote.unit("mosaic", 0, "tap").with_suffix(".npz")
+    push.unlink()
+    tap_mtime = tap.stat().st_mtime_ns
+    train_run(_tiny(tmp_path / "ray", real_data, "ray", tmp_path / "text"), progress=False)
+    assert tap.stat().st_mtime_ns == tap_mtime  # done: not resubmitted
+    assert _unit_files(remote) == files  # the missing unit trained again, identically
+
+    compute = ComputeConfig(device="cpu", engine="ray")
+    assert evaluate_category(remote.root, compute=compute) == evaluate_category(local.root)
+
+
+def _dies_once(marker: str, x: int) -> tuple[int, int]:
+    """Kills its worker process the first time it runs (a lost node, an OOM kill), then works."""
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return x * x, os.getpid()
+
+
+def test_a_killed_worker_is_retried(local_ray, tmp_path) -> None:
+    marker = str(tmp_path / "died")
+    out = dict(RayEngine().map(_dies_once, [(marker, 3), (marker, 4)]))
+    assert os.path.exists(marker)
+    assert {i: v[0] for i, v in out.items()} == {0: 9, 1: 16}
+    assert all(v[1] != os.getpid() for v in out.values())  # ran in workers, not here
+
+
+def test_local_engine_maps_in_order() -> None:
+    assert list(LocalEngine().map(pow, [(2, 3), (3, 2)])) == [(0, 8), (1, 9)]
+    assert isinstance(make_engine(ComputeConfig()), LocalEngine)
+
+
+def test_missing_ray_names_the_extra(monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now fails as if it were not installed
+    with pytest.raises(ModuleNotFoundError, match=r"mosaic-multisensory\[ray\]"):
+        require_ray()
+
+
+def test_engine_and_device_are_checked() -> None:
+    with pytest.raises(ValueError, match="unknown engine 'spark'"):
+        ComputeConfig(engine="spark")
+    with pytest.raises(ValueError, match="unknown device 'gpu'"):
+        ComputeConfig(device="gpu")
+    assert np.all([ComputeConfig(device=d).device == d for d in ("auto", "cpu", "cuda", "cuda:1", "mps")])
