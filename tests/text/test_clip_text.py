@@ -145,3 +145,16 @@ def test_weights_missing_the_projection_are_refused(tmp_path) -> None:
     build_clip_tokenizer_files(tmp_path)
     with pytest.raises(ValueError, match=r"missing or mismatched.*text_projection"):
         create_text_encoder("clip-vit-b32", path=str(tmp_path))
+
+
+def test_the_bpe_vocabulary_ships_with_mosaic_with_its_licence() -> None:
+    import hashlib
+
+    from mosaic.text.clip import bundled_bpe_path
+
+    p = bundled_bpe_path()
+    assert "mosaic" in p.parts and p.is_file()
+    digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    assert digest == "924691ac288e54409236115652ad4aa250f48203de50a9e4722a6ecd48d6804a"
+    licence = (p.parent / "LICENSE-CLIP-BPE.txt").read_text()
+    assert "Copyright (c) 2021 OpenAI" in licence and "Gabriel Ilharco" in licence and digest in licence

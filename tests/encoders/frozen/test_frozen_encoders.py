@@ -363,3 +363,23 @@ def test_clip_vision_corrupt_weights(clip_vision_dir: Path, tmp_path) -> None:
     os.remove(bad / "model.safetensors")
     with pytest.raises(FileNotFoundError, match="model.safetensors"):
         FROZEN_ENCODERS.create("clip-vit-b32", path=bad)
+
+
+def test_mosaic_aisfx_network_equals_aisfx_own(aisfx) -> None:
+    """mosaic's EmbeddingNet gives aisfx's own network's embeddings exactly (aisfx's code is never imported by
+    mosaic; the test imports it to compare)."""
+    from aisfx.models.cnn2d import EmbeddingNet
+
+    theirs = EmbeddingNet("max", 3, 1, 64)
+    theirs.load_state_dict(load_aisfx_checkpoint(packaged_checkpoint_path()))
+    theirs.eval()
+    x = torch.from_numpy(aisfx.preprocess(tone(440.0, 2.5, 44100), sample_rate=44100))
+    with torch.inference_mode():
+        assert torch.equal(aisfx.model(x), theirs(x))
+
+
+def test_aisfx_weights_from_the_environment(monkeypatch) -> None:
+    from mosaic.encoders.frozen.aisfx import default_checkpoint_path
+
+    monkeypatch.setenv("MOSAIC_AISFX_WEIGHTS", "/somewhere/checkpoint.pth")
+    assert str(default_checkpoint_path()) == "/somewhere/checkpoint.pth"
