@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from mosaic.cli import emit
-from mosaic.cli.options import run_config_from_args
+from mosaic.cli.options import add_compute_args, run_config_from_args
 
 DEMO_BEHAVIORS = "look,lift_slow,shake"
 #: heavy full metal cans, light soft foam noodles, light empty metal tins: weight, hardness, material, fullness
@@ -48,7 +48,7 @@ def _demo(args) -> int:
              f"{len(cfg.fusions)} fusions x {len(cfg.folds)} folds x {len(behaviors)} behaviors")
         train_run(cfg, progress=True)
         _log(f"[demo] trained after {time.time() - t0:.0f}s; category recognition")
-        category = evaluate_category(out)
+        category = evaluate_category(out, compute=cfg.compute)
         _log("[demo] fetch object")
         fetch = evaluate_fetch(out)
     finally:
@@ -98,6 +98,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(default 10)")
     d.add_argument("--threads", type=int, help="torch threads (default 2; 1 is steadier on a busy machine)")
     d.add_argument("--seed", type=int, default=0)
+    add_compute_args(d)
     d.add_argument("--keep-data", action="store_true", help="keep the synthetic data folder")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=_demo)

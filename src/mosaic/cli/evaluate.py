@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mosaic.cli import emit
+from mosaic.cli.options import add_compute_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -24,9 +25,19 @@ def _category(args) -> int:
     from mosaic.report.tables import table_probes
     from mosaic.tasks.category import evaluate_category
 
-    rows = evaluate_category(args.run, probes=parse_probes(args.probe))
+    rows = evaluate_category(args.run, probes=parse_probes(args.probe), compute=_compute(args))
     emit(rows, args.json, table_probes(rows))
     return 0
+
+
+def _compute(args):
+    """The run's own compute settings with the flags given on top (None: use the run's as they are)."""
+    import dataclasses
+
+    from mosaic.rundir import load_run_config
+
+    given = {k: getattr(args, k) for k in ("device", "half", "engine", "ray_address") if getattr(args, k) is not None}
+    return dataclasses.replace(load_run_config(args.run).compute, **given) if given else None
 
 
 def _fetch(args) -> int:
@@ -47,6 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
     c.add_argument("--json", action="store_true")
+    add_compute_args(c)
     c.set_defaults(func=_category)
     f = ev.add_parser("fetch", help="zero-shot fetch object")
     f.add_argument("--run", required=True)
