@@ -3,13 +3,13 @@
 Weights are found as for the image tower (``mosaic.encoders.frozen.clip.resolve_clip_dir``: ``path=``,
 ``$MOSAIC_CLIP_PATH``, or the Hugging Face cache entry of ``openai/clip-vit-base-patch32``). The tokenizer is
 read from the same directory; when it has no tokenizer files, ``build_clip_tokenizer_files`` makes them from the
-BPE vocabulary bundled with ``open_clip_torch`` (read as a file: open_clip itself is never imported).
+BPE vocabulary shipped inside mosaic (``text/resources/bpe_simple_vocab_16e6.txt.gz``, OpenAI CLIP's file as
+redistributed by open_clip_torch; MIT, notices in ``LICENSE-CLIP-BPE.txt`` beside it).
 """
 
 from __future__ import annotations
 
 import gzip
-import importlib.util
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from mosaic.devices import to_host
 from mosaic.encoders.frozen.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
 from mosaic.encoders.weights import sha256_of_files
 from mosaic.paths import user_cache_dir
@@ -44,14 +45,8 @@ def bytes_to_unicode() -> dict[int, str]:
 
 
 def bundled_bpe_path() -> Path:
-    """``open_clip/bpe_simple_vocab_16e6.txt.gz`` of the installed ``open_clip_torch``, found without importing it."""
-    spec = importlib.util.find_spec("open_clip")
-    if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError(
-            "building the CLIP tokenizer needs the BPE vocabulary of open_clip_torch: "
-            "pip install --no-deps open_clip_torch==3.3.0 (or give a CLIP directory that has tokenizer files)"
-        )
-    return Path(next(iter(spec.submodule_search_locations))) / "bpe_simple_vocab_16e6.txt.gz"
+    """CLIP's BPE vocabulary shipped with mosaic (1.3 MB; the only file mosaic needed from open_clip_torch)."""
+    return Path(__file__).parent / "resources" / "bpe_simple_vocab_16e6.txt.gz"
 
 
 def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = None) -> Path:
@@ -80,7 +75,7 @@ def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = N
 
 
 def load_clip_tokenizer(directory: str | Path) -> CLIPTokenizer:
-    """CLIP's tokenizer from ``directory``, or built from open_clip's BPE file when it has no tokenizer files."""
+    """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no tokenizer files."""
     from transformers import CLIPTokenizer
 
     directory = Path(directory)
@@ -95,8 +90,10 @@ class ClipTextEncoder:
     """Frozen CLIP text tower: texts -> L2-normalised projected embeddings ``(N, 512)``."""
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
-                 batch_size: int = 256) -> None:
+                 batch_size: int = 256, device: str = "cpu") -> None:
         from transformers import CLIPTextModelWithProjection
+
+        from mosaic.devices import resolve_device
 
         directory = resolve_clip_dir(path, model_id, cache_dir)
         self.weights_hash = sha256_of_files(weight_files(directory))
@@ -106,6 +103,8 @@ class ClipTextEncoder:
         self.max_length = min(CONTEXT_LENGTH, int(self.model.config.max_position_embeddings))
         self.id = f"clip-vit-b32:{self.weights_hash[:12]}"
         self.batch_size = batch_size
+        self.device = resolve_device(device)
+        self.model.to(self.device)
 
     def tokenize(self, texts: list[str]) -> dict[str, torch.Tensor]:
         """``input_ids``/``attention_mask`` padded to the longest text, truncated to 77 tokens."""
@@ -119,6 +118,6 @@ class ClipTextEncoder:
         with torch.inference_mode():
             for i in range(0, len(texts), self.batch_size):
                 tok = self.tokenize(texts[i:i + self.batch_size])
-                out.append(self.model(input_ids=tok["input_ids"], attention_mask=tok["attention_mask"])
-                           .text_embeds.float().numpy())
+                ids, mask = tok["input_ids"].to(self.device), tok["attention_mask"].to(self.device)
+                out.append(to_host(self.model(input_ids=ids, attention_mask=mask).text_embeds.float()))
         return normalise(np.concatenate(out))
