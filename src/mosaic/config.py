@@ -126,7 +126,85 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
-        return from_dict(cls, d, "")
+        return from_dict(cls, d, "").validate()
+
+    def validate(self) -> RunConfig:
+        """``self`` if every option is of its type and in its range, else ConfigError naming the option.
+
+        The one place option ranges are checked: every config built from flags or read from a file passes here,
+        and ``train_run`` checks a config built in code."""
+        _check_run(self)
+        return self
+
+
+class ConfigError(ValueError):
+    """An option of the wrong type or out of its range; the message names the option."""
+
+
+#: per config class: option -> (kind, low, high); None is unbounded; "int" accepts no bool, "float" any finite real
+_RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
+    "ModelConfig": {"dim": ("int", 1, None), "hidden": ("int", 1, None), "dropout": ("float", 0.0, 0.99)},
+    "TrainConfig": {
+        "epochs": ("int", 1, None), "batch_size": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
+        "weight_decay": ("float", 0.0, None), "init_temperature": ("float", 1e-4, 100.0),
+        "n_descriptions": ("int", 1, None),
+        # 4 training objects per category in a fold: at most 3 held out, so at least one is fitted
+        "holdout_per_category": ("int", 0, 3), "patience": ("int", 1, None), "seed": ("int", 0, 2**32 - 1),
+        "threads": ("int", 0, 1024),
+    },
+    "ProbeConfig": {"hidden": ("int", 1, None), "epochs": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
+                    "batch_size": ("int", 1, None), "weight_decay": ("float", 0.0, None),
+                    "seed": ("int", 0, 2**32 - 1)},
+    "DatasetConfig": {"batch_size": ("int", 1, None)},
+    "RunConfig": {"fetch_seed": ("int", 0, 2**32 - 1), "commands_per_fold": ("int", 1, None)},
+}
+
+
+def _check_value(name: str, value: Any, kind: str, low: float | None, high: float | None) -> None:
+    import math
+
+    if kind == "int" and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ConfigError(f"{name} must be an integer, got {value!r:.40}")
+    if kind == "float" and (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)):
+        raise ConfigError(f"{name} must be a finite number, got {value!r:.40}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        bounds = f"at least {low}" if high is None else f"in {low}..{high}"
+        raise ConfigError(f"{name} must be {bounds}, got {value}")
+
+
+def _check_fields(obj: Any, where: str) -> None:
+    for f in dataclasses.fields(obj):  # nested configs first: --seed sets train.seed, named before fetch_seed
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            _check_fields(v, _join(where, f.name))
+    for name, (kind, low, high) in _RANGES.get(type(obj).__name__, {}).items():
+        _check_value(_join(where, name), getattr(obj, name), kind, low, high)
+
+
+def _check_list(name: str, value: Any, allowed: Any) -> None:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{name} must be a non-empty list, got {value!r:.60}")
+    for v in value:
+        if isinstance(v, bool) or v not in allowed:
+            raise ConfigError(f"{name}: {v!r:.40} is not one of {', '.join(map(str, allowed))}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{name} lists an entry twice: {value}")
+
+
+def _check_run(cfg: RunConfig) -> None:
+    _check_fields(cfg, "")
+    _check_list("folds", cfg.folds, list(range(N_FOLDS)))
+    _check_list("behaviors", cfg.behaviors, list(BEHAVIORS))
+    if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
+        raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
+    _check_list("probes", cfg.probes, ["mlp", "linear"])
+    for name in ("out", "text_cache", "dataset.root", "dataset.cache_dir"):
+        obj, attr = (cfg.dataset, name[8:]) if name.startswith("dataset.") else (cfg, name)
+        v = getattr(obj, attr)
+        if v is not None and not isinstance(v, str):
+            raise ConfigError(f"{name} must be a path (a string), got {v!r:.40}")
+        if isinstance(v, str) and "\0" in v:
+            raise ConfigError(f"{name} contains a NUL character")
 
 
 def from_dict(cls: type, d: Any, where: str) -> Any:

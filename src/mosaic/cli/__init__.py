@@ -50,6 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"mosaic: error: {msg}", file=sys.stderr)
         return 2
+    except OSError as e:  # a path that is a folder, under a file, unwritable: the message names it
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"mosaic: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import sqlite3
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +25,40 @@ class TextEmbeddingCache:
     def __init__(self, root: str | Path, encoder_id: str, dim: int) -> None:
         self.encoder_id = encoder_id
         self.path = Path(root) / cache_file_name(encoder_id)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ValueError(f"text cache folder {self.path.parent} cannot be created ({e.strerror}); set "
+                             "MOSAIC_CACHE to a writable folder") from e
         self.dim = dim
-        self._db = sqlite3.connect(self.path, timeout=60)
-        self._db.execute("CREATE TABLE IF NOT EXISTS emb (text TEXT PRIMARY KEY, vec BLOB NOT NULL)")
-        self._db.commit()
+        try:
+            self._db = self._open()
+        except sqlite3.DatabaseError as e:  # not an SQLite file (or a damaged one): it is only a cache, rebuild it
+            aside = self.path.with_name(self.path.name + ".corrupt")
+            os.replace(self.path, aside)
+            print(f"mosaic: text cache {self.path} was corrupt ({e}); moved to {aside.name} and rebuilt",
+                  file=sys.stderr)
+            self._db = self._open()
+
+    def _open(self) -> sqlite3.Connection:
+        try:
+            db = sqlite3.connect(self.path, timeout=60)
+        except sqlite3.OperationalError as e:  # e.g. the folder is not writable
+            raise ValueError(f"cannot open text cache {self.path}: {e}; set MOSAIC_CACHE to a writable folder") from e
+        try:
+            db.execute("CREATE TABLE IF NOT EXISTS emb (text TEXT PRIMARY KEY, vec BLOB NOT NULL)")
+            db.commit()
+            db.execute("SELECT COUNT(*) FROM emb").fetchone()
+        except sqlite3.OperationalError as e:
+            db.close()
+            if "readonly" in str(e) or "unable to open" in str(e):
+                raise ValueError(f"cannot write text cache {self.path}: {e}; set MOSAIC_CACHE to a writable "
+                                 "folder") from e
+            raise sqlite3.DatabaseError(str(e)) from e
+        except sqlite3.DatabaseError:
+            db.close()
+            raise
+        return db
 
     def get(self, texts: list[str]) -> dict[str, np.ndarray]:
         found: dict[str, np.ndarray] = {}
