@@ -16,10 +16,12 @@ from tqdm.auto import tqdm
 
 from mosaic.catalog import check_behavior, get_fold, load_catalog
 from mosaic.config import RunConfig, TrainConfig
+from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import load_dataset
 from mosaic.io import read_json, write_json, write_text
+from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
-from mosaic.rundir import RunDir, method_of_fusion, write_run_config
+from mosaic.rundir import RunDir, method_of_fusion, run_lock, write_run_config
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
@@ -29,6 +31,17 @@ from mosaic.training.trainer import train_folds
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+def _first_difference(old, new, where: str = "") -> str | None:
+    """The dotted name of the first setting that differs, with both values."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for k in list(dict.fromkeys([*old, *new])):
+            d = _first_difference(old.get(k), new.get(k), f"{where}.{k}" if where else k)
+            if d:
+                return d
+        return None
+    return None if old == new else f"{where}: {old!r} in the run, {new!r} now"
 
 
 def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConfig]]:
@@ -41,34 +54,80 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
         method = method_of_fusion(fusion)
         spec = {"method": method, "train": tc.to_dict(), "dataset": dataclasses.asdict(cfg.dataset)}
         cfg_path = run.method_dir(method) / "train_config.json"
-        if cfg_path.exists() and read_json(cfg_path) != spec:
-            raise ValueError(f"{cfg_path} was trained with other settings; use another --out, or delete it")
+        if cfg_path.exists():
+            try:
+                held = read_json(cfg_path)
+            except ValueError as e:
+                raise ValueError(f"corrupt {cfg_path}: {e}; delete it (and its method folder) to retrain") from e
+            diff = _first_difference(held, spec)
+            if diff:
+                raise ValueError(f"{cfg_path} was trained with other settings ({diff}); use another --out, "
+                                 "or delete it")
         specs.append((cfg_path, spec, tc))
     return specs
 
 
+def _resolved(cfg: RunConfig) -> RunConfig:
+    """``cfg`` with its data and cache folders absolute (``./DATA``, ``DATA`` and ``$MOSAIC_DATA`` are one)."""
+    ds = cfg.dataset
+    root = str(resolve_data_dir(ds.root).resolve())
+    cache = str(Path(ds.cache_dir).resolve()) if ds.cache_dir else None
+    return dataclasses.replace(cfg, dataset=dataclasses.replace(ds, root=root, cache_dir=cache))
+
+
+def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
+    """The inputs' fingerprint merged into the one recorded; refuses data that changed since training."""
+    now = fingerprint(cfg.dataset, behaviors)
+    recorded = read_json(run.inputs_path)["files"] if run.inputs_path.exists() else {}
+    why = changed_inputs(recorded, now, behaviors)
+    if why:
+        raise ValueError(f"the data in {cfg.dataset.root} changed since {run.root} was trained: {'; '.join(why[:3])}"
+                         f"{f' (+{len(why) - 3} more)' if len(why) > 3 else ''}; use another --out")
+    return {**recorded, **now}
+
+
 def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
-    """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here."""
+    """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here.
+
+    The run directory is locked for the whole run; nothing is written to it before the options are valid, the
+    settings agree with what it holds and the data loaded: a failed command leaves it as it was."""
+    cfg = _resolved(cfg.validate())
     run = RunDir(cfg.out)
+    for d in (run.root, *run.root.parents):
+        if d.exists() and not d.is_dir():
+            raise ValueError(f"--out {run.root}: {d} is a file, not a folder")
+    try:
+        run.root.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"--out {run.root}: cannot create the run directory ({e.strerror})") from e
+    with run_lock(run):
+        return _train_locked(cfg, run, progress)
+
+
+def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     catalog = load_catalog()
     behaviors = [check_behavior(b) for b in cfg.behaviors]
     folds = [get_fold(k, catalog) for k in cfg.folds]
     specs = _unit_specs(cfg, run)
+    inputs = _check_inputs(cfg, run, behaviors)
     todo = []
     for _path, spec, tc in specs:
         for b in behaviors:
             missing = [f for f in folds if not run.has_unit(spec["method"], f.index, b)]
             if missing:
                 todo.append((spec["method"], tc, b, missing))
-    write_run_config(cfg)  # only once every method's settings agree with what the run directory holds
+    if todo:
+        needed = sorted({t[2] for t in todo})
+        data = load_dataset(cfg.dataset, needed, progress=progress)
+        encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+        banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
+    # written only now: the options are valid, every method's settings agree with the run, the data loaded
+    write_run_config(cfg)
+    write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
     if not todo:
         return run
-    needed = sorted({t[2] for t in todo})
-    data = load_dataset(cfg.dataset, needed, progress=progress)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
-    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
     bar = tqdm(todo, desc="training", unit="model set", disable=not progress, file=sys.stderr)
     threads = torch.get_num_threads()
     if cfg.train.threads:

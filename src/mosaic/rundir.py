@@ -2,7 +2,9 @@
 
 Layout::
 
+    RUN/.lock                             held (flock) by the one process writing the run: pid, host, since
     RUN/config.json                       the run's configuration, seeds and package versions
+    RUN/inputs.json                       fingerprint of the input files (refuses resuming on changed data)
     RUN/methods/<method>/train_config.json
     RUN/methods/<method>/fold<k>/<behavior>.npz          unified representations of every trial
     RUN/methods/<method>/fold<k>/<behavior>.safetensors  the trained model
@@ -14,9 +16,15 @@ Layout::
 from __future__ import annotations
 
 import csv
+import errno
 import io
+import os
 import platform
+import socket
+import time
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +70,14 @@ class RunDir:
         return self.method_dir(method) / f"fold{fold}" / behavior
 
     @property
+    def inputs_path(self) -> Path:
+        return self.root / "inputs.json"
+
+    @property
+    def lock_path(self) -> Path:
+        return self.root / ".lock"
+
+    @property
     def commands_dir(self) -> Path:
         return self.root / "commands"
 
@@ -95,6 +111,8 @@ class RunDir:
                   reps: np.ndarray, state: dict, info: dict) -> None:
         from safetensors.torch import save_file
 
+        if not np.isfinite(reps).all():  # a diverged model is never saved as a finished unit
+            raise ValueError(f"{method} fold {fold} {behavior}: non-finite representations; not saved")
         base = self.unit(method, fold, behavior)
         with atomic_path(base.with_suffix(".safetensors")) as tmp:
             save_file({k: v.contiguous() for k, v in state.items()}, str(tmp))
@@ -111,9 +129,13 @@ class RunDir:
                                     "train them first (mosaic train)")
         try:
             with np.load(p, allow_pickle=False) as z:
-                return z["objects"], z["trials"], z["reps"]
+                objects, trials, reps = z["objects"], z["trials"], z["reps"]
         except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as e:  # truncated, empty, not npz
             raise ValueError(f"corrupt representation file {p}: {e}; delete it and run again to retrain") from e
+        why = _unit_problem(objects, trials, reps)
+        if why:
+            raise ValueError(f"corrupt representation file {p}: {why}; delete it and run again to retrain")
+        return objects, trials, reps
 
     def trained_units(self, method: str) -> dict[int, list[str]]:
         out: dict[int, list[str]] = {}
@@ -131,6 +153,80 @@ class RunDir:
         return read_json(p) if p.exists() else []
 
 
+def _unit_problem(objects: np.ndarray, trials: np.ndarray, reps: np.ndarray) -> str | None:
+    """Why loaded representations cannot be used, or None."""
+    if reps.ndim != 2 or objects.ndim != 1 or trials.ndim != 1:
+        return (f"reps must be (rows, dim), objects and trials (rows,); got {reps.shape}, {objects.shape}, "
+                f"{trials.shape}")
+    if not (len(objects) == len(trials) == len(reps)):
+        return f"{len(objects)} objects, {len(trials)} trials and {len(reps)} representations"
+    if reps.dtype.kind != "f" or trials.dtype.kind not in "iu" or objects.dtype.kind != "U":
+        return f"unexpected dtypes {objects.dtype}, {trials.dtype}, {reps.dtype}"
+    if not np.isfinite(reps).all():
+        return "non-finite representations (a diverged model)"
+    return None
+
+
+class RunLockedError(ValueError):
+    """Another process holds the run directory."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, someone else's
+        return True
+    return True
+
+
+def _holder(text: str) -> dict:
+    out = {}
+    for line in text.splitlines():
+        k, _, v = line.partition("=")
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _refuse(run: RunDir, holder: dict) -> None:
+    raise RunLockedError(f"{run.root} is in use by pid {holder.get('pid', '?')} on {holder.get('host', '?')} "
+                         f"(since {holder.get('since', '?')}); wait for it, or use another --out")
+
+
+@contextmanager
+def run_lock(run: RunDir) -> Iterator[None]:
+    """Hold ``RUN/.lock`` for the whole of a run: a second process writing the same directory is refused, naming
+    the holder. The OS releases a flock when its process dies; where flock is unsupported (some network file
+    systems) a lock file whose pid no longer runs on this host is taken over as stale."""
+    import fcntl
+
+    run.root.mkdir(parents=True, exist_ok=True)
+    fd = os.open(run.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            _refuse(run, _holder(os.pread(fd, 4096, 0).decode(errors="replace")))
+        except OSError as e:
+            if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
+                raise
+            held = _holder(os.pread(fd, 4096, 0).decode(errors="replace"))
+            pid = held.get("pid", "")
+            if pid.isdigit() and int(pid) != os.getpid() and (held.get("host") != socket.gethostname()
+                                                              or _pid_alive(int(pid))):
+                _refuse(run, held)
+        me = f"pid={os.getpid()}\nhost={socket.gethostname()}\nsince={time.strftime('%Y-%m-%dT%H:%M:%S%z')}\n"
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, me.encode(), 0)
+        try:
+            yield
+        finally:
+            os.ftruncate(fd, 0)  # an empty lock file names no holder
+    finally:
+        os.close(fd)  # releases the flock
+
+
 def write_run_config(cfg: RunConfig) -> None:
     """``RUN/config.json``: the configuration, the package versions and when it was written."""
     import time
@@ -144,7 +240,22 @@ def load_run_config(run: str | Path) -> RunConfig:
     p = RunDir(run).config_path
     if not p.exists():
         raise FileNotFoundError(f"{run} is not a run directory (no config.json); create one with mosaic train")
-    return RunConfig.from_dict(read_json(p)["config"])
+    try:
+        doc = read_json(p)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise ValueError(f"corrupt run config {p}: {e}") from e
+    if not isinstance(doc, dict) or not isinstance(doc.get("config"), dict):
+        raise ValueError(f"corrupt run config {p}: no \"config\" mapping")
+    try:
+        return RunConfig.from_dict(doc["config"])
+    except ValueError as e:
+        raise ValueError(f"{p}: {e}") from e
+
+
+def eval_text_cache(cfg: RunConfig) -> str | None:
+    """The text cache an evaluation uses: the run's, where that folder exists, else the default one. A
+    ``config.json`` from elsewhere names folders of another machine; evaluating never creates them."""
+    return cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir() else None
 
 
 def method_of_fusion(fusion: str) -> str:

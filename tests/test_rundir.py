@@ -1,0 +1,140 @@
+"""The run directory under faults: locks, data fingerprints, resolved paths, failed commands, diverged units."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
+from mosaic.io import read_json
+from mosaic.pipeline import train_run
+from mosaic.rundir import RunDir, RunLockedError, load_run_config, run_lock
+
+TINY = TrainConfig(model=ModelConfig(dim=16, fusion_options={"heads": 2}, hidden=32), epochs=1, n_descriptions=2)
+
+
+@pytest.fixture(scope="module")
+def tap_data(tmp_path_factory, real_data: Path) -> Path:
+    """A private copy of the tap feature files (tests may change them, and restore them)."""
+    root = tmp_path_factory.mktemp("data") / "cy101"
+    (root / "features").mkdir(parents=True)
+    for p in (real_data / "features").glob("tap_*.txt"):
+        shutil.copy(p, root / "features" / p.name)
+    return root
+
+
+@pytest.fixture(scope="module")
+def text_cache(tmp_path_factory) -> str:
+    return str(tmp_path_factory.mktemp("text"))
+
+
+def _cfg(out: Path, data: str | None, text_cache: str, **kw) -> RunConfig:
+    return RunConfig(out=str(out), dataset=DatasetConfig(root=data), fusions=["attention"], folds=kw.pop("folds", [0]),
+                     behaviors=["tap"], train=kw.pop("train", TINY), probe=ProbeConfig(epochs=2), probes=["linear"],
+                     text_cache=text_cache, **kw)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, tap_data: Path, text_cache: str) -> RunConfig:
+    cfg = _cfg(tmp_path_factory.mktemp("run") / "run", str(tap_data), text_cache)
+    train_run(cfg, progress=False)
+    return cfg
+
+
+# --- 1. a run directory is locked ----------------------------------------------------------------------------
+def test_concurrent_run_is_refused_naming_the_holder(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
+    cfg = _cfg(tmp_path / "run", str(tap_data), text_cache)
+    with run_lock(RunDir(cfg.out)):
+        with pytest.raises(RunLockedError, match=rf"in use by pid {os.getpid()} on {socket.gethostname()}"):
+            train_run(dataclasses.replace(cfg, train=dataclasses.replace(TINY, epochs=2)), progress=False)
+    assert not (tmp_path / "run" / "config.json").exists()  # the refused run wrote nothing
+
+
+def test_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path: Path) -> None:
+    run = RunDir(tmp_path / "run")
+    run.root.mkdir()
+    run.lock_path.write_text(f"pid=999999999\nhost={socket.gethostname()}\nsince=yesterday\n")
+    with run_lock(run):
+        assert f"pid={os.getpid()}" in run.lock_path.read_text()
+    assert run.lock_path.read_text() == ""
+
+
+# --- 2. resuming on changed data -------------------------------------------------------------------------------
+def test_resume_after_the_data_changed_is_refused_naming_the_file(trained: RunConfig, tap_data: Path) -> None:
+    audio = tap_data / "features" / "tap_audio.txt"
+    full = audio.read_bytes()
+    lines = full.splitlines(keepends=True)
+    try:
+        audio.write_bytes(b"".join(lines[: len(lines) // 2]))
+        with pytest.raises(ValueError, match=r"features/tap_audio.txt changed \(size"):
+            train_run(dataclasses.replace(trained, folds=[0, 1]), progress=False)
+    finally:
+        audio.write_bytes(full)
+    assert RunDir(trained.out).trained_units("mosaic") == {0: ["tap"]}
+    assert "features/tap_audio.txt" in read_json(RunDir(trained.out).inputs_path)["files"]
+
+
+# --- 6. resolved paths, the differing setting named, nothing written by a failed command ----------------------
+def test_relative_and_environment_data_paths_are_the_same_run(trained: RunConfig, tap_data: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tap_data.parent)
+    train_run(dataclasses.replace(trained, dataset=DatasetConfig(root=f"./{tap_data.name}")), progress=False)
+    monkeypatch.setenv("MOSAIC_DATA", str(tap_data))
+    train_run(dataclasses.replace(trained, dataset=DatasetConfig(root=None)), progress=False)
+    assert load_run_config(trained.out).dataset.root == str(tap_data.resolve())
+
+
+def test_other_settings_name_the_differing_setting(trained: RunConfig) -> None:
+    with pytest.raises(ValueError, match=r"train.epochs: 1 in the run, 2 now"):
+        train_run(dataclasses.replace(trained, train=dataclasses.replace(TINY, epochs=2)), progress=False)
+
+
+def test_failed_command_leaves_the_folder_usable(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
+    out = tmp_path / "run"
+    with pytest.raises(FileNotFoundError, match="not found"):
+        train_run(_cfg(out, str(tmp_path / "typo"), text_cache), progress=False)
+    with pytest.raises(ValueError, match="train.epochs must be at least 1"):
+        train_run(_cfg(out, str(tap_data), text_cache, train=dataclasses.replace(TINY, epochs=0)), progress=False)
+    assert not (out / "config.json").exists() and not list(out.glob("methods/*/train_config.json"))
+    train_run(_cfg(out, str(tap_data), text_cache), progress=False)  # the corrected command is accepted
+    assert RunDir(out).has_unit("mosaic", 0, "tap")
+
+
+@pytest.mark.parametrize("under", [False, True])
+def test_out_that_is_a_file_is_a_clear_error(tmp_path: Path, text_cache: str, under: bool) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ValueError, match=r"is a file, not a folder"):
+        train_run(_cfg(f / "run" if under else f, None, text_cache), progress=False)
+
+
+# --- 4. nothing non-finite is saved or read as finished --------------------------------------------------------
+def test_non_finite_representations_are_never_saved(tmp_path: Path) -> None:
+    run = RunDir(tmp_path)
+    with pytest.raises(ValueError, match="fold 0 tap: non-finite representations; not saved"):
+        run.save_unit("mosaic", 0, "tap", np.array(["a"]), np.array([1]), np.full((1, 4), np.nan), {}, {})
+    assert not run.has_unit("mosaic", 0, "tap")
+
+
+def test_non_finite_representation_file_is_refused(tmp_path: Path) -> None:
+    run = RunDir(tmp_path)
+    p = run.unit("mosaic", 0, "tap").with_suffix(".npz")
+    p.parent.mkdir(parents=True)
+    np.savez(p, objects=np.array(["a"]), trials=np.array([1]), reps=np.full((1, 4), np.nan, np.float32))
+    with pytest.raises(ValueError, match="non-finite representations"):
+        run.load_unit("mosaic", 0, "tap")
+
+
+def test_corrupt_run_config_names_the_file(tmp_path: Path) -> None:
+    (tmp_path / "config.json").write_text('{"config": {"out": "x", "train": {"epochs": "many"}}}')
+    with pytest.raises(ValueError, match=r"config.json: train.epochs must be an integer, got 'many'"):
+        load_run_config(tmp_path)
+    (tmp_path / "config.json").write_text("\x00garbage")
+    with pytest.raises(ValueError, match=r"corrupt run config .*config.json"):
+        load_run_config(tmp_path)
