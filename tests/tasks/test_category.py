@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -76,3 +78,33 @@ def test_probe_folds_uses_each_folds_rows() -> None:
     np.testing.assert_array_equal(out[1].labels, labels[test1])
     assert [p.accuracy for p in out] == [1.0, 1.0]
     assert [p.train_accuracy for p in out] == [1.0, 1.0]
+
+
+def _write_unit(run, fold: int, objects: list[str], trials: list[int], reps: np.ndarray) -> None:
+    p = run.unit("mosaic", fold, "tap").with_suffix(".npz")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(p, objects=np.array(objects), trials=np.array(trials), reps=reps.astype(np.float32))
+
+
+@pytest.mark.parametrize("short_fold", [0, 1])
+def test_category_aligns_each_folds_rows_by_object_and_trial(tmp_path: Path, short_fold: int) -> None:
+    """Folds whose representation files hold other rows (half of them, another order) are each scored on their
+    own rows and labels: representations that encode the category exactly give 100% on every fold."""
+    from mosaic.catalog import load_catalog
+    from mosaic.config import RunConfig
+    from mosaic.io import write_json
+    from mosaic.rundir import RunDir, write_run_config
+    from mosaic.tasks.category import evaluate_category
+
+    catalog = load_catalog()
+    write_run_config(RunConfig(out=str(tmp_path), folds=[0, 1], behaviors=["tap"], probes=["linear"],
+                               probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50)))
+    run = RunDir(tmp_path)
+    write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
+    keys = [(o, t) for o in catalog.names for t in range(1, 6)]
+    for fold in (0, 1):
+        ks = keys[::2][::-1] if fold == short_fold else keys  # half the rows, reversed
+        onehot = np.eye(len(catalog.categories))[[catalog.category_index(o) for o, _ in ks]]
+        _write_unit(run, fold, [o for o, _ in ks], [t for _, t in ks], 5 * onehot)
+    rows = evaluate_category(tmp_path)
+    assert rows[0]["behavior"] == "tap" and rows[0]["folds"] == [100.0, 100.0]

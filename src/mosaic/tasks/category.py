@@ -29,23 +29,30 @@ class FoldPrediction:
 
 
 def probe_folds(
-    reps: list[np.ndarray], labels: np.ndarray, keys: list[tuple[str, int]],
+    reps: list[np.ndarray], labels: np.ndarray | list[np.ndarray], keys: list[tuple[str, int]] | list[list],
     train_rows: list[np.ndarray], test_rows: list[np.ndarray], n_classes: int, config: ProbeConfig,
 ) -> list[FoldPrediction]:
-    """Fit one probe per fold on its training rows (representations standardised with training statistics)."""
+    """Fit one probe per fold on its training rows (representations standardised with training statistics).
+
+    ``labels`` and ``keys`` describe the rows of ``reps``: one for all folds, or a list with one per fold (each
+    fold's representation file has its own rows)."""
+    per_fold = isinstance(labels, list)
+    labels_of = labels if per_fold else [labels] * len(reps)
+    keys_of = keys if per_fold else [keys] * len(reps)
     xs_train, xs_test = [], []
     for r, tr, te in zip(reps, train_rows, test_rows, strict=True):
         mu, sd = r[tr].mean(0), r[tr].std(0) + 1e-6
         xs_train.append((r[tr] - mu) / sd)
         xs_test.append((r[te] - mu) / sd)
-    probe = fit_probes(xs_train, [labels[tr] for tr in train_rows], n_classes, config)
+    probe = fit_probes(xs_train, [y[tr] for y, tr in zip(labels_of, train_rows, strict=True)], n_classes, config)
     p_train = predict_proba(probe, xs_train)
     p_test = predict_proba(probe, xs_test)
     out = []
     for i, (tr, te) in enumerate(zip(train_rows, test_rows, strict=True)):
+        y, k = labels_of[i], keys_of[i]
         out.append(FoldPrediction(
-            keys=[keys[j] for j in te], proba=p_test[i], labels=labels[te],
-            train_accuracy=float((p_train[i].argmax(1) == labels[tr]).mean()),
+            keys=[k[j] for j in te], proba=p_test[i], labels=y[te],
+            train_accuracy=float((p_train[i].argmax(1) == y[tr]).mean()),
         ))
     return out
 
@@ -98,14 +105,18 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
             pc = dataclasses.replace(base, kind=kind)
             preds: dict[str, list[FoldPrediction]] = {}
             for b in behaviors:
+                # each fold's rows come from its own file: never index one fold's rows by another's positions
                 loaded = [run.load_unit(method, k, b) for k in folds]
-                objects = loaded[0][0]
-                keys = list(zip(objects.tolist(), loaded[0][1].tolist(), strict=True))
-                labels = np.array([catalog.category_index(o) for o in objects])
-                fl = [get_fold(k, catalog) for k in folds]
+                keys = [list(zip(o.tolist(), t.tolist(), strict=True)) for o, t, _ in loaded]
+                labels = [np.array([catalog.category_index(o) for o in x[0]], dtype=int) for x in loaded]
+                fl = list(zip([x[0] for x in loaded], [get_fold(k, catalog) for k in folds], strict=True))
+                dims = {x[2].shape[1] for x in loaded}
+                if len(dims) > 1:
+                    raise ValueError(f"{run.root} {method} {b}: the folds' representations have different "
+                                     f"dimensions {sorted(dims)}")
                 preds[b] = probe_folds([x[2] for x in loaded], labels, keys,
-                                       [np.flatnonzero(np.isin(objects, f.train)) for f in fl],
-                                       [np.flatnonzero(np.isin(objects, f.test)) for f in fl],
+                                       [np.flatnonzero(np.isin(o, f.train)) for o, f in fl],
+                                       [np.flatnonzero(np.isin(o, f.test)) for o, f in fl],
                                        len(catalog.categories), pc)
                 rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
             inter = [b for b in behaviors if b in INTERACTIVE_BEHAVIORS]
