@@ -314,12 +314,13 @@ def test_read_a_hand_written_original_file(tmp_path: Path) -> None:
     ("", "expected a mapping"),
     ("folds_0: []\n", "unexpected key 'folds_0'"),
     ("fold_x: []\n", "unexpected key 'fold_x'"),
-    ("fold_0:\n- target_object_name: ball_base\n", "malformed command entry"),
-    ("fold_0:\n- just a string\n", "malformed command entry"),
+    ("fold_0:\n- target_object_name: ball_base\n", r"fold_0\[0\]: target_query must be a non-empty string"),
+    ("fold_0:\n- just a string\n", r"fold_0\[0\]: expected a mapping"),
     ("fold_0:\n- target_object_name: ball_base\n  target_query: q\n  distractor_objects: [cup_blue]\n",
-     "malformed command entry"),
+     r"distractor_objects\[0\] must map distractor_object"),
     ("fold_0: [\n", "cannot read command file"),
-    ("fold_0:\n- target_object_name: ball_nope\n  target_query: q\n", "unknown object 'ball_nope'"),
+    ("fold_0:\n- target_object_name: ball_nope\n  target_query: q\n  distractor_objects:\n"
+     "  - distractor_object: cup_blue\n", "unknown object 'ball_nope'"),
     ("fold_0:\n- target_object_name: ball_base\n  target_query: q\n  distractor_objects:\n"
      "  - distractor_object: no_object\n", "unknown object 'no_object'"),
 ])
@@ -333,3 +334,55 @@ def test_malformed_files_are_command_errors(tmp_path: Path, text: str, match: st
 def test_missing_file_is_a_command_error(tmp_path: Path) -> None:
     with pytest.raises(CommandError, match="cannot read command file"):
         load_commands(tmp_path / "none.yaml")
+
+
+def _bomb(levels: int = 9) -> str:
+    lines = ['a0: &a0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    lines += [f"a{i}: &a{i} [{','.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + (f"\nfold_0:\n- target_object_name: ball_base\n  target_query: *a{levels - 1}\n"
+                               "  distractor_objects: [{distractor_object: cup_blue}]\n")
+
+
+def test_alias_bomb_command_file_is_refused_at_once(tmp_path: Path) -> None:
+    import time
+
+    path = tmp_path / "bomb.yaml"
+    path.write_text(_bomb())
+    assert path.stat().st_size < 1000
+    t0 = time.perf_counter()
+    with pytest.raises(CommandError, match="more than 1000000 YAML nodes once its aliases are expanded"):
+        load_commands(path)
+    assert time.perf_counter() - t0 < 5
+
+
+def test_command_file_over_the_size_limit_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import mosaic.text.commands as commands
+
+    monkeypatch.setattr(commands, "MAX_COMMAND_FILE_BYTES", 100)
+    path = tmp_path / "big.yaml"
+    path.write_text("fold_0: []\n" + "#" * 200)
+    with pytest.raises(CommandError, match="refused: 211 bytes"):
+        load_commands(path)
+
+
+_OK = "  distractor_objects:\n  - distractor_object: cup_blue\n"
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("fold_0:\n- target_object_name: ball_base\n  target_query: [a, b]\n" + _OK,
+     r"fold_0\[0\]: target_query must be a non-empty string, got list"),
+    ("fold_0:\n- target_object_name: {a: 1}\n  target_query: q\n" + _OK, "target_object_name must be a non-empty"),
+    ("fold_0:\n- target_object_name: ball_base\n  target_query: q\n  distractor_objects:\n"
+     "  - distractor_object: ball_base\n", "the target 'ball_base' is listed as its own distractor"),
+    ("fold_0:\n- target_object_name: ball_base\n  target_query: q\n  distractor_objects: []\n",
+     "distractor_objects must be a non-empty list"),
+    ("fold_0:\n- target_object_name: ball_base\n  target_query: q\n", "distractor_objects must be a non-empty list"),
+    ("fold_7:\n- target_object_name: ball_base\n  target_query: q\n" + _OK, "fold_7: there are only folds 0..4"),
+    ("fold_0: []\nfold_0:\n- target_object_name: ball_base\n  target_query: q\n" + _OK,
+     "key 'fold_0' appears twice"),
+])
+def test_command_file_outside_the_schema_is_refused(tmp_path: Path, text: str, match: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(CommandError, match=match):
+        load_commands(path)

@@ -59,17 +59,8 @@ class Command:
 
     @classmethod
     def from_original(cls, entry: dict) -> Command:
-        try:
-            ds = entry.get("distractor_objects") or []
-            return cls(
-                target=str(entry["target_object_name"]),
-                query=str(entry["target_query"]),
-                distractors=[str(d["distractor_object"]) for d in ds],
-                distractor_queries=[str(d.get("distractor_object_query") or "") for d in ds],
-                sound_behavior=entry.get("target_sound_behavior"),
-            )
-        except (KeyError, TypeError, AttributeError) as e:
-            raise CommandError(f"malformed command entry {entry!r}: missing {e}") from e
+        """One entry of the original format, checked against its schema."""
+        return _entry(Path("<entry>"), "command", 0, entry)
 
 
 def _is_phrase(values: list[str]) -> str:
@@ -204,25 +195,115 @@ def save_commands(path: str | Path, commands: dict[int, list[Command]]) -> None:
     write_text(path, yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
 
 
+#: a command file of 5 folds x 20 commands x a few fields is a few kB; these bounds leave room for far larger ones
+MAX_COMMAND_FILE_BYTES = 8 << 20
+MAX_COMMAND_NODES = 1_000_000
+_TEXT_FIELDS = ("target_object_name", "target_query")
+
+
+def _bounded_yaml(path: Path, text: str):
+    """The YAML document of ``text``, refused before construction when its node graph, with every alias
+    expanded, exceeds MAX_COMMAND_NODES (an alias bomb is a few hundred bytes that expand to billions)."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as e:
+        raise CommandError(f"cannot read command file {path}: {str(e)[:300]}") from e
+    if root is None:
+        return None
+    sizes: dict[int, int] = {}  # node id -> expanded size: a shared (aliased) node is counted once per use
+
+    def size(node) -> int:
+        if id(node) in sizes:
+            return sizes[id(node)]
+        sizes[id(node)] = MAX_COMMAND_NODES + 1  # a recursive alias is refused as unbounded
+        if isinstance(node, yaml.SequenceNode):
+            n = 1 + sum(size(c) for c in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            n = 1 + sum(size(k) + size(v) for k, v in node.value)
+        else:
+            n = 1
+        sizes[id(node)] = n = min(n, MAX_COMMAND_NODES + 1)
+        return n
+
+    if size(root) > MAX_COMMAND_NODES:
+        raise CommandError(f"{path}: refused: more than {MAX_COMMAND_NODES} YAML nodes once its aliases are "
+                           "expanded (not a command file)")
+    return yaml.safe_load(text)  # bounded now: aliases share their constructed objects
+
+
+def _entry(path: Path, key: str, i: int, entry) -> Command:
+    """One command entry checked against the schema: every name and query a string, distractors a list."""
+    where = f"{path}: {key}[{i}]"
+    if not isinstance(entry, dict):
+        raise CommandError(f"{where}: expected a mapping, got {type(entry).__name__}")
+    for f in _TEXT_FIELDS:
+        if not isinstance(entry.get(f), str) or not entry[f].strip():
+            raise CommandError(f"{where}: {f} must be a non-empty string, got {type(entry.get(f)).__name__}")
+    sound = entry.get("target_sound_behavior")
+    if sound is not None and not isinstance(sound, str):
+        raise CommandError(f"{where}: target_sound_behavior must be a string, got {type(sound).__name__}")
+    ds = entry.get("distractor_objects")
+    if not isinstance(ds, list) or not ds:
+        raise CommandError(f"{where}: distractor_objects must be a non-empty list (a command needs a distractor)")
+    names, queries = [], []
+    for j, d in enumerate(ds):
+        q = d.get("distractor_object_query", "") if isinstance(d, dict) else None
+        if not isinstance(d, dict) or not isinstance(d.get("distractor_object"), str) or not isinstance(q or "", str):
+            raise CommandError(f"{where}: distractor_objects[{j}] must map distractor_object (and "
+                               "distractor_object_query) to strings")
+        names.append(d["distractor_object"])
+        queries.append(q or "")
+    target = entry["target_object_name"]
+    if target in names:
+        raise CommandError(f"{where}: the target {target!r} is listed as its own distractor")
+    if len(set(names)) != len(names):
+        raise CommandError(f"{where}: a distractor is listed twice: {names}")
+    return Command(target, entry["target_query"], names, queries, sound)
+
+
+def _duplicate_fold_keys(path: Path, text: str) -> None:
+    """YAML lets a later ``fold_0`` silently replace an earlier one: refuse it."""
+    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    if isinstance(root, yaml.MappingNode):
+        seen = set()
+        for k, _v in root.value:
+            if isinstance(k, yaml.ScalarNode):
+                if k.value in seen:
+                    raise CommandError(f"{path}: key {k.value[:40]!r} appears twice")
+                seen.add(k.value)
+
+
 def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int, list[Command]]:
-    """Read an original-format command file; unknown objects and malformed entries are errors."""
+    """Read an original-format command file; unknown objects, malformed entries and files that are not the
+    command schema (too large, alias bombs, non-string fields, duplicate keys) are errors."""
+    from mosaic.catalog import N_FOLDS
+
     catalog = catalog or load_catalog()
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
+        size = path.stat().st_size
+        if size > MAX_COMMAND_FILE_BYTES:
+            raise CommandError(f"{path}: refused: {size} bytes (a command file is at most {MAX_COMMAND_FILE_BYTES})")
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
         raise CommandError(f"cannot read command file {path}: {e}") from e
+    doc = _bounded_yaml(path, text)
     if not isinstance(doc, dict):
         raise CommandError(f"{path}: expected a mapping fold_0..fold_4 -> commands")
+    _duplicate_fold_keys(path, text)
     out: dict[int, list[Command]] = {}
     for key, entries in doc.items():
         if not (isinstance(key, str) and key.startswith("fold_") and key[5:].isdigit()):
-            raise CommandError(f"{path}: unexpected key {key!r} (expected fold_<k>)")
-        cmds = [Command.from_original(e) for e in (entries or [])]
+            raise CommandError(f"{path}: unexpected key {str(key)[:40]!r} (expected fold_<k>)")
+        if int(key[5:]) >= N_FOLDS:
+            raise CommandError(f"{path}: {key}: there are only folds 0..{N_FOLDS - 1}")
+        if entries is not None and not isinstance(entries, list):
+            raise CommandError(f"{path}: {key} must be a list of commands, got {type(entries).__name__}")
+        cmds = [_entry(path, key, i, e) for i, e in enumerate(entries or [])]
         for c in cmds:
             for o in c.candidates:
                 if o not in catalog.objects:
-                    raise CommandError(f"{path}: {key}: unknown object {o!r}")
+                    raise CommandError(f"{path}: {key}: unknown object {o[:60]!r}")
         out[int(key[5:])] = cmds
     return out
 
