@@ -238,3 +238,22 @@ def test_errors(data: BehaviorData, bank: np.ndarray) -> None:
     with pytest.raises(ValueError, match="epochs must be at least 1"):
         train_folds(data, [_fold(0)], bank, OBJECTS, dataclasses.replace(CONFIG, epochs=0))
     assert train_folds(data, [], bank, OBJECTS, CONFIG) == []
+
+
+def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
+    """A non-finite loss stops the unit with an error naming where; no result comes back to be saved."""
+    from mosaic.registry import LOSSES
+    from mosaic.training.trainer import TrainingDivergedError
+
+    def nan_after_first_epoch(x, t, g, scale, calls=[0]):  # noqa: B006 - counts the calls
+        calls[0] += 1
+        loss = (x - t).pow(2).mean()
+        return loss * float("nan") if calls[0] > 2 else loss
+
+    LOSSES.register("nan-later", nan_after_first_epoch)
+    try:
+        with pytest.raises(TrainingDivergedError, match=r"tap fold 1 has a non-finite loss \(nan\) at epoch 2"):
+            train_folds(_data(), [_fold(1)], _bank(), OBJECTS,
+                        dataclasses.replace(CONFIG, loss="nan-later", batch_size=32), CATALOG)
+    finally:
+        LOSSES.unregister("nan-later")

@@ -29,6 +29,19 @@ from mosaic.models.mosaic import MosaicModel
 from mosaic.registry import LOSSES
 
 
+class TrainingDivergedError(ValueError):
+    """The loss of a fold's model became NaN or infinite; nothing of that (behavior, fold) is saved."""
+
+
+def _check_finite(totals: torch.Tensor, behavior: str, folds: list[Fold], epoch: int, lr: float) -> None:
+    bad = [e for e in range(len(folds)) if not torch.isfinite(totals[e])]
+    if bad:
+        raise TrainingDivergedError(
+            f"training diverged: {behavior} fold {folds[bad[0]].index} has a non-finite loss "
+            f"({float(totals[bad[0]])}) at epoch "
+            f"{epoch}; nothing of it was saved (try a lower --lr than {lr})")
+
+
 @dataclass
 class TrainResult:
     """A trained model, the unified representations of every row of the behavior, and the loss history."""
@@ -210,6 +223,7 @@ def train_folds(
             losses.sum().backward()
             opt.step()
             totals += losses.detach()
+        _check_finite(totals, data.behavior, folds, epoch + 1, config.lr)
         temps = temperature.temperature()
         rows = [{"epoch": epoch + 1, "train_loss": float(totals[e] / steps), "temperature": temps[e]}
                 for e in range(len(folds))]
