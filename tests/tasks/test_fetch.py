@@ -108,3 +108,53 @@ def test_fetch_row_means_over_folds() -> None:
     row = fetch_row("mosaic", "interactive", "L4", outs)
     assert row == {"method": "mosaic", "condition": "interactive", "commands": "L4", "target": 75.0,
                    "distractors": [round(50 / 3, 2), round(25 / 3, 2)], "folds": [50.0, 100.0, 75.0]}
+
+
+def _synthetic_run(root, dim: int, text_cache):
+    """A run directory with look representations of every object for fold 0 only (no training)."""
+    from mosaic.catalog import load_catalog
+    from mosaic.config import RunConfig
+    from mosaic.io import write_json
+    from mosaic.rundir import RunDir, write_run_config
+
+    names = load_catalog().names
+    write_run_config(RunConfig(out=str(root), folds=[0], behaviors=["look"], text_cache=str(text_cache)))
+    run = RunDir(root)
+    write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
+    p = run.unit("mosaic", 0, "look").with_suffix(".npz")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    reps = np.random.default_rng(0).standard_normal((len(names), dim)).astype(np.float32)
+    np.savez(p, objects=np.array(names), trials=np.ones(len(names), int), reps=reps)
+    return run
+
+
+def _l1(path, folds):
+    from mosaic.text.commands import generate_command_set, save_commands
+
+    save_commands(path, generate_command_set(1, n=2, folds=folds))
+    return path
+
+
+def test_commands_for_folds_the_run_did_not_train_are_an_error(tmp_path) -> None:
+    from mosaic.tasks.fetch import evaluate_fetch
+
+    _synthetic_run(tmp_path / "run", 384, tmp_path / "text")
+    with pytest.raises(ValueError, match=r"commands for folds \[1, 2\], but .* trained folds \[0\]"):
+        evaluate_fetch(tmp_path / "run", _l1(tmp_path / "L1.yaml", [1, 2]))
+
+
+def test_representations_of_the_wrong_dimension_are_named(tmp_path) -> None:
+    from mosaic.tasks.fetch import evaluate_fetch
+
+    _synthetic_run(tmp_path / "run", 8, tmp_path / "elsewhere" / "text")
+    with pytest.raises(ValueError, match=r"fold 0 look: representations of dimension 8, but .* in 384"):
+        evaluate_fetch(tmp_path / "run", _l1(tmp_path / "L1.yaml", [0]), condition="look")
+    assert not (tmp_path / "elsewhere").exists()  # the config's text cache folder is not created by evaluate
+
+
+def test_empty_fetch_command_is_an_error(tmp_path) -> None:
+    from mosaic.tasks.ranking import rank_objects
+
+    _synthetic_run(tmp_path / "run", 384, tmp_path / "text")
+    with pytest.raises(ValueError, match="the command is empty"):
+        rank_objects(tmp_path / "run", 0, ["ball_base", "cup_blue"], " ", condition="interactive")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import INTERACTIVE_BEHAVIORS, load_catalog
-from mosaic.rundir import RunDir, load_run_config
+from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.text.commands import Command, generate_for_objects, load_commands
 from mosaic.text.encoders import load_text_encoder
 
@@ -107,6 +107,25 @@ def fold_reps(run: RunDir, method: str, fold: int, behaviors: list[str]) -> dict
             for o, _t, r in [run.load_unit(method, fold, b)]}
 
 
+def check_dims(reps: dict[str, ObjectReps], dim: int, where: str) -> None:
+    """Representations must live in the text encoder's space: a wrong dimension is named, not a matmul error."""
+    for b, r in reps.items():
+        if r.reps.shape[1] != dim:
+            raise ValueError(f"{where} {b}: representations of dimension {r.reps.shape[1]}, but the run's text "
+                             f"encoder embeds commands in {dim}; the representation file is not from this run")
+
+
+def _untrained_folds(sets: dict[str, dict[int, list[Command]]], run: RunDir) -> None:
+    """A command file's folds must be trained folds of the run: none trained is an error, some a note."""
+    trained = {k for m in run.methods() for k in run.trained_units(m)}
+    for name, by_fold in sets.items():
+        missing = sorted(set(by_fold) - trained)
+        if missing and len(missing) == len(by_fold):
+            raise ValueError(f"{name}: commands for folds {missing}, but {run.root} trained folds {sorted(trained)}")
+        if missing:
+            print(f"{name}: folds {missing} not trained in {run.root}; skipped", file=sys.stderr, flush=True)
+
+
 def trained_objects(run: RunDir) -> list[str]:
     """Objects that have representations in the run (all CY101 objects for the features layout)."""
     for method in run.methods():
@@ -147,8 +166,10 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
     cfg = load_run_config(run_path)
     sets = command_files(commands) if commands else run_commands(run_path, cfg.fetch_seed, cfg.commands_per_fold)
     conds = check_condition(condition)
+    if commands:
+        _untrained_folds(sets, run)
     queries = sorted({c.query for s in sets.values() for cmds in s.values() for c in cmds})
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=eval_text_cache(cfg))
     emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
     seed = cfg.fetch_seed if seed is None else seed
     rows = []
@@ -164,6 +185,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                     if not reps:
                         continue
                     q = np.stack([emb[c.query] for c in cmds])
+                    check_dims(reps, q.shape[1], f"{run.root} {method} fold {k}")
                     outcomes.append(evaluate_fold(cmds, q, reps, seed=seed + k))
                 if outcomes:
                     rows.append(fetch_row(method, cond, name, outcomes))

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import get_fold, load_catalog
-from mosaic.rundir import RunDir, load_run_config
-from mosaic.tasks.fetch import CONDITIONS, fold_reps, score_candidates
+from mosaic.rundir import RunDir, eval_text_cache, load_run_config
+from mosaic.tasks.fetch import CONDITIONS, check_dims, fold_reps, score_candidates
 from mosaic.text.encoders import load_text_encoder
 
 
@@ -17,6 +17,10 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     """Score ``objects`` for one command with the fold's models: totals and per-behavior similarities."""
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
+    if not command.strip():
+        raise ValueError("the command is empty; say what to fetch, e.g. \"bring an object that is heavy\"")
+    if not objects:
+        raise ValueError("no objects to rank (--objects A,B)")
     catalog = load_catalog()
     for o in objects:
         catalog.get(o)
@@ -29,7 +33,8 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
     behaviors = list(reps)
-    q = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache).encode([command])[0]
+    q = load_text_encoder(cfg.train.text_encoder, cache_dir=eval_text_cache(cfg)).encode([command])[0]
+    check_dims(reps, len(q), f"{run_path} {method} fold {fold}")
     totals, sims = score_candidates(q, objects, reps, np.random.default_rng(seed))
     test = set(get_fold(fold, catalog).test)
     ranked = sorted(range(len(objects)), key=lambda i: -totals[i])
