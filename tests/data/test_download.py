@@ -28,6 +28,7 @@ class Mirror:
     altered: set[str] = field(default_factory=set)  # remote paths served with one byte changed
     truncate: dict[str, int] = field(default_factory=dict)  # remote path -> bytes sent before hanging up
     honour_range: bool = True
+    endless: set[str] = field(default_factory=set)  # remote paths whose body never ends (no Content-Length)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def local(self, remote: str) -> Path:
@@ -58,6 +59,16 @@ class _Handler(BaseHTTPRequestHandler):
         path = mirror.local(remote)
         if ".." in remote or not path.is_file():
             self.send_error(404, "not found")
+            return
+        if remote in mirror.endless:
+            self.send_response(200)
+            self.end_headers()
+            try:
+                for _ in range(20_000):  # 1.3 GB at most, should the client never stop
+                    self.wfile.write(b"x" * 65536)
+            except OSError:
+                pass
+            self.close_connection = True
             return
         data = mirror.body(remote)
         start = 0
@@ -125,15 +136,16 @@ def _dead_url() -> str:
 
 def test_manifest_lists_the_public_cy101_files(real_data: Path) -> None:
     files = remote_files()
-    assert len(files) == 51
+    assert len(files) == 50
     paths = {f.path for f in files}
-    assert len(paths) == 51
+    assert len(paths) == 50
     assert {p for p in paths if p.startswith("features/")} == {
-        f"features/{p.name}" for p in (real_data / "features").iterdir()
+        f"features/{p.name}" for p in (real_data / "features").iterdir() if p.name != ".DS_Store"
     }
     feature_txt = {p for p in paths if p.startswith("features/") and p.endswith(".txt")}
     assert len(feature_txt) == 48
-    assert {"cy101_labels.csv", "objects_weight_height.txt", "features/.DS_Store"} <= paths
+    assert {"cy101_labels.csv", "objects_weight_height.txt"} <= paths
+    assert not any(p.endswith(".DS_Store") for p in paths)  # macOS folder metadata is not data
     for f in files:
         assert len(f.sha256) == 64 and int(f.sha256, 16) >= 0
         assert f.size > 0
@@ -154,7 +166,7 @@ def test_full_download_through_the_cli_matches_the_shared_copy(
     dest = tmp_path / "cy101"
     assert main(["data", "download", "--dest", str(dest), "--url-base", mirror.url]) == 0
     out = capsys.readouterr()
-    assert "51 files verified" in out.out and "51 downloaded" in out.out
+    assert "50 files verified" in out.out and "50 downloaded" in out.out
     assert "downloading features/tap_audio.txt" in out.err
     files = remote_files()
     assert sorted(r for r, _ in mirror.requests) == sorted(f.remote for f in files)
@@ -167,7 +179,7 @@ def test_full_download_through_the_cli_matches_the_shared_copy(
     # a second run verifies what is there and fetches nothing
     n = len(mirror.requests)
     assert main(["data", "download", "--dest", str(dest), "--url-base", mirror.url]) == 0
-    assert "51 files verified" in capsys.readouterr().out
+    assert "50 files verified" in capsys.readouterr().out
     assert len(mirror.requests) == n
     assert download(dest, mirror.url) == {f.path: "ok" for f in files}
     assert len(mirror.requests) == n
@@ -342,3 +354,13 @@ def test_dead_server_is_a_clear_error(
     assert rc == 2
     err = capsys.readouterr().err
     assert "mosaic: error: cannot download" in err and "refused" in err.lower()
+
+
+def test_endless_body_stops_at_the_manifest_size(mirror: Mirror, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    (f,) = _only(monkeypatch, "objects_weight_height.txt")
+    mirror.endless.add(f.remote)
+    with pytest.raises(DownloadError, match=f"sent more than the expected {f.size} bytes"):
+        download(tmp_path, mirror.url)
+    assert not (tmp_path / f.path).exists()
+    assert not (tmp_path / (f.path + ".part")).exists()

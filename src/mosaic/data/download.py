@@ -48,16 +48,25 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def _fetch(url: str, part: Path, timeout: float) -> None:
-    """Append the rest of ``url`` to ``part`` (HTTP Range resumes a partial file)."""
+def _fetch(url: str, part: Path, timeout: float, size: int) -> None:
+    """Append the rest of ``url`` to ``part`` (HTTP Range resumes a partial file), never past ``size`` bytes:
+    a server sending more (an endless body) is stopped there and the part discarded."""
     have = part.stat().st_size if part.exists() else 0
     req = urllib.request.Request(url, headers={"Range": f"bytes={have}-"} if have else {})
     try:
         with urllib.request.urlopen(req, timeout=timeout) as resp:
             mode = "ab" if have and resp.status == 206 else "wb"
+            written = have if mode == "ab" else 0
             with open(part, mode) as out:
-                while chunk := resp.read(CHUNK):
+                while chunk := resp.read(min(CHUNK, size + 1 - written)):
                     out.write(chunk)
+                    written += len(chunk)
+                    if written > size:
+                        break
+        if written > size:
+            part.unlink()
+            raise DownloadError(f"{url}: the server sent more than the expected {size} bytes; the download was "
+                                "discarded")
     except urllib.error.HTTPError as e:
         if e.code == 416 and have:  # already complete
             return
@@ -99,7 +108,7 @@ def download(
         if not (part.exists() and part.stat().st_size == f.size):
             if progress:
                 progress(f.path, "resuming" if part.exists() else "downloading")
-            _fetch(f"{base}/{f.remote}", part, timeout)
+            _fetch(f"{base}/{f.remote}", part, timeout, f.size)
         if not part.exists():
             raise DownloadError(f"{f.path}: nothing was received from {base}/{f.remote}")
         if part.stat().st_size > f.size or (part.stat().st_size == f.size and sha256_of(part) != f.sha256):
