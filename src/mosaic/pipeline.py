@@ -86,6 +86,22 @@ def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
     return {**recorded, **now}
 
 
+def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
+    """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost silently)."""
+    parts = [f"{report.trials} trials kept", f"{len(report.dropped_rows)} rows dropped (malformed)",
+             f"{report.nan_values_kept} NaN values repaired", f"{len(report.missing_trials)} trials missing"]
+    if cfg.dataset.layout == "features":
+        from mosaic.data.check import manifest_issues
+
+        hashes = {rel: e["sha256"] for rel, e in inputs.items() if "sha256" in e}
+        issues = manifest_issues(Path(cfg.dataset.root), behavior, hashes)
+        if issues["modality_files_missing"]:
+            parts.append(f"modality files missing: {', '.join(issues['modality_files_missing'])}")
+        if issues["checksum_mismatch"]:
+            parts.append(f"differing from the CY101 manifest: {', '.join(issues['checksum_mismatch'])}")
+    return f"{behavior}: " + "; ".join(parts)
+
+
 def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here.
 
@@ -119,6 +135,8 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     if todo:
         needed = sorted({t[2] for t in todo})
         data = load_dataset(cfg.dataset, needed, progress=progress)
+        for b in needed:
+            _log(_load_summary(cfg, b, data[b].report, inputs))
         encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
         banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
     # written only now: the options are valid, every method's settings agree with the run, the data loaded

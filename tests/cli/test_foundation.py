@@ -178,3 +178,56 @@ def test_installed_console_script(real_data: Path, tmp_path: Path) -> None:
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     assert "mosaic data download" in res.stderr and res.stdout == ""
+
+
+def _features_copy(real_data: Path, tmp_path: Path) -> Path:
+    root = tmp_path / "cy101"
+    (root / "features").mkdir(parents=True)
+    for p in (real_data / "features").glob("tap_*.txt"):
+        (root / "features" / p.name).write_bytes(p.read_bytes())
+    return root
+
+
+def test_data_check_exits_non_zero_on_a_file_cut_mid_row(capsys: pytest.CaptureFixture[str], real_data: Path,
+                                                         tmp_path: Path) -> None:
+    import shutil
+
+    root = tmp_path / "cy101"
+    shutil.copytree(real_data / "features", root / "features")
+    audio = root / "features" / "tap_audio.txt"
+    lines = audio.read_text().splitlines(keepends=True)
+    audio.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:40])  # half the trials, cut mid-row
+    rc, out, _ = _run(capsys, "data", "check", "--data", str(root), "--json")
+    assert rc == 1
+    doc = json.loads(out)
+    assert doc["behaviors"]["tap"]["checksum_mismatch"] == ["tap_audio.txt"]
+    assert all(not r["checksum_mismatch"] for b, r in doc["behaviors"].items() if b != "tap")
+
+
+def test_data_check_reports_missing_and_mismatched_files(real_data: Path, tmp_path: Path) -> None:
+    from mosaic.data.check import check_features, format_check
+
+    root = _features_copy(real_data, tmp_path)
+    audio = root / "features" / "tap_audio.txt"
+    lines = audio.read_text().splitlines(keepends=True)
+    audio.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:40])  # cut mid-row
+    (root / "features" / "tap_vibro.txt").unlink()
+    result, rc = check_features(root, ["tap"])
+    assert rc == 1
+    assert result["behaviors"]["tap"]["checksum_mismatch"] == ["tap_audio.txt"]
+    assert result["behaviors"]["tap"]["modality_files_missing"] == ["tap_vibro.txt"]
+    text = format_check(result)
+    assert "modality files missing (in the CY101 manifest): 1: tap_vibro.txt" in text
+    assert check_features(real_data, ["tap"])[1] == 0
+
+
+def test_train_summarises_what_it_dropped_per_behavior(capsys: pytest.CaptureFixture[str], real_data: Path,
+                                                       tmp_path: Path) -> None:
+    root = _features_copy(real_data, tmp_path)
+    (root / "features" / "tap_vibro.txt").unlink()
+    rc = main(["train", "--data", str(root), "--out", str(tmp_path / "run"), "--behaviors", "tap", "--folds", "0",
+               "--epochs", "1", "--dim", "16", "--descriptions", "2"])
+    err = capsys.readouterr().err
+    assert rc == 0
+    assert re.search(r"tap: 498 trials kept; 0 rows dropped \(malformed\); 0 NaN values repaired; 2 trials missing; "
+                     r"modality files missing: tap_vibro.txt", err), err

@@ -24,10 +24,33 @@ from mosaic.paths import resolve_data_dir
 EXIT_OK, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 3
 
 
-def check_features(data: str | Path | None = None, behaviors: list[str] | None = None) -> dict:
-    """``{"behaviors": {behavior: report}}`` in the JSON schema of ``mosaic data check --json``."""
+def manifest_issues(root: Path, behavior: str, hashes: dict[str, str] | None = None) -> dict[str, list[str]]:
+    """A behavior's feature files against the CY101 manifest: ``{"modality_files_missing", "checksum_mismatch"}``
+    (file names). ``hashes`` (relative path -> sha256) saves hashing files already hashed."""
+    from mosaic.data.download import remote_files, sha256_of
+
+    missing, mismatch = [], []
+    for f in remote_files():
+        name = f.path.removeprefix("features/")
+        modality = name.removeprefix(f"{behavior}_").removesuffix(".txt")
+        if f.path == name or not name.startswith(f"{behavior}_") or "_" in modality:  # lift_slow_* is not lift's
+            continue
+        p = root / f.path
+        if not p.is_file():
+            missing.append(name)
+        elif ((hashes or {}).get(f.path) or sha256_of(p)) != f.sha256:
+            mismatch.append(name)
+    return {"modality_files_missing": missing, "checksum_mismatch": mismatch}
+
+
+def check_features(data: str | Path | None = None, behaviors: list[str] | None = None) -> tuple[dict, int]:
+    """``({"behaviors": {behavior: report}}, exit code)`` in the JSON schema of ``mosaic data check --json``; the
+    exit code is 1 when a CY101 feature file is missing or differs from the manifest's sha256."""
     names = dict.fromkeys(check_behavior(b) for b in (behaviors or BEHAVIORS))
-    return {"behaviors": {b: load_behavior(b, data).report.to_json() for b in names}}
+    root = resolve_data_dir(data)
+    out = {b: {**load_behavior(b, data).report.to_json(), **manifest_issues(root, b)} for b in names}
+    bad = any(r["modality_files_missing"] or r["checksum_mismatch"] for r in out.values())
+    return {"behaviors": out}, EXIT_UNUSABLE if bad else EXIT_OK
 
 
 def format_check(result: dict) -> str:
@@ -37,10 +60,14 @@ def format_check(result: dict) -> str:
         lines.append(f"{b} [{behavior_display(b)}]: {r['trials']} trials kept; modalities: {mods}")
         lines.append(f"  NaN values: {r['nan_values']} in the files, {r['nan_values_kept']} in kept trials "
                      "(repaired with the training-fold mean at use)")
-        for key, label in (("dropped_rows", "dropped rows (malformed)"),
+        for key, label in (("modality_files_missing", "modality files missing (in the CY101 manifest)"),
+                           ("checksum_mismatch", "files differing from the CY101 manifest (sha256)"),
+                           ("dropped_rows", "dropped rows (malformed)"),
                            ("missing_trials", "missing trials"),
                            ("excluded_rows", "excluded rows (no_object / not in catalog)")):
-            items = r[key]
+            items = r.get(key, [])
+            if not items and key in ("modality_files_missing", "checksum_mismatch"):
+                continue
             shown = ", ".join(items[:8]) + (f", ... (+{len(items) - 8})" if len(items) > 8 else "")
             lines.append(f"  {label}: {len(items)}" + (f": {shown}" if items else ""))
     return "\n".join(lines)

@@ -54,7 +54,7 @@ def _load_features(config: DatasetConfig, behaviors, catalog, progress) -> dict[
 def _check_features(data) -> tuple[dict, int]:
     from mosaic.data.check import check_features
 
-    return check_features(data), 0
+    return check_features(data)
 
 
 def _format_features(result: dict) -> str:
