@@ -16,9 +16,10 @@ def _error(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     rc = main(list(argv))
     err = capsys.readouterr().err
     assert rc == 2, err
-    assert err.startswith("mosaic: error:") and "Traceback" not in err
-    assert len(err.strip().splitlines()) == 1
-    return err
+    lines = err.strip().splitlines()  # progress lines (e.g. the load summary) may come before the error
+    assert lines[-1].startswith("mosaic: error:") and "Traceback" not in err
+    assert sum("mosaic: error:" in ln for ln in lines) == 1
+    return lines[-1]
 
 
 @pytest.mark.parametrize(("flags", "message"), [
