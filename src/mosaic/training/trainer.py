@@ -38,12 +38,13 @@ class TrainingDivergedError(ValueError):
     """The loss of a fold's model became NaN or infinite; nothing of that (behavior, fold) is saved."""
 
 
-def _check_finite(totals: torch.Tensor, behavior: str, folds: list[Fold], epoch: int, lr: float) -> None:
-    bad = [e for e in range(len(folds)) if not torch.isfinite(totals[e])]
+def _check_finite(losses: list[float], behavior: str, folds: list[Fold], epoch: int, lr: float) -> None:
+    """``losses``: each fold's mean loss of the epoch, already on the host."""
+    bad = [e for e in range(len(folds)) if not np.isfinite(losses[e])]
     if bad:
         raise TrainingDivergedError(
             f"training diverged: {behavior} fold {folds[bad[0]].index} has a non-finite loss "
-            f"({float(totals[bad[0]])}) at epoch "
+            f"({losses[bad[0]]}) at epoch "
             f"{epoch}; nothing of it was saved (try a lower --lr than {lr})")
 
 
@@ -238,9 +239,9 @@ def train_folds(
             losses.sum().backward()
             opt.step()
             totals += losses.detach()
-        _check_finite(totals, data.behavior, folds, epoch + 1, config.lr)
         temps = to_host(1.0 / temperature().detach()).tolist()  # one device -> host copy per epoch
         mean_loss = to_host(totals / steps).tolist()
+        _check_finite(mean_loss, data.behavior, folds, epoch + 1, config.lr)
         rows = [{"epoch": epoch + 1, "train_loss": mean_loss[e], "temperature": temps[e]} for e in range(len(folds))]
         if has_val:
             base.eval()
