@@ -6,6 +6,7 @@ import pytest
 
 from mosaic.registry import (
     COMMANDS,
+    DESCRIPTION_RECIPES,
     FROZEN_ENCODERS,
     FUSIONS,
     LAYOUTS,
@@ -68,7 +69,8 @@ def test_every_builtin_entry_loads(registry: Registry) -> None:
 def test_the_builtin_names() -> None:
     assert MODALITY_ENCODERS.names() == ["linear", "mlp", "resnet18"]
     assert FROZEN_ENCODERS.names() == ["aisfx", "clip-vit-b32", "efficientnet-lite0", "wav2clip"]
-    assert TEXT_ENCODERS.names() == ["clip-vit-b32", "minilm"]
+    assert TEXT_ENCODERS.names() == ["clip-vit-b32", "minilm", "sentence-transformers"]
+    assert DESCRIPTION_RECIPES.names() == ["factored", "factored-cat2", "factored-cat3", "factored-full", "paper"]
     assert LOSSES.names() == ["infonce", "multi-positive"]
     assert LAYOUTS.names() == ["binary", "features", "native", "raw"]
     assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "fetch",

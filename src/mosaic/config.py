@@ -42,20 +42,22 @@ class TrainConfig:
     batch_size: int = 128  # samples per contrastive batch (the negatives of each other)
     lr: float = 1e-3  # AdamW learning rate
     weight_decay: float = 1e-2  # AdamW weight decay (not on the temperature)
-    loss: str = "infonce"  # a name in mosaic.registry.LOSSES: "infonce" (the paper's) or "multi-positive"
+    loss: str = "multi-positive"  # a name in mosaic.registry.LOSSES: "multi-positive" or "infonce" (the paper's)
     init_temperature: float = 0.07  # initial temperature of the learnable logit scale
+    descriptions_recipe: str = "factored-cat2"  # training texts: a name in mosaic.registry.DESCRIPTION_RECIPES
     n_descriptions: int = 20  # descriptions per (object, behavior) sampled from during training
     holdout_per_category: int = 0  # training objects per category held out for early stopping (0: none)
     patience: int = 10  # epochs without a better holdout loss before stopping
     seed: int = 0  # seeds the initialisation, batches and descriptions of every fold
     text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
+    text_encoder_options: dict[str, Any] = field(default_factory=dict)  # e.g. {"path": DIR} (sentence-transformers)
     threads: int = 1  # torch threads for training (small matrices: one thread measured fastest); 0 = default
 
     @classmethod
     def paper(cls) -> TrainConfig:
-        """The paper's settings: Adam, lr 1e-4, batch 10, 50 epochs, D=512, standard InfoNCE."""
+        """The paper's settings: Adam, lr 1e-4, batch 10, 50 epochs, D=512, standard InfoNCE, its descriptions."""
         return cls(model=ModelConfig(dim=512, hidden=512), epochs=50, batch_size=10, lr=1e-4, weight_decay=0.0,
-                   loss="infonce", n_descriptions=100)
+                   loss="infonce", descriptions_recipe="paper", n_descriptions=100)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -114,12 +116,14 @@ class RunConfig:
     probes: list[str] = field(default_factory=lambda: ["mlp", "linear"])  # probe kinds evaluated
     fetch_seed: int = 0  # seeds the generated fetch commands and the trial drawn per candidate
     commands_per_fold: int = 20  # generated fetch commands per fold and level
+    command_seeds: int = 3  # generated command sets (seeds fetch_seed, fetch_seed + 1, ...); intervals: folds x seeds
+    fetch_centre: bool = True  # fetch scored after removing the mean training target / generic-command embedding
     text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:
-        """The paper's training and probe settings."""
-        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper())
+        """The paper's training and probe settings (and fetch scored without centring)."""
+        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper(), fetch_centre=False)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -67,8 +67,9 @@ def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
         return run
     needed = sorted({t[2] for t in todo})
     data = load_dataset(cfg.dataset, needed, progress=progress)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
-    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
+    encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache, **cfg.train.text_encoder_options)
+    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog,
+                             cfg.train.descriptions_recipe)
     bar = tqdm(todo, desc="training", unit="model set", disable=not progress, file=sys.stderr)
     threads = torch.get_num_threads()
     if cfg.train.threads:
@@ -100,7 +101,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     timing["category"] = time.time() - t
     _log("evaluating fetch")
     t = time.time()
-    fetch = evaluate_fetch(cfg.out)
+    fetch = evaluate_fetch(cfg.out, ceiling=True)
     timing["fetch"] = time.time() - t
     baseline: list[dict] = []
     if sinapov and cfg.dataset.layout == "features":

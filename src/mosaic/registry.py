@@ -101,6 +101,16 @@ FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder"), {
 TEXT_ENCODERS: Registry = _builtin(Registry("text encoder"), {
     "minilm": "mosaic.text.encoders:MiniLMEncoder",
     "clip-vit-b32": "mosaic.text.clip:ClipTextEncoder",
+    "sentence-transformers": "mosaic.text.encoders:SentenceTransformerEncoder",  # any local folder: path=
+})
+
+#: description recipes (training targets): ``recipe(obj, behavior, n, seed, catalog) -> list[str]``
+DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe"), {
+    "paper": "mosaic.text.descriptions:describe",
+    "factored": "mosaic.text.recipes:describe_factored",
+    "factored-cat2": "mosaic.text.recipes:describe_factored_cat2",
+    "factored-cat3": "mosaic.text.recipes:describe_factored_cat3",
+    "factored-full": "mosaic.text.recipes:describe_factored_full",
 })
 
 #: fusions of modality tokens: ``cls(n_tokens, dim, **fusion_options)`` with ``forward((B, M, D)) -> (B, out_dim)``

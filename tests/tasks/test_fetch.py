@@ -106,5 +106,6 @@ def test_evaluate_fold_empty() -> None:
 def test_fetch_row_means_over_folds() -> None:
     outs = [FetchOutcome(0.5, [0.25, 0.25], 4), FetchOutcome(1.0, [0.0, 0.0], 4), FetchOutcome(0.75, [0.25, 0.0], 4)]
     row = fetch_row("mosaic", "interactive", "L4", outs)
-    assert row == {"method": "mosaic", "condition": "interactive", "commands": "L4", "target": 75.0,
-                   "distractors": [round(50 / 3, 2), round(25 / 3, 2)], "folds": [50.0, 100.0, 75.0]}
+    assert row == {"method": "mosaic", "condition": "interactive", "commands": "L4", "wording": "original",
+                   "target": 75.0, "interval95": 62.1, "distractors": [round(50 / 3, 2), round(25 / 3, 2)],
+                   "folds": [50.0, 100.0, 75.0], "samples": [50.0, 100.0, 75.0]}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mosaic.cli import emit
+from mosaic.cli.options import add_fetch_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -30,12 +31,13 @@ def _category(args) -> int:
 
 
 def _fetch(args) -> int:
-    from mosaic.report.tables import markdown_table
+    from mosaic.report.tables import fetch_cell, markdown_table
     from mosaic.tasks.fetch import evaluate_fetch
 
-    rows = evaluate_fetch(args.run, args.commands, args.condition)
-    text = markdown_table(["method", "condition", "commands", "target %", "distractors %"],
-                          [[r["method"], r["condition"], r["commands"], f"{r['target']:.1f}",
+    rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
+                          command_seeds=args.command_seeds)
+    text = markdown_table(["wording", "method", "condition", "commands", "target % (95% interval)", "distractors %"],
+                          [[r["wording"], r["method"], r["condition"], r["commands"], fetch_cell(r),
                             ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
     emit(rows, args.json, text)
     return 0
@@ -64,7 +66,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--run", required=True)
     f.add_argument("--commands", help="a command file (original MOSAIC format) or a folder of them; "
                                       "default: the run's generated L1-L5 commands")
-    f.add_argument("--condition", choices=["look", "interactive", "both"], default="both")
+    f.add_argument("--condition", choices=["look", "interactive", "all", "both"],
+                   help="look, interactive (9 behaviors), all (10) or both (the paper's two); default every one")
+    f.add_argument("--ceiling", action="store_true",
+                   help="add method 'ceiling' (representations = each object's mean training target)")
+    add_fetch_args(f)
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=_fetch)
     s = ev.add_parser("behaviors", help="accuracy vs the number of behaviors performed (behavior selection)")

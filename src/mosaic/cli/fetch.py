@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--fold", type=int, default=0)
     q.add_argument("--objects", required=True, help="comma-separated object names")
     q.add_argument("--method", help="mosaic or mosaic-w/o-sa (default: the first trained)")
-    q.add_argument("--condition", choices=["look", "interactive"], default="interactive")
+    q.add_argument("--condition", choices=["look", "interactive", "all"], default="interactive")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_fetch)

@@ -13,7 +13,7 @@ from typing import Any
 
 from mosaic.catalog import parse_behaviors, parse_folds
 from mosaic.config import ProbeConfig, RunConfig, TrainConfig, load_config, with_overrides
-from mosaic.registry import FROZEN_ENCODERS, FUSIONS, LAYOUTS, LOSSES, TEXT_ENCODERS
+from mosaic.registry import DESCRIPTION_RECIPES, FROZEN_ENCODERS, FUSIONS, LAYOUTS, LOSSES, TEXT_ENCODERS
 
 #: argparse destination -> the config fields it sets (and how its text becomes a value)
 FLAGS: dict[str, tuple[list[str], Any]] = {
@@ -25,15 +25,19 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "folds": (["folds"], parse_folds),
     "behaviors": (["behaviors"], parse_behaviors),
     "text_encoder": (["train.text_encoder"], str),
+    "text_encoder_path": (["train.text_encoder_options"], lambda p: {"path": p}),
     "epochs": (["train.epochs"], int),
     "batch_size": (["train.batch_size"], int),
     "lr": (["train.lr"], float),
     "dim": (["train.model.dim"], int),
     "loss": (["train.loss"], str),
     "descriptions": (["train.n_descriptions"], int),
+    "descriptions_recipe": (["train.descriptions_recipe"], str),
     "holdout": (["train.holdout_per_category"], int),
     "threads": (["train.threads"], int),
     "commands_per_fold": (["commands_per_fold"], int),
+    "command_seeds": (["command_seeds"], int),
+    "centre": (["fetch_centre"], bool),
     "seed": (["train.seed", "probe.seed", "fetch_seed"], int),
 }
 
@@ -57,16 +61,32 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     p.add_argument("--folds", help="e.g. 0,1 (default all 5)")
     p.add_argument("--behaviors", help="e.g. tap,push; 'interactive'; default all 10")
     p.add_argument("--text-encoder", choices=TEXT_ENCODERS.names(), help="default minilm (offline)")
+    p.add_argument("--text-encoder-path", help="model folder of the text encoder (any local sentence-transformers "
+                                               "model with --text-encoder sentence-transformers)")
     p.add_argument("--epochs", type=int)
     p.add_argument("--batch-size", type=int)
     p.add_argument("--lr", type=float)
     p.add_argument("--dim", type=int, help="token dimension D")
     p.add_argument("--loss", choices=LOSSES.names())
     p.add_argument("--descriptions", type=int, help="descriptions per (object, behavior)")
+    p.add_argument("--descriptions-recipe", choices=DESCRIPTION_RECIPES.names(),
+                   help="training texts (default factored-cat2; --paper: paper)")
     p.add_argument("--holdout", type=int, help="training objects per category held out for early stopping")
     p.add_argument("--threads", type=int, help="torch threads for training (default 1; 0 = torch's default)")
-    p.add_argument("--paper", action="store_true", help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512)")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "
+                        "fetch without centring)")
+    add_fetch_args(p)
     p.add_argument("--seed", type=int, help="seed of training, probes and fetch commands (default 0)")
+
+
+def add_fetch_args(p: argparse.ArgumentParser) -> None:
+    """How fetch is scored: centring and the number of generated command sets."""
+    p.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,
+                   help="score fetch after removing the mean training target and generic-command embedding "
+                        "(default on; --paper: off)")
+    p.add_argument("--command-seeds", type=int, help="generated command sets, for intervals over folds x seeds "
+                                                     "(default 3)")
 
 
 def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:
@@ -76,6 +96,7 @@ def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig
     if getattr(args, "paper", False):
         overrides["train"] = dataclasses.asdict(TrainConfig.paper())
         overrides["probe"] = dataclasses.asdict(ProbeConfig.paper())
+        overrides["fetch_centre"] = RunConfig.paper("").fetch_centre
     for dest, (paths, convert) in FLAGS.items():
         value = getattr(args, dest, None)
         if value is not None:

@@ -87,7 +87,13 @@ def table_one_html(category: list[dict], baseline: list[dict], paper: bool, prob
     return _table(header, rows)
 
 
-def table_two_html(fetch: list[dict], paper: bool) -> str:
+def _samples(row: dict) -> list[float]:
+    """The values a fetch row's interval is over: every (fold, command seed) outcome, else its folds."""
+    return row.get("samples") or row["folds"]
+
+
+def table_two_html(fetch: list[dict], paper: bool, wording: str = "original") -> str:
+    fetch = [r for r in fetch if r.get("wording", "original") == wording]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
     idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
     pub = published_fetch()
@@ -104,7 +110,7 @@ def table_two_html(fetch: list[dict], paper: bool) -> str:
             if paper and (c, m) in pub:
                 row.append(_cell(pub[(c, m)].get(lv)))
             r = idx.get((c, m, lv))
-            row.append(_cell(r["target"], r["folds"]) if r else "–")
+            row.append(_cell(r["target"], _samples(r)) if r else "–")
         rows.append(row)
     return _table(header, rows)
 
@@ -161,6 +167,7 @@ def fig_category(category: list[dict], probe: str = "mlp"):
 
 def fig_fetch(fetch: list[dict]):
     plt = _plt()
+    fetch = [r for r in fetch if r.get("wording", "original") == "original"]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
     idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
     levels = [lv for lv in FETCH_LEVELS if any((c, m, lv) in idx for c, m in keys)]
@@ -169,7 +176,7 @@ def fig_fetch(fetch: list[dict]):
     for i, (c, m) in enumerate(keys):
         rows = [idx.get((c, m, lv)) for lv in levels]
         ax.bar(np.arange(len(levels)) + i * w, [r["target"] if r else np.nan for r in rows], w, label=f"{c} {m}",
-               yerr=[interval95(r["folds"]) or 0 if r else 0 for r in rows], capsize=2)
+               yerr=[interval95(_samples(r)) or 0 if r else 0 for r in rows], capsize=2)
     for j, lv in enumerate(levels):  # chance per level: 1 / (1 + distractors)
         r = next(idx[(c, m, lv)] for c, m in keys if (c, m, lv) in idx)
         ax.hlines(chance(r), j - 0.1, j + 0.9, colors="grey", linestyles="--", lw=0.9)
@@ -252,7 +259,7 @@ def per_behavior_fetch(run: RunDir, method: str, condition_behaviors: list[str])
 
     cfg = load_run_config(run.root)
     sets = run_commands(run.root, cfg.fetch_seed, cfg.commands_per_fold)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache, **cfg.train.text_encoder_options)
     units = run.trained_units(method)
     out: dict[str, dict[str, float]] = {}
     for level, by_fold in sets.items():
@@ -276,7 +283,8 @@ def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], m
     for i, b in enumerate(behaviors):
         ax.bar(np.arange(len(levels)) + i * w, [contrib[lv].get(b, np.nan) for lv in levels], w,
                label=behavior_display(b))
-    combined = {r["commands"]: r["target"] for r in fetch if r["method"] == method and r["condition"] == "interactive"}
+    combined = {r["commands"]: r["target"] for r in fetch if r["method"] == method and r["condition"] == "interactive"
+                and r.get("wording", "original") == "original"}
     ax.plot(np.arange(len(levels)) + 0.4, [combined.get(lv, np.nan) for lv in levels], "k_", ms=18, mew=2,
             label="all interactive")
     ax.set_xticks(np.arange(len(levels)) + 0.4, [lv.replace("L5/", "") for lv in levels], rotation=30)
@@ -371,10 +379,14 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         f"<h1>mosaic report: {html.escape(str(run.root))}</h1>",
         "<p>" + ("The paper's columns are the published CY101 numbers (Tatiya et al.), comparable with this run."
                  if paper else "This run is not on the real CY101 features: the paper's numbers are not shown, "
-                 "since they are not comparable.") + " Intervals: 95% t-intervals over folds.</p>",
+                 "since they are not comparable.")
+        + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'ceiling': every "
+        "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>", table_one_html(category, baseline, paper) if category else "",
         figs.html("category"),
         "<h2>Table II: fetch object, target selected (%)</h2>", table_two_html(fetch, paper) if fetch else "",
+        ("<h3>Table II with the commands paraphrased</h3>" + table_two_html(fetch, False, "paraphrase"))
+        if any(r.get("wording") == "paraphrase" for r in fetch) else "",
         figs.html("fetch"),
         "<h2>Training curves</h2>", figs.html("curves"),
         "<h2>Confusion matrices</h2>", figs.html("confusion"),

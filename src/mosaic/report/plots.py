@@ -37,6 +37,7 @@ def plot_results(category: list[dict], fetch: list[dict], out: Path, probe: str 
         fig.tight_layout()
         written.append(_save(fig, out / "category.png"))
         plt.close(fig)
+    fetch = [r for r in fetch if r.get("wording", "original") == "original"]
     if fetch:
         fig, ax = plt.subplots(figsize=(12, 4))
         keys = sorted({(r["condition"], r["method"]) for r in fetch})

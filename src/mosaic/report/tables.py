@@ -63,22 +63,40 @@ def table_probes(category: list[dict]) -> str:
     return markdown_table(header, rows)
 
 
-def table_two(fetch: list[dict]) -> str:
-    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run."""
+def fetch_cell(row: dict | None) -> str:
+    """A fetch row's mean target rate with its 95% interval over folds x command seeds, when it has one."""
+    if row is None:
+        return "-"
+    ci = row.get("interval95")
+    return f"{row['target']:.1f}" + (f" ± {ci:.1f}" if ci is not None else "")
+
+
+def _label(condition: str, method: str) -> str:
+    names = {"mosaic-w/o-sa": "w/o-SA", "mosaic": "MOSAIC", "ceiling": "ceiling"}
+    return f"{condition.capitalize()} {names.get(method, method)}"
+
+
+def table_two(fetch: list[dict], wording: str = "original") -> str:
+    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run (mean ± 95%
+    interval over folds x command seeds); then this run's other columns (the ceiling, the ``all`` condition)."""
     pub = published_fetch()
-    ours = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
+    rows_w = [r for r in fetch if r.get("wording", "original") == wording]
+    ours = {(r["condition"], r["method"], r["commands"]): r for r in rows_w}
     cols = [(c, m) for c in ("look", "interactive") for m in ("mosaic-w/o-sa", "mosaic")]
+    order = {"look": 0, "interactive": 1, "all": 2}
+    extra = sorted({(r["condition"], r["method"]) for r in rows_w} - set(cols),
+                   key=lambda cm: (cm[1] == "ceiling", order.get(cm[0], 3), cm))
     header = ["Level"]
     for c, m in cols:
-        label = f"{c.capitalize()} {'w/o-SA' if m == 'mosaic-w/o-sa' else 'MOSAIC'}"
-        header += [f"{label} (paper)", f"{label} (ours)"]
+        header += [f"{_label(c, m)} (paper)", f"{_label(c, m)} (ours)"]
+    header += [f"{_label(c, m)} (ours)" for c, m in extra]
     rows = []
     for lvl in FETCH_LEVELS:
         row = [lvl.replace("_", " ")]
         for c, m in cols:
             row.append(_cell(pub.get((c, m), {}).get(lvl)))
-            r = ours.get((c, m, lvl))
-            row.append(_cell(r["target"]) if r else "-")
+            row.append(fetch_cell(ours.get((c, m, lvl))))
+        row += [fetch_cell(ours.get((c, m, lvl))) for c, m in extra]
         rows.append(row)
     return markdown_table(header, rows)
 
@@ -88,5 +106,9 @@ def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] 
              table_one(category, baseline), ""]
     if len({r["probe"] for r in category}) > 1:
         parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
-    parts += ["## Table II: fetch object, target selection (%), mean over folds", "", table_two(fetch), ""]
+    parts += ["## Table II: fetch object, target selection (%), mean ± 95% interval over folds x command seeds", "",
+              table_two(fetch), ""]
+    if any(r.get("wording") == "paraphrase" for r in fetch):
+        parts += ["### Table II with the commands paraphrased (same targets and distractors)", "",
+                  table_two(fetch, "paraphrase"), ""]
     return "\n".join(parts)

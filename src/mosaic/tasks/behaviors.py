@@ -48,7 +48,7 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
     cfg = load_run_config(run.root)
     sets = run_commands(run.root, cfg.fetch_seed, cfg.commands_per_fold)
     levels = levels or list(sets)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache, **cfg.train.text_encoder_options)
     units = run.trained_units(method)
     rows = []
     for level in levels:

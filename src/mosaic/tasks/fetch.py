@@ -1,17 +1,27 @@
-"""Zero-shot fetch object (the paper's Algorithm 2): sum of cosine similarities over behaviors."""
+"""Zero-shot fetch object (the paper's Algorithm 2): sum of cosine similarities over behaviors.
+
+Besides the learned methods, ``evaluate_fetch`` can score the *ceiling* (method ``ceiling``: every representation
+replaced by the normalised mean embedding of its object's training targets, per behavior: what a model that fits
+its targets exactly outputs), both command wordings (``original`` and ``paraphrase``), over several generated
+command sets (``RunConfig.command_seeds``), optionally *centred* (``RunConfig.fetch_centre``: the fold's mean
+training target is removed from the representations and the mean of ``generic_commands()`` from the commands;
+no test object and no test command enters a mean). Commands are never used for training.
+"""
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, load_catalog
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold, load_catalog
+from mosaic.config import RunConfig
 from mosaic.rundir import RunDir, load_run_config
-from mosaic.text.commands import Command, generate_for_objects, load_commands
-from mosaic.text.encoders import load_text_encoder
+from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
+from mosaic.text.encoders import CachedTextEncoder, load_text_encoder, normalise
+from mosaic.training.text_targets import description_bank
 
 
 @dataclass
@@ -20,12 +30,34 @@ class ObjectReps:
 
     objects: np.ndarray  # (n,)
     reps: np.ndarray  # (n, dim), L2-normalised
+    _index: dict | None = field(default=None, init=False, repr=False, compare=False)
+
+    def rows(self, obj: str) -> np.ndarray:
+        """The representations of ``obj`` (none: an empty array)."""
+        if self._index is None:
+            idx: dict[str, list[int]] = {}
+            for i, o in enumerate(np.asarray(self.objects).tolist()):
+                idx.setdefault(o, []).append(i)
+            self._index = {o: np.asarray(v) for o, v in idx.items()}
+        ii = self._index.get(obj)
+        return self.reps[ii] if ii is not None else self.reps[:0]
 
     def of(self, obj: str) -> np.ndarray:
-        rows = self.reps[self.objects == obj]
+        rows = self.rows(obj)
         if len(rows) == 0:
             raise KeyError(f"no representation of {obj}")
         return rows
+
+
+def centre(x: np.ndarray, mean: np.ndarray | None) -> np.ndarray:
+    """``x`` without the direction ``mean``, renormalised (``None``: ``x`` as it is)."""
+    return x if mean is None else normalise(x - mean)
+
+
+def ceiling_reps(bank: np.ndarray) -> np.ndarray:
+    """Perfect-perception representations: a ``(n_objects, n_texts, dim)`` target bank -> ``(n_objects, dim)``,
+    each object's normalised mean target."""
+    return normalise(np.asarray(bank).mean(axis=1))
 
 
 def score_candidates(
@@ -40,7 +72,7 @@ def score_candidates(
     sims = np.zeros((len(candidates), len(behaviors)))
     for j, reps in enumerate(behaviors.values()):
         for i, c in enumerate(candidates):
-            rows = reps.reps[reps.objects == c]
+            rows = reps.rows(c)
             if len(rows):
                 sims[i, j] = float(rows[rng.integers(len(rows))] @ q)
     return sims.sum(1), sims
@@ -78,23 +110,43 @@ def evaluate_fold(
     return FetchOutcome(target=hits / n, distractors=(picked / n).tolist(), n=len(commands))
 
 
-def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOutcome]) -> dict:
-    """Mean over folds, in percent."""
-    t = np.mean([o.target for o in outcomes]) * 100
+def interval95(values: list[float]) -> float | None:
+    """Half-width of the 95% t-interval of the mean over ``values`` (None for fewer than two)."""
+    from scipy.stats import t
+
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return None
+    return float(t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOutcome],
+              wording: str = "original", folds: list[int] | None = None) -> dict:
+    """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each outcome; default:
+    one outcome per fold) groups them: ``"folds"`` is the mean per fold, ``"samples"`` every outcome, and
+    ``"interval95"`` the half-width of the 95% t-interval over the samples."""
+    folds = list(range(len(outcomes))) if folds is None else folds
+    samples = [o.target * 100 for o in outcomes]
     n_d = max(len(o.distractors) for o in outcomes)
     d = [np.mean([o.distractors[i] for o in outcomes if len(o.distractors) > i]) * 100 for i in range(n_d)]
-    return {"method": method, "condition": condition, "commands": commands, "target": round(float(t), 2),
+    per_fold = {k: [x for f, x in zip(folds, samples, strict=True) if f == k] for k in dict.fromkeys(folds)}
+    ci = interval95(samples)
+    return {"method": method, "condition": condition, "commands": commands, "wording": wording,
+            "target": round(float(np.mean(samples)), 2),
+            "interval95": None if ci is None else round(ci, 2),
             "distractors": [round(float(x), 2) for x in d],
-            "folds": [round(o.target * 100, 2) for o in outcomes]}
+            "folds": [round(float(np.mean(v)), 2) for v in per_fold.values()],
+            "samples": [round(x, 2) for x in samples]}
 
 
-#: the behaviors of each fetch condition: the paper's two
-CONDITIONS = {"look": ["look"], "interactive": list(INTERACTIVE_BEHAVIORS)}
+#: the behaviors of each fetch condition: the paper's two, and every behavior
+CONDITIONS = {"look": ["look"], "interactive": list(INTERACTIVE_BEHAVIORS), "all": ["look", *INTERACTIVE_BEHAVIORS]}
+PAPER_CONDITIONS = ("look", "interactive")
 
 
-def check_condition(condition: str) -> list[str]:
-    """The conditions ``condition`` names ("both": the paper's two)."""
-    conds = list(CONDITIONS) if condition == "both" else [condition]
+def check_condition(condition: str | None) -> list[str]:
+    """The conditions ``condition`` names (None: every one; "both": the paper's two)."""
+    conds = list(CONDITIONS) if condition is None else list(PAPER_CONDITIONS) if condition == "both" else [condition]
     for c in conds:
         if c not in CONDITIONS:
             raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITIONS)}, both")
@@ -115,11 +167,12 @@ def trained_objects(run: RunDir) -> list[str]:
     return []
 
 
-def run_commands(run_path: str | Path, seed: int = 0, n: int = 20) -> dict[str, dict[int, list[Command]]]:
-    """The run's generated L1-L5 commands over its objects, made once into ``RUN/commands``."""
+def run_commands(run_path: str | Path, seed: int = 0, n: int = 20,
+                 folder: str | Path | None = None) -> dict[str, dict[int, list[Command]]]:
+    """The run's generated L1-L5 commands over its objects, made once into ``folder`` (default ``RUN/commands``)."""
     run = RunDir(run_path)
     objects = trained_objects(run) or load_catalog().names
-    sets, notes = generate_for_objects(run.commands_dir, objects, seed, n)
+    sets, notes = generate_for_objects(Path(folder) if folder else run.commands_dir, objects, seed, n)
     if notes:
         print(f"fetch commands over {len(objects)} objects: {'; '.join(notes)} (too few distinct commands)",
               file=sys.stderr, flush=True)
@@ -139,33 +192,96 @@ def command_files(commands: str | Path) -> dict[str, dict[int, list[Command]]]:
     return {p.name: load_commands(p)}
 
 
-def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str = "both",
-                   seed: int | None = None) -> list[dict]:
-    """Target and distractor selection rates per command set and condition, mean over folds; written to
-    ``RUN/results/fetch*.{json,csv}``."""
+class TargetSide:
+    """The run's training targets: the ceiling representations and the centring means (never test objects')."""
+
+    def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str]) -> None:
+        catalog = load_catalog()
+        self.objects = np.asarray(objects)
+        bank = description_bank(encoder, objects, behaviors, cfg.train.n_descriptions, cfg.train.seed, catalog,
+                                cfg.train.descriptions_recipe)
+        self.reps = {b: ceiling_reps(bank[b]) for b in behaviors}
+        self.command_mean = normalise(encoder.encode(generic_commands())).mean(0)
+
+    def ceiling(self, behaviors: list[str]) -> dict[str, ObjectReps]:
+        return {b: ObjectReps(self.objects, self.reps[b]) for b in behaviors if b in self.reps}
+
+    def train_mean(self, fold: int, behavior: str) -> np.ndarray:
+        """Mean training target of the fold's *training* objects."""
+        train = set(get_fold(fold).train)
+        return self.reps[behavior][[o in train for o in self.objects.tolist()]].mean(0)
+
+
+def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -> dict[int, dict]:
+    """``{seed: command sets}``: the first seed's in ``RUN/commands``, the others' in ``RUN/commands/seed_<s>``."""
+    run = RunDir(run_path)
+    return {s: run_commands(run_path, s, cfg.commands_per_fold,
+                            None if i == 0 else run.commands_dir / f"seed_{s}") for i, s in enumerate(seeds)}
+
+
+def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
+                   seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
+                   command_seeds: int | None = None) -> list[dict]:
+    """Target and distractor selection rates per wording, method, condition and command set, mean over folds x
+    command seeds; written to ``RUN/results/fetch*.{json,csv}``.
+
+    Generated commands: ``command_seeds`` sets (default the run's ``command_seeds``), seeds ``seed``, ``seed + 1``,
+    ...; a given command file is the same for every seed, the seed then only draws the trials. ``ceiling`` adds
+    method ``ceiling``; ``centre_scores`` (default the run's ``fetch_centre``) scores centred.
+    """
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
-    sets = command_files(commands) if commands else run_commands(run_path, cfg.fetch_seed, cfg.commands_per_fold)
-    conds = check_condition(condition)
-    queries = sorted({c.query for s in sets.values() for cmds in s.values() for c in cmds})
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
-    emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
     seed = cfg.fetch_seed if seed is None else seed
+    seeds = [seed + i for i in range(max(cfg.command_seeds if command_seeds is None else command_seeds, 1))]
+    centred = cfg.fetch_centre if centre_scores is None else centre_scores
+    sets_by_seed = ({s: command_files(commands) for s in seeds} if commands
+                    else generated_commands(run_path, cfg, seeds))
+    conds = check_condition(condition)
+    encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache, **cfg.train.text_encoder_options)
+    worded = {(w, s): {name: reword(by_fold, w, s) for name, by_fold in sets_by_seed[s].items()}
+              for w in WORDINGS for s in seeds}
+    queries = sorted({c.query for sets in worded.values() for by_fold in sets.values() for cmds in by_fold.values()
+                      for c in cmds})
+    emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
+    units = {m: run.trained_units(m) for m in run.methods()}
+    targets = None
+    if ceiling or centred:
+        objects = trained_objects(run) or load_catalog().names
+        behaviors = sorted({b for u in units.values() for bs in u.values() for b in bs} | set(cfg.behaviors))
+        targets = TargetSide(cfg, encoder, objects, behaviors)
+    if ceiling:
+        units["ceiling"] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
+    cache: dict[tuple[str, int], dict[str, ObjectReps]] = {}
+
+    def reps_of(method: str, k: int) -> dict[str, ObjectReps]:
+        if (method, k) not in cache:
+            reps = (targets.ceiling(units[method][k]) if method == "ceiling"
+                    else fold_reps(run, method, k, units[method][k]))
+            if centred:
+                reps = {b: ObjectReps(r.objects, centre(r.reps, targets.train_mean(k, b))) for b, r in reps.items()}
+            cache[(method, k)] = reps
+        return cache[(method, k)]
+
+    names = list(dict.fromkeys(n for sets in sets_by_seed.values() for n in sets))
     rows = []
-    for method in run.methods():
-        units = run.trained_units(method)
-        for cond in conds:
-            for name, by_fold in sets.items():
-                outcomes = []
-                for k, cmds in sorted(by_fold.items()):
-                    if k not in units or not cmds:
-                        continue
-                    reps = fold_reps(run, method, k, [b for b in CONDITIONS[cond] if b in units[k]])
-                    if not reps:
-                        continue
-                    q = np.stack([emb[c.query] for c in cmds])
-                    outcomes.append(evaluate_fold(cmds, q, reps, seed=seed + k))
-                if outcomes:
-                    rows.append(fetch_row(method, cond, name, outcomes))
+    for wording in WORDINGS:
+        for method, method_units in units.items():
+            for cond in conds:
+                for name in names:
+                    outcomes, folds = [], []
+                    for s in seeds:
+                        for k, cmds in sorted(worded[(wording, s)].get(name, {}).items()):
+                            if k not in method_units or not cmds:
+                                continue
+                            reps = {b: r for b, r in reps_of(method, k).items() if b in CONDITIONS[cond]}
+                            if not reps:
+                                continue
+                            q = np.stack([emb[c.query] for c in cmds])
+                            if centred:
+                                q = centre(q, targets.command_mean)
+                            outcomes.append(evaluate_fold(cmds, q, reps, seed=s + k))
+                            folds.append(k)
+                    if outcomes:
+                        rows.append(fetch_row(method, cond, name, outcomes, wording, folds))
     run.write_rows("fetch" if not commands else "fetch_" + Path(commands).stem, rows)
     return rows

@@ -29,7 +29,7 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
     behaviors = list(reps)
-    q = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache).encode([command])[0]
+    q = load_text_encoder(cfg.train.text_encoder, cfg.text_cache, **cfg.train.text_encoder_options).encode([command])[0]
     totals, sims = score_candidates(q, objects, reps, np.random.default_rng(seed))
     test = set(get_fold(fold, catalog).test)
     ranked = sorted(range(len(objects)), key=lambda i: -totals[i])

@@ -257,3 +257,50 @@ def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, 
                 notes.append(f"{name} {k} per fold")
         out[name] = load_commands(path)
     return out, notes
+
+
+# ---- wordings: the original MOSAIC form and paraphrases of it ---------------------------------------------------
+#: Command wordings: the original form ("fetch an object that is heavy") and paraphrases of it.
+WORDINGS = ("original", "paraphrase")
+#: Paraphrases of "<verb> an object that is <p>" (<p>: "heavy" or "heavy and soft").
+PARAPHRASE_OBJECT = ("I need something {p}", "hand me the {p} one", "which of these is {p}? bring it",
+                     "could you pass me something {p}", "find me the {p} thing")
+#: Paraphrases of "<verb> a <category>" (L1).
+PARAPHRASE_CATEGORY = ("I need {a} {c}", "hand me the {c}", "which of these is {a} {c}? bring it",
+                       "could you pass me the {c}", "find me {a} {c}")
+_OBJECT_HEAD = " an object that is "
+
+
+def paraphrase(cmd: Command, seed: int = 0) -> Command:
+    """The same command (target, distractors) with its query reworded by one of the paraphrase templates.
+
+    Queries of another form than the generated ones ("<verb> an object that is ...", "<verb> a <category>")
+    are kept as they are.
+    """
+    rng = random.Random(stable_seed("paraphrase", seed, cmd.target, cmd.query, *cmd.distractors))
+    verb, _, rest = cmd.query.partition(" ")
+    if cmd.query.startswith(verb + _OBJECT_HEAD):
+        query = rng.choice(PARAPHRASE_OBJECT).format(p=cmd.query[len(verb + _OBJECT_HEAD):])
+    elif verb in VERBS and rest.split(" ", 1)[0] in ("a", "an") and " " in rest:
+        a, _, c = rest.partition(" ")
+        query = rng.choice(PARAPHRASE_CATEGORY).format(a=a, c=c)
+    else:
+        query = cmd.query
+    return Command(cmd.target, query, list(cmd.distractors), list(cmd.distractor_queries), cmd.sound_behavior)
+
+
+def reword(commands: dict[int, list[Command]], wording: str, seed: int = 0) -> dict[int, list[Command]]:
+    """``commands`` in ``wording`` (one of ``WORDINGS``); targets and distractors are unchanged."""
+    if wording not in WORDINGS:
+        raise CommandError(f"unknown wording {wording!r}; known: {', '.join(WORDINGS)}")
+    if wording == "original":
+        return commands
+    return {k: [paraphrase(c, seed) for c in cmds] for k, cmds in commands.items()}
+
+
+def generic_commands() -> list[str]:
+    """Commands that name no object, category or property, in every wording: their mean embedding is the
+    command side's centring mean (fixed: it depends on no test object and no test command)."""
+    out = [f"{v} an object" for v in VERBS] + [f"{v} an object that is" for v in VERBS] + [f"{v} it" for v in VERBS]
+    out += [" ".join(t.format(p="", a="", c="").split()) for t in PARAPHRASE_OBJECT + PARAPHRASE_CATEGORY]
+    return out

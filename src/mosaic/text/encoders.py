@@ -61,6 +61,29 @@ class MiniLMEncoder:
         return normalise(out)
 
 
+class SentenceTransformerEncoder:
+    """Any local sentence-transformers model folder (``path=``); its dimension is read from the model."""
+
+    def __init__(self, path: str, batch_size: int = 256) -> None:
+        os.environ.setdefault("HF_HUB_OFFLINE", "1")
+        from sentence_transformers import SentenceTransformer
+
+        p = Path(path).expanduser().resolve()
+        if not p.is_dir():
+            raise FileNotFoundError(f"sentence-transformers model folder {p} does not exist")
+        self._model = SentenceTransformer(str(p), device="cpu", local_files_only=True)
+        self.dim = int(self._model.get_sentence_embedding_dimension())
+        self.id = f"sentence-transformers:{p}"
+        self.batch_size = batch_size
+
+    def encode(self, texts: list[str]) -> np.ndarray:
+        if not texts:
+            return np.zeros((0, self.dim), np.float32)
+        out = self._model.encode(texts, batch_size=self.batch_size, convert_to_numpy=True,
+                                 normalize_embeddings=True, show_progress_bar=len(texts) > 2000)
+        return normalise(out)
+
+
 class CachedTextEncoder:
     """Wraps a text encoder; texts already embedded (by the same encoder id) are read from disk."""
 

@@ -5,16 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from mosaic.catalog import Catalog, load_catalog
-from mosaic.text.descriptions import describe
 from mosaic.text.encoders import CachedTextEncoder
+from mosaic.text.recipes import get_recipe
 
 
 def description_bank(
     encoder: CachedTextEncoder, objects: list[str], behaviors: list[str], n: int, seed: int = 0,
-    catalog: Catalog | None = None,
+    catalog: Catalog | None = None, recipe: str = "paper",
 ) -> dict[str, np.ndarray]:
-    """``{behavior: (n_objects, n, dim)}`` embeddings; objects with fewer unique texts repeat them."""
+    """``{behavior: (n_objects, n, dim)}`` embeddings of ``recipe``'s texts (``mosaic.registry.DESCRIPTION_RECIPES``);
+    objects with fewer unique texts repeat them."""
     catalog = catalog or load_catalog()
+    describe = get_recipe(recipe)
     texts: dict[tuple[str, str], list[str]] = {}
     for b in behaviors:
         for o in objects:
