@@ -72,7 +72,8 @@ class SentenceTransformerEncoder:
         if not p.is_dir():
             raise FileNotFoundError(f"sentence-transformers model folder {p} does not exist")
         self._model = SentenceTransformer(str(p), device="cpu", local_files_only=True)
-        self.dim = int(self._model.get_sentence_embedding_dimension())
+        get_dim = getattr(self._model, "get_embedding_dimension", None) or self._model.get_sentence_embedding_dimension
+        self.dim = int(get_dim())
         self.id = f"sentence-transformers:{p}"
         self.batch_size = batch_size
 
