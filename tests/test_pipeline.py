@@ -30,8 +30,9 @@ from mosaic.training.trainer import embed
 
 BEHAVIORS = ["look", "tap", "push"]
 FOLDS = [0, 1]
+# the paper's texts and loss: with 2 descriptions each target names the category (a factored recipe needs more)
 TRAIN = TrainConfig(model=ModelConfig(dim=32, fusion_options={"heads": 2}, hidden=64), epochs=10, n_descriptions=2,
-                    threads=1)
+                    threads=1, descriptions_recipe="paper", loss="infonce")
 
 
 @pytest.fixture(scope="module")
@@ -106,15 +107,32 @@ def test_category_recognition_beats_chance(category: list[dict]) -> None:
 
 def test_fetch_beats_chance(run: RunDir, l1_file: Path) -> None:
     # L1, one distractor: chance is 50 %
-    rows = evaluate_fetch(run.root, l1_file)
-    assert {(r["condition"], r["commands"]) for r in rows} == {("look", "L1.yaml"), ("interactive", "L1.yaml")}
+    every = evaluate_fetch(run.root, l1_file)
+    assert RunDir(run.root).read_rows("fetch_L1") == every
+    assert {(r["condition"], r["commands"], r["wording"]) for r in every} == {
+        (c, "L1.yaml", w) for c in ("look", "interactive", "all") for w in ("original", "paraphrase")}
+    rows = [r for r in every if r["wording"] == "original"]
     inter = _row(rows, condition="interactive")
     assert inter["target"] > 75
     assert _row(rows, condition="look")["target"] > 60
     for r in rows:
         assert len(r["folds"]) == 2 and len(r["distractors"]) == 1
         assert r["target"] + r["distractors"][0] <= 100.0 + 1e-9  # ties count as neither
-    assert RunDir(run.root).read_rows("fetch_L1") == rows
+        assert len(r["samples"]) == 2 * 3  # folds x command seeds (a file: the seeds draw the trials)
+
+
+def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir) -> None:
+    rows = evaluate_fetch(run.root, condition="interactive", ceiling=True, command_seeds=2)
+    assert {(r["method"], r["wording"]) for r in rows} == {
+        (m, w) for m in ("mosaic", "ceiling") for w in ("original", "paraphrase")}
+    for r in rows:
+        assert len(r["folds"]) == 2 and len(r["samples"]) == 4
+        assert r["target"] == pytest.approx(np.mean(r["samples"]), abs=0.01)
+    assert (run.root / "commands" / "seed_1" / "L1.yaml").exists()  # the second command set, kept beside the first
+    ceil = _row(rows, method="ceiling", wording="original", commands="L1")
+    assert ceil["target"] > 75  # perfect perception: L1 names the category, which every target carries
+    plain = evaluate_fetch(run.root, condition="interactive", centre_scores=False, command_seeds=1)
+    assert {r["method"] for r in plain} == {"mosaic"} and all(len(r["samples"]) == 2 for r in plain)
 
 
 # --- the run directory ------------------------------------------------------------------------------------
@@ -242,7 +260,7 @@ def test_evaluate_fetch_command_folder(run: RunDir, l1_file: Path, tmp_path: Pat
     (tmp_path / "sub" / "easy.yaml").write_bytes(l1_file.read_bytes())
     two = {k: cmds[:3] for k, cmds in load_commands(run.commands_dir / "L2.yaml").items()}
     save_commands(tmp_path / "L2.yaml", two)
-    rows = evaluate_fetch(run.root, tmp_path, condition="interactive")
+    rows = [r for r in evaluate_fetch(run.root, tmp_path, condition="interactive") if r["wording"] == "original"]
     assert [(r["condition"], r["commands"]) for r in rows] == [("interactive", "L2.yaml"),
                                                                ("interactive", "sub/easy.yaml")]
     # the same commands give the same rates whichever way they are given
@@ -291,9 +309,9 @@ def test_cli_evaluate_fetch_json(run: RunDir, fetch: list[dict], capsys: pytest.
     assert rows == fetch
     for r in rows:
         assert {"method", "condition", "commands", "target", "distractors"} <= set(r)
-        assert r["condition"] in ("look", "interactive")
+        assert r["condition"] in ("look", "interactive", "all")
     assert {r["commands"] for r in rows} >= {"L1", "L4", "L5/Color"}
-    assert len(_row(rows, condition="look", commands="L4")["distractors"]) == 2
+    assert len(_row(rows, condition="look", commands="L4", wording="original")["distractors"]) == 2
 
 
 def test_cli_fetch_ranks_objects(run: RunDir, capsys: pytest.CaptureFixture) -> None:
