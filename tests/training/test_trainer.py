@@ -23,7 +23,7 @@ N_TRIALS = 5
 TEXT_DIM = 8
 CONFIG = TrainConfig(model=ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0), epochs=6,
                      batch_size=16,
-                     lr=3e-3, n_descriptions=3, seed=0)
+                     lr=3e-3, n_descriptions=3, seed=0, loss="infonce")  # the loss these tests were sized for
 
 
 def _fold(k: int) -> Fold:
