@@ -121,7 +121,7 @@ def test_fetch_beats_chance(run: RunDir, l1_file: Path) -> None:
         assert len(r["samples"]) == 2 * 3  # folds x command seeds (a file: the seeds draw the trials)
 
 
-def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir) -> None:
+def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]) -> None:
     rows = evaluate_fetch(run.root, condition="interactive", ceiling=True, command_seeds=2)
     assert {(r["method"], r["wording"]) for r in rows} == {
         (m, w) for m in ("mosaic", "ceiling") for w in ("original", "paraphrase")}
@@ -133,6 +133,7 @@ def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir) -> None:
     assert ceil["target"] > 75  # perfect perception: L1 names the category, which every target carries
     plain = evaluate_fetch(run.root, condition="interactive", centre_scores=False, command_seeds=1)
     assert {r["method"] for r in plain} == {"mosaic"} and all(len(r["samples"]) == 2 for r in plain)
+    run.write_rows("fetch", fetch)  # the default evaluation's rows back, for the tests that read them
 
 
 # --- the run directory ------------------------------------------------------------------------------------
@@ -164,7 +165,8 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
     per_fold = run.read_rows("category_folds")
     assert [r["accuracy"] for r in per_fold if r["behavior"] == "tap"] == tap["folds"]
     fetch_csv = list(csv.DictReader(io.StringIO((run.results_dir / "fetch.csv").read_text())))
-    assert len(fetch_csv) == len(fetch) == 2 * 14  # look and interactive x L1-L4 and L5 x 10 property types
+    # 2 wordings x (look, interactive, all) x (L1-L4 and L5 x 10 property types)
+    assert len(fetch_csv) == len(fetch) == 2 * 3 * 14
     # generated commands in the original MOSAIC format
     files = sorted(p.name for p in run.commands_dir.glob("*.yaml"))
     assert len(files) == 14 and "L1.yaml" in files and "L5_Weight.yaml" in files
