@@ -139,8 +139,10 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
         data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
         for b in needed:
             _log(_load_summary(cfg, b, data[b].report, inputs))
-        encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device)
-        banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog)
+        encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device,
+                                    **cfg.train.text_encoder_options)
+        banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog,
+                                 cfg.train.descriptions_recipe)
     # written only now: the options are valid, every method's settings agree with the run, the data loaded
     write_run_config(cfg)
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
@@ -189,7 +191,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     timing["category"] = time.time() - t
     _log("evaluating fetch")
     t = time.time()
-    fetch = evaluate_fetch(cfg.out)
+    fetch = evaluate_fetch(cfg.out, ceiling=True)
     timing["fetch"] = time.time() - t
     baseline: list[dict] = []
     if sinapov and cfg.dataset.layout == "features":

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold
-from mosaic.rundir import RunDir, load_run_config
+from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.category import combine_behaviors, load_predictions
 from mosaic.tasks.fetch import fold_reps, pick, run_commands, score_candidates
 from mosaic.text.encoders import load_text_encoder
@@ -48,7 +48,7 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
     cfg = load_run_config(run.root)
     sets = run_commands(run.root, cfg.fetch_seed, cfg.commands_per_fold)
     levels = levels or list(sets)
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache)
+    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
     units = run.trained_units(method)
     rows = []
     for level in levels:

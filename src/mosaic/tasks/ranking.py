@@ -33,7 +33,8 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
     behaviors = list(reps)
-    q = load_text_encoder(cfg.train.text_encoder, cache_dir=eval_text_cache(cfg)).encode([command])[0]
+    q = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options).encode(
+        [command])[0]
     check_dims(reps, len(q), f"{run_path} {method} fold {fold}")
     totals, sims = score_candidates(q, objects, reps, np.random.default_rng(seed))
     test = set(get_fold(fold, catalog).test)
