@@ -278,6 +278,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
         if (method, k) not in cache:
             reps = (targets.ceiling(units[method][k]) if method == "ceiling"
                     else fold_reps(run, method, k, units[method][k]))
+            check_dims(reps, encoder.dim, f"{run.root} {method} fold {k}")
             if centred:
                 reps = {b: ObjectReps(r.objects, centre(r.reps, targets.train_mean(k, b))) for b, r in reps.items()}
             cache[(method, k)] = reps
@@ -298,7 +299,6 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                             if not reps:
                                 continue
                             q = np.stack([emb[c.query] for c in cmds])
-                            check_dims(reps, q.shape[1], f"{run.root} {method} fold {k}")
                             if centred:
                                 q = centre(q, targets.command_mean)
                             outcomes.append(evaluate_fold(cmds, q, reps, seed=s + k))
