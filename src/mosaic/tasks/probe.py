@@ -58,15 +58,21 @@ def fit_probes(
     n_max = max(len(x) for x in xs)
     bsz = min(config.batch_size, min(len(x) for x in xs))
     steps = max(1, math.ceil(n_max / bsz))
-    xt = [torch.from_numpy(np.asarray(x, np.float32)).to(dev) for x in xs]
-    yt = [torch.from_numpy(np.asarray(y, np.int64)).to(dev) for y in ys]
+    # every member's rows padded to n_max and stacked: one gather per step for all members (pad rows are never
+    # drawn: each member's order only holds its own row indices)
+    xt = torch.zeros(e, n_max, d)
+    yt = torch.zeros(e, n_max, dtype=torch.int64)
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        xt[i, :len(x)] = torch.from_numpy(np.asarray(x, np.float32))
+        yt[i, :len(y)] = torch.from_numpy(np.asarray(y, np.int64))
+    xt, yt = xt.to(dev), yt.to(dev)
+    members = torch.arange(e, device=dev)[:, None]
     for _ in range(config.epochs):
-        order = [np.resize(rng.permutation(len(x)), steps * bsz).reshape(steps, bsz) for x in xs]
+        order = np.stack([np.resize(rng.permutation(len(x)), steps * bsz).reshape(steps, bsz) for x in xs], axis=1)
+        order_t = torch.from_numpy(order).to(dev)  # (steps, E, B)
         for s in range(steps):
-            idx = [torch.from_numpy(order[i][s]).to(dev) for i in range(e)]
-            xb = torch.stack([xt[i][idx[i]] for i in range(e)])
-            yb = torch.stack([yt[i][idx[i]] for i in range(e)])
-            loss = F.cross_entropy(probe(xb).flatten(0, 1), yb.flatten())
+            idx = order_t[s]
+            loss = F.cross_entropy(probe(xt[members, idx]).flatten(0, 1), yt[members, idx].flatten())
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
