@@ -146,6 +146,9 @@ def check_dataset_dir(open_fn: Callable[[Path], RecordingSet], data: str | Path 
     except UnsafePickleError as e:
         return {"format": fmt, "root": str(root), "error": str(e), "refused": [f"{e.path} ({e.refused})"],
                 "exit_code": EXIT_REFUSED}, EXIT_REFUSED
+    except RecordingError as e:  # e.g. a metadata file linking out of the dataset root
+        rc = EXIT_REFUSED if e.kind == "refused" else EXIT_UNUSABLE
+        return {"format": fmt, "root": str(root), "error": str(e), "exit_code": rc}, rc
     except (CorruptPickleError, ValueError) as e:
         return {"format": fmt, "root": str(root), "error": str(e), "exit_code": EXIT_UNUSABLE}, EXIT_UNUSABLE
     return check_recordings(rs)

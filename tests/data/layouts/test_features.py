@@ -357,3 +357,17 @@ def test_behavior_data_rows_subset_and_shape_checks(real: dict[str, BehaviorData
         BehaviorData("tap", np.array(["a", "b"]), np.array([1, 2]), {"audio": np.zeros((3, 4))})
     with pytest.raises(ValueError, match="3 trial numbers for 2 rows"):
         BehaviorData("tap", np.array(["a", "b"]), np.array([1, 2, 3]), {})
+
+
+def test_binary_garbage_in_a_feature_file_names_the_file(real_data, tmp_path, capsys):
+    import shutil
+
+    from mosaic.cli import main
+
+    data = tmp_path / "cy101"
+    shutil.copytree(real_data / "features", data / "features")
+    (data / "features" / "tap_audio.txt").write_bytes(bytes(range(256)) * 40)
+    rc = main(["train", "--data", str(data), "--out", str(tmp_path / "run"), "--behaviors", "tap", "--folds", "0",
+               "--epochs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "tap_audio.txt is not a text feature file" in err and "Traceback" not in err

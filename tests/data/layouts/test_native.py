@@ -126,3 +126,37 @@ def test_nan_samples_are_repaired_and_counted(native_root, copy_of, tmp_path):
     shake = load_fake("native", root, ["shake"], cache_dir=tmp_path)["shake"]
     assert shake.report.nan_values == 4 and shake.report.nan_values_kept == 0
     assert np.isfinite(shake.modalities["haptic"]).all() and np.isfinite(shake.modalities["audio"]).all()
+
+
+def test_a_lying_npy_header_marks_only_that_trial_defective(native_root, copy_of, tmp_path):
+    """A header declaring (10^9, 48, 64, 3) frames over 1 kB of data must not set the behavior's resampling length."""
+    import io
+
+    root = copy_of(native_root)
+    good = NativeDataset(root).timing("shake").video_frames
+    f = trial_file(root, "shake", "ball_base", 2)
+    with np.load(f, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files if k != "vision"}
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "|u1", "fortran_order": False, "shape": (10**9, 48, 64, 3)})
+    buf.write(b"\0" * 1024)
+    write_native_trial(f, arrays)
+    with zipfile.ZipFile(f, "a") as zf:
+        zf.writestr("vision.npy", buf.getvalue())
+    rs = NativeDataset(root)
+    assert "ball_base_t2" not in {t.name for t in rs.trials("shake")}
+    defective = rs.issues("shake").defective
+    assert any("ball_base_t2" in d and "declares shape (1000000000, 48, 64, 3)" in d for d in defective)
+    assert rs.timing("shake").video_frames == pytest.approx(good, abs=1)
+    report, rc = check_dataset("native", root)
+    assert rc == 1 and any("ball_base_t2" in d for d in report["behaviors"]["shake"]["defective"])
+
+
+def test_a_trials_entry_that_is_not_an_integer_names_the_field(native_root, copy_of):
+    root = copy_of(native_root)
+    meta = json.loads((root / METADATA).read_text())
+    meta["behaviors"]["shake"]["trials"] = [1, "two", 3]
+    (root / METADATA).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"mosaic_dataset.json: behaviors.shake.trials must be a list of integers, "
+                                         r"got 'two'"):
+        NativeDataset(root).trials("shake")

@@ -31,6 +31,7 @@ from mosaic.data.layouts.recordings import (
     Source,
     Trial,
     canonical_order,
+    refuse_outside,
     stat_identity,
 )
 from mosaic.data.layouts.unpickle import CorruptPickleError, UnsafePickleError, safe_load, safe_load_array
@@ -57,6 +58,7 @@ def read_metadata(root: Path) -> dict:
     path = root / METADATA
     if not path.is_file():
         raise FileNotFoundError(f"not a MOSAIC binary dataset: {path} is missing")
+    refuse_outside(path, root)
     meta = safe_load(path)
     if not isinstance(meta, dict):
         raise ValueError(f"{path}: holds a {type(meta).__name__}, expected a dict")
@@ -134,5 +136,4 @@ class BinaryDataset(RecordingSet):
         return self.timing(trial.behavior).audio_rate
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
-        p = self.root / behavior / obj / "text.txt"
-        return [ln.rstrip() for ln in p.read_text().splitlines() if ln.strip()] if p.is_file() else None
+        return self.read_lines(behavior, self.root / behavior / obj / "text.txt")

@@ -40,6 +40,8 @@ def modality_files(features_dir: Path, behavior: str) -> dict[str, Path]:
         # ``lift_slow_audio`` must not be taken as ``lift`` + ``slow_audio``; no behavior prefixes another here
         if "_" in mod:
             continue
+        if not p.resolve().is_relative_to(features_dir.resolve()):
+            raise FeatureFileError(f"{p} links outside the data folder {features_dir}; refused")
         found[mod] = p
     return found
 
@@ -50,6 +52,8 @@ def parse_feature_file(path: Path, catalog: Catalog) -> ModalityTable:
         text = path.read_text()
     except OSError as e:
         raise FeatureFileError(f"cannot read {path}: {e}") from e
+    except UnicodeDecodeError as e:  # binary garbage: say which file, not where the decoder stopped
+        raise FeatureFileError(f"{path} is not a text feature file (byte {e.start} is not UTF-8)") from e
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise FeatureFileError(f"{path} is empty")

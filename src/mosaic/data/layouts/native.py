@@ -39,6 +39,7 @@ from mosaic.data.layouts.recordings import (
     Trial,
     behavior_modalities,
     canonical_order,
+    refuse_outside,
 )
 from mosaic.io import read_json
 
@@ -55,6 +56,7 @@ def read_native_metadata(root: Path) -> dict:
     path = Path(root) / METADATA
     if not path.is_file():
         raise FileNotFoundError(f"not a mosaic native dataset: {path} is missing")
+    refuse_outside(path, Path(root))
     try:
         meta = read_json(path)
     except ValueError as e:
@@ -76,11 +78,18 @@ def read_native_metadata(root: Path) -> dict:
 
 
 def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
-    """Shape of an ``.npy`` member read from its header only."""
+    """Shape of an ``.npy`` member read from its header only, checked against the member's size: a header that
+    declares more data than the member holds (a lying header) is a ValueError, before its lengths are used."""
     with zf.open(member) as f:
         major, _ = np.lib.format.read_magic(f)
         read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
-        shape, _, _ = read(f)
+        shape, _, dtype = read(f)
+        offset = f.tell()
+    declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    size = zf.getinfo(member).file_size
+    if offset + declared != size:
+        raise ValueError(f"{member} declares shape {tuple(shape)} ({declared} bytes of {dtype}) but holds "
+                         f"{size - offset} bytes")
     return tuple(shape)
 
 
@@ -108,7 +117,7 @@ class NativeDataset(RecordingSet):
         for obj in sorted(map(str, entry["objects"])):
             if not self.keep_object(obj, issues, obj):
                 continue
-            for k in sorted(int(t) for t in entry.get("trials", range(1, 6))):
+            for k in sorted(self._trial_numbers(behavior, entry)):
                 path = trial_file(self.root, behavior, obj, k)
                 if not path.is_file():
                     issues.missing.append(f"{obj}_t{k} ({path.name} missing)")
@@ -130,6 +139,15 @@ class NativeDataset(RecordingSet):
                 out.append(Trial(behavior, obj, k, srcs))
         return out
 
+    def _trial_numbers(self, behavior: str, entry: dict) -> list[int]:
+        trials = entry.get("trials", list(range(1, 6)))
+        bad = [t for t in trials if isinstance(t, bool) or not isinstance(t, int)] if isinstance(trials, list) else [
+            trials]
+        if bad:
+            raise ValueError(f"{self.root / METADATA}: behaviors.{behavior}.trials must be a list of integers, got "
+                             f"{bad[0]!r}")
+        return trials
+
     def read(self, trial: Trial, modality: str) -> np.ndarray:
         src = trial.sources[modality]
         try:
@@ -149,5 +167,4 @@ class NativeDataset(RecordingSet):
         return int(self.metadata.get("audio_rate", 44100))
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
-        p = self.root / behavior / obj / "text.txt"
-        return [ln.rstrip() for ln in p.read_text().splitlines() if ln.strip()] if p.is_file() else None
+        return self.read_lines(behavior, self.root / behavior / obj / "text.txt")

@@ -75,6 +75,20 @@ class LayoutIssues:
         return {k: list(v) for k, v in self.__dict__.items()}
 
 
+def inside(path: Path, root: Path) -> bool:
+    """Whether ``path`` (links followed) lies inside ``root``: a link out of the dataset is never read."""
+    try:
+        return Path(path).resolve().is_relative_to(Path(root).resolve())
+    except (OSError, RuntimeError):  # a dangling or looping link is no file of the dataset either
+        return False
+
+
+def refuse_outside(path: Path, root: Path) -> None:
+    """Raise for a metadata file that links out of its dataset root."""
+    if not inside(path, root):
+        raise RecordingError(f"{path} links outside the dataset root {root}; refused", "refused")
+
+
 def stat_identity(path: Path) -> str:
     """``path:size:mtime_ns`` of a file: changes whenever the file is rewritten."""
     st = path.stat()
@@ -135,9 +149,33 @@ class RecordingSet(ABC):
     def trials(self, behavior: str) -> list[Trial]:
         if behavior not in self._trials:
             issues = LayoutIssues()
-            self._trials[behavior] = self._index(behavior, issues)
+            found = self._index(behavior, issues)
+            self._trials[behavior] = [t for t in found if self._inside_root(t, issues)]
             self._issues[behavior] = issues
         return self._trials[behavior]
+
+    def _inside_root(self, trial: Trial, issues: LayoutIssues) -> bool:
+        """False (reported as refused) for a trial with a file, a folder or a folder's entry linking out of the
+        dataset root (``ln -s /etc/passwd ...`` must never be read, nor copied by a converter)."""
+        for m, src in trial.sources.items():
+            bad = None if inside(src.path, self.root) else src.path
+            if bad is None and src.path.is_dir():
+                bad = next((Path(e.path) for e in os.scandir(src.path)
+                            if e.is_symlink() and not inside(Path(e.path), self.root)), None)
+            if bad is not None:
+                issues.refused.append(f"{m}:{trial.name} ({bad} links outside the dataset root)")
+                return False
+        return True
+
+    def read_lines(self, behavior: str, path: Path) -> list[str] | None:
+        """The non-empty lines of a text file of the dataset (None where there is none); a file linking out of
+        the root is refused and reported in the behavior's issues."""
+        if not path.is_file():
+            return None
+        if not inside(path, self.root):
+            self.issues(behavior).refused.append(f"text:{path} (links outside the dataset root)")
+            return None
+        return [ln.rstrip() for ln in path.read_text().splitlines() if ln.strip()]
 
     def issues(self, behavior: str) -> LayoutIssues:
         self.trials(behavior)
