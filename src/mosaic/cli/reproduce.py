@@ -15,7 +15,12 @@ def _reproduce(args) -> int:
 
     cfg = run_config_from_args(args, RunConfig(out=args.out))
     out = reproduce(cfg, progress=not args.json, sinapov=not args.no_baseline)
-    print(f"run directory: {cfg.out} (tables.md, results/, config.json)", file=sys.stderr)
+    print(f"run directory: {cfg.out} (report.html, tables.md, results/, config.json)", file=sys.stderr)
+    if args.tensorboard:
+        from mosaic.report.tensorboard import export_histories
+
+        print(f"TensorBoard: {export_histories(cfg.out, args.tensorboard)} units in {args.tensorboard}",
+              file=sys.stderr)
     emit({"category": out["category"], "fetch": out["fetch"], "baseline": out["baseline"]}, args.json,
          out["tables"])
     return 0
@@ -28,4 +33,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_train_args(r, fusion=False)
     r.add_argument("--no-baseline", action="store_true", help="skip the reproduced Sinapov 2014 column")
     r.add_argument("--json", action="store_true")
+    r.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
     r.set_defaults(func=_reproduce)

@@ -14,6 +14,11 @@ def _train(args) -> int:
 
     run = train_run(run_config_from_args(args, RunConfig(out=args.out, fusions=["attention"])))
     print(f"trained models and representations are in {run.root}", file=sys.stderr)
+    if args.tensorboard:
+        from mosaic.report.tensorboard import export_histories
+
+        print(f"TensorBoard: {export_histories(run.root, args.tensorboard)} units in {args.tensorboard}",
+              file=sys.stderr)
     return 0
 
 
@@ -22,4 +27,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_dataset_args(t)
     t.add_argument("--out", required=True, help="run directory")
     add_train_args(t, fusion=True)
+    t.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
     t.set_defaults(func=_train)
