@@ -1,8 +1,8 @@
 """Wall time of the whole ``mosaic reproduce`` on the real CY101 features (2-core CPU target: < 5 min).
 
 Runs twice in fresh run directories: once with an empty text-embedding cache (cold: every description is
-embedded) and once with the cache filled by the first run (warm). Prints each phase's seconds and the
-tables of the last run.
+embedded) and once with the cache filled by the first run (warm). Prints each phase's seconds, the peak
+resident memory of the reproduce process, and the tables of the last run.
 
     python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold]
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -32,7 +33,8 @@ def run_once(data: str, out: Path, cache: Path) -> dict:
         raise SystemExit(f"reproduce failed with exit code {proc.returncode}")
     json.loads(proc.stdout)  # exactly one JSON document
     phases = json.loads((out / "results" / "reproduce.json").read_text())["seconds"]
-    return {"wall": round(wall, 1), **phases}
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20  # GiB, the largest child so far
+    return {"wall": round(wall, 1), **phases, "peak_gib": round(peak, 2)}
 
 
 def main() -> None:
@@ -51,7 +53,8 @@ def main() -> None:
                 run_once(args.data, out, cache)
                 continue
             results[label] = run_once(args.data, out, cache)
-            print(f"{label}: " + ", ".join(f"{k} {v:.1f}s" for k, v in results[label].items()), flush=True)
+            print(f"{label}: " + ", ".join(f"{k} {v:.1f}" + ("" if k == "peak_gib" else "s")
+                                           for k, v in results[label].items()), flush=True)
             if args.only == "cold":
                 break
         print((out / "tables.md").read_text())
