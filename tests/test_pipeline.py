@@ -199,9 +199,9 @@ def test_resume_does_not_retrain(run: RunDir, cfg: RunConfig, monkeypatch: pytes
     before = {p: p.stat().st_mtime_ns for p in npz}
 
     def fail(*_a, **_k):
-        raise AssertionError("train_folds called on a complete run")
+        raise AssertionError("train_members called on a complete run")
 
-    monkeypatch.setattr("mosaic.pipeline.train_folds", fail)
+    monkeypatch.setattr("mosaic.pipeline.train_members", fail)
     train_run(cfg, progress=False)
     assert {p: p.stat().st_mtime_ns for p in npz} == before
 
@@ -210,18 +210,18 @@ def test_resume_trains_only_the_missing_fold(mini: RunConfig, monkeypatch: pytes
     import mosaic.pipeline as pipeline
 
     calls = []
-    real = pipeline.train_folds
+    real = pipeline.train_members
 
-    def spy(data, folds, *a, **k):
-        calls.append((data.behavior, [f.index for f in folds]))
-        return real(data, folds, *a, **k)
+    def spy(members, *a, **k):
+        calls.append([(m.data.behavior, m.fold.index) for m in members])
+        return real(members, *a, **k)
 
-    monkeypatch.setattr(pipeline, "train_folds", spy)
+    monkeypatch.setattr(pipeline, "train_members", spy)
     run = RunDir(mini.out)
     look0 = run.unit("mosaic-w/o-sa", 0, "look").with_suffix(".npz")
     mtime = look0.stat().st_mtime_ns
     train_run(dataclasses.replace(mini, folds=[0, 2]), progress=False)
-    assert calls == [("look", [2])]
+    assert calls == [[("look", 2)]]
     assert look0.stat().st_mtime_ns == mtime
     assert run.trained_units("mosaic-w/o-sa") == {0: ["look"], 2: ["look"]}
     assert (run.root / "methods" / "mosaic-w_o-sa" / "fold2" / "look.npz").exists()  # file-system slug

@@ -53,13 +53,14 @@ class TrainConfig:
     seed: int = 0  # seeds the initialisation, batches and descriptions of every fold
     text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
     text_encoder_options: dict[str, Any] = field(default_factory=dict)  # e.g. {"path": DIR} (sentence-transformers)
+    stack_behaviors: bool = True  # train behaviors of equal input shapes in one vectorised unit (faster)
     threads: int = 1  # torch threads for training (small matrices: one thread measured fastest); 0 = default
 
     @classmethod
     def paper(cls) -> TrainConfig:
         """The paper's settings: Adam, lr 1e-4, batch 10, 50 epochs, D=512, standard InfoNCE, its descriptions."""
         return cls(model=ModelConfig(dim=512, hidden=512), epochs=50, batch_size=10, lr=1e-4, weight_decay=0.0,
-                   loss="infonce", descriptions_recipe="paper", n_descriptions=100)
+                   loss="infonce", descriptions_recipe="paper", n_descriptions=100, stack_behaviors=False)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -28,7 +28,7 @@ from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
 from mosaic.training.text_targets import description_bank
-from mosaic.training.trainer import TrainResult, train_folds
+from mosaic.training.trainer import Member, TrainResult, train_members
 
 
 def _log(msg: str) -> None:
@@ -152,12 +152,18 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
         return run
     engine = make_engine(cfg.compute)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
-    calls = [(*shared[b], missing, catalog.names, tc, cfg.compute.device) for _m, tc, b, missing in todo]
-    bar = tqdm(total=len(todo), desc="training", unit="model set", disable=not progress, file=sys.stderr)
+    units = _stacked_units(todo, data, cfg.train.stack_behaviors)
+    calls = []
+    for _method, tc, pairs in units:
+        behaviors = list(dict.fromkeys(b for b, _ in pairs))
+        spec = [(behaviors.index(b), f) for b, f in pairs]
+        calls.append((spec, catalog.names, tc, cfg.compute.device, *(x for b in behaviors for x in shared[b])))
+    bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
-        method, _tc, b, missing = todo[i]  # saved as each unit finishes: a stopped run keeps what is done
-        bar.set_postfix_str(f"{method} {b} folds {[f.index for f in missing]}")
+        method, _tc, pairs = units[i]  # saved as each unit finishes: a stopped run keeps what is done
+        bar.set_postfix_str(f"{method} {', '.join(dict.fromkeys(b for b, _ in pairs))}")
         for r in results:
+            b = r.behavior
             info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
                     "temperature": r.temperature, "modalities": data[b].modality_names}
             run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info)
@@ -166,15 +172,32 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     return run
 
 
-def train_unit(data: BehaviorData, bank: np.ndarray, folds: list[Fold], bank_objects: list[str], tc: TrainConfig,
-               device: str) -> list[TrainResult]:
-    """One training unit, (fusion, behavior) with its folds vmapped: what every engine runs, in any process.
+def _input_signature(data: BehaviorData) -> tuple:
+    return tuple((m, a.shape[1:], a.dtype.str) for m, a in data.modalities.items())
 
-    It sets its own torch threads and every fold seeds itself, so a unit gives the same models in this
-    process and on a Ray worker; ``device`` (``auto`` too) is resolved where it runs.
+
+def _stacked_units(todo: list[tuple], data: dict[str, BehaviorData], stack: bool) -> list[tuple]:
+    """``(method, train config, [(behavior, fold), ...])`` per training unit: with ``stack``, every behavior of
+    a method whose inputs have the same shapes trains in one unit (one vectorised step for all of them)."""
+    units: dict[tuple, tuple] = {}
+    for method, tc, b, missing in todo:
+        key = (method, _input_signature(data[b])) if stack else (method, b)
+        units.setdefault(key, (method, tc, []))[2].extend((b, f) for f in missing)
+    return list(units.values())
+
+
+def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
+               *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
+    """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
+
+    ``inputs`` alternate each behavior's data and description bank (top-level arguments, so Ray resolves them
+    from its object store); ``spec`` names each member's behavior (an index into them) and fold. The unit sets
+    its own torch threads and every member seeds itself, so it gives the same models in this process and on a
+    Ray worker; ``device`` (``auto`` too) is resolved where it runs.
     """
+    datas, banks = inputs[0::2], inputs[1::2]
     with torch_threads(tc.threads):
-        return train_folds(data, folds, bank, bank_objects, tc, device=device)
+        return train_members([Member(datas[i], banks[i], f) for i, f in spec], bank_objects, tc, device=device)
 
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:

@@ -1,11 +1,13 @@
 """Contrastive distillation of MOSAIC models into the frozen text space, one model per (fold, behavior).
 
-The folds of a behavior share input shapes, so their models train together: their parameters are stacked
-and one vectorised step (``torch.func.vmap``) updates every fold's model on its own batch. Each fold's model
-still sees only its own training objects; the result is the same set of independent ``MosaicModel``s.
-Each fold draws its batches and descriptions from its own random stream, so (folds of equal size, no dropout)
-a fold's model is the same whether it is trained alone or beside others; dropout masks are drawn for all
-folds at once.
+A *member* is one (behavior, fold). Members whose inputs have the same shapes (the folds of a behavior, and
+behaviors that record the same modalities) train together: their parameters are stacked and one vectorised
+step (``torch.func.vmap``) updates every member's model on its own batch. Each member still sees only its own
+behavior's rows of its own fold's training objects; the result is the same set of independent ``MosaicModel``s.
+Each member draws its batches and descriptions from its fold's random stream, and the members share one dropout
+mask per step from a stream seeded by the config, so (members of equal size) a model is the same whether it is
+trained alone or beside others: a resumed run trains exactly what an uninterrupted one would. Stacking more
+members per step is what makes training fast: a step costs mostly overhead.
 
 ``device``: the inputs, the description bank, the stacked models and the temperature live there; models are
 initialised on the CPU (the same initial weights on every device) and come back to the CPU with their
@@ -38,12 +40,12 @@ class TrainingDivergedError(ValueError):
     """The loss of a fold's model became NaN or infinite; nothing of that (behavior, fold) is saved."""
 
 
-def _check_finite(losses: list[float], behavior: str, folds: list[Fold], epoch: int, lr: float) -> None:
-    """``losses``: each fold's mean loss of the epoch, already on the host."""
-    bad = [e for e in range(len(folds)) if not np.isfinite(losses[e])]
+def _check_finite(losses: list[float], members: list[Member], epoch: int, lr: float) -> None:
+    """``losses``: each member's mean loss of the epoch, already on the host."""
+    bad = [e for e in range(len(members)) if not np.isfinite(losses[e])]
     if bad:
         raise TrainingDivergedError(
-            f"training diverged: {behavior} fold {folds[bad[0]].index} has a non-finite loss "
+            f"training diverged: {members[bad[0]].name} has a non-finite loss "
             f"({losses[bad[0]]}) at epoch "
             f"{epoch}; nothing of it was saved (try a lower --lr than {lr})")
 
@@ -59,6 +61,7 @@ class TrainResult:
     best_epoch: int | None = None
     holdout: list[str] = field(default_factory=list)
     temperature: float = 0.0
+    behavior: str = ""
 
 
 def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog: Catalog) -> tuple[list, list]:
@@ -105,49 +108,87 @@ def _no_mha_fastpath() -> Iterator[None]:
         torch.backends.mha.set_fastpath_enabled(before)
 
 
+@dataclass(frozen=True)
+class Member:
+    """One model to train: a behavior's data, its description bank ``(n_objects, n_descriptions, text_dim)``
+    (row i: ``bank_objects[i]``) and the fold whose training objects it learns from."""
+
+    data: BehaviorData
+    bank: np.ndarray
+    fold: Fold
+
+    @property
+    def name(self) -> str:
+        return f"{self.data.behavior} fold {self.fold.index}"
+
+
 @dataclass
 class _Prepared:
-    """Everything the folds' training shares: standardised inputs stacked per fold, rows, description ids."""
+    """Everything the members' training shares: standardised inputs stacked per member (rows padded to the
+    longest member; padding is never drawn), rows, description ids."""
 
-    rngs: list[np.random.Generator]  # one stream per fold: its batches do not depend on the folds beside it
-    groups: torch.Tensor  # (n_rows,) row -> index of its object in the description bank
-    bank: torch.Tensor  # (n_objects, n_descriptions, text_dim)
-    splits: list[tuple[list[str], list[str]]]  # per fold: (fit objects, holdout objects)
+    rngs: list[np.random.Generator]  # one stream per member: its batches do not depend on the members beside it
+    groups: torch.Tensor  # (E, n_rows) row -> index of its object in the description bank
+    bank: torch.Tensor  # (n_banks, n_objects, n_descriptions, text_dim)
+    bank_of: torch.Tensor  # (E,) member -> its bank
+    splits: list[tuple[list[str], list[str]]]  # per member: (fit objects, holdout objects)
     fit_rows: list[np.ndarray]
     held_rows: list[np.ndarray]
-    per_fold: list[dict[str, np.ndarray]]  # inputs standardised with each fold's training statistics
-    inputs: dict[str, torch.Tensor]  # modality -> (n_folds, n_rows, ...)
+    per_member: list[dict[str, np.ndarray]]  # inputs standardised with each member's training statistics
+    inputs: dict[str, torch.Tensor]  # modality -> (E, n_rows, ...)
     shapes: dict[str, tuple[int, ...]]
 
 
-def _prepare(data: BehaviorData, folds: list[Fold], bank: np.ndarray, bank_objects: list[str],
-             config: TrainConfig, catalog: Catalog, device: torch.device) -> _Prepared:
+def _pad(a: np.ndarray, n: int) -> np.ndarray:
+    return a if len(a) == n else np.concatenate([a, np.zeros((n - len(a), *a.shape[1:]), a.dtype)])
+
+
+def _prepare(members: list[Member], bank_objects: list[str], config: TrainConfig, catalog: Catalog,
+             device: torch.device) -> _Prepared:
+    shapes = {m: tuple(a.shape[1:]) for m, a in members[0].data.modalities.items()}
     pos = {o: i for i, o in enumerate(bank_objects)}
-    missing = sorted(set(data.objects.tolist()) - set(pos))
-    if missing:
-        raise ValueError(f"no descriptions for objects {missing[:5]}")
-    splits = [split_holdout(f.train, config.holdout_per_category, config.seed + f.index, catalog) for f in folds]
-    fit_rows = [data.rows_of(fit) for fit, _ in splits]
-    for f, r in zip(folds, fit_rows, strict=True):
+    for mb in members:
+        if {m: tuple(a.shape[1:]) for m, a in mb.data.modalities.items()} != shapes:
+            raise ValueError(f"{mb.name}: input shapes differ from {members[0].name}'s; train them apart")
+        missing = sorted(set(mb.data.objects.tolist()) - set(pos))
+        if missing:
+            raise ValueError(f"no descriptions for objects {missing[:5]}")
+    splits = [split_holdout(mb.fold.train, config.holdout_per_category, config.seed + mb.fold.index, catalog)
+              for mb in members]
+    fit_rows = [mb.data.rows_of(fit) for mb, (fit, _) in zip(members, splits, strict=True)]
+    for mb, r in zip(members, fit_rows, strict=True):
         if len(r) < 2:
-            raise ValueError(f"{data.behavior} fold {f.index}: {len(r)} training rows")
-    per_fold = [standardize_modalities(data.modalities, r) for r in fit_rows]  # training-fold statistics only
+            raise ValueError(f"{mb.name}: {len(r)} training rows")
+    per_member = [standardize_modalities(mb.data.modalities, r)  # training-fold statistics only
+                  for mb, r in zip(members, fit_rows, strict=True)]
+    n = max(len(mb.data) for mb in members)
+    banks: dict[int, int] = {}  # id of a bank array -> its index (members of one behavior share theirs)
+    distinct: list[np.ndarray] = []
+    for mb in members:
+        if id(mb.bank) not in banks:
+            banks[id(mb.bank)] = len(distinct)
+            distinct.append(np.ascontiguousarray(mb.bank, dtype=np.float32))
     return _Prepared(
-        rngs=[np.random.default_rng([config.seed, f.index]) for f in folds],
-        groups=torch.from_numpy(np.array([pos[o] for o in data.objects])).to(device),
-        bank=torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32)).to(device),
-        splits=splits, fit_rows=fit_rows, held_rows=[data.rows_of(held) for _, held in splits], per_fold=per_fold,
-        inputs={m: torch.from_numpy(np.stack([p[m] for p in per_fold])).to(device) for m in data.modalities},
-        shapes={m: tuple(a.shape[1:]) for m, a in data.modalities.items()},
+        rngs=[np.random.default_rng([config.seed, mb.fold.index]) for mb in members],
+        groups=torch.from_numpy(np.stack([_pad(np.array([pos[o] for o in mb.data.objects]), n)
+                                          for mb in members])).to(device),
+        bank=torch.from_numpy(np.stack(distinct)).to(device),
+        bank_of=torch.tensor([banks[id(mb.bank)] for mb in members], device=device),
+        splits=splits, fit_rows=fit_rows,
+        held_rows=[mb.data.rows_of(held) for mb, (_, held) in zip(members, splits, strict=True)],
+        per_member=per_member,
+        inputs={m: torch.from_numpy(np.stack([_pad(p[m], n) for p in per_member])).to(device) for m in shapes},
+        shapes=shapes,
     )
 
 
-def _stack_models(prep: _Prepared, folds: list[Fold], text_dim: int, config: TrainConfig, device: torch.device):
-    """One model per fold (seeded by fold, initialised on the CPU: the same weights whatever the device), moved
-    to ``device``, their parameters stacked for vmap, and a meta-device skeleton."""
+def _stack_models(prep: _Prepared, members: list[Member], text_dim: int, config: TrainConfig,
+                  device: torch.device):
+    """One model per member (seeded by its fold, initialised on the CPU: the same weights whatever the device),
+    moved to ``device``, their parameters stacked for vmap, and a meta-device skeleton."""
     models = []
-    for f in folds:
-        torch.manual_seed(config.seed * 1000 + f.index)
+    for mb in members:
+        torch.manual_seed(config.seed * 1000 + mb.fold.index)
         models.append(MosaicModel(prep.shapes, text_dim, config.model).to(device))
     params, buffers = stack_module_state(models)
     return models, params, buffers, copy.deepcopy(models[0]).to("meta")
@@ -190,32 +231,48 @@ def train_folds(
     each step pairs every sample with one of its object's descriptions drawn at random. ``device``: where the
     training runs (``auto``, ``cpu``, ``cuda[:N]``, ``mps``); results come back on the CPU.
     """
+    return train_members([Member(data, bank, f) for f in folds], bank_objects, config, catalog, device)
+
+
+def train_members(
+    members: list[Member],
+    bank_objects: list[str],
+    config: TrainConfig,
+    catalog: Catalog | None = None,
+    device: str | torch.device = "cpu",
+) -> list[TrainResult]:
+    """Train every member's model together (see the module's docstring); results in the members' order."""
     catalog = catalog or load_catalog()
-    if not folds:
+    if not members:
         return []
     loss_fn = LOSSES.get(config.loss)
     if config.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
     dev = resolve_device(device)
-    prep = _prepare(data, folds, bank, bank_objects, config, catalog, dev)
-    models, params, buffers, base = _stack_models(prep, folds, bank.shape[-1], config, dev)
-    temperature = LearnableTemperature(config.init_temperature, n=len(folds)).to(dev)
+    prep = _prepare(members, bank_objects, config, catalog, dev)
+    models, params, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
+    temperature = LearnableTemperature(config.init_temperature, n=len(members)).to(dev)
     opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
                              {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr)
 
     def member_loss(p, b, x, t, g, ls):
         return loss_fn(functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=temperature.max_scale))
 
-    step_loss = vmap(member_loss, randomness="different")
-    ar = torch.arange(len(folds), device=dev)[:, None]
+    # one dropout mask per step, shared by the members, drawn from a stream seeded here: a member's model is then
+    # the same whether it trains alone (a resumed run) or stacked beside any others
+    torch.manual_seed(config.seed)
+    step_loss = vmap(member_loss, randomness="same")
+    n_members = len(members)
+    ar = torch.arange(n_members, device=dev)[:, None]
 
     def batch_loss(idx: np.ndarray, desc: np.ndarray) -> torch.Tensor:
         it = torch.from_numpy(idx).to(dev)
         x = {m: a[ar, it] for m, a in prep.inputs.items()}
-        g = prep.groups[it]
-        return step_loss(params, buffers, x, prep.bank[g, torch.from_numpy(desc).to(dev)], g, temperature.log_scale)
+        g = prep.groups[ar, it]
+        t = prep.bank[prep.bank_of[:, None], g, torch.from_numpy(desc).to(dev)]
+        return step_loss(params, buffers, x, t, g, temperature.log_scale)
 
-    n_desc = bank.shape[1]
+    n_desc = members[0].bank.shape[1]
     n_max = max(len(r) for r in prep.fit_rows)
     bsz = min(config.batch_size, min(len(r) for r in prep.fit_rows))
     steps = max(1, n_max // bsz)
@@ -223,8 +280,8 @@ def train_folds(
     n_val = min(len(r) for r in prep.held_rows) if has_val else 0
     val_idx = np.stack([r[:n_val] for r in prep.held_rows]) if has_val else None
     val_desc = np.stack([g.integers(0, n_desc, n_val) for g in prep.rngs]) if has_val else None
-    history: list[list[dict]] = [[] for _ in folds]
-    stopping = _EarlyStopping(len(folds), config.patience)
+    history: list[list[dict]] = [[] for _ in members]
+    stopping = _EarlyStopping(n_members, config.patience)
 
     for epoch in range(config.epochs):
         base.train()
@@ -232,7 +289,7 @@ def train_folds(
                   for g, r in zip(prep.rngs, prep.fit_rows, strict=True)]
         order = np.stack(orders, axis=1)  # (steps, E, B)
         descs = np.stack([g.integers(0, n_desc, (steps, bsz)) for g in prep.rngs], axis=1)  # (steps, E, B)
-        totals = torch.zeros(len(folds), device=dev)
+        totals = torch.zeros(n_members, device=dev)
         for s in range(steps):
             losses = batch_loss(order[s], descs[s])
             opt.zero_grad(set_to_none=True)
@@ -241,33 +298,33 @@ def train_folds(
             totals += losses.detach()
         temps = to_host(1.0 / temperature().detach()).tolist()  # one device -> host copy per epoch
         mean_loss = to_host(totals / steps).tolist()
-        _check_finite(mean_loss, data.behavior, folds, epoch + 1, config.lr)
-        rows = [{"epoch": epoch + 1, "train_loss": mean_loss[e], "temperature": temps[e]} for e in range(len(folds))]
+        _check_finite(mean_loss, members, epoch + 1, config.lr)
+        rows = [{"epoch": epoch + 1, "train_loss": mean_loss[e], "temperature": temps[e]} for e in range(n_members)]
         if has_val:
             base.eval()
             with torch.no_grad(), _no_mha_fastpath():
                 val = to_host(batch_loss(val_idx, val_desc))
-            for e in range(len(folds)):
+            for e in range(n_members):
                 rows[e]["val_loss"] = float(val[e])
             stopping.update(epoch + 1, val, {**params, **buffers})
         for e, r in enumerate(rows):
             history[e].append(r)
         if has_val and stopping.done():
             break
-    return _assemble(folds, models, {**params, **buffers}, stopping, history, prep)
+    return _assemble(members, models, {**params, **buffers}, stopping, history, prep)
 
 
-def _assemble(folds: list[Fold], models: list[MosaicModel], state: dict[str, torch.Tensor],
+def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str, torch.Tensor],
               stopping: _EarlyStopping, history: list[list[dict]], prep: _Prepared) -> list[TrainResult]:
-    """Each fold's model with the best holdout epoch's parameters *and* buffers (e.g. BatchNorm statistics),
-    else the last epoch's, and the representations of every row."""
+    """Each member's model with the best holdout epoch's parameters *and* buffers (e.g. BatchNorm statistics),
+    else the last epoch's, and the representations of every row of its behavior."""
     results = []
-    for e, (f, model) in enumerate(zip(folds, models, strict=True)):
+    for e, (mb, model) in enumerate(zip(members, models, strict=True)):
         model.load_state_dict(stopping.best_state[e] or {k: v[e].detach() for k, v in state.items()})
         at = history[e][(stopping.best_epoch[e] or len(history[e])) - 1]
-        reps = embed(model, prep.per_fold[e])
+        reps = embed(model, prep.per_member[e])
         results.append(TrainResult(
-            fold=f.index, model=_host_model(model), reps=reps, history=history[e],
+            fold=mb.fold.index, model=_host_model(model), reps=reps, history=history[e], behavior=mb.data.behavior,
             best_epoch=stopping.best_epoch[e], holdout=prep.splits[e][1], temperature=at["temperature"],
         ))
     return results
