@@ -1,6 +1,17 @@
 """Objects, categories, properties, synonyms and folds of CY101."""
 
-from mosaic.catalog.folds import N_FOLDS, Fold, get_fold, make_folds, parse_folds
+from mosaic.catalog.folds import (
+    N_FOLDS,
+    Fold,
+    SplitError,
+    get_fold,
+    kfold_splits,
+    leave_one_out_splits,
+    make_folds,
+    n_folds,
+    parse_folds,
+    read_splits_file,
+)
 from mosaic.catalog.names import (
     BEHAVIORS,
     INTERACTIVE_BEHAVIORS,
@@ -15,5 +26,6 @@ from mosaic.catalog.objects import PROPERTY_TYPES, Catalog, ObjectInfo, load_cat
 __all__ = [
     "BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", "PROPERTY_TYPES", "Catalog", "Fold", "ObjectInfo",
     "behavior_display", "category_phrase", "check_behavior", "get_fold", "load_catalog", "load_catalog_from",
-    "make_folds", "parse_behaviors", "parse_folds",
+    "make_folds", "parse_behaviors", "parse_folds", "SplitError", "kfold_splits", "leave_one_out_splits", "n_folds",
+    "read_splits_file",
 ]

@@ -1,4 +1,9 @@
-"""The 5 object folds: in fold k, the k-th object (alphabetical) of each category is the test object."""
+"""Object folds. CY101: 5 folds, in fold k the k-th object (alphabetical) of each category is the test object.
+
+Any other dataset: the splits its catalog carries, made by a rule (:func:`kfold_splits`: k folds by object
+within category, any count >= 2 per category; :func:`leave_one_out_splits`) or read from a splits file
+(:func:`read_splits_file`, the format of CY101's ``objects_splits.yaml``).
+"""
 
 from __future__ import annotations
 
@@ -16,9 +21,80 @@ class Fold:
     test: tuple[str, ...]
 
 
+class SplitError(ValueError):
+    """A split rule cannot be applied (a category with too few objects) or a splits file is malformed."""
+
+
+def kfold_splits(catalog: Catalog, k: int | None = None) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """k folds by object within category: fold j tests objects j, j + k, ... (alphabetical) of every category.
+
+    ``k`` defaults to the smallest category's object count (every object is tested once, every fold tests one
+    object or more of every category); each category needs ``max(k, 2)`` objects or more."""
+    counts = {c: len(catalog.objects_of(c)) for c in catalog.categories}
+    k = min(counts.values()) if k is None and counts else k
+    if k is None or k < 2:
+        k = 2
+    few = [f"{c} ({n})" for c, n in counts.items() if n < k]
+    if few:
+        raise SplitError(f"{k} folds by object within category need {k} objects per category; too few: "
+                         f"{', '.join(few)}")
+    out = []
+    for j in range(k):
+        test = sorted(o for c in catalog.categories for i, o in enumerate(catalog.objects_of(c)) if i % k == j)
+        out.append((tuple(n for n in catalog.names if n not in test), tuple(test)))
+    return tuple(out)
+
+
+def leave_one_out_splits(catalog: Catalog) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """One fold per object (alphabetical): it is tested, every other object trains; its category needs another."""
+    few = [c for c in catalog.categories if len(catalog.objects_of(c)) < 2]
+    if few:
+        raise SplitError(f"leave-one-object-out needs 2 objects per category; too few: {', '.join(few)}")
+    return tuple((tuple(n for n in catalog.names if n != o), (o,)) for o in catalog.names)
+
+
+def read_splits_file(path, catalog: Catalog) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """Splits from a YAML/JSON file: ``{fold_<k> | <k>: {train: [objects], test: [objects]}}`` (CY101's
+    ``objects_splits.yaml`` form); unknown objects, overlaps and missing keys are errors naming the file."""
+    from pathlib import Path
+
+    import yaml
+
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise SplitError(f"{p}: cannot read the splits file ({e})") from e
+    if not isinstance(doc, dict) or not doc:
+        raise SplitError(f"{p}: expected a mapping fold_<k> -> {{train: [...], test: [...]}}")
+    out = []
+    for key in sorted(doc, key=lambda x: int(str(x).removeprefix("fold_")) if str(x).removeprefix("fold_").isdigit()
+                      else -1):
+        entry = doc[key]
+        if not str(key).removeprefix("fold_").isdigit() or not isinstance(entry, dict):
+            raise SplitError(f"{p}: {key}: expected fold_<k>: {{train: [...], test: [...]}}")
+        parts = []
+        for part in ("train", "test"):
+            names = entry.get(part)
+            if not isinstance(names, list) or not names:
+                raise SplitError(f"{p}: {key}.{part} must be a non-empty list of objects")
+            unknown = [str(o) for o in names if o not in catalog.objects]
+            if unknown:
+                raise SplitError(f"{p}: {key}.{part}: unknown objects {', '.join(unknown[:5])}")
+            parts.append(tuple(sorted(map(str, names))))
+        both = set(parts[0]) & set(parts[1])
+        if both:
+            raise SplitError(f"{p}: {key}: objects both in train and test: {', '.join(sorted(both)[:5])}")
+        out.append((parts[0], parts[1]))
+    return tuple(out)
+
+
 def make_folds(catalog: Catalog | None = None, n_folds: int = N_FOLDS) -> list[Fold]:
-    """Derive the folds from the catalog (every category needs ``n_folds`` objects)."""
+    """The catalog's folds: its own splits where it carries them, else CY101's rule (every category needs
+    ``n_folds`` objects)."""
     catalog = catalog or load_catalog()
+    if catalog.splits:
+        return [Fold(index=i, train=tuple(tr), test=tuple(sorted(te))) for i, (tr, te) in enumerate(catalog.splits)]
     folds = []
     for k in range(n_folds):
         test = []
@@ -30,6 +106,11 @@ def make_folds(catalog: Catalog | None = None, n_folds: int = N_FOLDS) -> list[F
         train = tuple(n for n in catalog.names if n not in test)
         folds.append(Fold(index=k, train=train, test=tuple(sorted(test))))
     return folds
+
+
+def n_folds(catalog: Catalog | None = None) -> int:
+    """How many folds the catalog's data has."""
+    return len(catalog.splits) if catalog is not None and catalog.splits else N_FOLDS
 
 
 def get_fold(k: int, catalog: Catalog | None = None) -> Fold:

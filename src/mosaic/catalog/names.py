@@ -23,8 +23,11 @@ _CATEGORY_PHRASES = {
 }
 
 
-def behavior_display(behavior: str) -> str:
-    """The name a behavior goes by in text and tables (``crush`` -> ``press``)."""
+def behavior_display(behavior: str, catalog=None) -> str:
+    """The name a behavior goes by in text and tables (``crush`` -> ``press``; a dataset's own phrase)."""
+    if catalog is not None and catalog.behaviors:
+        check_behavior(behavior, catalog)
+        return catalog.behaviors[behavior]
     check_behavior(behavior)
     return _BEHAVIOR_DISPLAY.get(behavior, behavior)
 
@@ -34,8 +37,17 @@ def category_phrase(category: str) -> str:
     return _CATEGORY_PHRASES.get(category, category)
 
 
-def check_behavior(behavior: str) -> str:
-    """Return ``behavior`` if it is a CY101 behavior (display names accepted), else raise ValueError."""
+def check_behavior(behavior: str, catalog=None) -> str:
+    """Return ``behavior`` if it is a behavior of the catalog's dataset (CY101's by default; display names
+    accepted), else raise ValueError."""
+    if catalog is not None and catalog.behaviors:
+        if behavior in catalog.behaviors:
+            return behavior
+        for name, shown in catalog.behaviors.items():
+            if behavior == shown:
+                return name
+        raise ValueError(f"unknown behavior {behavior!r}; the {catalog.name} dataset has: "
+                         f"{', '.join(catalog.behaviors)}")
     if behavior in BEHAVIORS:
         return behavior
     for name, shown in _BEHAVIOR_DISPLAY.items():

@@ -1,9 +1,15 @@
-"""The CY101 object catalog: objects, categories, property values and synonyms (shipped in the package)."""
+"""Object catalogs: objects, categories, property values and synonyms; CY101's is shipped in the package.
+
+A catalog built from a dataset's own spec (``mosaic_dataset.json`` version 2) also carries its property types,
+its behaviors (name -> display phrase), per-object descriptions and its splits; it is saved in each run
+(``RUN/catalog.json``) so training, evaluation and fetch use the dataset's, never CY101's unless the data is CY101.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
@@ -37,6 +43,54 @@ class Catalog:
 
     objects: dict[str, ObjectInfo]
     synonyms: dict[str, dict[str, tuple[str, ...]]]
+    property_types: tuple[str, ...] = PROPERTY_TYPES  # the property types of the dataset
+    behaviors: dict[str, str] = field(default_factory=dict)  # behavior -> display phrase ({}: CY101's behaviors)
+    descriptions: dict[str, tuple[str, ...]] = field(default_factory=dict)  # per object (text.txt), optional
+    splits: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = ()  # (train, test) per fold (): CY101's 5 folds
+    interactive: tuple[str, ...] | None = None  # behaviors that touch the object (None: all but ``look``)
+    name: str = "cy101"
+
+    def to_json(self) -> dict:
+        """Everything a run needs to know about its objects, as plain JSON (``from_json`` reads it back)."""
+        return {"name": self.name, "property_types": list(self.property_types),
+                "behaviors": dict(self.behaviors),
+                "interactive": None if self.interactive is None else list(self.interactive),
+                "objects": {n: {"category": o.category, "properties": {t: list(v) for t, v in o.properties.items()}}
+                            for n, o in self.objects.items()},
+                "synonyms": {t: {v: list(s) for v, s in d.items()} for t, d in self.synonyms.items()},
+                "descriptions": {o: list(d) for o, d in self.descriptions.items()},
+                "splits": [{"train": list(tr), "test": list(te)} for tr, te in self.splits]}
+
+    @classmethod
+    def from_json(cls, d: dict) -> Catalog:
+        types = tuple(d.get("property_types", PROPERTY_TYPES))
+        base = _parse(d["objects"], d.get("synonyms", {}), types)
+        inter = d.get("interactive")
+        return cls(objects=base.objects, synonyms=base.synonyms, property_types=types,
+                   behaviors=dict(d.get("behaviors", {})),
+                   descriptions={o: tuple(v) for o, v in d.get("descriptions", {}).items()},
+                   splits=tuple((tuple(s["train"]), tuple(s["test"])) for s in d.get("splits", [])),
+                   interactive=None if inter is None else tuple(inter), name=d.get("name", "dataset"))
+
+    @property
+    def behavior_names(self) -> list[str]:
+        """The dataset's behaviors (CY101's 10 when the catalog names none)."""
+        from mosaic.catalog.names import BEHAVIORS
+
+        return list(self.behaviors) if self.behaviors else list(BEHAVIORS)
+
+    @property
+    def interactive_behaviors(self) -> list[str]:
+        """Behaviors that touch the object (combined in category recognition, the fetch ``interactive`` condition)."""
+        if self.interactive is not None:
+            return [b for b in self.behavior_names if b in self.interactive]
+        return [b for b in self.behavior_names if b != "look"]
+
+    def subset(self, names: list[str]) -> Catalog:
+        """The same catalog restricted to ``names`` (each split keeps its objects among them)."""
+        keep = set(names)
+        splits = tuple((tuple(o for o in tr if o in keep), tuple(o for o in te if o in keep)) for tr, te in self.splits)
+        return dataclasses.replace(self, objects={o: self.get(o) for o in sorted(names)}, splits=splits)
 
     @property
     def names(self) -> list[str]:
@@ -56,7 +110,7 @@ class Catalog:
         try:
             return self.objects[name]
         except KeyError:
-            raise KeyError(f"unknown object {name!r} (not in the CY101 catalog of {len(self.objects)})") from None
+            raise KeyError(f"unknown object {name!r} (not in the {self.name} catalog of {len(self.objects)})") from None
 
     def objects_of(self, category: str) -> list[str]:
         """The objects of a category, alphabetical."""
@@ -76,20 +130,20 @@ class Catalog:
         raise KeyError(f"unknown property value {value!r}")
 
     def all_values(self, prop_type: str | None = None) -> list[str]:
-        types = [prop_type] if prop_type else list(PROPERTY_TYPES)
+        types = [prop_type] if prop_type else list(self.property_types)
         return sorted({v for o in self.objects.values() for t in types for v in o.properties.get(t, ())})
 
 
-def _parse(properties: dict, synonyms: dict) -> Catalog:
+def _parse(properties: dict, synonyms: dict, types: tuple[str, ...] = PROPERTY_TYPES) -> Catalog:
     objects = {}
     for name, entry in properties.items():
         props = {t: tuple(v) for t, v in entry["properties"].items() if v}
-        unknown = set(props) - set(PROPERTY_TYPES)
+        unknown = set(props) - set(types)
         if unknown:
             raise ValueError(f"object {name}: unknown property types {sorted(unknown)}")
         objects[name] = ObjectInfo(name=name, category=entry["category"], properties=props)
     syns = {t: {v: tuple(s) for v, s in d.items()} for t, d in synonyms.items()}
-    return Catalog(objects=dict(sorted(objects.items())), synonyms=syns)
+    return Catalog(objects=dict(sorted(objects.items())), synonyms=syns, property_types=tuple(types))
 
 
 def load_catalog_from(properties_json: Path, synonyms_json: Path) -> Catalog:

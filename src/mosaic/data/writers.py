@@ -19,7 +19,7 @@ from tqdm import tqdm
 from mosaic.data.layouts.binary import METADATA as BINARY_METADATA
 from mosaic.data.layouts.binary import trial_folder
 from mosaic.data.layouts.cy101_raw import RC_DATA, TRIAL_DIR, VISION_PARTS
-from mosaic.data.layouts.native import FORMAT, METADATA, VERSION, trial_file
+from mosaic.data.layouts.native import FORMAT, METADATA, trial_file
 from mosaic.data.layouts.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet, Trial
 from mosaic.io import atomic_path, write_json
 
@@ -46,7 +46,7 @@ def write_native_trial(path: Path, arrays: dict[str, np.ndarray], compress: bool
 
 def native_metadata(behaviors: dict[str, dict], audio_rate: int = 44100, video_fps: float = 10.0,
                     haptic_rate: float = 500.0, categories: dict[str, str] | None = None) -> dict:
-    meta = {"format": FORMAT, "version": VERSION, "video_fps": video_fps, "audio_rate": audio_rate,
+    meta = {"format": FORMAT, "version": 1, "video_fps": video_fps, "audio_rate": audio_rate,
             "haptic_rate": haptic_rate,
             "haptic_channels": [f"joint_{i + 1}" for i in range(HAPTIC_CHANNELS)],
             "behaviors": behaviors}

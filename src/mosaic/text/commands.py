@@ -317,8 +317,7 @@ def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, 
     valid commands per fold gets as many as exist, and one with none is skipped; both are named in the notes.
     """
     full = catalog or load_catalog()
-    catalog = full if len(objects) == len(full.names) else Catalog(
-        objects={o: full.get(o) for o in objects}, synonyms=full.synonyms)
+    catalog = full if len(objects) == len(full.names) else full.subset(objects)
     out, notes = {}, []
     for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in L5_TYPES]:
         name = level_name(level, ptype)

@@ -41,11 +41,13 @@ from mosaic.data.layouts.recordings import (
     canonical_order,
     refuse_outside,
 )
-from mosaic.io import read_json
+from mosaic.data.layouts.spec import V1_KINDS, SpecError, load_spec_json, modality_specs, spec_catalog, validate_spec
+from mosaic.data.raw.preprocess import VIDEO_FPS
 
 METADATA = "mosaic_dataset.json"
 FORMAT = "mosaic-native"
-VERSION = 1
+VERSION = 2  # written by this mosaic's own-robot datasets; version 1 (CY101 behaviors and modalities) still reads
+VERSIONS = (1, 2)
 
 
 def trial_file(root: Path, behavior: str, obj: str, k: int) -> Path:
@@ -57,14 +59,15 @@ def read_native_metadata(root: Path) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"not a mosaic native dataset: {path} is missing")
     refuse_outside(path, Path(root))
-    try:
-        meta = read_json(path)
-    except ValueError as e:
-        raise ValueError(f"{path}: not valid JSON ({e})") from e
+    meta = load_spec_json(path)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{path}: 'format' must be {FORMAT!r}")
-    if meta.get("version") != VERSION:
-        raise ValueError(f"{path}: version {meta.get('version')!r} not supported (this mosaic reads {VERSION})")
+    if meta.get("version") not in VERSIONS:
+        raise ValueError(f"{path}: version {meta.get('version')!r} not supported (this mosaic reads "
+                         f"{', '.join(map(str, VERSIONS))})")
+    if meta["version"] == 2:
+        validate_spec(path, meta)
+        return meta
     behaviors = meta.get("behaviors")
     if not isinstance(behaviors, dict) or not behaviors:
         raise ValueError(f"{path}: 'behaviors' must map behavior names to their objects and trials")
@@ -99,16 +102,50 @@ class NativeDataset(RecordingSet):
     format = "native"
 
     def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
+        self.metadata = read_native_metadata(Path(root))
+        self.version = self.metadata["version"]
+        path = Path(root) / METADATA
+        self.specs = modality_specs(path, self.metadata) if self.version == 2 else {}
+        if catalog is None and self.version == 2:
+            catalog = spec_catalog(path, self.metadata)
         super().__init__(root, catalog)
-        self.metadata = read_native_metadata(self.root)
         self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
 
     def behaviors(self) -> list[str]:
+        if self.version == 2:
+            return list(self.metadata["behaviors"])
         return canonical_order(self.metadata["behaviors"])
 
     def modalities(self, behavior: str) -> list[str]:
+        if self.version == 2:
+            return list(self.metadata["behaviors"][behavior]["modalities"])
         mods = self.metadata["behaviors"][behavior].get("modalities", behavior_modalities(behavior))
         return [m for m in MODALITIES if m in mods]
+
+    def modality_kind(self, modality: str) -> str:
+        return self.specs[modality].kind if self.version == 2 else V1_KINDS[modality]
+
+    def rate(self, modality: str) -> float | None:
+        if self.version == 2:
+            return self.specs[modality].rate
+        if modality == "vision":
+            return float(self.metadata.get("video_fps", VIDEO_FPS))
+        return super().rate(modality)
+
+    def channels(self, modality: str) -> int:
+        return self.specs[modality].shape[1] if self.version == 2 else super().channels(modality)
+
+    def frozen_encoder(self, modality: str) -> str | None:
+        return self.specs[modality].encoder if self.version == 2 else None
+
+    def _check_shape(self, path: Path, modality: str, shape: tuple[int, ...]) -> None:
+        """A trial whose array disagrees with its modality's declared shape is a spec error naming both."""
+        declared = self.specs[modality].shape if self.version == 2 else None
+        if declared is None:
+            return
+        if len(shape) != len(declared) or any(d is not None and d != s for d, s in zip(declared, shape, strict=True)):
+            raise SpecError(f"{self.root / METADATA}: modalities.{modality}.shape: declared "
+                            f"{[d for d in declared]}, but {path} holds {modality} of shape {list(shape)}")
 
     def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
         entry = self.metadata["behaviors"][behavior]
@@ -133,6 +170,8 @@ class NativeDataset(RecordingSet):
                 if absent:
                     issues.missing.append(f"{obj}_t{k} ({', '.join(absent)} missing in {path.name})")
                     continue
+                for m, shp in shapes.items():
+                    self._check_shape(path, m, shp)
                 self._shapes[path] = shapes
                 srcs = {m: Source(path, f"{path.resolve()}:{m}:{infos[m].CRC:08x}:{infos[m].file_size}", m)
                         for m in mods}
@@ -164,6 +203,9 @@ class NativeDataset(RecordingSet):
         return int(shape[0]) if shape else 0
 
     def audio_rate(self, trial: Trial) -> int:
+        if self.version == 2:
+            m = next(m for m in trial.sources if self.specs[m].kind == "audio")
+            return int(self.specs[m].rate)
         return int(self.metadata.get("audio_rate", 44100))
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:

@@ -17,9 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import BEHAVIORS, Catalog, load_catalog
-from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, BehaviorTiming
+from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, VIDEO_FPS, BehaviorTiming
 
 MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
+#: the kinds of CY101's modalities (a dataset of its own declares each modality's kind)
+MODALITY_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
 #: Behaviors recorded with the camera only.
 VISION_ONLY: tuple[str, ...] = ("look",)
 HAPTIC_CHANNELS = 7
@@ -146,6 +148,22 @@ class RecordingSet(ABC):
     def modalities(self, behavior: str) -> list[str]:
         return behavior_modalities(behavior)
 
+    def modality_kind(self, modality: str) -> str:
+        """``frames``, ``audio``, ``timeseries`` or ``vector``."""
+        return MODALITY_KINDS[modality]
+
+    def rate(self, modality: str) -> float | None:
+        """Declared frames per second / samples per second of a modality (None: not a time signal)."""
+        return VIDEO_FPS if modality == "vision" else None
+
+    def channels(self, modality: str) -> int:
+        """Channels of a time series (CY101's joint torques: 7)."""
+        return HAPTIC_CHANNELS
+
+    def frozen_encoder(self, modality: str) -> str | None:
+        """The frozen encoder the dataset declares for a modality (None: the run's ``--vision/--audio-encoder``)."""
+        return None
+
     def trials(self, behavior: str) -> list[Trial]:
         if behavior not in self._trials:
             issues = LayoutIssues()
@@ -186,14 +204,25 @@ class RecordingSet(ABC):
         trials = self.trials(behavior)
         if not trials:
             raise ValueError(f"{self.format} dataset {self.root}: no usable trial of {behavior}")
-        frames = [self.length(t, "vision") for t in trials]
-        audio = [self.length(t, "audio") for t in trials] if "audio" in self.modalities(behavior) else None
+        mods = self.modalities(behavior)
+        kinds = {m: self.modality_kind(m) for m in mods}
+        video = next((m for m in mods if kinds[m] == "frames"), None)
+        sound = next((m for m in mods if kinds[m] == "audio"), None)
+        audio = [self.length(t, sound) for t in trials] if sound else None
         rates = {self.audio_rate(t) for t in trials} if audio else {DEFAULT_AUDIO_RATE}
         if len(rates) > 1:
             raise ValueError(f"{behavior}: audio recorded at several rates {sorted(rates)}; convert them first")
-        return BehaviorTiming(avg_frames=float(np.mean(frames)),
-                              avg_audio_samples=float(np.mean(audio)) if audio else None,
-                              audio_rate=int(rates.pop()))
+        if video is not None:  # the duration: average frame count over the declared camera rate
+            frames = [self.length(t, video) for t in trials]
+            return BehaviorTiming(avg_frames=float(np.mean(frames)),
+                                  avg_audio_samples=float(np.mean(audio)) if audio else None,
+                                  audio_rate=int(rates.pop()), source_fps=float(self.rate(video)))
+        timed = next((m for m in mods if kinds[m] in ("timeseries", "audio") and self.rate(m)), None)
+        if timed is None:  # feature vectors only: no time axis
+            return BehaviorTiming(avg_frames=1.0, audio_rate=int(rates.pop()))
+        seconds = float(np.mean([self.length(t, timed) for t in trials])) / float(self.rate(timed))
+        return BehaviorTiming(avg_frames=seconds * VIDEO_FPS, avg_audio_samples=float(np.mean(audio)) if audio
+                              else None, audio_rate=int(rates.pop()))
 
     def keep_object(self, obj: str, issues: LayoutIssues, what: str) -> bool:
         """False (and reported as excluded) for ``no_object`` and objects outside the catalog."""
@@ -208,7 +237,7 @@ class RecordingSet(ABC):
         have = self.behaviors()
         if behaviors is None:
             return have
-        wanted = [check_behavior(b) for b in behaviors]
+        wanted = [check_behavior(b, self.catalog) for b in behaviors]
         absent = [b for b in wanted if b not in have]
         if absent:
             raise ValueError(f"{self.format} dataset {self.root} has no {', '.join(absent)} "

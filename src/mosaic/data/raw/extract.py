@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
-from mosaic.data.layouts.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet, Trial
+from mosaic.data.layouts.recordings import RecordingError, RecordingSet, Trial
 from mosaic.data.raw.preprocess import BehaviorTiming, fill_nan_time, resample_time, resample_video, to_mono
 from mosaic.encoders.frozen.base import FrozenEncoder, load_frozen_encoder
 from mosaic.encoders.frozen.cache import CacheKey, FeatureCache
@@ -83,22 +83,24 @@ def _precision(enc: FrozenEncoder) -> dict[str, str]:
     return {"precision": "float16"} if getattr(enc, "half", False) else {}
 
 
-def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions) -> CacheKey:
+def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,
+               modality: str = "vision") -> CacheKey:
     params = {"frames": timing.video_frames, "antialias": opts.antialias, "resample": "linear-centre",
               "preprocess": opts.vision_params, **_precision(enc)}
-    return CacheKey(enc.id, enc.weights_hash, params, trial.sources["vision"].identity)
+    return CacheKey(enc.id, enc.weights_hash, params, trial.sources[modality].identity)
 
 
-def audio_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions) -> CacheKey:
+def audio_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,
+              modality: str = "audio") -> CacheKey:
     params = {"samples": timing.audio_samples, "sample_rate": timing.audio_rate, "antialias": opts.antialias,
               "resample": "linear-centre", "mono": "mean", "preprocess": opts.audio_params, **_precision(enc)}
-    return CacheKey(enc.id, enc.weights_hash, params, trial.sources["audio"].identity)
+    return CacheKey(enc.id, enc.weights_hash, params, trial.sources[modality].identity)
 
 
-def haptic_key(trial: Trial, timing: BehaviorTiming, opts: ExtractOptions) -> CacheKey:
+def haptic_key(trial: Trial, timing: BehaviorTiming, opts: ExtractOptions, modality: str = "haptic") -> CacheKey:
     params = {"samples": timing.haptic_samples, "antialias": opts.antialias, "resample": "linear-centre",
               "nan": "interpolate"}
-    return CacheKey(HAPTIC_ID, HAPTIC_VERSION, params, trial.sources["haptic"].identity)
+    return CacheKey(HAPTIC_ID, HAPTIC_VERSION, params, trial.sources[modality].identity)
 
 
 @dataclass
@@ -113,16 +115,18 @@ class _Acc:
         self.dropped.setdefault(trial.name, f"{modality}:{trial.name} ({err.kind}: {err})")
 
 
-def _read_vision(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> np.ndarray:
-    frames = rs.read(t, "vision")
+def _read_vision(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc,
+                 modality: str = "vision") -> np.ndarray:
+    frames = rs.read(t, modality)
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
         raise RecordingError(f"vision must be (frames, H, W, 3) uint8, got {frames.shape} {frames.dtype}", "corrupt")
     return resample_video(frames, timing.video_frames, opts.antialias)
 
 
-def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> np.ndarray:
+def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc,
+                modality: str = "audio") -> np.ndarray:
     try:
-        wave = to_mono(rs.read(t, "audio"))
+        wave = to_mono(rs.read(t, modality))
         if not np.isfinite(wave).all():  # repaired by interpolation (silence if none is finite), counted
             acc.nan_values += int((~np.isfinite(wave)).sum())
             wave = np.nan_to_num(fill_nan_time(wave)[0])
@@ -133,10 +137,10 @@ def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: Extrac
         raise RecordingError(str(e), "corrupt") from e
 
 
-#: per frozen modality: how to read a recording, its cache key, its batch size, the unit its progress counts,
+#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size, the unit its progress counts,
 #: and the automatic ``preprocess`` arguments
 _FROZEN = {
-    "vision": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
+    "frames": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
     "audio": (_read_audio, audio_key, lambda n: max(1, n // 4), "clip",
               lambda timing: {"sample_rate": timing.audio_rate}),
 }
@@ -146,11 +150,12 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
                     timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
     """Frozen embeddings of one modality for ``trials``: from the cache, else read, preprocess and encode in
     batches (then cached)."""
-    read, key_of, batch_of, unit, auto = _FROZEN[modality]
-    params = opts.vision_params if modality == "vision" else opts.audio_params
+    kind = rs.modality_kind(modality)
+    read, key_of, batch_of, unit, auto = _FROZEN[kind]
+    params = opts.vision_params if kind == "frames" else opts.audio_params
     todo = []
     for t in trials:
-        v = cache.get(key_of(enc, t, timing, opts))
+        v = cache.get(key_of(enc, t, timing, opts, modality))
         if v is None:
             todo.append(t)
         else:
@@ -162,44 +167,57 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
                disable=not opts.progress, leave=False)
     for t in bar:
         try:
-            x = read(rs, t, timing, opts, acc)
+            x = read(rs, t, timing, opts, acc, modality)
         except RecordingError as e:
             acc.fail(t, modality, e)
             continue
         batcher.add(t, _preprocess(enc, x, params, **auto(timing)))
-        _drain(batcher, cache, modality, enc, timing, opts, acc)
+        _drain(rs, batcher, cache, modality, enc, timing, opts, acc)
     batcher.flush()
-    _drain(batcher, cache, modality, enc, timing, opts, acc)
+    _drain(rs, batcher, cache, modality, enc, timing, opts, acc)
 
 
-def _drain(batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder, timing: BehaviorTiming,
+def _drain(rs: RecordingSet, batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder, timing: BehaviorTiming,
            opts: ExtractOptions, acc: _Acc) -> None:
-    key_of = _FROZEN[modality][1]
+    key_of = _FROZEN[rs.modality_kind(modality)][1]
     for t, emb in batcher.done:
-        cache.put(key_of(enc, t, timing, opts), emb)
+        cache.put(key_of(enc, t, timing, opts, modality), emb)
         acc.values.setdefault(t.name, {})[modality] = emb
     batcher.done.clear()
 
 
 def _extract_haptic(rs: RecordingSet, trials: list[Trial], cache: FeatureCache, timing: BehaviorTiming,
-                    opts: ExtractOptions, acc: _Acc) -> None:
+                    opts: ExtractOptions, acc: _Acc, modality: str = "haptic") -> None:
+    """A multichannel time series (CY101's joint torques), resampled to 50 Hz over the behavior's duration."""
+    channels = rs.channels(modality)
     for t in trials:
-        key = haptic_key(t, timing, opts)
+        key = haptic_key(t, timing, opts, modality)
         v = cache.get(key)
         if v is None:
             try:
-                raw = np.asarray(rs.read(t, "haptic"))
-                if raw.ndim != 2 or raw.shape[1] != HAPTIC_CHANNELS or raw.shape[0] < 2:
-                    raise RecordingError(f"haptic must be (samples >= 2, {HAPTIC_CHANNELS}), got {raw.shape}",
+                raw = np.asarray(rs.read(t, modality))
+                if raw.ndim != 2 or raw.shape[1] != channels or raw.shape[0] < 2:
+                    raise RecordingError(f"{modality} must be (samples >= 2, {channels}), got {raw.shape}",
                                          "corrupt")
             except RecordingError as e:
-                acc.fail(t, "haptic", e)
+                acc.fail(t, modality, e)
                 continue
             fixed, n_fixed = fill_nan_time(raw)
             acc.nan_values += n_fixed + int(np.isnan(fixed).sum())
             v = resample_time(fixed, timing.haptic_samples, opts.antialias).astype(np.float32)
             cache.put(key, v)
-        acc.values.setdefault(t.name, {})["haptic"] = v
+        acc.values.setdefault(t.name, {})[modality] = v
+
+
+def _extract_vector(rs: RecordingSet, trials: list[Trial], acc: _Acc, modality: str) -> None:
+    """A feature vector, used as it is stored (NaNs repaired later with the training-fold mean)."""
+    for t in trials:
+        try:
+            v = np.asarray(rs.read(t, modality), dtype=np.float32).reshape(-1)
+        except RecordingError as e:
+            acc.fail(t, modality, e)
+            continue
+        acc.values.setdefault(t.name, {})[modality] = v
 
 
 def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, FrozenEncoder], cache: FeatureCache,
@@ -212,18 +230,28 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
     acc = _Acc()
     if trials:
         timing = rs.timing(behavior)
-        for m in ("vision", "audio"):
-            if m in mods:
-                _extract_frozen(rs, m, trials, encoders[m], cache, timing, opts, acc)
-        if "haptic" in mods:
-            _extract_haptic(rs, trials, cache, timing, opts, acc)
+        for kind in ("frames", "audio", "timeseries", "vector"):  # CY101: vision, audio, haptic, as always
+            for m in mods:
+                if rs.modality_kind(m) != kind:
+                    continue
+                if kind in _FROZEN:
+                    _extract_frozen(rs, m, trials, encoders[m], cache, timing, opts, acc)
+                elif kind == "timeseries":
+                    _extract_haptic(rs, trials, cache, timing, opts, acc, m)
+                else:
+                    _extract_vector(rs, trials, acc, m)
     kept = [t for t in trials if t.name not in acc.dropped and set(mods) <= set(acc.values.get(t.name, {}))]
     rows: dict[str, list[np.ndarray]] = {}
     shapes: dict[str, tuple[int, ...]] = {}
     for m in mods:
-        if m == "haptic":
-            shapes[m] = (timing.haptic_samples, HAPTIC_CHANNELS) if trials else (0, HAPTIC_CHANNELS)
-            rows[m] = [acc.values[t.name]["haptic"] for t in kept]
+        kind = rs.modality_kind(m)
+        if kind == "timeseries":
+            ch = rs.channels(m)
+            shapes[m] = (timing.haptic_samples, ch) if trials else (0, ch)
+            rows[m] = [acc.values[t.name][m] for t in kept]
+        elif kind == "vector":
+            rows[m] = [acc.values[t.name][m] for t in kept]
+            shapes[m] = rows[m][0].shape if rows[m] else (0,)
         else:  # the per-frame (per-clip) embeddings' time average is the modality's vector
             shapes[m] = (encoders[m].dim,)
             rows[m] = [acc.values[t.name][m].mean(axis=0) for t in kept]
@@ -244,10 +272,21 @@ def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | Froz
               audio_encoder: str | FrozenEncoder, opts: ExtractOptions, vision_options: dict | None,
               audio_options: dict | None) -> dict[str, FrozenEncoder]:
     """The frozen encoders ``behaviors`` need, built on ``opts.device`` (instances are used as given)."""
-    needs = {m for b in behaviors for m in rs.modalities(b)}
-    chosen = {"vision": (vision_encoder, vision_options), "audio": (audio_encoder, audio_options)}
-    return {m: enc if not isinstance(enc, str) else load_frozen_encoder(enc, m, opts.device, opts.half, **(o or {}))
-            for m, (enc, o) in chosen.items() if m in needs}
+    needs = list(dict.fromkeys(m for b in behaviors for m in rs.modalities(b)))
+    chosen = {"frames": (vision_encoder, vision_options), "audio": (audio_encoder, audio_options)}
+    kind_of = {"frames": "vision", "audio": "audio"}
+    out: dict[str, FrozenEncoder] = {}
+    for m in needs:
+        kind = rs.modality_kind(m)
+        if kind not in chosen:
+            continue
+        enc, o = chosen[kind]
+        declared = rs.frozen_encoder(m)
+        if declared is not None and declared != (enc if isinstance(enc, str) else getattr(enc, "id", None)):
+            enc, o = declared, None  # the dataset's own choice for this modality
+        out[m] = enc if not isinstance(enc, str) else load_frozen_encoder(enc, kind_of[kind], opts.device, opts.half,
+                                                                          **(o or {}))
+    return out
 
 
 def extract_one(rs: RecordingSet, behavior: str, vision_encoder: str, audio_encoder: str,

@@ -1,7 +1,7 @@
 """The paper's temporal preprocessing: every trial of a behavior is brought to the behavior's average length.
 
-Per behavior the duration is ``avg_frames / 10`` s (video at 10 fps); each trial's video is resampled in time
-to ``avg_frames`` frames, its joint torques to 50 Hz over that duration (``T = int(50 * duration)`` x 7) and
+Per behavior the duration is ``avg_frames / fps`` s (the camera's declared rate, CY101's 10 fps); each trial's
+video is resampled in time to 10 fps over that duration (``avg_frames`` frames for CY101), its joint torques to 50 Hz over that duration (``T = int(50 * duration)`` x 7) and
 its audio to the behavior's average sample count. Resampling is linear interpolation at sample centres with
 a Gaussian anti-alias filter when shortening, as ``skimage.transform.resize`` does in the reference code.
 """
@@ -25,13 +25,14 @@ class BehaviorTiming:
     avg_frames: float
     avg_audio_samples: float | None = None
     audio_rate: int = DEFAULT_AUDIO_RATE
-    video_fps: float = VIDEO_FPS
-    haptic_hz: float = HAPTIC_HZ
+    video_fps: float = VIDEO_FPS  # the rate video is resampled to
+    haptic_hz: float = HAPTIC_HZ  # the rate time series are resampled to
+    source_fps: float = VIDEO_FPS  # the camera's declared rate (``avg_frames`` are at this rate)
 
     @property
     def duration(self) -> float:
-        """Seconds: average frame count over the video frame rate."""
-        return self.avg_frames / self.video_fps
+        """Seconds: average frame count over the camera's frame rate."""
+        return self.avg_frames / self.source_fps
 
     @property
     def video_frames(self) -> int:
