@@ -150,6 +150,7 @@ class RunConfig:
     fetch_centre: bool = True  # fetch scored after removing the mean training target / generic-command embedding
     text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
     compute: ComputeConfig = field(default_factory=ComputeConfig)  # device and engine (not part of the results)
+    all_objects: bool = False  # train on every object (one fold, no test objects): a model to deploy, not evaluate
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:
@@ -221,15 +222,27 @@ def _check_list(name: str, value: Any, allowed: Any) -> None:
         raise ConfigError(f"{name} must be a non-empty list, got {value!r:.60}")
     for v in value:
         if isinstance(v, bool) or v not in allowed:
-            raise ConfigError(f"{name}: {v!r:.40} is not one of {', '.join(map(str, allowed))}")
+            shown = ", ".join(map(str, allowed)) if len(allowed) < 100 else "0, 1, 2, ..."
+            raise ConfigError(f"{name}: {v!r:.40} is not one of {shown}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{name} lists an entry twice: {value}")
+
+
+def _check_names(name: str, value: Any) -> None:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+        raise ConfigError(f"{name} must be a non-empty list of names, got {value!r:.60}")
     if len(set(value)) != len(value):
         raise ConfigError(f"{name} lists an entry twice: {value}")
 
 
 def _check_run(cfg: RunConfig) -> None:
     _check_fields(cfg, "")
-    _check_list("folds", cfg.folds, list(range(N_FOLDS)))
-    _check_list("behaviors", cfg.behaviors, list(BEHAVIORS))
+    if cfg.dataset.layout == "native":  # a dataset of its own: behaviors and folds are checked against it in train
+        _check_list("folds", cfg.folds, range(0, 1 << 20))
+        _check_names("behaviors", cfg.behaviors)
+    else:
+        _check_list("folds", cfg.folds, list(range(N_FOLDS)))
+        _check_list("behaviors", cfg.behaviors, list(BEHAVIORS))
     if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
         raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
     _check_list("probes", cfg.probes, ["mlp", "linear"])

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import Fold, check_behavior, get_fold, load_catalog
+from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds
 from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
-from mosaic.data.loading import load_dataset
+from mosaic.data.loading import dataset_catalog, load_dataset
 from mosaic.engines import make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
@@ -122,10 +122,29 @@ def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
         return _train_locked(cfg, run, progress)
 
 
+def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
+    """``cfg`` with the default behaviors and folds (CY101's) read as "all of the dataset's"."""
+    if catalog.behaviors and cfg.behaviors == list(BEHAVIORS):
+        cfg = dataclasses.replace(cfg, behaviors=catalog.behavior_names)
+    if cfg.all_objects:
+        cfg = dataclasses.replace(cfg, folds=[0])
+    elif catalog.splits and cfg.folds == list(range(N_FOLDS)):
+        cfg = dataclasses.replace(cfg, folds=list(range(n_folds(catalog))))
+    return cfg
+
+
+def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
+    """The folds a run trains: the dataset's, or one fold of every object (``all_objects``)."""
+    if cfg.all_objects:
+        return [Fold(index=0, train=tuple(catalog.names), test=())]
+    return [get_fold(k, catalog) for k in cfg.folds]
+
+
 def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
-    catalog = load_catalog()
-    behaviors = [check_behavior(b) for b in cfg.behaviors]
-    folds = [get_fold(k, catalog) for k in cfg.folds]
+    catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
+    cfg = for_dataset(cfg, catalog)
+    behaviors = [check_behavior(b, catalog) for b in cfg.behaviors]
+    folds = run_folds(cfg, catalog)
     specs = _unit_specs(cfg, run)
     inputs = _check_inputs(cfg, run, behaviors)
     todo = []
@@ -145,6 +164,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
                                  cfg.train.descriptions_recipe)
     # written only now: the options are valid, every method's settings agree with the run, the data loaded
     write_run_config(cfg)
+    write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
@@ -152,7 +172,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
         return run
     engine = make_engine(cfg.compute)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
-    calls = [(*shared[b], missing, catalog.names, tc, cfg.compute.device) for _m, tc, b, missing in todo]
+    calls = [(*shared[b], missing, catalog.names, tc, cfg.compute.device, catalog) for _m, tc, b, missing in todo]
     bar = tqdm(total=len(todo), desc="training", unit="model set", disable=not progress, file=sys.stderr)
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
         method, _tc, b, missing = todo[i]  # saved as each unit finishes: a stopped run keeps what is done
@@ -167,14 +187,14 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
 
 
 def train_unit(data: BehaviorData, bank: np.ndarray, folds: list[Fold], bank_objects: list[str], tc: TrainConfig,
-               device: str) -> list[TrainResult]:
+               device: str, catalog: Catalog | None = None) -> list[TrainResult]:
     """One training unit, (fusion, behavior) with its folds vmapped: what every engine runs, in any process.
 
     It sets its own torch threads and every fold seeds itself, so a unit gives the same models in this
     process and on a Ray worker; ``device`` (``auto`` too) is resolved where it runs.
     """
     with torch_threads(tc.threads):
-        return train_folds(data, folds, bank, bank_objects, tc, device=device)
+        return train_folds(data, folds, bank, bank_objects, tc, catalog, device=device)
 
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:

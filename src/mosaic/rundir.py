@@ -74,6 +74,22 @@ class RunDir:
         return self.root / "inputs.json"
 
     @property
+    def catalog_path(self) -> Path:
+        """``RUN/catalog.json``: the dataset's objects, categories, property types, behaviors and splits."""
+        return self.root / "catalog.json"
+
+    def catalog(self):
+        """The run's catalog (CY101's for a run written before runs carried theirs)."""
+        from mosaic.catalog import Catalog, load_catalog
+
+        if not self.catalog_path.exists():
+            return load_catalog()
+        try:
+            return Catalog.from_json(read_json(self.catalog_path))
+        except (ValueError, KeyError, TypeError) as e:
+            raise ValueError(f"corrupt {self.catalog_path}: {e}") from e
+
+    @property
     def lock_path(self) -> Path:
         return self.root / ".lock"
 

@@ -46,6 +46,22 @@ def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, cata
     return load(config, behaviors, catalog, progress)
 
 
+def dataset_catalog(config: DatasetConfig) -> Catalog:
+    """The catalog of the dataset ``config`` describes: its own (objects, categories, property types, behaviors,
+    splits) for a native version-2 dataset, validated before anything runs; CY101's for every CY101 layout."""
+    from mosaic.catalog import load_catalog
+
+    if config.layout == "native":
+        from mosaic.data.layouts.native import METADATA, read_native_metadata
+        from mosaic.data.layouts.spec import spec_catalog
+
+        root = resolve_data_dir(config.root)
+        meta = read_native_metadata(root)
+        if meta["version"] == 2:
+            return spec_catalog(root / METADATA, meta)
+    return load_catalog()
+
+
 def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
     """Validate a dataset without training anything: ``(report, exit code)``, non-zero where a file is refused
     or unusable."""

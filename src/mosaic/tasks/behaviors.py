@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold
+from mosaic.catalog import get_fold
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.category import combine_behaviors, load_predictions
 from mosaic.tasks.fetch import fold_reps, pick, run_commands, score_candidates
@@ -22,7 +22,7 @@ from mosaic.text.encoders import load_text_encoder
 def category_curve(run: RunDir, method: str, probe: str = "mlp") -> list[dict]:
     """Accuracy of the combination of each fold's k best behaviors (by training accuracy), k = 1..n."""
     preds = load_predictions(run, method, probe)
-    behaviors = [b for b in INTERACTIVE_BEHAVIORS if b in preds]
+    behaviors = [b for b in run.catalog().interactive_behaviors if b in preds]
     folds = sorted(set.intersection(*(set(preds[b]) for b in behaviors))) if behaviors else []
     if not folds:
         return []
@@ -50,14 +50,15 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
     levels = levels or list(sets)
     encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
     units = run.trained_units(method)
+    catalog = run.catalog()
     rows = []
     for level in levels:
         hits: dict[int, list[float]] = {}
         for k, cmds in sorted(sets[level].items()):
             if k not in units or not cmds:
                 continue
-            reps = fold_reps(run, method, k, [b for b in INTERACTIVE_BEHAVIORS if b in units[k]])
-            train_objs = set(get_fold(k).train)
+            reps = fold_reps(run, method, k, [b for b in catalog.interactive_behaviors if b in units[k]])
+            train_objs = set(get_fold(k, catalog).train)
             train = {b: r.reps[np.isin(r.objects, list(train_objs))] for b, r in reps.items()}
             q = encoder.encode([c.query for c in cmds])
             rng = np.random.default_rng(seed + k)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, get_fold, load_catalog
+from mosaic.catalog import get_fold
 from mosaic.config import ComputeConfig, ProbeConfig
 from mosaic.engines import make_engine, wants_gpu
 from mosaic.io import atomic_path
@@ -115,14 +115,14 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
     cfg = load_run_config(run_path)
     compute = compute or cfg.compute
     engine = make_engine(compute)
-    catalog = load_catalog()
+    catalog = run.catalog()
     probes = probes or cfg.probes
     base = probe_config or cfg.probe
     rows, per_fold = [], []
     for method in run.methods():
         units = run.trained_units(method)
         folds = sorted(units)
-        behaviors = [b for b in BEHAVIORS if all(b in units[k] for k in folds)]
+        behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if not folds or not behaviors:
             continue
         for kind in probes:
@@ -132,7 +132,7 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
             preds = {b: done[i] for i, b in enumerate(behaviors)}
             for b in behaviors:
                 rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
-            inter = [b for b in behaviors if b in INTERACTIVE_BEHAVIORS]
+            inter = [b for b in behaviors if b in catalog.interactive_behaviors]
             if inter:
                 combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
                 rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold, load_catalog
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, Catalog, get_fold
 from mosaic.config import RunConfig
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
@@ -144,6 +144,14 @@ CONDITIONS = {"look": ["look"], "interactive": list(INTERACTIVE_BEHAVIORS), "all
 PAPER_CONDITIONS = ("look", "interactive")
 
 
+def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
+    """The behaviors of each condition for a dataset: ``look`` (those that do not touch the object),
+    ``interactive``, ``all``; CY101's are :data:`CONDITIONS`."""
+    inter = catalog.interactive_behaviors
+    return {"look": [b for b in catalog.behavior_names if b not in inter], "interactive": inter,
+            "all": catalog.behavior_names}
+
+
 def check_condition(condition: str | None) -> list[str]:
     """The conditions ``condition`` names (None: every one; "both": the paper's two)."""
     conds = list(CONDITIONS) if condition is None else list(PAPER_CONDITIONS) if condition == "both" else [condition]
@@ -190,32 +198,37 @@ def run_commands(run_path: str | Path, seed: int = 0, n: int = 20,
                  folder: str | Path | None = None) -> dict[str, dict[int, list[Command]]]:
     """The run's generated L1-L5 commands over its objects, made once into ``folder`` (default ``RUN/commands``)."""
     run = RunDir(run_path)
-    objects = trained_objects(run) or load_catalog().names
-    sets, notes = generate_for_objects(Path(folder) if folder else run.commands_dir, objects, seed, n)
+    catalog = run.catalog()
+    objects = trained_objects(run) or catalog.names
+    sets, notes = generate_for_objects(Path(folder) if folder else run.commands_dir, objects, seed, n, catalog)
     if notes:
         print(f"fetch commands over {len(objects)} objects: {'; '.join(notes)} (too few distinct commands)",
               file=sys.stderr, flush=True)
     return sets
 
 
-def command_files(commands: str | Path) -> dict[str, dict[int, list[Command]]]:
+def command_files(commands: str | Path, catalog: Catalog | None = None) -> dict[str, dict[int, list[Command]]]:
     """A command file, or every ``*.yaml`` under a folder, by name."""
     p = Path(commands)
     if p.is_dir():
         files = sorted(list(p.rglob("*.yaml")) + list(p.rglob("*.yml")))
         if not files:
             raise FileNotFoundError(f"no command files (*.yaml) in {p}")
-        return {str(f.relative_to(p)): load_commands(f) for f in files}
+        return {str(f.relative_to(p)): load_commands(f, catalog) for f in files}
     if not p.exists():
         raise FileNotFoundError(f"command file {p} does not exist")
-    return {p.name: load_commands(p)}
+    return {p.name: load_commands(p, catalog)}
 
 
 class TargetSide:
     """The run's training targets: the ceiling representations and the centring means (never test objects')."""
 
-    def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str]) -> None:
-        catalog = load_catalog()
+    def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str],
+                 catalog: Catalog | None = None) -> None:
+        from mosaic.catalog import load_catalog
+
+        catalog = catalog or load_catalog()
+        self.catalog = catalog
         self.objects = np.asarray(objects)
         bank = description_bank(encoder, objects, behaviors, cfg.train.n_descriptions, cfg.train.seed, catalog,
                                 cfg.train.descriptions_recipe)
@@ -227,7 +240,7 @@ class TargetSide:
 
     def train_mean(self, fold: int, behavior: str) -> np.ndarray:
         """Mean training target of the fold's *training* objects."""
-        train = set(get_fold(fold).train)
+        train = set(get_fold(fold, getattr(self, "catalog", None)).train)
         return self.reps[behavior][[o in train for o in self.objects.tolist()]].mean(0)
 
 
@@ -250,10 +263,12 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
     """
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
+    catalog = run.catalog()
+    conditions = conditions_of(catalog)
     seed = cfg.fetch_seed if seed is None else seed
     seeds = [seed + i for i in range(max(cfg.command_seeds if command_seeds is None else command_seeds, 1))]
     centred = cfg.fetch_centre if centre_scores is None else centre_scores
-    sets_by_seed = ({s: command_files(commands) for s in seeds} if commands
+    sets_by_seed = ({s: command_files(commands, catalog) for s in seeds} if commands
                     else generated_commands(run_path, cfg, seeds))
     conds = check_condition(condition)
     if commands:
@@ -267,9 +282,9 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
     units = {m: run.trained_units(m) for m in run.methods()}
     targets = None
     if ceiling or centred:
-        objects = trained_objects(run) or load_catalog().names
+        objects = trained_objects(run) or catalog.names
         behaviors = sorted({b for u in units.values() for bs in u.values() for b in bs} | set(cfg.behaviors))
-        targets = TargetSide(cfg, encoder, objects, behaviors)
+        targets = TargetSide(cfg, encoder, objects, behaviors, catalog)
     if ceiling:
         units["ceiling"] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
     cache: dict[tuple[str, int], dict[str, ObjectReps]] = {}
@@ -295,7 +310,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                         for k, cmds in sorted(worded[(wording, s)].get(name, {}).items()):
                             if k not in method_units or not cmds:
                                 continue
-                            reps = {b: r for b, r in reps_of(method, k).items() if b in CONDITIONS[cond]}
+                            reps = {b: r for b, r in reps_of(method, k).items() if b in conditions[cond]}
                             if not reps:
                                 continue
                             q = np.stack([emb[c.query] for c in cmds])

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import get_fold, load_catalog
+from mosaic.catalog import get_fold
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
-from mosaic.tasks.fetch import CONDITIONS, check_dims, fold_reps, score_candidates
+from mosaic.tasks.fetch import CONDITIONS, check_dims, conditions_of, fold_reps, score_candidates
 from mosaic.text.encoders import load_text_encoder
 
 
@@ -21,7 +21,7 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
         raise ValueError("the command is empty; say what to fetch, e.g. \"bring an object that is heavy\"")
     if not objects:
         raise ValueError("no objects to rank (--objects A,B)")
-    catalog = load_catalog()
+    catalog = run.catalog()
     for o in objects:
         catalog.get(o)
     method = method or (run.methods() or [None])[0]
@@ -29,7 +29,7 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
         raise FileNotFoundError(f"{run_path} holds no trained model")
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
-    reps = fold_reps(run, method, fold, CONDITIONS[condition])
+    reps = fold_reps(run, method, fold, conditions_of(catalog)[condition])
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
     behaviors = list(reps)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from mosaic.catalog import PROPERTY_TYPES, Catalog, category_phrase, get_fold, load_catalog
+from mosaic.catalog import PROPERTY_TYPES, Catalog, category_phrase, get_fold, load_catalog, n_folds
 from mosaic.io import write_text
 from mosaic.text.descriptions import article, stable_seed
 
@@ -157,8 +157,8 @@ def generate_commands(
     catalog = catalog or load_catalog()
     if level not in LEVELS:
         raise CommandError(f"level must be one of {LEVELS}, got {level}")
-    if level == 5 and prop_type not in PROPERTY_TYPES:
-        raise CommandError(f"level 5 needs a property type, one of {', '.join(PROPERTY_TYPES)}")
+    if level == 5 and prop_type not in catalog.property_types:
+        raise CommandError(f"level 5 needs a property type, one of {', '.join(catalog.property_types)}")
     if level != 5:
         prop_type = None  # only L5 uses it: L1-L4 commands must not change with it
     test = list(get_fold(fold, catalog).test)
@@ -182,7 +182,7 @@ def generate_command_set(
     level: int, seed: int = 0, prop_type: str | None = None, n: int = COMMANDS_PER_FOLD,
     folds: list[int] | None = None, catalog: Catalog | None = None,
 ) -> dict[int, list[Command]]:
-    return {k: generate_commands(level, k, n, seed, prop_type, catalog) for k in (folds or range(5))}
+    return {k: generate_commands(level, k, n, seed, prop_type, catalog) for k in (folds or range(n_folds(catalog)))}
 
 
 def level_name(level: int, prop_type: str | None = None) -> str:
@@ -276,9 +276,8 @@ def _duplicate_fold_keys(path: Path, text: str) -> None:
 def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int, list[Command]]:
     """Read an original-format command file; unknown objects, malformed entries and files that are not the
     command schema (too large, alias bombs, non-string fields, duplicate keys) are errors."""
-    from mosaic.catalog import N_FOLDS
-
     catalog = catalog or load_catalog()
+    N_FOLDS = n_folds(catalog)  # noqa: N806
     path = Path(path)
     try:
         size = path.stat().st_size
@@ -319,7 +318,9 @@ def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, 
     full = catalog or load_catalog()
     catalog = full if len(objects) == len(full.names) else full.subset(objects)
     out, notes = {}, []
-    for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in L5_TYPES]:
+    l5 = L5_TYPES if full.property_types == PROPERTY_TYPES else tuple(t for t in full.property_types
+                                                                       if t != "Reflection")
+    for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in l5]:
         name = level_name(level, ptype)
         path = Path(commands_dir) / f"{name.replace('/', '_')}.yaml"
         if not path.exists():
@@ -335,7 +336,7 @@ def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, 
                 continue
             if k < n:
                 notes.append(f"{name} {k} per fold")
-        out[name] = load_commands(path)
+        out[name] = load_commands(path, full)
     return out, notes
 
 

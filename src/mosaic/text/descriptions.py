@@ -40,10 +40,10 @@ def describe(
     """
     catalog = catalog or load_catalog()
     info = catalog.get(obj)
-    behavior = check_behavior(behavior)
+    behavior = check_behavior(behavior, catalog)
     pairs = [(t, v) for t, vals in info.properties.items() for v in vals]
     cat = category_phrase(info.category)
-    head = f"Performing {behavior_display(behavior)} action on {article(cat)} {cat}"
+    head = f"Performing {behavior_display(behavior, catalog)} action on {article(cat)} {cat}"
     if not pairs:
         return [head]
     rng = random.Random(stable_seed(seed, obj, behavior))

@@ -137,8 +137,8 @@ def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: Extrac
         raise RecordingError(str(e), "corrupt") from e
 
 
-#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size, the unit its progress counts,
-#: and the automatic ``preprocess`` arguments
+#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size, the unit its
+#: progress counts, and the automatic ``preprocess`` arguments
 _FROZEN = {
     "frames": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
     "audio": (_read_audio, audio_key, lambda n: max(1, n // 4), "clip",
@@ -177,8 +177,8 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
     _drain(rs, batcher, cache, modality, enc, timing, opts, acc)
 
 
-def _drain(rs: RecordingSet, batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder, timing: BehaviorTiming,
-           opts: ExtractOptions, acc: _Acc) -> None:
+def _drain(rs: RecordingSet, batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder,
+           timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
     key_of = _FROZEN[rs.modality_kind(modality)][1]
     for t, emb in batcher.done:
         cache.put(key_of(enc, t, timing, opts, modality), emb)
