@@ -2,8 +2,9 @@
 
 Per behavior the duration is ``avg_frames / fps`` s (the camera's declared rate, CY101's 10 fps); each trial's
 video is resampled in time to 10 fps over that duration (``avg_frames`` frames for CY101), its time series (joint
-torques) to 50 Hz over that duration (``T = int(50 * duration)`` x channels) and its audio to the behavior's average sample count. Resampling is linear interpolation at sample centres with
-a Gaussian anti-alias filter when shortening, as ``skimage.transform.resize`` does in the reference code.
+torques) to 50 Hz over that duration (``T = int(50 * duration)`` x channels) and its audio to the behavior's
+average sample count. Resampling is linear interpolation at sample centres with a Gaussian anti-alias filter
+when shortening, as ``skimage.transform.resize`` does in the reference code.
 """
 
 from __future__ import annotations
