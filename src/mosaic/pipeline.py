@@ -19,6 +19,7 @@ from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, load_dataset
+from mosaic.data.transforms import standardization_stats
 from mosaic.engines import make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
@@ -177,9 +178,16 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
         method, _tc, b, missing = todo[i]  # saved as each unit finishes: a stopped run keeps what is done
         bar.set_postfix_str(f"{method} {b} folds {[f.index for f in missing]}")
+        fold_of = {f.index: f for f in missing}
         for r in results:
+            fit = [o for o in fold_of[r.fold].train if o not in set(r.holdout)]
+            stats = standardization_stats(data[b].modalities, data[b].rows_of(fit))
             info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
-                    "temperature": r.temperature, "modalities": data[b].modality_names}
+                    "temperature": r.temperature, "modalities": data[b].modality_names,
+                    "input_shapes": {m: list(a.shape[1:]) for m, a in data[b].modalities.items()},
+                    "training_objects": fit,
+                    "standardisation": {m: {"mean": s.mean.tolist(), "std": s.std.tolist()}
+                                        for m, s in stats.items()}}
             run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info)
         bar.update()
     bar.close()

@@ -62,3 +62,56 @@ def test_category_and_fetch_beat_chance_on_the_robot(robot_run) -> None:
         assert category[(method, "all")] > 50.0  # chance: 25 %
         assert fetch[(method, "interactive", "L1")]["target"] > 60.0  # chance: 50 %
     assert any(k[2] == "L5/Friction" for k in fetch)  # commands over the dataset's own property type
+
+
+_RELOAD = """
+import sys, numpy as np
+sys.path.insert(0, {tests!r})
+from fakes import FAKE_ENCODERS
+from mosaic.registry import FROZEN_ENCODERS
+for n, c in FAKE_ENCODERS.items():
+    FROZEN_ENCODERS.register(n, c)
+import mosaic
+model = mosaic.load_model({bundle!r})
+emb = model.embed({data!r}, cache_dir={cache!r})
+np.savez({out!r}, **{{b + "/" + k: getattr(e, k) for b, e in emb.items() for k in ("objects", "trials", "reps")}})
+ranking = mosaic.fetch("bring an object that is heavy", emb, model, text_cache={text!r})
+print("TOP", ranking[0]["object"], sorted(ranking[0]["behaviors"]))
+"""
+
+
+def test_export_reload_in_a_fresh_process_gives_the_same_representations(robot_run, tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from mosaic.artifacts import export_model
+
+    bundle = export_model(robot_run.out, tmp_path / "bundle", method="mosaic", fold=0)
+    cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
+    assert cfg["input_shapes"]["wrench"] == [99, 6] and cfg["frozen_encoders"]["camera"]["id"] == "raw-fake-vision"
+    assert "Friction" in (bundle / "squeeze" / "README.md").read_text()
+    out = tmp_path / "reps.npz"
+    code = _RELOAD.format(tests=str(Path(__file__).parents[1]), bundle=str(bundle), data=robot_run.dataset.root,
+                          cache=str(tmp_path / "cache2"), out=str(out), text=robot_run.text_cache)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "TOP" in done.stdout and "['slide', 'squeeze']" in done.stdout
+    run = RunDir(robot_run.out)
+    with np.load(out) as z:
+        for b in ("squeeze", "slide"):
+            objects, trials, reps = run.load_unit("mosaic", 0, b)
+            assert z[f"{b}/objects"].tolist() == objects.tolist() and z[f"{b}/trials"].tolist() == trials.tolist()
+            np.testing.assert_allclose(z[f"{b}/reps"], reps, atol=1e-6)
+
+
+def test_a_version_mismatch_on_load_is_a_clear_error(robot_run, tmp_path) -> None:
+    from mosaic.artifacts import ModelFormatError, export_model, load_model
+
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic-w/o-sa", fold=1)
+    cfg = json.loads((bundle / "slide" / "config.json").read_text())
+    (bundle / "slide" / "config.json").write_text(json.dumps({**cfg, "version": 99}))
+    with pytest.raises(ModelFormatError, match="version 99"):
+        load_model(bundle)

@@ -35,14 +35,26 @@ class Standardizer:
         return ((x - self.mean) / self.std).astype(np.float32)
 
 
+def standardization_stats(modalities: dict[str, np.ndarray], train_idx: np.ndarray) -> dict[str, Standardizer]:
+    """Per modality, the statistics of ``train_idx`` rows (feature axis = last axis) that training applies."""
+    out = {}
+    for m, a in modalities.items():
+        train = a.reshape(a.shape[0], -1)[train_idx] if a.ndim <= 2 else a[train_idx].reshape(-1, a.shape[-1])
+        out[m] = Standardizer.fit(train)
+    return out
+
+
+def apply_standardization(modalities: dict[str, np.ndarray], stats: dict[str, Standardizer]) -> dict[str, np.ndarray]:
+    """``modalities`` standardised with ``stats`` (from :func:`standardization_stats`)."""
+    out = {}
+    for m, a in modalities.items():
+        flat = a.reshape(a.shape[0], -1) if a.ndim <= 2 else a.reshape(-1, a.shape[-1])
+        out[m] = stats[m].transform(flat).reshape(a.shape)
+    return out
+
+
 def standardize_modalities(
     modalities: dict[str, np.ndarray], train_idx: np.ndarray
 ) -> dict[str, np.ndarray]:
     """Every modality standardised with statistics of ``train_idx`` rows (feature axis = last axis)."""
-    out = {}
-    for m, a in modalities.items():
-        flat = a.reshape(a.shape[0], -1) if a.ndim <= 2 else a.reshape(-1, a.shape[-1])
-        train = flat[train_idx] if a.ndim <= 2 else a[train_idx].reshape(-1, a.shape[-1])
-        st = Standardizer.fit(train)
-        out[m] = st.transform(flat).reshape(a.shape)
-    return out
+    return apply_standardization(modalities, standardization_stats(modalities, train_idx))

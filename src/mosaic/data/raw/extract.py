@@ -221,15 +221,17 @@ def _extract_vector(rs: RecordingSet, trials: list[Trial], acc: _Acc, modality: 
 
 
 def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, FrozenEncoder], cache: FeatureCache,
-                     opts: ExtractOptions | None = None) -> BehaviorData:
-    """``BehaviorData`` of one behavior: trials with every modality readable, in (object, trial) order."""
+                     opts: ExtractOptions | None = None, timing: BehaviorTiming | None = None) -> BehaviorData:
+    """``BehaviorData`` of one behavior: trials with every modality readable, in (object, trial) order.
+
+    ``timing``: the target lengths (default: this dataset's averages); a trained model's, for new trials."""
     opts = opts or ExtractOptions()
     trials = rs.trials(behavior)
     issues = rs.issues(behavior)
     mods = rs.modalities(behavior)
     acc = _Acc()
     if trials:
-        timing = rs.timing(behavior)
+        timing = timing or rs.timing(behavior)
         for kind in ("frames", "audio", "timeseries", "vector"):  # CY101: vision, audio, haptic, as always
             for m in mods:
                 if rs.modality_kind(m) != kind:

@@ -1,0 +1,311 @@
+"""Trained models as artifacts: self-describing unit folders, bundles of one method, loading and fetching.
+
+A *unit* folder holds one trained (method, behavior) model::
+
+    config.json         format, mosaic version, model config, modality order and input shapes, the modalities'
+                        kinds and frozen encoders (id, weights hash), the preprocessing target lengths, the
+                        text encoder (id, dim, options), the standardisation statistics, the training objects
+    model.safetensors   the weights
+    README.md           a model card: data, behavior, training settings, the run's metrics
+
+A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's catalog) and one
+unit folder per behavior; :func:`load_model` reads it, :meth:`Model.embed` embeds new trials, :func:`fetch` ranks
+candidates for a command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mosaic import __version__
+from mosaic.io import read_json, write_json, write_text
+
+FORMAT = "mosaic-model"
+VERSION = 1
+
+
+class ModelFormatError(ValueError):
+    """A model folder of another format or version, or whose weights do not fit its config."""
+
+
+@dataclass
+class Embedded:
+    """Representations of trials: one row per (object, trial)."""
+
+    objects: np.ndarray
+    trials: np.ndarray
+    reps: np.ndarray
+
+
+class UnitModel:
+    """One behavior's trained model with its preprocessing: :meth:`embed` maps model inputs to representations."""
+
+    def __init__(self, path: str | Path) -> None:
+        from safetensors.torch import load_file
+
+        from mosaic.config import ModelConfig, from_dict
+        from mosaic.data.transforms import Standardizer
+        from mosaic.models.mosaic import MosaicModel
+
+        self.path = Path(path)
+        cfg = _read_config(self.path / "config.json")
+        self.config = cfg
+        self.behavior = cfg["behavior"]
+        self.modalities = list(cfg["modalities"])
+        self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
+        self.stats = {m: Standardizer(np.asarray(s["mean"], np.float32), np.asarray(s["std"], np.float32))
+                      for m, s in cfg["standardisation"].items()}
+        model_cfg = from_dict(ModelConfig, cfg["model"], "model")
+        self.model = MosaicModel(self.input_shapes, int(cfg["text_encoder"]["dim"]), model_cfg)
+        state = load_file(str(self.path / "model.safetensors"))
+        try:
+            self.model.load_state_dict(state)
+        except RuntimeError as e:
+            raise ModelFormatError(f"{self.path / 'model.safetensors'} does not fit {self.path / 'config.json'}: "
+                                   f"{str(e).splitlines()[0]}") from e
+        self.model.eval()
+
+    def embed_inputs(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
+        """``(n, text_dim)`` L2-normalised representations of model inputs ``{modality: (n, *input_shape)}``
+        (feature vectors, preprocessed time series), standardised with the training statistics."""
+        from mosaic.data.transforms import apply_standardization
+        from mosaic.training.trainer import embed
+
+        missing = [m for m in self.modalities if m not in inputs]
+        if missing:
+            raise ValueError(f"{self.behavior}: inputs lack {', '.join(missing)} (the model takes "
+                             f"{', '.join(self.modalities)})")
+        x = {m: np.asarray(inputs[m], np.float32) for m in self.modalities}
+        for m, a in x.items():
+            if a.shape[1:] != self.input_shapes[m]:
+                raise ValueError(f"{self.behavior}: {m} of shape {a.shape[1:]} per trial, the model takes "
+                                 f"{self.input_shapes[m]}")
+        return embed(self.model, apply_standardization(x, self.stats))
+
+
+def _read_config(path: Path) -> dict:
+    if not path.is_file():
+        raise ModelFormatError(f"{path.parent} is not a mosaic model folder (no config.json)")
+    cfg = read_json(path)
+    if not isinstance(cfg, dict) or cfg.get("format") != FORMAT:
+        raise ModelFormatError(f"{path}: not a mosaic model config (format {cfg.get('format')!r})")
+    if cfg.get("version") != VERSION:
+        raise ModelFormatError(f"{path}: model format version {cfg.get('version')!r}; this mosaic "
+                               f"({__version__}) reads version {VERSION}")
+    return cfg
+
+
+class Model:
+    """A bundle of one method's models, one per behavior (``mosaic export``); see :func:`load_model`."""
+
+    def __init__(self, path: str | Path) -> None:
+        from mosaic.catalog import Catalog
+
+        self.path = Path(path)
+        doc = _read_config(self.path / "bundle.json")
+        self.doc = doc
+        self.method = doc["method"]
+        self.catalog = Catalog.from_json(doc["catalog"])
+        self.units = {b: UnitModel(self.path / b) for b in doc["behaviors"]}
+        self.text = doc["text_encoder"]
+
+    @property
+    def behaviors(self) -> list[str]:
+        return list(self.units)
+
+    def embed(self, trials: str | Path | dict, cache_dir: str | Path | None = None) -> dict:
+        """Representations of trials, per behavior.
+
+        ``trials``: a folder of recordings in the native layout (raw frames, audio, time series: the saved
+        preprocessing, frozen encoders and statistics are applied) -> ``{behavior: Embedded}``; or model inputs
+        ``{behavior: {modality: array}}`` -> ``{behavior: (n, dim) array}``."""
+        if isinstance(trials, dict):
+            return {b: self.units[b].embed_inputs(x) for b, x in trials.items()}
+        return self._embed_recordings(Path(trials), cache_dir)
+
+    def _embed_recordings(self, root: Path, cache_dir) -> dict[str, Embedded]:
+        from mosaic.data.layouts.native import NativeDataset
+        from mosaic.data.raw.extract import ExtractOptions, extract_behavior
+        from mosaic.data.raw.preprocess import BehaviorTiming
+        from mosaic.encoders.frozen.base import load_frozen_encoder
+        from mosaic.encoders.frozen.cache import FeatureCache
+
+        ds = NativeDataset(root, catalog=_open_catalog(root, self.catalog))
+        out = {}
+        for b in ds.behaviors():
+            if b not in self.units:
+                continue
+            unit = self.units[b]
+            frozen = unit.config["frozen_encoders"]
+            encoders = {}
+            for m, e in frozen.items():
+                enc = load_frozen_encoder(e["id"], e["modality"], **e.get("options", {}))
+                if enc.weights_hash != e["weights_hash"]:
+                    raise ModelFormatError(f"{unit.path}: frozen encoder {e['id']} has weights {enc.weights_hash}, "
+                                           f"the model was trained with {e['weights_hash']}")
+                encoders[m] = enc
+            data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
+                                    BehaviorTiming(**unit.config["timing"]))
+            out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities))
+        return out
+
+    def text_encoder(self, cache_dir: str | Path | None = None):
+        from mosaic.text.encoders import load_text_encoder
+
+        return load_text_encoder(self.text["id"], cache_dir, **self.text.get("options", {}))
+
+
+def _open_catalog(root: Path, catalog):
+    """New objects are not in the training catalog: a v2 folder brings its own, a v1 folder keeps every object."""
+    from mosaic.data.layouts.native import read_native_metadata
+
+    meta = read_native_metadata(root)
+    if meta["version"] == 2:
+        return None
+    from mosaic.catalog import Catalog
+    from mosaic.catalog.objects import ObjectInfo
+
+    names = {o for e in meta["behaviors"].values() for o in e["objects"]}
+    cats = meta.get("categories", {})
+    return Catalog(objects={o: ObjectInfo(o, cats.get(o, "unknown"), {}) for o in sorted(names)}, synonyms={})
+
+
+def load_model(path: str | Path) -> Model:
+    """A bundle written by ``mosaic export`` / :func:`export_model`."""
+    return Model(path)
+
+
+def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,
+          text_cache: str | Path | None = None) -> list[dict]:
+    """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's trials to the
+    command's embedding; the total over behaviors orders them (best first).
+
+    ``candidates``: ``{object: {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
+    ``{behavior: Embedded}`` (its objects are the candidates)."""
+    if not command.strip():
+        raise ValueError("the command is empty; say what to fetch, e.g. \"bring an object that is heavy\"")
+    if candidates and all(isinstance(v, Embedded) for v in candidates.values()):
+        by_obj: dict[str, dict[str, np.ndarray]] = {}
+        for b, e in candidates.items():
+            for o in np.unique(e.objects).tolist():
+                by_obj.setdefault(o, {})[b] = e.reps[e.objects == o]
+        candidates = by_obj
+    q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float32)
+    q = q / max(float(np.linalg.norm(q)), 1e-12)
+    rows = []
+    for o, per_b in candidates.items():
+        scores = {b: round(float((np.asarray(r, np.float32) @ q).mean()), 6) for b, r in per_b.items()}
+        rows.append({"object": o, "total": round(sum(scores.values()), 6), "behaviors": scores})
+    return sorted(rows, key=lambda r: -r["total"])
+
+
+# --- writing ---------------------------------------------------------------------------------------------------
+def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
+    from mosaic.data.raw.extract import ExtractOptions, _encoders
+
+    out = {}
+    encs = _encoders(rs, [behavior], cfg.dataset.vision_encoder, cfg.dataset.audio_encoder, ExtractOptions(),
+                     cfg.dataset.vision_options, cfg.dataset.audio_options)
+    for m, enc in encs.items():
+        declared = rs.frozen_encoder(m)
+        name = declared if declared else (cfg.dataset.vision_encoder if rs.modality_kind(m) == "frames"
+                                          else cfg.dataset.audio_encoder)
+        options = {} if declared else dict(cfg.dataset.vision_options if rs.modality_kind(m) == "frames"
+                                           else cfg.dataset.audio_options)
+        out[m] = {"id": name, "modality": "vision" if rs.modality_kind(m) == "frames" else "audio",
+                  "weights_hash": enc.weights_hash, "dim": enc.dim, "options": options}
+    return out
+
+
+def export_model(run_path: str | Path, out: str | Path, method: str | None = None, fold: int | None = None) -> Path:
+    """Bundle one method's models of a run (one per behavior, of ``fold``; an ``--all-objects`` run's single
+    fold by default) into ``out``: a folder :func:`load_model` and ``mosaic fetch --model`` read."""
+    from mosaic.data.loading import open_recordings
+    from mosaic.rundir import RunDir, load_run_config
+    from mosaic.text.encoders import load_text_encoder
+
+    run = RunDir(run_path)
+    cfg = load_run_config(run_path)
+    method = method or (run.methods() or [None])[0]
+    if method is None or method not in run.methods():
+        raise FileNotFoundError(f"{run_path} holds no trained method {method!r} (has: {run.methods()})")
+    units = run.trained_units(method)
+    fold = (0 if cfg.all_objects or 0 in units else min(units)) if fold is None else fold
+    if fold not in units:
+        raise ValueError(f"{run_path}: {method} has no fold {fold} (trained: {sorted(units)})")
+    catalog = run.catalog()
+    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root) if cfg.dataset.layout != "features" else None
+    text = load_text_encoder(cfg.train.text_encoder, cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir()
+                             else None, **cfg.train.text_encoder_options)
+    text_info = {"id": cfg.train.text_encoder, "dim": int(text.dim), "options": dict(cfg.train.text_encoder_options)}
+    out = Path(out)
+    spec = run.method_config(method)
+    behaviors = [b for b in catalog.behavior_names if b in units[fold]]
+    metrics = _metrics(run, method)
+    for b in behaviors:
+        base = run.unit(method, fold, b)
+        info = read_json(base.with_suffix(".json"))
+        if "standardisation" not in info:
+            raise ValueError(f"{base.with_suffix('.json')} has no standardisation statistics (trained by an older "
+                             "mosaic); retrain the run to export it")
+        timing = rs.timing(b).to_json() if rs is not None else None
+        cfg_doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method,
+                   "behavior": b, "behavior_display": catalog.behaviors.get(b, b), "fold": fold,
+                   "model": spec["train"]["model"], "modalities": info["modalities"],
+                   "input_shapes": info["input_shapes"],
+                   "modality_kinds": {m: rs.modality_kind(m) for m in info["modalities"]} if rs is not None else {},
+                   "frozen_encoders": _frozen_encoders(cfg, rs, b) if rs is not None else {},
+                   "timing": timing, "text_encoder": text_info, "standardisation": info["standardisation"],
+                   "training_objects": info["training_objects"], "train": spec["train"],
+                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
+        d = out / b
+        d.mkdir(parents=True, exist_ok=True)
+        write_json(d / "config.json", cfg_doc)
+        (d / "model.safetensors").write_bytes(base.with_suffix(".safetensors").read_bytes())
+        write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics))
+    write_json(out / "bundle.json", {"format": FORMAT, "version": VERSION, "mosaic_version": __version__,
+                                     "method": method, "fold": fold, "behaviors": behaviors,
+                                     "text_encoder": text_info, "catalog": catalog.to_json()})
+    return out
+
+
+def _metrics(run, method: str) -> list[dict]:
+    rows = []
+    for name in ("category", "fetch"):
+        try:
+            rows += [dict(r, task=name) for r in run.read_rows(name) if r.get("method") == method]
+        except (FileNotFoundError, ValueError):
+            pass
+    return rows
+
+
+def _model_card(cfg: dict, catalog, metrics: list[dict]) -> str:
+    b = cfg["behavior"]
+    tr = cfg["train"]
+    lines = [f"# mosaic model: {cfg['method']}, behavior {b} ({cfg['behavior_display']})", "",
+             f"Dataset **{catalog.name}** ({cfg['dataset']['layout']} layout): {len(catalog.names)} objects of "
+             f"{len(catalog.categories)} categories; property types {', '.join(catalog.property_types)}.",
+             f"Trained on {len(cfg['training_objects'])} objects (fold {cfg['fold']}).", "",
+             "## Inputs", ""]
+    for m in cfg["modalities"]:
+        enc = cfg["frozen_encoders"].get(m)
+        lines.append(f"* `{m}` {cfg['modality_kinds'].get(m, '')} -> model input {cfg['input_shapes'][m]}"
+                     + (f", frozen encoder {enc['id']} (weights {enc['weights_hash']})" if enc else ""))
+    lines += ["", "## Training", "",
+              f"fusion {cfg['model']['fusion']}, dim {cfg['model']['dim']}, {tr['epochs']} epochs, batch "
+              f"{tr['batch_size']}, lr {tr['lr']}, loss {tr['loss']}, descriptions {tr['descriptions_recipe']}, "
+              f"seed {tr['seed']}; text encoder {cfg['text_encoder']['id']} ({cfg['text_encoder']['dim']}-d).", "",
+              "## Metrics of the run", ""]
+    mine = [r for r in metrics if r.get("behavior") in (b, "all") or r.get("task") == "fetch"]
+    if not mine:
+        lines.append("(not evaluated)")
+    for r in mine[:40]:
+        if r["task"] == "category":
+            lines.append(f"* category, {r['behavior']}, {r['probe']} probe: {r['mean']}%")
+        elif r.get("wording") == "original":
+            lines.append(f"* fetch {r['commands']}, {r['condition']}: target {r['target']}%")
+    lines += ["", f"mosaic {cfg['mosaic_version']}; load with `mosaic.load_model(<bundle folder>)`.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,121 @@
+"""The native version-2 spec: declared rates honoured, any channel count, every bad input named by file and field."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from mosaic.catalog import SplitError, kfold_splits, leave_one_out_splits, load_catalog, make_folds
+from mosaic.config import DatasetConfig
+from mosaic.data.layouts.native import METADATA, NativeDataset, trial_file
+from mosaic.data.layouts.spec import SpecError
+from mosaic.data.loading import dataset_catalog
+from mosaic.data.synthetic.robot import robot_spec
+from mosaic.data.writers import write_native_trial
+
+OBJECTS = {"sponge_1": "sponge", "sponge_2": "sponge", "brick_1": "brick", "brick_2": "brick"}
+
+
+def _write(root, spec, frames_per_s=30, hz=100, seconds=2.0, step=1, hz_step=1):
+    rng = np.random.default_rng(0)
+    for o in OBJECTS:
+        for k in spec["behaviors"]["squeeze"]["trials"]:
+            n = int(seconds * frames_per_s * step)
+            frames = rng.integers(0, 255, (n, 24, 32, 3), dtype=np.uint8)[::step]
+            wrench = rng.normal(size=(int(seconds * hz * hz_step), 6)).astype(np.float32)[::hz_step]
+            write_native_trial(trial_file(root, "squeeze", o, k), {"camera": frames, "wrench": wrench})
+            write_native_trial(trial_file(root, "slide", o, k), {"wrench": wrench})
+    (root / METADATA).write_text(json.dumps(spec))
+    return root
+
+
+def test_declared_rates_are_honoured(tmp_path) -> None:
+    """A 30 fps recording and its 10 fps subsample (and 100 Hz vs 50 Hz) resample to the same lengths."""
+    fast = _write(tmp_path / "fast", robot_spec(OBJECTS, [1, 2], fps=30, hz=100))
+    slow = _write(tmp_path / "slow", robot_spec(OBJECTS, [1, 2], fps=10, hz=50), frames_per_s=10, step=3,
+                  hz=50, hz_step=2)
+    t_fast, t_slow = (NativeDataset(r).timing("squeeze") for r in (fast, slow))
+    assert t_fast.avg_frames == 60 and t_slow.avg_frames == 20
+    assert t_fast.duration == pytest.approx(2.0) and t_slow.duration == pytest.approx(2.0)
+    assert t_fast.video_frames == t_slow.video_frames == 20
+    assert t_fast.haptic_samples == t_slow.haptic_samples == 100
+    s_fast, s_slow = (NativeDataset(r).timing("slide") for r in (fast, slow))  # no camera: the time series' rate
+    assert s_fast.haptic_samples == s_slow.haptic_samples == 100
+
+
+def test_six_channel_series_load_at_their_declared_rate(tmp_path) -> None:
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
+    from mosaic.data.loading import load_dataset
+
+    data = load_dataset(DatasetConfig(layout="native", root=str(root), cache_dir=str(tmp_path / "c")), ["slide"],
+                        progress=False)
+    assert data["slide"].modalities["wrench"].shape == (8, 100, 6)
+
+
+def _bad(tmp_path, mutate) -> str:
+    spec = robot_spec(OBJECTS, [1, 2])
+    root = _write(tmp_path / "bad", spec)
+    spec = copy.deepcopy(spec)
+    mutate(spec)
+    (root / METADATA).write_text(json.dumps(spec))
+    with pytest.raises(ValueError) as e:
+        ds = NativeDataset(root)
+        for b in ds.behaviors():
+            ds.trials(b)
+    assert str(root / METADATA) in str(e.value)
+    return str(e.value)
+
+
+def test_bad_specs_name_the_file_and_the_field(tmp_path) -> None:
+    def set_(path, value):
+        def f(spec):
+            node = spec
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = value
+        return f
+
+    assert "modalities.camera.encoder" in _bad(tmp_path, set_(["modalities", "camera", "encoder"], "nope"))
+    assert "modalities.wrench.rate" in _bad(tmp_path, set_(["modalities", "wrench", "rate"], 0))
+    assert "behaviors.slide.objects" in _bad(tmp_path, set_(["behaviors", "slide", "objects"], []))
+    assert "objects.sponge_1.category" in _bad(tmp_path, set_(["objects", "sponge_1", "category"], ""))
+    assert "modalities.camera.shape" in _bad(tmp_path, set_(["modalities", "camera", "shape"], [None, 48, 64, 3]))
+    assert "duplicate" in _bad(tmp_path, set_(["behaviors", "slide", "objects"], ["sponge_1", "sponge_1"]))
+    assert "modalities.wrench" in _bad(tmp_path, set_(["modalities", "wrench", "channels"], ["fx", "fy"]))
+
+
+def test_duplicate_keys_are_refused(tmp_path) -> None:
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1]))
+    text = (root / METADATA).read_text().replace('"objects": {', '"objects": {"sponge_1": {"category": "sponge"}, ', 1)
+    (root / METADATA).write_text(text)
+    with pytest.raises(SpecError, match="duplicate name 'sponge_1'"):
+        NativeDataset(root)
+
+
+def test_split_rules(tmp_path) -> None:
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1]))
+    catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
+    assert [te for _, te in catalog.splits] == [("brick_1", "sponge_1"), ("brick_2", "sponge_2")]
+    assert len(leave_one_out_splits(catalog)) == 4
+    with pytest.raises(SplitError, match=r"sponge \(2\)"):
+        kfold_splits(catalog, 3)
+    spec = robot_spec({"sponge_1": "sponge", "brick_1": "brick", "brick_2": "brick"}, [1])
+    (root / METADATA).write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=r"splits.*too few: sponge \(1\)"):
+        dataset_catalog(DatasetConfig(layout="native", root=str(root)))
+    (tmp_path / "s.yaml").write_text("fold_0: {train: [sponge_1], test: [brick_1]}\n"
+                                     "fold_1: {train: [brick_1], test: [sponge_1]}\n")
+    spec["splits"] = {"file": str(tmp_path / "s.yaml")}
+    (root / METADATA).write_text(json.dumps(spec))
+    catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
+    assert [f.test for f in make_folds(catalog)] == [("brick_1",), ("sponge_1",)]
+
+
+def test_cy101_folds_are_the_kfold_rule() -> None:
+    import dataclasses
+
+    cy = load_catalog()
+    assert make_folds(dataclasses.replace(cy, splits=kfold_splits(cy))) == make_folds(cy)
