@@ -1,4 +1,5 @@
-"""``mosaic fetch``: rank a few objects for one command with a trained run."""
+"""``mosaic fetch``: rank a few objects for one command with a trained run, or new objects from their recorded
+trials with an exported model (``--model DIR --trials PATH...``)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,33 @@ import argparse
 from mosaic.cli import emit
 
 
+def _fetch_model(args) -> int:
+    import mosaic
+
+    if not args.trials:
+        raise ValueError("--model needs --trials PATH... (folders of recordings in the native layout)")
+    model = mosaic.load_model(args.model)
+    candidates: dict = {}
+    for path in args.trials:
+        for b, e in model.embed(path).items():
+            for o in sorted(set(e.objects.tolist())):
+                candidates.setdefault(o, {})[b] = e.reps[e.objects == o]
+    ranking = mosaic.fetch(args.command, candidates, model)
+    lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates)"]
+    for i, r in enumerate(ranking, 1):
+        per = ", ".join(f"{b} {s:+.3f}" for b, s in r["behaviors"].items())
+        lines.append(f"{i}. {r['object']}: total {r['total']:+.3f}\n     {per}")
+    emit({"command": args.command, "method": model.method, "ranking": ranking}, args.json, "\n".join(lines))
+    return 0
+
+
 def _fetch(args) -> int:
     from mosaic.tasks.ranking import rank_objects
 
+    if args.model:
+        return _fetch_model(args)
+    if not args.run or not args.objects:
+        raise ValueError("mosaic fetch needs --run RUN --objects A,B, or --model DIR --trials PATH...")
     objects = [o.strip() for o in args.objects.split(",") if o.strip()]
     if len(objects) < 2:
         raise ValueError("--objects needs at least two objects, e.g. --objects ball_base,cup_blue")
@@ -26,9 +51,11 @@ def _fetch(args) -> int:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     q = sub.add_parser("fetch", help="rank objects for a command with a trained run")
     q.add_argument("command")
-    q.add_argument("--run", required=True)
+    q.add_argument("--run", help="a run directory (with --objects)")
     q.add_argument("--fold", type=int, default=0)
-    q.add_argument("--objects", required=True, help="comma-separated object names")
+    q.add_argument("--objects", help="comma-separated object names of the run")
+    q.add_argument("--model", metavar="DIR", help="a model exported by mosaic export (with --trials)")
+    q.add_argument("--trials", nargs="+", metavar="PATH", help="folders of new objects' recordings (native layout)")
     q.add_argument("--method", help="mosaic or mosaic-w/o-sa (default: the first trained)")
     q.add_argument("--condition", choices=["look", "interactive", "all"], default="interactive")
     q.add_argument("--seed", type=int, default=0)

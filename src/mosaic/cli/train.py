@@ -9,10 +9,15 @@ from mosaic.cli.options import add_dataset_args, add_train_args, run_config_from
 
 
 def _train(args) -> int:
+    import dataclasses
+
     from mosaic.config import RunConfig
     from mosaic.pipeline import train_run
 
-    run = train_run(run_config_from_args(args, RunConfig(out=args.out, fusions=["attention"])))
+    cfg = run_config_from_args(args, RunConfig(out=args.out, fusions=["attention"]))
+    if args.all_objects:
+        cfg = dataclasses.replace(cfg, all_objects=True)
+    run = train_run(cfg)
     print(f"trained models and representations are in {run.root}", file=sys.stderr)
     if args.tensorboard:
         from mosaic.report.tensorboard import export_histories
@@ -27,5 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_dataset_args(t)
     t.add_argument("--out", required=True, help="run directory")
     add_train_args(t, fusion=True)
+    t.add_argument("--all-objects", action="store_true",
+                   help="train on every object (one fold, no test objects): a model to export and deploy")
     t.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
     t.set_defaults(func=_train)
