@@ -119,3 +119,10 @@ def test_cy101_folds_are_the_kfold_rule() -> None:
 
     cy = load_catalog()
     assert make_folds(dataclasses.replace(cy, splits=kfold_splits(cy))) == make_folds(cy)
+
+
+def test_text_files_become_the_objects_descriptions(tmp_path) -> None:
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1]))
+    (root / "slide" / "sponge_1" / "text.txt").write_text("a grippy yellow sponge\n\nsomething soft\n")
+    catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
+    assert catalog.descriptions == {"sponge_1": ("a grippy yellow sponge", "something soft")}

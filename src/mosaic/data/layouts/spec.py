@@ -209,6 +209,7 @@ def spec_catalog(path: Path, meta: dict) -> Catalog:
              for o, e in sorted(objects.items())}
     syns = {t: {v: tuple(s) for v, s in d.items()} for t, d in (meta.get("synonyms") or {}).items()}
     descs = {o: tuple(e["descriptions"]) for o, e in objects.items() if e.get("descriptions")}
+    descs.update({o: d for o, d in _text_files(Path(path).parent, meta).items() if o not in descs})
     behaviors = {b: e.get("display", b) for b, e in meta["behaviors"].items()}
     inter = meta.get("interactive")
     cat = Catalog(objects=infos, synonyms=syns, property_types=types, behaviors=behaviors, descriptions=descs,
@@ -227,3 +228,18 @@ def spec_catalog(path: Path, meta: dict) -> Catalog:
     import dataclasses
 
     return dataclasses.replace(cat, splits=s)
+
+
+def _text_files(root: Path, meta: dict) -> dict[str, tuple[str, ...]]:
+    """Per object, the lines of its ``<behavior>/<object>/text.txt`` files (links out of the root ignored)."""
+    from mosaic.data.layouts.recordings import inside
+
+    out: dict[str, list[str]] = {}
+    for b, e in meta["behaviors"].items():
+        for o in e["objects"]:
+            f = root / b / o / "text.txt"
+            if f.is_file() and inside(f, root):
+                lines = [ln.strip() for ln in f.read_text(encoding="utf-8").splitlines() if ln.strip()]
+                out.setdefault(o, [])
+                out[o] += [ln for ln in lines if ln not in out[o]]
+    return {o: tuple(v) for o, v in out.items() if v}
