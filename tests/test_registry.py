@@ -73,7 +73,7 @@ def test_the_builtin_names() -> None:
     assert DESCRIPTION_RECIPES.names() == ["factored", "factored-cat2", "factored-cat3", "factored-full", "paper"]
     assert LOSSES.names() == ["infonce", "multi-positive"]
     assert LAYOUTS.names() == ["binary", "features", "native", "raw"]
-    assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "fetch",
+    assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "export", "fetch",
                                      "plot", "report", "reproduce", "train"}
 
 
