@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import Fold, check_behavior, get_fold, load_catalog
+from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds
 from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
-from mosaic.data.loading import load_dataset
+from mosaic.data.loading import dataset_catalog, load_dataset
+from mosaic.data.transforms import standardization_stats
 from mosaic.engines import make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
@@ -122,10 +123,29 @@ def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
         return _train_locked(cfg, run, progress)
 
 
+def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
+    """``cfg`` with the default behaviors and folds (CY101's) read as "all of the dataset's"."""
+    if catalog.behaviors and cfg.behaviors == list(BEHAVIORS):
+        cfg = dataclasses.replace(cfg, behaviors=catalog.behavior_names)
+    if cfg.all_objects:
+        cfg = dataclasses.replace(cfg, folds=[0])
+    elif catalog.splits and cfg.folds == list(range(N_FOLDS)):
+        cfg = dataclasses.replace(cfg, folds=list(range(n_folds(catalog))))
+    return cfg
+
+
+def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
+    """The folds a run trains: the dataset's, or one fold of every object (``all_objects``)."""
+    if cfg.all_objects:
+        return [Fold(index=0, train=tuple(catalog.names), test=())]
+    return [get_fold(k, catalog) for k in cfg.folds]
+
+
 def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
-    catalog = load_catalog()
-    behaviors = [check_behavior(b) for b in cfg.behaviors]
-    folds = [get_fold(k, catalog) for k in cfg.folds]
+    catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
+    cfg = for_dataset(cfg, catalog)
+    behaviors = [check_behavior(b, catalog) for b in cfg.behaviors]
+    folds = run_folds(cfg, catalog)
     specs = _unit_specs(cfg, run)
     inputs = _check_inputs(cfg, run, behaviors)
     todo = []
@@ -145,6 +165,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
                                  cfg.train.descriptions_recipe)
     # written only now: the options are valid, every method's settings agree with the run, the data loaded
     write_run_config(cfg)
+    write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
@@ -157,15 +178,23 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     for _method, tc, pairs in units:
         behaviors = list(dict.fromkeys(b for b, _ in pairs))
         spec = [(behaviors.index(b), f) for b, f in pairs]
-        calls.append((spec, catalog.names, tc, cfg.compute.device, *(x for b in behaviors for x in shared[b])))
+        calls.append((spec, catalog.names, tc, cfg.compute.device, catalog,
+                      *(x for b in behaviors for x in shared[b])))
     bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
         method, _tc, pairs = units[i]  # saved as each unit finishes: a stopped run keeps what is done
         bar.set_postfix_str(f"{method} {', '.join(dict.fromkeys(b for b, _ in pairs))}")
+        fold_of = {(b, f.index): f for b, f in pairs}
         for r in results:
             b = r.behavior
+            fit = [o for o in fold_of[(b, r.fold)].train if o not in set(r.holdout)]
+            stats = standardization_stats(data[b].modalities, data[b].rows_of(fit))
             info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
-                    "temperature": r.temperature, "modalities": data[b].modality_names}
+                    "temperature": r.temperature, "modalities": data[b].modality_names,
+                    "input_shapes": {m: list(a.shape[1:]) for m, a in data[b].modalities.items()},
+                    "training_objects": fit,
+                    "standardisation": {m: {"mean": s.mean.tolist(), "std": s.std.tolist()}
+                                        for m, s in stats.items()}}
             run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info)
         bar.update()
     bar.close()
@@ -187,7 +216,7 @@ def _stacked_units(todo: list[tuple], data: dict[str, BehaviorData], stack: bool
 
 
 def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
-               *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
+               catalog: Catalog | None, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
     """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
 
     ``inputs`` alternate each behavior's data and description bank (top-level arguments, so Ray resolves them
@@ -197,7 +226,8 @@ def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainC
     """
     datas, banks = inputs[0::2], inputs[1::2]
     with torch_threads(tc.threads):
-        return train_members([Member(datas[i], banks[i], f) for i, f in spec], bank_objects, tc, device=device)
+        return train_members([Member(datas[i], banks[i], f) for i, f in spec], bank_objects, tc, catalog,
+                             device=device)
 
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:

@@ -1,0 +1,117 @@
+"""A robot that is not CY101, end to end: its own behaviors, a 6-channel 100 Hz time series, 30 fps frames,
+4 categories x 3 objects, a property type CY101 lacks (Friction); trained with both fusions, evaluated."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from fakes import FAKE_ENCODERS
+
+from mosaic.config import DatasetConfig, ModelConfig, RunConfig, TrainConfig
+from mosaic.data.synthetic.robot import write_robot_dataset
+from mosaic.pipeline import train_run
+from mosaic.registry import FROZEN_ENCODERS
+from mosaic.rundir import RunDir
+from mosaic.tasks.category import evaluate_category
+from mosaic.tasks.fetch import evaluate_fetch
+
+
+@pytest.fixture(scope="module")
+def fake_encoders_module():
+    for name, cls in FAKE_ENCODERS.items():
+        FROZEN_ENCODERS.register(name, cls)
+    yield
+    for name in FAKE_ENCODERS:
+        FROZEN_ENCODERS.unregister(name)
+
+
+@pytest.fixture(scope="module")
+def robot_run(tmp_path_factory, fake_encoders_module):
+    tmp = tmp_path_factory.mktemp("robot")
+    data = write_robot_dataset(tmp / "data", vision_encoder="raw-fake-vision")
+    train = TrainConfig(epochs=25, batch_size=32, n_descriptions=5, seed=0,
+                        model=ModelConfig(dim=32, hidden=64, fusion_options={"heads": 2},
+                                          encoder_options={"wrench": {"width": 8}}))
+    cfg = RunConfig(out=str(tmp / "run"), dataset=DatasetConfig(layout="native", root=str(data),
+                                                                cache_dir=str(tmp / "frozen")),
+                    train=train, probes=["linear"], text_cache=str(tmp / "text"), command_seeds=1,
+                    commands_per_fold=10)
+    train_run(cfg, progress=False)
+    return cfg
+
+
+def test_run_carries_the_datasets_catalog_behaviors_and_folds(robot_run) -> None:
+    run = RunDir(robot_run.out)
+    saved = json.loads(run.config_path.read_text())["config"]
+    assert saved["behaviors"] == ["squeeze", "slide"] and saved["folds"] == [0, 1, 2]
+    catalog = run.catalog()
+    assert catalog.name == "synthetic-robot" and "Friction" in catalog.property_types
+    assert len(catalog.splits) == 3 and all(len(te) == 4 for _, te in catalog.splits)
+    assert sorted(run.trained_units("mosaic")) == [0, 1, 2]
+    assert set(run.methods()) == {"mosaic", "mosaic-w/o-sa"}
+
+
+def test_category_and_fetch_beat_chance_on_the_robot(robot_run) -> None:
+    category = {(r["method"], r["behavior"]): r["mean"] for r in evaluate_category(robot_run.out)}
+    fetch = {(r["method"], r["condition"], r["commands"]): r for r in evaluate_fetch(robot_run.out)
+             if r["wording"] == "original"}
+    print("category", category)
+    print("fetch", {k: v["target"] for k, v in fetch.items()})
+    for method in ("mosaic", "mosaic-w/o-sa"):
+        assert category[(method, "all")] > 50.0  # chance: 25 %
+        assert fetch[(method, "interactive", "L1")]["target"] > 60.0  # chance: 50 %
+    assert any(k[2] == "L5/Friction" for k in fetch)  # commands over the dataset's own property type
+
+
+_RELOAD = """
+import sys, numpy as np
+sys.path.insert(0, {tests!r})
+from fakes import FAKE_ENCODERS
+from mosaic.registry import FROZEN_ENCODERS
+for n, c in FAKE_ENCODERS.items():
+    FROZEN_ENCODERS.register(n, c)
+import mosaic
+model = mosaic.load_model({bundle!r})
+emb = model.embed({data!r}, cache_dir={cache!r})
+np.savez({out!r}, **{{b + "/" + k: getattr(e, k) for b, e in emb.items() for k in ("objects", "trials", "reps")}})
+ranking = mosaic.fetch("bring an object that is heavy", emb, model, text_cache={text!r})
+print("TOP", ranking[0]["object"], sorted(ranking[0]["behaviors"]))
+"""
+
+
+def test_export_reload_in_a_fresh_process_gives_the_same_representations(robot_run, tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from mosaic.artifacts import export_model
+
+    bundle = export_model(robot_run.out, tmp_path / "bundle", method="mosaic", fold=0)
+    cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
+    assert cfg["input_shapes"]["wrench"] == [99, 6] and cfg["frozen_encoders"]["camera"]["id"] == "raw-fake-vision"
+    assert "Friction" in (bundle / "squeeze" / "README.md").read_text()
+    out = tmp_path / "reps.npz"
+    code = _RELOAD.format(tests=str(Path(__file__).parents[1]), bundle=str(bundle), data=robot_run.dataset.root,
+                          cache=str(tmp_path / "cache2"), out=str(out), text=robot_run.text_cache)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "TOP" in done.stdout and "['slide', 'squeeze']" in done.stdout
+    run = RunDir(robot_run.out)
+    with np.load(out) as z:
+        for b in ("squeeze", "slide"):
+            objects, trials, reps = run.load_unit("mosaic", 0, b)
+            assert z[f"{b}/objects"].tolist() == objects.tolist() and z[f"{b}/trials"].tolist() == trials.tolist()
+            np.testing.assert_allclose(z[f"{b}/reps"], reps, atol=1e-6)
+
+
+def test_a_version_mismatch_on_load_is_a_clear_error(robot_run, tmp_path) -> None:
+    from mosaic.artifacts import ModelFormatError, export_model, load_model
+
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic-w/o-sa", fold=1)
+    cfg = json.loads((bundle / "slide" / "config.json").read_text())
+    (bundle / "slide" / "config.json").write_text(json.dumps({**cfg, "version": 99}))
+    with pytest.raises(ModelFormatError, match="version 99"):
+        load_model(bundle)
