@@ -115,3 +115,31 @@ def test_a_version_mismatch_on_load_is_a_clear_error(robot_run, tmp_path) -> Non
     (bundle / "slide" / "config.json").write_text(json.dumps({**cfg, "version": 99}))
     with pytest.raises(ModelFormatError, match="version 99"):
         load_model(bundle)
+
+
+def test_cli_export_and_fetch_new_trials_with_the_model(robot_run, tmp_path, capsys) -> None:
+    from mosaic.cli import main
+
+    bundle = tmp_path / "cli-bundle"
+    assert main(["export", robot_run.out, "--out", str(bundle), "--method", "mosaic", "--fold", "0"]) == 0
+    assert (bundle / "squeeze" / "model.safetensors").exists() and (bundle / "slide" / "README.md").exists()
+    capsys.readouterr()
+    assert main(["fetch", "bring an object that is heavy", "--model", str(bundle), "--trials",
+                 robot_run.dataset.root, "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["method"] == "mosaic" and len(res["ranking"]) == 12  # every object of the recordings, ranked
+    assert all(set(r["behaviors"]) == {"squeeze", "slide"} for r in res["ranking"])
+    totals = [r["total"] for r in res["ranking"]]
+    assert totals == sorted(totals, reverse=True)
+
+
+def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) -> None:
+    from mosaic.artifacts import export_model
+    from mosaic.cli import main
+
+    run = tmp_path / "deploy"
+    assert main(["train", "--config", str(RunDir(robot_run.out).config_path), "--out", str(run), "--all-objects",
+                 "--fusion", "concat", "--epochs", "2"]) == 0
+    bundle = export_model(run, tmp_path / "deployed", method="mosaic-w/o-sa")
+    cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
+    assert len(cfg["training_objects"]) == 12  # no test fold held out
