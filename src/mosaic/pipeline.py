@@ -263,7 +263,14 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         from mosaic.report.html import build_report
 
         t = time.time()
-        _log(f"report: {build_report(cfg.out)}")
+        page = build_report(cfg.out)
+        _log(f"report: {page}")
+        from mosaic.report.render import find_browser, screenshot
+
+        if find_browser():  # a picture of the page beside it, where a Chromium is installed
+            errors = screenshot(page, Path(cfg.out) / "report" / "screenshot.png")
+            if errors:
+                _log(f"report: the browser logged {errors}")
         timing["report"] = time.time() - t
     except ImportError:
         _log("matplotlib not importable: no report written")

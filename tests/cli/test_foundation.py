@@ -231,3 +231,16 @@ def test_train_summarises_what_it_dropped_per_behavior(capsys: pytest.CaptureFix
     assert rc == 0
     assert re.search(r"tap: 498 trials kept; 0 rows dropped \(malformed\); 0 NaN values repaired; 2 trials missing; "
                      r"modality files missing: tap_vibro.txt", err), err
+
+
+def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["reproduce", "--data", str(real_data), "--out", str(out), "--behaviors", "look,tap", "--folds", "0",
+               "--epochs", "1", "--dim", "16", "--descriptions", "2", "--command-seeds", "1", "--no-baseline",
+               "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert {r["method"] for r in doc["fetch"]} == {"mosaic", "mosaic-w/o-sa", "ceiling"}
+    assert {(r["method"], r["behavior"]) for r in doc["category"]} >= {("mosaic", "look"), ("mosaic-w/o-sa", "all")}
+    assert (out / "tables.md").read_text().startswith("## Table I")
+    assert (out / "report.html").stat().st_size > 10_000 and (out / "report" / "screenshot.png").exists()
