@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from mosaic import registry as _registry
 from mosaic.registry import (
     COMMANDS,
     DESCRIPTION_RECIPES,
@@ -17,7 +18,8 @@ from mosaic.registry import (
     RegistryError,
 )
 
-ALL = [MODALITY_ENCODERS, FROZEN_ENCODERS, TEXT_ENCODERS, FUSIONS, LOSSES, LAYOUTS, COMMANDS]
+#: every registry the module defines: a registry added later is checked too
+ALL = [v for v in vars(_registry).values() if isinstance(v, Registry)]
 
 
 def test_register_get_create_names_and_unregister() -> None:

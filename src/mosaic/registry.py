@@ -133,12 +133,6 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
     "raw": "mosaic.data.loading:RAW",
 })
 
-#: probes for category recognition: ``cls(in_dim, n_classes, ProbeConfig)`` (see ``mosaic.tasks.probe``)
-PROBES: Registry = _builtin(Registry("probe"), {
-    "mlp": "mosaic.tasks.probe:mlp_probe",
-    "linear": "mosaic.tasks.probe:linear_probe",
-})
-
 #: CLI command groups: ``add_parser(subparsers)`` adds one top-level command (see ``mosaic.cli``)
 COMMANDS: Registry = _builtin(Registry("command"), {
     "data": "mosaic.cli.data:add_parser",
