@@ -1,6 +1,4 @@
-"""Raw robot recordings (video, audio, joint torques) -> per-behavior frozen features for the shared model.
-
-Layouts: ``binary`` (the MOSAIC reference code's pickles, read with a restricted unpickler), ``native``
-(mosaic's own pickle-free ``.npz`` layout, see ``docs/dataset-format.md``) and ``raw`` (the CY101 download).
-``synthesize`` writes a synthetic CY101 whose signals follow the objects' properties.
-"""
+"""Raw robot recordings (video, audio, time series) -> per-behavior model inputs: resampling in time
+(``preprocess``) and frozen-encoder extraction behind the feature cache (``extract``). The readers of each
+layout are in ``mosaic.data.layouts``, the writers in ``mosaic.data.writers``, synthetic data in
+``mosaic.data.synthetic``."""

@@ -1,0 +1,1 @@
+"""Trainable modality encoders (feature-vector MLPs, the signal ResNet-18); see ``mosaic.registry``."""
