@@ -38,13 +38,26 @@ def _isolated_cache(tmp_path_factory) -> None:
 
 
 @pytest.fixture()
-def fake_encoders():
+def register():
+    """``register(registry, name, obj)``: an entry for one test, removed after (the registries stay as found)."""
+    added = []
+
+    def _register(registry, name, obj):
+        registry.register(name, obj)
+        added.append((registry, name))
+        return obj
+
+    yield _register
+    for registry, name in added:
+        registry.unregister(name)
+
+
+@pytest.fixture()
+def fake_encoders(register):
     """The fake frozen encoders in the registry for one test, removed after."""
     for name, cls in FAKE_ENCODERS.items():
-        FROZEN_ENCODERS.register(name, cls)
-    yield FAKE_ENCODERS
-    for name in FAKE_ENCODERS:
-        FROZEN_ENCODERS.unregister(name)
+        register(FROZEN_ENCODERS, name, cls)
+    return FAKE_ENCODERS
 
 
 @pytest.fixture(scope="session")

@@ -74,15 +74,8 @@ class ToyFusion(Fusion):
         return self.scale * tokens.mean(1)
 
 
-@pytest.fixture()
-def toy_fusion():
-    FUSIONS.register("toy", ToyFusion)
-    yield
-    FUSIONS.unregister("toy")
-
-
-@pytest.mark.usefixtures("toy_fusion")
-def test_a_fusion_registered_outside_the_package_trains_from_a_config_file(real_data, tmp_path) -> None:
+def test_a_fusion_registered_outside_the_package_trains_from_a_config_file(real_data, tmp_path, register) -> None:
+    register(FUSIONS, "toy", ToyFusion)
     cfg_file = tmp_path / "toy.yaml"
     cfg_file.write_text(yaml.safe_dump({
         "dataset": {"root": str(real_data)}, "fusions": ["toy"], "behaviors": ["tap"], "folds": [0],

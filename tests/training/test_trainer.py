@@ -181,16 +181,9 @@ def _linear_batchnorm(input_shape: tuple[int, ...], dim: int) -> torch.nn.Module
     return torch.nn.Sequential(torch.nn.Linear(input_shape[0], dim), torch.nn.BatchNorm1d(dim))
 
 
-@pytest.fixture()
-def linear_batchnorm():
-    MODALITY_ENCODERS.register("test-linear-batchnorm", _linear_batchnorm)
-    yield
-    MODALITY_ENCODERS.unregister("test-linear-batchnorm")
-
-
-@pytest.mark.usefixtures("linear_batchnorm")
-def test_best_epoch_restores_buffers_too(data: BehaviorData, bank: np.ndarray) -> None:
+def test_best_epoch_restores_buffers_too(data: BehaviorData, bank: np.ndarray, register) -> None:
     """BatchNorm running statistics come from the best holdout epoch, like the parameters."""
+    register(MODALITY_ENCODERS, "test-linear-batchnorm", _linear_batchnorm)
     model = dataclasses.replace(CONFIG.model, encoders={"audio": "test-linear-batchnorm"})
     cfg = dataclasses.replace(CONFIG, model=model, epochs=12, holdout_per_category=1, patience=100, lr=5e-2)
     full = train_behavior(data, _fold(2), bank, OBJECTS, cfg)
