@@ -20,6 +20,7 @@ from mosaic.baselines.published import FETCH_LEVELS, published_category, publish
 from mosaic.catalog import INTERACTIVE_BEHAVIORS, behavior_display, load_catalog
 from mosaic.io import read_json, write_text
 from mosaic.report.latent import latent_map, nearest_centroid_accuracy, plot_latent, save_figure
+from mosaic.report.plots import chance, fig_category, fig_fetch, pyplot, samples
 from mosaic.report.tables import TABLE_I_ORDER
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.fetch import interval95
@@ -30,11 +31,6 @@ LATENT_COLORS = ("category", "Material", "Deformability", "Hardness")
 def comparable_with_paper(run: RunDir) -> bool:
     """The paper's numbers are CY101's: beside ours only for a run on the real CY101 features."""
     return load_run_config(run.root).dataset.layout == "features"
-
-
-def chance(row: dict) -> float:
-    """Fetch chance of a row: one target among 1 + its distractors."""
-    return 100.0 / (1 + len(row["distractors"]))
 
 
 def _cell(mean: float | None, folds: list[float] | None = None) -> str:
@@ -78,11 +74,6 @@ def table_one_html(category: list[dict], baseline: list[dict], paper: bool, prob
     return _table(header, rows)
 
 
-def _samples(row: dict) -> list[float]:
-    """The values a fetch row's interval is over: every (fold, command seed) outcome, else its folds."""
-    return row.get("samples") or row["folds"]
-
-
 def table_two_html(fetch: list[dict], paper: bool, wording: str = "original") -> str:
     fetch = [r for r in fetch if r.get("wording", "original") == wording]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
@@ -101,7 +92,7 @@ def table_two_html(fetch: list[dict], paper: bool, wording: str = "original") ->
             if paper and (c, m) in pub:
                 row.append(_cell(pub[(c, m)].get(lv)))
             r = idx.get((c, m, lv))
-            row.append(_cell(r["target"], _samples(r)) if r else "–")
+            row.append(_cell(r["target"], samples(r)) if r else "–")
         rows.append(row)
     return _table(header, rows)
 
@@ -127,62 +118,9 @@ class Figures:
                        "</figcaption></figure>" for s, c, uri in self.items if s == section)
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def fig_category(category: list[dict], probe: str = "mlp"):
-    plt = _plt()
-    methods = sorted({r["method"] for r in category})
-    idx = {(r["method"], r["behavior"]): r for r in category if r["probe"] == probe}
-    order = [b for b in TABLE_I_ORDER if any((m, b) in idx for m in methods)]
-    fig, ax = plt.subplots(figsize=(10, 3.8))
-    w = 0.8 / max(len(methods), 1)
-    for i, m in enumerate(methods):
-        rows = [idx.get((m, b)) for b in order]
-        ax.bar(np.arange(len(order)) + i * w, [r["mean"] if r else np.nan for r in rows], w, label=m,
-               yerr=[interval95(r["folds"]) or 0 if r else 0 for r in rows], capsize=2)
-    ax.set_xticks(np.arange(len(order)) + w * (len(methods) - 1) / 2,
-                  ["all" if b == "all" else behavior_display(b) for b in order], rotation=30)
-    ax.set_ylabel("category accuracy (%)")
-    ax.set_ylim(0, 100)
-    ax.legend(frameon=False, ncol=len(methods))
-    fig.tight_layout()
-    return fig
-
-
-def fig_fetch(fetch: list[dict]):
-    plt = _plt()
-    fetch = [r for r in fetch if r.get("wording", "original") == "original"]
-    keys = sorted({(r["condition"], r["method"]) for r in fetch})
-    idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
-    levels = [lv for lv in FETCH_LEVELS if any((c, m, lv) in idx for c, m in keys)]
-    fig, ax = plt.subplots(figsize=(12, 3.8))
-    w = 0.8 / max(len(keys), 1)
-    for i, (c, m) in enumerate(keys):
-        rows = [idx.get((c, m, lv)) for lv in levels]
-        ax.bar(np.arange(len(levels)) + i * w, [r["target"] if r else np.nan for r in rows], w, label=f"{c} {m}",
-               yerr=[interval95(_samples(r)) or 0 if r else 0 for r in rows], capsize=2)
-    for j, lv in enumerate(levels):  # chance per level: 1 / (1 + distractors)
-        r = next(idx[(c, m, lv)] for c, m in keys if (c, m, lv) in idx)
-        ax.hlines(chance(r), j - 0.1, j + 0.9, colors="grey", linestyles="--", lw=0.9)
-    ax.set_xticks(np.arange(len(levels)) + w * (len(keys) - 1) / 2, [lv.replace("L5/", "") for lv in levels],
-                  rotation=30)
-    ax.set_ylabel("target selected (%)")
-    ax.set_ylim(0, 100)
-    ax.legend(frameon=False, fontsize=7, ncol=min(len(keys), 4))
-    fig.tight_layout()
-    return fig
-
-
 def fig_curves(run: RunDir, method: str):
     """Training loss (and holdout loss) and temperature per epoch, one panel per behavior, a line per fold."""
-    plt = _plt()
+    plt = pyplot()
     units = run.trained_units(method)
     behaviors = sorted({b for bs in units.values() for b in bs})
     cols = min(5, len(behaviors))
@@ -215,7 +153,7 @@ def fig_confusion(run: RunDir, method: str, probe: str = "mlp"):
     """Per behavior, the test confusion matrix summed over folds (rows: true category), row-normalised."""
     from mosaic.tasks.category import combine_behaviors, load_predictions
 
-    plt = _plt()
+    plt = pyplot()
     preds = load_predictions(run, method, probe)
     cats = load_catalog().categories
     panels = {b: list(preds[b].values()) for b in preds}
@@ -266,7 +204,7 @@ def per_behavior_fetch(run: RunDir, method: str, condition_behaviors: list[str])
 
 
 def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], method: str):
-    plt = _plt()
+    plt = pyplot()
     levels = [lv for lv in FETCH_LEVELS if lv in contrib] + sorted(set(contrib) - set(FETCH_LEVELS))
     behaviors = sorted({b for v in contrib.values() for b in v}, key=list(INTERACTIVE_BEHAVIORS).index)
     fig, ax = plt.subplots(figsize=(12, 3.8))
@@ -288,7 +226,7 @@ def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], m
 
 
 def fig_selection(rows: list[dict]):
-    plt = _plt()
+    plt = pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6))
     for m in sorted({r["method"] for r in rows}):
         cat = [r for r in rows if r["task"] == "category" and r["method"] == m]

@@ -1,4 +1,5 @@
-"""Figures of a run's results (PNG): category accuracy per behavior and fetch success per level."""
+"""Figures of a run's results: category accuracy per behavior and fetch success per level, with 95% intervals
+over folds (fetch: over folds x command seeds) and each level's chance. The report embeds the same figures."""
 
 from __future__ import annotations
 
@@ -10,58 +11,83 @@ from mosaic.baselines.published import FETCH_LEVELS
 from mosaic.catalog import behavior_display
 from mosaic.io import atomic_path
 from mosaic.report.tables import TABLE_I_ORDER
+from mosaic.tasks.fetch import interval95
 
 
-def plot_results(category: list[dict], fetch: list[dict], out: Path, probe: str = "mlp") -> list[Path]:
+def chance(row: dict) -> float:
+    """Fetch chance of a row: one target among 1 + its distractors."""
+    return 100.0 / (1 + len(row["distractors"]))
+
+
+def samples(row: dict) -> list[float]:
+    """The values a fetch row's interval is over: every (fold, command seed) outcome, else its folds."""
+    return row.get("samples") or row["folds"]
+
+
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    written = []
+    return plt
+
+
+def fig_category(category: list[dict], probe: str = "mlp"):
+    plt = pyplot()
     methods = sorted({r["method"] for r in category})
-    if category:
-        fig, ax = plt.subplots(figsize=(10, 4))
-        idx = {(r["method"], r["behavior"]): r for r in category if r["probe"] == probe}
-        xs = np.arange(len(TABLE_I_ORDER))
-        w = 0.8 / max(len(methods), 1)
-        for i, m in enumerate(methods):
-            vals = [idx.get((m, b), {}).get("mean", np.nan) for b in TABLE_I_ORDER]
-            errs = [idx.get((m, b), {}).get("std", 0) for b in TABLE_I_ORDER]
-            ax.bar(xs + i * w, vals, w, yerr=errs, label=m, capsize=2)
-        ax.set_xticks(xs + w * (len(methods) - 1) / 2,
-                      ["all" if b == "all" else behavior_display(b) for b in TABLE_I_ORDER], rotation=30)
-        ax.set_ylabel("category accuracy (%)")
-        ax.set_ylim(0, 100)
-        ax.legend(ncol=len(methods), loc="upper center", bbox_to_anchor=(0.5, 1.12), frameon=False)
-        fig.tight_layout()
-        written.append(_save(fig, out / "category.png"))
-        plt.close(fig)
+    idx = {(r["method"], r["behavior"]): r for r in category if r["probe"] == probe}
+    order = [b for b in TABLE_I_ORDER if any((m, b) in idx for m in methods)]
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    w = 0.8 / max(len(methods), 1)
+    for i, m in enumerate(methods):
+        rows = [idx.get((m, b)) for b in order]
+        ax.bar(np.arange(len(order)) + i * w, [r["mean"] if r else np.nan for r in rows], w, label=m,
+               yerr=[interval95(r["folds"]) or 0 if r else 0 for r in rows], capsize=2)
+    ax.set_xticks(np.arange(len(order)) + w * (len(methods) - 1) / 2,
+                  ["all" if b == "all" else behavior_display(b) for b in order], rotation=30)
+    ax.set_ylabel("category accuracy (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(frameon=False, ncol=len(methods))
+    fig.tight_layout()
+    return fig
+
+
+def fig_fetch(fetch: list[dict]):
+    plt = pyplot()
     fetch = [r for r in fetch if r.get("wording", "original") == "original"]
-    if fetch:
-        fig, ax = plt.subplots(figsize=(12, 4))
-        keys = sorted({(r["condition"], r["method"]) for r in fetch})
-        idx = {(r["condition"], r["method"], r["commands"]): r["target"] for r in fetch}
-        xs = np.arange(len(FETCH_LEVELS))
-        w = 0.8 / max(len(keys), 1)
-        for i, (c, m) in enumerate(keys):
-            ax.bar(xs + i * w, [idx.get((c, m, lvl), np.nan) for lvl in FETCH_LEVELS], w, label=f"{c} {m}")
-        ax.set_xticks(xs + w * (len(keys) - 1) / 2, [lvl.replace("L5/", "") for lvl in FETCH_LEVELS],
-                      rotation=30)
-        ax.set_ylabel("target selected (%)")
-        ax.set_ylim(0, 100)
-        n_d = {r["commands"]: len(r["distractors"]) for r in fetch}
-        for j, lvl in enumerate(FETCH_LEVELS):  # chance per level: one target among 1 + its distractors
-            if lvl in n_d:
-                ax.hlines(100 / (1 + n_d[lvl]), j - 0.1, j + 0.9, colors="grey", linestyles="--", lw=0.8)
-        ax.legend(fontsize=8, ncol=len(keys), loc="upper center", bbox_to_anchor=(0.5, 1.12), frameon=False)
-        fig.tight_layout()
-        written.append(_save(fig, out / "fetch.png"))
-        plt.close(fig)
+    keys = sorted({(r["condition"], r["method"]) for r in fetch})
+    idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
+    levels = [lv for lv in FETCH_LEVELS if any((c, m, lv) in idx for c, m in keys)]
+    fig, ax = plt.subplots(figsize=(12, 3.8))
+    w = 0.8 / max(len(keys), 1)
+    for i, (c, m) in enumerate(keys):
+        rows = [idx.get((c, m, lv)) for lv in levels]
+        ax.bar(np.arange(len(levels)) + i * w, [r["target"] if r else np.nan for r in rows], w, label=f"{c} {m}",
+               yerr=[interval95(samples(r)) or 0 if r else 0 for r in rows], capsize=2)
+    for j, lv in enumerate(levels):  # chance per level: 1 / (1 + distractors)
+        r = next(idx[(c, m, lv)] for c, m in keys if (c, m, lv) in idx)
+        ax.hlines(chance(r), j - 0.1, j + 0.9, colors="grey", linestyles="--", lw=0.9)
+    ax.set_xticks(np.arange(len(levels)) + w * (len(keys) - 1) / 2, [lv.replace("L5/", "") for lv in levels],
+                  rotation=30)
+    ax.set_ylabel("target selected (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(frameon=False, fontsize=7, ncol=min(len(keys), 4))
+    fig.tight_layout()
+    return fig
+
+
+def plot_results(category: list[dict], fetch: list[dict], out: Path, probe: str = "mlp") -> list[Path]:
+    """``out/category.png`` and ``out/fetch.png``."""
+    plt = pyplot()
+    written = []
+    for rows, name, make in ((category, "category.png", lambda: fig_category(category, probe)),
+                             (fetch, "fetch.png", lambda: fig_fetch(fetch))):
+        if rows:
+            fig = make()
+            with atomic_path(out / name) as tmp:
+                fig.savefig(tmp, format="png", dpi=110)
+            plt.close(fig)
+            written.append(out / name)
     return written
-
-
-def _save(fig, path: Path) -> Path:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    return path

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, Catalog, get_fold
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, Catalog, get_fold, load_catalog
 from mosaic.config import RunConfig
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
@@ -225,8 +225,6 @@ class TargetSide:
 
     def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str],
                  catalog: Catalog | None = None) -> None:
-        from mosaic.catalog import load_catalog
-
         catalog = catalog or load_catalog()
         self.catalog = catalog
         self.objects = np.asarray(objects)
@@ -240,7 +238,7 @@ class TargetSide:
 
     def train_mean(self, fold: int, behavior: str) -> np.ndarray:
         """Mean training target of the fold's *training* objects."""
-        train = set(get_fold(fold, getattr(self, "catalog", None)).train)
+        train = set(get_fold(fold, self.catalog).train)
         return self.reps[behavior][[o in train for o in self.objects.tolist()]].mean(0)
 
 
