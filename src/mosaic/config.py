@@ -54,7 +54,7 @@ class TrainConfig:
     text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
     text_encoder_options: dict[str, Any] = field(default_factory=dict)  # e.g. {"path": DIR} (sentence-transformers)
     stack_behaviors: bool = True  # train behaviors of equal input shapes in one vectorised unit (faster)
-    threads: int = 1  # torch threads for training (small matrices: one thread measured fastest); 0 = default
+    threads: int = 0  # torch threads for training; 0 = torch's default (every core: stacked units are large)
 
     @classmethod
     def paper(cls) -> TrainConfig:

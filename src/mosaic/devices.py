@@ -36,3 +36,9 @@ def to_host(t: torch.Tensor) -> np.ndarray:
 def uses_half(device: torch.device, half: bool) -> bool:
     """Half precision only where it pays and is safe for frozen inference: on a CUDA GPU."""
     return bool(half) and device.type == "cuda"
+
+
+def fused_optimizer(device: torch.device) -> bool:
+    """Whether Adam/AdamW may use their fused kernel on ``device``: one pass over the parameters instead of
+    several (about 9x faster on a CPU for the stacked probes and models); not available on every device."""
+    return device.type in ("cpu", "cuda", "mps")

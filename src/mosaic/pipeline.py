@@ -7,8 +7,12 @@ This module only orchestrates: the configs are in ``mosaic.config``, the data in
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import sys
 import time
+from collections.abc import Iterator
+from concurrent.futures import Future
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -240,46 +244,59 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     timing["train"] = time.time() - t0
     _log(f"trained in {timing['train']:.1f}s; evaluating category recognition")
     t = time.time()
-    category = evaluate_category(cfg.out)
+    category = evaluate_category(cfg.out)  # alone: its probes use every core
     timing["category"] = time.time() - t
-    _log("evaluating fetch")
-    t = time.time()
-    fetch = evaluate_fetch(cfg.out, ceiling=True)
-    timing["fetch"] = time.time() - t
-    baseline: list[dict] = []
-    if sinapov and cfg.dataset.layout == "features":
+    with _background_baseline(cfg if sinapov and cfg.dataset.layout == "features" else None) as pending:
+        _log("evaluating fetch")
         t = time.time()
-        baseline = _sinapov_rows(cfg)
-        timing["baseline"] = time.time() - t
+        fetch = evaluate_fetch(cfg.out, ceiling=True)
+        timing["fetch"] = time.time() - t
+        t = time.time()
+        _write_report(cfg, category, fetch, pending.result if pending else lambda: [])  # waits for it last
+        timing["report"] = time.time() - t
+        baseline = pending.result() if pending else []
     tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
     write_text(Path(cfg.out) / "tables.md", tables)
-    try:
-        from mosaic.report.plots import plot_results
-
-        plot_results(category, fetch, Path(cfg.out))
-    except ImportError:  # matplotlib is a dependency; a broken install only loses the figures
-        _log("matplotlib not importable: no figures written")
-    try:
-        from mosaic.report.html import build_report
-
-        t = time.time()
-        page = build_report(cfg.out)
-        _log(f"report: {page}")
-        from mosaic.report.render import find_browser, screenshot
-
-        if find_browser():  # a picture of the page beside it, where a Chromium is installed
-            errors = screenshot(page, Path(cfg.out) / "report" / "screenshot.png")
-            if errors:
-                _log(f"report: the browser logged {errors}")
-        timing["report"] = time.time() - t
-    except ImportError:
-        _log("matplotlib not importable: no report written")
     timing["total"] = time.time() - t0
     write_json(Path(cfg.out) / "results" / "reproduce.json",
                {"category": category, "fetch": fetch, "baseline": baseline,
                 "seconds": {k: round(v, 2) for k, v in timing.items()}})
     _log("time (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timing.items()))
     return {"category": category, "fetch": fetch, "baseline": baseline, "tables": tables}
+
+
+def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], baseline) -> None:
+    """The figures, then the HTML report (``baseline()`` gives the baseline's rows, called once the figures are
+    drawn) and its screenshot where a Chromium is installed."""
+    try:
+        from mosaic.report.html import build_report
+        from mosaic.report.plots import plot_results
+    except ImportError:  # matplotlib is a dependency; a broken install only loses the figures
+        _log("matplotlib not importable: no figures or report written")
+        return
+    plot_results(category, fetch, Path(cfg.out))
+    page = build_report(cfg.out, baseline=baseline)
+    _log(f"report: {page}")
+    from mosaic.report.render import find_browser, screenshot
+
+    if find_browser():  # a picture of the page beside it
+        errors = screenshot(page, Path(cfg.out) / "report" / "screenshot.png")
+        if errors:
+            _log(f"report: the browser logged {errors}")
+
+
+@contextmanager
+def _background_baseline(cfg: RunConfig | None) -> Iterator[Future | None]:
+    """The Sinapov baseline in a second process while fetch and the report run here (single-threaded, as are
+    the baseline's SVMs: each has a core); ``None`` when there is none to run."""
+    if cfg is None:
+        yield None
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn: a fresh interpreter, not a fork of this one with torch's thread pools already started
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield pool.submit(_sinapov_rows, cfg)
 
 
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:

@@ -92,3 +92,30 @@ def test_create_fusion_by_name() -> None:
     assert isinstance(FUSIONS.create("attention", 2, 4, heads=2), AttentionFusion)
     with pytest.raises(ValueError, match="unknown fusion 'sum'"):
         FUSIONS.create("sum", 2, 4)
+
+
+def test_written_out_attention_equals_multihead_attention() -> None:
+    # the fusion computes nn.MultiheadAttention's self-attention itself (faster under vmap): same parameters,
+    # same outputs and head-averaged weights as the module's own forward, values and gradients
+    torch.manual_seed(4)
+    f = AttentionFusion(5, 16, heads=4)
+    x = _tokens(b=6, m=5, d=16).requires_grad_()
+    ours = f(x)
+    attended, weights = f.attn(x, x, x, need_weights=True)
+    reference = f.norm(x + attended).flatten(1)
+    torch.testing.assert_close(ours, reference, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(f.attention_weights(x), weights, rtol=1e-6, atol=1e-6)
+    g_ours = torch.autograd.grad(ours.square().sum(), [x, f.attn.in_proj_weight])
+    g_ref = torch.autograd.grad(reference.square().sum(), [x, f.attn.in_proj_weight])
+    for a, b in zip(g_ours, g_ref, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+
+
+def test_attention_dropout_acts_in_training_only() -> None:
+    torch.manual_seed(5)
+    f = AttentionFusion(5, 16, heads=4, dropout=0.5)
+    x = _tokens(b=4, m=5, d=16)
+    f.eval()
+    torch.testing.assert_close(f(x), f(x))
+    f.train()
+    assert not torch.allclose(f(x), f(x))

@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mosaic.tasks.fetch import FetchOutcome, ObjectReps, evaluate_fold, fetch_row, pick, score_candidates
+from mosaic.tasks.fetch import (
+    FetchOutcome,
+    ObjectReps,
+    evaluate_fold,
+    fetch_row,
+    pick,
+    score_candidates,
+    score_commands,
+)
 from mosaic.text.commands import Command
 
 S = np.sqrt(0.5)
@@ -159,3 +167,25 @@ def test_empty_fetch_command_is_an_error(tmp_path) -> None:
     _synthetic_run(tmp_path / "run", 384, tmp_path / "text")
     with pytest.raises(ValueError, match="the command is empty"):
         rank_objects(tmp_path / "run", 0, ["ball_base", "cup_blue"], " ", condition="interactive")
+
+
+def test_scoring_all_commands_at_once_equals_one_by_one() -> None:
+    # several trials per object (random draws), objects missing from a behavior, commands of 2 and 3 candidates
+    g = np.random.default_rng(7)
+    objects = [f"o{i}" for i in range(8)]
+
+    def behavior(skip: set[str]) -> ObjectReps:
+        names = [o for o in objects if o not in skip for _ in range(int(g.integers(1, 6)))]
+        return ObjectReps(np.array(names), g.normal(size=(len(names), 5)).astype(np.float32))
+
+    behaviors = {"tap": behavior(set()), "push": behavior({"o3"}), "look": behavior({"o3", "o5"})}
+    commands = [Command(*(lambda c: (c[0], "q", list(c[1:]), [""] * (len(c) - 1)))(
+        list(g.choice(objects + ["unknown"], size=int(g.integers(2, 4)), replace=False)))) for _ in range(40)]
+    q = g.normal(size=(len(commands), 5))
+    at_once = score_commands(q, commands, behaviors, np.random.default_rng(3))
+    rng = np.random.default_rng(3)
+    one_by_one = [score_candidates(qi, c.candidates, behaviors, rng)[0] for qi, c in zip(q, commands, strict=True)]
+    assert len(at_once) == len(commands)
+    for a, b in zip(at_once, one_by_one, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert any(len(t) == 3 for t in at_once) and any(len(t) == 2 for t in at_once)

@@ -76,3 +76,20 @@ def test_unknown_kind_raises() -> None:
     x, y = _separable(2, 0)
     with pytest.raises(ValueError, match="unknown probe 'svm'; known: mlp, linear"):
         fit_probes([x], [y], 3, ProbeConfig(kind="svm"))
+
+
+def test_a_probe_trains_the_same_alone_or_stacked() -> None:
+    # each probe's initial weights and batches come from its own seed, its gradient from its own mean loss:
+    # evaluate_category fits every behavior's folds in one call and gets each behavior's probes unchanged (up to
+    # float rounding: the fused optimizer's vector lanes fall differently on a probe's weights when stacked)
+    xs, ys = zip(*(_separable(10, s) for s in range(3)), strict=True)
+    cfg = ProbeConfig(kind="mlp", hidden=6, epochs=4, lr=1e-2, batch_size=8)
+    stacked = fit_probes(list(xs), list(ys), 3, cfg, member_seeds=[4, 0, 9])
+    alone = fit_probes([xs[2]], [ys[2]], 3, cfg, member_seeds=[9])
+    for ws, wa in zip(list(stacked.weights) + list(stacked.biases), list(alone.weights) + list(alone.biases),
+                      strict=True):
+        torch.testing.assert_close(ws[2], wa[0], rtol=1e-5, atol=1e-6)
+    other = fit_probes([xs[2]], [ys[2]], 3, cfg, member_seeds=[8])
+    assert not torch.allclose(other.weights[0][0], alone.weights[0][0])
+    with pytest.raises(ValueError, match="2 member seeds for 3 probes"):
+        fit_probes(list(xs), list(ys), 3, cfg, member_seeds=[1, 2])

@@ -52,7 +52,7 @@ class ContextFit:
     """A trained context: its training-row standardizer, SVM, pairwise calibration and inner-CV weight."""
 
     standardizer: Standardizer
-    svm: SVC
+    svm: RBFSVM
     n_classes: int
     calibration: PairwiseSigmoids
     weight: float
@@ -105,7 +105,7 @@ def class_pairs(n_classes: int) -> np.ndarray:
     return np.array([(i, j) for i in range(n_classes) for j in range(i + 1, n_classes)], dtype=np.int64).reshape(-1, 2)
 
 
-def pair_scores(svm: SVC, x: np.ndarray, n_classes: int) -> np.ndarray:
+def pair_scores(svm: SVC | RBFSVM, x: np.ndarray, n_classes: int) -> np.ndarray:
     """One-vs-one decision values ``(n, P)`` over all class pairs (positive: the pair's first class).
 
     Pairs the SVM did not train (a class absent from its training rows) are NaN.
@@ -162,10 +162,11 @@ class PairwiseSigmoids:
 def pair_votes(scores: np.ndarray, n_classes: int) -> np.ndarray:
     """One-vs-one votes ``(n, K)`` (libsvm's prediction is the first class with the most votes)."""
     pairs = class_pairs(n_classes)
-    votes = np.zeros((scores.shape[0], n_classes))
-    np.add.at(votes.T, pairs[:, 0], (scores > 0).T)
-    np.add.at(votes.T, pairs[:, 1], (scores < 0).T)
-    return votes
+    first = np.zeros((len(pairs), n_classes))  # pair -> its first class (one-hot); counts by a matrix product
+    first[np.arange(len(pairs)), pairs[:, 0]] = 1.0
+    second = np.zeros((len(pairs), n_classes))
+    second[np.arange(len(pairs)), pairs[:, 1]] = 1.0
+    return (scores > 0) @ first + (scores < 0) @ second
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
@@ -206,8 +207,42 @@ def inner_fold_of(objects: Sequence[str], label_of: Mapping[str, int], n_folds: 
     return out
 
 
-def _svm(config: SinapovConfig) -> SVC:
-    return SVC(kernel="rbf", C=config.C, gamma=config.gamma, decision_function_shape="ovo")
+class RBFSVM:
+    """scikit-learn's RBF ``SVC`` (same C, same gamma rule, one-vs-one) fed a kernel matrix computed with BLAS:
+    the same classifier as ``SVC(kernel="rbf")`` up to rounding, without libsvm's row-by-row kernel evaluation
+    (the baseline's 1,200 fits took about half as long again that way)."""
+
+    def __init__(self, C: float, gamma: str | float) -> None:
+        self.svm = SVC(kernel="precomputed", C=C, decision_function_shape="ovo")
+        self.gamma_rule = gamma
+
+    def _kernel(self, a: np.ndarray) -> np.ndarray:
+        sq = (a * a).sum(1)[:, None] + self._sq[None, :] - 2.0 * (a @ self._x.T)
+        return np.exp(-self.gamma * np.maximum(sq, 0.0))
+
+    def fit(self, x: np.ndarray, y: np.ndarray) -> RBFSVM:
+        x = np.asarray(x, np.float64)
+        if self.gamma_rule == "scale":  # scikit-learn's rule
+            var = x.var()
+            self.gamma = 1.0 / (x.shape[1] * var) if var != 0 else 1.0
+        elif self.gamma_rule == "auto":
+            self.gamma = 1.0 / x.shape[1]
+        else:
+            self.gamma = float(self.gamma_rule)
+        self._x, self._sq = x, (x * x).sum(1)
+        self.svm.fit(self._kernel(x), y)
+        return self
+
+    @property
+    def classes_(self) -> np.ndarray:
+        return self.svm.classes_
+
+    def decision_function(self, x: np.ndarray) -> np.ndarray:
+        return self.svm.decision_function(self._kernel(np.asarray(x, np.float64)))
+
+
+def _svm(config: SinapovConfig) -> RBFSVM:
+    return RBFSVM(config.C, config.gamma)
 
 
 def fit_context(

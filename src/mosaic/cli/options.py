@@ -76,7 +76,7 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     p.add_argument("--descriptions-recipe", choices=DESCRIPTION_RECIPES.names(),
                    help="training texts (default factored-cat2; --paper: paper)")
     p.add_argument("--holdout", type=int, help="training objects per category held out for early stopping")
-    p.add_argument("--threads", type=int, help="torch threads for training (default 1; 0 = torch's default)")
+    p.add_argument("--threads", type=int, help="torch threads for training (default 0: torch's default, every core)")
     p.add_argument("--paper", action="store_true",
                    help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "
                         "fetch without centring)")

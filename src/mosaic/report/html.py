@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -107,11 +107,9 @@ class Figures:
     def add(self, section: str, name: str, caption: str, fig) -> None:
         import matplotlib.pyplot as plt
 
-        save_figure(fig, self.folder / name)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=90)
+        png = save_figure(fig, self.folder / name)[0]  # drawn once per format; the page embeds the same PNG
         plt.close(fig)
-        self.items.append((section, caption, "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()))
+        self.items.append((section, caption, "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()))
 
     def html(self, section: str) -> str:
         return "".join(f'<figure><img alt="{html.escape(c)}" src="{uri}"><figcaption>{html.escape(c)}'
@@ -191,13 +189,16 @@ def per_behavior_fetch(run: RunDir, method: str, condition_behaviors: list[str])
     encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
     units = run.trained_units(method)
     out: dict[str, dict[str, float]] = {}
+    loaded: dict[int, dict] = {}  # fold -> its representations, read once for every level
     for level, by_fold in sets.items():
         rates: dict[str, list[float]] = {}
         for k, cmds in sorted(by_fold.items()):
             if k not in units or not cmds:
                 continue
             q = encoder.encode([c.query for c in cmds])
-            for b, reps in fold_reps(run, method, k, [b for b in condition_behaviors if b in units[k]]).items():
+            if k not in loaded:
+                loaded[k] = fold_reps(run, method, k, [b for b in condition_behaviors if b in units[k]])
+            for b, reps in loaded[k].items():
                 rates.setdefault(b, []).append(evaluate_fold(cmds, q, {b: reps}, seed=cfg.fetch_seed + k).target)
         out[level] = {b: float(np.mean(v) * 100) for b, v in rates.items()}
     return out
@@ -252,8 +253,11 @@ text-align:right}th{background:#f0f0f0}td:first-child{text-align:left}figure{mar
 img{max-width:100%}pre{background:#f7f7f7;padding:0.5em;font-size:11px;overflow-x:auto}"""
 
 
-def build_report(run_path: str | Path, out: str | Path | None = None, latent_behavior: str = "push") -> Path:
-    """Write the report (default ``RUN/report.html``); returns its path."""
+def build_report(run_path: str | Path, out: str | Path | None = None, latent_behavior: str = "push",
+                 baseline: Callable[[], list[dict]] | None = None) -> Path:
+    """Write the report (default ``RUN/report.html``); returns its path. ``baseline``: gives the Sinapov
+    baseline's rows, called once the figures are drawn (so a baseline still running elsewhere finishes
+    meanwhile); default: the rows saved under ``RUN/baselines``."""
     from mosaic.tasks.behaviors import behaviors_needed, evaluate_behaviors
 
     run = RunDir(run_path)
@@ -262,8 +266,6 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     category, fetch = run.read_rows("category"), run.read_rows("fetch")
     if not category and not fetch:
         raise FileNotFoundError(f"{run.root} has no results yet; run mosaic evaluate category/fetch first")
-    base_p = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
-    baseline = read_json(base_p) if base_p.exists() else []
     paper = comparable_with_paper(run)
     figs = Figures(run.root / "report")
     methods = run.methods()
@@ -299,6 +301,11 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     if category and fetch:
         selection = evaluate_behaviors(run.root)
         figs.add("selection", "behavior_selection", "Accuracy vs behaviors performed", fig_selection(selection))
+    if baseline is None:
+        base_p = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
+        baseline_rows = read_json(base_p) if base_p.exists() else []
+    else:
+        baseline_rows = baseline()
     need = [f"{m}: category reaches 95% of its all-behaviors accuracy with "
             f"{behaviors_needed([r for r in selection if r['task'] == 'category' and r['method'] == m])} behaviors"
             for m in methods if any(r["method"] == m for r in selection)]
@@ -311,7 +318,8 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
                  "since they are not comparable.")
         + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'ceiling': every "
         "representation replaced by its object's mean training target.</p>",
-        "<h2>Table I: category recognition (%)</h2>", table_one_html(category, baseline, paper) if category else "",
+        "<h2>Table I: category recognition (%)</h2>",
+        table_one_html(category, baseline_rows, paper) if category else "",
         figs.html("category"),
         "<h2>Table II: fetch object, target selected (%)</h2>", table_two_html(fetch, paper) if fetch else "",
         ("<h3>Table II with the commands paraphrased</h3>" + table_two_html(fetch, False, "paraphrase"))

@@ -29,6 +29,7 @@ def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: smaller, editable, written ~2x faster
     import matplotlib.pyplot as plt
 
     return plt

@@ -52,20 +52,24 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
     units = run.trained_units(method)
     catalog = run.catalog()
     rows = []
+    loaded: dict[int, tuple[dict, dict]] = {}  # fold -> its representations and their training rows (read once)
     for level in levels:
         hits: dict[int, list[float]] = {}
         for k, cmds in sorted(sets[level].items()):
             if k not in units or not cmds:
                 continue
-            reps = fold_reps(run, method, k, [b for b in catalog.interactive_behaviors if b in units[k]])
-            train_objs = set(get_fold(k, catalog).train)
-            train = {b: r.reps[np.isin(r.objects, list(train_objs))] for b, r in reps.items()}
+            if k not in loaded:
+                reps = fold_reps(run, method, k, [b for b in catalog.interactive_behaviors if b in units[k]])
+                train_objs = list(get_fold(k, catalog).train)
+                loaded[k] = reps, {b: r.reps[np.isin(r.objects, train_objs)] for b, r in reps.items()}
+            reps, train = loaded[k]
             q = encoder.encode([c.query for c in cmds])
             rng = np.random.default_rng(seed + k)
+            ranks = [_rank_for_command(qi, train) for qi in q]  # one ranking per command, cut at every n
             for n in range(1, len(reps) + 1):
                 ok = 0
-                for cmd, qi in zip(cmds, q, strict=True):
-                    chosen = _rank_for_command(qi, train)[:n]
+                for cmd, qi, ranked in zip(cmds, q, ranks, strict=True):
+                    chosen = ranked[:n]
                     totals, _ = score_candidates(qi, cmd.candidates, {b: reps[b] for b in chosen}, rng)
                     ok += pick(totals) == 0
                 hits.setdefault(n, []).append(ok / len(cmds))

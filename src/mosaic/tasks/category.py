@@ -33,12 +33,13 @@ class FoldPrediction:
 def probe_folds(
     reps: list[np.ndarray], labels: np.ndarray | list[np.ndarray], keys: list[tuple[str, int]] | list[list],
     train_rows: list[np.ndarray], test_rows: list[np.ndarray], n_classes: int, config: ProbeConfig,
-    device: str = "cpu",
+    device: str = "cpu", member_seeds: list[int] | None = None,
 ) -> list[FoldPrediction]:
     """Fit one probe per fold on its training rows (representations standardised with training statistics).
 
     ``labels`` and ``keys`` describe the rows of ``reps``: one for all folds, or a list with one per fold (each
-    fold's representation file has its own rows)."""
+    fold's representation file has its own rows). ``member_seeds``: each probe's seed (default its position;
+    the fold index makes a behavior's probes the same whether fitted alone or beside other behaviors')."""
     per_fold = isinstance(labels, list)
     labels_of = labels if per_fold else [labels] * len(reps)
     keys_of = keys if per_fold else [keys] * len(reps)
@@ -48,7 +49,7 @@ def probe_folds(
         xs_train.append((r[tr] - mu) / sd)
         xs_test.append((r[te] - mu) / sd)
     probe = fit_probes(xs_train, [y[tr] for y, tr in zip(labels_of, train_rows, strict=True)], n_classes, config,
-                       device)
+                       device, member_seeds)
     p_train = predict_proba(probe, xs_train)
     p_test = predict_proba(probe, xs_test)
     out = []
@@ -61,11 +62,18 @@ def probe_folds(
     return out
 
 
-def _probe_call(run: RunDir, method: str, folds: list[int], behavior: str, catalog, config: ProbeConfig,
+def _probe_call(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog, config: ProbeConfig,
                 device: str) -> tuple:
-    """The arguments of ``probe_folds`` for one (method, behavior): representations, labels, rows per fold.
+    """The arguments of ``probe_folds`` for every (behavior, fold) of a method, behaviors in turn: one call
+    trains all their probes at once. Representations, labels, rows per fold, each probe seeded by its fold.
 
     Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
+    parts = [_behavior_arrays(run, method, folds, b, catalog) for b in behaviors]
+    reps, labels, keys, train, test = ([x for p in parts for x in p[i]] for i in range(5))
+    return reps, labels, keys, train, test, len(catalog.categories), config, device, list(folds) * len(behaviors)
+
+
+def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog) -> tuple:
     loaded = [run.load_unit(method, k, behavior) for k in folds]
     keys = [list(zip(o.tolist(), t.tolist(), strict=True)) for o, t, _ in loaded]
     labels = [np.array([catalog.category_index(o) for o in x[0]], dtype=int) for x in loaded]
@@ -75,7 +83,7 @@ def _probe_call(run: RunDir, method: str, folds: list[int], behavior: str, catal
         raise ValueError(f"{run.root} {method} {behavior}: the folds' representations have different "
                          f"dimensions {sorted(dims)}")
     return ([x[2] for x in loaded], labels, keys, [np.flatnonzero(np.isin(o, f.train)) for o, f in fl],
-            [np.flatnonzero(np.isin(o, f.test)) for o, f in fl], len(catalog.categories), config, device)
+            [np.flatnonzero(np.isin(o, f.test)) for o, f in fl])
 
 
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
@@ -110,7 +118,7 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
                       probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None) -> list[dict]:
     """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
     ``RUN/results/category*.{json,csv}``. ``compute`` (default: the run's): the device and engine of the probes,
-    one task per behavior."""
+    one task per (method, probe kind), every behavior's folds trained together."""
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
     compute = compute or cfg.compute
@@ -125,11 +133,12 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if not folds or not behaviors:
             continue
-        for kind in probes:
-            pc = dataclasses.replace(base, kind=kind)
-            calls = [_probe_call(run, method, folds, b, catalog, pc, compute.device) for b in behaviors]
-            done = dict(engine.map(probe_folds, calls, gpu=wants_gpu(compute)))
-            preds = {b: done[i] for i, b in enumerate(behaviors)}
+        calls = [_probe_call(run, method, folds, behaviors, catalog, dataclasses.replace(base, kind=kind),
+                             compute.device) for kind in probes]
+        done = dict(engine.map(probe_folds, calls, gpu=wants_gpu(compute)))
+        n = len(folds)
+        for c, kind in enumerate(probes):
+            preds = {b: done[c][j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
             for b in behaviors:
                 rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
             inter = [b for b in behaviors if b in catalog.interactive_behaviors]

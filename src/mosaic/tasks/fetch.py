@@ -31,6 +31,7 @@ class ObjectReps:
     objects: np.ndarray  # (n,)
     reps: np.ndarray  # (n, dim), L2-normalised
     _index: dict | None = field(default=None, init=False, repr=False, compare=False)
+    _dense: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def rows(self, obj: str) -> np.ndarray:
         """The representations of ``obj`` (none: an empty array)."""
@@ -41,6 +42,19 @@ class ObjectReps:
             self._index = {o: np.asarray(v) for o, v in idx.items()}
         ii = self._index.get(obj)
         return self.reps[ii] if ii is not None else self.reps[:0]
+
+    def dense(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
+        """``(object -> index, (n_objects, max_trials, dim) representations padded with zeros, trials per object)``,
+        built once: what scoring many commands at once gathers from."""
+        if self._dense is None:
+            self.rows(str(self.objects[0]) if len(self.objects) else "")  # builds the index
+            names = list(self._index)
+            counts = np.array([len(self._index[o]) for o in names], dtype=np.int64)
+            padded = np.zeros((len(names), int(counts.max(initial=1)), self.reps.shape[1]), self.reps.dtype)
+            for i, o in enumerate(names):
+                padded[i, :counts[i]] = self.reps[self._index[o]]
+            self._dense = ({o: i for i, o in enumerate(names)}, padded, counts)
+        return self._dense
 
     def of(self, obj: str) -> np.ndarray:
         rows = self.rows(obj)
@@ -78,6 +92,34 @@ def score_candidates(
     return sims.sum(1), sims
 
 
+def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
+                   rng: np.random.Generator) -> list[np.ndarray]:
+    """``score_candidates``' totals for every command in turn, computed at once: the trials are drawn in the
+    same order (command, behavior, candidate) from ``rng``, so the draws are the same as calling it per command."""
+    if not commands:
+        return []
+    n_cmd, n_cand = len(commands), max(len(c.candidates) for c in commands)
+    q = np.asarray(queries, np.float64)
+    q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
+    dense = [r.dense() for r in behaviors.values()]
+    idx = np.full((n_cmd, len(dense), n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
+    for c, cmd in enumerate(commands):
+        for j, (index, _, _) in enumerate(dense):
+            idx[c, j, :len(cmd.candidates)] = [index.get(o, -1) for o in cmd.candidates]
+    counts = np.zeros(idx.shape, dtype=np.int64)
+    for j, (_, _, n) in enumerate(dense):
+        counts[:, j] = np.where(idx[:, j] >= 0, n[np.maximum(idx[:, j], 0)], 0)
+    draws = np.zeros(idx.shape, dtype=np.int64)
+    has = counts > 0
+    if has.any():
+        draws[has] = rng.integers(0, counts[has])  # C order: command, behavior, candidate
+    sims = np.zeros((n_cmd, n_cand, len(dense)))
+    for j, (_, padded, _) in enumerate(dense):
+        chosen = padded[np.maximum(idx[:, j], 0), draws[:, j]]  # (n_cmd, n_cand, dim)
+        sims[:, :, j] = np.where(has[:, j], np.einsum("cnd,cd->cn", chosen.astype(np.float64), q), 0.0)
+    return [sims[c, :len(cmd.candidates)].sum(1) for c, cmd in enumerate(commands)]
+
+
 def pick(totals: np.ndarray) -> int | None:
     """Index of the highest total, or None on a tie for the top (ties count as failures)."""
     best = totals.max()
@@ -99,8 +141,7 @@ def evaluate_fold(
     rng = np.random.default_rng(seed)
     n_d = max((len(c.distractors) for c in commands), default=0)
     hits, picked = 0, np.zeros(n_d)
-    for cmd, q in zip(commands, query_embeddings, strict=True):
-        totals, _ = score_candidates(q, cmd.candidates, behaviors, rng)
+    for totals in score_commands(query_embeddings, commands, behaviors, rng):
         w = pick(totals)
         if w == 0:
             hits += 1

@@ -14,7 +14,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mosaic.config import ProbeConfig
-from mosaic.devices import resolve_device, to_host
+from mosaic.devices import fused_optimizer, resolve_device, to_host
 
 #: the probe kinds ``ProbeConfig.kind`` takes
 PROBES = ("mlp", "linear")
@@ -23,15 +23,19 @@ PROBES = ("mlp", "linear")
 class BatchedProbe(nn.Module):
     """E independent probes (one per fold) evaluated with batched matrix products."""
 
-    def __init__(self, n_models: int, in_dim: int, n_classes: int, hidden: int | None) -> None:
+    def __init__(self, n_models: int, in_dim: int, n_classes: int, hidden: int | None,
+                 seeds: list[int] | None = None) -> None:
+        """``seeds``: one per probe, each drawing its own initial weights (default: one stream for all, drawn in
+        turn), so a probe's weights do not depend on the probes beside it."""
         super().__init__()
         dims = [in_dim, hidden, n_classes] if hidden else [in_dim, n_classes]
+        gens = [torch.Generator().manual_seed(s) for s in seeds] if seeds is not None else None
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for a, b in zip(dims[:-1], dims[1:], strict=True):
             bound = 1.0 / math.sqrt(a)  # nn.Linear's default initialisation
-            self.weights.append(nn.Parameter(torch.empty(n_models, a, b).uniform_(-bound, bound)))
-            self.biases.append(nn.Parameter(torch.empty(n_models, 1, b).uniform_(-bound, bound)))
+            self.weights.append(nn.Parameter(_uniform((n_models, a, b), bound, gens)))
+            self.biases.append(nn.Parameter(_uniform((n_models, 1, b), bound, gens)))
 
     def forward(self, x: torch.Tensor, members: slice = slice(None)) -> torch.Tensor:
         """``x`` (E, B, in_dim) -> logits (E, B, n_classes), for the probes ``members`` (default all)."""
@@ -42,19 +46,34 @@ class BatchedProbe(nn.Module):
         return x
 
 
+def _uniform(shape: tuple[int, ...], bound: float, gens: list[torch.Generator] | None) -> torch.Tensor:
+    if gens is None:
+        return torch.empty(shape).uniform_(-bound, bound)
+    return torch.stack([torch.empty(shape[1:]).uniform_(-bound, bound, generator=g) for g in gens])
+
+
 def fit_probes(
     xs: list[np.ndarray], ys: list[np.ndarray], n_classes: int, config: ProbeConfig,
-    device: str | torch.device = "cpu",
+    device: str | torch.device = "cpu", member_seeds: list[int] | None = None,
 ) -> BatchedProbe:
-    """One probe per (x, y) pair, trained together; each sees only its own rows."""
+    """One probe per (x, y) pair, trained together; each sees only its own rows.
+
+    Each probe draws its initial weights and batch order from its own stream, seeded by ``config.seed`` and its
+    ``member_seeds`` entry (default its position), and the loss is the sum of the probes' own mean losses: with
+    the same batch size and steps per epoch (set by the largest and smallest member), a probe trains the same,
+    up to float rounding, whether alone or stacked beside others (e.g. every behavior's folds in one call)."""
     if config.kind not in PROBES:
         raise ValueError(f"unknown probe {config.kind!r}; known: mlp, linear")
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
     e, d = len(xs), xs[0].shape[1]
+    seeds = list(range(e)) if member_seeds is None else [int(s) for s in member_seeds]
+    if len(seeds) != e:
+        raise ValueError(f"{len(seeds)} member seeds for {e} probes")
+    rngs = [np.random.default_rng([config.seed, s]) for s in seeds]
     dev = resolve_device(device)
-    probe = BatchedProbe(e, d, n_classes, config.hidden if config.kind == "mlp" else None).to(dev)
-    opt = torch.optim.Adam(probe.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    probe = BatchedProbe(e, d, n_classes, config.hidden if config.kind == "mlp" else None,
+                         seeds=[config.seed * 1_000_003 + s for s in seeds]).to(dev)
+    opt = torch.optim.Adam(probe.parameters(), lr=config.lr, weight_decay=config.weight_decay,
+                           fused=fused_optimizer(dev))
     n_max = max(len(x) for x in xs)
     bsz = min(config.batch_size, min(len(x) for x in xs))
     steps = max(1, math.ceil(n_max / bsz))
@@ -68,11 +87,14 @@ def fit_probes(
     xt, yt = xt.to(dev), yt.to(dev)
     members = torch.arange(e, device=dev)[:, None]
     for _ in range(config.epochs):
-        order = np.stack([np.resize(rng.permutation(len(x)), steps * bsz).reshape(steps, bsz) for x in xs], axis=1)
+        order = np.stack([np.resize(g.permutation(len(x)), steps * bsz).reshape(steps, bsz)
+                          for g, x in zip(rngs, xs, strict=True)], axis=1)
         order_t = torch.from_numpy(order).to(dev)  # (steps, E, B)
         for s in range(steps):
             idx = order_t[s]
-            loss = F.cross_entropy(probe(xt[members, idx]).flatten(0, 1), yt[members, idx].flatten())
+            logits = probe(xt[members, idx])  # (E, B, classes)
+            per_row = F.cross_entropy(logits.flatten(0, 1), yt[members, idx].flatten(), reduction="none")
+            loss = per_row.view(e, -1).mean(1).sum()  # each member's gradient is its own mean loss's
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -201,11 +201,16 @@ MAX_COMMAND_NODES = 1_000_000
 _TEXT_FIELDS = ("target_object_name", "target_query")
 
 
+#: libyaml's parser where PyYAML was built with it (about 10x faster than the pure-Python one), same documents
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def _bounded_yaml(path: Path, text: str):
     """The YAML document of ``text``, refused before construction when its node graph, with every alias
-    expanded, exceeds MAX_COMMAND_NODES (an alias bomb is a few hundred bytes that expand to billions)."""
+    expanded, exceeds MAX_COMMAND_NODES (an alias bomb is a few hundred bytes that expand to billions), or when
+    a top-level key appears twice (YAML lets a later ``fold_0`` silently replace an earlier one)."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as e:
         raise CommandError(f"cannot read command file {path}: {str(e)[:300]}") from e
     if root is None:
@@ -228,7 +233,18 @@ def _bounded_yaml(path: Path, text: str):
     if size(root) > MAX_COMMAND_NODES:
         raise CommandError(f"{path}: refused: more than {MAX_COMMAND_NODES} YAML nodes once its aliases are "
                            "expanded (not a command file)")
-    return yaml.safe_load(text)  # bounded now: aliases share their constructed objects
+    _duplicate_keys(path, root)
+    return yaml.load(text, Loader=_SAFE_LOADER)  # bounded now: aliases share their constructed objects
+
+
+def _duplicate_keys(path: Path, root) -> None:
+    if isinstance(root, yaml.MappingNode):
+        seen = set()
+        for k, _v in root.value:
+            if isinstance(k, yaml.ScalarNode):
+                if k.value in seen:
+                    raise CommandError(f"{path}: key {k.value[:40]!r} appears twice")
+                seen.add(k.value)
 
 
 def _entry(path: Path, key: str, i: int, entry) -> Command:
@@ -261,18 +277,6 @@ def _entry(path: Path, key: str, i: int, entry) -> Command:
     return Command(target, entry["target_query"], names, queries, sound)
 
 
-def _duplicate_fold_keys(path: Path, text: str) -> None:
-    """YAML lets a later ``fold_0`` silently replace an earlier one: refuse it."""
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
-    if isinstance(root, yaml.MappingNode):
-        seen = set()
-        for k, _v in root.value:
-            if isinstance(k, yaml.ScalarNode):
-                if k.value in seen:
-                    raise CommandError(f"{path}: key {k.value[:40]!r} appears twice")
-                seen.add(k.value)
-
-
 def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int, list[Command]]:
     """Read an original-format command file; unknown objects, malformed entries and files that are not the
     command schema (too large, alias bombs, non-string fields, duplicate keys) are errors."""
@@ -289,7 +293,6 @@ def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int,
     doc = _bounded_yaml(path, text)
     if not isinstance(doc, dict):
         raise CommandError(f"{path}: expected a mapping fold_0..fold_4 -> commands")
-    _duplicate_fold_keys(path, text)
     out: dict[int, list[Command]] = {}
     for key, entries in doc.items():
         if not (isinstance(key, str) and key.startswith("fold_") and key[5:].isdigit()):

@@ -30,7 +30,7 @@ from mosaic.catalog import Catalog, Fold, load_catalog
 from mosaic.config import TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
-from mosaic.devices import resolve_device, to_host
+from mosaic.devices import fused_optimizer, resolve_device, to_host
 from mosaic.models.losses import LearnableTemperature
 from mosaic.models.mosaic import MosaicModel
 from mosaic.registry import LOSSES
@@ -253,7 +253,8 @@ def train_members(
     models, params, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
     temperature = LearnableTemperature(config.init_temperature, n=len(members)).to(dev)
     opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
-                             {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr)
+                             {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr,
+                            fused=fused_optimizer(dev))
 
     def member_loss(p, b, x, t, g, ls):
         return loss_fn(functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=temperature.max_scale))
