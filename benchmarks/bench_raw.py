@@ -7,8 +7,11 @@ On one synthetic CY101 behavior (binary layout) it reports
    features vs the MOSAIC reference code's way: every step reads the batch's recordings, resamples them and
    re-runs the frozen encoders before the trainable parts.
 
-``--encoders fake`` swaps in tiny deterministic encoders (to time the plumbing alone). ``--json FILE`` also
-writes the numbers. Everything runs on the CPU with ``--threads`` torch threads.
+``--encoders fake`` swaps in tiny deterministic encoders (to time the plumbing alone). ``--paper-scale`` is the
+paper's setting: CY101-sized 320x240 frames and durations (``--time-scale 1``), CLIP ViT-B/32 (224x224 inputs)
+and Wav2CLIP with random weights of their true shapes, the paper's model (D = 512, the full-width haptic
+ResNet-18) and batch 10, as the reference code trains. ``--json FILE`` also writes the numbers. Everything runs on
+the CPU with ``--threads`` torch threads.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mosaic.config import ModelConfig
+from mosaic.config import ModelConfig, TrainConfig
 from mosaic.data.layouts.binary import BinaryDataset
 from mosaic.data.raw.extract import ExtractOptions, extract
 from mosaic.data.raw.preprocess import resample_time, resample_video, to_mono
@@ -71,6 +74,9 @@ class FakeAudio:
 def _encoders(kind: str) -> tuple[Counting, Counting]:
     if kind == "fake":
         return Counting(FakeVision()), Counting(FakeAudio())
+    if kind == "paper":  # the paper's encoders: no weights offline, so the true architectures, seeded at random
+        return (Counting(load_frozen_encoder("clip-vit-b32", "vision", random_init=True)),
+                Counting(load_frozen_encoder("wav2clip", "audio", random_init=True)))
     vision, audio = load_frozen_encoder("efficientnet-lite0", "vision"), load_frozen_encoder("aisfx", "audio")
     return Counting(vision), Counting(audio)
 
@@ -95,7 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--behavior", default="lift_slow")
     p.add_argument("--size", default="64x48")
     p.add_argument("--time-scale", type=float, default=0.25)
-    p.add_argument("--encoders", choices=["real", "fake"], default="real")
+    p.add_argument("--encoders", choices=["real", "fake", "paper"], default="real")
+    p.add_argument("--paper-scale", action="store_true",
+                   help="320x240 frames, CY101 durations, CLIP ViT-B/32 + Wav2CLIP (random weights), D = 512")
     p.add_argument("--steps", type=int, default=10, help="training steps timed when re-encoding every step")
     p.add_argument("--cached-steps", type=int, default=50, help="training steps timed on cached features")
     p.add_argument("--warmup", type=int, default=8, help="untimed steps first (oneDNN builds kernels per shape)")
@@ -103,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: steady timings on a shared machine)")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
+    if args.paper_scale:
+        args.size, args.time_scale, args.encoders = "320x240", 1.0, "paper"
+        args.steps, args.warmup = min(args.steps, 3), min(args.warmup, 2)  # a re-encoding step takes many seconds
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     w, h = (int(v) for v in args.size.split("x"))
@@ -130,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
 
         shapes = {m: a.shape[1:] for m, a in data.modalities.items()}
         text = torch.nn.functional.normalize(torch.randn(n, 384), dim=-1)  # fixed per-row targets
-        model = MosaicModel(shapes, 384, ModelConfig(dim=128, hidden=256))
+        model_cfg = TrainConfig.paper().model if args.paper_scale else ModelConfig(dim=128, hidden=256)
+        model = MosaicModel(shapes, 384, model_cfg)
         opt = torch.optim.Adam(model.parameters(), lr=1e-4)
         arrays = {m: torch.from_numpy(np.ascontiguousarray(a)) for m, a in data.modalities.items()}
         rng = np.random.default_rng(0)
@@ -164,7 +176,9 @@ def main(argv: list[str] | None = None) -> int:
 
     result = {
         "behavior": args.behavior, "trials": n, "frames_per_trial": timing.video_frames, "frames": frames,
-        "encoders": [vis.id, aud.id], "size": args.size, "threads": args.threads,
+        "encoders": [vis.id, aud.id], "size": args.size, "threads": args.threads, "paper_scale": args.paper_scale,
+        "model": {"dim": model_cfg.dim, "hidden": model_cfg.hidden},
+        "input_shapes": {m: list(v) for m, v in shapes.items()},
         "extract_cold": {"seconds": round(cold_s, 3), "vision_forward_frames": cold[0], "audio_forward_clips": cold[1],
                          "forward_passes_per_frame": round(cold[0] / frames, 3)},
         "extract_warm": {"seconds": round(warm_s, 3), "vision_forward_frames": warm[0], "audio_forward_clips": warm[1],

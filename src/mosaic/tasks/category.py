@@ -76,7 +76,8 @@ def _probe_call(run: RunDir, method: str, folds: list[int], behaviors: list[str]
 def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog) -> tuple:
     loaded = [run.load_unit(method, k, behavior) for k in folds]
     keys = [list(zip(o.tolist(), t.tolist(), strict=True)) for o, t, _ in loaded]
-    labels = [np.array([catalog.category_index(o) for o in x[0]], dtype=int) for x in loaded]
+    index = {c: i for i, c in enumerate(catalog.categories)}
+    labels = [np.array([index[catalog.category_of(o)] for o in x[0]], dtype=int) for x in loaded]
     fl = list(zip([x[0] for x in loaded], [get_fold(k, catalog) for k in folds], strict=True))
     dims = {x[2].shape[1] for x in loaded}
     if len(dims) > 1:

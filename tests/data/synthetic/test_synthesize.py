@@ -23,7 +23,6 @@ def test_choose_objects_takes_whole_categories():
     cats = {cat.category_of(o) for o in objs}
     assert all(sum(cat.category_of(o) == c for o in objs) == 5 for c in cats)
     assert choose_objects(12) == objs  # deterministic
-    assert choose_objects(25)[:10] != [] and set(objs) <= set(choose_objects(25))  # greedy: a prefix
     assert len(choose_objects(3)) == 3 and len(choose_objects(100)) == 100
     assert choose_objects(0 or 5, categories=["cup"]) == cat.objects_of("cup")
     with pytest.raises(ValueError, match="unknown categories"):
@@ -34,6 +33,21 @@ def test_choose_objects_takes_whole_categories():
     sub = Catalog(objects={o: cat.get(o) for o in choose_objects(15)}, synonyms=cat.synonyms)
     folds = make_folds(sub)
     assert len(folds) == 5 and all(len(f.test) == 3 for f in folds)
+
+
+def test_default_set_has_commands_at_every_fetch_level(tmp_path) -> None:
+    # the greedy cover of property values alone left L5/Weight without commands in some folds (and so skipped)
+    from mosaic.data.synthetic.synthesize import fetch_levels_supported
+    from mosaic.text.commands import L5_TYPES, generate_for_objects
+
+    cat = load_catalog()
+    objs = choose_objects(25)
+    assert len(objs) == 25
+    assert fetch_levels_supported(sorted({cat.category_of(o) for o in objs}), cat) == 5 * len(L5_TYPES)
+    sets, notes = generate_for_objects(tmp_path, objs)
+    assert sorted(sets) == sorted(["L1", "L2", "L3", "L4", *(f"L5/{t}" for t in L5_TYPES)])
+    assert not any("skipped" in n for n in notes)
+    assert all(len(cmds) >= 5 for by_fold in sets.values() for cmds in by_fold.values())
 
 
 def _lift_load(obj: str) -> float:

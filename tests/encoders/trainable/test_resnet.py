@@ -9,7 +9,7 @@ import torch
 from safetensors.torch import save_file
 
 from mosaic.encoders.trainable.mlp import default_encoder_for
-from mosaic.encoders.trainable.resnet import NO_PRETRAINED_MESSAGE, SignalResNet18
+from mosaic.encoders.trainable.resnet import NO_PRETRAINED_MESSAGE, SignalConv2d, SignalResNet18, _used_taps
 from mosaic.encoders.weights import WeightsFileError
 from mosaic.registry import MODALITY_ENCODERS
 
@@ -165,3 +165,40 @@ def test_pretrained_missing_and_truncated(tmp_path) -> None:
         cut.write_bytes(good.read_bytes()[:100_000])
         with pytest.raises(WeightsFileError, match=name.replace(".", r"\.")):
             MODALITY_ENCODERS.create("resnet18", (30, 7), 12, pretrained=cut)
+
+
+@pytest.mark.parametrize(("shape", "stride"), [((9, 1), 1), ((4, 1), 2), ((2, 1), 2), ((1, 1), 1), ((8, 2), 1),
+                                               ((2, 2), 2), ((1, 5), 1), ((6, 7), 2)])
+def test_signal_conv_equals_the_full_convolution(shape: tuple[int, int], stride: int) -> None:
+    # the taps it skips only ever meet zero padding: same output and same gradients as nn.Conv2d
+    torch.manual_seed(0)
+    ours = SignalConv2d(3, 4, 3, stride, 1, bias=False)
+    full = torch.nn.Conv2d(3, 4, 3, stride, 1, bias=False)
+    full.load_state_dict(ours.state_dict())
+    x = torch.randn(2, 3, *shape, requires_grad=True)
+    a, b = ours(x), full(x)
+    torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-6)
+    ga = torch.autograd.grad(a.square().sum(), [x, ours.weight])
+    gb = torch.autograd.grad(b.square().sum(), [x, full.weight])
+    for u, v in zip(ga, gb, strict=True):
+        torch.testing.assert_close(u, v, rtol=1e-5, atol=1e-5)
+
+
+def test_taps_of_a_one_column_signal() -> None:
+    # width 1 (a 7-channel signal from layer2 on): only the kernel's middle column meets data, no padding needed
+    assert _used_taps(1, 3, 1, 1) == (1, 1, 0, 0)
+    assert _used_taps(2, 3, 2, 1) == (1, 2, 0, 0)  # stride 2 over 2 rows: the first tap only meets padding
+    assert _used_taps(8, 3, 1, 1) == (0, 2, 1, 1)  # wide enough: the whole kernel, the usual padding
+
+
+def test_resnet_on_torques_skips_padding_only_work() -> None:
+    # (T, 7) torques: layer4's 3x3 convolutions see a 1x1 map, so their compute is a ninth of the full kernel's
+    model = SignalResNet18(16, width=8).eval()
+    seen = []
+    hooks = [m.register_forward_hook(lambda mod, inp, out: seen.append(tuple(inp[0].shape[-2:])))
+             for m in model.layer4.modules() if isinstance(m, SignalConv2d)]
+    out = model(torch.randn(2, 30, 7))
+    for h in hooks:
+        h.remove()
+    assert out.shape == (2, 16)
+    assert (1, 1) in seen

@@ -5,8 +5,10 @@ writes the MOSAIC binary layout (default) or the raw CY101 download layout.
 
 Objects: the 5-fold by-object protocol tests, in fold k, the k-th object of every category, so it needs five
 objects per category. ``--objects N`` therefore takes whole categories: ``N // 5`` categories (all five of
-their objects), chosen greedily so that together they cover as many property values as possible (the same
-choice for every seed); ``N < 5`` takes the first N objects of the most varied category (no folds possible);
+their objects), chosen greedily so that together they cover as many property values as possible, then (10
+objects or more) with single categories swapped while that gives more folds commands at every L5 property type
+(the default 25 objects support every fetch level in every fold); the same choice for every seed. ``N < 5``
+takes the first N objects of the most varied category (no folds possible);
 ``--categories a,b`` names them instead. All 100 objects: ``--objects 100``.
 
 What the signals encode, and what they do not, is in :mod:`mosaic.data.synthetic.signals`. Sizes are
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from mosaic.catalog import BEHAVIORS, N_TRIALS, Catalog, check_behavior, load_catalog
+from mosaic.catalog import BEHAVIORS, N_TRIALS, Catalog, check_behavior, get_fold, load_catalog, n_folds
 from mosaic.data.layouts.cy101_raw import VISION_PARTS
 from mosaic.data.layouts.recordings import behavior_modalities
 from mosaic.data.raw.preprocess import VIDEO_FPS
@@ -91,8 +93,46 @@ def choose_objects(n: int, catalog: Catalog | None = None, categories: list[str]
         left.remove(best)
         chosen.append(best)
         covered |= values[best]
+    if n >= 10:
+        chosen = _with_every_fetch_level(chosen, left, catalog)
     objs = sorted(o for c in chosen for o in catalog.objects_of(c))
     return objs if n >= 5 else catalog.objects_of(chosen[0])[:n]
+
+
+def fetch_levels_supported(categories: list[str], catalog: Catalog) -> int:
+    """How many (fold, L5 property type) pairs have a command over these categories' objects: a test object
+    with a value of the type and a test object of another category with another known value of it."""
+    sub = catalog.subset([o for c in categories for o in catalog.objects_of(c)])
+    types = [t for t in sub.property_types if t != "Reflection"]  # the L5 types (commands.L5_TYPES)
+    n = 0
+    for k in range(n_folds(sub)):
+        test = [sub.get(o) for o in get_fold(k, sub).test]
+        for t in types:
+            n += any(a.category != b.category and b.properties.get(t)
+                     and any(not b.has(v) for v in a.properties.get(t, ())) for a in test for b in test)
+    return n
+
+
+def _with_every_fetch_level(chosen: list[str], left: list[str], catalog: Catalog) -> list[str]:
+    """``chosen`` with single categories swapped for unused ones while that lets more (fold, L5 type) pairs
+    have commands (first improving swap in a fixed order, until none improves): the greedy cover of values
+    alone can leave a level without commands in some fold (L5/Weight on the default 25 objects)."""
+    chosen, left = list(chosen), sorted(left)
+    score = fetch_levels_supported(chosen, catalog)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(len(chosen)):
+            for c in left:
+                trial = chosen[:i] + [c] + chosen[i + 1:]
+                s = fetch_levels_supported(trial, catalog)
+                if s > score:
+                    left = sorted([*(x for x in left if x != c), chosen[i]])
+                    chosen, score, improved = trial, s, True
+                    break
+            if improved:
+                break
+    return chosen
 
 
 def synthesize_trial(obj: str, behavior: str, trial: int, cfg: SynthConfig,

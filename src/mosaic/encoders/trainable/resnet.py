@@ -11,6 +11,7 @@ import logging
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from mosaic.encoders.weights import load_weights_file
@@ -20,15 +21,46 @@ log = logging.getLogger(__name__)
 NO_PRETRAINED_MESSAGE = "resnet18: no pretrained weights given, starting from random initialisation"
 
 
+def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int, int]:
+    """Along one axis: the kernel taps ``lo..hi`` that meet the input (not only padding) for some output, and
+    the zero padding (before, after) the trimmed kernel then needs for the same outputs."""
+    n_out = (n_in + 2 * pad - k) // stride + 1
+    used = [j for j in range(k) if any(0 <= o * stride - pad + j < n_in for o in range(n_out))]
+    lo, hi = used[0], used[-1]
+    before = max(0, pad - lo)
+    after = max(0, (n_out - 1) * stride - pad + hi - (n_in - 1))
+    return lo, hi, before, after
+
+
+class SignalConv2d(nn.Conv2d):
+    """``nn.Conv2d`` that skips the kernel taps which only ever meet zero padding: a signal of 7 channels is 1
+    column wide from ``layer2`` on, where a 3x3 convolution is really 3x1 (and 1x1 at ``layer4``). The sums
+    left out are exactly zero, so the output is the full convolution's; the compute drops about 3x for (T, 7)
+    torques. Same parameters as ``nn.Conv2d``."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.dilation != (1, 1) or self.padding_mode != "zeros" or isinstance(self.padding, str):
+            return super().forward(x)
+        (kh, kw), (sh, sw), (ph, pw) = self.kernel_size, self.stride, self.padding
+        h0, h1, top, bottom = _used_taps(x.shape[-2], kh, sh, ph)
+        w0, w1, left, right = _used_taps(x.shape[-1], kw, sw, pw)
+        if (h0, h1, w0, w1) == (0, kh - 1, 0, kw - 1):
+            return super().forward(x)
+        weight = self.weight[:, :, h0:h1 + 1, w0:w1 + 1]
+        if top == bottom and left == right:
+            return F.conv2d(x, weight, self.bias, self.stride, (top, left), groups=self.groups)
+        return F.conv2d(F.pad(x, (left, right, top, bottom)), weight, self.bias, self.stride, 0, groups=self.groups)
+
+
 class BasicBlock(nn.Module):
     """Two 3x3 convolutions with a residual connection (1x1 projection when the shape changes)."""
 
     def __init__(self, inplanes: int, planes: int, stride: int = 1) -> None:
         super().__init__()
-        self.conv1 = nn.Conv2d(inplanes, planes, 3, stride, 1, bias=False)
+        self.conv1 = SignalConv2d(inplanes, planes, 3, stride, 1, bias=False)
         self.bn1 = nn.BatchNorm2d(planes)
         self.relu = nn.ReLU(inplace=True)
-        self.conv2 = nn.Conv2d(planes, planes, 3, 1, 1, bias=False)
+        self.conv2 = SignalConv2d(planes, planes, 3, 1, 1, bias=False)
         self.bn2 = nn.BatchNorm2d(planes)
         self.downsample: nn.Module | None = None
         if stride != 1 or inplanes != planes:
