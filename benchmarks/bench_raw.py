@@ -17,6 +17,7 @@ the CPU with ``--threads`` torch threads.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -95,6 +96,27 @@ def _batches(n: int, batch: int, steps: int, rng: np.random.Generator):
         yield rng.choice(n, size=min(batch, n), replace=False)
 
 
+def _trainer_throughput(data, model_cfg: ModelConfig, batch: int, epochs: int = 6) -> float:
+    """Samples per second of mosaic's own trainer on the cached features: every fold's model in one vectorised
+    step (``train_members``), the same model and batch size as the single-model loop."""
+    from mosaic.catalog import get_fold, load_catalog, n_folds
+    from mosaic.training.trainer import Member, train_members
+
+    objects = sorted(set(data.objects.tolist()))
+    catalog = load_catalog().subset(objects)
+    folds = [get_fold(k, catalog) for k in range(n_folds(catalog))]
+    bank = np.random.default_rng(0).normal(size=(len(objects), 4, 384)).astype(np.float32)
+    cfg = dataclasses.replace(TrainConfig.paper(), model=model_cfg, epochs=epochs, batch_size=batch, threads=0)
+    members = [Member(data, bank, f) for f in folds]
+    train_members(members, objects, dataclasses.replace(cfg, epochs=1), catalog)  # warm-up: kernels per shape
+    t0 = time.perf_counter()
+    train_members(members, objects, cfg, catalog)
+    seconds = time.perf_counter() - t0
+    fit = [len(data.rows_of(list(f.train))) for f in folds]
+    bsz = min(batch, min(fit))  # as the trainer: max(fit) // bsz steps per epoch, bsz rows per member and step
+    return len(folds) * (max(fit) // bsz) * bsz * epochs / seconds
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--objects", type=int, default=5)
@@ -143,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         text = torch.nn.functional.normalize(torch.randn(n, 384), dim=-1)  # fixed per-row targets
         model_cfg = TrainConfig.paper().model if args.paper_scale else ModelConfig(dim=128, hidden=256)
         model = MosaicModel(shapes, 384, model_cfg)
-        opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+        opt = torch.optim.Adam(model.parameters(), lr=1e-4, fused=True)  # as the trainer: one pass per step
         arrays = {m: torch.from_numpy(np.ascontiguousarray(a)) for m, a in data.modalities.items()}
         rng = np.random.default_rng(0)
         for idx in _batches(n, args.batch, args.warmup, rng):
@@ -154,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
             _step(model, opt, {m: a[idx] for m, a in arrays.items()}, text[idx])
             samples += len(idx)
         cached_sps = samples / (time.perf_counter() - t0)
+        trainer_sps = _trainer_throughput(data, model_cfg, args.batch)
 
         trials = rs.trials(args.behavior)
         t0 = time.perf_counter()
@@ -184,7 +207,9 @@ def main(argv: list[str] | None = None) -> int:
         "extract_warm": {"seconds": round(warm_s, 3), "vision_forward_frames": warm[0], "audio_forward_clips": warm[1],
                          "forward_passes_per_frame": round(warm[0] / frames, 3)},
         "train_samples_per_s": {"cached": round(cached_sps, 1), "reencode_every_step": round(reencode_sps, 1),
-                                "speedup": round(cached_sps / reencode_sps, 1)},
+                                "speedup": round(cached_sps / reencode_sps, 1),
+                                "cached_trainer_folds_vectorised": round(trainer_sps, 1),
+                                "trainer_speedup": round(trainer_sps / reencode_sps, 1)},
     }
     print(f"{args.behavior}: {n} trials x {timing.video_frames} frames ({args.size}), encoders {vis.id} + {aud.id}, "
           f"{args.threads} threads")
@@ -194,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  training, cached features:        {cached_sps:9.1f} samples/s")
     print(f"  training, re-encoding every step: {reencode_sps:9.1f} samples/s "
           f"({cached_sps / reencode_sps:.1f}x slower)")
+    print(f"  training, cached, mosaic's trainer (every fold's model in one step): {trainer_sps:9.1f} samples/s "
+          f"({trainer_sps / reencode_sps:.1f}x the re-encoding loop)")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     json.dump(result, sys.stderr)

@@ -3,6 +3,7 @@ retried, and a missing Ray says which extra to install. Ray runs locally, starte
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 
@@ -12,7 +13,7 @@ import ray
 import ray.cloudpickle
 
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, make_engine, require_ray
+from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -76,6 +77,30 @@ def test_a_killed_worker_is_retried(local_ray, tmp_path) -> None:
 def test_local_engine_maps_in_order() -> None:
     assert list(LocalEngine().map(pow, [(2, 3), (3, 2)])) == [(0, 8), (1, 9)]
     assert isinstance(make_engine(ComputeConfig()), LocalEngine)
+    # not parallel: in this process, whatever the workers
+    assert dict(LocalEngine(workers=2).map(os.getpid, [(), ()])) == {0: os.getpid(), 1: os.getpid()}
+
+
+def test_local_workers_run_calls_in_other_processes() -> None:
+    out = dict(LocalEngine(workers=2).map(os.getpid, [(), (), ()], parallel=True))
+    assert sorted(out) == [0, 1, 2] and os.getpid() not in out.values()
+    assert dict(LocalEngine(workers=2).map(pow, [(2, 5), (3, 3)], parallel=True)) == {0: 32, 1: 27}
+    assert make_engine(ComputeConfig(device="cpu", workers=3)).workers == 3
+    assert make_engine(ComputeConfig(device="cpu")).workers == 1  # auto, outside the command line: one process
+    with auto_workers():  # the command line: one per core
+        assert make_engine(ComputeConfig(device="cpu")).workers == os.cpu_count()
+
+
+def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> None:
+    def run(name: str, workers: int) -> RunDir:
+        cfg = _tiny(tmp_path / name, real_data, "local", tmp_path / "text")
+        cfg = dataclasses.replace(cfg, fusions=["attention", "concat"],  # two units, side by side with 2 workers
+                                  compute=ComputeConfig(device="cpu", workers=workers))
+        return train_run(cfg, progress=False)
+
+    one, two = run("one", 1), run("two", 2)
+    files = _unit_files(one)
+    assert len(files) == 12 and files == _unit_files(two)
 
 
 def test_missing_ray_names_the_extra(monkeypatch) -> None:

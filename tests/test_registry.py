@@ -90,3 +90,20 @@ def test_cli_choices_come_from_the_registries(capsys) -> None:
     with pytest.raises(SystemExit):
         build_parser().parse_args(["train", "--out", "x", "--fusion", "test-choice-fusion"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_snapshot_carries_plugins_to_a_fresh_registry(register) -> None:
+    # what a spawned local worker restores: this process's plugins as objects, builtins as their lazy paths
+    import pickle
+
+    from mosaic.models.fusion import ConcatFusion
+    from mosaic.registry import FUSIONS, LAYOUTS, restore, snapshot
+
+    register(FUSIONS, "test-snapshot-fusion", ConcatFusion)
+    LAYOUTS.get("binary")  # a loaded builtin (a closure: it travels as "module:attr")
+    snap = pickle.loads(pickle.dumps(snapshot()))
+    assert snap["FUSIONS"]["entries"]["test-snapshot-fusion"] is ConcatFusion
+    assert "binary" in snap["LAYOUTS"]["lazy"] and "binary" not in snap["LAYOUTS"]["entries"]
+    FUSIONS.unregister("test-snapshot-fusion")
+    restore(snap)
+    assert FUSIONS.get("test-snapshot-fusion") is ConcatFusion

@@ -124,7 +124,8 @@ class ComputeConfig:
 
     device: str = "auto"  # auto (a GPU when present, resolved where the work runs), cpu, cuda, cuda:N, mps
     half: bool = False  # frozen-encoder extraction in float16 on a CUDA GPU (enters the feature-cache key)
-    engine: str = "local"  # "local" (this process) or "ray" (training units, probes, extraction as Ray tasks)
+    engine: str = "local"  # "local" (this machine) or "ray" (training units, probes, extraction as Ray tasks)
+    workers: int = 0  # local engine: processes for training units / extraction (0: one per core from the CLI)
     ray_address: str | None = None  # Ray cluster to join (None: $RAY_ADDRESS, else a local Ray started here)
 
     def __post_init__(self) -> None:
@@ -193,6 +194,7 @@ _RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
                     "batch_size": ("int", 1, None), "weight_decay": ("float", 0.0, None),
                     "seed": ("int", 0, 2**32 - 1)},
     "DatasetConfig": {"batch_size": ("int", 1, None)},
+    "ComputeConfig": {"workers": ("int", 0, 1024)},
     "RunConfig": {"fetch_seed": ("int", 0, 2**32 - 1), "commands_per_fold": ("int", 1, None)},
 }
 

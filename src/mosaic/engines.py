@@ -5,35 +5,101 @@ what comes back (atomically, in the run directory on this machine), so a run is 
 produced it and the workers need no access to the run directory. The function and its arguments are the
 same for both engines, and every call seeds itself, so results are bit-identical between them.
 
+The local engine runs independent units (training units, frozen extraction per behavior) in ``workers``
+processes side by side (``ComputeConfig.workers``; default one per core on a CPU, one with a GPU).
+
 Ray is optional (``pip install 'mosaic-multisensory[ray]'``). A Ray task whose worker dies is retried
 (``MAX_RETRIES``); a task asks for one GPU when the cluster has GPUs and the run's device is not ``cpu``.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Any
 
 from mosaic.config import ComputeConfig
+
+log = logging.getLogger(__name__)
 
 #: Ray task retries after a worker dies (a node lost, a process killed); application errors are not retried
 MAX_RETRIES = 3
 
 
 class LocalEngine:
-    """Calls run one after another in this process."""
+    """Calls run on this machine: one after another in this process, or, with ``workers`` > 1 and ``parallel``
+    maps, side by side in that many spawned processes, the cores shared out as torch threads (small vectorised
+    steps use two single-threaded processes about 1.25x better than one process on two threads)."""
 
     name = "local"
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = max(1, int(workers))
 
     def share(self, obj: Any) -> Any:
         """A handle to pass ``obj`` to many calls (local: the object itself)."""
         return obj
 
-    def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False) -> Iterator[tuple[int, Any]]:
+    def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
+            parallel: bool = False) -> Iterator[tuple[int, Any]]:
+        n = min(self.workers, len(calls)) if parallel else 1
+        done: set[int] = set()
+        if n > 1:
+            snap = _picklable_registries()
+            if snap is None:
+                log.warning("local workers: a registered plugin cannot be sent to a worker process (not picklable); "
+                            "running here, one call after another")
+            else:
+                try:
+                    for i, result in self._in_workers(fn, calls, n, snap):
+                        done.add(i)
+                        yield i, result
+                    return
+                except BrokenProcessPool as e:  # e.g. a plugin defined where a fresh interpreter cannot import it
+                    log.warning(f"local workers stopped ({e}); running the remaining calls here")
         for i, args in enumerate(calls):
-            yield i, fn(*args)
+            if i not in done:
+                yield i, fn(*args)
+
+    @staticmethod
+    def _in_workers(fn: Callable, calls: Sequence[tuple], n: int, snap: dict) -> Iterator[tuple[int, Any]]:
+        import multiprocessing
+
+        threads = max(1, (os.cpu_count() or 1) // n)
+        # spawn: fresh interpreters, not forks of this one with torch's thread pools already started
+        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+                                 initargs=(threads, snap)) as pool:
+            futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+            for f in as_completed(futures):
+                yield futures[f], f.result()
+
+
+def _picklable_registries() -> dict | None:
+    """The registries' snapshot, if it can go to a worker (multiprocessing pickles it), else None."""
+    import pickle
+
+    from mosaic.registry import snapshot
+
+    snap = snapshot()
+    try:
+        pickle.dumps(snap)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+    return snap
+
+
+def _start_worker(threads: int, snap: dict) -> None:
+    """A worker process: its torch threads, and the registries of the process that started it (plugins)."""
+    import torch
+
+    from mosaic.registry import restore
+
+    torch.set_num_threads(threads)
+    restore(snap)
 
 
 class RayEngine:
@@ -56,8 +122,10 @@ class RayEngine:
     def share(self, obj: Any) -> Any:
         return self.ray.put(obj)
 
-    def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False) -> Iterator[tuple[int, Any]]:
-        """Submit every call, then yield ``(index, result)`` in completion order (errors re-raised)."""
+    def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
+            parallel: bool = True) -> Iterator[tuple[int, Any]]:
+        """Submit every call, then yield ``(index, result)`` in completion order (errors re-raised); every map
+        is parallel on Ray."""
         if fn not in self._remote:
             self._remote[fn] = self.ray.remote(fn)
         task = self._remote[fn].options(num_gpus=1 if gpu and self.has_gpus() else 0, max_retries=MAX_RETRIES)
@@ -82,8 +150,38 @@ def make_engine(compute: ComputeConfig) -> LocalEngine | RayEngine:
     if compute.engine == "ray":
         return RayEngine(compute.ray_address)
     if compute.engine == "local":
-        return LocalEngine()
+        return LocalEngine(local_workers(compute))
     raise ValueError(f"unknown engine {compute.engine!r}; use local or ray")
+
+
+_AUTO_WORKERS = False
+
+
+@contextmanager
+def auto_workers() -> Iterator[None]:
+    """``workers = 0`` (auto) means one per core inside this block (the command line), and one process outside
+    it: a spawned worker re-imports the ``__main__`` module, so a script calling mosaic needs an
+    ``if __name__ == "__main__":`` guard to use workers, and asks for them with ``workers=N``."""
+    global _AUTO_WORKERS
+    before, _AUTO_WORKERS = _AUTO_WORKERS, True
+    try:
+        yield
+    finally:
+        _AUTO_WORKERS = before
+
+
+def local_workers(compute: ComputeConfig) -> int:
+    """``compute.workers``, or (0) from the command line one per CPU core when the work runs on the CPU, else
+    one (a single GPU, or a script: see ``auto_workers``)."""
+    if compute.workers:
+        return compute.workers
+    if not _AUTO_WORKERS:
+        return 1
+    if compute.device == "cpu":
+        return os.cpu_count() or 1
+    from mosaic.devices import resolve_device
+
+    return (os.cpu_count() or 1) if compute.device == "auto" and resolve_device("auto").type == "cpu" else 1
 
 
 def wants_gpu(compute: ComputeConfig) -> bool:

@@ -185,7 +185,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
         calls.append((spec, catalog.names, tc, cfg.compute.device, catalog,
                       *(x for b in behaviors for x in shared[b])))
     bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
-    for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute)):
+    for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute), parallel=True):
         method, _tc, pairs = units[i]  # saved as each unit finishes: a stopped run keeps what is done
         bar.set_postfix_str(f"{method} {', '.join(dict.fromkeys(b for b, _ in pairs))}")
         fold_of = {(b, f.index): f for b, f in pairs}

@@ -30,6 +30,7 @@ class Registry:
         self.kind = kind
         self._entries: dict[str, Any] = {}
         self._lazy: dict[str, str] = {}
+        self._loaded_from: dict[str, str] = {}  # lazy entries already loaded: their "module:attr"
 
     def register(self, name: str, obj: Any = None, *, lazy: str | None = None, replace: bool = False) -> Any:
         """Register ``obj`` (or ``lazy="pkg.module:attr"``) as ``name``; without either, a decorator."""
@@ -39,6 +40,7 @@ class Registry:
             raise RegistryError(f"{self.kind} {name!r} is already registered (pass replace=True to override)")
         self._entries.pop(name, None)
         self._lazy.pop(name, None)
+        self._loaded_from.pop(name, None)
         if lazy is not None:
             if ":" not in lazy:
                 raise RegistryError(f"lazy {self.kind} {name!r}: expected 'module:attribute', got {lazy!r}")
@@ -50,6 +52,7 @@ class Registry:
     def unregister(self, name: str) -> None:
         self._entries.pop(name, None)
         self._lazy.pop(name, None)
+        self._loaded_from.pop(name, None)
 
     def __contains__(self, name: object) -> bool:
         return name in self._entries or name in self._lazy
@@ -69,7 +72,7 @@ class Registry:
         except (ImportError, AttributeError) as e:
             raise RegistryError(f"{self.kind} {name!r} cannot be loaded from {self._lazy[name]}: {e}") from e
         self._entries[name] = obj
-        del self._lazy[name]
+        self._loaded_from[name] = self._lazy.pop(name)
         return obj
 
     def create(self, name: str, *args: Any, **kwargs: Any) -> Any:
@@ -150,3 +153,24 @@ COMMANDS: Registry = _builtin(Registry("command"), {
 })
 
 Factory = Callable[..., Any]
+
+
+def snapshot() -> dict[str, dict[str, dict[str, Any]]]:
+    """Every registry's entries (objects, and ``module:attr`` paths not loaded yet): what a spawned worker process
+    restores (``restore``) so that plugins registered in this process (a fusion, an encoder) exist there too."""
+    return {name: {"entries": {k: v for k, v in r._entries.items() if k not in r._loaded_from},
+                   "lazy": {**r._lazy, **r._loaded_from}}  # a loaded lazy entry travels as its path
+            for name, r in globals().items() if isinstance(r, Registry)}
+
+
+def restore(snap: dict[str, dict[str, dict[str, Any]]]) -> None:
+    """Register in this process what ``snapshot`` saw in another (entries there replace the ones here)."""
+    for name, parts in snap.items():
+        registry = globals().get(name)
+        if not isinstance(registry, Registry):
+            continue
+        for key, path in parts["lazy"].items():
+            if key not in registry:
+                registry.register(key, lazy=path)
+        for key, obj in parts["entries"].items():
+            registry.register(key, obj, replace=True)

@@ -36,10 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from mosaic.data.download import DownloadError
+    from mosaic.engines import auto_workers
     from mosaic.paths import DataMissingError
 
     try:
-        return int(args.func(args) or 0)
+        with auto_workers():  # a command may run units in worker processes: mosaic's entry point is guarded
+            return int(args.func(args) or 0)
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()
         return 0

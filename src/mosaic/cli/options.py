@@ -43,6 +43,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "half": (["compute.half"], bool),
     "engine": (["compute.engine"], str),
     "ray_address": (["compute.ray_address"], str),
+    "workers": (["compute.workers"], int),
 }
 
 
@@ -86,7 +87,8 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
 
 
 def add_compute_args(p: argparse.ArgumentParser) -> None:
-    """Where the work runs: ``--device``, ``--half``, ``--engine``, ``--ray-address`` (config ``compute.*``)."""
+    """Where the work runs: ``--device``, ``--half``, ``--engine``, ``--ray-address``, ``--workers`` (config
+    ``compute.*``)."""
     p.add_argument("--device", type=check_device, metavar="auto|cpu|cuda|cuda:N|mps",
                    help="where training, probes and frozen encoders run (default auto: a GPU when present)")
     p.add_argument("--half", action="store_true", default=None,
@@ -94,6 +96,8 @@ def add_compute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--engine", choices=ENGINES, help="local (default) or ray: units as Ray tasks (pip install "
                    "'mosaic-multisensory[ray]')")
     p.add_argument("--ray-address", help="Ray cluster address for --engine ray (default $RAY_ADDRESS, else local)")
+    p.add_argument("--workers", type=int, help="local engine: processes training units (and extracting behaviors) "
+                   "side by side (default 0: one per core on a CPU, one on a GPU; from Python: 1)")
 
 
 def add_fetch_args(p: argparse.ArgumentParser) -> None:

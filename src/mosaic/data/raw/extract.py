@@ -305,16 +305,16 @@ def extract(rs: RecordingSet, behaviors: list[str] | None = None, vision_encoder
             audio_options: dict | None = None, engine: Any = None) -> dict[str, BehaviorData]:
     """``{behavior: BehaviorData}`` of a dataset in any raw layout, frozen features from (and into) the cache.
 
-    ``engine`` (a ``mosaic.engines`` engine other than the local one): one task per behavior, each building its
-    encoders where it runs; the cache folder must then be one every worker can reach (a shared file system).
+    ``engine`` (Ray, or the local one with several workers): one task per behavior, each building its encoders
+    where it runs; the cache folder must then be one every worker can reach (a shared file system for Ray).
     """
     opts = opts or ExtractOptions()
     chosen = rs.select(behaviors)
-    if engine is not None and engine.name != "local" and isinstance(vision_encoder, str) \
-            and isinstance(audio_encoder, str):
+    spread = engine is not None and (engine.name != "local" or getattr(engine, "workers", 1) > 1)
+    if spread and isinstance(vision_encoder, str) and isinstance(audio_encoder, str) and len(chosen) > 1:
         calls = [(rs, b, vision_encoder, audio_encoder, cache_dir, opts, vision_options, audio_options)
                  for b in chosen]
-        done = dict(engine.map(extract_one, calls, gpu=opts.device not in ("cpu", "meta")))
+        done = dict(engine.map(extract_one, calls, gpu=opts.device not in ("cpu", "meta"), parallel=True))
         return {b: done[i] for i, b in enumerate(chosen)}
     encoders = _encoders(rs, chosen, vision_encoder, audio_encoder, opts, vision_options, audio_options)
     cache = FeatureCache(cache_dir)
