@@ -13,7 +13,7 @@ import ray
 import ray.cloudpickle
 
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray
+from mosaic.engines import LocalEngine, RayEngine, auto_workers, in_background, make_engine, require_ray
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -89,6 +89,13 @@ def test_local_workers_run_calls_in_other_processes() -> None:
     assert make_engine(ComputeConfig(device="cpu")).workers == 1  # auto, outside the command line: one process
     with auto_workers():  # the command line: one per core
         assert make_engine(ComputeConfig(device="cpu")).workers == os.cpu_count()
+
+
+def test_in_background_runs_in_a_worker_only_where_workers_are_allowed() -> None:
+    with in_background(ComputeConfig(device="cpu", workers=2), os.getpid) as pid:
+        assert pid() != os.getpid()
+    with in_background(ComputeConfig(device="cpu"), os.getpid) as pid:  # a script: no worker, run here on demand
+        assert pid() == os.getpid() and pid() == os.getpid()
 
 
 def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> None:

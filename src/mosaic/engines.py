@@ -14,6 +14,7 @@ Ray is optional (``pip install 'mosaic-multisensory[ray]'``). A Ray task whose w
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
@@ -67,15 +68,32 @@ class LocalEngine:
 
     @staticmethod
     def _in_workers(fn: Callable, calls: Sequence[tuple], n: int, snap: dict) -> Iterator[tuple[int, Any]]:
-        import multiprocessing
-
-        threads = max(1, (os.cpu_count() or 1) // n)
-        # spawn: fresh interpreters, not forks of this one with torch's thread pools already started
-        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
-                                 initargs=(threads, snap)) as pool:
+        with _spawn_pool(n, max(1, (os.cpu_count() or 1) // n), snap) as pool:
             futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
             for f in as_completed(futures):
                 yield futures[f], f.result()
+
+
+def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
+    """``n`` worker processes, each with ``threads`` torch threads and this process's registries. Spawned: fresh
+    interpreters, not forks of this one with torch's thread pools already started."""
+    import multiprocessing
+
+    return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+                               initargs=(threads, snap))
+
+
+@contextmanager
+def in_background(compute: ComputeConfig, fn: Callable, *args: Any) -> Iterator[Callable[[], Any]]:
+    """``fn(*args)`` in a worker process while the block runs here; yields the function that waits for its
+    result. Where this run may not use worker processes (``local_workers`` gives one, or a plugin cannot be
+    sent), ``fn`` runs here instead, when its result is first asked for."""
+    snap = _picklable_registries() if compute.engine == "local" and local_workers(compute) > 1 else None
+    if snap is None:
+        yield functools.cache(lambda: fn(*args))
+        return
+    with _spawn_pool(1, 1, snap) as pool:
+        yield pool.submit(fn, *args).result
 
 
 def _picklable_registries() -> dict | None:
@@ -177,11 +195,10 @@ def local_workers(compute: ComputeConfig) -> int:
         return compute.workers
     if not _AUTO_WORKERS:
         return 1
-    if compute.device == "cpu":
-        return os.cpu_count() or 1
     from mosaic.devices import resolve_device
 
-    return (os.cpu_count() or 1) if compute.device == "auto" and resolve_device("auto").type == "cpu" else 1
+    on_cpu = compute.device == "cpu" or (compute.device == "auto" and resolve_device("auto").type == "cpu")
+    return (os.cpu_count() or 1) if on_cpu else 1
 
 
 def wants_gpu(compute: ComputeConfig) -> bool:

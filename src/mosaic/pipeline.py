@@ -7,12 +7,9 @@ This module only orchestrates: the configs are in ``mosaic.config``, the data in
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import sys
 import time
-from collections.abc import Iterator
-from concurrent.futures import Future
-from contextlib import contextmanager
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +21,7 @@ from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, load_dataset
 from mosaic.data.transforms import standardization_stats
-from mosaic.engines import make_engine, torch_threads, wants_gpu
+from mosaic.engines import in_background, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -246,15 +243,17 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     t = time.time()
     category = evaluate_category(cfg.out)  # alone: its probes use every core
     timing["category"] = time.time() - t
-    with _background_baseline(cfg if sinapov and cfg.dataset.layout == "features" else None) as pending:
+    # the baseline's SVMs in a second process while fetch and the report run here (all single-threaded)
+    with (in_background(cfg.compute, _sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
+          else nullcontext(list)) as baseline_rows:
         _log("evaluating fetch")
         t = time.time()
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
-        _write_report(cfg, category, fetch, pending.result if pending else lambda: [])  # waits for it last
+        _write_report(cfg, category, fetch, baseline_rows)  # waits for the baseline last
         timing["report"] = time.time() - t
-        baseline = pending.result() if pending else []
+        baseline = baseline_rows()
     tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
     write_text(Path(cfg.out) / "tables.md", tables)
     timing["total"] = time.time() - t0
@@ -283,20 +282,6 @@ def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], basel
         errors = screenshot(page, Path(cfg.out) / "report" / "screenshot.png")
         if errors:
             _log(f"report: the browser logged {errors}")
-
-
-@contextmanager
-def _background_baseline(cfg: RunConfig | None) -> Iterator[Future | None]:
-    """The Sinapov baseline in a second process while fetch and the report run here (single-threaded, as are
-    the baseline's SVMs: each has a core); ``None`` when there is none to run."""
-    if cfg is None:
-        yield None
-        return
-    from concurrent.futures import ProcessPoolExecutor
-
-    # spawn: a fresh interpreter, not a fork of this one with torch's thread pools already started
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        yield pool.submit(_sinapov_rows, cfg)
 
 
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:

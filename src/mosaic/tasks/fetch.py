@@ -33,26 +33,30 @@ class ObjectReps:
     _index: dict | None = field(default=None, init=False, repr=False, compare=False)
     _dense: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
-    def rows(self, obj: str) -> np.ndarray:
-        """The representations of ``obj`` (none: an empty array)."""
+    def index(self) -> dict[str, np.ndarray]:
+        """Object -> its rows, built once."""
         if self._index is None:
             idx: dict[str, list[int]] = {}
             for i, o in enumerate(np.asarray(self.objects).tolist()):
                 idx.setdefault(o, []).append(i)
             self._index = {o: np.asarray(v) for o, v in idx.items()}
-        ii = self._index.get(obj)
+        return self._index
+
+    def rows(self, obj: str) -> np.ndarray:
+        """The representations of ``obj`` (none: an empty array)."""
+        ii = self.index().get(obj)
         return self.reps[ii] if ii is not None else self.reps[:0]
 
     def dense(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
         """``(object -> index, (n_objects, max_trials, dim) representations padded with zeros, trials per object)``,
         built once: what scoring many commands at once gathers from."""
         if self._dense is None:
-            self.rows(str(self.objects[0]) if len(self.objects) else "")  # builds the index
-            names = list(self._index)
-            counts = np.array([len(self._index[o]) for o in names], dtype=np.int64)
+            index = self.index()
+            names = list(index)
+            counts = np.array([len(index[o]) for o in names], dtype=np.int64)
             padded = np.zeros((len(names), int(counts.max(initial=1)), self.reps.shape[1]), self.reps.dtype)
             for i, o in enumerate(names):
-                padded[i, :counts[i]] = self.reps[self._index[o]]
+                padded[i, :counts[i]] = self.reps[index[o]]
             self._dense = ({o: i for i, o in enumerate(names)}, padded, counts)
         return self._dense
 

@@ -234,7 +234,8 @@ def _bounded_yaml(path: Path, text: str):
         raise CommandError(f"{path}: refused: more than {MAX_COMMAND_NODES} YAML nodes once its aliases are "
                            "expanded (not a command file)")
     _duplicate_keys(path, root)
-    return yaml.load(text, Loader=_SAFE_LOADER)  # bounded now: aliases share their constructed objects
+    # bounded now: built from the nodes already composed (aliases share their constructed objects)
+    return yaml.constructor.SafeConstructor().construct_document(root)
 
 
 def _duplicate_keys(path: Path, root) -> None:
