@@ -144,7 +144,9 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
     assert saved["versions"]["mosaic"] == __version__
     assert saved["versions"]["torch"] == torch.__version__
     assert {"python", "numpy", "scikit-learn", "platform"} <= set(saved["versions"])
-    assert load_run_config(run.root) == cfg
+    # recorded with the layout's default input transforms written out: a later default cannot change its meaning
+    assert load_run_config(run.root) == dataclasses.replace(
+        cfg, dataset=dataclasses.replace(cfg.dataset, transforms={"color": "hellinger"}))
     assert run.methods() == ["mosaic"]
     spec = run.method_config("mosaic")
     assert spec["train"]["model"]["fusion"] == "attention" and spec["train"]["epochs"] == TRAIN.epochs
@@ -349,3 +351,20 @@ def test_not_a_run_directory(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
         evaluate_category(tmp_path)
     assert main(["evaluate", "fetch", "--run", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunConfig, tmp_path: Path) -> None:
+    """The run records the transforms it applied; an exported look model embeds the *raw* feature rows (its
+    colour histogram through Hellinger first) to the run's own representations."""
+    from mosaic.artifacts import UnitModel, export_model
+    from mosaic.data.layouts.features import load_behavior
+
+    assert load_run_config(run.root).dataset.transforms == {"color": "hellinger"}
+    info = json.loads(run.unit("mosaic", 0, "look").with_suffix(".json").read_text())
+    assert info["input_transforms"] == {"color": "hellinger"}
+    assert json.loads(run.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["input_transforms"] == {}
+    out = export_model(run.root, tmp_path / "model", fold=0)
+    unit = UnitModel(out / "look")
+    raw = load_behavior("look", cfg.dataset.root)
+    _, _, reps = run.load_unit("mosaic", 0, "look")
+    np.testing.assert_allclose(unit.embed_inputs(raw.modalities), reps, atol=1e-5)

@@ -56,6 +56,7 @@ class UnitModel:
         self.behavior = cfg["behavior"]
         self.modalities = list(cfg["modalities"])
         self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
+        self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
         self.stats = {m: Standardizer(np.asarray(s["mean"], np.float32), np.asarray(s["std"], np.float32))
                       for m, s in cfg["standardisation"].items()}
         model_cfg = from_dict(ModelConfig, cfg["model"], "model")
@@ -71,7 +72,7 @@ class UnitModel:
     def embed_inputs(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
         """``(n, text_dim)`` L2-normalised representations of model inputs ``{modality: (n, *input_shape)}``
         (feature vectors, preprocessed time series), standardised with the training statistics."""
-        from mosaic.data.transforms import apply_standardization
+        from mosaic.data.transforms import apply_input_transforms, apply_standardization
         from mosaic.training.trainer import embed
 
         missing = [m for m in self.modalities if m not in inputs]
@@ -83,6 +84,7 @@ class UnitModel:
             if a.shape[1:] != self.input_shapes[m]:
                 raise ValueError(f"{self.behavior}: {m} of shape {a.shape[1:]} per trial, the model takes "
                                  f"{self.input_shapes[m]}")
+        x, _ = apply_input_transforms(x, self.transforms)
         return embed(self.model, apply_standardization(x, self.stats))
 
 
@@ -259,6 +261,7 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                    "modality_kinds": {m: rs.modality_kind(m) for m in info["modalities"]} if rs is not None else {},
                    "frozen_encoders": _frozen_encoders(cfg, rs, b) if rs is not None else {},
                    "timing": timing, "text_encoder": text_info, "standardisation": info["standardisation"],
+                   "input_transforms": info.get("input_transforms", {}),
                    "training_objects": info["training_objects"], "train": spec["train"],
                    "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
         d = out / b

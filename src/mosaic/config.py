@@ -103,6 +103,9 @@ class DatasetConfig:
     antialias: bool = True  # low-pass before resampling recordings in time
     batch_size: int = 64  # frames per frozen-encoder batch (clips: a quarter of it)
     cache_dir: str | None = None  # frozen-feature cache (None: $MOSAIC_CACHE/features)
+    # modality -> per-row input transform before standardisation (mosaic.registry.INPUT_TRANSFORMS);
+    # None: the layout's default (features: CY101's colour histogram through "hellinger"), {}: none
+    transforms: dict[str, str] | None = None
 
 
 #: the engines ``ComputeConfig.engine`` takes
@@ -157,7 +160,8 @@ class RunConfig:
     @classmethod
     def paper(cls, out: str) -> RunConfig:
         """The paper's training and probe settings (and fetch scored without centring)."""
-        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper(), fetch_centre=False)
+        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper(), fetch_centre=False,
+                   dataset=DatasetConfig(transforms={}))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -249,6 +253,7 @@ def _check_run(cfg: RunConfig) -> None:
     if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
         raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
     _check_list("probes", cfg.probes, ["mlp", "linear"])
+    _check_transforms(cfg.dataset.transforms)
     for name in ("out", "text_cache", "dataset.root", "dataset.cache_dir"):
         obj, attr = (cfg.dataset, name[8:]) if name.startswith("dataset.") else (cfg, name)
         v = getattr(obj, attr)
@@ -256,6 +261,14 @@ def _check_run(cfg: RunConfig) -> None:
             raise ConfigError(f"{name} must be a path (a string), got {v!r:.40}")
         if isinstance(v, str) and "\0" in v:
             raise ConfigError(f"{name} contains a NUL character")
+
+
+def _check_transforms(transforms: Any) -> None:
+    """The shape of ``dataset.transforms``; its names are looked up in the registry when the data loads, before
+    anything is written."""
+    if transforms is not None and (not isinstance(transforms, dict) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in transforms.items())):
+        raise ConfigError(f"dataset.transforms must map modality names to transform names, got {transforms!r:.60}")
 
 
 def from_dict(cls: type, d: Any, where: str) -> Any:

@@ -19,7 +19,7 @@ from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, ge
 from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
-from mosaic.data.loading import dataset_catalog, load_dataset
+from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
 from mosaic.engines import in_background, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
@@ -76,7 +76,8 @@ def _resolved(cfg: RunConfig) -> RunConfig:
     ds = cfg.dataset
     root = str(resolve_data_dir(ds.root).resolve())
     cache = str(Path(ds.cache_dir).resolve()) if ds.cache_dir else None
-    return dataclasses.replace(cfg, dataset=dataclasses.replace(ds, root=root, cache_dir=cache))
+    return dataclasses.replace(cfg, dataset=dataclasses.replace(ds, root=root, cache_dir=cache,
+                                                                transforms=dataset_transforms(ds)))
 
 
 def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
@@ -94,6 +95,9 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost silently)."""
     parts = [f"{report.trials} trials kept", f"{len(report.dropped_rows)} rows dropped (malformed)",
              f"{report.nan_values_kept} NaN values repaired", f"{len(report.missing_trials)} trials missing"]
+    if report.transformed:
+        parts.append(f"{', '.join(f'{m} through {t}' for m, t in report.transformed.items())} "
+                     f"({report.transform_repairs} values repaired)")
     if cfg.dataset.layout == "features":
         from mosaic.data.check import manifest_issues
 
@@ -191,6 +195,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
             fit = [o for o in fold_of[(b, r.fold)].train if o not in set(r.holdout)]
             stats = standardization_stats(data[b].modalities, data[b].rows_of(fit))
             info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
+                    "input_transforms": dict(data[b].report.transformed),
                     "temperature": r.temperature, "modalities": data[b].modality_names,
                     "input_shapes": {m: list(a.shape[1:]) for m, a in data[b].modalities.items()},
                     "training_objects": fit,

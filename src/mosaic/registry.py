@@ -128,6 +128,14 @@ LOSSES: Registry = _builtin(Registry("loss"), {
     "multi-positive": "mosaic.models.losses:multi_positive_info_nce",
 })
 
+#: per-row input transforms, applied to a modality before training-fold standardisation (no statistics):
+#: ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it had to repair
+INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
+    "hellinger": "mosaic.data.transforms:hellinger",
+    "l1": "mosaic.data.transforms:l1_normalise",
+    "log1p": "mosaic.data.transforms:log1p_counts",
+})
+
 #: dataset layouts: a :class:`mosaic.data.loading.Layout` (``load(config, behaviors, catalog)`` and ``check``)
 LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
     "features": "mosaic.data.loading:FEATURES",

@@ -98,3 +98,59 @@ def test_real_hold_vibro_nan_row_is_repaired_with_the_training_mean(tmp_path: Pa
     st = Standardizer.fit(hold.modalities["vibro"][train_idx])
     np.testing.assert_allclose(st.mean, mean, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(out[otter] * st.std + st.mean, mean, rtol=1e-5, atol=1e-6)
+
+
+# --- input transforms (before standardisation, per row) --------------------------------------------------
+
+def test_hellinger_maps_counts_to_root_proportions_and_counts_repairs() -> None:
+    from mosaic.data.transforms import hellinger, l1_normalise
+
+    x = np.array([[9.0, 0.0, 16.0, 0.0], [1.0, -2147483519.0, 3.0, np.nan], [0.0, 0.0, 0.0, 0.0]])
+    h, repaired = hellinger(x)
+    assert repaired == 1  # the overflowed bin, set to 0
+    np.testing.assert_allclose(h[0], np.sqrt([9 / 25, 0, 16 / 25, 0]), rtol=1e-6)
+    np.testing.assert_allclose(h[1, :3], np.sqrt([0.25, 0.0, 0.75]), rtol=1e-6)
+    assert np.isnan(h[1, 3])  # NaN stays missing: standardisation repairs it with the training mean
+    np.testing.assert_array_equal(h[2], np.zeros(4))  # an empty histogram stays empty, not NaN
+    np.testing.assert_allclose((h[0] ** 2).sum(), 1.0, rtol=1e-6)
+    p, _ = l1_normalise(x[:1] * 7)  # proportions do not depend on the histogram's total
+    np.testing.assert_allclose(p, l1_normalise(x[:1])[0])
+
+
+def test_apply_input_transforms_skips_modalities_the_data_lacks() -> None:
+    from mosaic.data.transforms import apply_input_transforms
+
+    mods = {"color": np.array([[1.0, 3.0]]), "surf": np.array([[-1.0, 2.0]])}
+    out, repaired = apply_input_transforms(mods, {"color": "l1", "haptics": "hellinger"})
+    np.testing.assert_allclose(out["color"], [[0.25, 0.75]])
+    assert out["surf"] is mods["surf"] and repaired == {"color": 0}
+
+
+def test_real_look_color_goes_through_hellinger_and_its_overflowed_bin_is_counted(real_data: Path) -> None:
+    from mosaic.config import DatasetConfig
+    from mosaic.data.loading import dataset_transforms, load_dataset
+
+    cfg = DatasetConfig(root=str(real_data))
+    assert dataset_transforms(cfg) == {"color": "hellinger"}
+    look = load_dataset(cfg, ["look"], progress=False)["look"]
+    raw = load_behavior("look", real_data)
+    assert look.report.transformed == {"color": "hellinger"}
+    assert look.report.transform_repairs == 1  # smallstuffedanimal_moose_t2: one bin of -2147483519
+    moose = raw.keys().index(("smallstuffedanimal_moose", 2))
+    assert raw.modalities["color"][moose].min() < -2e9 and look.modalities["color"][moose].min() == 0.0
+    np.testing.assert_allclose((look.modalities["color"] ** 2).sum(1), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(look.modalities["surf"], raw.modalities["surf"])
+    none = load_dataset(DatasetConfig(root=str(real_data), transforms={}), ["look"], progress=False)["look"]
+    np.testing.assert_array_equal(none.modalities["color"], raw.modalities["color"])
+
+
+def test_unknown_input_transform_is_an_error_naming_the_known_ones(real_data: Path) -> None:
+    from mosaic.config import ConfigError, DatasetConfig, RunConfig
+    from mosaic.data.loading import load_dataset
+    from mosaic.registry import RegistryError
+
+    with pytest.raises(RegistryError, match="unknown input transform 'sqrtt'; known: hellinger"):
+        load_dataset(DatasetConfig(root=str(real_data), transforms={"color": "sqrtt"}), ["look"], progress=False)
+    with pytest.raises(ConfigError, match="dataset.transforms must map"):
+        RunConfig(out="x", dataset=DatasetConfig(transforms=["color"])).validate()
+    assert RunConfig.paper("x").dataset.transforms == {}  # the paper's recipe: raw features

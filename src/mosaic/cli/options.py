@@ -117,6 +117,7 @@ def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig
         overrides["train"] = dataclasses.asdict(TrainConfig.paper())
         overrides["probe"] = dataclasses.asdict(ProbeConfig.paper())
         overrides["fetch_centre"] = RunConfig.paper("").fetch_centre
+        overrides["dataset.transforms"] = RunConfig.paper("").dataset.transforms
     for dest, (paths, convert) in FLAGS.items():
         value = getattr(args, dest, None)
         if value is not None:

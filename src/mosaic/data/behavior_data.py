@@ -22,6 +22,8 @@ class BehaviorReport:
     dropped_rows: list[str] = field(default_factory=list)
     missing_trials: list[str] = field(default_factory=list)
     excluded_rows: list[str] = field(default_factory=list)
+    transformed: dict[str, str] = field(default_factory=dict)  # modality -> the input transform applied
+    transform_repairs: int = 0  # values the input transforms repaired (e.g. a negative histogram count -> 0)
 
     def to_json(self) -> dict:
         mods = {m: (s[0] if len(s) == 1 else s) for m, s in self.modalities.items()}
@@ -33,6 +35,8 @@ class BehaviorReport:
             "dropped_rows": list(self.dropped_rows),
             "missing_trials": list(self.missing_trials),
             "excluded_rows": list(self.excluded_rows),
+            "transformed": dict(self.transformed),
+            "transform_repairs": self.transform_repairs,
         }
 
 

@@ -48,7 +48,13 @@ def check_features(data: str | Path | None = None, behaviors: list[str] | None =
     exit code is 1 when a CY101 feature file is missing or differs from the manifest's sha256."""
     names = dict.fromkeys(check_behavior(b) for b in (behaviors or BEHAVIORS))
     root = resolve_data_dir(data)
-    out = {b: {**load_behavior(b, data).report.to_json(), **manifest_issues(root, b)} for b in names}
+    from mosaic.data.layouts.features import DEFAULT_TRANSFORMS
+    from mosaic.data.transforms import transform_dataset
+
+    out = {}
+    for b in names:  # the repairs the default input transforms make count too (an overflowed histogram bin)
+        bd = transform_dataset({b: load_behavior(b, data)}, DEFAULT_TRANSFORMS)[b]
+        out[b] = {**bd.report.to_json(), **manifest_issues(root, b)}
     bad = any(r["modality_files_missing"] or r["checksum_mismatch"] for r in out.values())
     return {"behaviors": out}, EXIT_UNUSABLE if bad else EXIT_OK
 
@@ -60,6 +66,10 @@ def format_check(result: dict) -> str:
         lines.append(f"{b} [{behavior_display(b)}]: {r['trials']} trials kept; modalities: {mods}")
         lines.append(f"  NaN values: {r['nan_values']} in the files, {r['nan_values_kept']} in kept trials "
                      "(repaired with the training-fold mean at use)")
+        if r.get("transformed"):
+            shown = ", ".join(f"{m} -> {t}" for m, t in r["transformed"].items())
+            lines.append(f"  input transforms: {shown}; values repaired: {r.get('transform_repairs', 0)} "
+                         "(negative counts set to 0)")
         for key, label in (("modality_files_missing", "modality files missing (in the CY101 manifest)"),
                            ("checksum_mismatch", "files differing from the CY101 manifest (sha256)"),
                            ("dropped_rows", "dropped rows (malformed)"),

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mosaic.catalog import Catalog
 from mosaic.config import ComputeConfig, DatasetConfig
 from mosaic.data.behavior_data import BehaviorData
+from mosaic.data.layouts.features import DEFAULT_TRANSFORMS as FEATURE_TRANSFORMS
 from mosaic.data.layouts.recordings import RecordingSet
+from mosaic.data.transforms import transform_dataset
 from mosaic.paths import DataMissingError, resolve_data_dir
 from mosaic.registry import LAYOUTS
 
@@ -25,12 +27,21 @@ Loader = Callable[[DatasetConfig, "list[str] | None", "Catalog | None", bool], d
 
 @dataclass(frozen=True)
 class Layout:
-    """How to load and check one layout; ``check(data) -> (report, exit code)``, ``format_check(report)``."""
+    """How to load and check one layout; ``check(data) -> (report, exit code)``, ``format_check(report)``;
+    ``default_transforms``: the input transforms its modalities get when the config names none."""
 
     name: str
     load: Loader
     check: Callable[[str | Path | None], tuple[dict, int]]
     format_check: Callable[[dict], str]
+    default_transforms: dict[str, str] = field(default_factory=dict)
+
+
+def dataset_transforms(config: DatasetConfig) -> dict[str, str]:
+    """The input transforms a dataset config applies: its own, or its layout's default when it names none."""
+    if config.transforms is not None:
+        return dict(config.transforms)
+    return dict(LAYOUTS.get(config.layout).default_transforms)
 
 
 def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, catalog: Catalog | None = None,
@@ -42,8 +53,10 @@ def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, cata
     """
     load = LAYOUTS.get(config.layout).load
     if compute is not None and "compute" in inspect.signature(load).parameters:
-        return load(config, behaviors, catalog, progress, compute=compute)
-    return load(config, behaviors, catalog, progress)
+        data = load(config, behaviors, catalog, progress, compute=compute)
+    else:
+        data = load(config, behaviors, catalog, progress)
+    return transform_dataset(data, dataset_transforms(config))
 
 
 def dataset_catalog(config: DatasetConfig) -> Catalog:
@@ -87,7 +100,8 @@ def _format_features(result: dict) -> str:
     return format_check(result)
 
 
-FEATURES = Layout("features", _load_features, _check_features, _format_features)
+FEATURES = Layout("features", _load_features, _check_features, _format_features,
+                  default_transforms=FEATURE_TRANSFORMS)
 
 
 # --- recordings (binary, native, raw) ------------------------------------------------------------------------

@@ -1,4 +1,12 @@
-"""Standardisation with training-fold statistics; NaN values are repaired with the training-fold mean."""
+"""Input transforms and standardisation with training-fold statistics; NaN values are repaired with the
+training-fold mean.
+
+Input transforms (``mosaic.registry.INPUT_TRANSFORMS``) act on each row alone, before standardisation, so they
+need no statistics and a saved model applies them to new trials as they were applied in training. They exist
+because standardising is the wrong geometry for some features: a colour histogram's raw bin counts depend on
+the object's size in the frame (CY101's rows sum to 1,300 .. 12,400 pixels) and a few large bins dominate, where
+the Hellinger map (proportions, then square roots) compares histograms by their shape.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +14,57 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def _counts(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """``x`` as float64 counts: negative values (an overflowed or corrupt bin) become 0 and are counted; NaN is
+    kept (standardisation repairs it with the training mean)."""
+    x = np.asarray(x, dtype=np.float64)
+    bad = np.isfinite(x) & (x < 0)
+    return np.where(bad, 0.0, x), int(bad.sum())
+
+
+def l1_normalise(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """Counts -> proportions along the last axis (rows of zeros stay zero); negative counts repaired to 0."""
+    c, repaired = _counts(x)
+    total = np.nansum(c, axis=-1, keepdims=True)
+    return (c / np.where(total > 0, total, 1.0)).astype(np.float32), repaired
+
+
+def hellinger(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """The Hellinger map of a histogram: square roots of its proportions (Euclidean distance between mapped rows
+    is the Hellinger distance between the histograms)."""
+    p, repaired = l1_normalise(x)
+    return np.sqrt(p), repaired
+
+
+def log1p_counts(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """``log(1 + count)``: compresses heavy-tailed counts without normalising them."""
+    c, repaired = _counts(x)
+    return np.log1p(c).astype(np.float32), repaired
+
+
+def apply_input_transforms(modalities: dict[str, np.ndarray], transforms: dict[str, str]
+                           ) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """``modalities`` with each named modality transformed (others as they are), and the values repaired per
+    transformed modality. A transform naming a modality the data lacks is skipped (a behavior without it)."""
+    from mosaic.registry import INPUT_TRANSFORMS
+
+    out, repaired = dict(modalities), {}
+    for m, name in transforms.items():
+        if m in modalities:
+            out[m], repaired[m] = INPUT_TRANSFORMS.get(name)(modalities[m])
+    return out, repaired
+
+
+def transform_dataset(data: dict, transforms: dict[str, str]) -> dict:
+    """Each behavior's ``BehaviorData`` with its modalities through ``transforms`` (in place, and returned), the
+    values they repaired counted in its report."""
+    for bd in data.values():
+        bd.modalities, repaired = apply_input_transforms(bd.modalities, transforms)
+        bd.report.transformed = {m: transforms[m] for m in repaired}
+        bd.report.transform_repairs = sum(repaired.values())
+    return data
 
 
 @dataclass
