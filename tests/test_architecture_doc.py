@@ -15,8 +15,8 @@ REGISTRIES = [v for v in vars(registry).values() if isinstance(v, registry.Regis
 
 
 def test_the_doc_has_an_example_per_extension_point() -> None:
-    assert len(BLOCKS) == 6
-    for name in ("FUSIONS", "FROZEN_ENCODERS", "LOSSES", "LAYOUTS", "TEXT_ENCODERS"):
+    assert len(BLOCKS) == 7
+    for name in ("FUSIONS", "FROZEN_ENCODERS", "LOSSES", "LAYOUTS", "TEXT_ENCODERS", "INPUT_TRANSFORMS"):
         assert any(f"{name}.register" in b for b in BLOCKS), name
 
 

@@ -37,3 +37,15 @@ def test_recipe_choices_come_from_the_registry(capsys: pytest.CaptureFixture) ->
 def test_text_encoder_path_flag() -> None:
     cfg = _cfg("--text-encoder", "sentence-transformers", "--text-encoder-path", "/m")
     assert (cfg.train.text_encoder, cfg.train.text_encoder_options) == ("sentence-transformers", {"path": "/m"})
+
+
+def test_transforms_flag_and_paper_raw_features(capsys: pytest.CaptureFixture) -> None:
+    assert _cfg().dataset.transforms is None  # the layout's default, written out when the run starts
+    assert _cfg("--paper").dataset.transforms == {}  # the paper's recipe sees the raw feature values
+    assert _cfg("--transforms", "color=l1, surf=log1p").dataset.transforms == {"color": "l1", "surf": "log1p"}
+    assert _cfg("--transforms", "none").dataset.transforms == {}
+    assert _cfg("--paper", "--transforms", "color=hellinger").dataset.transforms == {"color": "hellinger"}
+    for bad in ("color", "color=sqrtt", "=hellinger"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["train", "--out", "o", "--transforms", bad])
+        assert "expected MODALITY=TRANSFORM with a transform in hellinger" in capsys.readouterr().err

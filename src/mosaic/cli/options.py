@@ -13,13 +13,22 @@ from typing import Any
 
 from mosaic.catalog import parse_behaviors, parse_folds
 from mosaic.config import ENGINES, ProbeConfig, RunConfig, TrainConfig, check_device, load_config, with_overrides
-from mosaic.registry import DESCRIPTION_RECIPES, FROZEN_ENCODERS, FUSIONS, LAYOUTS, LOSSES, TEXT_ENCODERS
+from mosaic.registry import (
+    DESCRIPTION_RECIPES,
+    FROZEN_ENCODERS,
+    FUSIONS,
+    INPUT_TRANSFORMS,
+    LAYOUTS,
+    LOSSES,
+    TEXT_ENCODERS,
+)
 
 #: argparse destination -> the config fields it sets (and how its text becomes a value)
 FLAGS: dict[str, tuple[list[str], Any]] = {
     "data": (["dataset.root"], str),
     "dataset": (["dataset.layout"], str),
     "vision_encoder": (["dataset.vision_encoder"], str),
+    "transforms": (["dataset.transforms"], lambda v: v),  # parsed by parse_transforms already
     "audio_encoder": (["dataset.audio_encoder"], str),
     "fusion": (["fusions"], lambda f: [f]),
     "folds": (["folds"], parse_folds),
@@ -47,6 +56,20 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
 }
 
 
+def parse_transforms(spec: str) -> dict[str, str]:
+    """``"color=hellinger,surf=l1"`` -> ``{"color": "hellinger", "surf": "l1"}``; ``"none"`` -> ``{}``."""
+    if spec.strip() == "none":
+        return {}
+    out = {}
+    for item in filter(None, (x.strip() for x in spec.split(","))):
+        modality, sep, name = item.partition("=")
+        if not sep or not modality.strip() or name.strip() not in INPUT_TRANSFORMS:
+            raise argparse.ArgumentTypeError(
+                f"{item!r}: expected MODALITY=TRANSFORM with a transform in {', '.join(INPUT_TRANSFORMS.names())}")
+        out[modality.strip()] = name.strip()
+    return out
+
+
 def add_dataset_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     p.add_argument("--dataset", choices=LAYOUTS.names(),
@@ -55,6 +78,9 @@ def add_dataset_args(p: argparse.ArgumentParser) -> None:
                    help="frozen image encoder for raw layouts (default efficientnet-lite0)")
     p.add_argument("--audio-encoder", choices=FROZEN_ENCODERS.names(),
                    help="frozen audio encoder for raw layouts (default aisfx)")
+    p.add_argument("--transforms", type=parse_transforms, metavar="MOD=NAME,...|none",
+                   help="per-row input transforms before standardisation, e.g. color=hellinger (default: the "
+                        "layout's; features: color=hellinger; none: raw inputs)")
     p.add_argument("--haptic-encoder", help="trainable encoder of raw torques (default resnet18)")
     p.add_argument("--haptic-width", type=int, help="base channels of the haptic ResNet-18 (default 64)")
 
