@@ -91,6 +91,52 @@ def test_local_workers_run_calls_in_other_processes() -> None:
         assert make_engine(ComputeConfig(device="cpu")).workers == os.cpu_count()
 
 
+_PARENT = """
+import os, signal, sys, time
+from pathlib import Path
+from mosaic.config import ComputeConfig
+from mosaic.engines import in_background
+
+def report_and_sleep(path):
+    Path(path).write_text(str(os.getpid()))
+    time.sleep(600)  # a long call, as a training unit is
+
+if __name__ == "__main__":
+    pidfile = Path(sys.argv[1])
+    with in_background(ComputeConfig(device="cpu", workers=2), report_and_sleep, str(pidfile)):
+        while not pidfile.exists():
+            time.sleep(0.1)
+        os.kill(os.getpid(), signal.SIGKILL)  # killed as `kill -9` would: no cleanup runs here
+"""
+
+
+def test_workers_end_when_the_run_that_started_them_is_killed(tmp_path) -> None:
+    """A killed run leaves no worker computing on: each watches its parent (before, they kept the cores)."""
+    import subprocess
+    import time
+
+    script, pidfile = tmp_path / "parent.py", tmp_path / "worker.pid"
+    script.write_text(_PARENT)
+    proc = subprocess.run([sys.executable, str(script), str(pidfile)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr[-2000:]
+    worker = int(pidfile.read_text())
+    deadline = time.time() + 15
+    while time.time() < deadline and _alive(worker):
+        time.sleep(0.2)
+    assert not _alive(worker)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie (exited, not yet reaped by its new parent) counts as ended
+        return open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def test_in_background_runs_in_a_worker_only_where_workers_are_allowed() -> None:
     with in_background(ComputeConfig(device="cpu", workers=2), os.getpid) as pid:
         assert pid() != os.getpid()

@@ -17,6 +17,8 @@ from __future__ import annotations
 import functools
 import logging
 import os
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -80,7 +82,7 @@ def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
     import multiprocessing
 
     return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
-                               initargs=(threads, snap))
+                               initargs=(threads, snap, os.getpid()))
 
 
 @contextmanager
@@ -110,14 +112,26 @@ def _picklable_registries() -> dict | None:
     return snap
 
 
-def _start_worker(threads: int, snap: dict) -> None:
-    """A worker process: its torch threads, and the registries of the process that started it (plugins)."""
+def _start_worker(threads: int, snap: dict, parent: int | None = None) -> None:
+    """A worker process: its torch threads, the registries of the process that started it (plugins), and a
+    watch that ends it when that process is gone."""
     import torch
 
     from mosaic.registry import restore
 
     torch.set_num_threads(threads)
     restore(snap)
+    if parent is not None:
+        threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
+
+
+def _exit_with_parent(parent: int, every: float = 0.5) -> None:
+    """Exit as soon as ``parent`` is no longer this process's parent: a run killed with SIGTERM or SIGKILL (not
+    Ctrl-C, which reaches the whole process group) would otherwise leave its workers training on, holding the
+    cores, with nobody to save what they compute."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(1)
 
 
 class RayEngine:
