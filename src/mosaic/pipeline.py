@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -247,18 +248,17 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     t = time.time()
     category = evaluate_category(cfg.out)  # alone: its probes use every core
     timing["category"] = time.time() - t
-    # a second process runs the baseline's SVMs and draws the figures that need only the trained units, while
-    # fetch and the rest of the report run here (all single-threaded): both cores busy
-    with in_background(cfg.compute, _background_work, cfg,
-                       sinapov and cfg.dataset.layout == "features") as background:
+    # the baseline's SVMs in a second process while fetch and the report run here (all single-threaded)
+    with (in_background(cfg.compute, _sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
+          else nullcontext(list)) as baseline_rows:
         _log("evaluating fetch")
         t = time.time()
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
-        _write_report(cfg, category, fetch, background)  # waits for the second process last
+        _write_report(cfg, category, fetch, baseline_rows)  # waits for the baseline last
         timing["report"] = time.time() - t
-        baseline = background()["baseline"]
+        baseline = baseline_rows()
     tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
     write_text(Path(cfg.out) / "tables.md", tables)
     timing["total"] = time.time() - t0
@@ -269,9 +269,9 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     return {"category": category, "fetch": fetch, "baseline": baseline, "tables": tables}
 
 
-def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], background) -> None:
-    """The figures, then the HTML report (``background()`` gives the baseline's rows and the training figures,
-    asked for once the other figures are drawn) and its screenshot where a Chromium is installed."""
+def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], baseline) -> None:
+    """The figures, then the HTML report (``baseline()`` gives the baseline's rows, called once the figures are
+    drawn) and its screenshot where a Chromium is installed."""
     try:
         from mosaic.report.html import build_report
         from mosaic.report.plots import plot_results
@@ -279,7 +279,7 @@ def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], backg
         _log("matplotlib not importable: no figures or report written")
         return
     plot_results(category, fetch, Path(cfg.out))
-    page = build_report(cfg.out, baseline=lambda: background()["baseline"], drawn=lambda: background()["figures"])
+    page = build_report(cfg.out, baseline=baseline)
     _log(f"report: {page}")
     from mosaic.report.render import find_browser, screenshot
 
@@ -287,17 +287,6 @@ def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], backg
         errors = screenshot(page, Path(cfg.out) / "report" / "screenshot.png")
         if errors:
             _log(f"report: the browser logged {errors}")
-
-
-def _background_work(cfg: RunConfig, sinapov: bool) -> dict:
-    """What reproduce's second process does: the baseline's rows (``sinapov``), then the training figures (None
-    without matplotlib: the report is skipped then anyway)."""
-    try:
-        from mosaic.report.html import draw_training_figures
-    except ImportError:
-        draw_training_figures = None
-    return {"baseline": _sinapov_rows(cfg) if sinapov else [],
-            "figures": draw_training_figures(cfg.out) if draw_training_figures else None}
 
 
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:

@@ -102,51 +102,18 @@ class Figures:
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
-        self.items: list[tuple[str, str, str]] = []  # (section, name, caption); the PNG is folder / name.png
+        self.items: list[tuple[str, str, str]] = []  # (section, caption, data URI)
 
     def add(self, section: str, name: str, caption: str, fig) -> None:
         import matplotlib.pyplot as plt
 
-        save_figure(fig, self.folder / name)  # drawn once per format; the page embeds the same PNG
+        png = save_figure(fig, self.folder / name)[0]  # drawn once per format; the page embeds the same PNG
         plt.close(fig)
-        self.items.append((section, name, caption))
-
-    def add_drawn(self, items: list) -> None:
-        """Figures another process already saved here (``draw_training_figures``)."""
-        self.items += [tuple(x) for x in items]
+        self.items.append((section, caption, "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()))
 
     def html(self, section: str) -> str:
-        return "".join(f'<figure><img alt="{html.escape(c)}" src="{self._uri(n)}"><figcaption>{html.escape(c)}'
-                       "</figcaption></figure>" for s, n, c in self.items if s == section)
-
-    def _uri(self, name: str) -> str:
-        return "data:image/png;base64," + base64.b64encode((self.folder / f"{name}.png").read_bytes()).decode()
-
-
-def draw_training_figures(run_path: str | Path, latent_behavior: str = "push") -> dict:
-    """The figures that need only the trained units, saved under ``RUN/report/``: training curves and latent
-    maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` draws them in a
-    second process while fetch is scored, ``build_report`` here when nobody did."""
-    run = RunDir(run_path)
-    figs = Figures(run.root / "report")
-    methods = run.methods()
-    for m in methods:
-        figs.add("curves", f"curves_{m.replace('/', '_')}", f"Training curves, {m}", fig_curves(run, m))
-    latent_notes = []
-    units = run.trained_units(methods[0]) if methods else {}
-    fold0 = min(units) if units else None
-    behavior = latent_behavior if fold0 is not None and latent_behavior in units[fold0] else (
-        units[fold0][0] if fold0 is not None else None)
-    if behavior:
-        for kind in ("pca", "autoencoder"):
-            lm = latent_map(run, methods[0], behavior, fold0, kind)
-            acc = nearest_centroid_accuracy(lm)
-            latent_notes.append(f"{kind}: test objects nearest their category's training centroid in 2-D: "
-                                f"{acc * 100:.0f}% (chance {100 / len(load_catalog().categories):.0f}%)")
-            for color_by in LATENT_COLORS:
-                figs.add("latent", f"latent_{behavior}_{kind}_{color_by}", f"{behavior}, {kind}, by {color_by}",
-                         plot_latent(lm, color_by))
-    return {"figures": figs.items, "latent_notes": latent_notes}
+        return "".join(f'<figure><img alt="{html.escape(c)}" src="{uri}"><figcaption>{html.escape(c)}'
+                       "</figcaption></figure>" for s, c, uri in self.items if s == section)
 
 
 def fig_curves(run: RunDir, method: str):
@@ -287,12 +254,10 @@ img{max-width:100%}pre{background:#f7f7f7;padding:0.5em;font-size:11px;overflow-
 
 
 def build_report(run_path: str | Path, out: str | Path | None = None, latent_behavior: str = "push",
-                 baseline: Callable[[], list[dict]] | None = None,
-                 drawn: Callable[[], dict | None] | None = None) -> Path:
+                 baseline: Callable[[], list[dict]] | None = None) -> Path:
     """Write the report (default ``RUN/report.html``); returns its path. ``baseline``: gives the Sinapov
     baseline's rows, called once the figures are drawn (so a baseline still running elsewhere finishes
-    meanwhile); default: the rows saved under ``RUN/baselines``. ``drawn``: likewise gives what
-    ``draw_training_figures`` returned in another process (None: draw them here)."""
+    meanwhile); default: the rows saved under ``RUN/baselines``."""
     from mosaic.tasks.behaviors import behaviors_needed, evaluate_behaviors
 
     run = RunDir(run_path)
@@ -316,15 +281,26 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
             contrib = per_behavior_fetch(run, m, list(INTERACTIVE_BEHAVIORS))
             figs.add("fetch", f"fetch_behaviors_{m.replace('/', '_')}", f"Per-behavior fetch, {m}",
                      fig_contributions(contrib, fetch, m))
+    for m in methods:
+        figs.add("curves", f"curves_{m.replace('/', '_')}", f"Training curves, {m}", fig_curves(run, m))
+    latent_notes = []
+    units = run.trained_units(methods[0]) if methods else {}
+    fold0 = min(units) if units else None
+    behavior = latent_behavior if fold0 is not None and latent_behavior in units[fold0] else (
+        units[fold0][0] if fold0 is not None else None)
+    if behavior:
+        for kind in ("pca", "autoencoder"):
+            lm = latent_map(run, methods[0], behavior, fold0, kind)
+            acc = nearest_centroid_accuracy(lm)
+            latent_notes.append(f"{kind}: test objects nearest their category's training centroid in 2-D: "
+                                f"{acc * 100:.0f}% (chance {100 / len(load_catalog().categories):.0f}%)")
+            for color_by in LATENT_COLORS:
+                figs.add("latent", f"latent_{behavior}_{kind}_{color_by}", f"{behavior}, {kind}, by {color_by}",
+                         plot_latent(lm, color_by))
     selection = []
     if category and fetch:
         selection = evaluate_behaviors(run.root)
         figs.add("selection", "behavior_selection", "Accuracy vs behaviors performed", fig_selection(selection))
-    training = drawn() if drawn is not None else None
-    if training is None:
-        training = draw_training_figures(run.root, latent_behavior)
-    figs.add_drawn(training["figures"])
-    latent_notes = training["latent_notes"]
     if baseline is None:
         base_p = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
         baseline_rows = read_json(base_p) if base_p.exists() else []
