@@ -112,7 +112,7 @@ def _picklable_registries() -> dict | None:
     return snap
 
 
-def _start_worker(threads: int, snap: dict, parent: int | None = None) -> None:
+def _start_worker(threads: int, snap: dict, parent: int) -> None:
     """A worker process: its torch threads, the registries of the process that started it (plugins), and a
     watch that ends it when that process is gone."""
     import torch
@@ -121,8 +121,7 @@ def _start_worker(threads: int, snap: dict, parent: int | None = None) -> None:
 
     torch.set_num_threads(threads)
     restore(snap)
-    if parent is not None:
-        threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
 
 
 def _exit_with_parent(parent: int, every: float = 0.5) -> None:

@@ -14,8 +14,8 @@ from mosaic.paths import require_features_dir
 
 #: The input transforms of CY101 features (``DatasetConfig.transforms`` left at None): the colour feature is a
 #: 512-bin (8 x 8 x 8) pixel-count histogram whose total scales with the object's size in the frame, so it is
-#: compared by shape (Hellinger) rather than by standardised raw counts; look category recognition 57 -> 59-62
-#: (docs/results.md). The Sinapov 2014 baseline keeps the published recipe (raw counts, standardised).
+#: compared by shape (Hellinger) rather than by standardised raw counts: look category recognition about +2
+#: points over seeds (benchmarks/bench_look.py). The Sinapov 2014 baseline keeps its published recipe.
 DEFAULT_TRANSFORMS: dict[str, str] = {"color": "hellinger"}
 
 _ROW_NAME = re.compile(r"^(?P<object>.+)_t(?P<trial>\d+)$")
