@@ -39,8 +39,9 @@ class BatchedProbe(nn.Module):
 
     def forward(self, x: torch.Tensor, members: slice = slice(None)) -> torch.Tensor:
         """``x`` (E, B, in_dim) -> logits (E, B, n_classes), for the probes ``members`` (default all)."""
+        every = members == slice(None)  # indexing a parameter, even by ':', costs a zero-filled gradient copy
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(b[members], x, w[members])
+            x = torch.baddbmm(b, x, w) if every else torch.baddbmm(b[members], x, w[members])
             if i < len(self.weights) - 1:
                 x = F.relu(x)
         return x
