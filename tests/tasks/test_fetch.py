@@ -189,3 +189,25 @@ def test_scoring_all_commands_at_once_equals_one_by_one() -> None:
     for a, b in zip(at_once, one_by_one, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     assert any(len(t) == 3 for t in at_once) and any(len(t) == 2 for t in at_once)
+
+
+def test_scoring_with_each_commands_own_behaviors_equals_one_by_one() -> None:
+    """Behavior selection scores each command with its own best behaviors, in its own order: at once, the
+    same totals and the same draws as one command at a time."""
+    g = np.random.default_rng(11)
+    objects = [f"o{i}" for i in range(6)]
+    behaviors = {b: ObjectReps(np.array(names), g.normal(size=(len(names), 4)).astype(np.float32))
+                 for b, names in (("tap", [o for o in objects for _ in range(3)]),
+                                  ("push", [o for o in objects if o != "o2" for _ in range(2)]),
+                                  ("look", objects))}
+    commands = [Command(str(i), "q", list(g.choice(objects, size=3, replace=False)), [""] * 3) for i in range(20)]
+    chosen = [list(g.permutation(list(behaviors)))[:2] for _ in commands]
+    q = g.normal(size=(len(commands), 4))
+    at_once = score_commands(q, commands, behaviors, np.random.default_rng(4), chosen)
+    rng = np.random.default_rng(4)
+    for qi, c, ch, a in zip(q, commands, chosen, at_once, strict=True):
+        np.testing.assert_allclose(a, score_candidates(qi, c.candidates, {b: behaviors[b] for b in ch}, rng)[0],
+                                   rtol=1e-12, atol=1e-12)
+    assert len({tuple(c) for c in chosen}) > 1
+    with pytest.raises(ValueError, match="same number of behaviors"):
+        score_commands(q[:2], commands[:2], behaviors, rng, [["tap"], ["tap", "push"]])

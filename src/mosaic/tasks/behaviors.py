@@ -15,7 +15,7 @@ import numpy as np
 from mosaic.catalog import get_fold
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.category import combine_behaviors, load_predictions
-from mosaic.tasks.fetch import fold_reps, pick, run_commands, score_candidates
+from mosaic.tasks.fetch import fold_reps, pick, run_commands, score_commands
 from mosaic.text.encoders import load_text_encoder
 
 
@@ -67,12 +67,8 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
             rng = np.random.default_rng(seed + k)
             ranks = [_rank_for_command(qi, train) for qi in q]  # one ranking per command, cut at every n
             for n in range(1, len(reps) + 1):
-                ok = 0
-                for cmd, qi, ranked in zip(cmds, q, ranks, strict=True):
-                    chosen = ranked[:n]
-                    totals, _ = score_candidates(qi, cmd.candidates, {b: reps[b] for b in chosen}, rng)
-                    ok += pick(totals) == 0
-                hits.setdefault(n, []).append(ok / len(cmds))
+                totals = score_commands(q, cmds, reps, rng, [ranked[:n] for ranked in ranks])
+                hits.setdefault(n, []).append(sum(pick(t) == 0 for t in totals) / len(cmds))
         rows += [{"task": "fetch", "method": method, "commands": level, "behaviors": n,
                   "mean": round(float(np.mean(v) * 100), 2), "folds": [round(x * 100, 2) for x in v]}
                  for n, v in sorted(hits.items())]

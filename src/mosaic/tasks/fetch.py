@@ -97,30 +97,40 @@ def score_candidates(
 
 
 def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
-                   rng: np.random.Generator) -> list[np.ndarray]:
+                   rng: np.random.Generator, chosen: list[list[str]] | None = None) -> list[np.ndarray]:
     """``score_candidates``' totals for every command in turn, computed at once: the trials are drawn in the
-    same order (command, behavior, candidate) from ``rng``, so the draws are the same as calling it per command."""
+    same order (command, behavior, candidate) from ``rng``, so the draws are the same as calling it per command.
+    ``chosen``: per command, the behaviors (keys of ``behaviors``, as many for each) it is scored with, in that
+    order (default: all of them)."""
     if not commands:
         return []
-    n_cmd, n_cand = len(commands), max(len(c.candidates) for c in commands)
+    chosen = chosen if chosen is not None else [list(behaviors)] * len(commands)
+    n_beh = {len(c) for c in chosen}
+    if len(chosen) != len(commands) or len(n_beh) != 1:
+        raise ValueError("chosen must give every command the same number of behaviors")
+    n_cmd, n_b, n_cand = len(commands), n_beh.pop(), max(len(c.candidates) for c in commands)
     q = np.asarray(queries, np.float64)
     q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
-    dense = [r.dense() for r in behaviors.values()]
-    idx = np.full((n_cmd, len(dense), n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
+    names = list(dict.fromkeys(b for c in chosen for b in c))
+    dense = [behaviors[b].dense() for b in names]
+    which = np.array([[names.index(b) for b in c] for c in chosen], dtype=np.int64).reshape(n_cmd, n_b)
+    idx = np.full((n_cmd, n_b, n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
     for c, cmd in enumerate(commands):
-        for j, (index, _, _) in enumerate(dense):
-            idx[c, j, :len(cmd.candidates)] = [index.get(o, -1) for o in cmd.candidates]
-    counts = np.zeros(idx.shape, dtype=np.int64)
-    for j, (_, _, n) in enumerate(dense):
-        counts[:, j] = np.where(idx[:, j] >= 0, n[np.maximum(idx[:, j], 0)], 0)
+        for j, w in enumerate(which[c]):
+            idx[c, j, :len(cmd.candidates)] = [dense[w][0].get(o, -1) for o in cmd.candidates]
+    # trials per (command, behavior, candidate), looked up in every behavior's counts laid end to end
+    offsets = np.cumsum([0] + [len(n) for _, _, n in dense])[:-1]
+    all_counts = np.concatenate([n for _, _, n in dense])
+    counts = np.where(idx >= 0, all_counts[np.maximum(offsets[which][:, :, None] + idx, 0)], 0)
     draws = np.zeros(idx.shape, dtype=np.int64)
     has = counts > 0
     if has.any():
         draws[has] = rng.integers(0, counts[has])  # C order: command, behavior, candidate
-    sims = np.zeros((n_cmd, n_cand, len(dense)))
-    for j, (_, padded, _) in enumerate(dense):
-        chosen = padded[np.maximum(idx[:, j], 0), draws[:, j]]  # (n_cmd, n_cand, dim)
-        sims[:, :, j] = np.where(has[:, j], np.einsum("cnd,cd->cn", chosen.astype(np.float64), q), 0.0)
+    sims = np.zeros((n_cmd, n_cand, n_b))
+    for w, (_, padded, _) in enumerate(dense):
+        cs, js = np.nonzero(which == w)  # the (command, position) pairs scored with this behavior
+        picked = padded[np.maximum(idx[cs, js], 0), draws[cs, js]]  # (pairs, n_cand, dim)
+        sims[cs, :, js] = np.where(has[cs, js], np.einsum("pnd,pd->pn", picked.astype(np.float64), q[cs]), 0.0)
     return [sims[c, :len(cmd.candidates)].sum(1) for c, cmd in enumerate(commands)]
 
 
