@@ -102,3 +102,27 @@ def test_bad_selection_is_a_clear_error(real_data, tmp_path, capsys):
     assert rc == 2 and "unknown behavior 'jump'" in stderr
     rc, _, stderr = _run(capsys, "--data", str(real_data), "--out", str(tmp_path / "run"), "--folds", "7")
     assert rc == 2 and "fold 7 out of range" in stderr
+
+
+def test_a_new_run_directory_reads_finished_folds_from_the_cache_and_a_changed_file_misses_it(
+        real_data, tmp_path, monkeypatch, capsys):
+    """Every reproduce has a new run directory: the baseline's folds come from the user cache there, the same
+    rows as computed; a feature file with other content is another key, so the fold is refitted."""
+    import shutil
+
+    monkeypatch.setenv("MOSAIC_CACHE", str(tmp_path / "cache"))
+    root = tmp_path / "data"
+    shutil.copytree(real_data, root)
+    args = ("--data", str(root), "--folds", "2", "--behaviors", "tap", "--json")
+    rc, first, err = _run(capsys, "--out", str(tmp_path / "a"), *args)
+    assert rc == 0 and "fold 2: done" in err
+    assert len(list((tmp_path / "cache" / "baselines" / "sinapov2014").glob("*.json"))) == 1
+    rc, second, err = _run(capsys, "--out", str(tmp_path / "b"), *args)
+    assert rc == 0 and "fold 2: reused" in err and str(tmp_path / "cache") in err and "fold 2: done" not in err
+    assert json.loads(second) == json.loads(first)
+    assert (tmp_path / "b" / "folds" / "fold_2.json").exists()  # the run directory holds its folds as before
+    flow = root / "features" / "tap_flow.txt"
+    lines = flow.read_text().splitlines()
+    flow.write_text("\n".join(lines[:-1]) + "\n")  # one trial fewer: another content, another key
+    rc, _, err = _run(capsys, "--out", str(tmp_path / "c"), *args)
+    assert rc == 0 and "fold 2: done" in err

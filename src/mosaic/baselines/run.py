@@ -3,13 +3,21 @@
 The run directory follows MOSAIC's conventions (``mosaic.rundir``): ``config.json`` (settings and versions),
 ``results/{category,contexts}.{json,csv}`` and ``tables.md``, plus ``folds/fold_<k>.json`` (one per finished
 fold, reused when the configuration matches); every file is written atomically.
+
+A finished fold is also kept in the user cache (``$MOSAIC_CACHE/baselines/sinapov2014/``), keyed by the content
+of the feature files, the fold's objects, the settings and this baseline's own source and library versions: a
+later run on the same data (a new run directory, e.g. every ``reproduce``) reads it instead of refitting its
+1,200 SVMs, and any change to what the result depends on misses the cache.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable
 from pathlib import Path
 
+from mosaic.paths import user_cache_dir
 from mosaic.rundir import RunDir, versions
 
 SCHEMA = 1
@@ -23,13 +31,36 @@ def _fingerprint(features_dir: Path, behaviors: list[str], config: dict) -> dict
             "data": str(features_dir.resolve()), "files": files}
 
 
-def _load_fold(path: Path, key: dict):
+def _cache_key(features_dir: Path, behaviors: list[str], config: dict) -> dict:
+    """What every fold's cached result depends on, besides its objects: the feature files' content, the
+    settings, this baseline's source and the libraries that fit it."""
+    import numpy
+    import sklearn
+
+    from mosaic.baselines import sinapov
+    from mosaic.data.fingerprint import _sha256
+
+    return {"schema": SCHEMA, "config": config, "behaviors": behaviors,
+            "files": {p.name: _sha256(p) for p in sorted(features_dir.glob("*.txt"))
+                      if any(p.name.startswith(f"{b}_") for b in behaviors)},
+            "code": _sha256(Path(sinapov.__file__)), "versions": [numpy.__version__, sklearn.__version__]}
+
+
+def _cache_path(key: dict, fold, labels: dict[str, str]) -> Path:
+    """Where the user cache keeps one fold's result: named by a hash of the key and the fold's labelled objects."""
+    doc = {**key, **{part: {o: labels[o] for o in sorted(getattr(fold, part))} for part in ("train", "test")}}
+    digest = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:32]
+    return user_cache_dir() / "baselines" / "sinapov2014" / f"{digest}.json"
+
+
+def _load_fold(path: Path, key: dict | None):
+    """A saved fold result, or None where it is missing, unreadable or (``key``) saved for another key."""
     from mosaic.baselines.sinapov import FoldResult
     from mosaic.io import read_json
 
     try:
         doc = read_json(path)
-        return FoldResult.from_json(doc["result"]) if doc.get("key") == key else None
+        return FoldResult.from_json(doc["result"]) if key is None or doc.get("key") == key else None
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
@@ -106,20 +137,29 @@ def run_sinapov2014(
     catalog = load_catalog()
     all_folds = make_folds(catalog)
     labels = {o: catalog.category_of(o) for o in catalog.names}
-    loaded = None
+    loaded = cache_key = None
     results = []
     for k in fold_ids:
         path = out / "folds" / f"fold_{k}.json"
+        fold = all_folds[k]
         result = _load_fold(path, key)
         if result is not None:
             say(f"fold {k}: reused {path}")
+            results.append(result)
+            continue
+        if cache_key is None:
+            cache_key = _cache_key(features_dir, names, config.to_json())
+        cached = _cache_path(cache_key, fold, labels)
+        result = _load_fold(cached, None)
+        if result is not None:
+            say(f"fold {k}: reused {cached}")
         else:
             if loaded is None:
                 loaded = load_features(features_dir.parent, names, catalog)
-            fold = all_folds[k]
             result = run_fold(loaded, fold.train, fold.test, labels, config, k, combine, say)
-            write_json(path, {"key": key, "result": result.to_json()})
+            write_json(cached, {"result": result.to_json()})
             say(f"fold {k}: done")
+        write_json(path, {"key": key, "result": result.to_json()})
         results.append(result)
     category, contexts = category_rows(results), context_rows(results)
     run.write_rows("category", category)
