@@ -13,7 +13,7 @@ import ray
 import ray.cloudpickle
 
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, auto_workers, in_background, make_engine, require_ray
+from mosaic.engines import LocalEngine, RayEngine, auto_workers, background, make_engine, require_ray
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -95,7 +95,7 @@ _PARENT = """
 import os, signal, sys, time
 from pathlib import Path
 from mosaic.config import ComputeConfig
-from mosaic.engines import in_background
+from mosaic.engines import background
 
 def report_and_sleep(path):
     Path(path).write_text(str(os.getpid()))
@@ -103,7 +103,8 @@ def report_and_sleep(path):
 
 if __name__ == "__main__":
     pidfile = Path(sys.argv[1])
-    with in_background(ComputeConfig(device="cpu", workers=2), report_and_sleep, str(pidfile)):
+    with background(ComputeConfig(device="cpu", workers=2)) as submit:
+        submit(report_and_sleep, str(pidfile))
         while not pidfile.exists():
             time.sleep(0.1)
         os.kill(os.getpid(), signal.SIGKILL)  # killed as `kill -9` would: no cleanup runs here
@@ -137,11 +138,19 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_in_background_runs_in_a_worker_only_where_workers_are_allowed() -> None:
-    with in_background(ComputeConfig(device="cpu", workers=2), os.getpid) as pid:
-        assert pid() != os.getpid()
-    with in_background(ComputeConfig(device="cpu"), os.getpid) as pid:  # a script: no worker, run here on demand
-        assert pid() == os.getpid() and pid() == os.getpid()
+def test_background_runs_in_a_worker_only_where_workers_are_allowed() -> None:
+    import time
+
+    with background(ComputeConfig(device="cpu", workers=2)) as submit:
+        first, second = submit(os.getpid), submit(os.getpid)  # one worker: both calls run in it, in turn
+        assert first() != os.getpid() and second() == first()
+        slow = submit(time.sleep, 1.0)
+        assert not slow.done() and slow() is None and slow.done()
+    calls = []
+    with background(ComputeConfig(device="cpu")) as submit:  # a script: no worker, each runs here on demand
+        pid = submit(lambda: calls.append(1) or os.getpid())
+        assert calls == [] and not pid.done()
+        assert pid() == os.getpid() and pid() == os.getpid() and calls == [1] and pid.done()
 
 
 def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> None:

@@ -85,17 +85,42 @@ def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
                                initargs=(threads, snap, os.getpid()))
 
 
+class Pending:
+    """A result that may still be on its way: call it to wait for it; ``done()`` says whether it is there."""
+
+    def __init__(self, wait: Callable[[], Any], done: Callable[[], bool]) -> None:
+        self._wait, self.done = wait, done
+
+    def __call__(self) -> Any:
+        return self._wait()
+
+    @classmethod
+    def ready(cls, value: Any) -> Pending:
+        return cls(lambda: value, lambda: True)
+
+    @classmethod
+    def lazy(cls, fn: Callable, *args: Any) -> Pending:
+        """``fn(*args)`` run here when first asked for, once."""
+        result = functools.cache(lambda: fn(*args))
+        return cls(result, lambda: result.cache_info().currsize > 0)
+
+
 @contextmanager
-def in_background(compute: ComputeConfig, fn: Callable, *args: Any) -> Iterator[Callable[[], Any]]:
-    """``fn(*args)`` in a worker process while the block runs here; yields the function that waits for its
+def background(compute: ComputeConfig) -> Iterator[Callable[..., Pending]]:
+    """A second process for work that runs while the block goes on here: yields ``submit(fn, *args)``, which
+    queues ``fn(*args)`` in that one worker (calls run in the order submitted) and returns its ``Pending``
     result. Where this run may not use worker processes (``local_workers`` gives one, or a plugin cannot be
-    sent), ``fn`` runs here instead, when its result is first asked for."""
+    sent), each ``fn`` runs here instead, when its result is first asked for."""
     snap = _picklable_registries() if compute.engine == "local" and local_workers(compute) > 1 else None
     if snap is None:
-        yield functools.cache(lambda: fn(*args))
+        yield Pending.lazy
         return
     with _spawn_pool(1, 1, snap) as pool:
-        yield pool.submit(fn, *args).result
+        def submit(fn: Callable, *args: Any) -> Pending:
+            future = pool.submit(fn, *args)
+            return Pending(future.result, future.done)
+
+        yield submit
 
 
 def _picklable_registries() -> dict | None:

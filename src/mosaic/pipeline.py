@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from contextlib import nullcontext
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
-from mosaic.engines import in_background, make_engine, torch_threads, wants_gpu
+from mosaic.engines import Pending, background, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -248,15 +248,17 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     t = time.time()
     category = evaluate_category(cfg.out)  # alone: its probes use every core
     timing["category"] = time.time() - t
-    # the baseline's SVMs in a second process while fetch and the report run here (all single-threaded)
-    with (in_background(cfg.compute, _sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
-          else nullcontext(list)) as baseline_rows:
+    # a second process runs the baseline's SVMs while fetch is scored here; if it is done by then (its folds come
+    # from the cache after the first run), it draws the report's training figures while this one draws the rest
+    with background(cfg.compute) as submit:
+        baseline_rows = (submit(_sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
+                         else Pending.ready([]))
         _log("evaluating fetch")
         t = time.time()
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
-        _write_report(cfg, category, fetch, baseline_rows)  # waits for the baseline last
+        _write_report(cfg, baseline_rows, submit(_training_figures, cfg.out) if baseline_rows.done() else None)
         timing["report"] = time.time() - t
         baseline = baseline_rows()
     tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
@@ -269,17 +271,18 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     return {"category": category, "fetch": fetch, "baseline": baseline, "tables": tables}
 
 
-def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], baseline) -> None:
-    """The figures, then the HTML report (``baseline()`` gives the baseline's rows, called once the figures are
-    drawn) and its screenshot where a Chromium is installed."""
+def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
+                  training_figures: Callable[[], dict | None] | None = None) -> None:
+    """The HTML report from the results saved in the run (its figures, ``RUN/category.png`` and ``fetch.png``
+    among them), and its screenshot where a Chromium is installed. ``baseline()`` and ``training_figures()`` (see
+    ``_training_figures``; None: drawn here) are asked for once the other figures are drawn: work still running
+    in another process finishes meanwhile."""
     try:
         from mosaic.report.html import build_report
-        from mosaic.report.plots import plot_results
     except ImportError:  # matplotlib is a dependency; a broken install only loses the figures
         _log("matplotlib not importable: no figures or report written")
         return
-    plot_results(category, fetch, Path(cfg.out))
-    page = build_report(cfg.out, baseline=baseline)
+    page = build_report(cfg.out, baseline=baseline, drawn=training_figures)
     _log(f"report: {page}")
     from mosaic.report.render import find_browser, screenshot
 
@@ -289,8 +292,18 @@ def _write_report(cfg: RunConfig, category: list[dict], fetch: list[dict], basel
             _log(f"report: the browser logged {errors}")
 
 
+def _training_figures(out: str) -> dict | None:
+    """The report's figures that need only the trained units (``draw_training_figures``), drawn wherever this
+    runs; None without matplotlib (the report is skipped then anyway)."""
+    try:
+        from mosaic.report.html import draw_training_figures
+    except ImportError:
+        return None
+    return draw_training_figures(out)
+
+
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:
-    """The reproduced Sinapov 2014 baseline's behavior rows, cached in the run directory."""
+    """The reproduced Sinapov 2014 baseline's behavior rows (its folds saved in the run and the user cache)."""
     from mosaic.baselines.run import run_sinapov2014
 
     _log("running the Sinapov 2014 baseline")

@@ -57,6 +57,8 @@ def test_report_embeds_every_figure_and_the_papers_columns(run: Path) -> None:
     assert all(src.startswith("data:image/png;base64,") and len(src) > 2000 for src in page.images)
     assert all(p.with_suffix(".svg").exists() for p in pngs)
     assert page.scripts == 0  # self-contained: no script, no external stylesheet
+    for name in ("category", "fetch"):  # the headline figures beside tables.md are the report's own
+        assert (run / f"{name}.png").read_bytes() == (run / "report" / f"{name}.png").read_bytes()
     for col in ("Sinapov 2014 (paper)", "Tatiya 2019 (paper)", "mosaic (paper)", "mosaic (ours)", "chance",
                 "interactive mosaic (paper)", "interactive mosaic (ours)"):
         assert col in page.headers, col
@@ -111,3 +113,26 @@ def test_behavior_selection_adds_by_training_accuracy(run: Path) -> None:
                                                                                           "mean": 100}]) == 2
     rows = rd.read_rows("behaviors")
     assert {r["task"] for r in rows} == {"category", "fetch"}
+
+
+def test_training_figures_drawn_in_another_process_give_the_same_page(run: Path, tmp_path: Path) -> None:
+    """reproduce draws the curves and latent maps in its second process while fetch runs; the page it then
+    writes is the page drawn in one process, figure for figure."""
+    import shutil
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from mosaic.report.html import build_report, draw_training_figures
+
+    here, there = tmp_path / "a" / "run", tmp_path / "b" / "run"
+    for d in (here, there):
+        shutil.copytree(run, d)
+        shutil.rmtree(d / "report")
+    build_report(here)
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        drawn = pool.submit(draw_training_figures, there).result()
+    assert {s for s, _, _ in drawn["figures"]} == {"curves", "latent"} and len(drawn["latent_notes"]) == 2
+    build_report(there, drawn=lambda: drawn)
+    strip = lambda p: (p / "report.html").read_text().replace(str(p), "RUN")  # noqa: E731 (the page names its run)
+    assert strip(here) == strip(there)
+    assert sorted(p.name for p in (here / "report").iterdir()) == sorted(p.name for p in (there / "report").iterdir())

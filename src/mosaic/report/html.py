@@ -3,7 +3,8 @@
 It holds the run's config and versions; Table I and II with 95% intervals over folds (and the paper's numbers
 beside ours when the run is on the real CY101 features, the only data they are comparable with); training
 curves; confusion matrices; fetch per level with what each behavior alone achieves; latent maps; behavior
-selection curves. Every figure is also written as PNG and SVG under ``RUN/report/``.
+selection curves. Every figure is also written as PNG and SVG under ``RUN/report/``, and the category and
+fetch figures as ``RUN/category.png`` and ``RUN/fetch.png``.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,7 +20,7 @@ import numpy as np
 
 from mosaic.baselines.published import FETCH_LEVELS, published_category, published_fetch
 from mosaic.catalog import INTERACTIVE_BEHAVIORS, behavior_display, load_catalog
-from mosaic.io import read_json, write_text
+from mosaic.io import atomic_path, read_json, write_text
 from mosaic.report.latent import latent_map, nearest_centroid_accuracy, plot_latent, save_figure
 from mosaic.report.plots import chance, fig_category, fig_fetch, pyplot, samples
 from mosaic.report.tables import TABLE_I_ORDER
@@ -102,18 +104,56 @@ class Figures:
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
-        self.items: list[tuple[str, str, str]] = []  # (section, caption, data URI)
+        self.items: list[tuple[str, str, str]] = []  # (section, name, caption); the PNG is folder / name.png
 
     def add(self, section: str, name: str, caption: str, fig) -> None:
         import matplotlib.pyplot as plt
 
-        png = save_figure(fig, self.folder / name)[0]  # drawn once per format; the page embeds the same PNG
+        save_figure(fig, self.folder / name)  # drawn once per format; the page embeds the same PNG
         plt.close(fig)
-        self.items.append((section, caption, "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()))
+        self.items.append((section, name, caption))
+
+    def add_drawn(self, items: list) -> None:
+        """Figures another process already saved here (``draw_training_figures``)."""
+        self.items += [tuple(x) for x in items]
+
+    def copy_png(self, name: str, to: Path) -> None:
+        """A saved figure's PNG copied to ``to`` (atomically): the same picture without drawing it again."""
+        with atomic_path(to) as tmp:
+            shutil.copyfile(self.folder / f"{name}.png", tmp)
 
     def html(self, section: str) -> str:
-        return "".join(f'<figure><img alt="{html.escape(c)}" src="{uri}"><figcaption>{html.escape(c)}'
-                       "</figcaption></figure>" for s, c, uri in self.items if s == section)
+        return "".join(f'<figure><img alt="{html.escape(c)}" src="{self._uri(n)}"><figcaption>{html.escape(c)}'
+                       "</figcaption></figure>" for s, n, c in self.items if s == section)
+
+    def _uri(self, name: str) -> str:
+        return "data:image/png;base64," + base64.b64encode((self.folder / f"{name}.png").read_bytes()).decode()
+
+
+def draw_training_figures(run_path: str | Path, latent_behavior: str = "push") -> dict:
+    """The figures that need only the trained units, saved under ``RUN/report/``: training curves and latent
+    maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` draws them in a
+    second process while fetch is scored, ``build_report`` here when nobody did."""
+    run = RunDir(run_path)
+    figs = Figures(run.root / "report")
+    methods = run.methods()
+    for m in methods:
+        figs.add("curves", f"curves_{m.replace('/', '_')}", f"Training curves, {m}", fig_curves(run, m))
+    latent_notes = []
+    units = run.trained_units(methods[0]) if methods else {}
+    fold0 = min(units) if units else None
+    behavior = latent_behavior if fold0 is not None and latent_behavior in units[fold0] else (
+        units[fold0][0] if fold0 is not None else None)
+    if behavior:
+        for kind in ("pca", "autoencoder"):
+            lm = latent_map(run, methods[0], behavior, fold0, kind)
+            acc = nearest_centroid_accuracy(lm)
+            latent_notes.append(f"{kind}: test objects nearest their category's training centroid in 2-D: "
+                                f"{acc * 100:.0f}% (chance {100 / len(load_catalog().categories):.0f}%)")
+            for color_by in LATENT_COLORS:
+                figs.add("latent", f"latent_{behavior}_{kind}_{color_by}", f"{behavior}, {kind}, by {color_by}",
+                         plot_latent(lm, color_by))
+    return {"figures": figs.items, "latent_notes": latent_notes}
 
 
 def fig_curves(run: RunDir, method: str):
@@ -254,10 +294,12 @@ img{max-width:100%}pre{background:#f7f7f7;padding:0.5em;font-size:11px;overflow-
 
 
 def build_report(run_path: str | Path, out: str | Path | None = None, latent_behavior: str = "push",
-                 baseline: Callable[[], list[dict]] | None = None) -> Path:
+                 baseline: Callable[[], list[dict]] | None = None,
+                 drawn: Callable[[], dict | None] | None = None) -> Path:
     """Write the report (default ``RUN/report.html``); returns its path. ``baseline``: gives the Sinapov
     baseline's rows, called once the figures are drawn (so a baseline still running elsewhere finishes
-    meanwhile); default: the rows saved under ``RUN/baselines``."""
+    meanwhile); default: the rows saved under ``RUN/baselines``. ``drawn``: likewise gives what
+    ``draw_training_figures`` returned in another process (None: draw them here)."""
     from mosaic.tasks.behaviors import behaviors_needed, evaluate_behaviors
 
     run = RunDir(run_path)
@@ -272,35 +314,26 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     if category:
         figs.add("category", "category", "Category recognition per behavior (MLP probe), 95% intervals",
                  fig_category(category))
+        figs.copy_png("category", run.root / "category.png")  # the headline figures, beside tables.md
         for m in methods:
             figs.add("confusion", f"confusion_{m.replace('/', '_')}", f"Confusion matrices, {m}",
                      fig_confusion(run, m))
     if fetch:
         figs.add("fetch", "fetch", "Fetch object per level; dashed: chance (1 / (1 + distractors))", fig_fetch(fetch))
+        figs.copy_png("fetch", run.root / "fetch.png")
         for m in methods:
             contrib = per_behavior_fetch(run, m, list(INTERACTIVE_BEHAVIORS))
             figs.add("fetch", f"fetch_behaviors_{m.replace('/', '_')}", f"Per-behavior fetch, {m}",
                      fig_contributions(contrib, fetch, m))
-    for m in methods:
-        figs.add("curves", f"curves_{m.replace('/', '_')}", f"Training curves, {m}", fig_curves(run, m))
-    latent_notes = []
-    units = run.trained_units(methods[0]) if methods else {}
-    fold0 = min(units) if units else None
-    behavior = latent_behavior if fold0 is not None and latent_behavior in units[fold0] else (
-        units[fold0][0] if fold0 is not None else None)
-    if behavior:
-        for kind in ("pca", "autoencoder"):
-            lm = latent_map(run, methods[0], behavior, fold0, kind)
-            acc = nearest_centroid_accuracy(lm)
-            latent_notes.append(f"{kind}: test objects nearest their category's training centroid in 2-D: "
-                                f"{acc * 100:.0f}% (chance {100 / len(load_catalog().categories):.0f}%)")
-            for color_by in LATENT_COLORS:
-                figs.add("latent", f"latent_{behavior}_{kind}_{color_by}", f"{behavior}, {kind}, by {color_by}",
-                         plot_latent(lm, color_by))
     selection = []
     if category and fetch:
         selection = evaluate_behaviors(run.root)
         figs.add("selection", "behavior_selection", "Accuracy vs behaviors performed", fig_selection(selection))
+    training = drawn() if drawn is not None else None
+    if training is None:
+        training = draw_training_figures(run.root, latent_behavior)
+    figs.add_drawn(training["figures"])
+    latent_notes = training["latent_notes"]
     if baseline is None:
         base_p = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
         baseline_rows = read_json(base_p) if base_p.exists() else []

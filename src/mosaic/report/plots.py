@@ -3,13 +3,10 @@ over folds (fetch: over folds x command seeds) and each level's chance. The repo
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from mosaic.baselines.published import FETCH_LEVELS
 from mosaic.catalog import behavior_display
-from mosaic.io import atomic_path
 from mosaic.report.tables import TABLE_I_ORDER
 from mosaic.tasks.fetch import interval95
 
@@ -77,18 +74,3 @@ def fig_fetch(fetch: list[dict]):
     ax.legend(frameon=False, fontsize=7, ncol=min(len(keys), 4))
     fig.tight_layout()
     return fig
-
-
-def plot_results(category: list[dict], fetch: list[dict], out: Path, probe: str = "mlp") -> list[Path]:
-    """``out/category.png`` and ``out/fetch.png``."""
-    plt = pyplot()
-    written = []
-    for rows, name, make in ((category, "category.png", lambda: fig_category(category, probe)),
-                             (fetch, "fetch.png", lambda: fig_fetch(fetch))):
-        if rows:
-            fig = make()
-            with atomic_path(out / name) as tmp:
-                fig.savefig(tmp, format="png", dpi=110)
-            plt.close(fig)
-            written.append(out / name)
-    return written
