@@ -1,8 +1,9 @@
 """Wall time of the whole ``mosaic reproduce`` on the real CY101 features (2-core CPU target: < 5 min).
 
-Runs twice in fresh run directories: once with an empty text-embedding cache (cold: every description is
-embedded) and once with the cache filled by the first run (warm). Prints each phase's seconds, the peak
-resident memory of the reproduce process, and the tables of the last run.
+Runs twice in fresh run directories: once with an empty user cache (cold: every description is embedded, the
+baseline's SVMs are fitted) and once with the cache filled by the first run (warm: text embeddings and the
+baseline's folds are read). Prints each phase's seconds, the peak resident memory of the reproduce process,
+and the tables of the last run.
 
     python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold]
 """
