@@ -279,8 +279,8 @@ def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
     in another process finishes meanwhile."""
     try:
         from mosaic.report.html import build_report
-    except ImportError:  # matplotlib is a dependency; a broken install only loses the figures
-        _log("matplotlib not importable: no figures or report written")
+    except ImportError as e:  # matplotlib is a dependency; a broken install (or one replaced mid-run) only loses
+        _log(f"no figures or report written: {e}")  # the figures, and says which import failed
         return
     page = build_report(cfg.out, baseline=baseline, drawn=training_figures)
     _log(f"report: {page}")
