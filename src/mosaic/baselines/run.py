@@ -38,11 +38,12 @@ def _cache_key(features_dir: Path, behaviors: list[str], config: dict) -> dict:
     import sklearn
 
     from mosaic.baselines import sinapov
-    from mosaic.data.fingerprint import _sha256
+    from mosaic.config import DatasetConfig
+    from mosaic.data.fingerprint import _sha256, fingerprint
 
+    files = fingerprint(DatasetConfig(layout="features", root=str(features_dir.parent)), behaviors)
     return {"schema": SCHEMA, "config": config, "behaviors": behaviors,
-            "files": {p.name: _sha256(p) for p in sorted(features_dir.glob("*.txt"))
-                      if any(p.name.startswith(f"{b}_") for b in behaviors)},
+            "files": {rel: f["sha256"] for rel, f in files.items()},
             "code": _sha256(Path(sinapov.__file__)), "versions": [numpy.__version__, sklearn.__version__]}
 
 

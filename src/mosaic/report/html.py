@@ -132,8 +132,8 @@ class Figures:
 
 def draw_training_figures(run_path: str | Path, latent_behavior: str = "push") -> dict:
     """The figures that need only the trained units, saved under ``RUN/report/``: training curves and latent
-    maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` draws them in a
-    second process while fetch is scored, ``build_report`` here when nobody did."""
+    maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` has its second
+    process draw them while ``build_report`` draws the other figures, ``build_report`` draws them when nobody did."""
     run = RunDir(run_path)
     figs = Figures(run.root / "report")
     methods = run.methods()

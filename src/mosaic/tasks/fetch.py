@@ -111,9 +111,9 @@ def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict
     n_cmd, n_b, n_cand = len(commands), n_beh.pop(), max(len(c.candidates) for c in commands)
     q = np.asarray(queries, np.float64)
     q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
-    names = list(dict.fromkeys(b for c in chosen for b in c))
-    dense = [behaviors[b].dense() for b in names]
-    which = np.array([[names.index(b) for b in c] for c in chosen], dtype=np.int64).reshape(n_cmd, n_b)
+    position = {b: i for i, b in enumerate(dict.fromkeys(b for c in chosen for b in c))}
+    dense = [behaviors[b].dense() for b in position]
+    which = np.array([[position[b] for b in c] for c in chosen], dtype=np.int64).reshape(n_cmd, n_b)
     idx = np.full((n_cmd, n_b, n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
     for c, cmd in enumerate(commands):
         for j, w in enumerate(which[c]):
