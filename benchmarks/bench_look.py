@@ -7,11 +7,18 @@ mean over seeds. Look is the one CY101 behavior with a colour histogram, so the 
 affected by these settings.
 
     python benchmarks/bench_look.py [--data ../shared/data/cy101] [--seeds 0,1,2]
+
+``--inputs`` asks where look's information is lost, on the default setting and seed 0: the same probes (the
+paper's MLP and the linear one) on the standardised raw inputs, each modality alone and together, beside the
+learned representation, and one RBF SVM (the baseline's C and gamma rule) on each of them.
+
+    python benchmarks/bench_look.py --inputs
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import tempfile
 import time
@@ -19,9 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mosaic.catalog import get_fold, n_folds
 from mosaic.config import DatasetConfig, RunConfig
+from mosaic.data.loading import load_dataset
 from mosaic.pipeline import train_run
-from mosaic.tasks.category import evaluate_category
+from mosaic.rundir import RunDir
+from mosaic.tasks.category import evaluate_category, probe_folds
 
 REPO = Path(__file__).resolve().parents[1]
 SETTINGS = {"raw counts": {}, "hellinger (default)": {"color": "hellinger"}}
@@ -34,11 +44,69 @@ def look_accuracy(data: str, transforms: dict, seed: int, out: Path) -> dict[tup
     return {(r["method"], r["probe"]): r["mean"] for r in evaluate_category(out) if r["behavior"] == "look"}
 
 
+def _fold_rows(objects: np.ndarray, catalog) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    folds = [get_fold(k, catalog) for k in range(n_folds(catalog))]
+    return ([np.flatnonzero(np.isin(objects, f.train)) for f in folds],
+            [np.flatnonzero(np.isin(objects, f.test)) for f in folds])
+
+
+def _svm_accuracy(xs: list[np.ndarray], y: np.ndarray, train: list, test: list) -> float:
+    """One RBF SVM per fold on training-standardised inputs (C = 1, gamma "scale": the baseline's settings)."""
+    from sklearn.svm import SVC
+
+    accs = []
+    for x, tr, te in zip(xs, train, test, strict=True):
+        mu, sd = x[tr].mean(0), x[tr].std(0) + 1e-6
+        clf = SVC(kernel="rbf", C=1.0, gamma="scale").fit((x[tr] - mu) / sd, y[tr])
+        accs.append((clf.predict((x[te] - mu) / sd) == y[te]).mean())
+    return float(np.mean(accs) * 100)
+
+
+def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
+    """Look accuracy (%, mean over folds) of each classifier on each input: raw modalities and the representation."""
+    cfg = RunConfig(out=str(out), dataset=DatasetConfig(root=data), behaviors=["look"])
+    run = RunDir(train_run(cfg, progress=False).root)
+    catalog = run.catalog()
+    raw = load_dataset(cfg.dataset, ["look"], progress=False)["look"]
+    index = {c: i for i, c in enumerate(catalog.categories)}
+    y = np.array([index[catalog.category_of(o)] for o in raw.objects])
+    keys = list(zip(raw.objects.tolist(), raw.trials.tolist(), strict=True))
+    train, test = _fold_rows(raw.objects, catalog)
+    inputs = {"+".join(ms): np.concatenate([np.asarray(raw.modalities[m], np.float64) for m in ms], 1)
+              for ms in [list(raw.modalities)] + [[m] for m in raw.modalities]}
+    table: dict[str, dict[str, float]] = {}
+    for name, x in inputs.items():
+        table[f"raw {name}"] = {"svm": _svm_accuracy([x] * len(train), y, train, test)}
+        for kind in ("mlp", "linear"):
+            preds = probe_folds([x.astype(np.float32)] * len(train), y, keys, train, test, len(catalog.categories),
+                                dataclasses.replace(cfg.probe, kind=kind))
+            table[f"raw {name}"][kind] = float(np.mean([p.accuracy for p in preds]) * 100)
+    category = {(r["method"], r["probe"]): r["mean"] for r in evaluate_category(out) if r["behavior"] == "look"}
+    for method in run.methods():
+        units = [run.load_unit(method, k, "look") for k in sorted(run.trained_units(method))]
+        ys = [np.array([index[catalog.category_of(o)] for o in u[0]]) for u in units]
+        rows = [_fold_rows(u[0], catalog) for u in units]
+        svm = np.mean([_svm_accuracy([u[2]], yk, [r[0][k]], [r[1][k]])
+                       for k, (u, yk, r) in enumerate(zip(units, ys, rows, strict=True))])
+        table[f"representation {method}"] = {"svm": float(svm), "mlp": category[(method, "mlp")],
+                                             "linear": category[(method, "linear")]}
+    return table
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
     ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--inputs", action="store_true", help="compare classifiers on raw inputs and representations")
     args = ap.parse_args()
+    if args.inputs:
+        with tempfile.TemporaryDirectory() as tmp:
+            table = compare_inputs(args.data, Path(tmp) / "run")
+        print("| input | MLP probe | linear probe | RBF SVM |\n|---|---|---|---|")
+        for name, r in table.items():
+            print(f"| {name} | {r['mlp']:.1f} | {r['linear']:.1f} | {r['svm']:.1f} |")
+        print(json.dumps({"look": table}))
+        return
     seeds = [int(s) for s in args.seeds.split(",")]
     results = {}
     with tempfile.TemporaryDirectory() as tmp:

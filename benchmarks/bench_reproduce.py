@@ -5,7 +5,10 @@ baseline's SVMs are fitted) and once with the cache filled by the first run (war
 baseline's folds are read). Prints each phase's seconds, the peak resident memory of the reproduce process,
 and the tables of the last run.
 
-    python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold]
+    python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold] [--keep DIR]
+
+``--keep DIR`` keeps the run directories (``DIR/run-cold``, ``DIR/run-warm``), e.g. to compare two commits'
+results file by file.
 """
 
 from __future__ import annotations
@@ -42,10 +45,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
     ap.add_argument("--only", choices=["cold", "warm"])
+    ap.add_argument("--keep", help="a new folder to keep the run directories in")
     args = ap.parse_args()
+    if args.keep and Path(args.keep).exists():
+        raise SystemExit(f"--keep {args.keep} exists; name a new folder")
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        cache = tmp / "cache"
+        cache = Path(tmp) / "cache"
+        tmp = Path(args.keep) if args.keep else Path(tmp)
         results = {}
         for label in ("cold", "warm"):
             out = tmp / f"run-{label}"

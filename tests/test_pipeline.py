@@ -368,3 +368,22 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
     raw = load_behavior("look", cfg.dataset.root)
     _, _, reps = run.load_unit("mosaic", 0, "look")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities), reps, atol=1e-5)
+
+
+def test_units_are_split_to_at_most_the_cap_largest_first() -> None:
+    """Every member is in exactly one part, no part holds more than the cap, parts keep their members' order,
+    the largest come first; no cap (an accelerator): unchanged."""
+    from mosaic.pipeline import CPU_UNIT_MEMBERS, _split_units
+
+    units = [("mosaic", "tc", [("look", k) for k in range(5)]),
+             ("mosaic", "tc", [(b, k) for b in ("tap", "push", "poke", "shake") for k in range(5)]),
+             ("mosaic-w/o-sa", "tc", [(b, k) for b in ("tap", "push", "poke", "shake", "drop") for k in range(5)])]
+    assert _split_units(units, None) == units
+    parts = _split_units(units, 10)
+    assert [(p[0], len(p[2])) for p in parts] == [("mosaic", 10), ("mosaic", 10), ("mosaic-w/o-sa", 9),
+                                                   ("mosaic-w/o-sa", 8), ("mosaic-w/o-sa", 8), ("mosaic", 5)]
+    for method, members in (("mosaic", units[0][2] + units[1][2]), ("mosaic-w/o-sa", units[2][2])):
+        assert sorted(m for p in parts if p[0] == method for m in p[2]) == sorted(members)
+    assert parts[0][2] == units[1][2][:10] and parts[1][2] == units[1][2][10:]  # order within a unit kept
+    assert _split_units(units[:1], 1) == [("mosaic", "tc", [("look", k)]) for k in range(5)]
+    assert CPU_UNIT_MEMBERS >= 5  # a behavior's five folds still train in one step

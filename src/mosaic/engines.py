@@ -43,6 +43,12 @@ class LocalEngine:
     def __init__(self, workers: int = 1) -> None:
         self.workers = max(1, int(workers))
 
+    def accelerated(self, compute: ComputeConfig) -> bool:
+        """Whether ``compute``'s work runs on a GPU (or another accelerator) here."""
+        from mosaic.devices import resolve_device
+
+        return resolve_device(compute.device).type not in ("cpu", "meta")
+
     def share(self, obj: Any) -> Any:
         """A handle to pass ``obj`` to many calls (local: the object itself)."""
         return obj
@@ -171,6 +177,10 @@ class RayEngine:
                      include_dashboard=False)
         self.ray = ray
         self._remote: dict[Callable, Any] = {}
+
+    def accelerated(self, compute: ComputeConfig) -> bool:
+        """Whether ``compute``'s tasks ask for a GPU on this cluster."""
+        return wants_gpu(compute) and self.has_gpus()
 
     def has_gpus(self) -> bool:
         return self.ray.cluster_resources().get("GPU", 0) > 0

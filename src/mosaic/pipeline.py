@@ -7,6 +7,7 @@ This module only orchestrates: the configs are in ``mosaic.config``, the data in
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -179,6 +180,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     engine = make_engine(cfg.compute)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
     units = _stacked_units(todo, data, cfg.train.stack_behaviors)
+    units = _split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
     calls = []
     for _method, tc, pairs in units:
         behaviors = list(dict.fromkeys(b for b, _ in pairs))
@@ -219,6 +221,29 @@ def _stacked_units(todo: list[tuple], data: dict[str, BehaviorData], stack: bool
         key = (method, _input_signature(data[b])) if stack else (method, b)
         units.setdefault(key, (method, tc, []))[2].extend((b, f) for f in missing)
     return list(units.values())
+
+
+#: the most members a training unit holds when it trains on a CPU
+CPU_UNIT_MEMBERS = 10
+
+
+def _split_units(units: list[tuple], most: int | None) -> list[tuple]:
+    """Each unit split into near-equal parts of at most ``most`` members (None: whole), the largest first.
+
+    Stacking all of a shape's behaviors (CY101: 8 behaviors x 5 folds) gives one unit so large that it alone is
+    the critical path while other workers idle; on a CPU a vectorised step costs about the same per member at 5,
+    10, 20 or 40 members (measured: training is compute-bound there), so CPU units are cut to
+    ``CPU_UNIT_MEMBERS``. An accelerator gains from the largest stacks, so its units stay whole. The split
+    depends only on that, never on the engine or the number of workers, so every engine trains the same stacks
+    and saves the same bits."""
+    if most is None:
+        return units
+    parts = []
+    for method, tc, pairs in units:
+        k = math.ceil(len(pairs) / most)
+        cuts = np.cumsum([0] + [len(pairs) // k + (i < len(pairs) % k) for i in range(k)])  # sizes differ by <= 1
+        parts += [(method, tc, pairs[a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    return sorted(parts, key=lambda u: -len(u[2]))  # stable: equal sizes keep their order
 
 
 def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
