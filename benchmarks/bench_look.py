@@ -13,6 +13,13 @@ paper's MLP and the linear one) on the standardised raw inputs, each modality al
 learned representation, and one RBF SVM (the baseline's C and gamma rule) on each of them.
 
     python benchmarks/bench_look.py --inputs
+
+``--sweep`` trains look with other regularisation (dropout 0.3, weight decay 0.1, 20 epochs) beside the default,
+over ``--seeds``, and scores each twice: on the test objects, and on held-out *training* objects (one per
+category of each fold, never trained on; the test objects are not used), the split a choice between settings may
+be made on.
+
+    python benchmarks/bench_look.py --sweep
 """
 
 from __future__ import annotations
@@ -93,12 +100,64 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
     return table
 
 
+SWEEP = {"default": {}, "dropout 0.3": {"train.model.dropout": 0.3}, "weight decay 0.1": {"train.weight_decay": 0.1},
+         "20 epochs": {"train.epochs": 20}}
+
+
+def sweep(data: str, seeds: list[int]) -> dict:
+    """Per fusion and setting: look accuracy (%, MLP probe) on held-out training objects and on the test objects,
+    per seed."""
+    from mosaic.catalog import Fold
+    from mosaic.config import with_overrides
+    from mosaic.data.loading import dataset_catalog
+    from mosaic.text.encoders import load_text_encoder
+    from mosaic.training.text_targets import description_bank
+    from mosaic.training.trainer import Member, split_holdout, train_members
+
+    base = RunConfig(out="unused", dataset=DatasetConfig(root=data), behaviors=["look"])
+    catalog = dataset_catalog(base.dataset)
+    look = load_dataset(base.dataset, ["look"], progress=False)["look"]
+    bank = description_bank(load_text_encoder(base.train.text_encoder), catalog.names, ["look"],
+                            base.train.n_descriptions, base.train.seed, catalog, base.train.descriptions_recipe)["look"]
+    index = {c: i for i, c in enumerate(catalog.categories)}
+    y = np.array([index[catalog.category_of(o)] for o in look.objects])
+    keys = list(zip(look.objects.tolist(), look.trials.tolist(), strict=True))
+    folds = [get_fold(k, catalog) for k in range(n_folds(catalog))]
+
+    def accuracy(fs: list, tc, seed: int) -> float:
+        reps = [r.reps for r in train_members([Member(look, bank, f) for f in fs], catalog.names, tc, catalog)]
+        train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in fs]
+                       for part in ("train", "test"))
+        preds = probe_folds(reps, y, keys, train, test, len(catalog.categories),
+                            dataclasses.replace(base.probe, seed=seed), member_seeds=[f.index for f in fs])
+        return float(np.mean([p.accuracy for p in preds]) * 100)
+
+    out: dict = {}
+    for fusion in base.fusions:
+        for name, overrides in SWEEP.items():
+            cells = {"validation": [], "test": []}
+            for seed in seeds:
+                cfg = with_overrides(base, {**overrides, "train.seed": seed, "train.model.fusion": fusion})
+                inner = [Fold(f.index, *map(tuple, split_holdout(f.train, 1, 1000 + seed + f.index, catalog)))
+                         for f in folds]
+                cells["validation"].append(accuracy(inner, cfg.train, seed))
+                cells["test"].append(accuracy(folds, cfg.train, seed))
+            out[f"{fusion}, {name}"] = cells
+            print(f"{fusion}, {name}: " + ", ".join(f"{k} {np.mean(v):.1f} ({', '.join(f'{x:.1f}' for x in v)})"
+                                                  for k, v in cells.items()), flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--inputs", action="store_true", help="compare classifiers on raw inputs and representations")
+    ap.add_argument("--sweep", action="store_true", help="regularisation settings, on held-out training objects")
     args = ap.parse_args()
+    if args.sweep:
+        print(json.dumps({"seeds": args.seeds, "look": sweep(args.data, [int(s) for s in args.seeds.split(",")])}))
+        return
     if args.inputs:
         with tempfile.TemporaryDirectory() as tmp:
             table = compare_inputs(args.data, Path(tmp) / "run")

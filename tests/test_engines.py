@@ -91,6 +91,25 @@ def test_local_workers_run_calls_in_other_processes() -> None:
         assert make_engine(ComputeConfig(device="cpu")).workers == os.cpu_count()
 
 
+def test_workers_started_ahead_serve_every_map_of_the_block() -> None:
+    """``started``: the workers exist before the first map (their start overlaps the caller's work) and the same
+    processes serve every parallel map inside the block; after it, a map starts its own."""
+    import multiprocessing
+
+    engine = LocalEngine(workers=2)
+    with engine.started():
+        ahead = {p.pid for p in multiprocessing.active_children()}
+        assert len(ahead) >= 2  # started before any map
+        first = set(dict(engine.map(os.getpid, [()] * 6, parallel=True)).values())
+        second = set(dict(engine.map(os.getpid, [()] * 6, parallel=True)).values())
+        assert first <= ahead and second <= ahead and os.getpid() not in first | second
+        assert dict(engine.map(pow, [(2, 5), (3, 3)], parallel=True)) == {0: 32, 1: 27}
+    after = set(dict(engine.map(os.getpid, [()] * 4, parallel=True)).values())
+    assert not after & ahead
+    with LocalEngine(workers=1).started():  # one worker: nothing to start, calls run here
+        assert not multiprocessing.active_children()
+
+
 _PARENT = """
 import os, signal, sys, time
 from pathlib import Path

@@ -42,6 +42,25 @@ class LocalEngine:
 
     def __init__(self, workers: int = 1) -> None:
         self.workers = max(1, int(workers))
+        self._pool: ProcessPoolExecutor | None = None  # started ahead by ``started``, else one per map
+
+    @contextmanager
+    def started(self) -> Iterator[LocalEngine]:
+        """The workers start now and serve every parallel map inside the block: their start (a fresh interpreter
+        importing torch and mosaic, ~2 s of CPU each) overlaps what the caller does before its first map (e.g.
+        loading the data) instead of delaying it."""
+        snap = _picklable_registries() if self.workers > 1 and self._pool is None else None
+        if snap is None:
+            yield self
+            return
+        with _spawn_pool(self.workers, max(1, (os.cpu_count() or 1) // self.workers), snap) as pool:
+            for _ in range(self.workers):
+                pool.submit(_warm_up)
+            self._pool = pool
+            try:
+                yield self
+            finally:
+                self._pool = None
 
     def accelerated(self, compute: ComputeConfig) -> bool:
         """Whether ``compute``'s work runs on a GPU (or another accelerator) here."""
@@ -74,12 +93,23 @@ class LocalEngine:
             if i not in done:
                 yield i, fn(*args)
 
-    @staticmethod
-    def _in_workers(fn: Callable, calls: Sequence[tuple], n: int, snap: dict) -> Iterator[tuple[int, Any]]:
+    def _in_workers(self, fn: Callable, calls: Sequence[tuple], n: int, snap: dict) -> Iterator[tuple[int, Any]]:
+        if self._pool is not None:
+            yield from _completed(self._pool, fn, calls)
+            return
         with _spawn_pool(n, max(1, (os.cpu_count() or 1) // n), snap) as pool:
-            futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
-            for f in as_completed(futures):
-                yield futures[f], f.result()
+            yield from _completed(pool, fn, calls)
+
+
+def _completed(pool: ProcessPoolExecutor, fn: Callable, calls: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+    futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+    for f in as_completed(futures):
+        yield futures[f], f.result()
+
+
+def _warm_up() -> None:
+    """What a worker imports for its first call anyway, done while it waits for that call."""
+    import mosaic.pipeline  # noqa: F401
 
 
 def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
@@ -177,6 +207,11 @@ class RayEngine:
                      include_dashboard=False)
         self.ray = ray
         self._remote: dict[Callable, Any] = {}
+
+    @contextmanager
+    def started(self) -> Iterator[RayEngine]:
+        """Ray's workers are the cluster's: nothing to start here."""
+        yield self
 
     def accelerated(self, compute: ComputeConfig) -> bool:
         """Whether ``compute``'s tasks ask for a GPU on this cluster."""

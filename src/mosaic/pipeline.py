@@ -22,7 +22,7 @@ from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
-from mosaic.engines import Pending, background, make_engine, torch_threads, wants_gpu
+from mosaic.engines import LocalEngine, Pending, RayEngine, background, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -160,24 +160,34 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
             missing = [f for f in folds if not run.has_unit(spec["method"], f.index, b)]
             if missing:
                 todo.append((spec["method"], tc, b, missing))
-    if todo:
-        needed = sorted({t[2] for t in todo})
-        data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
-        for b in needed:
-            _log(_load_summary(cfg, b, data[b].report, inputs))
-        encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device,
-                                    **cfg.train.text_encoder_options)
-        banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog,
-                                 cfg.train.descriptions_recipe)
-    # written only now: the options are valid, every method's settings agree with the run, the data loaded
+    if not todo:
+        _write_run_files(cfg, run, catalog, inputs, specs)
+        return run
+    engine = make_engine(cfg.compute)
+    with engine.started():  # local workers start now, beside the loading
+        return _train_todo(cfg, run, catalog, inputs, specs, todo, engine, progress)
+
+
+def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list) -> None:
+    """Written only once the options are valid, every method's settings agree with the run and the data loaded."""
     write_run_config(cfg)
     write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
-    if not todo:
-        return run
-    engine = make_engine(cfg.compute)
+
+
+def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list, todo: list,
+                engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
+    needed = sorted({t[2] for t in todo})
+    data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
+    for b in needed:
+        _log(_load_summary(cfg, b, data[b].report, inputs))
+    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device,
+                                **cfg.train.text_encoder_options)
+    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog,
+                             cfg.train.descriptions_recipe)
+    _write_run_files(cfg, run, catalog, inputs, specs)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
     units = _stacked_units(todo, data, cfg.train.stack_behaviors)
     units = _split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
