@@ -97,7 +97,7 @@ def test_workers_started_ahead_serve_every_map_of_the_block() -> None:
     import multiprocessing
 
     engine = LocalEngine(workers=2)
-    with engine.started():
+    with engine.started(imports=("mosaic.pipeline",)):
         ahead = {p.pid for p in multiprocessing.active_children()}
         assert len(ahead) >= 2  # started before any map
         first = set(dict(engine.map(os.getpid, [()] * 6, parallel=True)).values())

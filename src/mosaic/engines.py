@@ -45,17 +45,18 @@ class LocalEngine:
         self._pool: ProcessPoolExecutor | None = None  # started ahead by ``started``, else one per map
 
     @contextmanager
-    def started(self) -> Iterator[LocalEngine]:
+    def started(self, imports: tuple[str, ...] = ()) -> Iterator[LocalEngine]:
         """The workers start now and serve every parallel map inside the block: their start (a fresh interpreter
-        importing torch and mosaic, ~2 s of CPU each) overlaps what the caller does before its first map (e.g.
-        loading the data) instead of delaying it."""
+        importing torch, mosaic's registries and the modules named in ``imports``, ~2 s of CPU each) overlaps
+        what the caller does before its first map (e.g. loading the data) instead of delaying it. The workers
+        carry the registries as they are now."""
         snap = _picklable_registries() if self.workers > 1 and self._pool is None else None
         if snap is None:
             yield self
             return
         with _spawn_pool(self.workers, max(1, (os.cpu_count() or 1) // self.workers), snap) as pool:
             for _ in range(self.workers):
-                pool.submit(_warm_up)
+                pool.submit(_import, imports)
             self._pool = pool
             try:
                 yield self
@@ -107,9 +108,12 @@ def _completed(pool: ProcessPoolExecutor, fn: Callable, calls: Sequence[tuple]) 
         yield futures[f], f.result()
 
 
-def _warm_up() -> None:
-    """What a worker imports for its first call anyway, done while it waits for that call."""
-    import mosaic.pipeline  # noqa: F401
+def _import(modules: tuple[str, ...]) -> None:
+    """Modules a worker would import for its first call anyway, imported while it waits for that call."""
+    import importlib
+
+    for name in modules:
+        importlib.import_module(name)
 
 
 def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
@@ -209,7 +213,7 @@ class RayEngine:
         self._remote: dict[Callable, Any] = {}
 
     @contextmanager
-    def started(self) -> Iterator[RayEngine]:
+    def started(self, imports: tuple[str, ...] = ()) -> Iterator[RayEngine]:
         """Ray's workers are the cluster's: nothing to start here."""
         yield self
 

@@ -164,7 +164,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
         _write_run_files(cfg, run, catalog, inputs, specs)
         return run
     engine = make_engine(cfg.compute)
-    with engine.started():  # local workers start now, beside the loading
+    with engine.started(imports=(__name__,)):  # local workers start now, beside the loading
         return _train_todo(cfg, run, catalog, inputs, specs, todo, engine, progress)
 
 
