@@ -53,7 +53,9 @@ class TrainConfig:
     seed: int = 0  # seeds the initialisation, batches and descriptions of every fold
     text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
     text_encoder_options: dict[str, Any] = field(default_factory=dict)  # e.g. {"path": DIR} (sentence-transformers)
-    stack_behaviors: bool = True  # train behaviors of equal input shapes in one vectorised unit (faster)
+    # train behaviors of equal input shapes in one vectorised unit (faster; on a CPU cut to units of at most
+    # mosaic.pipeline.CPU_UNIT_MEMBERS members, on a GPU whole)
+    stack_behaviors: bool = True
     threads: int = 0  # torch threads for training; 0 = torch's default (every core: stacked units are large)
 
     @classmethod
