@@ -10,7 +10,7 @@ affected by these settings.
 
 ``--inputs`` asks where look's information is lost, on the default setting and seed 0: the same probes (the
 paper's MLP and the linear one) on the standardised raw inputs, each modality alone and together, beside the
-learned representation, and one RBF SVM (the baseline's C and gamma rule) on each of them.
+learned representation, and the baseline's SVM (one context, nothing combined) on each of them.
 
     python benchmarks/bench_look.py --inputs
 
@@ -38,7 +38,7 @@ from mosaic.config import DatasetConfig, RunConfig
 from mosaic.data.loading import load_dataset
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
-from mosaic.tasks.category import evaluate_category, probe_folds
+from mosaic.tasks.category import _behavior_arrays, evaluate_category, probe_folds
 
 REPO = Path(__file__).resolve().parents[1]
 SETTINGS = {"raw counts": {}, "hellinger (default)": {"color": "hellinger"}}
@@ -57,15 +57,17 @@ def _fold_rows(objects: np.ndarray, catalog) -> tuple[list[np.ndarray], list[np.
             [np.flatnonzero(np.isin(objects, f.test)) for f in folds])
 
 
-def _svm_accuracy(xs: list[np.ndarray], y: np.ndarray, train: list, test: list) -> float:
-    """One RBF SVM per fold on training-standardised inputs (C = 1, gamma "scale": the baseline's settings)."""
-    from sklearn.svm import SVC
+def _svm_accuracy(xs: list[np.ndarray], ys: list[np.ndarray], train: list, test: list) -> float:
+    """The baseline's SVM (its standardiser, RBF SVM with its C and gamma rule, one-vs-one votes) per fold, as
+    one context with no combination."""
+    from mosaic.baselines.sinapov import RBFSVM, SinapovConfig, pair_scores, pair_votes
+    from mosaic.data.transforms import Standardizer
 
-    accs = []
-    for x, tr, te in zip(xs, train, test, strict=True):
-        mu, sd = x[tr].mean(0), x[tr].std(0) + 1e-6
-        clf = SVC(kernel="rbf", C=1.0, gamma="scale").fit((x[tr] - mu) / sd, y[tr])
-        accs.append((clf.predict((x[te] - mu) / sd) == y[te]).mean())
+    config, accs = SinapovConfig(), []
+    for x, y, tr, te in zip(xs, ys, train, test, strict=True):
+        st, n = Standardizer.fit(x[tr]), int(y.max()) + 1
+        svm = RBFSVM(config.C, config.gamma).fit(st.transform(x[tr]), y[tr])
+        accs.append((pair_votes(pair_scores(svm, st.transform(x[te]), n), n).argmax(1) == y[te]).mean())
     return float(np.mean(accs) * 100)
 
 
@@ -83,20 +85,17 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
               for ms in [list(raw.modalities)] + [[m] for m in raw.modalities]}
     table: dict[str, dict[str, float]] = {}
     for name, x in inputs.items():
-        table[f"raw {name}"] = {"svm": _svm_accuracy([x] * len(train), y, train, test)}
+        table[f"raw {name}"] = {"svm": _svm_accuracy([x] * len(train), [y] * len(train), train, test)}
         for kind in ("mlp", "linear"):
             preds = probe_folds([x.astype(np.float32)] * len(train), y, keys, train, test, len(catalog.categories),
                                 dataclasses.replace(cfg.probe, kind=kind))
             table[f"raw {name}"][kind] = float(np.mean([p.accuracy for p in preds]) * 100)
     category = {(r["method"], r["probe"]): r["mean"] for r in evaluate_category(out) if r["behavior"] == "look"}
-    for method in run.methods():
-        units = [run.load_unit(method, k, "look") for k in sorted(run.trained_units(method))]
-        ys = [np.array([index[catalog.category_of(o)] for o in u[0]]) for u in units]
-        rows = [_fold_rows(u[0], catalog) for u in units]
-        svm = np.mean([_svm_accuracy([u[2]], yk, [r[0][k]], [r[1][k]])
-                       for k, (u, yk, r) in enumerate(zip(units, ys, rows, strict=True))])
-        table[f"representation {method}"] = {"svm": float(svm), "mlp": category[(method, "mlp")],
-                                             "linear": category[(method, "linear")]}
+    for method in run.methods():  # each fold's own representation file and rows, as the probes read them
+        reps, labels, _, train_rows, test_rows = _behavior_arrays(run, method, sorted(run.trained_units(method)),
+                                                                  "look", catalog)
+        table[f"representation {method}"] = {"svm": _svm_accuracy(reps, labels, train_rows, test_rows),
+                                             "mlp": category[(method, "mlp")], "linear": category[(method, "linear")]}
     return table
 
 

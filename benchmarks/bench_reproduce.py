@@ -51,10 +51,10 @@ def main() -> None:
         raise SystemExit(f"--keep {args.keep} exists; name a new folder")
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "cache"
-        tmp = Path(args.keep) if args.keep else Path(tmp)
+        runs = Path(args.keep) if args.keep else Path(tmp)
         results = {}
         for label in ("cold", "warm"):
-            out = tmp / f"run-{label}"
+            out = runs / f"run-{label}"
             if args.only == "warm" and label == "cold":
                 # fill the cache without timing it
                 run_once(args.data, out, cache)

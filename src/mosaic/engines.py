@@ -54,7 +54,7 @@ class LocalEngine:
         if snap is None:
             yield self
             return
-        with _spawn_pool(self.workers, max(1, (os.cpu_count() or 1) // self.workers), snap) as pool:
+        with _spawn_pool(self.workers, _threads_each(self.workers), snap) as pool:
             for _ in range(self.workers):
                 pool.submit(_import, imports)
             self._pool = pool
@@ -98,8 +98,13 @@ class LocalEngine:
         if self._pool is not None:
             yield from _completed(self._pool, fn, calls)
             return
-        with _spawn_pool(n, max(1, (os.cpu_count() or 1) // n), snap) as pool:
+        with _spawn_pool(n, _threads_each(n), snap) as pool:
             yield from _completed(pool, fn, calls)
+
+
+def _threads_each(n: int) -> int:
+    """Torch threads of each of ``n`` workers: the cores shared out."""
+    return max(1, (os.cpu_count() or 1) // n)
 
 
 def _completed(pool: ProcessPoolExecutor, fn: Callable, calls: Sequence[tuple]) -> Iterator[tuple[int, Any]]:

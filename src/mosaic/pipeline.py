@@ -249,10 +249,9 @@ def _split_units(units: list[tuple], most: int | None) -> list[tuple]:
     if most is None:
         return units
     parts = []
-    for method, tc, pairs in units:
-        k = math.ceil(len(pairs) / most)
-        cuts = np.cumsum([0] + [len(pairs) // k + (i < len(pairs) % k) for i in range(k)])  # sizes differ by <= 1
-        parts += [(method, tc, pairs[a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    for method, tc, pairs in units:  # array_split: sizes differ by at most one, the larger first
+        parts += [(method, tc, [pairs[i] for i in idx])
+                  for idx in np.array_split(np.arange(len(pairs)), math.ceil(len(pairs) / most))]
     return sorted(parts, key=lambda u: -len(u[2]))  # stable: equal sizes keep their order
 
 
