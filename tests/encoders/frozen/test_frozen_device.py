@@ -52,3 +52,13 @@ def test_encoders_registered_without_device_still_load(fake_encoders) -> None:
     name = next(iter(fake_encoders))
     enc = load_frozen_encoder(name, fake_encoders[name].modality, device="cuda", half=True)
     assert enc.dim > 0
+
+
+def test_conv_encoders_encode_small_chunks_on_a_cpu_and_large_ones_elsewhere() -> None:
+    assert batching.chunk_size(None, torch.device("cpu"), cpu=4, accelerator=64) == 4
+    assert batching.chunk_size(None, torch.device("meta"), cpu=4, accelerator=64) == 64
+    assert batching.chunk_size(32, torch.device("cpu"), cpu=4, accelerator=64) == 32  # asked for: as asked
+    assert load_frozen_encoder("efficientnet-lite0", "vision", device="cpu").batch_size == 4
+    assert load_frozen_encoder("efficientnet-lite0", "vision", device="meta").batch_size == 64
+    assert load_frozen_encoder("aisfx", "audio", device="cpu").batch_size == 4
+    assert load_frozen_encoder("aisfx", "audio", device="meta").batch_size == 16

@@ -94,6 +94,10 @@ def test_efficientnet_batching_is_consistent(hopper: np.ndarray, blue_pack: np.n
     x = np.concatenate([enc.preprocess(hopper), enc.preprocess(blue_pack)])
     together = FROZEN_ENCODERS.create("efficientnet-lite0", batch_size=8).encode(x)
     assert np.allclose(enc.encode(x), together, atol=1e-4)
+    # the CPU's default chunk (4) is a speed choice only: the features are those of one large batch, bit for bit
+    x = np.concatenate([x] * 5)
+    np.testing.assert_array_equal(FROZEN_ENCODERS.create("efficientnet-lite0").encode(x),
+                                  FROZEN_ENCODERS.create("efficientnet-lite0", batch_size=64).encode(x))
 
 
 def test_efficientnet_bad_weights_file(tmp_path) -> None:

@@ -202,3 +202,32 @@ def test_resnet_on_torques_skips_padding_only_work() -> None:
         h.remove()
     assert out.shape == (2, 16)
     assert (1, 1) in seen
+
+
+def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> None:
+    torch.manual_seed(0)
+    full = SignalResNet18(16, width=8)
+    trimmed = MODALITY_ENCODERS.create("resnet18", (29, 7), 16, width=8)
+    trimmed.load_state_dict(full.state_dict())  # a full torchvision-shaped state dict loads into the trimmed one
+    # layer4 sees a 1 x 1 map for 29 x 7 torques: its second 3x3 convolution keeps only its middle tap
+    assert trimmed.layer4[1].conv2.weight.shape == (64, 64, 1, 1)
+    assert trimmed.layer2[0].conv1.weight.shape == (16, 8, 3, 2)  # 2 columns in, stride 2: the first one is padding
+    n = sum(p.numel() for p in trimmed.parameters())
+    assert n < sum(p.numel() for p in full.parameters()) // 2
+    x = torch.randn(4, 29, 7)
+    a, b = full(x), trimmed(x)
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    a.square().sum().backward()
+    b.square().sum().backward()
+    w_full, w_trim = full.layer4[1].conv2.weight.grad, trimmed.layer4[1].conv2.weight.grad
+    torch.testing.assert_close(w_full[:, :, 1:2, 1:2], w_trim, rtol=0, atol=0)
+    assert w_full.abs().sum() == w_full[:, :, 1, 1].abs().sum()  # the dropped taps' gradient was zero anyway
+    # its state dict is torchvision's shapes, the dropped taps as zeros, and loads back to the same network
+    sd = trimmed.state_dict()
+    assert {k: tuple(v.shape) for k, v in sd.items()} == {k: tuple(v.shape) for k, v in full.state_dict().items()}
+    assert sd["layer4.1.conv2.weight"][:, :, 0].abs().sum() == 0
+    again = MODALITY_ENCODERS.create("resnet18", (29, 7), 16, width=8)
+    again.load_state_dict(sd)
+    torch.testing.assert_close(again(x), b, rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"trimmed for"):
+        trimmed(torch.randn(2, 40, 7))  # (30, 7) would pass: its maps are the same size from conv1 on

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mosaic.encoders.batching import audio_batch, place, run_batched
+from mosaic.encoders.batching import audio_batch, chunk_size, place, run_batched
 from mosaic.encoders.weights import WeightsFileError, sha256_of_files
 
 SAMPLE_RATE = 44100
@@ -171,7 +171,7 @@ class AisfxEncoder:
     modality = "audio"
     dim = 512
 
-    def __init__(self, weights: str | Path | None = None, batch_size: int = 16,
+    def __init__(self, weights: str | Path | None = None, batch_size: int | None = None,
                  device: str = "cpu", half: bool = False) -> None:
         path = Path(weights) if weights else default_checkpoint_path()
         self.model = EmbeddingNet()
@@ -183,7 +183,7 @@ class AisfxEncoder:
         self.device, self.half = place(self.model, device, half)
         self.weights_path = path
         self.weights_hash = sha256_of_files([path])
-        self.batch_size = batch_size
+        self.batch_size = chunk_size(batch_size, self.device, cpu=4, accelerator=16)  # clips per forward
 
     def preprocess(self, x: np.ndarray, *, sample_rate: int) -> np.ndarray:
         """Mono ``(S,)``/``(N, S)`` waveforms at ``sample_rate`` Hz -> ``(N, frames, 96)`` float32."""

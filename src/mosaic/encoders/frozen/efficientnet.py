@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mosaic.encoders.batching import image_batch, place, resize_center_crop, run_batched
+from mosaic.encoders.batching import chunk_size, image_batch, place, resize_center_crop, run_batched
 from mosaic.encoders.weights import load_weights_file, sha256_of_files
 
 IMAGE_SIZE = 224
@@ -39,7 +39,7 @@ class EfficientNetLite0Encoder:
     modality = "vision"
     dim = 1280
 
-    def __init__(self, weights: str | Path | None = None, batch_size: int = 64,
+    def __init__(self, weights: str | Path | None = None, batch_size: int | None = None,
                  device: str = "cpu", half: bool = False) -> None:
         from efficientnet_lite_pytorch import EfficientNet
 
@@ -56,7 +56,7 @@ class EfficientNetLite0Encoder:
         self.model.to(memory_format=torch.channels_last)
         self.weights_path = path
         self.weights_hash = sha256_of_files([path])
-        self.batch_size = batch_size
+        self.batch_size = chunk_size(batch_size, self.device, cpu=4, accelerator=64)  # frames per forward
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
 

@@ -32,24 +32,81 @@ def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int,
     return lo, hi, before, after
 
 
+def _out_size(n: int, k: int, stride: int, pad: int) -> int:
+    return (n + 2 * pad - k) // stride + 1
+
+
 class SignalConv2d(nn.Conv2d):
     """``nn.Conv2d`` that skips the kernel taps which only ever meet zero padding: a signal of 7 channels is 1
     column wide from ``layer2`` on, where a 3x3 convolution is really 3x1 (and 1x1 at ``layer4``). The sums
     left out are exactly zero, so the output is the full convolution's; the compute drops about 3x for (T, 7)
-    torques. Same parameters as ``nn.Conv2d``."""
+    torques. Same parameters as ``nn.Conv2d``.
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.dilation != (1, 1) or self.padding_mode != "zeros" or isinstance(self.padding, str):
-            return super().forward(x)
+    ``trim(h, w)``, for a network whose input size is fixed (a behavior's torques always are), keeps only the used
+    taps as the ``weight`` parameter: slicing them out of a full weight at every step gives a full-size gradient
+    of zeros that the backward fills, copies and adds, and that the optimizer then steps through (a fifth of a
+    vectorised training step for 29 x 7 torques). Its state dict still holds the full torchvision-shaped kernel
+    (zeros where the taps were dropped), and a full kernel loads into it."""
+
+    taps: tuple[int, int, int, int, int, int, int, int] | None = None  # h0, h1, w0, w1, pads (l, r, t, b)
+    trimmed_for: tuple[int, int] | None = None  # the input size (H, W) that ``trim`` was given
+
+    def _plan(self, h: int, w: int) -> tuple[int, int, int, int, int, int, int, int]:
         (kh, kw), (sh, sw), (ph, pw) = self.kernel_size, self.stride, self.padding
-        h0, h1, top, bottom = _used_taps(x.shape[-2], kh, sh, ph)
-        w0, w1, left, right = _used_taps(x.shape[-1], kw, sw, pw)
-        if (h0, h1, w0, w1) == (0, kh - 1, 0, kw - 1):
-            return super().forward(x)
-        weight = self.weight[:, :, h0:h1 + 1, w0:w1 + 1]
+        h0, h1, top, bottom = _used_taps(h, kh, sh, ph)
+        w0, w1, left, right = _used_taps(w, kw, sw, pw)
+        return h0, h1, w0, w1, left, right, top, bottom
+
+    def _plain(self) -> bool:
+        return self.dilation != (1, 1) or self.padding_mode != "zeros" or isinstance(self.padding, str)
+
+    def trim(self, h: int, w: int) -> tuple[int, int]:
+        """Keep only the taps an ``(h, w)`` input uses; the output size ``(h', w')``."""
+        out = tuple(_out_size(n, k, s, p) for n, k, s, p in zip((h, w), self.kernel_size, self.stride, self.padding,
+                                                                strict=True))
+        if self._plain() or self.taps is not None:
+            return out
+        taps = self._plan(h, w)
+        h0, h1, w0, w1 = taps[:4]
+        self.full_shape = tuple(self.weight.shape)
+        self.weight = nn.Parameter(self.weight.detach()[:, :, h0:h1 + 1, w0:w1 + 1].clone())
+        self.taps, self.trimmed_for = taps, (h, w)
+        return out
+
+    def _conv(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
+              bottom: int) -> torch.Tensor:
         if top == bottom and left == right:
             return F.conv2d(x, weight, self.bias, self.stride, (top, left), groups=self.groups)
         return F.conv2d(F.pad(x, (left, right, top, bottom)), weight, self.bias, self.stride, 0, groups=self.groups)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.taps is not None:
+            if tuple(x.shape[-2:]) != self.trimmed_for:
+                raise ValueError(f"this convolution was trimmed for {self.trimmed_for} inputs, got "
+                                 f"{tuple(x.shape[-2:])}")
+            return self._conv(x, self.weight, *self.taps[4:])
+        if self._plain():
+            return super().forward(x)
+        kh, kw = self.kernel_size
+        h0, h1, w0, w1, *pads = self._plan(x.shape[-2], x.shape[-1])
+        if (h0, h1, w0, w1) == (0, kh - 1, 0, kw - 1):
+            return super().forward(x)
+        return self._conv(x, self.weight[:, :, h0:h1 + 1, w0:w1 + 1], *pads)
+
+    def _save_to_state_dict(self, destination, prefix, keep_vars):
+        super()._save_to_state_dict(destination, prefix, keep_vars)
+        if self.taps is not None:  # back to the full kernel, the dropped taps as zeros
+            h0, h1, w0, w1 = self.taps[:4]
+            full = self.weight.detach().new_zeros(self.full_shape)
+            full[:, :, h0:h1 + 1, w0:w1 + 1] = self.weight.detach()
+            destination[prefix + "weight"] = full
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        key = prefix + "weight"
+        if self.taps is not None and key in state_dict and tuple(state_dict[key].shape) == self.full_shape:
+            h0, h1, w0, w1 = self.taps[:4]
+            state_dict[key] = state_dict[key][:, :, h0:h1 + 1, w0:w1 + 1]  # load_state_dict passes its own copy
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
 class BasicBlock(nn.Module):
@@ -65,6 +122,9 @@ class BasicBlock(nn.Module):
         self.downsample: nn.Module | None = None
         if stride != 1 or inplanes != planes:
             self.downsample = nn.Sequential(nn.Conv2d(inplanes, planes, 1, stride, bias=False), nn.BatchNorm2d(planes))
+
+    def trim(self, h: int, w: int) -> tuple[int, int]:
+        return self.conv2.trim(*self.conv1.trim(h, w))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         identity = x if self.downsample is None else self.downsample(x)
@@ -96,6 +156,14 @@ class ResNet18Trunk(nn.Module):
             elif isinstance(m, nn.BatchNorm2d):
                 nn.init.ones_(m.weight)
                 nn.init.zeros_(m.bias)
+
+    def trim(self, h: int, w: int) -> None:
+        """Trim every block's convolutions for ``(B, C, h, w)`` inputs (see ``SignalConv2d.trim``)."""
+        h, w = (_out_size(n, 7, 2, 3) for n in (h, w))  # conv1
+        h, w = (_out_size(n, 3, 2, 1) for n in (h, w))  # maxpool
+        for layer in (self.layer1, self.layer2, self.layer3, self.layer4):
+            for block in layer:
+                h, w = block.trim(h, w)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
@@ -154,4 +222,5 @@ def resnet18_encoder(input_shape: tuple[int, ...], dim: int, pretrained: str | P
         load_torchvision_resnet18(model, pretrained)
     else:
         log.warning(NO_PRETRAINED_MESSAGE)
+    model.trim(*input_shape)  # after the initialisation and loading: the kept taps hold the same values
     return model
