@@ -250,3 +250,39 @@ def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
                         dataclasses.replace(CONFIG, loss="nan-later", batch_size=32), CATALOG)
     finally:
         LOSSES.unregister("nan-later")
+
+
+def _torque_data(seed: int = 0) -> BehaviorData:
+    rng = np.random.default_rng(seed)
+    objs = np.repeat(OBJECTS, 2)
+    return BehaviorData("tap", objs, np.tile([1, 2], len(OBJECTS)),
+                        {"audio": rng.standard_normal((len(objs), 4)).astype(np.float32),
+                         "haptic": rng.standard_normal((len(objs), 12, 7)).astype(np.float32)})
+
+
+def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(bank: np.ndarray, monkeypatch) -> None:
+    from mosaic.models.mosaic import MosaicModel
+    from mosaic.training import trainer
+
+    d = _torque_data()
+    cfg = dataclasses.replace(CONFIG, epochs=2, batch_size=8, model=dataclasses.replace(
+        CONFIG.model, dropout=0.2, encoder_options={"haptic": {"width": 4}}))
+    conv = MosaicModel({"audio": (4,), "haptic": (12, 7)}, TEXT_DIM, cfg.model)
+    dense = MosaicModel({"audio": (4,)}, TEXT_DIM, cfg.model)
+    assert not trainer.vectorised(conv, torch.device("cpu")) and trainer.vectorised(conv, torch.device("meta"))
+    assert trainer.vectorised(dense, torch.device("cpu"))
+    stacked = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg)
+    # one by one, each member computes what it does alone (dropout mask and BatchNorm statistics included), and
+    # what one vmapped step over the members computes, up to rounding (the attention's key bias, whose gradient
+    # is zero but for rounding, is left out of the comparison of parameters: Adam turns that noise into steps)
+    alone = train_behavior(d, _fold(1), bank, OBJECTS, cfg)
+    monkeypatch.setattr(trainer, "vectorised", lambda model, device: True)
+    vmapped = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg)
+    pairs = [(alone, stacked[1], 1e-5)] + [(a, b, 1e-4) for a, b in zip(stacked, vmapped, strict=True)]
+    for a, b, tol in pairs:
+        np.testing.assert_allclose(a.reps, b.reps, atol=tol)
+        sa, sb = a.model.state_dict(), b.model.state_dict()
+        assert int(sa["encoders.haptic.bn1.num_batches_tracked"]) == int(sb["encoders.haptic.bn1.num_batches_tracked"]) > 0
+        for k in sa:
+            if k != "fusion.attn.in_proj_bias":
+                torch.testing.assert_close(sa[k], sb[k], rtol=0, atol=tol * 10, msg=k)

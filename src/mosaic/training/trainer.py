@@ -7,7 +7,8 @@ behavior's rows of its own fold's training objects; the result is the same set o
 Each member draws its batches and descriptions from its fold's random stream, and the members share one dropout
 mask per step from a stream seeded by the config, so (members of equal size) a model is the same whether it is
 trained alone or beside others: a resumed run trains exactly what an uninterrupted one would. Stacking more
-members per step is what makes training fast: a step costs mostly overhead.
+members per step is what makes training fast: a step costs mostly overhead. Convolutional models on a CPU are
+the exception (``vectorised``): their members step one after the other on their slices of the same stacks.
 
 ``device``: the inputs, the description bank, the stacked models and the temperature live there; models are
 initialised on the CPU (the same initial weights on every device) and come back to the CPU with their
@@ -216,6 +217,32 @@ class _EarlyStopping:
         return bool((self.stale >= self.patience).all())
 
 
+def vectorised(model: torch.nn.Module, device: torch.device) -> bool:
+    """Whether members' steps run as one ``vmap`` (else one after the other, on their slices of the stacked
+    parameters). On a CPU a convolution under vmap becomes one grouped convolution, whose backward runs about a
+    quarter slower than the members' own convolutions one by one (the haptic ResNet-18, 5 folds of 100 samples:
+    0.63 against 0.45 s a step); small dense models gain far more from one step than they lose."""
+    convs = any(isinstance(m, torch.nn.modules.conv._ConvNd) for m in model.modules())
+    return device.type != "cpu" or not convs
+
+
+def _member_by_member(member_loss, n: int):
+    """``vmap(member_loss, randomness="same")`` as a loop: member ``e`` computes on slice ``e`` of every stacked
+    argument (views, so gradients and BatchNorm statistics land in the stacks), each from the same generator
+    state, hence the shared dropout mask."""
+
+    def step(p, b, x, t, g, ls):
+        state = torch.get_rng_state()
+        out = []
+        for e in range(n):
+            torch.set_rng_state(state)
+            out.append(member_loss({k: v[e] for k, v in p.items()}, {k: v[e] for k, v in b.items()},
+                                   {m: a[e] for m, a in x.items()}, t[e], g[e], ls[e]))
+        return torch.stack(out)
+
+    return step
+
+
 def train_folds(
     data: BehaviorData,
     folds: list[Fold],
@@ -262,8 +289,9 @@ def train_members(
     # one dropout mask per step, shared by the members, drawn from a stream seeded here: a member's model is then
     # the same whether it trains alone (a resumed run) or stacked beside any others
     torch.manual_seed(config.seed)
-    step_loss = vmap(member_loss, randomness="same")
     n_members = len(members)
+    step_loss = (vmap(member_loss, randomness="same") if vectorised(base, dev)
+                 else _member_by_member(member_loss, n_members))
     ar = torch.arange(n_members, device=dev)[:, None]
 
     def batch_loss(idx: np.ndarray, desc: np.ndarray) -> torch.Tensor:
