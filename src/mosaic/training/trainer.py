@@ -229,14 +229,16 @@ def vectorised(model: torch.nn.Module, device: torch.device) -> bool:
 def _member_by_member(member_loss, n: int):
     """``vmap(member_loss, randomness="same")`` as a loop: member ``e`` computes on slice ``e`` of every stacked
     argument (views, so gradients and BatchNorm statistics land in the stacks), each from the same generator
-    state, hence the shared dropout mask."""
+    state, hence the shared dropout mask. Parameters are sliced by ``unbind``, whose backward stacks the members'
+    gradients once; indexing each member would give every member a zero-filled gradient of the whole stack."""
 
     def step(p, b, x, t, g, ls):
         state = torch.get_rng_state()
+        slices = {k: v.unbind(0) for k, v in p.items()}
         out = []
         for e in range(n):
             torch.set_rng_state(state)
-            out.append(member_loss({k: v[e] for k, v in p.items()}, {k: v[e] for k, v in b.items()},
+            out.append(member_loss({k: v[e] for k, v in slices.items()}, {k: v[e] for k, v in b.items()},
                                    {m: a[e] for m, a in x.items()}, t[e], g[e], ls[e]))
         return torch.stack(out)
 
