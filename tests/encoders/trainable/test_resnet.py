@@ -234,19 +234,22 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
         trimmed(torch.randn(2, 40, 7))  # (30, 7) would pass: its maps are the same size from conv1 on
 
 
-@pytest.mark.parametrize(("rows", "stride"), [(9, 1), (10, 2), (3, 1), (1, 1)])
-def test_one_column_convolutions_run_as_1d_with_the_2d_values_bit_for_bit(rows: int, stride: int) -> None:
+@pytest.mark.parametrize(("rows", "stride"), [(9, 1), (10, 2), (3, 1), (1, 1), (2, 2)])
+def test_one_column_convolutions_are_one_matrix_product_with_the_2d_values(rows: int, stride: int,
+                                                                           monkeypatch) -> None:
+    from mosaic.encoders.trainable import resnet
+
+    calls = []
+    column_conv = resnet._column_conv
+    monkeypatch.setattr(resnet, "_column_conv", lambda *a: calls.append(a[0].shape) or column_conv(*a))
     torch.manual_seed(0)
     conv = SignalConv2d(8, 16, 3, stride, 1, bias=False)
     x = torch.randn(5, 8, rows, 1, requires_grad=True)
-    taps = conv._plan(rows, 1)
-    h0, h1, w0, w1 = taps[:4]
-    weight = conv.weight[:, :, h0:h1 + 1, w0:w1 + 1]
-    left, right, top, bottom = taps[4:]
-    two_d = (F.conv2d(x, weight, None, conv.stride, (top, left)) if top == bottom else
-             F.conv2d(F.pad(x, (left, right, top, bottom)), weight, None, conv.stride, 0))
-    one_d = conv(x)
-    assert torch.equal(one_d, two_d)
-    g1 = torch.autograd.grad(one_d.square().sum(), [x, conv.weight])
-    g2 = torch.autograd.grad(two_d.square().sum(), [x, conv.weight])
-    assert all(torch.equal(a, b) for a, b in zip(g1, g2, strict=True))
+    ours = conv(x)
+    assert calls == [x.shape]
+    full = F.conv2d(x, conv.weight, None, conv.stride, 1)  # the plain 2-d convolution, every tap
+    torch.testing.assert_close(ours, full, rtol=1e-5, atol=1e-5)
+    g1 = torch.autograd.grad(ours.square().sum(), [x, conv.weight])
+    g2 = torch.autograd.grad(full.square().sum(), [x, conv.weight])
+    for a, b in zip(g1, g2, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)

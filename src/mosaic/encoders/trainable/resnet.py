@@ -36,6 +36,24 @@ def _out_size(n: int, k: int, stride: int, pad: int) -> int:
     return (n + 2 * pad - k) // stride + 1
 
 
+def _column_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, stride: int, top: int,
+                 bottom: int) -> torch.Tensor:
+    """The convolution of one-column maps ``(B, C, H, 1)`` with one-column kernels ``(O, C, k, 1)`` as one matrix
+    product: the ``k`` shifted views of the rows side by side, times the kernel, over every (sample, output row)
+    at once. oneDNN's convolutions of such thin maps run well below a core's matrix-product speed: a training step
+    of the haptic ResNet-18 on 75 x 7 torques, batch 100, takes 185-198 ms this way, 227 as a 1-d convolution and
+    251 as the 2-d one (29 x 7: 78 against 95 ms). The same sums, rounded in another order (1e-6)."""
+    rows = x.squeeze(-1).transpose(1, 2)  # (B, H, C)
+    if top or bottom:
+        rows = F.pad(rows, (0, 0, top, bottom))
+    k = weight.shape[-2]
+    n = (rows.shape[1] - k) // stride + 1
+    views = [rows[:, j:j + (n - 1) * stride + 1:stride] for j in range(k)]
+    cols = views[0] if k == 1 else torch.cat(views, dim=2)  # (B, n, k * C), tap-major
+    w = weight.squeeze(-1).transpose(1, 2).reshape(weight.shape[0], -1)  # (O, k * C), tap-major as well
+    return F.linear(cols, w, bias).transpose(1, 2).unsqueeze(-1)
+
+
 class SignalConv2d(nn.Conv2d):
     """``nn.Conv2d`` that skips the kernel taps which only ever meet zero padding: a signal of 7 channels is 1
     column wide from ``layer2`` on, where a 3x3 convolution is really 3x1 (and 1x1 at ``layer4``). The sums
@@ -75,13 +93,8 @@ class SignalConv2d(nn.Conv2d):
 
     def _conv(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
               bottom: int) -> torch.Tensor:
-        if x.shape[-1] == 1 and weight.shape[-1] == 1 and left == right == 0:
-            # one column in, one tap wide: a 1-d convolution along time. Same values and gradients, bit for bit, and
-            # oneDNN's 1-d kernels run faster (a step of the paper-scale haptic ResNet, 215 x 7 torques, batch
-            # 10: 67 against 104 ms; 75 x 7, batch 100: 225 against 251 ms)
-            x1 = x.squeeze(-1) if top == bottom else F.pad(x.squeeze(-1), (top, bottom))
-            return F.conv1d(x1, weight.squeeze(-1), self.bias, self.stride[0], top if top == bottom else 0,
-                            groups=self.groups).unsqueeze(-1)
+        if x.shape[-1] == 1 and weight.shape[-1] == 1 and left == right == 0 and self.groups == 1:
+            return _column_conv(x, weight, self.bias, self.stride[0], top, bottom)
         if top == bottom and left == right:
             return F.conv2d(x, weight, self.bias, self.stride, (top, left), groups=self.groups)
         return F.conv2d(F.pad(x, (left, right, top, bottom)), weight, self.bias, self.stride, 0, groups=self.groups)
