@@ -282,7 +282,8 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     for a, b, tol in pairs:
         np.testing.assert_allclose(a.reps, b.reps, atol=tol)
         sa, sb = a.model.state_dict(), b.model.state_dict()
-        assert int(sa["encoders.haptic.bn1.num_batches_tracked"]) == int(sb["encoders.haptic.bn1.num_batches_tracked"]) > 0
+        tracked = "encoders.haptic.bn1.num_batches_tracked"
+        assert int(sa[tracked]) == int(sb[tracked]) > 0
         for k in sa:
             if k != "fusion.attn.in_proj_bias":
                 torch.testing.assert_close(sa[k], sb[k], rtol=0, atol=tol * 10, msg=k)
