@@ -40,9 +40,10 @@ def _column_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | Non
                  bottom: int) -> torch.Tensor:
     """The convolution of one-column maps ``(B, C, H, 1)`` with one-column kernels ``(O, C, k, 1)`` as one matrix
     product: the ``k`` shifted views of the rows side by side, times the kernel, over every (sample, output row)
-    at once. oneDNN's convolutions of such thin maps run well below a core's matrix-product speed: a training step
-    of the haptic ResNet-18 on 75 x 7 torques, batch 100, takes 185-198 ms this way, 227 as a 1-d convolution and
-    251 as the 2-d one (29 x 7: 78 against 95 ms). The same sums, rounded in another order (1e-6)."""
+    at once. oneDNN's convolutions of such thin maps run well below a core's matrix-product speed: with the
+    trimmed taps, a training step of the haptic ResNet-18 on 75 x 7 torques, batch 100, takes about 190 ms this
+    way, 227 as 1-d convolutions (29 x 7: 75 against 95; ``benchmarks/bench_haptic.py`` compares it with the
+    sliced-tap 2-d convolutions of before). The same sums, rounded in another order (about 1e-7 apart)."""
     rows = x.squeeze(-1).transpose(1, 2)  # (B, H, C)
     if top or bottom:
         rows = F.pad(rows, (0, 0, top, bottom))
