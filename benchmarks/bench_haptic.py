@@ -51,16 +51,9 @@ def _sliced(width: int, seed: int) -> nn.Module:
     """The network as it was: full kernels as parameters, the used taps sliced out at every step, 2-d convolutions."""
     torch.manual_seed(seed)
     model = resnet.SignalResNet18(128, width=width)
-
-    def conv2d(self, x, weight, left, right, top, bottom):
-        f = torch.nn.functional
-        if top == bottom and left == right:
-            return f.conv2d(x, weight, self.bias, self.stride, (top, left), groups=self.groups)
-        return f.conv2d(f.pad(x, (left, right, top, bottom)), weight, self.bias, self.stride, 0, groups=self.groups)
-
     for m in model.modules():
         if isinstance(m, resnet.SignalConv2d):
-            m._conv = conv2d.__get__(m)
+            m._conv = m._conv2d
     return model
 
 

@@ -21,19 +21,19 @@ log = logging.getLogger(__name__)
 NO_PRETRAINED_MESSAGE = "resnet18: no pretrained weights given, starting from random initialisation"
 
 
+def _out_size(n: int, k: int, stride: int, pad: int) -> int:
+    return (n + 2 * pad - k) // stride + 1
+
+
 def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int, int]:
     """Along one axis: the kernel taps ``lo..hi`` that meet the input (not only padding) for some output, and
     the zero padding (before, after) the trimmed kernel then needs for the same outputs."""
-    n_out = (n_in + 2 * pad - k) // stride + 1
+    n_out = _out_size(n_in, k, stride, pad)
     used = [j for j in range(k) if any(0 <= o * stride - pad + j < n_in for o in range(n_out))]
     lo, hi = used[0], used[-1]
     before = max(0, pad - lo)
     after = max(0, (n_out - 1) * stride - pad + hi - (n_in - 1))
     return lo, hi, before, after
-
-
-def _out_size(n: int, k: int, stride: int, pad: int) -> int:
-    return (n + 2 * pad - k) // stride + 1
 
 
 def _column_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, stride: int, top: int,
@@ -48,7 +48,7 @@ def _column_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | Non
     if top or bottom:
         rows = F.pad(rows, (0, 0, top, bottom))
     k = weight.shape[-2]
-    n = (rows.shape[1] - k) // stride + 1
+    n = _out_size(rows.shape[1], k, stride, 0)
     views = [rows[:, j:j + (n - 1) * stride + 1:stride] for j in range(k)]
     cols = views[0] if k == 1 else torch.cat(views, dim=2)  # (B, n, k * C), tap-major
     w = weight.squeeze(-1).transpose(1, 2).reshape(weight.shape[0], -1)  # (O, k * C), tap-major as well
@@ -96,6 +96,10 @@ class SignalConv2d(nn.Conv2d):
               bottom: int) -> torch.Tensor:
         if x.shape[-1] == 1 and weight.shape[-1] == 1 and left == right == 0 and self.groups == 1:
             return _column_conv(x, weight, self.bias, self.stride[0], top, bottom)
+        return self._conv2d(x, weight, left, right, top, bottom)
+
+    def _conv2d(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
+                bottom: int) -> torch.Tensor:
         if top == bottom and left == right:
             return F.conv2d(x, weight, self.bias, self.stride, (top, left), groups=self.groups)
         return F.conv2d(F.pad(x, (left, right, top, bottom)), weight, self.bias, self.stride, 0, groups=self.groups)
@@ -180,8 +184,10 @@ class ResNet18Trunk(nn.Module):
 
     def trim(self, h: int, w: int) -> None:
         """Trim every block's convolutions for ``(B, C, h, w)`` inputs (see ``SignalConv2d.trim``)."""
-        h, w = (_out_size(n, 7, 2, 3) for n in (h, w))  # conv1
-        h, w = (_out_size(n, 3, 2, 1) for n in (h, w))  # maxpool
+        c, p = self.conv1, self.maxpool
+        h, w = (_out_size(n, k, st, pd) for n, k, st, pd in zip((h, w), c.kernel_size, c.stride, c.padding,
+                                                                strict=True))
+        h, w = (_out_size(n, p.kernel_size, p.stride, p.padding) for n in (h, w))
         for layer in (self.layer1, self.layer2, self.layer3, self.layer4):
             for block in layer:
                 h, w = block.trim(h, w)
