@@ -253,11 +253,13 @@ def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
 
 
 def _torque_data(seed: int = 0) -> BehaviorData:
+    # 40 x 7 torques: layer4's maps keep 2 rows, so batch-norm statistics are not over so few values that they
+    # turn the rounding of two summation orders (vmapped and not) into visible differences
     rng = np.random.default_rng(seed)
     objs = np.repeat(OBJECTS, 2)
     return BehaviorData("tap", objs, np.tile([1, 2], len(OBJECTS)),
                         {"audio": rng.standard_normal((len(objs), 4)).astype(np.float32),
-                         "haptic": rng.standard_normal((len(objs), 12, 7)).astype(np.float32)})
+                         "haptic": rng.standard_normal((len(objs), 40, 7)).astype(np.float32)})
 
 
 def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(bank: np.ndarray, monkeypatch) -> None:
@@ -267,7 +269,7 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     d = _torque_data()
     cfg = dataclasses.replace(CONFIG, epochs=2, batch_size=8, model=dataclasses.replace(
         CONFIG.model, dropout=0.2, encoder_options={"haptic": {"width": 4}}))
-    conv = MosaicModel({"audio": (4,), "haptic": (12, 7)}, TEXT_DIM, cfg.model)
+    conv = MosaicModel({"audio": (4,), "haptic": (40, 7)}, TEXT_DIM, cfg.model)
     dense = MosaicModel({"audio": (4,)}, TEXT_DIM, cfg.model)
     assert not trainer.vectorised(conv, torch.device("cpu")) and trainer.vectorised(conv, torch.device("meta"))
     assert trainer.vectorised(dense, torch.device("cpu"))

@@ -211,17 +211,32 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
     trimmed = MODALITY_ENCODERS.create("resnet18", (29, 7), 16, width=8)
     trimmed.load_state_dict(full.state_dict())  # a full torchvision-shaped state dict loads into the trimmed one
     # layer4 sees a 1 x 1 map for 29 x 7 torques: its second 3x3 convolution keeps only its middle tap
-    assert trimmed.layer4[1].conv2.weight.shape == (64, 64, 1, 1)
-    assert trimmed.layer2[0].conv1.weight.shape == (16, 8, 3, 2)  # 2 columns in, stride 2: the first one is padding
+    assert trimmed.layer4[1].conv2.kernel().shape == (64, 64, 1, 1)
+    # one-column kernels are stored tap-major, the matrix _column_conv multiplies by: (O, k, C)
+    assert trimmed.layer4[1].conv2.weight.shape == (64, 1, 64)
+    assert trimmed.layer3[1].conv1.weight.shape == (32, 3, 32)  # 2 x 1 maps: all three rows of taps are used
+    # 2 columns in, stride 2: the first one of 3 is padding, the 3 x 2 kernel spans the rest (its output: 1 column)
+    assert trimmed.layer2[0].conv1.kernel().shape == (16, 8, 3, 2)
+    assert trimmed.layer2[0].conv1.weight.shape == (16, 3, 8 * 2)
+    # layer1's 3x3 convolutions on 2-wide maps: each of the 2 output columns reads both input columns, with the
+    # kernel's taps 1-2 and 0-1: one matrix product too
+    assert trimmed.layer1[0].conv1.col_offsets == (1, 0) and trimmed.layer1[0].conv1.weight.shape == (8, 3, 3 * 8)
+    # a 1x1 projection of stride 2 on a 2-wide map reads only its first column: a 2-d convolution
+    assert trimmed.layer2[0].downsample[0].kernel() is trimmed.layer2[0].downsample[0].weight
     n = sum(p.numel() for p in trimmed.parameters())
     assert n < sum(p.numel() for p in full.parameters()) // 2
     x = torch.randn(4, 29, 7)
     a, b = full(x), trimmed(x)
-    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    # the same sums, some in another order: ~1e-7 apart per layer, which batch statistics of 4 samples on maps of
+    # a few pixels amplify (both networks are then ~1.5e-5 from a float64 one)
+    torch.testing.assert_close(a, b, rtol=1e-4, atol=5e-5)
+    full.eval(), trimmed.eval()  # fixed batch-norm statistics: the gradients compare to float rounding
+    a, b = full(x), trimmed(x)
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
     a.square().sum().backward()
     b.square().sum().backward()
-    w_full, w_trim = full.layer4[1].conv2.weight.grad, trimmed.layer4[1].conv2.weight.grad
-    torch.testing.assert_close(w_full[:, :, 1:2, 1:2], w_trim, rtol=0, atol=0)
+    w_full, w_trim = full.layer4[1].conv2.weight.grad, trimmed.layer4[1].conv2.weight.grad.transpose(1, 2)[..., None]
+    torch.testing.assert_close(w_full[:, :, 1:2, 1:2], w_trim, rtol=1e-4, atol=1e-6)
     assert w_full.abs().sum() == w_full[:, :, 1, 1].abs().sum()  # the dropped taps' gradient was zero anyway
     # its state dict is torchvision's shapes, the dropped taps as zeros, and loads back to the same network
     sd = trimmed.state_dict()
@@ -229,7 +244,7 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
     assert sd["layer4.1.conv2.weight"][:, :, 0].abs().sum() == 0
     again = MODALITY_ENCODERS.create("resnet18", (29, 7), 16, width=8)
     again.load_state_dict(sd)
-    torch.testing.assert_close(again(x), b, rtol=0, atol=0)
+    torch.testing.assert_close(again.eval()(x), b, rtol=0, atol=0)
     with pytest.raises(ValueError, match=r"trimmed for"):
         trimmed(torch.randn(2, 40, 7))  # (30, 7) would pass: its maps are the same size from conv1 on
 
@@ -253,3 +268,36 @@ def test_one_column_convolutions_are_one_matrix_product_with_the_2d_values(rows:
     g2 = torch.autograd.grad(full.square().sum(), [x, conv.weight])
     for a, b in zip(g1, g2, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize(("shape", "kernel", "stride", "pad"),
+                         [((9, 2), 3, 2, 1), ((14, 1), 1, 2, 0), ((7, 1), 3, 1, 1), ((8, 2), 3, 1, 1)])
+def test_thin_map_convolutions_are_tap_major_matrix_products_with_the_2d_values(
+        shape: tuple[int, int], kernel: int, stride: int, pad: int) -> None:
+    # layer2's first 3x3 convolution on a 2-wide map (its 3 x 2 used taps span it), a 1x1 projection and a 3x3
+    # convolution on one-column maps, and layer1's 3x3 convolution on 2-wide maps (two output columns, each reading
+    # both input columns): one matrix product each, the kernel stored tap-major
+    torch.manual_seed(0)
+    conv = SignalConv2d(8, 16, kernel, stride, pad, bias=False)
+    full_weight = conv.weight.detach().clone()
+    conv.trim(*shape)
+    assert conv.tap_major and conv.weight.dim() == 3 and conv.weight.is_contiguous()
+    x = torch.randn(5, 8, *shape, requires_grad=True)
+    ours = conv(x)
+    w = full_weight.clone().requires_grad_()
+    full = F.conv2d(x, w, None, stride, pad)
+    assert ours.shape == full.shape and ours.shape[-1] == len(conv.col_offsets)
+    torch.testing.assert_close(ours, full, rtol=1e-5, atol=1e-5)
+    gx, gw = torch.autograd.grad(ours.square().sum(), [x, conv.weight])
+    fx, fw = torch.autograd.grad(full.square().sum(), [x, w])
+    torch.testing.assert_close(gx, fx, rtol=1e-4, atol=1e-4)
+    h0, h1, w0, w1 = conv.taps[:4]
+    dropped = torch.ones_like(fw, dtype=torch.bool)
+    dropped[:, :, h0:h1 + 1, w0:w1 + 1] = False
+    assert not fw[dropped].any()  # the dropped taps only ever met padding: their gradient is zero
+    kept = fw[:, :, h0:h1 + 1, w0:w1 + 1]
+    torch.testing.assert_close(gw, kept.permute(0, 2, 3, 1).flatten(2), rtol=1e-4, atol=1e-4)  # (O, k, W * C)
+    torch.testing.assert_close(conv.kernel(), full_weight[:, :, h0:h1 + 1, w0:w1 + 1], rtol=0, atol=0)
+    sd = conv.state_dict()  # torchvision's shape back, the kept taps where they were
+    torch.testing.assert_close(sd["weight"][:, :, h0:h1 + 1, w0:w1 + 1], full_weight[:, :, h0:h1 + 1, w0:w1 + 1])
+    assert tuple(sd["weight"].shape) == tuple(full_weight.shape)

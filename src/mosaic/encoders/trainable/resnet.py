@@ -36,23 +36,30 @@ def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int,
     return lo, hi, before, after
 
 
-def _column_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, stride: int, top: int,
-                 bottom: int) -> torch.Tensor:
-    """The convolution of one-column maps ``(B, C, H, 1)`` with one-column kernels ``(O, C, k, 1)`` as one matrix
-    product: the ``k`` shifted views of the rows side by side, times the kernel, over every (sample, output row)
-    at once. oneDNN's convolutions of such thin maps run well below a core's matrix-product speed: with the
-    trimmed taps, a training step of the haptic ResNet-18 on 75 x 7 torques, batch 100, takes about 190 ms this
-    way, 227 as 1-d convolutions (29 x 7: 75 against 95; ``benchmarks/bench_haptic.py`` compares it with the
+def _column_conv(x: torch.Tensor, matrix: torch.Tensor, bias: torch.Tensor | None, k: int, stride: int, top: int,
+                 bottom: int, n_cols: int = 1) -> torch.Tensor:
+    """The convolution of thin maps ``(B, C, H, W)`` whose every output column reads all ``W`` input columns, as one
+    matrix product: the ``k`` shifted views of the rows side by side (each row's ``W x C`` values), times
+    ``matrix`` ``(n_cols * O, k * W * C)``, each output column's kernel taps in tap-major order (``_matrix``), over
+    every (sample, output row) at once. The output ``(B, O, H', n_cols)`` is channels-last, from which the next such
+    convolution reads its rows without a copy. oneDNN's convolutions of such thin maps run well below a core's
+    matrix-product speed: with the trimmed taps, a training step of the haptic ResNet-18 on 75 x 7 torques, batch
+    100, takes about 190 ms this way, 227 as 1-d convolutions (``benchmarks/bench_haptic.py`` compares it with the
     sliced-tap 2-d convolutions of before). The same sums, rounded in another order (about 1e-7 apart)."""
-    rows = x.squeeze(-1).transpose(1, 2)  # (B, H, C)
+    rows = x.permute(0, 2, 3, 1).flatten(2)  # (B, H, W * C)
     if top or bottom:
         rows = F.pad(rows, (0, 0, top, bottom))
-    k = weight.shape[-2]
     n = _out_size(rows.shape[1], k, stride, 0)
     views = [rows[:, j:j + (n - 1) * stride + 1:stride] for j in range(k)]
-    cols = views[0] if k == 1 else torch.cat(views, dim=2)  # (B, n, k * C), tap-major
-    w = weight.squeeze(-1).transpose(1, 2).reshape(weight.shape[0], -1)  # (O, k * C), tap-major as well
-    return F.linear(cols, w, bias).transpose(1, 2).unsqueeze(-1)
+    cols = views[0] if k == 1 else torch.cat(views, dim=2)  # (B, n, k * W * C), tap-major
+    out = F.linear(cols, matrix, bias)  # (B, n, n_cols * O)
+    b = out.shape[0]
+    return out.view(b, n, n_cols, -1).permute(0, 3, 1, 2)
+
+
+def _tap_major(kernel: torch.Tensor) -> torch.Tensor:
+    """``(O, C, k, W)`` -> ``(O, k, W * C)``, the order in which ``_column_conv`` lays out a row's taps."""
+    return kernel.permute(0, 2, 3, 1).flatten(2)
 
 
 class SignalConv2d(nn.Conv2d):
@@ -65,9 +72,14 @@ class SignalConv2d(nn.Conv2d):
     taps as the ``weight`` parameter: slicing them out of a full weight at every step gives a full-size gradient
     of zeros that the backward fills, copies and adds, and that the optimizer then steps through (a fifth of a
     vectorised training step for 29 x 7 torques). Its state dict still holds the full torchvision-shaped kernel
-    (zeros where the taps were dropped), and a full kernel loads into it."""
+    (zeros where the taps were dropped), and a full kernel loads into it. A kernel that ``_column_conv`` applies
+    is kept tap-major, ``(O, k, C)``, the layout of the matrix it multiplies by: permuting ``(O, C, k, 1)`` into
+    it at every step, and the gradient back, took a sixth of a paper-scale step (512 x 512 x 3 kernels, batch 10).
+    ``kernel()`` is the weight in ``nn.Conv2d``'s layout either way."""
 
     taps: tuple[int, int, int, int, int, int, int, int] | None = None  # h0, h1, w0, w1, pads (l, r, t, b)
+    tap_major: bool = False  # ``weight`` is ``(O, k, kw * C)`` (trimmed for ``_column_conv``)
+    col_offsets: tuple[int, ...] | None = None  # per output column, the tap meeting input column 0 (tap-major)
     trimmed_for: tuple[int, int] | None = None  # the input size (H, W) that ``trim`` was given
 
     def _plan(self, h: int, w: int) -> tuple[int, int, int, int, int, int, int, int]:
@@ -88,14 +100,52 @@ class SignalConv2d(nn.Conv2d):
         taps = self._plan(h, w)
         h0, h1, w0, w1 = taps[:4]
         self.full_shape = tuple(self.weight.shape)
-        self.weight = nn.Parameter(self.weight.detach()[:, :, h0:h1 + 1, w0:w1 + 1].clone())
+        kept = self.weight.detach()[:, :, h0:h1 + 1, w0:w1 + 1]
+        self.col_offsets = self._column_offsets(w, kept.shape[-1], *taps[4:6])
+        self.tap_major = self.col_offsets is not None
+        self.weight = nn.Parameter(self._stored(kept).clone())
         self.taps, self.trimmed_for = taps, (h, w)
         return out
 
+    def _column_offsets(self, w: int, kernel_w: int, left: int, right: int) -> tuple[int, ...] | None:
+        """For ``w``-wide inputs and a (trimmed) kernel ``kernel_w`` wide with that padding: per output column, the
+        kernel tap that meets input column 0, if every output column reads all ``w`` columns (``_column_conv``
+        then applies), else None."""
+        if self.groups != 1:
+            return None
+        n_cols = _out_size(w + left + right, kernel_w, self.stride[1], 0)
+        offsets = tuple(left - c * self.stride[1] for c in range(n_cols))
+        return offsets if all(0 <= j and j + w <= kernel_w for j in offsets) else None
+
+    def _stored(self, kernel: torch.Tensor) -> torch.Tensor:
+        """A (trimmed) kernel in ``nn.Conv2d``'s layout, as the ``weight`` parameter holds it."""
+        return _tap_major(kernel).contiguous() if self.tap_major else kernel
+
+    def kernel(self) -> torch.Tensor:
+        """The weight as ``(O, C, kh, kw)`` (a view of a tap-major parameter)."""
+        if not self.tap_major:
+            return self.weight
+        o, k, _ = self.weight.shape
+        return self.weight.view(o, k, -1, self.in_channels).permute(0, 3, 1, 2)
+
+    def _matrix(self, kernel: torch.Tensor, w: int, offsets: tuple[int, ...]) -> torch.Tensor:
+        """``_column_conv``'s matrix: each output column's ``w`` taps of ``kernel`` (``(O, C, k, kw)``, or the
+        tap-major parameter), tap-major, the columns' kernels one above the other. A view of a tap-major kernel
+        whose output is one column (no copy at each step; the gradient lands in place)."""
+        if kernel.dim() == 3 and offsets == (0,) and kernel.shape[-1] == w * self.in_channels:
+            return kernel.flatten(1)
+        k4 = kernel.view(kernel.shape[0], kernel.shape[1], -1, self.in_channels) if kernel.dim() == 3 else \
+            kernel.permute(0, 2, 3, 1)  # (O, k, kw, C)
+        return torch.cat([k4[:, :, j:j + w] for j in offsets]).flatten(1)
+
     def _conv(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
               bottom: int) -> torch.Tensor:
-        if x.shape[-1] == 1 and weight.shape[-1] == 1 and left == right == 0 and self.groups == 1:
-            return _column_conv(x, weight, self.bias, self.stride[0], top, bottom)
+        w = x.shape[-1]
+        offsets = self.col_offsets if weight.dim() == 3 else \
+            self._column_offsets(w, weight.shape[-1], left, right)
+        if offsets is not None:
+            return _column_conv(x, self._matrix(weight, w, offsets), self.bias, weight.shape[1] if weight.dim() == 3
+                                else weight.shape[2], self.stride[0], top, bottom, len(offsets))
         return self._conv2d(x, weight, left, right, top, bottom)
 
     def _conv2d(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
@@ -123,14 +173,15 @@ class SignalConv2d(nn.Conv2d):
         if self.taps is not None:  # back to the full kernel, the dropped taps as zeros
             h0, h1, w0, w1 = self.taps[:4]
             full = self.weight.detach().new_zeros(self.full_shape)
-            full[:, :, h0:h1 + 1, w0:w1 + 1] = self.weight.detach()
+            full[:, :, h0:h1 + 1, w0:w1 + 1] = self.kernel().detach()
             destination[prefix + "weight"] = full
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         key = prefix + "weight"
         if self.taps is not None and key in state_dict and tuple(state_dict[key].shape) == self.full_shape:
             h0, h1, w0, w1 = self.taps[:4]
-            state_dict[key] = state_dict[key][:, :, h0:h1 + 1, w0:w1 + 1]  # load_state_dict passes its own copy
+            # load_state_dict passes its own copy of the dict
+            state_dict[key] = self._stored(state_dict[key][:, :, h0:h1 + 1, w0:w1 + 1])
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
@@ -146,9 +197,13 @@ class BasicBlock(nn.Module):
         self.bn2 = nn.BatchNorm2d(planes)
         self.downsample: nn.Module | None = None
         if stride != 1 or inplanes != planes:
-            self.downsample = nn.Sequential(nn.Conv2d(inplanes, planes, 1, stride, bias=False), nn.BatchNorm2d(planes))
+            # a SignalConv2d too, so that on one-column maps it is a matrix product like the others
+            self.downsample = nn.Sequential(SignalConv2d(inplanes, planes, 1, stride, 0, bias=False),
+                                            nn.BatchNorm2d(planes))
 
     def trim(self, h: int, w: int) -> tuple[int, int]:
+        if self.downsample is not None:
+            self.downsample[0].trim(h, w)
         return self.conv2.trim(*self.conv1.trim(h, w))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
