@@ -1,6 +1,6 @@
 """Training-step time of the haptic ResNet-18 on ``(T, 7)`` torques, on one thread: mosaic's (used taps only,
-one-column convolutions as one matrix product), the same network as plain ``nn.Conv2d`` layers, and as it was
-before (the used taps sliced out of the full kernels at every step, 2-d convolutions).
+every thin-map convolution one matrix product on a tap-major kernel), the same network as plain ``nn.Conv2d``
+layers, and as it was before (the used taps sliced out of the full kernels at every step, 2-d convolutions).
 
     python benchmarks/bench_haptic.py [--shapes 29x100,75x100,215x10] [--steps 20] [--width 64]
 

@@ -43,9 +43,9 @@ def _column_conv(x: torch.Tensor, matrix: torch.Tensor, bias: torch.Tensor | Non
     ``matrix`` ``(n_cols * O, k * W * C)``, each output column's kernel taps in tap-major order (``_matrix``), over
     every (sample, output row) at once. The output ``(B, O, H', n_cols)`` is channels-last, from which the next such
     convolution reads its rows without a copy. oneDNN's convolutions of such thin maps run well below a core's
-    matrix-product speed: with the trimmed taps, a training step of the haptic ResNet-18 on 75 x 7 torques, batch
-    100, takes about 190 ms this way, 227 as 1-d convolutions (``benchmarks/bench_haptic.py`` compares it with the
-    sliced-tap 2-d convolutions of before). The same sums, rounded in another order (about 1e-7 apart)."""
+    matrix-product speed, and compute the taps that meet padding (``benchmarks/bench_haptic.py`` compares a
+    training step with plain and with sliced-tap 2-d convolutions). The same sums, rounded in another order
+    (about 1e-7 apart)."""
     rows = x.permute(0, 2, 3, 1).flatten(2)  # (B, H, W * C)
     if top or bottom:
         rows = F.pad(rows, (0, 0, top, bottom))
@@ -73,8 +73,9 @@ class SignalConv2d(nn.Conv2d):
     of zeros that the backward fills, copies and adds, and that the optimizer then steps through (a fifth of a
     vectorised training step for 29 x 7 torques). Its state dict still holds the full torchvision-shaped kernel
     (zeros where the taps were dropped), and a full kernel loads into it. A kernel that ``_column_conv`` applies
-    is kept tap-major, ``(O, k, C)``, the layout of the matrix it multiplies by: permuting ``(O, C, k, 1)`` into
-    it at every step, and the gradient back, took a sixth of a paper-scale step (512 x 512 x 3 kernels, batch 10).
+    (every convolution from ``layer1`` on, for 7 channels, but ``layer2``'s strided projection) is kept
+    tap-major, ``(O, k, kw * C)``, the layout of the matrix it multiplies by: permuting ``(O, C, k, 1)`` into it at
+    every step, and the gradient back, took a sixth of a paper-scale step (512 x 512 x 3 kernels, batch 10).
     ``kernel()`` is the weight in ``nn.Conv2d``'s layout either way."""
 
     taps: tuple[int, int, int, int, int, int, int, int] | None = None  # h0, h1, w0, w1, pads (l, r, t, b)
@@ -118,7 +119,7 @@ class SignalConv2d(nn.Conv2d):
         return offsets if all(0 <= j and j + w <= kernel_w for j in offsets) else None
 
     def _stored(self, kernel: torch.Tensor) -> torch.Tensor:
-        """A (trimmed) kernel in ``nn.Conv2d``'s layout, as the ``weight`` parameter holds it."""
+        """A trimmed kernel ``(O, C, k, kw)`` as the ``weight`` parameter holds it (tap-major or as it is)."""
         return _tap_major(kernel).contiguous() if self.tap_major else kernel
 
     def kernel(self) -> torch.Tensor:
@@ -140,13 +141,13 @@ class SignalConv2d(nn.Conv2d):
 
     def _conv(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
               bottom: int) -> torch.Tensor:
-        w = x.shape[-1]
-        offsets = self.col_offsets if weight.dim() == 3 else \
-            self._column_offsets(w, weight.shape[-1], left, right)
-        if offsets is not None:
-            return _column_conv(x, self._matrix(weight, w, offsets), self.bias, weight.shape[1] if weight.dim() == 3
-                                else weight.shape[2], self.stride[0], top, bottom, len(offsets))
-        return self._conv2d(x, weight, left, right, top, bottom)
+        w, tap_major = x.shape[-1], weight.dim() == 3
+        offsets = self.col_offsets if tap_major else self._column_offsets(w, weight.shape[-1], left, right)
+        if offsets is None:
+            return self._conv2d(x, weight, left, right, top, bottom)
+        k = weight.shape[1] if tap_major else weight.shape[2]
+        return _column_conv(x, self._matrix(weight, w, offsets), self.bias, k, self.stride[0], top, bottom,
+                            len(offsets))
 
     def _conv2d(self, x: torch.Tensor, weight: torch.Tensor, left: int, right: int, top: int,
                 bottom: int) -> torch.Tensor:
