@@ -79,8 +79,8 @@ class SignalConv2d(nn.Conv2d):
     ``kernel()`` is the weight in ``nn.Conv2d``'s layout either way."""
 
     taps: tuple[int, int, int, int, int, int, int, int] | None = None  # h0, h1, w0, w1, pads (l, r, t, b)
-    tap_major: bool = False  # ``weight`` is ``(O, k, kw * C)`` (trimmed for ``_column_conv``)
-    col_offsets: tuple[int, ...] | None = None  # per output column, the tap meeting input column 0 (tap-major)
+    col_offsets: tuple[int, ...] | None = None  # trimmed for ``_column_conv``: per output column, the tap meeting
+    # input column 0
     trimmed_for: tuple[int, int] | None = None  # the input size (H, W) that ``trim`` was given
 
     def _plan(self, h: int, w: int) -> tuple[int, int, int, int, int, int, int, int]:
@@ -103,7 +103,6 @@ class SignalConv2d(nn.Conv2d):
         self.full_shape = tuple(self.weight.shape)
         kept = self.weight.detach()[:, :, h0:h1 + 1, w0:w1 + 1]
         self.col_offsets = self._column_offsets(w, kept.shape[-1], *taps[4:6])
-        self.tap_major = self.col_offsets is not None
         self.weight = nn.Parameter(self._stored(kept).clone())
         self.taps, self.trimmed_for = taps, (h, w)
         return out
@@ -117,6 +116,11 @@ class SignalConv2d(nn.Conv2d):
         n_cols = _out_size(w + left + right, kernel_w, self.stride[1], 0)
         offsets = tuple(left - c * self.stride[1] for c in range(n_cols))
         return offsets if all(0 <= j and j + w <= kernel_w for j in offsets) else None
+
+    @property
+    def tap_major(self) -> bool:
+        """Whether ``weight`` is ``(O, k, kw * C)``: trimmed for ``_column_conv``."""
+        return self.col_offsets is not None
 
     def _stored(self, kernel: torch.Tensor) -> torch.Tensor:
         """A trimmed kernel ``(O, C, k, kw)`` as the ``weight`` parameter holds it (tap-major or as it is)."""
@@ -133,9 +137,10 @@ class SignalConv2d(nn.Conv2d):
         """``_column_conv``'s matrix: each output column's ``w`` taps of ``kernel`` (``(O, C, k, kw)``, or the
         tap-major parameter), tap-major, the columns' kernels one above the other. A view of a tap-major kernel
         whose output is one column (no copy at each step; the gradient lands in place)."""
-        if kernel.dim() == 3 and offsets == (0,) and kernel.shape[-1] == w * self.in_channels:
+        tap_major = kernel.dim() == 3
+        if tap_major and offsets == (0,) and kernel.shape[-1] == w * self.in_channels:
             return kernel.flatten(1)
-        k4 = kernel.view(kernel.shape[0], kernel.shape[1], -1, self.in_channels) if kernel.dim() == 3 else \
+        k4 = kernel.view(kernel.shape[0], kernel.shape[1], -1, self.in_channels) if tap_major else \
             kernel.permute(0, 2, 3, 1)  # (O, k, kw, C)
         return torch.cat([k4[:, :, j:j + w] for j in offsets]).flatten(1)
 
