@@ -267,7 +267,10 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     from mosaic.training import trainer
 
     d = _torque_data()
-    cfg = dataclasses.replace(CONFIG, epochs=2, batch_size=8, model=dataclasses.replace(
+    # one epoch (4 steps): enough to carry dropout masks and BatchNorm statistics across steps, while the
+    # rounding of two summation orders (about 1e-6 here) has not yet been amplified by Adam's normalised steps
+    # (after a second epoch it reached 7e-4 on an AVX2 CPU); unshared dropout masks move the outputs by 0.2
+    cfg = dataclasses.replace(CONFIG, epochs=1, batch_size=8, model=dataclasses.replace(
         CONFIG.model, dropout=0.2, encoder_options={"haptic": {"width": 4}}))
     conv = MosaicModel({"audio": (4,), "haptic": (40, 7)}, TEXT_DIM, cfg.model)
     dense = MosaicModel({"audio": (4,)}, TEXT_DIM, cfg.model)
