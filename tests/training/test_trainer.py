@@ -136,6 +136,35 @@ def test_vectorised_folds_equal_each_fold_alone(two_folds: list, data: BehaviorD
     assert _states_equal(reordered[1].model, two_folds[0].model, atol=1e-5)
 
 
+def test_matrices_are_optimised_transposed_with_the_same_values(two_folds: list, data: BehaviorData,
+                                                                bank: np.ndarray, monkeypatch) -> None:
+    """The vmapped step keeps every stacked matrix as ``(E, in, out)`` (its weight gradient lands in place): square
+    ones included, the model sees its own ``(E, out, in)`` values, and training gives what the layout of
+    ``nn.Linear`` gives, up to the rounding of another matrix-product kernel (the attention's key bias, whose
+    gradient is zero but for rounding, is left out: Adam turns that noise into steps)."""
+    from mosaic.training import trainer
+
+    stacked = {"w": torch.randn(2, 3, 5), "sq": torch.randn(2, 4, 4), "b": torch.randn(2, 3)}
+    leaves, flipped = trainer._matrices_transposed(stacked)
+    assert flipped == {"w", "sq"} and leaves["w"].shape == (2, 5, 3) and leaves["w"].is_contiguous()
+    assert leaves["b"] is stacked["b"]
+    seen = trainer._model_layout(leaves, flipped)
+    assert all(torch.equal(seen[k], stacked[k]) for k in stacked)
+    with torch.no_grad():
+        leaves["sq"].add_(1.0)  # an optimiser's in-place step is what the model sees
+    assert torch.equal(trainer._model_layout(leaves, flipped)["sq"], stacked["sq"] + 1.0)
+
+    monkeypatch.setattr(trainer, "_matrices_transposed", lambda s: (s, set()))
+    plain = train_folds(data, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG)
+    for a, b in zip(two_folds, plain, strict=True):
+        sa, sb = a.model.state_dict(), b.model.state_dict()
+        assert sa.keys() == sb.keys()
+        for k in sa:
+            if k != "fusion.attn.in_proj_bias":
+                torch.testing.assert_close(sa[k], sb[k], rtol=0, atol=1e-6, msg=k)
+        np.testing.assert_allclose(a.reps, b.reps, atol=1e-6)
+
+
 def test_training_is_deterministic_given_the_seed(data: BehaviorData, bank: np.ndarray) -> None:
     cfg = dataclasses.replace(CONFIG, epochs=1, model=dataclasses.replace(CONFIG.model, dropout=0.1))
     a = train_behavior(data, _fold(2), bank, OBJECTS, cfg)

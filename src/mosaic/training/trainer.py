@@ -195,6 +195,24 @@ def _stack_models(prep: _Prepared, members: list[Member], text_dim: int, config:
     return models, params, buffers, copy.deepcopy(models[0]).to("meta")
 
 
+def _matrices_transposed(stacked: dict[str, torch.Tensor]) -> tuple[dict[str, torch.Tensor], set[str]]:
+    """The optimised leaves of the vmapped step, and the names of those stored transposed: every stacked matrix
+    ``(E, out, in)`` (the weights that ``F.linear`` applies) is kept as its transpose ``(E, in, out)`` and seen by
+    the model through a transposed view (``_model_layout``). Under vmap a linear layer's weight gradient comes
+    out as ``input^T @ grad``, ``(in, out)``: in ``nn.Linear``'s own layout every step copied it into
+    ``(out, in)``, and the forward read the weight transposed. Stored this way the gradient lands in place.
+    Values are the same: only where the numbers lie in memory changes."""
+    flipped = {k for k, v in stacked.items() if v.dim() == 3}
+    return {k: v.detach().transpose(1, 2).contiguous().requires_grad_(v.requires_grad) if k in flipped else v
+            for k, v in stacked.items()}, flipped
+
+
+def _model_layout(leaves: dict[str, torch.Tensor], flipped: set[str]) -> dict[str, torch.Tensor]:
+    """The leaves as the stacked model's parameters: transposed views of those stored transposed, so the
+    optimiser's in-place updates are what the model sees."""
+    return {k: v.transpose(1, 2) if k in flipped else v for k, v in leaves.items()}
+
+
 class _EarlyStopping:
     """Per fold: the best holdout loss so far, its epoch and parameters, and epochs since it improved."""
 
@@ -279,9 +297,11 @@ def train_members(
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
     dev = resolve_device(device)
     prep = _prepare(members, bank_objects, config, catalog, dev)
-    models, params, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
+    models, stacked, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
+    vmapped = vectorised(base, dev)
+    leaves, flipped = _matrices_transposed(stacked) if vmapped else (stacked, set())
     temperature = LearnableTemperature(config.init_temperature, n=len(members)).to(dev)
-    opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
+    opt = torch.optim.AdamW([{"params": list(leaves.values()), "weight_decay": config.weight_decay},
                              {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr,
                             fused=fused_optimizer(dev))
 
@@ -292,8 +312,7 @@ def train_members(
     # the same whether it trains alone (a resumed run) or stacked beside any others
     torch.manual_seed(config.seed)
     n_members = len(members)
-    step_loss = (vmap(member_loss, randomness="same") if vectorised(base, dev)
-                 else _member_by_member(member_loss, n_members))
+    step_loss = vmap(member_loss, randomness="same") if vmapped else _member_by_member(member_loss, n_members)
     ar = torch.arange(n_members, device=dev)[:, None]
 
     def batch_loss(idx: np.ndarray, desc: np.ndarray) -> torch.Tensor:
@@ -301,7 +320,7 @@ def train_members(
         x = {m: a[ar, it] for m, a in prep.inputs.items()}
         g = prep.groups[ar, it]
         t = prep.bank[prep.bank_of[:, None], g, torch.from_numpy(desc).to(dev)]
-        return step_loss(params, buffers, x, t, g, temperature.log_scale)
+        return step_loss(_model_layout(leaves, flipped), buffers, x, t, g, temperature.log_scale)
 
     n_desc = members[0].bank.shape[1]
     n_max = max(len(r) for r in prep.fit_rows)
@@ -337,12 +356,12 @@ def train_members(
                 val = to_host(batch_loss(val_idx, val_desc))
             for e in range(n_members):
                 rows[e]["val_loss"] = float(val[e])
-            stopping.update(epoch + 1, val, {**params, **buffers})
+            stopping.update(epoch + 1, val, {**_model_layout(leaves, flipped), **buffers})
         for e, r in enumerate(rows):
             history[e].append(r)
         if has_val and stopping.done():
             break
-    return _assemble(members, models, {**params, **buffers}, stopping, history, prep)
+    return _assemble(members, models, {**_model_layout(leaves, flipped), **buffers}, stopping, history, prep)
 
 
 def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str, torch.Tensor],
