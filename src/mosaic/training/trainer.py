@@ -297,11 +297,11 @@ def train_members(
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
     dev = resolve_device(device)
     prep = _prepare(members, bank_objects, config, catalog, dev)
-    models, stacked, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
+    models, params, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
     vmapped = vectorised(base, dev)
-    leaves, flipped = _matrices_transposed(stacked) if vmapped else (stacked, set())
+    params, flipped = _matrices_transposed(params) if vmapped else (params, set())  # the optimised leaves
     temperature = LearnableTemperature(config.init_temperature, n=len(members)).to(dev)
-    opt = torch.optim.AdamW([{"params": list(leaves.values()), "weight_decay": config.weight_decay},
+    opt = torch.optim.AdamW([{"params": list(params.values()), "weight_decay": config.weight_decay},
                              {"params": list(temperature.parameters()), "weight_decay": 0.0}], lr=config.lr,
                             fused=fused_optimizer(dev))
 
@@ -320,7 +320,7 @@ def train_members(
         x = {m: a[ar, it] for m, a in prep.inputs.items()}
         g = prep.groups[ar, it]
         t = prep.bank[prep.bank_of[:, None], g, torch.from_numpy(desc).to(dev)]
-        return step_loss(_model_layout(leaves, flipped), buffers, x, t, g, temperature.log_scale)
+        return step_loss(_model_layout(params, flipped), buffers, x, t, g, temperature.log_scale)
 
     n_desc = members[0].bank.shape[1]
     n_max = max(len(r) for r in prep.fit_rows)
@@ -356,12 +356,12 @@ def train_members(
                 val = to_host(batch_loss(val_idx, val_desc))
             for e in range(n_members):
                 rows[e]["val_loss"] = float(val[e])
-            stopping.update(epoch + 1, val, {**_model_layout(leaves, flipped), **buffers})
+            stopping.update(epoch + 1, val, {**_model_layout(params, flipped), **buffers})
         for e, r in enumerate(rows):
             history[e].append(r)
         if has_val and stopping.done():
             break
-    return _assemble(members, models, {**_model_layout(leaves, flipped), **buffers}, stopping, history, prep)
+    return _assemble(members, models, {**_model_layout(params, flipped), **buffers}, stopping, history, prep)
 
 
 def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str, torch.Tensor],
