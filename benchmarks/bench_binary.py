@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from mosaic.rundir import cpu_model
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -50,7 +52,7 @@ def main() -> None:
         phases = json.loads((run / "results" / "reproduce.json").read_text())["seconds"]
         out = {"synthesize_s": round(synth, 1), "reproduce_wall_s": round(wall, 1),
                "extraction_and_loading_s": None if first_unit is None else round(first_unit, 1), **phases,
-               "cpu_count": os.cpu_count()}
+               "cpu": cpu_model(), "cpu_count": os.cpu_count()}
         print((run / "tables.md").read_text())
         print(json.dumps(out))
 

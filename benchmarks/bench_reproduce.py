@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from mosaic.rundir import cpu_model
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -53,6 +55,7 @@ def main() -> None:
         cache = Path(tmp) / "cache"
         runs = Path(args.keep) if args.keep else Path(tmp)
         results = {}
+        print(f"CPU: {cpu_model()}, {os.cpu_count()} cores", flush=True)
         for label in ("cold", "warm"):
             out = runs / f"run-{label}"
             if args.only == "warm" and label == "cold":
@@ -65,7 +68,7 @@ def main() -> None:
             if args.only == "cold":
                 break
         print((out / "tables.md").read_text())
-        print(json.dumps({"cpu_count": os.cpu_count(), **results}))
+        print(json.dumps({"cpu": cpu_model(), "cpu_count": os.cpu_count(), **results}))
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import io
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from mosaic.data.loading import load_dataset
 from mosaic.data.transforms import standardize_modalities
 from mosaic.models.mosaic import MosaicModel
 from mosaic.pipeline import train_run
-from mosaic.rundir import RunDir, load_run_config
+from mosaic.rundir import RunDir, cpu_model, load_run_config
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.tasks.ranking import rank_objects
@@ -139,11 +140,30 @@ def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]
 # --- the run directory ------------------------------------------------------------------------------------
 
 
+def test_cpu_model_read_from_cpuinfo_else_platform(monkeypatch) -> None:
+    import platform
+
+    from mosaic import rundir
+
+    def cpuinfo(*_a, **_k):
+        return io.StringIO("processor\t: 0\nmodel name\t: Example CPU 9000\nflags\t: fpu\n")
+
+    monkeypatch.setattr(rundir, "open", cpuinfo, raising=False)
+    assert rundir.cpu_model() == "Example CPU 9000"
+
+    def missing(*_a, **_k):
+        raise FileNotFoundError("/proc/cpuinfo")
+
+    monkeypatch.setattr(rundir, "open", missing, raising=False)
+    assert rundir.cpu_model() == (platform.processor() or platform.machine() or "unknown")
+
+
 def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict], fetch: list[dict]) -> None:
     saved = json.loads(run.config_path.read_text())
     assert saved["versions"]["mosaic"] == __version__
     assert saved["versions"]["torch"] == torch.__version__
     assert {"python", "numpy", "scikit-learn", "platform"} <= set(saved["versions"])
+    assert saved["versions"]["cpus"] == str(os.cpu_count()) and saved["versions"]["cpu"] == cpu_model() != ""
     # recorded with the layout's default input transforms written out: a later default cannot change its meaning
     assert load_run_config(run.root) == dataclasses.replace(
         cfg, dataset=dataclasses.replace(cfg.dataset, transforms={"color": "hellinger"}))

@@ -3,7 +3,7 @@
 Layout::
 
     RUN/.lock                             held (flock) by the one process writing the run: pid, host, since
-    RUN/config.json                       the run's configuration, seeds and package versions
+    RUN/config.json                       the run's configuration, seeds, package versions and CPU
     RUN/inputs.json                       fingerprint of the input files (refuses resuming on changed data)
     RUN/methods/<method>/train_config.json
     RUN/methods/<method>/fold<k>/<behavior>.npz          unified representations of every trial
@@ -48,7 +48,22 @@ def versions() -> dict[str, str]:
     import mosaic
 
     return {"mosaic": mosaic.__version__, "python": platform.python_version(), "torch": torch.__version__,
-            "numpy": np.__version__, "scikit-learn": sklearn.__version__, "platform": platform.platform()}
+            "numpy": np.__version__, "scikit-learn": sklearn.__version__, "platform": platform.platform(),
+            "cpu": cpu_model(), "cpus": str(os.cpu_count())}
+
+
+def cpu_model() -> str:
+    """The processor's model name (Linux: ``/proc/cpuinfo``), else what ``platform`` knows. A run's seconds depend
+    on it as much as on the core count: the same CY101 reproduce, bit for bit, took 113 s warm on a 2-core AMD
+    EPYC and 93 s on a 2-core Xeon."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
 
 
 @dataclass(frozen=True)
