@@ -13,7 +13,7 @@ import ray
 import ray.cloudpickle
 
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, auto_workers, background, make_engine, require_ray
+from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -113,8 +113,7 @@ def test_workers_started_ahead_serve_every_map_of_the_block() -> None:
 _PARENT = """
 import os, signal, sys, time
 from pathlib import Path
-from mosaic.config import ComputeConfig
-from mosaic.engines import background
+from mosaic.engines import LocalEngine
 
 def report_and_sleep(path):
     Path(path).write_text(str(os.getpid()))
@@ -122,8 +121,8 @@ def report_and_sleep(path):
 
 if __name__ == "__main__":
     pidfile = Path(sys.argv[1])
-    with background(ComputeConfig(device="cpu", workers=2)) as submit:
-        submit(report_and_sleep, str(pidfile))
+    with LocalEngine(workers=2).started() as engine:
+        engine.submit(report_and_sleep, str(pidfile))
         while not pidfile.exists():
             time.sleep(0.1)
         os.kill(os.getpid(), signal.SIGKILL)  # killed as `kill -9` would: no cleanup runs here
@@ -157,17 +156,20 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_background_runs_in_a_worker_only_where_workers_are_allowed() -> None:
+def test_submit_runs_in_a_started_worker_else_here(local_ray) -> None:
     import time
 
-    with background(ComputeConfig(device="cpu", workers=2)) as submit:
-        first, second = submit(os.getpid), submit(os.getpid)  # one worker: both calls run in it, in turn
-        assert first() != os.getpid() and second() == first()
-        slow = submit(time.sleep, 1.0)
+    with LocalEngine(workers=2).started() as engine:
+        pids = [engine.submit(os.getpid) for _ in range(3)]
+        assert os.getpid() not in {p() for p in pids}
+        slow = engine.submit(time.sleep, 1.0)
         assert not slow.done() and slow() is None and slow.done()
-    calls = []
-    with background(ComputeConfig(device="cpu")) as submit:  # a script: no worker, each runs here on demand
-        pid = submit(lambda: calls.append(1) or os.getpid())
+        failing = engine.submit(int, "x")
+        with pytest.raises(ValueError, match="invalid literal"):  # a worker's error reaches the caller
+            failing()
+    for engine in (LocalEngine(workers=2), LocalEngine(workers=1), RayEngine()):  # not started; Ray: this machine
+        calls: list[int] = []
+        pid = engine.submit(lambda seen: seen.append(1) or os.getpid(), calls)
         assert calls == [] and not pid.done()
         assert pid() == os.getpid() and pid() == os.getpid() and calls == [1] and pid.done()
 
@@ -182,6 +184,14 @@ def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> No
     one, two = run("one", 1), run("two", 2)
     files = _unit_files(one)
     assert len(files) == 12 and files == _unit_files(two)
+    # the probes too: one process on every core, or the tasks side by side in single-threaded workers
+    rows = {w: evaluate_category(r.root, probes=["mlp", "linear"], compute=ComputeConfig(device="cpu", workers=w))
+            for w, r in ((1, one), (2, two))}
+    assert len(rows[1]) == 12 and rows[1] == rows[2]
+    saved = [{f"{p.name}/{k}": z[k] for p in sorted((r.results_dir / "predictions").iterdir())
+              for z in [np.load(p)] for k in z.files} for r in (one, two)]
+    assert len(saved[0]) == 4 * 2 * 5 and saved[0].keys() == saved[1].keys()  # 4 files x 2 behaviors x 5 arrays
+    assert all(np.array_equal(saved[0][k], saved[1][k]) for k in saved[0])  # the probabilities, bit for bit
 
 
 def test_missing_ray_names_the_extra(monkeypatch) -> None:

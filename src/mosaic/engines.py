@@ -73,6 +73,16 @@ class LocalEngine:
         """A handle to pass ``obj`` to many calls (local: the object itself)."""
         return obj
 
+    def submit(self, fn: Callable, *args: Any) -> Pending:
+        """``fn(*args)`` queued in the started workers (after what is queued there already), while this process
+        goes on; its ``Pending`` result. Without started workers it runs here, when its result is first asked
+        for. For work beside this process's own (``reproduce``: the baseline and the first figures while fetch
+        is scored), so its result must not depend on where it runs."""
+        if self._pool is None:
+            return Pending.lazy(fn, *args)
+        future = self._pool.submit(fn, *args)
+        return Pending(future.result, future.done)
+
     def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
             parallel: bool = False) -> Iterator[tuple[int, Any]]:
         n = min(self.workers, len(calls)) if parallel else 1
@@ -150,24 +160,6 @@ class Pending:
         return cls(result, lambda: result.cache_info().currsize > 0)
 
 
-@contextmanager
-def background(compute: ComputeConfig) -> Iterator[Callable[..., Pending]]:
-    """A second process for work that runs while the block goes on here: yields ``submit(fn, *args)``, which
-    queues ``fn(*args)`` in that one worker (calls run in the order submitted) and returns its ``Pending``
-    result. Where this run may not use worker processes (``local_workers`` gives one, or a plugin cannot be
-    sent), each ``fn`` runs here instead, when its result is first asked for."""
-    snap = _picklable_registries() if compute.engine == "local" and local_workers(compute) > 1 else None
-    if snap is None:
-        yield Pending.lazy
-        return
-    with _spawn_pool(1, 1, snap) as pool:
-        def submit(fn: Callable, *args: Any) -> Pending:
-            future = pool.submit(fn, *args)
-            return Pending(future.result, future.done)
-
-        yield submit
-
-
 def _picklable_registries() -> dict | None:
     """The registries' snapshot, if it can go to a worker (multiprocessing pickles it), else None."""
     import pickle
@@ -231,6 +223,11 @@ class RayEngine:
 
     def share(self, obj: Any) -> Any:
         return self.ray.put(obj)
+
+    def submit(self, fn: Callable, *args: Any) -> Pending:
+        """``fn(*args)`` run here when its result is first asked for: work beside the driver's own writes this
+        machine's run directory, which a cluster's workers may not see."""
+        return Pending.lazy(fn, *args)
 
     def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
             parallel: bool = True) -> Iterator[tuple[int, Any]]:

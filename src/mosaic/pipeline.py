@@ -22,7 +22,7 @@ from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
-from mosaic.engines import LocalEngine, Pending, RayEngine, background, make_engine, torch_threads, wants_gpu
+from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -111,11 +111,12 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     return f"{behavior}: " + "; ".join(parts)
 
 
-def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
+def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None) -> RunDir:
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here.
 
     The run directory is locked for the whole run; nothing is written to it before the options are valid, the
-    settings agree with what it holds and the data loaded: a failed command leaves it as it was."""
+    settings agree with what it holds and the data loaded: a failed command leaves it as it was. ``engine``: one
+    already started whose workers then go on to other work (``reproduce``), else the ``compute`` settings' own."""
     cfg = _resolved(cfg.validate())
     run = RunDir(cfg.out)
     for d in (run.root, *run.root.parents):
@@ -126,7 +127,7 @@ def train_run(cfg: RunConfig, progress: bool = True) -> RunDir:
     except OSError as e:
         raise ValueError(f"--out {run.root}: cannot create the run directory ({e.strerror})") from e
     with run_lock(run):
-        return _train_locked(cfg, run, progress)
+        return _train_locked(cfg, run, progress, engine)
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
@@ -147,7 +148,7 @@ def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
     return [get_fold(k, catalog) for k in cfg.folds]
 
 
-def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
+def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None) -> RunDir:
     catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
     cfg = for_dataset(cfg, catalog)
     behaviors = [check_behavior(b, catalog) for b in cfg.behaviors]
@@ -163,8 +164,8 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool) -> RunDir:
     if not todo:
         _write_run_files(cfg, run, catalog, inputs, specs)
         return run
-    engine = make_engine(cfg.compute)
-    with engine.started(imports=(__name__,)):  # local workers start now, beside the loading
+    engine = engine or make_engine(cfg.compute)
+    with engine.started(imports=(__name__,)):  # local workers start now (if not yet), beside the loading
         return _train_todo(cfg, run, catalog, inputs, specs, todo, engine, progress)
 
 
@@ -276,23 +277,25 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
 
     t0 = time.time()
     timing: dict[str, float] = {}
-    train_run(cfg, progress)
-    timing["train"] = time.time() - t0
-    _log(f"trained in {timing['train']:.1f}s; evaluating category recognition")
-    t = time.time()
-    category = evaluate_category(cfg.out)  # alone: its probes use every core
-    timing["category"] = time.time() - t
-    # a second process runs the baseline's SVMs while fetch is scored here; if it is done by then (its folds come
-    # from the cache after the first run), it draws the report's training figures while this one draws the rest
-    with background(cfg.compute) as submit:
-        baseline_rows = (submit(_sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
+    engine = make_engine(cfg.compute)
+    # the same workers train, then probe; then, while fetch is scored here, one runs the baseline's SVMs and the
+    # other draws the figures that need no fetch result (training curves, latent maps, category figures)
+    with engine.started(imports=(__name__, "mosaic.tasks.category")):
+        train_run(cfg, progress, engine)
+        timing["train"] = time.time() - t0
+        _log(f"trained in {timing['train']:.1f}s; evaluating category recognition")
+        t = time.time()
+        category = evaluate_category(cfg.out, engine=engine)
+        timing["category"] = time.time() - t
+        baseline_rows = (engine.submit(_sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
                          else Pending.ready([]))
+        first_figures = engine.submit(_figures_before_fetch, cfg.out)
         _log("evaluating fetch")
         t = time.time()
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
-        _write_report(cfg, baseline_rows, submit(_training_figures, cfg.out) if baseline_rows.done() else None)
+        _write_report(cfg, baseline_rows, first_figures)
         timing["report"] = time.time() - t
         baseline = baseline_rows()
     tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
@@ -306,17 +309,17 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
 
 
 def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
-                  training_figures: Callable[[], dict | None] | None = None) -> None:
+                  first_figures: Callable[[], dict | None] | None = None) -> None:
     """The HTML report from the results saved in the run (its figures, ``RUN/category.png`` and ``fetch.png``
-    among them), and its screenshot where a Chromium is installed. ``baseline()`` and ``training_figures()`` (see
-    ``_training_figures``; None: drawn here) are asked for once the other figures are drawn: work still running
-    in another process finishes meanwhile."""
+    among them), and its screenshot where a Chromium is installed. ``baseline()`` and ``first_figures()`` (see
+    ``_figures_before_fetch``; None: drawn here) are asked for once the other figures are drawn: work still
+    running in another process finishes meanwhile."""
     try:
         from mosaic.report.html import build_report
     except ImportError as e:  # matplotlib is a dependency; a broken install (or one replaced mid-run) only loses
         _log(f"no figures or report written: {e}")  # the figures, and says which import failed
         return
-    page = build_report(cfg.out, baseline=baseline, drawn=training_figures)
+    page = build_report(cfg.out, baseline=baseline, drawn=first_figures)
     _log(f"report: {page}")
     from mosaic.report.render import find_browser, screenshot
 
@@ -326,14 +329,14 @@ def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
             _log(f"report: the browser logged {errors}")
 
 
-def _training_figures(out: str) -> dict | None:
-    """The report's figures that need only the trained units (``draw_training_figures``), drawn wherever this
-    runs; None without matplotlib (the report is skipped then anyway)."""
+def _figures_before_fetch(out: str) -> dict | None:
+    """The report's figures that need no fetch result (``draw_figures_before_fetch``), drawn wherever this runs;
+    None without matplotlib (the report is skipped then anyway)."""
     try:
-        from mosaic.report.html import draw_training_figures
+        from mosaic.report.html import draw_figures_before_fetch
     except ImportError:
         return None
-    return draw_training_figures(out)
+    return draw_figures_before_fetch(out)
 
 
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:

@@ -115,14 +115,14 @@ def test_behavior_selection_adds_by_training_accuracy(run: Path) -> None:
     assert {r["task"] for r in rows} == {"category", "fetch"}
 
 
-def test_training_figures_drawn_in_another_process_give_the_same_page(run: Path, tmp_path: Path) -> None:
-    """reproduce draws the curves and latent maps in its second process while fetch runs; the page it then
-    writes is the page drawn in one process, figure for figure."""
+def test_figures_drawn_in_another_process_before_fetch_give_the_same_page(run: Path, tmp_path: Path) -> None:
+    """reproduce has a worker draw the figures that need no fetch result (category, confusion matrices, curves,
+    latent maps) while fetch runs; the page it then writes is the page drawn in one process, figure for figure."""
     import shutil
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from mosaic.report.html import build_report, draw_training_figures
+    from mosaic.report.html import build_report, draw_figures_before_fetch
 
     here, there = tmp_path / "a" / "run", tmp_path / "b" / "run"
     for d in (here, there):
@@ -130,8 +130,9 @@ def test_training_figures_drawn_in_another_process_give_the_same_page(run: Path,
         shutil.rmtree(d / "report")
     build_report(here)
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        drawn = pool.submit(draw_training_figures, there).result()
-    assert {s for s, _, _ in drawn["figures"]} == {"curves", "latent"} and len(drawn["latent_notes"]) == 2
+        drawn = pool.submit(draw_figures_before_fetch, there).result()
+    assert {s for s, _, _ in drawn["figures"]} == {"category", "confusion", "curves", "latent"}
+    assert len(drawn["latent_notes"]) == 2 and (there / "category.png").exists()
     build_report(there, drawn=lambda: drawn)
     strip = lambda p: (p / "report.html").read_text().replace(str(p), "RUN")  # noqa: E731 (the page names its run)
     assert strip(here) == strip(there)

@@ -114,7 +114,7 @@ class Figures:
         self.items.append((section, name, caption))
 
     def add_drawn(self, items: list) -> None:
-        """Figures another process already saved here (``draw_training_figures``)."""
+        """Figures another process already saved here (``draw_figures_before_fetch``)."""
         self.items += [tuple(x) for x in items]
 
     def copy_png(self, name: str, to: Path) -> None:
@@ -130,13 +130,22 @@ class Figures:
         return "data:image/png;base64," + base64.b64encode((self.folder / f"{name}.png").read_bytes()).decode()
 
 
-def draw_training_figures(run_path: str | Path, latent_behavior: str = "push") -> dict:
-    """The figures that need only the trained units, saved under ``RUN/report/``: training curves and latent
-    maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` has its second
-    process draw them while ``build_report`` draws the other figures, ``build_report`` draws them when nobody did."""
+def draw_figures_before_fetch(run_path: str | Path, latent_behavior: str = "push") -> dict:
+    """The figures that need no fetch result, saved under ``RUN/report/``: category recognition (also as
+    ``RUN/category.png``) and confusion matrices where the category results are there, training curves and
+    latent maps. ``{"figures": [(section, name, caption), ...], "latent_notes": [...]}``; ``reproduce`` has a
+    worker draw them while fetch is scored, ``build_report`` draws them when nobody did."""
     run = RunDir(run_path)
     figs = Figures(run.root / "report")
     methods = run.methods()
+    category = run.read_rows("category")
+    if category:
+        figs.add("category", "category", "Category recognition per behavior (MLP probe), 95% intervals",
+                 fig_category(category))
+        figs.copy_png("category", run.root / "category.png")  # the headline figures, beside tables.md
+        for m in methods:
+            figs.add("confusion", f"confusion_{m.replace('/', '_')}", f"Confusion matrices, {m}",
+                     fig_confusion(run, m))
     for m in methods:
         figs.add("curves", f"curves_{m.replace('/', '_')}", f"Training curves, {m}", fig_curves(run, m))
     latent_notes = []
@@ -299,7 +308,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     """Write the report (default ``RUN/report.html``); returns its path. ``baseline``: gives the Sinapov
     baseline's rows, called once the figures are drawn (so a baseline still running elsewhere finishes
     meanwhile); default: the rows saved under ``RUN/baselines``. ``drawn``: likewise gives what
-    ``draw_training_figures`` returned in another process (None: draw them here)."""
+    ``draw_figures_before_fetch`` returned in another process (None: draw them here)."""
     from mosaic.tasks.behaviors import behaviors_needed, evaluate_behaviors
 
     run = RunDir(run_path)
@@ -311,13 +320,6 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     paper = comparable_with_paper(run)
     figs = Figures(run.root / "report")
     methods = run.methods()
-    if category:
-        figs.add("category", "category", "Category recognition per behavior (MLP probe), 95% intervals",
-                 fig_category(category))
-        figs.copy_png("category", run.root / "category.png")  # the headline figures, beside tables.md
-        for m in methods:
-            figs.add("confusion", f"confusion_{m.replace('/', '_')}", f"Confusion matrices, {m}",
-                     fig_confusion(run, m))
     if fetch:
         figs.add("fetch", "fetch", "Fetch object per level; dashed: chance (1 / (1 + distractors))", fig_fetch(fetch))
         figs.copy_png("fetch", run.root / "fetch.png")
@@ -329,11 +331,11 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     if category and fetch:
         selection = evaluate_behaviors(run.root)
         figs.add("selection", "behavior_selection", "Accuracy vs behaviors performed", fig_selection(selection))
-    training = drawn() if drawn is not None else None
-    if training is None:
-        training = draw_training_figures(run.root, latent_behavior)
-    figs.add_drawn(training["figures"])
-    latent_notes = training["latent_notes"]
+    first = drawn() if drawn is not None else None
+    if first is None:
+        first = draw_figures_before_fetch(run.root, latent_behavior)
+    figs.add_drawn(first["figures"])
+    latent_notes = first["latent_notes"]
     if baseline is None:
         base_p = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
         baseline_rows = read_json(base_p) if base_p.exists() else []

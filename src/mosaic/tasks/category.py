@@ -10,7 +10,7 @@ import numpy as np
 
 from mosaic.catalog import get_fold
 from mosaic.config import ComputeConfig, ProbeConfig
-from mosaic.engines import make_engine, wants_gpu
+from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
@@ -116,42 +116,49 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
 
 
 def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
-                      probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None) -> list[dict]:
+                      probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None,
+                      engine: LocalEngine | RayEngine | None = None) -> list[dict]:
     """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
     ``RUN/results/category*.{json,csv}``. ``compute`` (default: the run's): the device and engine of the probes,
-    one task per (method, probe kind), every behavior's folds trained together."""
+    one task per (method, probe kind), every behavior's folds trained together, the tasks side by side.
+    ``engine``: one already started (e.g. ``reproduce``'s, whose workers trained the models), else the
+    ``compute`` settings' own."""
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
     compute = compute or cfg.compute
-    engine = make_engine(compute)
+    engine = engine or make_engine(compute)
     catalog = run.catalog()
     probes = probes or cfg.probes
     base = probe_config or cfg.probe
-    rows, per_fold = [], []
+    tasks = []  # (method, kind, folds, behaviors), in the order of the rows
     for method in run.methods():
         units = run.trained_units(method)
         folds = sorted(units)
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
-        if not folds or not behaviors:
-            continue
-        calls = [_probe_call(run, method, folds, behaviors, catalog, dataclasses.replace(base, kind=kind),
-                             compute.device) for kind in probes]
-        done = dict(engine.map(probe_folds, calls, gpu=wants_gpu(compute)))
-        n = len(folds)
-        for c, kind in enumerate(probes):
-            preds = {b: done[c][j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
-            for b in behaviors:
-                rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
-            inter = [b for b in behaviors if b in catalog.interactive_behaviors]
-            if inter:
-                combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
-                rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))
-            save_predictions(run, method, kind, folds, preds)
-            for b, ps in preds.items():
-                for k, p in zip(folds, ps, strict=True):
-                    per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
-                                     "accuracy": round(p.accuracy * 100, 2),
-                                     "train_accuracy": round(p.train_accuracy * 100, 2)})
+        if folds and behaviors:
+            tasks += [(method, kind, folds, behaviors) for kind in probes]
+    # the MLP probes submitted first: the long tasks start before the short ones fill in beside them
+    submitted = sorted(range(len(tasks)), key=lambda i: tasks[i][1] != "mlp")
+    calls = [_probe_call(run, m, folds, behaviors, catalog, dataclasses.replace(base, kind=kind), compute.device)
+             for m, kind, folds, behaviors in (tasks[i] for i in submitted)]
+    # bit-identical in any process and at any torch thread count (checked), so they run side by side
+    done = {submitted[j]: out for j, out in engine.map(probe_folds, calls, gpu=wants_gpu(compute), parallel=True)}
+    rows, per_fold = [], []
+    for i, (method, kind, folds, behaviors) in enumerate(tasks):
+        out, n = done[i], len(folds)
+        preds = {b: out[j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
+        for b in behaviors:
+            rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
+        inter = [b for b in behaviors if b in catalog.interactive_behaviors]
+        if inter:
+            combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
+            rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))
+        save_predictions(run, method, kind, folds, preds)
+        for b, ps in preds.items():
+            for k, p in zip(folds, ps, strict=True):
+                per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
+                                 "accuracy": round(p.accuracy * 100, 2),
+                                 "train_accuracy": round(p.train_accuracy * 100, 2)})
     run.write_rows("category", rows)
     run.write_rows("category_folds", per_fold)
     return rows
