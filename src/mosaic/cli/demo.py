@@ -22,6 +22,7 @@ def _demo(args) -> int:
     """Synthesize a small CY101, then train and evaluate MOSAIC on it through the raw pipeline."""
     from mosaic.catalog import load_catalog, parse_behaviors
     from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
+    from mosaic.engines import make_engine
     from mosaic.io import write_text
     from mosaic.pipeline import train_run
     from mosaic.report.tables import render_tables
@@ -46,9 +47,11 @@ def _demo(args) -> int:
         cfg = run_config_from_args(args, demo_config(out, data, tmp / "frozen-features"))
         _log(f"[demo] frozen features ({args.vision_encoder}, {args.audio_encoder}), then training "
              f"{len(cfg.fusions)} fusions x {len(cfg.folds)} folds x {len(behaviors)} behaviors")
-        train_run(cfg, progress=True)
-        _log(f"[demo] trained after {time.time() - t0:.0f}s; category recognition")
-        category = evaluate_category(out, compute=cfg.compute)
+        engine = make_engine(cfg.compute)
+        with engine.started(imports=("mosaic.pipeline", "mosaic.tasks.category")):  # they train, then probe
+            train_run(cfg, progress=True, engine=engine)
+            _log(f"[demo] trained after {time.time() - t0:.0f}s; category recognition")
+            category = evaluate_category(out, compute=cfg.compute, engine=engine)
         _log("[demo] fetch object")
         fetch = evaluate_fetch(out)
     finally:
