@@ -1,0 +1,107 @@
+"""The default ``mosaic reproduce``'s headline results over seeds: how much of each number is its seed.
+
+``--seed S`` seeds the training (initialisation, batches, descriptions), the probes and the fetch commands. One
+``mosaic reproduce --seed S --no-baseline`` per seed (the baseline has no seed), then each headline row's value
+per seed and their mean ± std over seeds: category recognition (look, and all interactive behaviors combined;
+both methods, both probes) and fetch (interactive condition, both methods, both wordings; L1-L4 and the L5 types
+whose seed mean is at or above the paper's). A seed's run directory that already holds its results is reused, so
+a stopped benchmark resumes.
+
+    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--data ../shared/data/cy101] [--runs runs/bench_seeds]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mosaic.baselines.published import published_category, published_fetch
+from mosaic.rundir import cpu_model
+
+REPO = Path(__file__).resolve().parents[1]
+METHODS = ("mosaic", "mosaic-w/o-sa")
+
+
+def run_seed(data: str, out: Path, seed: int) -> dict:
+    """The seed's ``reproduce`` results (run now unless its run directory already has them)."""
+    done = out / "results" / "reproduce.json"
+    if not done.exists():
+        print(f"seed {seed}: mosaic reproduce --out {out}", flush=True)
+        proc = subprocess.run([sys.executable, "-m", "mosaic", "reproduce", "--data", data, "--out", str(out),
+                               "--seed", str(seed), "--no-baseline", "--json"], env=dict(os.environ),
+                              capture_output=True, text=True)
+        if proc.returncode:
+            sys.stderr.write(proc.stderr[-4000:])
+            raise SystemExit(f"seed {seed}: reproduce failed with exit code {proc.returncode}")
+    return json.loads(done.read_text())
+
+
+def _stat(values: list[float]) -> str:
+    a = np.array(values, dtype=float)
+    return f"{a.mean():.1f} ± {a.std(ddof=1) if len(a) > 1 else 0.0:.1f}"
+
+
+def category_table(runs: dict[int, dict]) -> tuple[str, dict]:
+    pub = published_category()
+    seeds = list(runs)
+    lines = ["| row | paper | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std |",
+             "|---|---|" + "---|" * (len(seeds) + 1)]
+    summary = {}
+    for behavior in ("look", "all"):
+        for method in METHODS:
+            for probe in ("mlp", "linear"):
+                vals = [next(r["mean"] for r in runs[s]["category"] if (r["method"], r["behavior"], r["probe"])
+                             == (method, behavior, probe)) for s in seeds]
+                paper = pub.get(method, {}).get(behavior)  # (mean, std)
+                summary[f"{method}/{behavior}/{probe}"] = float(np.mean(vals))
+                lines.append(f"| {method} {behavior} ({probe}) | {'-' if paper is None else f'{paper[0]:.1f}'} | "
+                             + " | ".join(f"{v:.1f}" for v in vals) + f" | {_stat(vals)} |")
+    return "\n".join(lines), summary
+
+
+def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
+    seeds = list(runs)
+    levels = ["L1", "L2", "L3", "L4"]
+    lines = ["| row | " + " | ".join(levels) + " | L5 types >= paper (seed means) |", "|---|" + "---|" * 5]
+    summary = {}
+    for method in METHODS:
+        pub = published_fetch()[("interactive", method)]
+        lines.append(f"| paper {method} | " + " | ".join(f"{pub[lv]:.0f}" for lv in levels) + " | |")
+        for wording in ("original", "paraphrase"):
+            rows = {s: {r["commands"]: r["target"] for r in runs[s]["fetch"] if r["condition"] == "interactive"
+                        and r["method"] == method and r.get("wording", "original") == wording} for s in seeds}
+            mean = {lv: float(np.mean([rows[s][lv] for s in seeds])) for lv in rows[seeds[0]]}
+            l5 = [lv for lv in mean if lv.startswith("L5/")]
+            short = [f"{lv[3:]} {mean[lv]:.0f} ({pub[lv]:.0f})" for lv in l5 if mean[lv] < pub[lv]]
+            wins = len(l5) - len(short)
+            summary[f"{method}/{wording}"] = {**{lv: mean[lv] for lv in levels}, "L5_at_or_above_paper": wins,
+                                              "L5_types": len(l5)}
+            lines.append(f"| {method} {wording} | " + " | ".join(_stat([rows[s][lv] for s in seeds]) for lv in levels)
+                         + f" | {wins} / {len(l5)}" + (f" (short: {', '.join(short)})" if short else "") + " |")
+    return "\n".join(lines), summary
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--runs", default=str(REPO / "runs" / "bench_seeds"), help="one run directory per seed here")
+    args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; seeds {seeds}", flush=True)
+    runs = {s: run_seed(args.data, Path(args.runs) / f"seed-{s}", s) for s in seeds}
+    cat, cat_summary = category_table(runs)
+    fetch, fetch_summary = fetch_table(runs)
+    print("\n## Category recognition (%), each seed's mean over 5 object folds\n\n" + cat)
+    print("\n## Fetch object, interactive (% target selected), each seed's mean over folds x command seeds\n\n" + fetch)
+    print(json.dumps({"seeds": seeds, "category": cat_summary, "fetch": fetch_summary}))
+
+
+if __name__ == "__main__":
+    main()
