@@ -64,3 +64,12 @@ def load_fake(layout: str, root, behaviors=None, cache_dir=None, **options):
     cfg = DatasetConfig(layout=layout, root=str(root), cache_dir=None if cache_dir is None else str(cache_dir),
                         **{**FAKES, **options})
     return load_dataset(cfg, behaviors, progress=False)
+
+
+def exit_unless_in(pid: int) -> int:
+    """Ends the process it runs in (as a killed worker) unless that is ``pid``; there it returns ``pid``."""
+    import os
+
+    if os.getpid() != pid:
+        os._exit(3)
+    return pid

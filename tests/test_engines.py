@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import ray
 import ray.cloudpickle
+from fakes import exit_unless_in
 
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
 from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray
@@ -167,6 +168,9 @@ def test_submit_runs_in_a_started_worker_else_here(local_ray) -> None:
         failing = engine.submit(int, "x")
         with pytest.raises(ValueError, match="invalid literal"):  # a worker's error reaches the caller
             failing()
+        killed = engine.submit(exit_unless_in, os.getpid())  # its worker dies: the call is redone here
+        assert killed() == os.getpid() and killed.done()
+        assert engine.submit(os.getpid)() == os.getpid()  # the workers are gone: later calls run here
     for engine in (LocalEngine(workers=2), LocalEngine(workers=1), RayEngine()):  # not started; Ray: this machine
         calls: list[int] = []
         pid = engine.submit(lambda seen: seen.append(1) or os.getpid(), calls)

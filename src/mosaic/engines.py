@@ -75,13 +75,26 @@ class LocalEngine:
 
     def submit(self, fn: Callable, *args: Any) -> Pending:
         """``fn(*args)`` queued in the started workers (after what is queued there already), while this process
-        goes on; its ``Pending`` result. Without started workers it runs here, when its result is first asked
-        for. For work beside this process's own (``reproduce``: the baseline and the first figures while fetch
-        is scored), so its result must not depend on where it runs."""
+        goes on; its ``Pending`` result. Without started workers, or once they stopped (a worker killed), it
+        runs here, when its result is first asked for. For work beside this process's own (``reproduce``: the
+        baseline and the first figures while fetch is scored), so its result must not depend on where it runs."""
+        here = Pending.lazy(fn, *args)
         if self._pool is None:
-            return Pending.lazy(fn, *args)
-        future = self._pool.submit(fn, *args)
-        return Pending(future.result, future.done)
+            return here
+        try:
+            future = self._pool.submit(fn, *args)
+        except BrokenProcessPool as e:
+            log.warning(f"local workers stopped ({e}); {getattr(fn, '__name__', fn)} runs here")
+            return here
+
+        def wait() -> Any:
+            try:
+                return future.result()
+            except BrokenProcessPool as e:  # a worker killed mid-call (e.g. out of memory): the call is redone here
+                log.warning(f"local workers stopped ({e}); {getattr(fn, '__name__', fn)} runs here")
+                return here()
+
+        return Pending(wait, future.done)
 
     def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
             parallel: bool = False) -> Iterator[tuple[int, Any]]:
