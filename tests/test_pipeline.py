@@ -407,3 +407,47 @@ def test_units_are_split_to_at_most_the_cap_largest_first() -> None:
     assert parts[0][2] == units[1][2][:10] and parts[1][2] == units[1][2][10:]  # order within a unit kept
     assert _split_units(units[:1], 1) == [("mosaic", "tc", [("look", k)]) for k in range(5)]
     assert CPU_UNIT_MEMBERS >= 5  # a behavior's five folds still train in one step
+
+
+# --- validation folds ---------------------------------------------------------------------------------------
+
+
+def test_validation_catalog_holds_out_training_objects_and_drops_the_test_objects() -> None:
+    from mosaic.catalog import SplitError, load_catalog, make_folds, validation_catalog
+
+    full = load_catalog()
+    val = validation_catalog(full, 1, seed=0)
+    for f, v in zip(make_folds(full), make_folds(val), strict=True):
+        assert set(v.train) | set(v.test) == set(f.train)  # the fold's training objects, split in two
+        assert not set(v.train) & set(v.test) and not (set(v.train) | set(v.test)) & set(f.test)
+        assert sorted(full.category_of(o) for o in v.test) == sorted(full.categories)  # one per category
+    assert make_folds(validation_catalog(full, 1, seed=0)) == make_folds(val)  # seeded
+    assert make_folds(validation_catalog(full, 1, seed=1)) != make_folds(val)
+    assert len(make_folds(validation_catalog(full, 2))[0].test) == 2 * len(full.categories)
+    with pytest.raises(SplitError, match="hold out 4 per category"):
+        validation_catalog(full, 4)  # 4 training objects per category: none would be left to fit
+
+
+def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_cache: str, tmp_path: Path) -> None:
+    """Trained without the held-out objects, and both evaluations score those, never the fold's test objects."""
+    cfg = RunConfig(out=str(tmp_path / "run"), dataset=DatasetConfig(root=str(real_data)), fusions=["concat"],
+                    folds=[0], behaviors=["tap", "push"], train=dataclasses.replace(TRAIN, epochs=2),
+                    probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=3, command_seeds=1,
+                    text_cache=text_cache, validation=1)
+    run = train_run(cfg, progress=False)
+    fold, test = get_fold(0, run.catalog()), set(get_fold(0).test)
+    held = set(fold.test)
+    assert len(held) == 20 and held <= set(get_fold(0).train)
+    info = json.loads(run.unit("mosaic-w/o-sa", 0, "tap").with_suffix(".json").read_text())
+    assert set(info["training_objects"]) == set(fold.train) and not set(info["training_objects"]) & (held | test)
+    evaluate_category(run.root)
+    with np.load(run.results_dir / "predictions" / "mosaic-w_o-sa_mlp.npz") as z:
+        scored = set(z["tap/0/objects"].tolist())
+    assert scored == held  # every held-out object's trials, no test object's
+    evaluate_fetch(run.root)
+    named = {c.target for f in (run.commands_dir).glob("*.yaml") for c in load_commands(f)[0]}
+    named |= {d for f in run.commands_dir.glob("*.yaml") for c in load_commands(f)[0] for d in c.distractors}
+    assert named and named <= held
+    with pytest.raises(ValueError, match="validation"):  # its models are not to be scored on the test folds
+        train_run(dataclasses.replace(cfg, validation=0), progress=False)
+    assert not load_run_config(run.root).paper_comparable()

@@ -158,6 +158,9 @@ class RunConfig:
     text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
     compute: ComputeConfig = field(default_factory=ComputeConfig)  # device and engine (not part of the results)
     all_objects: bool = False  # train on every object (one fold, no test objects): a model to deploy, not evaluate
+    # > 0: validation folds: each fold trains without this many of its training objects per category and is
+    # evaluated on them; its test objects are never used (to choose settings; mosaic.catalog.validation_catalog)
+    validation: int = 0
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:
@@ -171,6 +174,10 @@ class RunConfig:
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
         return from_dict(cls, d, "").validate()
+
+    def paper_comparable(self) -> bool:
+        """Whether the paper's CY101 numbers compare with this run's: the real features, on the test folds."""
+        return self.dataset.layout == "features" and not self.validation and not self.all_objects
 
     def validate(self) -> RunConfig:
         """``self`` if every option is of its type and in its range, else ConfigError naming the option.
@@ -201,7 +208,9 @@ _RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
                     "seed": ("int", 0, 2**32 - 1)},
     "DatasetConfig": {"batch_size": ("int", 1, None)},
     "ComputeConfig": {"workers": ("int", 0, 1024)},
-    "RunConfig": {"fetch_seed": ("int", 0, 2**32 - 1), "commands_per_fold": ("int", 1, None)},
+    # validation: how many a category can hold out depends on the dataset's folds (checked when training)
+    "RunConfig": {"fetch_seed": ("int", 0, 2**32 - 1), "commands_per_fold": ("int", 1, None),
+                  "validation": ("int", 0, None)},
 }
 
 
@@ -255,6 +264,9 @@ def _check_run(cfg: RunConfig) -> None:
     if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
         raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
     _check_list("probes", cfg.probes, ["mlp", "linear"])
+    if cfg.validation and cfg.all_objects:
+        raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
+                          "objects of the dataset's folds, all_objects trains on every object")
     _check_transforms(cfg.dataset.transforms)
     for name in ("out", "text_cache", "dataset.root", "dataset.cache_dir"):
         obj, attr = (cfg.dataset, name[8:]) if name.startswith("dataset.") else (cfg, name)

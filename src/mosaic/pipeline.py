@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds
+from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds, validation_catalog
 from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
@@ -58,6 +58,8 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
         tc = dataclasses.replace(cfg.train, model=dataclasses.replace(cfg.train.model, fusion=fusion))
         method = method_of_fusion(fusion)
         spec = {"method": method, "train": tc.to_dict(), "dataset": dataclasses.asdict(cfg.dataset)}
+        if cfg.validation:  # models trained without the held-out objects must not be scored on the test folds
+            spec["validation"] = cfg.validation
         cfg_path = run.method_dir(method) / "train_config.json"
         if cfg_path.exists():
             try:
@@ -150,6 +152,8 @@ def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
 
 def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None) -> RunDir:
     catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
+    if cfg.validation:  # saved with the run, so every evaluation of it scores the held-out objects
+        catalog = validation_catalog(catalog, cfg.validation, cfg.train.seed)
     cfg = for_dataset(cfg, catalog)
     behaviors = [check_behavior(b, catalog) for b in cfg.behaviors]
     folds = run_folds(cfg, catalog)
@@ -287,7 +291,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         t = time.time()
         category = evaluate_category(cfg.out, engine=engine)
         timing["category"] = time.time() - t
-        baseline_rows = (engine.submit(_sinapov_rows, cfg) if sinapov and cfg.dataset.layout == "features"
+        baseline_rows = (engine.submit(_sinapov_rows, cfg) if sinapov and cfg.paper_comparable()
                          else Pending.ready([]))
         first_figures = engine.submit(_figures_before_fetch, cfg.out)
         _log("evaluating fetch")
@@ -298,7 +302,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         _write_report(cfg, baseline_rows, first_figures)
         timing["report"] = time.time() - t
         baseline = baseline_rows()
-    tables = render_tables(category, fetch, baseline, paper=cfg.dataset.layout == "features")
+    tables = render_tables(category, fetch, baseline, paper=cfg.paper_comparable())
     write_text(Path(cfg.out) / "tables.md", tables)
     timing["total"] = time.time() - t0
     write_json(Path(cfg.out) / "results" / "reproduce.json",

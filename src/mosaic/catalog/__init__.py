@@ -11,6 +11,8 @@ from mosaic.catalog.folds import (
     n_folds,
     parse_folds,
     read_splits_file,
+    split_holdout,
+    validation_catalog,
 )
 from mosaic.catalog.names import (
     BEHAVIORS,
@@ -27,5 +29,5 @@ __all__ = [
     "BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", "PROPERTY_TYPES", "Catalog", "Fold", "ObjectInfo",
     "behavior_display", "category_phrase", "check_behavior", "get_fold", "load_catalog", "load_catalog_from",
     "make_folds", "parse_behaviors", "parse_folds", "SplitError", "kfold_splits", "leave_one_out_splits", "n_folds",
-    "read_splits_file",
+    "read_splits_file", "split_holdout", "validation_catalog",
 ]

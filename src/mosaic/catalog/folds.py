@@ -7,7 +7,10 @@ within category, any count >= 2 per category; :func:`leave_one_out_splits`) or r
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+
+import numpy as np
 
 from mosaic.catalog.objects import Catalog, load_catalog
 
@@ -106,6 +109,38 @@ def make_folds(catalog: Catalog | None = None, n_folds: int = N_FOLDS) -> list[F
         train = tuple(n for n in catalog.names if n not in test)
         folds.append(Fold(index=k, train=train, test=tuple(sorted(test))))
     return folds
+
+
+def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog: Catalog) -> tuple[list, list]:
+    """Hold out ``per_category`` training objects of each category (seeded) -> (fit, holdout); a category with no
+    more than ``per_category`` objects holds none out. For early stopping, and for validation folds."""
+    if per_category <= 0:
+        return list(train), []
+    rng = np.random.default_rng(seed)
+    held: list[str] = []
+    for cat in catalog.categories:
+        members = [o for o in train if catalog.category_of(o) == cat]
+        if len(members) > per_category:
+            held += [str(o) for o in rng.choice(members, per_category, replace=False)]
+    return [o for o in train if o not in held], sorted(held)
+
+
+#: added to a fold's index to seed its validation split (apart from the early-stopping split's seeds)
+VALIDATION_SEED = 7_000_003
+
+
+def validation_catalog(catalog: Catalog, per_category: int, seed: int = 0) -> Catalog:
+    """``catalog`` with validation folds: fold k trains on its training objects less ``per_category`` of each
+    category, held out (seeded by ``seed`` and k) as the objects it is evaluated on; its test objects are in
+    neither part, so nothing evaluated on this catalog has seen or scored them. For choosing settings on
+    held-out training objects, never on test objects."""
+    splits = []
+    for f in make_folds(catalog):
+        fit, held = split_holdout(f.train, per_category, seed + VALIDATION_SEED + f.index, catalog)
+        if not held or not fit:
+            raise SplitError(f"fold {f.index}: no objects to hold out {per_category} per category from")
+        splits.append((tuple(fit), tuple(held)))
+    return dataclasses.replace(catalog, splits=tuple(splits))
 
 
 def n_folds(catalog: Catalog | None = None) -> int:

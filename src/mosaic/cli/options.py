@@ -43,6 +43,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "descriptions": (["train.n_descriptions"], int),
     "descriptions_recipe": (["train.descriptions_recipe"], str),
     "holdout": (["train.holdout_per_category"], int),
+    "validation": (["validation"], int),
     "threads": (["train.threads"], int),
     "commands_per_fold": (["commands_per_fold"], int),
     "command_seeds": (["command_seeds"], int),
@@ -103,6 +104,10 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     p.add_argument("--descriptions-recipe", choices=DESCRIPTION_RECIPES.names(),
                    help="training texts (default factored-cat2; --paper: paper)")
     p.add_argument("--holdout", type=int, help="training objects per category held out for early stopping")
+    p.add_argument("--validation", type=int, metavar="N",
+                   help="validation folds: each fold trains without N of its training objects per category and is "
+                        "evaluated on them, never on its test objects (to choose settings; no baseline, no paper "
+                        "columns)")
     p.add_argument("--threads", type=int, help="torch threads for training (default 0: torch's default, every core)")
     p.add_argument("--paper", action="store_true",
                    help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "

@@ -31,8 +31,19 @@ LATENT_COLORS = ("category", "Material", "Deformability", "Hardness")
 
 
 def comparable_with_paper(run: RunDir) -> bool:
-    """The paper's numbers are CY101's: beside ours only for a run on the real CY101 features."""
-    return load_run_config(run.root).dataset.layout == "features"
+    """The paper's numbers are CY101's test folds': beside ours only for a run on the real CY101 features that
+    is evaluated on them."""
+    return load_run_config(run.root).paper_comparable()
+
+
+def _not_comparable(run: RunDir) -> str:
+    cfg = load_run_config(run.root)
+    if cfg.validation:
+        return (f"This run is evaluated on validation folds ({cfg.validation} held-out training object(s) per "
+                "category in each fold), never on the test objects: the paper's numbers are not shown, since they "
+                "are not comparable.")
+    return ("This run is not on the real CY101 features: the paper's numbers are not shown, since they are not "
+            "comparable.")
 
 
 def _cell(mean: float | None, folds: list[float] | None = None) -> str:
@@ -349,8 +360,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         f"</title><style>{CSS}</style></head><body>",
         f"<h1>mosaic report: {html.escape(str(run.root))}</h1>",
         "<p>" + ("The paper's columns are the published CY101 numbers (Tatiya et al.), comparable with this run."
-                 if paper else "This run is not on the real CY101 features: the paper's numbers are not shown, "
-                 "since they are not comparable.")
+                 if paper else _not_comparable(run))
         + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'ceiling': every "
         "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>",

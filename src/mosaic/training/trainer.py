@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import functional_call, stack_module_state, vmap
 
-from mosaic.catalog import Catalog, Fold, load_catalog
+from mosaic.catalog import Catalog, Fold, load_catalog, split_holdout
 from mosaic.config import TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
@@ -63,19 +63,6 @@ class TrainResult:
     holdout: list[str] = field(default_factory=list)
     temperature: float = 0.0
     behavior: str = ""
-
-
-def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog: Catalog) -> tuple[list, list]:
-    """Hold out ``per_category`` training objects of each category (for early stopping) -> (fit, holdout)."""
-    if per_category <= 0:
-        return list(train), []
-    rng = np.random.default_rng(seed)
-    held: list[str] = []
-    for cat in catalog.categories:
-        members = [o for o in train if catalog.category_of(o) == cat]
-        if len(members) > per_category:
-            held += [str(o) for o in rng.choice(members, per_category, replace=False)]
-    return [o for o in train if o not in held], sorted(held)
 
 
 @torch.no_grad()
