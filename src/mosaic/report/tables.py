@@ -46,9 +46,9 @@ def table_one(category: list[dict], baseline: list[dict] | None = None, probe: s
             r = ours.get((method, b))
             row.append(_cell(r["mean"], r["std"]) if r else "-")
         rows.append(row)
-    if not paper:
-        keep = [i for i, h in enumerate(header) if "(paper)" not in h]
-        header, rows = [header[i] for i in keep], [[r[i] for i in keep] for r in rows]
+    # off-CY101 (or off the test folds): no published columns; no baseline run: no column of dashes for it
+    keep = [i for i, h in enumerate(header) if (paper or "(paper)" not in h) and (base or h != "Sinapov 2014 (ours)")]
+    header, rows = [header[i] for i in keep], [[r[i] for i in keep] for r in rows]
     return markdown_table(header, rows)
 
 
