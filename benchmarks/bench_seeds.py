@@ -7,7 +7,12 @@ both methods, both probes) and fetch (interactive condition, both methods, both 
 whose seed mean is at or above the paper's). A seed's run directory that already holds its results is reused, so
 a stopped benchmark resumes.
 
-    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--data ../shared/data/cy101] [--runs runs/bench_seeds]
+``--validation N`` scores validation folds instead (N held-out training objects per category, never the test
+objects: ``mosaic reproduce --validation N``), the numbers to choose a setting on; any further ``reproduce`` flags
+follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The paper's columns are only comparable without
+``--validation``.
+
+    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds] [-- FLAGS...]
 """
 
 from __future__ import annotations
@@ -28,13 +33,13 @@ REPO = Path(__file__).resolve().parents[1]
 METHODS = ("mosaic", "mosaic-w/o-sa")
 
 
-def run_seed(data: str, out: Path, seed: int) -> dict:
+def run_seed(data: str, out: Path, seed: int, flags: list[str]) -> dict:
     """The seed's ``reproduce`` results (run now unless its run directory already has them)."""
     done = out / "results" / "reproduce.json"
     if not done.exists():
-        print(f"seed {seed}: mosaic reproduce --out {out}", flush=True)
+        print(f"seed {seed}: mosaic reproduce --out {out} {' '.join(flags)}", flush=True)
         proc = subprocess.run([sys.executable, "-m", "mosaic", "reproduce", "--data", data, "--out", str(out),
-                               "--seed", str(seed), "--no-baseline", "--json"], env=dict(os.environ),
+                               "--seed", str(seed), "--no-baseline", "--json", *flags], env=dict(os.environ),
                               capture_output=True, text=True)
         if proc.returncode:
             sys.stderr.write(proc.stderr[-4000:])
@@ -68,11 +73,12 @@ def category_table(runs: dict[int, dict]) -> tuple[str, dict]:
 def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
     seeds = list(runs)
     levels = ["L1", "L2", "L3", "L4"]
-    lines = ["| row | " + " | ".join(levels) + " | L5 types >= paper (seed means) |", "|---|" + "---|" * 5]
+    lines = ["| row | " + " | ".join(levels) + " | L5 mean | L5 types >= paper (seed means) |", "|---|" + "---|" * 6]
     summary = {}
     for method in METHODS:
         pub = published_fetch()[("interactive", method)]
-        lines.append(f"| paper {method} | " + " | ".join(f"{pub[lv]:.0f}" for lv in levels) + " | |")
+        lines.append(f"| paper {method} | " + " | ".join(f"{pub[lv]:.0f}" for lv in levels)
+                     + f" | {np.mean([v for lv, v in pub.items() if lv.startswith('L5/')]):.1f} | |")
         for wording in ("original", "paraphrase"):
             rows = {s: {r["commands"]: r["target"] for r in runs[s]["fetch"] if r["condition"] == "interactive"
                         and r["method"] == method and r.get("wording", "original") == wording} for s in seeds}
@@ -80,10 +86,12 @@ def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
             l5 = [lv for lv in mean if lv.startswith("L5/")]
             short = [f"{lv[3:]} {mean[lv]:.0f} ({pub[lv]:.0f})" for lv in l5 if mean[lv] < pub[lv]]
             wins = len(l5) - len(short)
-            summary[f"{method}/{wording}"] = {**{lv: mean[lv] for lv in levels}, "L5_at_or_above_paper": wins,
-                                              "L5_types": len(l5)}
+            l5_mean = [float(np.mean([rows[s][lv] for lv in l5])) for s in seeds]
+            summary[f"{method}/{wording}"] = {**{lv: mean[lv] for lv in levels}, "L5_mean": float(np.mean(l5_mean)),
+                                              "L5_at_or_above_paper": wins, "L5_types": len(l5)}
             lines.append(f"| {method} {wording} | " + " | ".join(_stat([rows[s][lv] for s in seeds]) for lv in levels)
-                         + f" | {wins} / {len(l5)}" + (f" (short: {', '.join(short)})" if short else "") + " |")
+                         + f" | {_stat(l5_mean)} | {wins} / {len(l5)}"
+                         + (f" (short: {', '.join(short)})" if short else "") + " |")
     return "\n".join(lines), summary
 
 
@@ -91,16 +99,22 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
     ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--validation", type=int, default=0, help="score N held-out training objects per category")
     ap.add_argument("--runs", default=str(REPO / "runs" / "bench_seeds"), help="one run directory per seed here")
+    ap.add_argument("flags", nargs="*", help="after --: more mosaic reproduce flags")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; seeds {seeds}", flush=True)
-    runs = {s: run_seed(args.data, Path(args.runs) / f"seed-{s}", s) for s in seeds}
+    flags = [*(["--validation", str(args.validation)] if args.validation else []), *args.flags]
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; seeds {seeds}; reproduce flags {flags}", flush=True)
+    runs = {s: run_seed(args.data, Path(args.runs) / f"seed-{s}", s, flags) for s in seeds}
     cat, cat_summary = category_table(runs)
     fetch, fetch_summary = fetch_table(runs)
-    print("\n## Category recognition (%), each seed's mean over 5 object folds\n\n" + cat)
-    print("\n## Fetch object, interactive (% target selected), each seed's mean over folds x command seeds\n\n" + fetch)
-    print(json.dumps({"seeds": seeds, "category": cat_summary, "fetch": fetch_summary}))
+    scored = f"validation folds ({args.validation} held-out training objects per category)" if args.validation else \
+        "the test folds"
+    print(f"\n## Category recognition (%) on {scored}, each seed's mean over 5 folds\n\n" + cat)
+    print(f"\n## Fetch object on {scored}, interactive (% target selected), each seed's mean over folds x command "
+          "seeds\n\n" + fetch)
+    print(json.dumps({"seeds": seeds, "flags": flags, "category": cat_summary, "fetch": fetch_summary}))
 
 
 if __name__ == "__main__":
