@@ -426,6 +426,12 @@ def test_validation_catalog_holds_out_training_objects_and_drops_the_test_object
     assert len(make_folds(validation_catalog(full, 2))[0].test) == 2 * len(full.categories)
     with pytest.raises(SplitError, match="hold out 4 per category"):
         validation_catalog(full, 4)  # 4 training objects per category: none would be left to fit
+    from mosaic.config import ConfigError
+
+    with pytest.raises(ConfigError, match="exclude each other"):
+        RunConfig(out="x", validation=1, all_objects=True).validate()
+    with pytest.raises(ConfigError, match="validation"):
+        RunConfig(out="x", validation=-1).validate()
 
 
 def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_cache: str, tmp_path: Path) -> None:
