@@ -244,3 +244,13 @@ def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, caps
     assert {(r["method"], r["behavior"]) for r in doc["category"]} >= {("mosaic", "look"), ("mosaic-w/o-sa", "all")}
     assert (out / "tables.md").read_text().startswith("## Table I")
     assert (out / "report.html").stat().st_size > 10_000 and (out / "report" / "screenshot.png").exists()
+    # all in one process (no workers: the probes, the baseline and the figures run here): the same run
+    one = tmp_path / "one" / "run"  # the same folder name: the page shows it
+    assert main(["reproduce", "--data", str(real_data), "--out", str(one), "--behaviors", "look,tap", "--folds", "0",
+                 "--epochs", "1", "--dim", "16", "--descriptions", "2", "--command-seeds", "1", "--no-baseline",
+                 "--json", "--workers", "1"]) == 0
+    assert json.loads(capsys.readouterr().out) == doc
+    assert (one / "tables.md").read_text() == (out / "tables.md").read_text()
+    page = lambda run: (run / "report.html").read_text().replace(str(run), "RUN")  # noqa: E731
+    assert re.sub(r"&quot;(written|workers)&quot;: [^,\n]*", "", page(one)) == \
+        re.sub(r"&quot;(written|workers)&quot;: [^,\n]*", "", page(out))
