@@ -424,7 +424,7 @@ def test_validation_catalog_holds_out_training_objects_and_drops_the_test_object
     assert make_folds(validation_catalog(full, 1, seed=0)) == make_folds(val)  # seeded
     assert make_folds(validation_catalog(full, 1, seed=1)) != make_folds(val)
     assert len(make_folds(validation_catalog(full, 2))[0].test) == 2 * len(full.categories)
-    with pytest.raises(SplitError, match="hold out 4 per category"):
+    with pytest.raises(SplitError, match="cannot hold out 4 training objects per category .*at most 4"):
         validation_catalog(full, 4)  # 4 training objects per category: none would be left to fit
     from mosaic.config import ConfigError
 

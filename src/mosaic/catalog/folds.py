@@ -138,7 +138,10 @@ def validation_catalog(catalog: Catalog, per_category: int, seed: int = 0) -> Ca
     for f in make_folds(catalog):
         fit, held = split_holdout(f.train, per_category, seed + VALIDATION_SEED + f.index, catalog)
         if not held or not fit:
-            raise SplitError(f"fold {f.index}: no objects to hold out {per_category} per category from")
+            most = max(sum(catalog.category_of(o) == c for o in f.train) for c in catalog.categories)
+            raise SplitError(f"fold {f.index}: cannot hold out {per_category} training objects per category "
+                             f"(its categories have at most {most}, and one must stay to train on); use a smaller "
+                             "validation count")
         splits.append((tuple(fit), tuple(held)))
     return dataclasses.replace(catalog, splits=tuple(splits))
 
