@@ -79,20 +79,23 @@ class LocalEngine:
         runs here, when its result is first asked for. For work beside this process's own (``reproduce``: the
         baseline and the first figures while fetch is scored), so its result must not depend on where it runs."""
         here = Pending.lazy(fn, *args)
+
+        def stopped(e: BrokenProcessPool) -> Pending:
+            log.warning(f"local workers stopped ({e}); {getattr(fn, '__name__', fn)} runs here")
+            return here
+
         if self._pool is None:
             return here
         try:
             future = self._pool.submit(fn, *args)
         except BrokenProcessPool as e:
-            log.warning(f"local workers stopped ({e}); {getattr(fn, '__name__', fn)} runs here")
-            return here
+            return stopped(e)
 
         def wait() -> Any:
             try:
                 return future.result()
             except BrokenProcessPool as e:  # a worker killed mid-call (e.g. out of memory): the call is redone here
-                log.warning(f"local workers stopped ({e}); {getattr(fn, '__name__', fn)} runs here")
-                return here()
+                return stopped(e)()
 
         return Pending(wait, future.done)
 

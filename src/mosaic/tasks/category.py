@@ -62,15 +62,14 @@ def probe_folds(
     return out
 
 
-def _probe_call(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog, config: ProbeConfig,
-                device: str) -> tuple:
-    """The arguments of ``probe_folds`` for every (behavior, fold) of a method, behaviors in turn: one call
-    trains all their probes at once. Representations, labels, rows per fold, each probe seeded by its fold.
+def _method_arrays(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog) -> tuple:
+    """The inputs of ``probe_folds`` for every (behavior, fold) of a method, behaviors in turn, read once for all
+    its probe kinds: one call trains all their probes at once. Representations, labels, keys, train and test
+    rows per fold, and each probe's seed (its fold).
 
     Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
     parts = [_behavior_arrays(run, method, folds, b, catalog) for b in behaviors]
-    reps, labels, keys, train, test = ([x for p in parts for x in p[i]] for i in range(5))
-    return reps, labels, keys, train, test, len(catalog.categories), config, device, list(folds) * len(behaviors)
+    return (*([x for p in parts for x in p[i]] for i in range(5)), list(folds) * len(behaviors))
 
 
 def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog) -> tuple:
@@ -137,15 +136,19 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if folds and behaviors:
             tasks += [(method, kind, folds, behaviors) for kind in probes]
+    arrays = {m: _method_arrays(run, m, folds, behaviors, catalog) for m, _, folds, behaviors in tasks}
     # the MLP probes submitted first: the long tasks start before the short ones fill in beside them
-    submitted = sorted(range(len(tasks)), key=lambda i: tasks[i][1] != "mlp")
-    calls = [_probe_call(run, m, folds, behaviors, catalog, dataclasses.replace(base, kind=kind), compute.device)
-             for m, kind, folds, behaviors in (tasks[i] for i in submitted)]
+    submitted = sorted(range(len(tasks)), key=lambda t: tasks[t][1] != "mlp")
+    calls = []
+    for m, kind, _, _ in (tasks[t] for t in submitted):
+        reps, labels, keys, train, test, seeds = arrays[m]
+        calls.append((reps, labels, keys, train, test, len(catalog.categories), dataclasses.replace(base, kind=kind),
+                      compute.device, seeds))
     # bit-identical in any process and at any torch thread count (checked), so they run side by side
     done = {submitted[j]: out for j, out in engine.map(probe_folds, calls, gpu=wants_gpu(compute), parallel=True)}
     rows, per_fold = [], []
-    for i, (method, kind, folds, behaviors) in enumerate(tasks):
-        out, n = done[i], len(folds)
+    for t, (method, kind, folds, behaviors) in enumerate(tasks):
+        out, n = done[t], len(folds)
         preds = {b: out[j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
         for b in behaviors:
             rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
