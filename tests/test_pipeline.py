@@ -457,3 +457,22 @@ def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_c
     with pytest.raises(ValueError, match="validation"):  # its models are not to be scored on the test folds
         train_run(dataclasses.replace(cfg, validation=0), progress=False)
     assert not load_run_config(run.root).paper_comparable()
+
+
+def test_a_modality_ablation_trains_on_the_chosen_modalities_only(real_data: Path, text_cache: str,
+                                                                 tmp_path: Path) -> None:
+    """``dataset.modalities``: each behavior's models see only the chosen modalities it has, on the same trials;
+    the choice is part of the method's settings (a resume without it is refused) and of the report's caveat."""
+    ds = DatasetConfig(root=str(real_data), modalities=["surf", "audio"])
+    cfg = RunConfig(out=str(tmp_path / "run"), dataset=ds, fusions=["concat"], folds=[0], behaviors=["look", "tap"],
+                    train=dataclasses.replace(TRAIN, epochs=1), probes=["mlp"], text_cache=text_cache)
+    assert not cfg.paper_comparable()
+    run = train_run(cfg, progress=False)
+    full = load_dataset(DatasetConfig(root=str(real_data)), ["look", "tap"], progress=False)
+    for b, want in (("look", ["surf"]), ("tap", ["audio", "surf"])):
+        info = json.loads(run.unit("mosaic-w/o-sa", 0, b).with_suffix(".json").read_text())
+        assert info["modalities"] == want and list(info["input_shapes"]) == want
+        objects, _, _ = run.load_unit("mosaic-w/o-sa", 0, b)
+        assert objects.tolist() == full[b].objects.tolist()  # the same trials as with every modality
+    with pytest.raises(ValueError, match="modalities"):
+        train_run(dataclasses.replace(cfg, dataset=DatasetConfig(root=str(real_data))), progress=False)

@@ -33,6 +33,7 @@ class ModelConfig:
     dropout: float = 0.1  # dropout of the head (and of the ``mlp`` modality encoders)
     encoders: dict[str, str] = field(default_factory=dict)  # modality -> encoder name (default by input shape)
     encoder_options: dict[str, dict] = field(default_factory=dict)  # per modality, e.g. {"haptic": {"width": 16}}
+    modality_dropout: float = 0.0  # chance a sample's modality token is zeroed in training (one always kept)
 
 
 @dataclass
@@ -108,6 +109,8 @@ class DatasetConfig:
     # modality -> per-row input transform before standardisation (mosaic.registry.INPUT_TRANSFORMS);
     # None: the layout's default (features: CY101's colour histogram through "hellinger"), {}: none
     transforms: dict[str, str] | None = None
+    # the modalities used where a behavior has them, e.g. ["surf", "audio"] (None: all); a modality ablation
+    modalities: list[str] | None = None
 
 
 #: the engines ``ComputeConfig.engine`` takes
@@ -177,7 +180,8 @@ class RunConfig:
 
     def paper_comparable(self) -> bool:
         """Whether the paper's CY101 numbers compare with this run's: the real features, on the test folds."""
-        return self.dataset.layout == "features" and not self.validation and not self.all_objects
+        return (self.dataset.layout == "features" and not self.validation and not self.all_objects
+                and self.dataset.modalities is None)
 
     def validate(self) -> RunConfig:
         """``self`` if every option is of its type and in its range, else ConfigError naming the option.
@@ -194,7 +198,8 @@ class ConfigError(ValueError):
 
 #: per config class: option -> (kind, low, high); None is unbounded; "int" accepts no bool, "float" any finite real
 _RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
-    "ModelConfig": {"dim": ("int", 1, None), "hidden": ("int", 1, None), "dropout": ("float", 0.0, 0.99)},
+    "ModelConfig": {"dim": ("int", 1, None), "hidden": ("int", 1, None), "dropout": ("float", 0.0, 0.99),
+                    "modality_dropout": ("float", 0.0, 0.99)},
     "TrainConfig": {
         "epochs": ("int", 1, None), "batch_size": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
         "weight_decay": ("float", 0.0, None), "init_temperature": ("float", 1e-4, 100.0),
@@ -268,6 +273,9 @@ def _check_run(cfg: RunConfig) -> None:
         raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
                           "objects of the dataset's folds, all_objects trains on every object")
     _check_transforms(cfg.dataset.transforms)
+    mods = cfg.dataset.modalities
+    if mods is not None and (not isinstance(mods, list) or not mods or not all(isinstance(m, str) and m for m in mods)):
+        raise ConfigError(f"dataset.modalities must be a non-empty list of modality names, got {mods!r:.60}")
     for name in ("out", "text_cache", "dataset.root", "dataset.cache_dir"):
         obj, attr = (cfg.dataset, name[8:]) if name.startswith("dataset.") else (cfg, name)
         v = getattr(obj, attr)

@@ -91,3 +91,33 @@ def test_encoder_options_reach_the_encoder() -> None:
     mlp = MosaicModel({"audio": (4,)}, 5, ModelConfig(dim=8, fusion_options={"heads": 2},
                                                          encoder_options={"audio": {"hidden": 3}}))
     assert mlp.encoders["audio"].net[0].out_features == 3
+
+
+def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
+    """``modality_dropout``: in training each sample's tokens are zeroed with chance p, never all of a sample's;
+    evaluation sees every modality (the same function as without it)."""
+    from mosaic.models.mosaic import _kept_modalities
+
+    keep = _kept_modalities(torch.zeros(4000, 3, 8), 0.5)
+    assert keep.shape == (4000, 3, 1) and set(keep.unique().tolist()) == {0.0, 1.0}
+    assert (keep.sum(1) >= 1).all()  # at least one token a sample
+    assert abs(float(keep.mean()) - (0.5 + 0.5 ** 3)) < 0.02  # kept: 1 - p, or (chance p ** M) all were dropped
+    torch.manual_seed(0)
+    cfg = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0, modality_dropout=0.6)
+    model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=cfg)
+    plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
+    plain.load_state_dict(model.state_dict())
+    x = {"audio": torch.randn(64, 5), "haptic": torch.randn(64, 3)}
+    torch.testing.assert_close(model.eval()(x), plain.eval()(x))
+    model.train()
+    torch.manual_seed(1)
+    out = model(x)
+    torch.manual_seed(1)
+    tokens = plain.tokens(x)
+    want = plain.head(plain.fusion(tokens * _kept_modalities(tokens, 0.6)))
+    torch.testing.assert_close(out, want)
+    assert not torch.allclose(out, plain(x))  # some tokens were dropped
+    from mosaic.config import ConfigError, RunConfig, TrainConfig
+
+    with pytest.raises(ConfigError, match="modality_dropout"):
+        RunConfig(out="x", train=TrainConfig(model=ModelConfig(modality_dropout=1.0))).validate()

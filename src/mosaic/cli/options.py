@@ -30,6 +30,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "vision_encoder": (["dataset.vision_encoder"], str),
     "transforms": (["dataset.transforms"], lambda v: v),  # parsed by parse_transforms already
     "audio_encoder": (["dataset.audio_encoder"], str),
+    "modalities": (["dataset.modalities"], lambda v: [m.strip() for m in v.split(",") if m.strip()]),
     "fusion": (["fusions"], lambda f: [f]),
     "folds": (["folds"], parse_folds),
     "behaviors": (["behaviors"], parse_behaviors),
@@ -82,6 +83,9 @@ def add_dataset_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transforms", type=parse_transforms, metavar="MOD=NAME,...|none",
                    help="per-row input transforms before standardisation, e.g. color=hellinger (default: the "
                         "layout's; features: color=hellinger; none: raw inputs)")
+    p.add_argument("--modalities", metavar="MOD,...",
+                   help="use only these modalities where a behavior has them, e.g. surf,audio (a modality "
+                        "ablation; default all)")
     p.add_argument("--haptic-encoder", help="trainable encoder of raw torques (default resnet18)")
     p.add_argument("--haptic-width", type=int, help="base channels of the haptic ResNet-18 (default 64)")
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mosaic.catalog import Catalog
@@ -56,7 +56,36 @@ def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, cata
         data = load(config, behaviors, catalog, progress, compute=compute)
     else:
         data = load(config, behaviors, catalog, progress)
-    return transform_dataset(data, dataset_transforms(config))
+    return transform_dataset(select_modalities(data, config.modalities), dataset_transforms(config))
+
+
+def check_modality_choice(available: dict[str, list[str]], modalities: list[str] | None) -> None:
+    """A ``dataset.modalities`` choice against each behavior's modalities: a name no behavior has, or a behavior
+    left with none, is an error naming what there is (an ablation must not silently train on nothing)."""
+    if modalities is None:
+        return
+    present = {m for mods in available.values() for m in mods}
+    unknown = [m for m in modalities if m not in present]
+    if unknown:
+        raise ValueError(f"dataset.modalities: {', '.join(unknown)} in none of the behaviors loaded; they have "
+                         f"{', '.join(sorted(present))}")
+    for b, mods in available.items():
+        if not set(mods) & set(modalities):
+            raise ValueError(f"dataset.modalities {modalities} leaves behavior {b} nothing (it has "
+                             f"{', '.join(mods)}); leave it out with --behaviors")
+
+
+def select_modalities(data: dict[str, BehaviorData], modalities: list[str] | None) -> dict[str, BehaviorData]:
+    """Each behavior with only the ``modalities`` it has (None: all of them); the rows stay those loaded."""
+    check_modality_choice({b: list(d.modalities) for b, d in data.items()}, modalities)
+    if modalities is None:
+        return data
+    out = {}
+    for b, d in data.items():
+        keep = {m: a for m, a in d.modalities.items() if m in modalities}
+        report = replace(d.report, modalities={m: s for m, s in d.report.modalities.items() if m in keep})
+        out[b] = BehaviorData(d.behavior, d.objects, d.trials, keep, report)
+    return out
 
 
 def dataset_catalog(config: DatasetConfig) -> Catalog:
@@ -137,7 +166,10 @@ def _recordings_layout(name: str) -> Layout:
         rs = open_recordings(name, config.root, catalog)
         opts = ExtractOptions(vision_params=dict(config.vision_params), audio_params=dict(config.audio_params),
                               antialias=config.antialias, batch_size=config.batch_size, progress=progress,
-                              device=compute.device, half=compute.half)
+                              device=compute.device, half=compute.half,
+                              modalities=None if config.modalities is None else tuple(config.modalities))
+        if config.modalities is not None:  # checked before anything is extracted
+            check_modality_choice({b: rs.modalities(b) for b in rs.select(behaviors)}, config.modalities)
         return extract(rs, behaviors, config.vision_encoder, config.audio_encoder, config.cache_dir, opts,
                        config.vision_options, config.audio_options, engine=make_engine(compute))
 

@@ -39,4 +39,15 @@ class MosaicModel(nn.Module):
         return torch.stack([self.encoders[m](inputs[m]) for m in self.modalities], dim=1)
 
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        return self.head(self.fusion(self.tokens(inputs)))
+        tokens = self.tokens(inputs)
+        p = self.config.modality_dropout
+        if self.training and p > 0 and tokens.shape[1] > 1:
+            tokens = tokens * _kept_modalities(tokens, p)
+        return self.head(self.fusion(tokens))
+
+
+def _kept_modalities(tokens: torch.Tensor, p: float) -> torch.Tensor:
+    """``(B, M, 1)`` mask: each token kept with chance ``1 - p``; a sample that would keep none keeps all."""
+    keep = torch.rand(tokens.shape[:2], device=tokens.device) >= p
+    keep = keep | ~keep.any(1, keepdim=True)
+    return keep.unsqueeze(-1).to(tokens.dtype)

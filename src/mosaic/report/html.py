@@ -42,6 +42,9 @@ def _not_comparable(run: RunDir) -> str:
         return (f"This run is evaluated on validation folds ({cfg.validation} held-out training object(s) per "
                 "category in each fold), never on the test objects: the paper's numbers are not shown, since they "
                 "are not comparable.")
+    if cfg.dataset.modalities is not None:
+        return (f"This run uses only the modalities {', '.join(cfg.dataset.modalities)}: the paper's numbers are not "
+                "shown, since they are not comparable.")
     return ("This run is not on the real CY101 features: the paper's numbers are not shown, since they are not "
             "comparable.")
 

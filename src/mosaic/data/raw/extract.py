@@ -38,6 +38,7 @@ class ExtractOptions:
     progress: bool = True
     device: str = "cpu"  # where the frozen encoders run (not in the keys: float32 results agree across devices)
     half: bool = False  # float16 on a CUDA GPU (in the keys, as "precision", when it is used)
+    modalities: tuple[str, ...] | None = None  # only these are read and encoded (None: all; not in the keys)
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -220,6 +221,11 @@ def _extract_vector(rs: RecordingSet, trials: list[Trial], acc: _Acc, modality: 
         acc.values.setdefault(t.name, {})[modality] = v
 
 
+def _chosen(rs: RecordingSet, behavior: str, opts: ExtractOptions) -> list[str]:
+    """The behavior's modalities that ``opts.modalities`` keeps (all of them by default)."""
+    return [m for m in rs.modalities(behavior) if opts.modalities is None or m in opts.modalities]
+
+
 def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, FrozenEncoder], cache: FeatureCache,
                      opts: ExtractOptions | None = None, timing: BehaviorTiming | None = None) -> BehaviorData:
     """``BehaviorData`` of one behavior: trials with every modality readable, in (object, trial) order.
@@ -228,7 +234,7 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
     opts = opts or ExtractOptions()
     trials = rs.trials(behavior)
     issues = rs.issues(behavior)
-    mods = rs.modalities(behavior)
+    mods = _chosen(rs, behavior, opts)
     acc = _Acc()
     if trials:
         timing = timing or rs.timing(behavior)
@@ -274,7 +280,7 @@ def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | Froz
               audio_encoder: str | FrozenEncoder, opts: ExtractOptions, vision_options: dict | None,
               audio_options: dict | None) -> dict[str, FrozenEncoder]:
     """The frozen encoders ``behaviors`` need, built on ``opts.device`` (instances are used as given)."""
-    needs = list(dict.fromkeys(m for b in behaviors for m in rs.modalities(b)))
+    needs = list(dict.fromkeys(m for b in behaviors for m in _chosen(rs, b, opts)))
     chosen = {"frames": (vision_encoder, vision_options), "audio": (audio_encoder, audio_options)}
     kind_of = {"frames": "vision", "audio": "audio"}
     out: dict[str, FrozenEncoder] = {}
