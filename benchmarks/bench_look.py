@@ -20,6 +20,15 @@ category of each fold, never trained on; the test objects are not used), the spl
 be made on.
 
     python benchmarks/bench_look.py --sweep
+
+``--contexts`` asks what the baseline's combination of contexts gives, on validation folds (one held-out training
+object per category, ``--validation 1``; the test objects are not used) over ``--seeds``: per modality (colour
+histogram, SURF) and for both, the baseline's context SVM on the raw inputs and on MOSAIC's representation of a
+model trained on that modality alone (``dataset.modalities``), MOSAIC's MLP probe on that representation, and the
+baseline's rule (calibrated context SVMs weighted by their inner-fold accuracy) over the two single-modality
+representations.
+
+    python benchmarks/bench_look.py --contexts
 """
 
 from __future__ import annotations
@@ -147,13 +156,79 @@ def sweep(data: str, seeds: list[int]) -> dict:
     return out
 
 
+def _context_fit(x: np.ndarray, objects: np.ndarray, labels: np.ndarray, fold, label_of: dict, config):
+    """The baseline's context classifier of one fold: ``(weight, test probabilities, test labels)``."""
+    from mosaic.baselines.sinapov import fit_context, inner_fold_of
+
+    tr, te = np.flatnonzero(np.isin(objects, fold.train)), np.flatnonzero(np.isin(objects, fold.test))
+    inner_of = inner_fold_of(fold.train, label_of, config.inner_folds, config.seed)
+    fit = fit_context(x[tr], labels[tr], np.array([inner_of[o] for o in objects[tr]]), int(labels.max()) + 1, config)
+    return fit.weight, fit.predict_proba(x[te]), labels[te]
+
+
+def contexts(data: str, seeds: list[int], root: Path) -> dict:
+    """Per seed, look accuracy (%, mean over validation folds) of the baseline and of MOSAIC by modality."""
+    from mosaic.baselines.sinapov import SinapovConfig
+
+    config = SinapovConfig()
+    raw = load_dataset(DatasetConfig(root=data), ["look"], progress=False)["look"]
+    mods = list(raw.modalities)
+    out: dict = {}
+    for seed in seeds:
+        runs = {}
+        for name, chosen in [("both", None)] + [(m, [m]) for m in mods]:
+            cfg = RunConfig(out=str(root / f"{seed}-{name}"), dataset=DatasetConfig(root=data, modalities=chosen),
+                            behaviors=["look"], fusions=["attention"], validation=1)
+            cfg.train.seed = cfg.probe.seed = seed
+            train_run(cfg, progress=False)
+            runs[name] = RunDir(cfg.out)
+            out.setdefault(f"MOSAIC {name}, MLP probe", []).append(
+                next(r["mean"] for r in evaluate_category(cfg.out) if r["behavior"] == "look" and r["probe"] == "mlp"))
+        catalog = runs["both"].catalog()  # the validation split, the same for every run of this seed
+        label_of = {o: catalog.categories.index(catalog.category_of(o)) for o in catalog.names}
+        cells: dict[str, list[float]] = {}
+        for k in range(n_folds(catalog)):
+            fold = get_fold(k, catalog)
+            fits = {}
+            for m in mods:
+                y = np.array([label_of[o] for o in raw.objects])
+                fits[f"raw {m}"] = _context_fit(np.asarray(raw.modalities[m], np.float64), raw.objects, y, fold,
+                                                label_of, config)
+            for name, run in runs.items():
+                objects, _, reps = run.load_unit("mosaic", k, "look")
+                fits[f"MOSAIC {name}"] = _context_fit(reps, objects, np.array([label_of[o] for o in objects]), fold,
+                                                      label_of, config)
+            for name, (_, p, y) in fits.items():
+                cells.setdefault(f"{name}, context SVM", []).append((p.argmax(1) == y).mean() * 100)
+            for prefix in ("raw", "MOSAIC"):  # the baseline's rule over the two single-modality contexts
+                total = sum(fits[f"{prefix} {m}"][0] * fits[f"{prefix} {m}"][1] for m in mods)
+                y = fits[f"{prefix} {mods[0]}"][2]
+                cells.setdefault(f"{prefix} {' + '.join(mods)}, baseline's combination", []).append(
+                    (total.argmax(1) == y).mean() * 100)
+        for name, v in cells.items():
+            out.setdefault(name, []).append(float(np.mean(v)))
+        print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.1f}" for n, v in out.items()), flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--inputs", action="store_true", help="compare classifiers on raw inputs and representations")
     ap.add_argument("--sweep", action="store_true", help="regularisation settings, on held-out training objects")
+    ap.add_argument("--contexts", action="store_true", help="the baseline's combination of contexts, by modality")
     args = ap.parse_args()
+    if args.contexts:
+        seeds = [int(s) for s in args.seeds.split(",")]
+        with tempfile.TemporaryDirectory() as tmp:
+            table = contexts(args.data, seeds, Path(tmp))
+        print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
+              + "---|" * (len(seeds) + 1))
+        for name, v in sorted(table.items()):
+            print(f"| {name} | " + " | ".join(f"{x:.1f}" for x in v) + f" | {np.mean(v):.1f} |")
+        print(json.dumps({"seeds": seeds, "look": table}))
+        return
     if args.sweep:
         print(json.dumps({"seeds": args.seeds, "look": sweep(args.data, [int(s) for s in args.seeds.split(",")])}))
         return
