@@ -45,6 +45,7 @@ class TrainConfig:
     batch_size: int = 128  # samples per contrastive batch (the negatives of each other)
     lr: float = 1e-3  # AdamW learning rate
     weight_decay: float = 1e-2  # AdamW weight decay (not on the temperature)
+    lr_schedule: str = "constant"  # a name in mosaic.registry.LR_SCHEDULES: "constant" or "cosine"
     loss: str = "multi-positive"  # a name in mosaic.registry.LOSSES: "multi-positive" or "infonce" (the paper's)
     init_temperature: float = 0.07  # initial temperature of the learnable logit scale
     descriptions_recipe: str = "factored-cat2"  # training texts: a name in mosaic.registry.DESCRIPTION_RECIPES

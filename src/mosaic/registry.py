@@ -128,6 +128,12 @@ LOSSES: Registry = _builtin(Registry("loss"), {
     "multi-positive": "mosaic.models.losses:multi_positive_info_nce",
 })
 
+#: learning-rate schedules of the trainer: ``factor(progress in [0, 1)) -> multiple of TrainConfig.lr``
+LR_SCHEDULES: Registry = _builtin(Registry("lr schedule"), {
+    "constant": "mosaic.training.schedules:constant",
+    "cosine": "mosaic.training.schedules:cosine",
+})
+
 #: per-row input transforms, applied to a modality before training-fold standardisation (no statistics):
 #: ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it had to repair
 INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {

@@ -321,3 +321,27 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
         for k in sa:
             if k != "fusion.attn.in_proj_bias":
                 torch.testing.assert_close(sa[k], sb[k], rtol=0, atol=tol * 10, msg=k)
+
+
+def test_cosine_schedule_decays_the_lr_of_every_step_from_lr_to_zero(data: BehaviorData, bank: np.ndarray,
+                                                                     monkeypatch) -> None:
+    seen: list[float] = []
+    step = torch.optim.AdamW.step
+
+    def recording_step(self, *a, **k):
+        seen.append(self.param_groups[0]["lr"])
+        assert all(g["lr"] == self.param_groups[0]["lr"] for g in self.param_groups)  # the temperature's too
+        return step(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.AdamW, "step", recording_step)
+    cfg = dataclasses.replace(CONFIG, epochs=4, lr_schedule="cosine")
+    cosine = train_behavior(data, _fold(0), bank, OBJECTS, cfg)
+    n = len(seen)
+    assert n % 4 == 0 and n >= 8
+    np.testing.assert_allclose(seen, [cfg.lr * 0.5 * (1 + np.cos(np.pi * i / n)) for i in range(n)], rtol=1e-12)
+    seen.clear()
+    constant = train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="constant"))
+    assert seen == [cfg.lr] * n
+    assert not _states_equal(cosine.model, constant.model, atol=1e-4)
+    with pytest.raises(ValueError, match="unknown lr schedule 'linear'"):
+        train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="linear"))

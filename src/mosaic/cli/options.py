@@ -20,6 +20,7 @@ from mosaic.registry import (
     INPUT_TRANSFORMS,
     LAYOUTS,
     LOSSES,
+    LR_SCHEDULES,
     TEXT_ENCODERS,
 )
 
@@ -39,6 +40,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "epochs": (["train.epochs"], int),
     "batch_size": (["train.batch_size"], int),
     "lr": (["train.lr"], float),
+    "lr_schedule": (["train.lr_schedule"], str),
     "dim": (["train.model.dim"], int),
     "loss": (["train.loss"], str),
     "descriptions": (["train.n_descriptions"], int),
@@ -102,6 +104,7 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     p.add_argument("--epochs", type=int)
     p.add_argument("--batch-size", type=int)
     p.add_argument("--lr", type=float)
+    p.add_argument("--lr-schedule", choices=LR_SCHEDULES.names(), help="learning-rate schedule (default constant)")
     p.add_argument("--dim", type=int, help="token dimension D")
     p.add_argument("--loss", choices=LOSSES.names())
     p.add_argument("--descriptions", type=int, help="descriptions per (object, behavior)")

@@ -34,7 +34,7 @@ from mosaic.data.transforms import standardize_modalities
 from mosaic.devices import fused_optimizer, resolve_device, to_host
 from mosaic.models.losses import LearnableTemperature
 from mosaic.models.mosaic import MosaicModel
-from mosaic.registry import LOSSES
+from mosaic.registry import LOSSES, LR_SCHEDULES
 
 
 class TrainingDivergedError(ValueError):
@@ -280,6 +280,7 @@ def train_members(
     if not members:
         return []
     loss_fn = LOSSES.get(config.loss)
+    schedule = LR_SCHEDULES.get(config.lr_schedule)
     if config.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {config.epochs}")
     dev = resolve_device(device)
@@ -328,6 +329,8 @@ def train_members(
         descs = np.stack([g.integers(0, n_desc, (steps, bsz)) for g in prep.rngs], axis=1)  # (steps, E, B)
         totals = torch.zeros(n_members, device=dev)
         for s in range(steps):
+            for group in opt.param_groups:  # planned over every epoch: early stopping does not rescale it
+                group["lr"] = config.lr * schedule((epoch * steps + s) / (config.epochs * steps))
             losses = batch_loss(order[s], descs[s])
             opt.zero_grad(set_to_none=True)
             losses.sum().backward()
