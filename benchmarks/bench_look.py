@@ -156,23 +156,20 @@ def sweep(data: str, seeds: list[int]) -> dict:
     return out
 
 
-def _context_fit(x: np.ndarray, objects: np.ndarray, labels: np.ndarray, fold, label_of: dict, config):
-    """The baseline's context classifier of one fold: ``(weight, test probabilities, test labels)``."""
-    from mosaic.baselines.sinapov import fit_context, inner_fold_of
-
-    tr, te = np.flatnonzero(np.isin(objects, fold.train)), np.flatnonzero(np.isin(objects, fold.test))
-    inner_of = inner_fold_of(fold.train, label_of, config.inner_folds, config.seed)
-    fit = fit_context(x[tr], labels[tr], np.array([inner_of[o] for o in objects[tr]]), int(labels.max()) + 1, config)
-    return fit.weight, fit.predict_proba(x[te]), labels[te]
-
-
 def contexts(data: str, seeds: list[int], root: Path) -> dict:
-    """Per seed, look accuracy (%, mean over validation folds) of the baseline and of MOSAIC by modality."""
-    from mosaic.baselines.sinapov import SinapovConfig
+    """Per seed, look accuracy (%, mean over validation folds) of the baseline and of MOSAIC by modality: each row
+    is a "behavior" of the baseline's own fold (``sinapov.run_fold``), whose modalities are its contexts."""
+    from mosaic.baselines.sinapov import SinapovConfig, run_fold
+    from mosaic.data.behavior_data import BehaviorData
 
     config = SinapovConfig()
     raw = load_dataset(DatasetConfig(root=data), ["look"], progress=False)["look"]
     mods = list(raw.modalities)
+    both = " + ".join(mods)
+
+    def rows(contexts: dict[str, np.ndarray]) -> BehaviorData:
+        return BehaviorData("look", raw.objects, raw.trials, contexts)
+
     out: dict = {}
     for seed in seeds:
         runs = {}
@@ -185,26 +182,22 @@ def contexts(data: str, seeds: list[int], root: Path) -> dict:
             out.setdefault(f"MOSAIC {name}, MLP probe", []).append(
                 next(r["mean"] for r in evaluate_category(cfg.out) if r["behavior"] == "look" and r["probe"] == "mlp"))
         catalog = runs["both"].catalog()  # the validation split, the same for every run of this seed
-        label_of = {o: catalog.categories.index(catalog.category_of(o)) for o in catalog.names}
+        labels = {o: catalog.category_of(o) for o in catalog.names}
         cells: dict[str, list[float]] = {}
         for k in range(n_folds(catalog)):
             fold = get_fold(k, catalog)
-            fits = {}
-            for m in mods:
-                y = np.array([label_of[o] for o in raw.objects])
-                fits[f"raw {m}"] = _context_fit(np.asarray(raw.modalities[m], np.float64), raw.objects, y, fold,
-                                                label_of, config)
+            reps = {}
             for name, run in runs.items():
-                objects, _, reps = run.load_unit("mosaic", k, "look")
-                fits[f"MOSAIC {name}"] = _context_fit(reps, objects, np.array([label_of[o] for o in objects]), fold,
-                                                      label_of, config)
-            for name, (_, p, y) in fits.items():
-                cells.setdefault(f"{name}, context SVM", []).append((p.argmax(1) == y).mean() * 100)
-            for prefix in ("raw", "MOSAIC"):  # the baseline's rule over the two single-modality contexts
-                total = sum(fits[f"{prefix} {m}"][0] * fits[f"{prefix} {m}"][1] for m in mods)
-                y = fits[f"{prefix} {mods[0]}"][2]
-                cells.setdefault(f"{prefix} {' + '.join(mods)}, baseline's combination", []).append(
-                    (total.argmax(1) == y).mean() * 100)
+                objects, _, reps[name] = run.load_unit("mosaic", k, "look")
+                assert (objects == raw.objects).all(), "a modality ablation keeps the rows of the full dataset"
+            contexts = {f"raw {m}, context SVM": rows({m: np.asarray(raw.modalities[m], np.float64)}) for m in mods}
+            contexts |= {f"MOSAIC {name}, context SVM": rows({name: r}) for name, r in reps.items()}
+            contexts[f"raw {both}, baseline's combination"] = rows(
+                {m: np.asarray(raw.modalities[m], np.float64) for m in mods})
+            contexts[f"MOSAIC {both}, baseline's combination"] = rows({m: reps[m] for m in mods})
+            result = run_fold(contexts, fold.train, fold.test, labels, config, fold=k)
+            for name, acc in result.behaviors.items():
+                cells.setdefault(name, []).append(acc)
         for name, v in cells.items():
             out.setdefault(name, []).append(float(np.mean(v)))
         print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.1f}" for n, v in out.items()), flush=True)

@@ -103,3 +103,15 @@ def test_a_runs_config_json_reproduces_the_run_exactly(real_data, tmp_path) -> N
     ha = json.loads(a.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["history"]
     hb = json.loads(b.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["history"]
     assert ha == hb and len(ha) == 2
+
+
+def test_why_the_paper_numbers_do_not_compare_is_said_once_for_the_report() -> None:
+    assert RunConfig(out="x").not_paper_comparable_because() is None
+    reasons = {
+        "validation": RunConfig(out="x", validation=1),
+        "modalities surf, audio": RunConfig(out="x", dataset=DatasetConfig(modalities=["surf", "audio"])),
+        "not on the real CY101": RunConfig(out="x", dataset=DatasetConfig(layout="binary")),
+    }
+    for words, cfg in reasons.items():
+        assert words in cfg.not_paper_comparable_because() and not cfg.paper_comparable()
+    assert not RunConfig(out="x", all_objects=True).paper_comparable()

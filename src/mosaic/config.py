@@ -181,8 +181,18 @@ class RunConfig:
 
     def paper_comparable(self) -> bool:
         """Whether the paper's CY101 numbers compare with this run's: the real features, on the test folds."""
-        return (self.dataset.layout == "features" and not self.validation and not self.all_objects
-                and self.dataset.modalities is None)
+        return self.not_paper_comparable_because() is None
+
+    def not_paper_comparable_because(self) -> str | None:
+        """Why the paper's numbers do not compare with this run's, as "This run ..." ends (None: they do)."""
+        if self.validation:
+            return (f"is evaluated on validation folds ({self.validation} held-out training object(s) per category "
+                    "in each fold), never on the test objects")
+        if self.dataset.modalities is not None:
+            return f"uses only the modalities {', '.join(self.dataset.modalities)}"
+        if self.dataset.layout != "features" or self.all_objects:
+            return "is not on the real CY101 features"
+        return None
 
     def validate(self) -> RunConfig:
         """``self`` if every option is of its type and in its range, else ConfigError naming the option.

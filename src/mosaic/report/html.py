@@ -30,25 +30,6 @@ from mosaic.tasks.fetch import interval95
 LATENT_COLORS = ("category", "Material", "Deformability", "Hardness")
 
 
-def comparable_with_paper(run: RunDir) -> bool:
-    """The paper's numbers are CY101's test folds': beside ours only for a run on the real CY101 features that
-    is evaluated on them."""
-    return load_run_config(run.root).paper_comparable()
-
-
-def _not_comparable(run: RunDir) -> str:
-    cfg = load_run_config(run.root)
-    if cfg.validation:
-        return (f"This run is evaluated on validation folds ({cfg.validation} held-out training object(s) per "
-                "category in each fold), never on the test objects: the paper's numbers are not shown, since they "
-                "are not comparable.")
-    if cfg.dataset.modalities is not None:
-        return (f"This run uses only the modalities {', '.join(cfg.dataset.modalities)}: the paper's numbers are not "
-                "shown, since they are not comparable.")
-    return ("This run is not on the real CY101 features: the paper's numbers are not shown, since they are not "
-            "comparable.")
-
-
 def _cell(mean: float | None, folds: list[float] | None = None) -> str:
     if mean is None:
         return "–"
@@ -331,7 +312,8 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
     category, fetch = run.read_rows("category"), run.read_rows("fetch")
     if not category and not fetch:
         raise FileNotFoundError(f"{run.root} has no results yet; run mosaic evaluate category/fetch first")
-    paper = comparable_with_paper(run)
+    incomparable = load_run_config(run.root).not_paper_comparable_because()
+    paper = incomparable is None
     figs = Figures(run.root / "report")
     methods = run.methods()
     if fetch:
@@ -363,7 +345,8 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         f"</title><style>{CSS}</style></head><body>",
         f"<h1>mosaic report: {html.escape(str(run.root))}</h1>",
         "<p>" + ("The paper's columns are the published CY101 numbers (Tatiya et al.), comparable with this run."
-                 if paper else _not_comparable(run))
+                 if paper else f"This run {html.escape(incomparable)}: the paper's numbers are not shown, since they "
+                 "are not comparable.")
         + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'ceiling': every "
         "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>",
