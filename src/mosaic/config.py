@@ -34,6 +34,7 @@ class ModelConfig:
     encoders: dict[str, str] = field(default_factory=dict)  # modality -> encoder name (default by input shape)
     encoder_options: dict[str, dict] = field(default_factory=dict)  # per modality, e.g. {"haptic": {"width": 16}}
     modality_dropout: float = 0.0  # chance a sample's modality token is zeroed in training (one always kept)
+    input_noise: float = 0.0  # std of Gaussian noise added to the (standardised) inputs in training
 
 
 @dataclass
@@ -210,7 +211,7 @@ class ConfigError(ValueError):
 #: per config class: option -> (kind, low, high); None is unbounded; "int" accepts no bool, "float" any finite real
 _RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
     "ModelConfig": {"dim": ("int", 1, None), "hidden": ("int", 1, None), "dropout": ("float", 0.0, 0.99),
-                    "modality_dropout": ("float", 0.0, 0.99)},
+                    "modality_dropout": ("float", 0.0, 0.99), "input_noise": ("float", 0.0, None)},
     "TrainConfig": {
         "epochs": ("int", 1, None), "batch_size": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
         "weight_decay": ("float", 0.0, None), "init_temperature": ("float", 1e-4, 100.0),

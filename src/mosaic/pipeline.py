@@ -17,7 +17,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds, validation_catalog
-from mosaic.config import RunConfig, TrainConfig
+from mosaic.config import DatasetConfig, RunConfig, TrainConfig, from_dict
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
@@ -49,6 +49,19 @@ def _first_difference(old, new, where: str = "") -> str | None:
     return None if old == new else f"{where}: {old!r} in the run, {new!r} now"
 
 
+def _with_defaults(held: dict) -> dict:
+    """A method's saved settings with the options added since it was written set to their defaults, which train
+    as before they existed: a run from an older version resumes."""
+    out = dict(held)
+    for key, cls in (("train", TrainConfig), ("dataset", DatasetConfig)):
+        if isinstance(out.get(key), dict):
+            try:
+                out[key] = dataclasses.asdict(from_dict(cls, out[key], key))
+            except (ValueError, TypeError):  # unknown or malformed options: compared as written, so named
+                pass
+    return out
+
+
 def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConfig]]:
     """Per fusion: its method's ``train_config.json``, the settings it must hold (checked on resume) and its
     training config."""
@@ -66,7 +79,7 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
                 held = read_json(cfg_path)
             except ValueError as e:
                 raise ValueError(f"corrupt {cfg_path}: {e}; delete it (and its method folder) to retrain") from e
-            diff = _first_difference(held, spec)
+            diff = _first_difference(_with_defaults(held), spec)
             if diff:
                 raise ValueError(f"{cfg_path} was trained with other settings ({diff}); use another --out, "
                                  "or delete it")

@@ -121,3 +121,27 @@ def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
 
     with pytest.raises(ConfigError, match="modality_dropout"):
         RunConfig(out="x", train=TrainConfig(model=ModelConfig(modality_dropout=1.0))).validate()
+
+
+def test_input_noise_perturbs_inputs_in_training_only() -> None:
+    """``input_noise``: in training the standardised inputs get Gaussian noise of that std (the same draw as
+    adding it by hand); evaluation is the same function as without it; a negative std is refused."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0, input_noise=0.7)
+    model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=cfg)
+    plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
+    plain.load_state_dict(model.state_dict())
+    x = {"audio": torch.randn(64, 5), "haptic": torch.randn(64, 3)}
+    torch.testing.assert_close(model.eval()(x), plain.eval()(x))
+    model.train()
+    plain.train()
+    torch.manual_seed(1)
+    out = model(x)
+    torch.manual_seed(1)
+    noisy = {m: a + 0.7 * torch.randn_like(a) for m, a in x.items()}
+    torch.testing.assert_close(out, plain(noisy))
+    assert not torch.allclose(out, plain(x))
+    from mosaic.config import ConfigError, RunConfig, TrainConfig
+
+    with pytest.raises(ConfigError, match="input_noise"):
+        RunConfig(out="x", train=TrainConfig(model=ModelConfig(input_noise=-0.1))).validate()

@@ -39,6 +39,9 @@ class MosaicModel(nn.Module):
         return torch.stack([self.encoders[m](inputs[m]) for m in self.modalities], dim=1)
 
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        sigma = self.config.input_noise
+        if self.training and sigma > 0:  # inputs are standardised by the trainer: sigma is in units of their std
+            inputs = {m: x + sigma * torch.randn_like(x) for m, x in inputs.items()}
         tokens = self.tokens(inputs)
         p = self.config.modality_dropout
         if self.training and p > 0 and tokens.shape[1] > 1:
