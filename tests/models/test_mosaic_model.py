@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import pytest
@@ -93,6 +94,18 @@ def test_encoder_options_reach_the_encoder() -> None:
     assert mlp.encoders["audio"].net[0].out_features == 3
 
 
+def _regularised_and_plain(**regulariser) -> tuple[MosaicModel, MosaicModel, dict[str, torch.Tensor]]:
+    """A model with a training-only regulariser, one with the same weights without it, and inputs: in eval mode
+    the two are the same function."""
+    torch.manual_seed(0)
+    model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=dataclasses.replace(SMALL, **regulariser))
+    plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
+    plain.load_state_dict(model.state_dict())
+    x = {"audio": torch.randn(64, 5), "haptic": torch.randn(64, 3)}
+    torch.testing.assert_close(model.eval()(x), plain.eval()(x))
+    return model, plain, x
+
+
 def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
     """``modality_dropout``: in training each sample's tokens are zeroed with chance p, never all of a sample's;
     evaluation sees every modality (the same function as without it)."""
@@ -102,13 +115,7 @@ def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
     assert keep.shape == (4000, 3, 1) and set(keep.unique().tolist()) == {0.0, 1.0}
     assert (keep.sum(1) >= 1).all()  # at least one token a sample
     assert abs(float(keep.mean()) - (0.5 + 0.5 ** 3)) < 0.02  # kept: 1 - p, or (chance p ** M) all were dropped
-    torch.manual_seed(0)
-    cfg = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0, modality_dropout=0.6)
-    model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=cfg)
-    plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
-    plain.load_state_dict(model.state_dict())
-    x = {"audio": torch.randn(64, 5), "haptic": torch.randn(64, 3)}
-    torch.testing.assert_close(model.eval()(x), plain.eval()(x))
+    model, plain, x = _regularised_and_plain(modality_dropout=0.6)
     model.train()
     torch.manual_seed(1)
     out = model(x)
@@ -126,13 +133,7 @@ def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
 def test_input_noise_perturbs_inputs_in_training_only() -> None:
     """``input_noise``: in training the standardised inputs get Gaussian noise of that std (the same draw as
     adding it by hand); evaluation is the same function as without it; a negative std is refused."""
-    torch.manual_seed(0)
-    cfg = ModelConfig(dim=8, fusion_options={"heads": 2}, hidden=16, dropout=0.0, input_noise=0.7)
-    model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=cfg)
-    plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
-    plain.load_state_dict(model.state_dict())
-    x = {"audio": torch.randn(64, 5), "haptic": torch.randn(64, 3)}
-    torch.testing.assert_close(model.eval()(x), plain.eval()(x))
+    model, plain, x = _regularised_and_plain(input_noise=0.7)
     model.train()
     plain.train()
     torch.manual_seed(1)
