@@ -115,3 +115,18 @@ def test_why_the_paper_numbers_do_not_compare_is_said_once_for_the_report() -> N
     for words, cfg in reasons.items():
         assert words in cfg.not_paper_comparable_because() and not cfg.paper_comparable()
     assert not RunConfig(out="x", all_objects=True).paper_comparable()
+
+
+def test_how_all_behaviors_are_combined_is_checked_and_paper_keeps_its_rule() -> None:
+    from mosaic.cli import build_parser
+    from mosaic.cli.options import run_config_from_args
+    from mosaic.config import ConfigError, ProbeConfig
+
+    assert RunConfig(out="x").probe.combine == "reliability"
+    assert RunConfig.paper("x").probe.combine == ProbeConfig.paper().combine == "train-accuracy"
+    with pytest.raises(ConfigError, match="probe.combine: 'votes' is not one of reliability, train-accuracy"):
+        RunConfig.from_dict({**RunConfig(out="x").to_dict(), "probe": {"combine": "votes"}})
+    with pytest.raises(ConfigError, match="probe.reliability_power must be in 0.0..64.0"):
+        RunConfig.from_dict({**RunConfig(out="x").to_dict(), "probe": {"reliability_power": -1.0}})
+    args = build_parser().parse_args(["train", "--out", "o", "--paper", "--combine", "reliability"])
+    assert run_config_from_args(args, RunConfig(out="o")).probe.combine == "reliability"  # the flag after --paper

@@ -194,7 +194,8 @@ def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> No
     assert len(rows[1]) == 12 and rows[1] == rows[2]
     saved = [{f"{p.name}/{k}": z[k] for p in sorted((r.results_dir / "predictions").iterdir())
               for z in [np.load(p)] for k in z.files} for r in (one, two)]
-    assert len(saved[0]) == 4 * 2 * 5 and saved[0].keys() == saved[1].keys()  # 4 files x 2 behaviors x 5 arrays
+    # 4 files x 2 behaviors x 6 arrays (objects, trials, proba, labels, train_accuracy, weight)
+    assert len(saved[0]) == 4 * 2 * 6 and saved[0].keys() == saved[1].keys()
     assert all(np.array_equal(saved[0][k], saved[1][k]) for k in saved[0])  # the probabilities, bit for bit
 
 

@@ -332,10 +332,72 @@ def test_cli_evaluate_category_json(run: RunDir, category: list[dict], capsys: p
     rows = json.loads(capsys.readouterr().out)  # exactly one JSON document
     assert isinstance(rows, list) and rows == category  # the same seeds: the same numbers
     for r in rows:
-        assert list(r) == ["method", "behavior", "probe", "mean", "std", "folds"]
+        extra = ["combine", "combine_power"] if r["behavior"] == "all" else []  # how "all" was weighed
+        assert list(r) == ["method", "behavior", "probe", "mean", "std", "folds", *extra]
         assert r["method"] == "mosaic" and r["probe"] == "mlp"
         assert isinstance(r["mean"], float) and all(isinstance(v, float) for v in r["folds"])
     assert _row(rows, behavior="tap")["mean"] > 45
+
+
+def test_all_behaviors_weighs_each_behavior_by_its_reliability(run: RunDir, category: list[dict], tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture) -> None:
+    """Each interactive behavior's weight is its inputs' inner cross-validated reliability on the fold's training
+    objects (to the power 4), saved with its predictions and in the per-fold rows; "all" is their weighted sum.
+    ``--combine train-accuracy`` gives the paper's rule (the probes' training accuracies) on a copy of the run."""
+    import shutil
+
+    from mosaic.tasks.category import combine_behaviors, load_predictions
+    from mosaic.tasks.reliability import input_reliability
+
+    catalog = run.catalog()
+    data = load_dataset(load_run_config(run.root).dataset, ["tap", "push"], progress=False)
+    preds = load_predictions(run, "mosaic", "mlp")
+    for b in ("tap", "push"):
+        for k in FOLDS:
+            rows = data[b].rows_of(get_fold(k, catalog).train)
+            x = np.concatenate([a[rows].reshape(len(rows), -1) for a in data[b].modalities.values()], axis=1)
+            labels = np.array([catalog.category_index(o) for o in data[b].objects[rows]])
+            r = input_reliability(x, labels, data[b].objects[rows], len(catalog.categories), seed=k)
+            assert 0.2 < r < 1.0 and preds[b][k].weight == pytest.approx(r ** 4)
+    assert preds["look"][0].weight is None  # "all" combines the interactive behaviors only
+    folds = [combine_behaviors({b: preds[b][k] for b in ("tap", "push")}).accuracy * 100 for k in FOLDS]
+    assert _row(category, behavior="all")["folds"] == [round(a, 2) for a in folds]
+    assert {k: _row(category, behavior="all")[k] for k in ("combine", "combine_power")} == {
+        "combine": "reliability", "combine_power": 4.0}
+    per_fold = {(r["behavior"], r["fold"]): r for r in run.read_rows("category_folds")}
+    assert per_fold[("tap", 0)]["weight"] == round(preds["tap"][0].weight, 4)
+
+    copy = tmp_path / "run"
+    shutil.copytree(run.root, copy)
+    capsys.readouterr()
+    assert main(["evaluate", "category", "--run", str(copy), "--combine", "train-accuracy", "--json"]) == 0
+    paper = load_predictions(RunDir(copy), "mosaic", "mlp")
+    assert all(paper[b][k].weight is None for b in ("tap", "push") for k in FOLDS)
+    by_accuracy = [combine_behaviors({b: paper[b][k] for b in ("tap", "push")}).accuracy * 100 for k in FOLDS]
+    rows = json.loads(capsys.readouterr().out)
+    assert _row(rows, behavior="all")["folds"] == [round(a, 2) for a in by_accuracy]
+    assert _row(rows, behavior="tap") == _row(category, behavior="tap")  # a behavior alone does not change
+    assert (_row(rows, behavior="all")["combine"], _row(rows, behavior="all")["combine_power"]) == (
+        "train-accuracy", None)
+
+
+def test_reliability_weights_without_the_data_say_how_to_go_on(run: RunDir, category: list[dict],
+                                                               tmp_path: Path) -> None:
+    import shutil
+
+    from mosaic.rundir import write_run_config
+
+    copy = tmp_path / "run"
+    shutil.copytree(run.root, copy)
+    cfg = load_run_config(copy)
+    write_run_config(dataclasses.replace(cfg, out=str(copy), dataset=dataclasses.replace(
+        cfg.dataset, root=str(tmp_path / "moved"))))
+    before = (copy / "results" / "category.json").read_text()
+    with pytest.raises(FileNotFoundError, match=r"(?s)could not be read.*--combine train-accuracy"):
+        evaluate_category(copy)
+    assert (copy / "results" / "category.json").read_text() == before  # nothing written, nothing lost
+    rows = evaluate_category(copy, probe_config=dataclasses.replace(cfg.probe, combine="train-accuracy"))
+    assert _row(rows, behavior="all")["combine"] == "train-accuracy"
 
 
 def test_cli_evaluate_category_both_probes(mini: RunConfig, capsys: pytest.CaptureFixture) -> None:

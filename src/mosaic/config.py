@@ -75,6 +75,10 @@ class TrainConfig:
         return from_dict(cls, d, "train")
 
 
+#: how category recognition's "all" weighs the behaviors it combines (``ProbeConfig.combine``)
+COMBINE_RULES = ("reliability", "train-accuracy")
+
+
 @dataclass
 class ProbeConfig:
     """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256, classes); Adam,
@@ -87,10 +91,15 @@ class ProbeConfig:
     batch_size: int = 32  # rows per step
     weight_decay: float = 0.0  # Adam weight decay
     seed: int = 0  # initialisation and batch order
+    # how "all" weighs each behavior's probabilities (mosaic.tasks.reliability): "reliability" (inner
+    # cross-validated accuracy of a ridge classifier on the behavior's inputs, training objects only, to the power
+    # reliability_power) or "train-accuracy" (the paper's: the probe's training accuracy)
+    combine: str = "reliability"
+    reliability_power: float = 4.0
 
     @classmethod
     def paper(cls) -> ProbeConfig:
-        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10)
+        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10, combine="train-accuracy")
 
 
 @dataclass
@@ -222,7 +231,7 @@ _RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
     },
     "ProbeConfig": {"hidden": ("int", 1, None), "epochs": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
                     "batch_size": ("int", 1, None), "weight_decay": ("float", 0.0, None),
-                    "seed": ("int", 0, 2**32 - 1)},
+                    "seed": ("int", 0, 2**32 - 1), "reliability_power": ("float", 0.0, 64.0)},
     "DatasetConfig": {"batch_size": ("int", 1, None)},
     "ComputeConfig": {"workers": ("int", 0, 1024)},
     # validation: how many a category can hold out depends on the dataset's folds (checked when training)
@@ -281,6 +290,8 @@ def _check_run(cfg: RunConfig) -> None:
     if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
         raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
     _check_list("probes", cfg.probes, ["mlp", "linear"])
+    if cfg.probe.combine not in COMBINE_RULES:
+        raise ConfigError(f"probe.combine: {cfg.probe.combine!r:.40} is not one of {', '.join(COMBINE_RULES)}")
     if cfg.validation and cfg.all_objects:
         raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
                           "objects of the dataset's folds, all_objects trains on every object")

@@ -64,6 +64,7 @@ def test_report_embeds_every_figure_and_the_papers_columns(run: Path) -> None:
         assert col in page.headers, col
     text = (run / "report.html").read_text()
     assert re.search(r"<td>L4</td><td>33</td>", text)  # the chance of a level with two distractors
+    assert "each weighted by its reliability" in text and "to the power 4" in text  # how "all" was combined
     assert re.search(r"\d+\.\d ± \d+\.\d", text)  # 95% intervals over the two folds
 
 
@@ -101,12 +102,13 @@ def test_nearest_centroid_on_a_clean_map() -> None:
     assert nearest_centroid_accuracy(m) == 1.0
 
 
-def test_behavior_selection_adds_by_training_accuracy(run: Path) -> None:
+def test_behavior_selection_adds_by_combination_weight(run: Path) -> None:
     rd = RunDir(run)
     curve = category_curve(rd, "mosaic")
     preds = load_predictions(rd, "mosaic", "mlp")
     inter = ["push", "shake", "tap"]
-    best = max(inter, key=lambda b: preds[b][0].train_accuracy)
+    assert len({preds[b][0].weight for b in inter}) == 3  # reliabilities: distinct, so the order is the weights'
+    best = max(inter, key=lambda b: preds[b][0].weight)
     assert [r["behaviors"] for r in curve] == [1, 2, 3] and curve[0]["chosen_first_fold"] == [best]
     assert curve[0]["folds"][0] == pytest.approx(preds[best][0].accuracy * 100, abs=0.01)
     assert behaviors_needed([{"behaviors": 1, "mean": 50}, {"behaviors": 2, "mean": 96}, {"behaviors": 3,
@@ -137,3 +139,15 @@ def test_figures_drawn_in_another_process_before_fetch_give_the_same_page(run: P
     strip = lambda p: (p / "report.html").read_text().replace(str(p), "RUN")  # noqa: E731 (the page names its run)
     assert strip(here) == strip(there)
     assert sorted(p.name for p in (here / "report").iterdir()) == sorted(p.name for p in (there / "report").iterdir())
+
+
+def test_tables_say_how_all_behaviors_were_combined() -> None:
+    from mosaic.report.tables import combine_note, render_tables
+
+    row = {"method": "mosaic", "behavior": "all", "probe": "mlp", "mean": 95.0, "std": 1.0, "folds": [95.0]}
+    tap = {**row, "behavior": "tap"}
+    weighed = [tap, {**row, "combine": "reliability", "combine_power": 2.0}]
+    assert "to the power 2);" in combine_note(weighed) and "to the power 2);" in render_tables(weighed, [])
+    paper = [tap, {**row, "combine": "train-accuracy", "combine_power": None}]
+    assert combine_note(paper).endswith("its probe's training accuracy (the paper's rule).")
+    assert combine_note([tap]) is None and "All behaviors:" not in render_tables([tap], [])

@@ -108,3 +108,28 @@ def test_category_aligns_each_folds_rows_by_object_and_trial(tmp_path: Path, sho
         _write_unit(run, fold, [o for o, _ in ks], [t for _, t in ks], 5 * onehot)
     rows = evaluate_category(tmp_path)
     assert rows[0]["behavior"] == "tap" and rows[0]["folds"] == [100.0, 100.0]
+
+
+def test_a_behaviors_weight_replaces_its_training_accuracy() -> None:
+    keys = [("cup", 1)]
+    tap = _pred(keys, [[0.3, 0.7]], [0], 1.0)  # wrong
+    push = _pred(keys, [[0.65, 0.35]], [0], 1.0)  # right; equal training accuracies: the sum picks class 1
+    assert combine_behaviors({"tap": tap, "push": push}).accuracy == 0.0
+    tap.weight, push.weight = 0.1, 0.8
+    out = combine_behaviors({"tap": tap, "push": push})
+    np.testing.assert_allclose(out.proba, [[0.1 * 0.3 + 0.8 * 0.65, 0.1 * 0.7 + 0.8 * 0.35]])
+    assert out.accuracy == 1.0 and tap.combine_weight == 0.1
+    assert _pred(keys, [[1.0, 0.0]], [0], 0.7).combine_weight == 0.7  # no weight: its training accuracy
+
+
+def test_saved_predictions_keep_their_weights_and_older_files_read_without(tmp_path: Path) -> None:
+    from mosaic.rundir import RunDir
+    from mosaic.tasks.category import load_predictions, save_predictions
+
+    run = RunDir(tmp_path)
+    weighted = _pred([("cup", 1)], [[0.3, 0.7]], [1], 0.9)
+    weighted.weight = 0.25
+    save_predictions(run, "mosaic", "mlp", [0], {"tap": [weighted], "push": [_pred([("cup", 1)], [[1, 0]], [1], 0.5)]})
+    back = load_predictions(run, "mosaic", "mlp")
+    assert (back["tap"][0].weight, back["tap"][0].combine_weight) == (0.25, 0.25)
+    assert (back["push"][0].weight, back["push"][0].combine_weight) == (None, 0.5)  # saved without: its accuracy

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mosaic.cli import emit
-from mosaic.cli.options import add_compute_args, add_fetch_args
+from mosaic.cli.options import add_combine_arg, add_compute_args, add_fetch_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -25,9 +25,19 @@ def _category(args) -> int:
     from mosaic.report.tables import table_probes
     from mosaic.tasks.category import evaluate_category
 
-    rows = evaluate_category(args.run, probes=parse_probes(args.probe), compute=_compute(args))
+    rows = evaluate_category(args.run, probes=parse_probes(args.probe), probe_config=_probe(args),
+                             compute=_compute(args))
     emit(rows, args.json, table_probes(rows))
     return 0
+
+
+def _probe(args):
+    """The run's own probe settings with ``--combine`` on top (None: use the run's as they are)."""
+    import dataclasses
+
+    from mosaic.rundir import load_run_config
+
+    return dataclasses.replace(load_run_config(args.run).probe, combine=args.combine) if args.combine else None
 
 
 def _compute(args):
@@ -70,6 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c = ev.add_parser("category", help="category recognition with probes on the frozen representations")
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
+    add_combine_arg(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c)
     c.set_defaults(func=_category)

@@ -12,7 +12,16 @@ import dataclasses
 from typing import Any
 
 from mosaic.catalog import parse_behaviors, parse_folds
-from mosaic.config import ENGINES, ProbeConfig, RunConfig, TrainConfig, check_device, load_config, with_overrides
+from mosaic.config import (
+    COMBINE_RULES,
+    ENGINES,
+    ProbeConfig,
+    RunConfig,
+    TrainConfig,
+    check_device,
+    load_config,
+    with_overrides,
+)
 from mosaic.registry import (
     DESCRIPTION_RECIPES,
     FROZEN_ENCODERS,
@@ -47,6 +56,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "descriptions_recipe": (["train.descriptions_recipe"], str),
     "holdout": (["train.holdout_per_category"], int),
     "validation": (["validation"], int),
+    "combine": (["probe.combine"], str),
     "threads": (["train.threads"], int),
     "commands_per_fold": (["commands_per_fold"], int),
     "command_seeds": (["command_seeds"], int),
@@ -116,12 +126,20 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
                         "evaluated on them, never on its test objects (to choose settings; no baseline, no paper "
                         "columns)")
     p.add_argument("--threads", type=int, help="torch threads for training (default 0: torch's default, every core)")
+    add_combine_arg(p)
     p.add_argument("--paper", action="store_true",
                    help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "
                         "fetch without centring)")
     add_fetch_args(p)
     p.add_argument("--seed", type=int, help="seed of training, probes and fetch commands (default 0)")
     add_compute_args(p)
+
+
+def add_combine_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--combine", choices=COMBINE_RULES,
+                   help="how category recognition's 'all' weighs the behaviors: reliability (default: estimated "
+                        "from each behavior's inputs on the training objects) or train-accuracy (--paper: the "
+                        "probes' training accuracy)")
 
 
 def add_compute_args(p: argparse.ArgumentParser) -> None:

@@ -23,7 +23,7 @@ from mosaic.catalog import INTERACTIVE_BEHAVIORS, behavior_display, load_catalog
 from mosaic.io import atomic_path, read_json, write_text
 from mosaic.report.latent import latent_map, nearest_centroid_accuracy, plot_latent, save_figure
 from mosaic.report.plots import chance, fig_category, fig_fetch, pyplot, samples
-from mosaic.report.tables import TABLE_I_ORDER
+from mosaic.report.tables import TABLE_I_ORDER, combine_note
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.fetch import interval95
 
@@ -280,7 +280,7 @@ def fig_selection(rows: list[dict]):
             f = [r for r in rows if r["task"] == "fetch" and r["method"] == m and r["commands"] == lv]
             if f:
                 b.plot([r["behaviors"] for r in f], [r["mean"] for r in f], "o-", ms=3, label=f"{m} {lv}")
-    a.set_title("category: behaviors added by training accuracy", fontsize=9)
+    a.set_title("category: behaviors added by their combination weight", fontsize=9)
     b.set_title("fetch: each command's best-matching behaviors", fontsize=9)
     for ax in (a, b):
         ax.set_xlabel("behaviors performed")
@@ -351,6 +351,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>",
         table_one_html(category, baseline_rows, paper) if category else "",
+        f"<p>{html.escape(combine_note(category))}</p>" if combine_note(category) else "",
         figs.html("category"),
         "<h2>Table II: fetch object, target selected (%)</h2>", table_two_html(fetch, paper) if fetch else "",
         ("<h3>Table II with the commands paraphrased</h3>" + table_two_html(fetch, False, "paraphrase"))

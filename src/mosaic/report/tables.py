@@ -15,6 +15,20 @@ def _cell(mean: float | None, std: float | None = None) -> str:
     return f"{mean:.1f} ± {std:.1f}" if std is not None else f"{mean:.1f}"
 
 
+def combine_note(category: list[dict]) -> str | None:
+    """How Table I's "All behaviors" row combined the behaviors, as its rows record it (said under the table:
+    it need not be the paper's rule); None without such a row."""
+    row = next((r for r in category if r["behavior"] == "all"), None)
+    if row is None:
+        return None
+    start = "All behaviors: the interactive behaviors' class probabilities summed, each weighted by "
+    if row.get("combine_power") is not None:
+        return (start + "its reliability (the inner cross-validated accuracy, by object over the fold's training "
+                f"objects, of a ridge classifier on its inputs, to the power {row['combine_power']:g}); the "
+                "paper weighs by the probe's training accuracy (--combine train-accuracy).")
+    return start + "its probe's training accuracy (the paper's rule)."
+
+
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -114,8 +128,9 @@ def table_two(fetch: list[dict], wording: str = "original", paper: bool = True) 
 def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None,
                   paper: bool = True) -> str:
     """Both tables; ``paper=False`` for data whose numbers are not comparable with the paper's (not CY101)."""
+    note = combine_note(category)
     parts = ["## Table I: category recognition accuracy (%), mean ± std over 5 object folds (MLP probe)", "",
-             table_one(category, baseline, paper=paper), ""]
+             table_one(category, baseline, paper=paper), "", *([note, ""] if note else [])]
     if len({r["probe"] for r in category}) > 1:
         parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
     parts += ["## Table II: fetch object, target selection (%), mean ± 95% interval over folds x command seeds", "",

@@ -1,7 +1,8 @@
 """Behavior selection: how accuracy grows with the number of behaviors the robot performs.
 
-Category recognition adds behaviors greedily by *training*-fold accuracy (each fold orders its behaviors by
-its own probes' training accuracy; test accuracy never chooses). Fetch orders, per command, the behaviors by
+Category recognition adds behaviors greedily by their combination weight (each fold orders its behaviors by
+its own weights: their reliability on the training objects, or the probes' training accuracy; test accuracy
+never chooses). Fetch orders, per command, the behaviors by
 how well the command matches that behavior's representations of the fold's *training* objects (the best
 cosine similarity), so the choice is made before the robot touches a candidate.
 """
@@ -20,7 +21,7 @@ from mosaic.text.encoders import load_text_encoder
 
 
 def category_curve(run: RunDir, method: str, probe: str = "mlp") -> list[dict]:
-    """Accuracy of the combination of each fold's k best behaviors (by training accuracy), k = 1..n."""
+    """Accuracy of the combination of each fold's k best behaviors (by combination weight), k = 1..n."""
     preds = load_predictions(run, method, probe)
     behaviors = [b for b in run.catalog().interactive_behaviors if b in preds]
     folds = sorted(set.intersection(*(set(preds[b]) for b in behaviors))) if behaviors else []
@@ -29,7 +30,7 @@ def category_curve(run: RunDir, method: str, probe: str = "mlp") -> list[dict]:
     acc = np.zeros((len(behaviors), len(folds)))
     orders = []
     for j, k in enumerate(folds):
-        order = sorted(behaviors, key=lambda b: -preds[b][k].train_accuracy)
+        order = sorted(behaviors, key=lambda b: -preds[b][k].combine_weight)
         orders.append(order)
         for n in range(1, len(order) + 1):
             acc[n - 1, j] = combine_behaviors({b: preds[b][k] for b in order[:n]}).accuracy

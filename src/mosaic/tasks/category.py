@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import get_fold
-from mosaic.config import ComputeConfig, ProbeConfig
+from mosaic.config import ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
+from mosaic.tasks.reliability import COMBINE_RULES, input_reliability, reliability_weight
 
 
 @dataclass
@@ -24,6 +25,11 @@ class FoldPrediction:
     proba: np.ndarray  # (n_test, n_classes)
     labels: np.ndarray  # (n_test,)
     train_accuracy: float
+    weight: float | None = None  # this behavior's weight when behaviors are combined (None: train_accuracy)
+
+    @property
+    def combine_weight(self) -> float:
+        return self.train_accuracy if self.weight is None else self.weight
 
     @property
     def accuracy(self) -> float:
@@ -87,7 +93,8 @@ def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, 
 
 
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
-    """Sum each behavior's class probabilities weighted by its training accuracy, aligned by (object, trial).
+    """Sum each behavior's class probabilities weighted by its ``combine_weight`` (its reliability, else its
+    probe's training accuracy: ``mosaic.tasks.reliability``), aligned by (object, trial).
 
     A test trial counts with whichever behaviors recorded it; labels must agree across behaviors.
     """
@@ -97,7 +104,7 @@ def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
     label: dict[tuple[str, int], int] = {}
     for p in preds.values():
         for k, pr, y in zip(p.keys, p.proba, p.labels, strict=True):
-            total[k] = total.get(k, 0.0) + p.train_accuracy * pr
+            total[k] = total.get(k, 0.0) + p.combine_weight * pr
             if label.setdefault(k, int(y)) != int(y):
                 raise ValueError(f"trial {k} has different labels across behaviors")
     keys = sorted(total)
@@ -145,26 +152,65 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         calls.append((reps, labels, keys, train, test, len(catalog.categories), dataclasses.replace(base, kind=kind),
                       compute.device, seeds))
     # bit-identical in any process and at any torch thread count (checked), so they run side by side
+    weights = _combine_weights(run, cfg, catalog, tasks, base)  # first: a missing input fails before the probes
     done = {submitted[j]: out for j, out in engine.map(probe_folds, calls, gpu=wants_gpu(compute), parallel=True)}
     rows, per_fold = [], []
     for t, (method, kind, folds, behaviors) in enumerate(tasks):
         out, n = done[t], len(folds)
         preds = {b: out[j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
+        for b, ps in preds.items():
+            for k, p in zip(folds, ps, strict=True):
+                p.weight = weights.get((b, k))
         for b in behaviors:
             rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
         inter = [b for b in behaviors if b in catalog.interactive_behaviors]
         if inter:
             combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
-            rows.append(summary_row(method, "all", kind, [c.accuracy for c in combined]))
+            rows.append({**summary_row(method, "all", kind, [c.accuracy for c in combined]),
+                         # the rule that weighed them (with fewer than two behaviors, their training accuracies)
+                         "combine": "reliability" if weights else "train-accuracy",
+                         "combine_power": base.reliability_power if weights else None})
         save_predictions(run, method, kind, folds, preds)
         for b, ps in preds.items():
             for k, p in zip(folds, ps, strict=True):
                 per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
                                  "accuracy": round(p.accuracy * 100, 2),
-                                 "train_accuracy": round(p.train_accuracy * 100, 2)})
+                                 "train_accuracy": round(p.train_accuracy * 100, 2),
+                                 "weight": round(p.combine_weight, 4)})
     run.write_rows("category", rows)
     run.write_rows("category_folds", per_fold)
     return rows
+
+
+def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[tuple], probe: ProbeConfig
+                     ) -> dict[tuple[str, int], float]:
+    """``{(behavior, fold): weight}`` of the interactive behaviors "all" combines, by ``probe.combine``
+    (``mosaic.tasks.reliability``); empty where the probes' training accuracies weigh them (``train-accuracy``,
+    or fewer than two behaviors to combine)."""
+    if probe.combine not in COMBINE_RULES:
+        raise ValueError(f"unknown probe.combine {probe.combine!r}; known: {', '.join(COMBINE_RULES)}")
+    wanted = sorted({(b, k) for _, _, folds, behaviors in tasks for b in behaviors
+                     if b in catalog.interactive_behaviors for k in folds})
+    if probe.combine != "reliability" or len({b for b, _ in wanted}) < 2:
+        return {}
+    from mosaic.data.loading import load_dataset
+
+    try:
+        data = load_dataset(cfg.dataset, sorted({b for b, _ in wanted}), progress=False, compute=cfg.compute)
+    except (FileNotFoundError, OSError) as e:
+        raise FileNotFoundError(f"{run.root}: the behaviors' weights (probe.combine: reliability) are estimated "
+                                f"from the run's inputs, which could not be read ({e}); make the data available "
+                                "or combine by the probes' training accuracy (--combine train-accuracy)") from e
+    index = {c: i for i, c in enumerate(catalog.categories)}
+    out = {}
+    for b, k in wanted:
+        d = data[b]
+        rows = d.rows_of(get_fold(k, catalog).train)  # the fold's training objects, as the probe's
+        x = np.concatenate([a[rows].reshape(len(rows), -1) for a in d.modalities.values()], axis=1)
+        labels = np.array([index[catalog.category_of(o)] for o in d.objects[rows]], dtype=int)
+        r = input_reliability(x, labels, d.objects[rows], len(catalog.categories), seed=probe.seed * 1000 + k)
+        out[(b, k)] = reliability_weight(r, probe.reliability_power)
+    return out
 
 
 def save_predictions(run: RunDir, method: str, probe: str, folds: list[int],
@@ -180,6 +226,8 @@ def save_predictions(run: RunDir, method: str, probe: str, folds: list[int],
             arrays[f"{b}/{k}/proba"] = p.proba.astype(np.float32)
             arrays[f"{b}/{k}/labels"] = p.labels.astype(np.int64)
             arrays[f"{b}/{k}/train_accuracy"] = np.array(p.train_accuracy)
+            if p.weight is not None:
+                arrays[f"{b}/{k}/weight"] = np.array(p.weight)
     with atomic_path(run.results_dir / "predictions" / f"{method_slug(method)}_{probe}.npz") as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
@@ -198,6 +246,7 @@ def load_predictions(run: RunDir, method: str, probe: str) -> dict[str, dict[int
                 continue
             pre = f"{b}/{k}/"
             keys = list(zip(z[pre + "objects"].tolist(), z[pre + "trials"].tolist(), strict=True))
+            weight = float(z[pre + "weight"]) if pre + "weight" in z.files else None  # saved before weights
             out.setdefault(b, {})[int(k)] = FoldPrediction(keys, z[pre + "proba"], z[pre + "labels"],
-                                                           float(z[pre + "train_accuracy"]))
+                                                           float(z[pre + "train_accuracy"]), weight)
     return out
