@@ -75,3 +75,14 @@ def test_weight_is_the_reliability_to_the_power_and_one_without_an_estimate() ->
     assert reliability_weight(0.5, 4.0) == pytest.approx(0.0625)
     assert reliability_weight(0.5, 0.0) == 1.0
     assert reliability_weight(float("nan"), 4.0) == 1.0
+
+
+def test_missing_values_are_filled_as_training_fills_them() -> None:
+    x, labels, objects = _rows(4, informative=True)
+    clean = input_reliability(x, labels, objects, 5)
+    holed = x.copy()
+    holed[::7, 3] = np.nan
+    holed[5, 0] = np.inf
+    holed[:, 11] = np.nan  # a feature no row has
+    r = input_reliability(holed, labels, objects, 5)
+    assert np.isfinite(r) and abs(r - clean) < 0.05

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mosaic.config import COMBINE_RULES
+from mosaic.data.transforms import Standardizer
 
 __all__ = ["COMBINE_RULES", "input_reliability", "inner_groups", "reliability_weight"]
 
@@ -70,8 +71,9 @@ def input_reliability(x: np.ndarray, labels: np.ndarray, objects: Sequence[str],
         fit, held = g != k, g == k
         if not fit.any():
             continue
-        mu, sd = x[fit].mean(0), x[fit].std(0) + 1e-6  # the inner fold's own statistics
-        scores = _ridge_scores((x[fit] - mu) / sd, labels[fit], (x[held] - mu) / sd, n_classes)
+        st = Standardizer.fit(x[fit])  # the inner fold's own statistics; NaN and inf filled as training does
+        fit_x, held_x = (st.transform(x[fit]).astype(np.float64), st.transform(x[held]).astype(np.float64))
+        scores = _ridge_scores(fit_x, labels[fit], held_x, n_classes)
         correct += int((scores.argmax(1) == labels[held]).sum())
         scored += int(held.sum())
     return correct / scored if scored else float("nan")
