@@ -337,6 +337,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         baseline_rows = read_json(base_p) if base_p.exists() else []
     else:
         baseline_rows = baseline()
+    note = combine_note(category)  # how "All behaviors" was weighed, under Table I
     need = [f"{m}: category reaches 95% of its all-behaviors accuracy with "
             f"{behaviors_needed([r for r in selection if r['task'] == 'category' and r['method'] == m])} behaviors"
             for m in methods if any(r["method"] == m for r in selection)]
@@ -351,7 +352,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>",
         table_one_html(category, baseline_rows, paper) if category else "",
-        f"<p>{html.escape(combine_note(category))}</p>" if combine_note(category) else "",
+        f"<p>{html.escape(note)}</p>" if note else "",
         figs.html("category"),
         "<h2>Table II: fetch object, target selected (%)</h2>", table_two_html(fetch, paper) if fetch else "",
         ("<h3>Table II with the commands paraphrased</h3>" + table_two_html(fetch, False, "paraphrase"))

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import get_fold
-from mosaic.config import ComputeConfig, ProbeConfig, RunConfig
+from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
-from mosaic.tasks.reliability import COMBINE_RULES, input_reliability, reliability_weight
+from mosaic.tasks.reliability import input_reliability, reliability_weight
 
 
 @dataclass

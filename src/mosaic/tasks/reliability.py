@@ -21,10 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mosaic.config import COMBINE_RULES
 from mosaic.data.transforms import Standardizer
-
-__all__ = ["COMBINE_RULES", "input_reliability", "inner_groups", "reliability_weight"]
 
 #: inner cross-validation groups per category (CY101: 4 training objects per category, one per group)
 INNER_GROUPS = 4
