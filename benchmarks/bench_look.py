@@ -29,6 +29,14 @@ baseline's rule (calibrated context SVMs weighted by their inner-fold accuracy) 
 representations.
 
     python benchmarks/bench_look.py --contexts
+
+``--cross-fit`` asks whether the probe loses by learning from representations of the very objects the model was
+fitted on (a training object's representation sits nearer its target than a new object's): on validation folds
+over ``--seeds``, both fusions, the probes fitted on each training object's *out-of-fold* representation (from
+one of three inner models, each trained without a third of the fold's training objects per category) beside the
+usual in-sample ones; the held-out objects are embedded by the fold's model, or by the mean of its inner models.
+
+    python benchmarks/bench_look.py --cross-fit
 """
 
 from __future__ import annotations
@@ -108,19 +116,12 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
     return table
 
 
-SWEEP = {"default": {}, "dropout 0.3": {"train.model.dropout": 0.3}, "weight decay 0.1": {"train.weight_decay": 0.1},
-         "20 epochs": {"train.epochs": 20}}
-
-
-def sweep(data: str, seeds: list[int]) -> dict:
-    """Per fusion and setting: look accuracy (%, MLP probe) on held-out training objects and on the test objects,
-    per seed."""
-    from mosaic.catalog import Fold
-    from mosaic.config import with_overrides
+def _look_setup(data: str) -> tuple:
+    """The default run config on look alone, its catalog, look's rows, their description bank, the rows'
+    category labels and (object, trial) keys: what training look's members and probing them take."""
     from mosaic.data.loading import dataset_catalog
     from mosaic.text.encoders import load_text_encoder
     from mosaic.training.text_targets import description_bank
-    from mosaic.training.trainer import Member, split_holdout, train_members
 
     base = RunConfig(out="unused", dataset=DatasetConfig(root=data), behaviors=["look"])
     catalog = dataset_catalog(base.dataset)
@@ -130,6 +131,21 @@ def sweep(data: str, seeds: list[int]) -> dict:
     index = {c: i for i, c in enumerate(catalog.categories)}
     y = np.array([index[catalog.category_of(o)] for o in look.objects])
     keys = list(zip(look.objects.tolist(), look.trials.tolist(), strict=True))
+    return base, catalog, look, bank, y, keys
+
+
+SWEEP = {"default": {}, "dropout 0.3": {"train.model.dropout": 0.3}, "weight decay 0.1": {"train.weight_decay": 0.1},
+         "20 epochs": {"train.epochs": 20}}
+
+
+def sweep(data: str, seeds: list[int]) -> dict:
+    """Per fusion and setting: look accuracy (%, MLP probe) on held-out training objects and on the test objects,
+    per seed."""
+    from mosaic.catalog import Fold
+    from mosaic.config import with_overrides
+    from mosaic.training.trainer import Member, split_holdout, train_members
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
     folds = [get_fold(k, catalog) for k in range(n_folds(catalog))]
 
     def accuracy(fs: list, tc, seed: int) -> float:
@@ -204,6 +220,59 @@ def contexts(data: str, seeds: list[int], root: Path) -> dict:
     return out
 
 
+CROSS_FIT_GROUPS = 3  # inner groups per category: a validation fold trains on 3 objects of most categories
+
+
+def cross_fit(data: str, seeds: list[int]) -> dict:
+    """Per fusion, rule and probe: look accuracy (%, mean over validation folds) per seed."""
+    from mosaic.catalog import Fold
+    from mosaic.catalog.folds import validation_catalog
+    from mosaic.config import with_overrides
+    from mosaic.tasks.reliability import inner_groups
+    from mosaic.training.trainer import Member, train_members
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
+    index = {c: i for i, c in enumerate(catalog.categories)}
+    out: dict = {}
+    for seed in seeds:
+        split = validation_catalog(catalog, 1, seed)
+        folds = [get_fold(k, split) for k in range(n_folds(split))]
+        train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in folds]
+                       for part in ("train", "test"))
+        for fusion in base.fusions:
+            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
+            fold_models = train_members([Member(look, bank, f) for f in folds], catalog.names, tc, catalog)
+            inner = []
+            for f in folds:
+                objects = np.array(f.train)
+                groups = inner_groups(objects, [index[catalog.category_of(o)] for o in objects], CROSS_FIT_GROUPS,
+                                      seed * 1000 + f.index)
+                inner += [Fold(f.index, tuple(objects[groups != g]), tuple(objects[groups == g]))
+                          for g in range(CROSS_FIT_GROUPS)]
+            inner_models = train_members([Member(look, bank, f) for f in inner], catalog.names, tc, catalog)
+            rules = {"in-sample": [r.reps for r in fold_models], "cross-fit": [], "cross-fit, inner mean": []}
+            for i, f in enumerate(folds):
+                oof, mean = fold_models[i].reps.copy(), np.zeros_like(fold_models[i].reps)
+                for fold, model in zip(inner, inner_models, strict=True):
+                    if fold.index == f.index:
+                        held = np.isin(look.objects, fold.test)
+                        oof[held] = model.reps[held]
+                        mean += model.reps
+                rules["cross-fit"].append(oof)
+                both = oof.copy()
+                both[test[i]] = (mean / np.linalg.norm(mean, axis=1, keepdims=True))[test[i]]
+                rules["cross-fit, inner mean"].append(both)
+            for kind in ("mlp", "linear"):
+                probe = dataclasses.replace(base.probe, kind=kind, seed=seed)
+                for rule, reps in rules.items():
+                    preds = probe_folds(reps, y, keys, train, test, len(catalog.categories), probe,
+                                        member_seeds=[f.index for f in folds])
+                    out.setdefault(f"{fusion}, {rule}, {kind}", []).append(
+                        float(np.mean([p.accuracy for p in preds]) * 100))
+        print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.1f}" for n, v in out.items()), flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
@@ -211,7 +280,17 @@ def main() -> None:
     ap.add_argument("--inputs", action="store_true", help="compare classifiers on raw inputs and representations")
     ap.add_argument("--sweep", action="store_true", help="regularisation settings, on held-out training objects")
     ap.add_argument("--contexts", action="store_true", help="the baseline's combination of contexts, by modality")
+    ap.add_argument("--cross-fit", action="store_true", help="probes fitted on out-of-fold representations")
     args = ap.parse_args()
+    if args.cross_fit:
+        seeds = [int(s) for s in args.seeds.split(",")]
+        table = cross_fit(args.data, seeds)
+        print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
+              + "---|" * (len(seeds) + 1))
+        for name, v in table.items():
+            print(f"| {name} | " + " | ".join(f"{x:.1f}" for x in v) + f" | {np.mean(v):.1f} |")
+        print(json.dumps({"seeds": seeds, "look": table}))
+        return
     if args.contexts:
         seeds = [int(s) for s in args.seeds.split(",")]
         with tempfile.TemporaryDirectory() as tmp:

@@ -15,9 +15,10 @@ import torch
 import yaml
 
 from mosaic import __version__
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, Fold, get_fold
 from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
+from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.loading import load_dataset
 from mosaic.data.transforms import standardize_modalities
 from mosaic.models.mosaic import MosaicModel
@@ -493,6 +494,33 @@ def test_units_are_split_to_at_most_the_cap_largest_first() -> None:
     assert _split_units(units[:1], 1) == [("mosaic", "tc", [("look", k)]) for k in range(5)]
     assert CPU_UNIT_MEMBERS >= 5  # a behavior's five folds still train in one step
 
+
+
+def test_units_are_scheduled_costliest_first() -> None:
+    """By each member's forward FLOPs times its training rows, not by member count: a 5-member attention unit
+    of a wider behavior goes before a 10-member concat unit (as grasp's does on CY101), equal costs keep their
+    order, and every unit is kept."""
+    from mosaic.models.flops import sample_flops
+    from mosaic.pipeline import _costliest_first
+
+    objects = np.repeat([f"o{i}" for i in range(4)], 2)
+    trials = np.tile([1, 2], 4)
+
+    def behavior(name: str, dims: tuple[int, ...]) -> BehaviorData:
+        return BehaviorData(name, objects, trials, {f"m{i}": np.zeros((8, d), np.float32) for i, d in enumerate(dims)})
+
+    data = {"narrow": behavior("narrow", (10, 10)), "wide": behavior("wide", (10, 10, 10, 10, 10, 10))}
+    attention, concat = (TrainConfig(model=ModelConfig(dim=32, hidden=64, fusion=f)) for f in ("attention", "concat"))
+    folds = [Fold(k, ("o0", "o1", "o2"), ("o3",)) for k in range(10)]
+    units = [("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
+             ("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
+             ("mosaic", attention, [("wide", f) for f in folds[:5]])]
+    cost = {name: sample_flops({m: a.shape[1:] for m, a in data[name].modalities.items()}, 6, tc.model)
+            for name, tc in (("narrow", concat), ("wide", attention))}
+    assert 5 * cost["wide"] > 10 * cost["narrow"]  # the premise: fewer members, more arithmetic
+    ordered = _costliest_first(units, data, {"narrow": 6, "wide": 6})
+    assert [u[0] for u in ordered] == ["mosaic", "mosaic-w/o-sa", "mosaic-w/o-sa"]
+    assert ordered[1] is units[0] and ordered[2] is units[1]
 
 # --- validation folds ---------------------------------------------------------------------------------------
 

@@ -24,6 +24,7 @@ from mosaic.data.loading import dataset_catalog, dataset_transforms, load_datase
 from mosaic.data.transforms import standardization_stats
 from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_threads, wants_gpu
 from mosaic.io import read_json, write_json, write_text
+from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
 from mosaic.rundir import RunDir, method_of_fusion, run_lock, write_run_config
@@ -209,6 +210,7 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
     units = _stacked_units(todo, data, cfg.train.stack_behaviors)
     units = _split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
+    units = _costliest_first(units, data, {b: banks[b].shape[-1] for b in needed})
     calls = []
     for _method, tc, pairs in units:
         behaviors = list(dict.fromkeys(b for b, _ in pairs))
@@ -271,6 +273,29 @@ def _split_units(units: list[tuple], most: int | None) -> list[tuple]:
         parts += [(method, tc, [pairs[i] for i in idx])
                   for idx in np.array_split(np.arange(len(pairs)), math.ceil(len(pairs) / most))]
     return sorted(parts, key=lambda u: -len(u[2]))  # stable: equal sizes keep their order
+
+
+def _costliest_first(units: list[tuple], data: dict[str, BehaviorData], text_dims: dict[str, int]) -> list[tuple]:
+    """The units in order of their arithmetic, largest first (stable), so that the last to start are the
+    shortest and the workers finish together. A unit's arithmetic: each member's ``sample_flops`` times its
+    training rows. CY101 on a CPU: a 5-member attention unit of grasp costs more than a 10-member concat unit
+    of another shape, so member counts alone left a worker idle at the end of training (4.6 s of 107). The order
+    only schedules: every unit seeds itself, so the models saved do not depend on it."""
+    per_sample: dict[tuple, float] = {}
+
+    def cost(unit: tuple) -> float:
+        _method, tc, pairs = unit
+        total = 0.0
+        for b, fold in pairs:
+            key = (repr(tc.model), text_dims[b], _input_signature(data[b]))
+            if key not in per_sample:
+                shapes = {m: tuple(a.shape[1:]) for m, a in data[b].modalities.items()}
+                per_sample[key] = sample_flops(shapes, text_dims[b], tc.model)
+            total += per_sample[key] * len(data[b].rows_of(fold.train))
+        return total
+
+    costs = [cost(u) for u in units]
+    return [units[i] for i in sorted(range(len(units)), key=lambda i: -costs[i])]
 
 
 def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
