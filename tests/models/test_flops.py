@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -41,3 +43,14 @@ def test_sample_flops_leaves_the_random_stream_alone() -> None:
     torch.manual_seed(3)
     sample_flops({"a": (10,)}, 6, ModelConfig(dim=8, hidden=16))
     assert torch.equal(torch.rand(4), expected)
+
+
+def test_counting_a_model_logs_nothing(caplog: pytest.LogCaptureFixture) -> None:
+    """The haptic ResNet warns that it starts from random weights where the model is built to train; the copy
+    built only to be counted stays quiet, and the logger's level is restored."""
+    config = ModelConfig(dim=16, hidden=32, encoder_options={"haptic": {"width": 8}})
+    with caplog.at_level(logging.WARNING):
+        assert sample_flops({"haptic": (29, 7)}, 24, config) > 0
+        assert caplog.records == []
+        MosaicModel({"haptic": (29, 7)}, 24, config)
+    assert any("no pretrained weights" in r.getMessage() for r in caplog.records)

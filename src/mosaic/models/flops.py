@@ -9,7 +9,10 @@ model's arithmetic is (for CY101's models the counts equal ``flop_counter``'s).
 
 from __future__ import annotations
 
+import logging
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch
 import torch.nn.functional as F
@@ -58,12 +61,25 @@ def forward_flops(model: torch.nn.Module, inputs: dict[str, torch.Tensor]) -> fl
     return counter.flops
 
 
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """mosaic's warnings held back: a model built only to be counted (e.g. "no pretrained weights") says
+    again what the model trained from the same config says where it is built."""
+    logger = logging.getLogger("mosaic")
+    before = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(before)
+
+
 def sample_flops(input_shapes: dict[str, tuple[int, ...]], text_dim: int, config: ModelConfig) -> float:
     """FLOPs of one sample's forward through the MOSAIC model ``config`` builds for these input shapes (built on
     the CPU, in eval mode, its initialisation drawn from a generator of its own: the caller's stream is left as
-    it was)."""
+    it was; its warnings are not logged)."""
     from mosaic.models.mosaic import MosaicModel
 
-    with torch.random.fork_rng(devices=[]), torch.no_grad():
+    with torch.random.fork_rng(devices=[]), torch.no_grad(), _quiet():
         model = MosaicModel(input_shapes, text_dim, config).eval()
         return forward_flops(model, {m: torch.zeros((1, *s)) for m, s in input_shapes.items()})
