@@ -37,12 +37,20 @@ one of three inner models, each trained without a third of the fold's training o
 usual in-sample ones; the held-out objects are embedded by the fold's model, or by the mean of its inner models.
 
     python benchmarks/bench_look.py --cross-fit
+
+``--ensemble`` asks how much of look's gap is one model's variance: on validation folds over ``--seeds`` (the
+validation splits and probe seeds), both fusions, five look models per fold trained with training seeds 100-104,
+each alone and their representations averaged (3 and 5 of them, renormalised) or concatenated (3), under the
+same MLP probe.
+
+    python benchmarks/bench_look.py --ensemble
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import tempfile
 import time
@@ -273,6 +281,51 @@ def cross_fit(data: str, seeds: list[int]) -> dict:
     return out
 
 
+ENSEMBLE_SEEDS = (100, 101, 102, 103, 104)  # training seeds apart from the probe and validation seeds
+
+
+def _mlp_accuracy(reps: list[np.ndarray], labels: np.ndarray, keys: list, train: list, test: list, n_classes: int,
+                  probe, folds: list) -> float:
+    """Mean accuracy (%) over folds of the probe fitted on each fold's training rows of ``reps``."""
+    preds = probe_folds(reps, labels, keys, train, test, n_classes, probe, member_seeds=[f.index for f in folds])
+    return float(np.mean([p.accuracy for p in preds]) * 100)
+
+
+def ensemble(data: str, seeds: list[int]) -> dict:
+    """Per fusion and rule: look accuracy (%, MLP probe, mean over validation folds) per validation seed."""
+    from mosaic.catalog.folds import validation_catalog
+    from mosaic.config import with_overrides
+    from mosaic.training.trainer import Member, train_members
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
+    out: dict = {}
+    for seed in seeds:
+        split = validation_catalog(catalog, 1, seed)
+        folds = [get_fold(k, split) for k in range(n_folds(split))]
+        train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in folds]
+                       for part in ("train", "test"))
+
+        probe = dataclasses.replace(base.probe, seed=seed)
+        accuracy = functools.partial(_mlp_accuracy, labels=y, keys=keys, train=train, test=test,
+                                     n_classes=len(catalog.categories), probe=probe, folds=folds)
+        for fusion in base.fusions:
+            models = []  # per training seed, per fold: its representations
+            for s in ENSEMBLE_SEEDS:
+                tc = with_overrides(base, {"train.seed": s, "train.model.fusion": fusion}).train
+                models.append([r.reps for r in train_members([Member(look, bank, f) for f in folds], catalog.names,
+                                                             tc, catalog)])
+            rules = {"one model (mean of 5)": float(np.mean([accuracy(m) for m in models]))}
+            for n in (3, 5):
+                mean = [sum(m[k] for m in models[:n]) for k in range(len(folds))]
+                rules[f"mean of {n}"] = accuracy([r / np.linalg.norm(r, axis=1, keepdims=True) for r in mean])
+            rules["concatenation of 3"] = accuracy([np.concatenate([m[k] for m in models[:3]], 1)
+                                                    for k in range(len(folds))])
+            for rule, acc in rules.items():
+                out.setdefault(f"{fusion}, {rule}", []).append(acc)
+        print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.1f}" for n, v in out.items()), flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
@@ -281,10 +334,11 @@ def main() -> None:
     ap.add_argument("--sweep", action="store_true", help="regularisation settings, on held-out training objects")
     ap.add_argument("--contexts", action="store_true", help="the baseline's combination of contexts, by modality")
     ap.add_argument("--cross-fit", action="store_true", help="probes fitted on out-of-fold representations")
+    ap.add_argument("--ensemble", action="store_true", help="look models of several training seeds combined")
     args = ap.parse_args()
-    if args.cross_fit:
+    if args.cross_fit or args.ensemble:
         seeds = [int(s) for s in args.seeds.split(",")]
-        table = cross_fit(args.data, seeds)
+        table = (cross_fit if args.cross_fit else ensemble)(args.data, seeds)
         print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
               + "---|" * (len(seeds) + 1))
         for name, v in table.items():
