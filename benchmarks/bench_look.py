@@ -228,13 +228,24 @@ def contexts(data: str, seeds: list[int], root: Path) -> dict:
     return out
 
 
+def _validation_rows(catalog, look, seed: int) -> tuple[list, list[np.ndarray], list[np.ndarray]]:
+    """The validation folds of ``seed`` (one held-out training object per category) and, per fold, look's rows
+    of its fitted and its held-out objects."""
+    from mosaic.catalog.folds import validation_catalog
+
+    split = validation_catalog(catalog, 1, seed)
+    folds = [get_fold(k, split) for k in range(n_folds(split))]
+    train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in folds]
+                   for part in ("train", "test"))
+    return folds, train, test
+
+
 CROSS_FIT_GROUPS = 3  # inner groups per category: a validation fold trains on 3 objects of most categories
 
 
 def cross_fit(data: str, seeds: list[int]) -> dict:
     """Per fusion, rule and probe: look accuracy (%, mean over validation folds) per seed."""
     from mosaic.catalog import Fold
-    from mosaic.catalog.folds import validation_catalog
     from mosaic.config import with_overrides
     from mosaic.tasks.reliability import inner_groups
     from mosaic.training.trainer import Member, train_members
@@ -243,10 +254,7 @@ def cross_fit(data: str, seeds: list[int]) -> dict:
     index = {c: i for i, c in enumerate(catalog.categories)}
     out: dict = {}
     for seed in seeds:
-        split = validation_catalog(catalog, 1, seed)
-        folds = [get_fold(k, split) for k in range(n_folds(split))]
-        train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in folds]
-                       for part in ("train", "test"))
+        folds, train, test = _validation_rows(catalog, look, seed)
         for fusion in base.fusions:
             tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
             fold_models = train_members([Member(look, bank, f) for f in folds], catalog.names, tc, catalog)
@@ -293,17 +301,13 @@ def _mlp_accuracy(reps: list[np.ndarray], labels: np.ndarray, keys: list, train:
 
 def ensemble(data: str, seeds: list[int]) -> dict:
     """Per fusion and rule: look accuracy (%, MLP probe, mean over validation folds) per validation seed."""
-    from mosaic.catalog.folds import validation_catalog
     from mosaic.config import with_overrides
     from mosaic.training.trainer import Member, train_members
 
     base, catalog, look, bank, y, keys = _look_setup(data)
     out: dict = {}
     for seed in seeds:
-        split = validation_catalog(catalog, 1, seed)
-        folds = [get_fold(k, split) for k in range(n_folds(split))]
-        train, test = ([np.flatnonzero(np.isin(look.objects, getattr(f, part))) for f in folds]
-                       for part in ("train", "test"))
+        folds, train, test = _validation_rows(catalog, look, seed)
 
         probe = dataclasses.replace(base.probe, seed=seed)
         accuracy = functools.partial(_mlp_accuracy, labels=y, keys=keys, train=train, test=test,
