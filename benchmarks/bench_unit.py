@@ -54,8 +54,7 @@ def main() -> None:
                          {"train.model.fusion": args.fusion})
     catalog = dataset_catalog(cfg.dataset)
     data = load_dataset(cfg.dataset, behaviors, progress=False)
-    shapes = {tuple((m, a.shape[1:]) for m, a in data[b].modalities.items()) for b in behaviors}
-    if len(shapes) > 1:
+    if len({tuple(data[b].input_shapes.items()) for b in behaviors}) > 1:
         raise SystemExit(f"--behaviors {args.behaviors}: their inputs differ in shape, so they train in separate units")
     banks = description_bank(load_text_encoder(cfg.train.text_encoder), catalog.names, behaviors,
                              cfg.train.n_descriptions, cfg.train.seed, catalog, cfg.train.descriptions_recipe)
@@ -66,8 +65,7 @@ def main() -> None:
     fit_rows = [len(m.data.rows_of(m.fold.train)) for m in members]
     batch = min(cfg.train.batch_size, min(fit_rows))
     steps = cfg.train.epochs * max(1, max(fit_rows) // batch)
-    per_sample = sample_flops({m: a.shape[1:] for m, a in data[behaviors[0]].modalities.items()},
-                              banks[behaviors[0]].shape[-1], cfg.train.model)
+    per_sample = sample_flops(data[behaviors[0]].input_shapes, banks[behaviors[0]].shape[-1], cfg.train.model)
     step_flops = 3 * per_sample * batch * len(members)
     runs = []
     with torch_threads(args.threads):

@@ -515,7 +515,7 @@ def test_units_are_scheduled_costliest_first() -> None:
     units = [("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
              ("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
              ("mosaic", attention, [("wide", f) for f in folds[:5]])]
-    cost = {name: sample_flops({m: a.shape[1:] for m, a in data[name].modalities.items()}, 6, tc.model)
+    cost = {name: sample_flops(data[name].input_shapes, 6, tc.model)
             for name, tc in (("narrow", concat), ("wide", attention))}
     assert 5 * cost["wide"] > 10 * cost["narrow"]  # the premise: fewer members, more arithmetic
     ordered = _costliest_first(units, data, {"narrow": 6, "wide": 6})

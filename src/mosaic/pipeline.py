@@ -229,7 +229,7 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
             info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
                     "input_transforms": dict(data[b].report.transformed),
                     "temperature": r.temperature, "modalities": data[b].modality_names,
-                    "input_shapes": {m: list(a.shape[1:]) for m, a in data[b].modalities.items()},
+                    "input_shapes": {m: list(s) for m, s in data[b].input_shapes.items()},
                     "training_objects": fit,
                     "standardisation": {m: {"mean": s.mean.tolist(), "std": s.std.tolist()}
                                         for m, s in stats.items()}}
@@ -289,8 +289,7 @@ def _costliest_first(units: list[tuple], data: dict[str, BehaviorData], text_dim
         for b, fold in pairs:
             key = (repr(tc.model), text_dims[b], _input_signature(data[b]))
             if key not in per_sample:
-                shapes = {m: tuple(a.shape[1:]) for m, a in data[b].modalities.items()}
-                per_sample[key] = sample_flops(shapes, text_dims[b], tc.model)
+                per_sample[key] = sample_flops(data[b].input_shapes, text_dims[b], tc.model)
             total += per_sample[key] * len(data[b].rows_of(fold.train))
         return total
 

@@ -69,6 +69,11 @@ class BehaviorData:
     def modality_names(self) -> list[str]:
         return list(self.modalities)
 
+    @property
+    def input_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Each modality's shape per row (what a model of this behavior takes)."""
+        return {m: tuple(a.shape[1:]) for m, a in self.modalities.items()}
+
     def rows_of(self, objects: list[str] | tuple[str, ...]) -> np.ndarray:
         """Indices of the rows belonging to ``objects``, in row order."""
         return np.flatnonzero(np.isin(self.objects, list(objects)))

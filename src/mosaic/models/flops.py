@@ -27,8 +27,7 @@ def _linear(args, kwargs, out) -> float:
 
 
 def _matmul(args, kwargs, out) -> float:
-    a = args[0]
-    return 2.0 * out.numel() * (a.shape[-1] if a.dim() else 1)
+    return 2.0 * out.numel() * args[0].shape[-1]  # each output: a row of the first operand times a column
 
 
 def _conv(args, kwargs, out) -> float:

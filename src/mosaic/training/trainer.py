@@ -133,10 +133,10 @@ def _pad(a: np.ndarray, n: int) -> np.ndarray:
 
 def _prepare(members: list[Member], bank_objects: list[str], config: TrainConfig, catalog: Catalog,
              device: torch.device) -> _Prepared:
-    shapes = {m: tuple(a.shape[1:]) for m, a in members[0].data.modalities.items()}
+    shapes = members[0].data.input_shapes
     pos = {o: i for i, o in enumerate(bank_objects)}
     for mb in members:
-        if {m: tuple(a.shape[1:]) for m, a in mb.data.modalities.items()} != shapes:
+        if mb.data.input_shapes != shapes:
             raise ValueError(f"{mb.name}: input shapes differ from {members[0].name}'s; train them apart")
         missing = sorted(set(mb.data.objects.tolist()) - set(pos))
         if missing:
