@@ -424,6 +424,30 @@ def test_cli_evaluate_fetch_json(run: RunDir, fetch: list[dict], capsys: pytest.
     assert len(_row(rows, condition="look", commands="L4", wording="original")["distractors"]) == 2
 
 
+def test_ranking_scores_as_the_fetch_evaluation_does(run: RunDir) -> None:
+    """Centred (the run's ``fetch_centre``): each behavior's score is one of the object's trials, without the
+    fold's mean training target, against the command without the generic commands' mean; uncentred: plain."""
+    from mosaic.tasks.fetch import TargetSide, centre, trained_objects
+    from mosaic.text.encoders import load_text_encoder
+
+    cfg = load_run_config(run.root)
+    objects = get_fold(1).test[:3]
+    encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache)
+    q = encoder.encode(["bring an object that is soft"])[0]
+    behaviors = [b for b in INTERACTIVE_BEHAVIORS if b in cfg.behaviors]
+    side = TargetSide(cfg, encoder, trained_objects(run), behaviors, run.catalog())
+    for centred in (True, False):
+        res = rank_objects(run.root, 1, objects, "bring an object that is soft", centre_scores=centred)
+        assert res["centred"] is centred
+        cq = centre(q, side.command_mean) if centred else q
+        for r in res["ranking"]:
+            for b, score in r["behaviors"].items():
+                names, _, reps = run.load_unit("mosaic", 1, b)
+                rows = reps[names == r["object"]]
+                rows = centre(rows, side.train_mean(1, b)) if centred else rows
+                assert np.abs(rows @ cq - score).min() < 1e-4  # one trial drawn, rounded to 4 decimals
+
+
 def test_cli_fetch_ranks_objects(run: RunDir, capsys: pytest.CaptureFixture) -> None:
     test0 = get_fold(0).test
     a, b = test0[0], test0[5]
@@ -442,9 +466,10 @@ def test_cli_fetch_ranks_objects(run: RunDir, capsys: pytest.CaptureFixture) -> 
         assert r["total"] == pytest.approx(sum(r["behaviors"].values()), abs=2e-4)
         assert r["seen_in_training"] == (r["object"] == train_obj)
     assert res == rank_objects(run.root, 0, [a, b, train_obj], "fetch a ball")
+    assert res["centred"] and not rank_objects(run.root, 0, [a, b], "fetch a ball", centre_scores=False)["centred"]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert text.startswith("'fetch a ball' (mosaic, fold 0, interactive)")
+    assert text.startswith("'fetch a ball' (mosaic, fold 0, interactive, centred)")
     assert f"1. {ranking[0]['object']}: total" in text and "[seen in training]" in text
     assert main(["fetch", "--run", str(run.root), "--objects", a, "x"]) == 2
     assert "at least two objects" in capsys.readouterr().err

@@ -8,9 +8,10 @@ A *unit* folder holds one trained (method, behavior) model::
     model.safetensors   the weights
     README.md           a model card: data, behavior, training settings, the run's metrics
 
-A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's catalog) and one
-unit folder per behavior; :func:`load_model` reads it, :meth:`Model.embed` embeds new trials, :func:`fetch` ranks
-candidates for a command.
+A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's catalog, and
+the fetch centring of a run scored centred: its fold's mean training target per behavior and the mean
+generic-command embedding) and one unit folder per behavior; :func:`load_model` reads it, :meth:`Model.embed`
+embeds new trials, :func:`fetch` ranks candidates for a command, scored as the run's fetch evaluation scored it.
 """
 
 from __future__ import annotations
@@ -113,6 +114,7 @@ class Model:
         self.catalog = Catalog.from_json(doc["catalog"])
         self.units = {b: UnitModel(self.path / b) for b in doc["behaviors"]}
         self.text = doc["text_encoder"]
+        self.centring = _read_centring(self.path / "bundle.json", doc, int(self.text["dim"]))
 
     @property
     def behaviors(self) -> list[str]:
@@ -160,6 +162,32 @@ class Model:
         return load_text_encoder(self.text["id"], cache_dir, **self.text.get("options", {}))
 
 
+@dataclass
+class Centring:
+    """What fetch removes before comparing (``RunConfig.fetch_centre``): per behavior the mean training target of
+    the exported fold's training objects, and the mean embedding of ``generic_commands()``."""
+
+    command_mean: np.ndarray
+    target_means: dict[str, np.ndarray]
+
+
+def _read_centring(path: Path, doc: dict, dim: int) -> Centring | None:
+    c = doc.get("centring")  # absent: exported from a run scored uncentred, or by an older mosaic
+    if c is None:
+        return None
+    try:
+        out = Centring(np.asarray(c["command_mean"], np.float32),
+                       {b: np.asarray(v, np.float32) for b, v in c["target_means"].items()})
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise ModelFormatError(f"{path}: malformed centring ({e})") from e
+    bad = [k for k, v in [("command_mean", out.command_mean), *out.target_means.items()] if v.shape != (dim,)]
+    missing = [b for b in doc["behaviors"] if b not in out.target_means]
+    if bad or missing:
+        raise ModelFormatError(f"{path}: centring " + (f"vectors {', '.join(bad)} are not {dim}-d" if bad else
+                                                       f"has no mean for {', '.join(missing)}"))
+    return out
+
+
 def _open_catalog(root: Path, catalog):
     """New objects are not in the training catalog: a v2 folder brings its own, a v1 folder keeps every object."""
     from mosaic.data.layouts.native import read_native_metadata
@@ -181,14 +209,22 @@ def load_model(path: str | Path) -> Model:
 
 
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,
-          text_cache: str | Path | None = None) -> list[dict]:
+          text_cache: str | Path | None = None, centre: bool | None = None) -> list[dict]:
     """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's trials to the
     command's embedding; the total over behaviors orders them (best first).
 
     ``candidates``: ``{object: {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
-    ``{behavior: Embedded}`` (its objects are the candidates)."""
+    ``{behavior: Embedded}`` (its objects are the candidates). ``centre`` (default: whether the bundle carries a
+    centring) removes the bundle's mean training target from each behavior's representations and the mean
+    generic-command embedding from the command, as the run's fetch evaluation did."""
+    from mosaic.tasks.fetch import centre as remove_mean
+
     if not command.strip():
         raise ValueError("the command is empty; say what to fetch, e.g. \"bring an object that is heavy\"")
+    centring = models.centring if centre is None or centre else None
+    if centre and centring is None:
+        raise ValueError(f"{models.path} carries no fetch centring (exported from a run scored uncentred, or by an "
+                         "older mosaic); fetch with centre=False (--no-centre), or export the run again")
     if candidates and all(isinstance(v, Embedded) for v in candidates.values()):
         by_obj: dict[str, dict[str, np.ndarray]] = {}
         for b, e in candidates.items():
@@ -197,9 +233,17 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
         candidates = by_obj
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float32)
     q = q / max(float(np.linalg.norm(q)), 1e-12)
+    if centring is not None:
+        unknown = sorted({b for per_b in candidates.values() for b in per_b} - set(centring.target_means))
+        if unknown:
+            raise ValueError(f"no centring for behavior {', '.join(unknown)}: {models.path} has "
+                             f"{', '.join(centring.target_means)}")
+        q = remove_mean(q, centring.command_mean)
+    means = centring.target_means if centring is not None else {}  # no mean: the representation as it is
     rows = []
     for o, per_b in candidates.items():
-        scores = {b: round(float((np.asarray(r, np.float32) @ q).mean()), 6) for b, r in per_b.items()}
+        scores = {b: round(float((remove_mean(np.asarray(r, np.float32), means.get(b)) @ q).mean()), 6)
+                  for b, r in per_b.items()}
         rows.append({"object": o, "total": round(sum(scores.values()), 6), "behaviors": scores})
     return sorted(rows, key=lambda r: -r["total"])
 
@@ -269,10 +313,23 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
         write_json(d / "config.json", cfg_doc)
         (d / "model.safetensors").write_bytes(base.with_suffix(".safetensors").read_bytes())
         write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics))
-    write_json(out / "bundle.json", {"format": FORMAT, "version": VERSION, "mosaic_version": __version__,
-                                     "method": method, "fold": fold, "behaviors": behaviors,
-                                     "text_encoder": text_info, "catalog": catalog.to_json()})
+    doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
+           "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json()}
+    if cfg.fetch_centre:
+        doc["centring"] = _centring(cfg, run, text, behaviors, fold)
+    write_json(out / "bundle.json", doc)
     return out
+
+
+def _centring(cfg, run, encoder, behaviors: list[str], fold: int) -> dict:
+    """The exported fold's fetch centring, the means ``evaluate_fetch`` removes (from training targets and generic
+    commands only)."""
+    from mosaic.tasks.fetch import TargetSide, trained_objects
+
+    catalog = run.catalog()
+    side = TargetSide(cfg, encoder, trained_objects(run) or catalog.names, behaviors, catalog)
+    return {"command_mean": side.command_mean.tolist(),
+            "target_means": {b: side.train_mean(fold, b).tolist() for b in behaviors}}
 
 
 def _metrics(run, method: str) -> list[dict]:

@@ -131,6 +131,11 @@ def test_cli_export_and_fetch_new_trials_with_the_model(robot_run, tmp_path, cap
     assert all(set(r["behaviors"]) == {"squeeze", "slide"} for r in res["ranking"])
     totals = [r["total"] for r in res["ranking"]]
     assert totals == sorted(totals, reverse=True)
+    assert res["centred"]  # as the run's fetch evaluation scored
+    assert main(["fetch", "bring an object that is heavy", "--model", str(bundle), "--trials",
+                 robot_run.dataset.root, "--json", "--no-centre"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert not plain["centred"] and plain["ranking"] != res["ranking"]
 
 
 def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) -> None:
@@ -143,3 +148,72 @@ def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) 
     bundle = export_model(run, tmp_path / "deployed", method="mosaic-w/o-sa")
     cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
     assert len(cfg["training_objects"]) == 12  # no test fold held out
+
+
+def _run_centring(cfg: RunConfig, fold: int, behaviors: list[str]):
+    """The means ``evaluate_fetch`` centres fold ``fold`` with, computed from the run itself."""
+    from mosaic.rundir import eval_text_cache, load_run_config
+    from mosaic.tasks.fetch import TargetSide, trained_objects
+    from mosaic.text.encoders import load_text_encoder
+
+    run, rcfg = RunDir(cfg.out), load_run_config(cfg.out)
+    side = TargetSide(rcfg, load_text_encoder(rcfg.train.text_encoder, eval_text_cache(rcfg)), trained_objects(run),
+                      behaviors, run.catalog())
+    return side.command_mean, {b: side.train_mean(fold, b) for b in behaviors}
+
+
+def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, tmp_path) -> None:
+    import numpy as np
+
+    from mosaic.artifacts import export_model, fetch, load_model
+    from mosaic.tasks.fetch import centre
+    from mosaic.text.encoders import load_text_encoder
+
+    assert robot_run.fetch_centre  # the default design scores fetch centred
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=1)
+    model = load_model(bundle)
+    command_mean, target_means = _run_centring(robot_run, 1, ["slide", "squeeze"])
+    np.testing.assert_array_equal(model.centring.command_mean, command_mean)
+    for b in ("slide", "squeeze"):
+        np.testing.assert_array_equal(model.centring.target_means[b], target_means[b])
+    run = RunDir(robot_run.out)
+    candidates: dict = {}
+    for b in ("squeeze", "slide"):
+        objects, _, reps = run.load_unit("mosaic", 1, b)
+        for o in sorted(set(objects.tolist()))[:5]:
+            candidates.setdefault(o, {})[b] = reps[objects == o]
+    command = "bring an object that is heavy"
+    q = load_text_encoder(robot_run.train.text_encoder, robot_run.text_cache).encode([command])[0]
+    centred, plain = (fetch(command, candidates, model, text_cache=robot_run.text_cache, centre=c)
+                      for c in (None, False))
+    for ranking, cq, mean_of in ((centred, centre(q, command_mean), lambda b: target_means[b]),
+                                 (plain, q, lambda b: None)):
+        for r in ranking:
+            for b, score in r["behaviors"].items():
+                want = float((centre(candidates[r["object"]][b], mean_of(b)) @ cq).mean())
+                assert score == pytest.approx(want, abs=2e-6)
+    assert [r["behaviors"] for r in centred] != [r["behaviors"] for r in plain]
+
+
+def test_a_bundle_without_centring_fetches_uncentred_and_says_so(robot_run, tmp_path) -> None:
+    import numpy as np
+
+    from mosaic.artifacts import ModelFormatError, export_model, fetch, load_model
+
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=0)
+    doc = json.loads((bundle / "bundle.json").read_text())
+    (bundle / "bundle.json").write_text(json.dumps({k: v for k, v in doc.items() if k != "centring"}))
+    model = load_model(bundle)
+    assert model.centring is None
+    reps = {"obj": {"slide": np.eye(1, 384, 0, dtype=np.float32)}}
+    assert fetch("bring an object that is heavy", reps, model, text_cache=robot_run.text_cache)[0]["object"] == "obj"
+    with pytest.raises(ValueError, match="carries no fetch centring"):
+        fetch("bring an object that is heavy", reps, model, text_cache=robot_run.text_cache, centre=True)
+    short = {**doc, "centring": {**doc["centring"], "command_mean": doc["centring"]["command_mean"][:10]}}
+    (bundle / "bundle.json").write_text(json.dumps(short))
+    with pytest.raises(ModelFormatError, match="command_mean are not 384-d"):
+        load_model(bundle)
+    missing = {**doc, "centring": {**doc["centring"], "target_means": {}}}
+    (bundle / "bundle.json").write_text(json.dumps(missing))
+    with pytest.raises(ModelFormatError, match="no mean for"):
+        load_model(bundle)

@@ -33,7 +33,7 @@ def test_centre_removes_the_mean_and_renormalises() -> None:
 def _side(reps: dict[str, np.ndarray], objects: list[str]) -> TargetSide:
     side = TargetSide.__new__(TargetSide)  # no encoder: the reps given
     side.objects, side.reps, side.command_mean = np.asarray(objects), reps, np.zeros(2)
-    side.catalog = load_catalog()
+    side.catalog, side.all_objects = load_catalog(), False
     return side
 
 

@@ -19,12 +19,14 @@ def _fetch_model(args) -> int:
         for b, e in model.embed(path).items():
             for o in sorted(set(e.objects.tolist())):
                 candidates.setdefault(o, {})[b] = e.reps[e.objects == o]
-    ranking = mosaic.fetch(args.command, candidates, model)
-    lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates)"]
+    ranking = mosaic.fetch(args.command, candidates, model, centre=args.centre)
+    centred = model.centring is not None if args.centre is None else args.centre
+    lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates{', centred' if centred else ''})"]
     for i, r in enumerate(ranking, 1):
         per = ", ".join(f"{b} {s:+.3f}" for b, s in r["behaviors"].items())
         lines.append(f"{i}. {r['object']}: total {r['total']:+.3f}\n     {per}")
-    emit({"command": args.command, "method": model.method, "ranking": ranking}, args.json, "\n".join(lines))
+    emit({"command": args.command, "method": model.method, "centred": centred, "ranking": ranking}, args.json,
+         "\n".join(lines))
     return 0
 
 
@@ -38,8 +40,10 @@ def _fetch(args) -> int:
     objects = [o.strip() for o in args.objects.split(",") if o.strip()]
     if len(objects) < 2:
         raise ValueError("--objects needs at least two objects, e.g. --objects ball_base,cup_blue")
-    res = rank_objects(args.run, args.fold, objects, args.command, args.method, args.condition, args.seed)
-    lines = [f"{res['command']!r} ({res['method']}, fold {res['fold']}, {res['condition']})"]
+    res = rank_objects(args.run, args.fold, objects, args.command, args.method, args.condition, args.seed,
+                       args.centre)
+    lines = [f"{res['command']!r} ({res['method']}, fold {res['fold']}, {res['condition']}"
+             f"{', centred' if res['centred'] else ''})"]
     for i, r in enumerate(res["ranking"], 1):
         seen = "  [seen in training]" if r["seen_in_training"] else ""
         per = ", ".join(f"{b} {s:+.3f}" for b, s in r["behaviors"].items())
@@ -59,5 +63,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--method", help="mosaic or mosaic-w/o-sa (default: the first trained)")
     q.add_argument("--condition", choices=["look", "interactive", "all"], default="interactive")
     q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,
+                   help="score as the run's fetch evaluation does, without the mean training target and "
+                        "generic-command embedding (default: as the run, or the exported model, was evaluated)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_fetch)

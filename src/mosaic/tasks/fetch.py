@@ -287,14 +287,19 @@ class TargetSide:
                                 cfg.train.descriptions_recipe)
         self.reps = {b: ceiling_reps(bank[b]) for b in behaviors}
         self.command_mean = normalise(encoder.encode(generic_commands())).mean(0)
+        self.all_objects = cfg.all_objects  # one fold trained on every object (deployment)
 
     def ceiling(self, behaviors: list[str]) -> dict[str, ObjectReps]:
         return {b: ObjectReps(self.objects, self.reps[b]) for b in behaviors if b in self.reps}
 
     def train_mean(self, fold: int, behavior: str) -> np.ndarray:
         """Mean training target of the fold's *training* objects."""
-        train = set(get_fold(fold, self.catalog).train)
+        train = set(self.catalog.names if self.all_objects else get_fold(fold, self.catalog).train)
         return self.reps[behavior][[o in train for o in self.objects.tolist()]].mean(0)
+
+    def centred(self, fold: int, reps: dict[str, ObjectReps]) -> dict[str, ObjectReps]:
+        """``reps`` without each behavior's mean training target of ``fold``, renormalised."""
+        return {b: ObjectReps(r.objects, centre(r.reps, self.train_mean(fold, b))) for b, r in reps.items()}
 
 
 def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -> dict[int, dict]:
@@ -348,7 +353,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                     else fold_reps(run, method, k, units[method][k]))
             check_dims(reps, encoder.dim, f"{run.root} {method} fold {k}")
             if centred:
-                reps = {b: ObjectReps(r.objects, centre(r.reps, targets.train_mean(k, b))) for b, r in reps.items()}
+                reps = targets.centred(k, reps)
             cache[(method, k)] = reps
         return cache[(method, k)]
 
