@@ -45,8 +45,6 @@ class UnitModel:
     """One behavior's trained model with its preprocessing: :meth:`embed` maps model inputs to representations."""
 
     def __init__(self, path: str | Path) -> None:
-        from safetensors.torch import load_file
-
         from mosaic.config import ModelConfig, from_dict
         from mosaic.data.transforms import Standardizer
         from mosaic.models.mosaic import MosaicModel
@@ -54,17 +52,21 @@ class UnitModel:
         self.path = Path(path)
         cfg = _read_config(self.path / "config.json")
         self.config = cfg
-        self.behavior = cfg["behavior"]
-        self.modalities = list(cfg["modalities"])
-        self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
-        self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
-        self.stats = {m: Standardizer(np.asarray(s["mean"], np.float32), np.asarray(s["std"], np.float32))
-                      for m, s in cfg["standardisation"].items()}
-        model_cfg = from_dict(ModelConfig, cfg["model"], "model")
-        self.model = MosaicModel(self.input_shapes, int(cfg["text_encoder"]["dim"]), model_cfg)
-        state = load_file(str(self.path / "model.safetensors"))
         try:
-            self.model.load_state_dict(state)
+            self.behavior = cfg["behavior"]
+            self.modalities = list(cfg["modalities"])
+            self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
+            self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
+            self.stats = {m: Standardizer(np.asarray(s["mean"], np.float32), np.asarray(s["std"], np.float32))
+                          for m, s in cfg["standardisation"].items()}
+            model_cfg = from_dict(ModelConfig, cfg["model"], "model")
+            text_dim = int(cfg["text_encoder"]["dim"])
+        except (KeyError, TypeError, AttributeError) as e:  # a field missing or of the wrong kind
+            raise ModelFormatError(f"{self.path / 'config.json'}: incomplete model config ({type(e).__name__}: "
+                                   f"{e})") from e
+        self.model = MosaicModel(self.input_shapes, text_dim, model_cfg)
+        try:
+            self.model.load_state_dict(_read_weights(self.path / "model.safetensors"))
         except RuntimeError as e:
             raise ModelFormatError(f"{self.path / 'model.safetensors'} does not fit {self.path / 'config.json'}: "
                                    f"{str(e).splitlines()[0]}") from e
@@ -89,12 +91,29 @@ class UnitModel:
         return embed(self.model, apply_standardization(x, self.stats))
 
 
+def _read_weights(path: Path, remedy: str = "export the model again") -> dict:
+    """The state dict of a safetensors file; a missing, truncated or foreign file is a :class:`ModelFormatError`
+    naming it and saying what to do (``remedy``)."""
+    from mosaic.encoders.weights import WeightsFileError, load_weights_file
+
+    try:
+        return load_weights_file(path)
+    except FileNotFoundError as e:
+        raise ModelFormatError(f"{path} (the weights) is missing; {remedy}") from e
+    except WeightsFileError as e:
+        raise ModelFormatError(f"{e}; {remedy}") from e
+
+
 def _read_config(path: Path) -> dict:
     if not path.is_file():
-        raise ModelFormatError(f"{path.parent} is not a mosaic model folder (no config.json)")
-    cfg = read_json(path)
+        raise ModelFormatError(f"{path.parent} is not a mosaic model folder (no {path.name})")
+    try:
+        cfg = read_json(path)
+    except (ValueError, UnicodeDecodeError) as e:  # json's errors are ValueErrors
+        raise ModelFormatError(f"{path} is not valid JSON ({e}); the folder is damaged, export it again") from e
     if not isinstance(cfg, dict) or cfg.get("format") != FORMAT:
-        raise ModelFormatError(f"{path}: not a mosaic model config (format {cfg.get('format')!r})")
+        found = cfg.get("format") if isinstance(cfg, dict) else type(cfg).__name__
+        raise ModelFormatError(f"{path}: not a mosaic model config (format {found!r})")
     if cfg.get("version") != VERSION:
         raise ModelFormatError(f"{path}: model format version {cfg.get('version')!r}; this mosaic "
                                f"({__version__}) reads version {VERSION}")
@@ -110,11 +129,14 @@ class Model:
         self.path = Path(path)
         doc = _read_config(self.path / "bundle.json")
         self.doc = doc
-        self.method = doc["method"]
-        self.catalog = Catalog.from_json(doc["catalog"])
-        self.units = {b: UnitModel(self.path / b) for b in doc["behaviors"]}
-        self.text = doc["text_encoder"]
-        self.centring = _read_centring(self.path / "bundle.json", doc, int(self.text["dim"]))
+        try:
+            self.method = doc["method"]
+            self.catalog = Catalog.from_json(doc["catalog"])
+            behaviors, self.text, dim = list(doc["behaviors"]), doc["text_encoder"], int(doc["text_encoder"]["dim"])
+        except (KeyError, TypeError, AttributeError) as e:
+            raise ModelFormatError(f"{self.path / 'bundle.json'}: incomplete bundle ({type(e).__name__}: {e})") from e
+        self.units = {b: UnitModel(self.path / b) for b in behaviors}
+        self.centring = _read_centring(self.path / "bundle.json", doc, dim)
 
     @property
     def behaviors(self) -> list[str]:
@@ -311,7 +333,9 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
         d = out / b
         d.mkdir(parents=True, exist_ok=True)
         write_json(d / "config.json", cfg_doc)
-        (d / "model.safetensors").write_bytes(base.with_suffix(".safetensors").read_bytes())
+        weights = base.with_suffix(".safetensors")
+        _read_weights(weights, f"delete {base.with_suffix('.npz')} and run mosaic train again to retrain the unit")
+        (d / "model.safetensors").write_bytes(weights.read_bytes())
         write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics))
     doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
            "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json()}

@@ -217,3 +217,51 @@ def test_a_bundle_without_centring_fetches_uncentred_and_says_so(robot_run, tmp_
     (bundle / "bundle.json").write_text(json.dumps(missing))
     with pytest.raises(ModelFormatError, match="no mean for"):
         load_model(bundle)
+
+
+def test_a_damaged_model_folder_is_a_clear_error_naming_the_file(robot_run, tmp_path) -> None:
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    from mosaic.artifacts import ModelFormatError, export_model, load_model
+
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=0)
+    weights, config, top = (bundle / "slide" / "model.safetensors", bundle / "slide" / "config.json",
+                            bundle / "bundle.json")
+    good = {f: f.read_bytes() for f in (weights, config, top)}
+    cfg = json.loads(good[config])
+    unreadable = r"cannot read weights file .*slide/model\.safetensors .*export the model again"
+    state = load_file(str(weights))
+    name = next(iter(state))
+    save_file({**state, name: torch.zeros(3, 3)}, str(tmp_path / "misfit.safetensors"))  # one tensor reshaped
+    damage = [
+        (weights, (tmp_path / "misfit.safetensors").read_bytes(), r"slide/model\.safetensors does not fit .*config"),
+        (weights, good[weights][: len(good[weights]) // 2], unreadable),
+        (weights, b"not a checkpoint", unreadable),
+        (weights, None, r"slide/model\.safetensors \(the weights\) is missing; export the model again"),
+        (config, good[config][:40], r"slide/config\.json is not valid JSON"),
+        (config, b"[1, 2]", r"slide/config\.json: not a mosaic model config \(format 'list'\)"),
+        (config, json.dumps({k: v for k, v in cfg.items() if k != "modalities"}).encode(),
+         r"slide/config\.json: incomplete model config \(KeyError: 'modalities'\)"),
+        (top, json.dumps({k: v for k, v in json.loads(good[top]).items() if k != "catalog"}).encode(),
+         r"bundle\.json: incomplete bundle \(KeyError: 'catalog'\)"),
+    ]
+    for path, content, message in damage:
+        if content is None:
+            path.unlink()
+        else:
+            path.write_bytes(content)
+        with pytest.raises(ModelFormatError, match=message):
+            load_model(bundle)
+        path.write_bytes(good[path])
+    assert load_model(bundle).behaviors == ["squeeze", "slide"]  # restored, it loads
+    # a damaged checkpoint in the run is caught when exporting, with how to retrain it
+    unit = RunDir(robot_run.out).unit("mosaic", 0, "slide").with_suffix(".safetensors")
+    saved = unit.read_bytes()
+    try:
+        unit.write_bytes(saved[:100])
+        retrain = r"weights file .*slide\.safetensors .*delete .*slide\.npz and run mosaic train"
+        with pytest.raises(ModelFormatError, match=retrain):
+            export_model(robot_run.out, tmp_path / "c", method="mosaic", fold=0)
+    finally:
+        unit.write_bytes(saved)
