@@ -139,6 +139,8 @@ def test_cli_export_and_fetch_new_trials_with_the_model(robot_run, tmp_path, cap
 
 
 def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) -> None:
+    import numpy as np
+
     from mosaic.artifacts import export_model
     from mosaic.cli import main
 
@@ -148,17 +150,28 @@ def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) 
     bundle = export_model(run, tmp_path / "deployed", method="mosaic-w/o-sa")
     cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
     assert len(cfg["training_objects"]) == 12  # no test fold held out
+    # its fetch centring is the mean training target over every object, not fold 0's training objects'
+    centring = json.loads((bundle / "bundle.json").read_text())["centring"]
+    _, fold0 = _run_centring(robot_run, 0, ["squeeze"])
+    every = _run_targets(robot_run, ["squeeze"]).reps["squeeze"].mean(0)
+    np.testing.assert_allclose(centring["target_means"]["squeeze"], every, atol=1e-6)
+    assert not np.allclose(every, fold0["squeeze"], atol=1e-3)
 
 
-def _run_centring(cfg: RunConfig, fold: int, behaviors: list[str]):
-    """The means ``evaluate_fetch`` centres fold ``fold`` with, computed from the run itself."""
+def _run_targets(cfg: RunConfig, behaviors: list[str]):
+    """The run's training targets (``TargetSide``), computed from the run itself."""
     from mosaic.rundir import eval_text_cache, load_run_config
     from mosaic.tasks.fetch import TargetSide, trained_objects
     from mosaic.text.encoders import load_text_encoder
 
     run, rcfg = RunDir(cfg.out), load_run_config(cfg.out)
-    side = TargetSide(rcfg, load_text_encoder(rcfg.train.text_encoder, eval_text_cache(rcfg)), trained_objects(run),
+    return TargetSide(rcfg, load_text_encoder(rcfg.train.text_encoder, eval_text_cache(rcfg)), trained_objects(run),
                       behaviors, run.catalog())
+
+
+def _run_centring(cfg: RunConfig, fold: int, behaviors: list[str]):
+    """The means ``evaluate_fetch`` centres fold ``fold`` with."""
+    side = _run_targets(cfg, behaviors)
     return side.command_mean, {b: side.train_mean(fold, b) for b in behaviors}
 
 
