@@ -135,6 +135,7 @@ def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]
     assert ceil["target"] > 75  # perfect perception: L1 names the category, which every target carries
     plain = evaluate_fetch(run.root, condition="interactive", centre_scores=False, command_seeds=1)
     assert {r["method"] for r in plain} == {"mosaic"} and all(len(r["samples"]) == 2 for r in plain)
+    assert all(r["centred"] for r in rows) and not any(r["centred"] for r in plain)  # each row says how it was scored
     run.write_rows("fetch", fetch)  # the default evaluation's rows back, for the tests that read them
 
 

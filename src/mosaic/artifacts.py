@@ -390,6 +390,7 @@ def _model_card(cfg: dict, catalog, metrics: list[dict]) -> str:
         if r["task"] == "category":
             lines.append(f"* category, {r['behavior']}, {r['probe']} probe: {r['mean']}%")
         elif r.get("wording") == "original":
-            lines.append(f"* fetch {r['commands']}, {r['condition']}: target {r['target']}%")
+            scored = {True: " (centred)", False: " (uncentred)"}.get(r.get("centred"), "")
+            lines.append(f"* fetch {r['commands']}, {r['condition']}: target {r['target']}%{scored}")
     lines += ["", f"mosaic {cfg['mosaic_version']}; load with `mosaic.load_model(<bundle folder>)`.", ""]
     return "\n".join(lines)

@@ -24,3 +24,14 @@ def test_table_one_columns_follow_what_is_comparable_and_what_ran() -> None:
     off = table_one(CATEGORY, [], paper=False)
     assert _header(off) == ["Behavior", "MOSAIC-w/o-SA (ours)", "MOSAIC (ours)"]
     assert "| Tap | 80.0 ± 1.0 | 90.0 ± 1.0 |" in off
+
+
+def test_table_two_says_how_fetch_was_scored() -> None:
+    from mosaic.report.tables import render_tables, scoring_note
+
+    row = {"method": "mosaic", "condition": "interactive", "commands": "L1", "wording": "original", "target": 99.0,
+           "interval95": 1.0, "distractors": [1.0], "folds": [99.0], "samples": [99.0]}
+    assert "Scored centred:" in render_tables(CATEGORY, [{**row, "centred": True}])
+    assert scoring_note([{**row, "centred": False}]) == "Scored uncentred (plain cosine)."
+    # rows written before they said, or mixed ones, get no claim
+    assert scoring_note([row]) is None and scoring_note([{**row, "centred": True}, {**row, "centred": False}]) is None

@@ -206,6 +206,14 @@ def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, t
                 want = float((centre(candidates[r["object"]][b], mean_of(b)) @ cq).mean())
                 assert score == pytest.approx(want, abs=2e-6)
     assert [r["behaviors"] for r in centred] != [r["behaviors"] for r in plain]
+    # the model card says how each fetch figure of the run was scored
+    from mosaic.artifacts import _model_card
+
+    row = {"task": "fetch", "commands": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
+    card = _model_card(json.loads((bundle / "slide" / "config.json").read_text()), model.catalog,
+                       [{**row, "centred": True}, {**row, "commands": "L2", "centred": False}])
+    assert "fetch L1, interactive: target 90.0% (centred)" in card
+    assert "fetch L2, interactive: target 90.0% (uncentred)" in card
 
 
 def test_a_bundle_without_centring_fetches_uncentred_and_says_so(robot_run, tmp_path) -> None:

@@ -125,6 +125,16 @@ def table_two(fetch: list[dict], wording: str = "original", paper: bool = True) 
     return markdown_table(header, rows)
 
 
+def scoring_note(fetch: list[dict]) -> str | None:
+    """How the fetch rows were scored (``centred`` rows: the mean training target and generic-command embedding
+    removed), where the rows say."""
+    kinds = {r["centred"] for r in fetch if "centred" in r}
+    if len(kinds) != 1:
+        return None
+    return ("Scored centred: the fold's mean training target removed from the representations and the mean "
+            "generic-command embedding from the commands." if kinds.pop() else "Scored uncentred (plain cosine).")
+
+
 def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None,
                   paper: bool = True) -> str:
     """Both tables; ``paper=False`` for data whose numbers are not comparable with the paper's (not CY101)."""
@@ -134,7 +144,7 @@ def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] 
     if len({r["probe"] for r in category}) > 1:
         parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
     parts += ["## Table II: fetch object, target selection (%), mean ± 95% interval over folds x command seeds", "",
-              table_two(fetch, paper=paper), ""]
+              table_two(fetch, paper=paper), "", *([scoring, ""] if (scoring := scoring_note(fetch)) else [])]
     if any(r.get("wording") == "paraphrase" for r in fetch):
         parts += ["### Table II with the commands paraphrased (same targets and distractors)", "",
                   table_two(fetch, "paraphrase", paper), ""]

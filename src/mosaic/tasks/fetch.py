@@ -376,7 +376,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                                 q = centre(q, targets.command_mean)
                             outcomes.append(evaluate_fold(cmds, q, reps, seed=s + k))
                             folds.append(k)
-                    if outcomes:
-                        rows.append(fetch_row(method, cond, name, outcomes, wording, folds))
+                    if outcomes:  # "centred": how it was scored, for whoever reads the results later
+                        rows.append({**fetch_row(method, cond, name, outcomes, wording, folds), "centred": centred})
     run.write_rows("fetch" if not commands else "fetch_" + Path(commands).stem, rows)
     return rows
