@@ -44,6 +44,13 @@ each alone and their representations averaged (3 and 5 of them, renormalised) or
 same MLP probe.
 
     python benchmarks/bench_look.py --ensemble
+
+``--probe-inputs`` asks whether the probe, rather than the representation, holds look back: on validation folds
+over ``--seeds``, both fusions, one look model per fold, the MLP probe on its representations as trained,
+centred (the fold's mean training representation removed, renormalised) or standardised per dimension (by the
+training rows), each with the default probe settings, lr 1e-2, or 200 epochs.
+
+    python benchmarks/bench_look.py --probe-inputs
 """
 
 from __future__ import annotations
@@ -330,6 +337,46 @@ def ensemble(data: str, seeds: list[int]) -> dict:
     return out
 
 
+PROBE_INPUTS = ("as trained", "centred", "standardised")
+PROBE_SETTINGS = {"default": {}, "lr 1e-2": {"lr": 1e-2}, "200 epochs": {"epochs": 200}}
+
+
+def _probe_input(reps: list[np.ndarray], train: list[np.ndarray], how: str) -> list[np.ndarray]:
+    """Each fold's representations as the probe would see them: as trained, without the mean of the fold's
+    training rows (renormalised), or standardised per dimension by those rows."""
+    if how == "as trained":
+        return reps
+    out = []
+    for r, rows in zip(reps, train, strict=True):
+        shifted = r - r[rows].mean(0)
+        out.append(shifted / np.linalg.norm(shifted, axis=1, keepdims=True) if how == "centred"
+                   else shifted / (r[rows].std(0) + 1e-6))
+    return out
+
+
+def probe_inputs(data: str, seeds: list[int]) -> dict:
+    """Per fusion, probe input and probe setting: look accuracy (%, MLP probe, mean over validation folds) per
+    seed, from one look model per fold and seed."""
+    from mosaic.config import with_overrides
+    from mosaic.training.trainer import Member, train_members
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
+    out: dict = {}
+    for seed in seeds:
+        folds, train, test = _validation_rows(catalog, look, seed)
+        for fusion in base.fusions:
+            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
+            reps = [r.reps for r in train_members([Member(look, bank, f) for f in folds], catalog.names, tc, catalog)]
+            for how in PROBE_INPUTS:
+                for name, change in PROBE_SETTINGS.items():
+                    probe = dataclasses.replace(base.probe, seed=seed, **change)
+                    acc = _mlp_accuracy(_probe_input(reps, train, how), y, keys, train, test,
+                                        len(catalog.categories), probe, folds)
+                    out.setdefault(f"{fusion}, {how}, {name}", []).append(acc)
+        print(f"seed {seed} done", flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
@@ -339,10 +386,12 @@ def main() -> None:
     ap.add_argument("--contexts", action="store_true", help="the baseline's combination of contexts, by modality")
     ap.add_argument("--cross-fit", action="store_true", help="probes fitted on out-of-fold representations")
     ap.add_argument("--ensemble", action="store_true", help="look models of several training seeds combined")
+    ap.add_argument("--probe-inputs", action="store_true", help="the probe on centred or standardised "
+                    "representations, and with other settings")
     args = ap.parse_args()
-    if args.cross_fit or args.ensemble:
+    if args.cross_fit or args.ensemble or args.probe_inputs:
         seeds = [int(s) for s in args.seeds.split(",")]
-        table = (cross_fit if args.cross_fit else ensemble)(args.data, seeds)
+        table = (cross_fit if args.cross_fit else ensemble if args.ensemble else probe_inputs)(args.data, seeds)
         print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
               + "---|" * (len(seeds) + 1))
         for name, v in table.items():
