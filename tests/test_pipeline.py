@@ -304,6 +304,25 @@ def test_corrupt_representation_file(tmp_path: Path, mini: RunConfig, capsys: py
     assert "corrupt representation file" in captured.err and captured.out == ""
 
 
+def test_damaged_json_files_of_a_run_name_themselves(tmp_path: Path, mini: RunConfig,
+                                                     capsys: pytest.CaptureFixture) -> None:
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(mini.out, out)
+    run = RunDir(out)
+    spec = run.method_dir("mosaic-w/o-sa") / "train_config.json"
+    spec.write_text('{"method": "mosaic-w/o')
+    with pytest.raises(ValueError, match=r"corrupt .*train_config\.json: Unterminated string.*delete it"):
+        train_run(dataclasses.replace(mini, out=str(out)), progress=False)
+    run.catalog_path.write_text("")
+    with pytest.raises(ValueError, match=r"corrupt .*catalog\.json: Expecting value"):
+        run.catalog()
+    assert main(["evaluate", "category", "--run", str(out), "--json"]) == 2  # the CLI: one line, no traceback
+    err = capsys.readouterr().err
+    assert "catalog.json" in err and "Traceback" not in err
+
+
 def test_evaluate_fetch_command_folder(run: RunDir, l1_file: Path, tmp_path: Path) -> None:
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "easy.yaml").write_bytes(l1_file.read_bytes())

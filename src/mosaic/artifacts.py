@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic import __version__
-from mosaic.io import read_json, write_json, write_text
+from mosaic.io import InvalidJSONError, read_json, write_json, write_text
 
 FORMAT = "mosaic-model"
 VERSION = 1
@@ -109,8 +109,8 @@ def _read_config(path: Path) -> dict:
         raise ModelFormatError(f"{path.parent} is not a mosaic model folder (no {path.name})")
     try:
         cfg = read_json(path)
-    except (ValueError, UnicodeDecodeError) as e:  # json's errors are ValueErrors
-        raise ModelFormatError(f"{path} is not valid JSON ({e}); the folder is damaged, export it again") from e
+    except InvalidJSONError as e:
+        raise ModelFormatError(f"{e}; the folder is damaged, export it again") from e
     if not isinstance(cfg, dict) or cfg.get("format") != FORMAT:
         found = cfg.get("format") if isinstance(cfg, dict) else type(cfg).__name__
         raise ModelFormatError(f"{path}: not a mosaic model config (format {found!r})")

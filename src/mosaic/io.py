@@ -50,8 +50,20 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
     write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
 
 
+class InvalidJSONError(ValueError):
+    """A file that should hold JSON does not (truncated, overwritten, another format); json's own error names no
+    file, this one does. ``reason``: what the parser said."""
+
+    def __init__(self, path: str | os.PathLike, reason: str) -> None:
+        super().__init__(f"{path} is not valid JSON ({reason})")
+        self.path, self.reason = Path(path), reason
+
+
 def read_json(path: str | os.PathLike) -> Any:
-    return json.loads(Path(path).read_text(encoding="utf-8"))
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InvalidJSONError(path, str(e)) from e
 
 
 def _default(o: Any) -> Any:

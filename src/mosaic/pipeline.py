@@ -23,7 +23,7 @@ from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
 from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_threads, wants_gpu
-from mosaic.io import read_json, write_json, write_text
+from mosaic.io import InvalidJSONError, read_json, write_json, write_text
 from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -78,8 +78,8 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
         if cfg_path.exists():
             try:
                 held = read_json(cfg_path)
-            except ValueError as e:
-                raise ValueError(f"corrupt {cfg_path}: {e}; delete it (and its method folder) to retrain") from e
+            except InvalidJSONError as e:
+                raise ValueError(f"corrupt {cfg_path}: {e.reason}; delete it (and its method folder) to retrain") from e
             diff = _first_difference(_with_defaults(held), spec)
             if diff:
                 raise ValueError(f"{cfg_path} was trained with other settings ({diff}); use another --out, "

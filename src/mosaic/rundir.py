@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.config import RunConfig
-from mosaic.io import atomic_path, read_json, write_json, write_text
+from mosaic.io import InvalidJSONError, atomic_path, read_json, write_json, write_text
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
 
@@ -101,6 +101,8 @@ class RunDir:
             return load_catalog()
         try:
             return Catalog.from_json(read_json(self.catalog_path))
+        except InvalidJSONError as e:
+            raise ValueError(f"corrupt {self.catalog_path}: {e.reason}") from e
         except (ValueError, KeyError, TypeError) as e:
             raise ValueError(f"corrupt {self.catalog_path}: {e}") from e
 
@@ -273,8 +275,8 @@ def load_run_config(run: str | Path) -> RunConfig:
         raise FileNotFoundError(f"{run} is not a run directory (no config.json); create one with mosaic train")
     try:
         doc = read_json(p)
-    except (ValueError, UnicodeDecodeError) as e:
-        raise ValueError(f"corrupt run config {p}: {e}") from e
+    except InvalidJSONError as e:
+        raise ValueError(f"corrupt run config {p}: {e.reason}") from e
     if not isinstance(doc, dict) or not isinstance(doc.get("config"), dict):
         raise ValueError(f"corrupt run config {p}: no \"config\" mapping")
     try:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mosaic.io import atomic_path, read_json, write_json, write_text
+from mosaic.io import InvalidJSONError, atomic_path, read_json, write_json, write_text
 from mosaic.paths import (
     DataMissingError,
     default_data_dir,
@@ -98,3 +98,17 @@ def test_existing_files_keep_their_mode(tmp_path: Path) -> None:
     write_json(path, {"k": 1})
     assert stat.S_IMODE(path.stat().st_mode) == 0o664
     assert json.loads(path.read_text()) == {"k": 1}
+
+
+def test_a_file_that_is_not_json_is_an_error_naming_it(tmp_path: Path) -> None:
+    from mosaic.rundir import RunDir
+
+    write_json(tmp_path / "results" / "fetch.json", [{"target": 1.0}])
+    whole = (tmp_path / "results" / "fetch.json").read_bytes()
+    (tmp_path / "results" / "fetch.json").write_bytes(whole[: len(whole) // 2])  # a truncated copy, say
+    with pytest.raises(InvalidJSONError, match=r"results/fetch\.json is not valid JSON \(.*line") as e:
+        RunDir(tmp_path).read_rows("fetch")
+    assert isinstance(e.value, ValueError) and e.value.path == tmp_path / "results" / "fetch.json"
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(InvalidJSONError, match="binary.json is not valid JSON"):
+        read_json(tmp_path / "binary.json")
