@@ -329,7 +329,8 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                    "timing": timing, "text_encoder": text_info, "standardisation": info["standardisation"],
                    "input_transforms": info.get("input_transforms", {}),
                    "training_objects": info["training_objects"], "train": spec["train"],
-                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
+                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout},
+                   "fetch_centred": bool(cfg.fetch_centre)}  # the bundle carries the centring (bundle.json)
         d = out / b
         d.mkdir(parents=True, exist_ok=True)
         write_json(d / "config.json", cfg_doc)
@@ -382,6 +383,9 @@ def _model_card(cfg: dict, catalog, metrics: list[dict]) -> str:
               f"fusion {cfg['model']['fusion']}, dim {cfg['model']['dim']}, {tr['epochs']} epochs, batch "
               f"{tr['batch_size']}, lr {tr['lr']}, loss {tr['loss']}, descriptions {tr['descriptions_recipe']}, "
               f"seed {tr['seed']}; text encoder {cfg['text_encoder']['id']} ({cfg['text_encoder']['dim']}-d).", "",
+              *(["Fetch with this bundle is scored centred (the run's `fetch_centre`): `bundle.json` carries the "
+                 "fold's mean training target per behavior and the mean generic-command embedding.", ""]
+                if cfg.get("fetch_centred") else []),
               "## Metrics of the run", ""]
     mine = [r for r in metrics if r.get("behavior") in (b, "all") or r.get("task") == "fetch"]
     if not mine:

@@ -206,7 +206,8 @@ def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, t
                 want = float((centre(candidates[r["object"]][b], mean_of(b)) @ cq).mean())
                 assert score == pytest.approx(want, abs=2e-6)
     assert [r["behaviors"] for r in centred] != [r["behaviors"] for r in plain]
-    # the model card says how each fetch figure of the run was scored
+    # the model card says how the bundle fetches and how each fetch figure of the run was scored
+    assert "Fetch with this bundle is scored centred" in (bundle / "slide" / "README.md").read_text()
     from mosaic.artifacts import _model_card
 
     row = {"task": "fetch", "commands": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
