@@ -329,29 +329,27 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                    "timing": timing, "text_encoder": text_info, "standardisation": info["standardisation"],
                    "input_transforms": info.get("input_transforms", {}),
                    "training_objects": info["training_objects"], "train": spec["train"],
-                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout},
-                   "fetch_centred": bool(cfg.fetch_centre)}  # the bundle carries the centring (bundle.json)
+                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
         d = out / b
         d.mkdir(parents=True, exist_ok=True)
         write_json(d / "config.json", cfg_doc)
         weights = base.with_suffix(".safetensors")
         _read_weights(weights, f"delete {base.with_suffix('.npz')} and run mosaic train again to retrain the unit")
         (d / "model.safetensors").write_bytes(weights.read_bytes())
-        write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics))
+        write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics, centred=cfg.fetch_centre))
     doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
            "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json()}
     if cfg.fetch_centre:
-        doc["centring"] = _centring(cfg, run, text, behaviors, fold)
+        doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
     write_json(out / "bundle.json", doc)
     return out
 
 
-def _centring(cfg, run, encoder, behaviors: list[str], fold: int) -> dict:
+def _centring(cfg, run, catalog, encoder, behaviors: list[str], fold: int) -> dict:
     """The exported fold's fetch centring, the means ``evaluate_fetch`` removes (from training targets and generic
     commands only)."""
     from mosaic.tasks.fetch import TargetSide, trained_objects
 
-    catalog = run.catalog()
     side = TargetSide(cfg, encoder, trained_objects(run) or catalog.names, behaviors, catalog)
     return {"command_mean": side.command_mean.tolist(),
             "target_means": {b: side.train_mean(fold, b).tolist() for b in behaviors}}
@@ -367,7 +365,8 @@ def _metrics(run, method: str) -> list[dict]:
     return rows
 
 
-def _model_card(cfg: dict, catalog, metrics: list[dict]) -> str:
+def _model_card(cfg: dict, catalog, metrics: list[dict], centred: bool = False) -> str:
+    """A unit's README; ``centred``: its bundle carries the fetch centring (``bundle.json``)."""
     b = cfg["behavior"]
     tr = cfg["train"]
     lines = [f"# mosaic model: {cfg['method']}, behavior {b} ({cfg['behavior_display']})", "",
@@ -385,7 +384,7 @@ def _model_card(cfg: dict, catalog, metrics: list[dict]) -> str:
               f"seed {tr['seed']}; text encoder {cfg['text_encoder']['id']} ({cfg['text_encoder']['dim']}-d).", "",
               *(["Fetch with this bundle is scored centred (the run's `fetch_centre`): `bundle.json` carries the "
                  "fold's mean training target per behavior and the mean generic-command embedding.", ""]
-                if cfg.get("fetch_centred") else []),
+                if centred else []),
               "## Metrics of the run", ""]
     mine = [r for r in metrics if r.get("behavior") in (b, "all") or r.get("task") == "fetch"]
     if not mine:
