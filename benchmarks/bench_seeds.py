@@ -12,7 +12,12 @@ objects: ``mosaic reproduce --validation N``), the numbers to choose a setting o
 follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The paper's columns are only comparable without
 ``--validation``.
 
-    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds] [-- FLAGS...]
+``--probe-features`` also scores category recognition with each choice of ``probe.features`` (the fused vector
+before the head, the unified representation) on the same trained models (a copy of each seed's run directory:
+the run's own results stay as they are), and prints each row per choice and the paired difference over seeds.
+
+    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds] [--probe-features]
+                                     [-- FLAGS...]
 """
 
 from __future__ import annotations
@@ -20,8 +25,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +77,35 @@ def category_table(runs: dict[int, dict]) -> tuple[str, dict]:
     return "\n".join(lines), summary
 
 
+def features_table(run_dirs: dict[int, Path]) -> tuple[str, dict]:
+    """Category recognition (MLP probe) per ``probe.features`` choice on each seed's models, and the paired
+    difference (fused - unified) over seeds; every behavior and "all"."""
+    import dataclasses
+
+    from mosaic.config import PROBE_FEATURES
+    from mosaic.rundir import load_run_config
+    from mosaic.tasks.category import evaluate_category
+
+    acc: dict[tuple[str, str, str], list[float]] = {}
+    for seed, run in run_dirs.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            copy = Path(shutil.copytree(run, Path(tmp) / "run"))
+            for features in PROBE_FEATURES:
+                probe = dataclasses.replace(load_run_config(copy).probe, features=features)
+                for r in evaluate_category(copy, probes=["mlp"], probe_config=probe):
+                    acc.setdefault((r["method"], r["behavior"], features), []).append(r["mean"])
+        print(f"seed {seed}: category scored with probe features {', '.join(PROBE_FEATURES)}", flush=True)
+    lines = ["| row | " + " | ".join(PROBE_FEATURES) + " | fused - unified (paired) |", "|---|---|---|---|"]
+    summary = {}
+    for method in METHODS:
+        for b in dict.fromkeys(b for m, b, _ in acc if m == method):
+            cells = {f: acc[(method, b, f)] for f in PROBE_FEATURES}
+            diff = list(np.subtract(cells["fused"], cells["unified"]))
+            summary[f"{method}/{b}"] = {f: float(np.mean(v)) for f, v in cells.items()} | {"diff": float(np.mean(diff))}
+            lines.append(f"| {method} {b} | " + " | ".join(_stat(v) for v in cells.values()) + f" | {_stat(diff)} |")
+    return "\n".join(lines), summary
+
+
 def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
     seeds = list(runs)
     levels = ["L1", "L2", "L3", "L4"]
@@ -101,6 +137,8 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--validation", type=int, default=0, help="score N held-out training objects per category")
     ap.add_argument("--runs", default=str(REPO / "runs" / "bench_seeds"), help="one run directory per seed here")
+    ap.add_argument("--probe-features", action="store_true",
+                    help="also score category with each probe.features choice on the same models")
     ap.add_argument("flags", nargs="*", help="after --: more mosaic reproduce flags")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -114,7 +152,13 @@ def main() -> None:
     print(f"\n## Category recognition (%) on {scored}, each seed's mean over 5 folds\n\n" + cat)
     print(f"\n## Fetch object on {scored}, interactive (% target selected), each seed's mean over folds x command "
           "seeds\n\n" + fetch)
-    print(json.dumps({"seeds": seeds, "flags": flags, "category": cat_summary, "fetch": fetch_summary}))
+    features = {}
+    if args.probe_features:
+        table, features = features_table({s: Path(args.runs) / f"seed-{s}" for s in seeds})
+        print(f"\n## Category recognition (%, MLP probe) on {scored} by what the probe reads, mean ± std over seeds "
+              "(the same models)\n\n" + table)
+    print(json.dumps({"seeds": seeds, "flags": flags, "category": cat_summary, "fetch": fetch_summary,
+                      **({"probe_features": features} if features else {})}))
 
 
 if __name__ == "__main__":

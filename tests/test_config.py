@@ -130,3 +130,20 @@ def test_how_all_behaviors_are_combined_is_checked_and_paper_keeps_its_rule() ->
         RunConfig.from_dict({**RunConfig(out="x").to_dict(), "probe": {"reliability_power": -1.0}})
     args = build_parser().parse_args(["train", "--out", "o", "--paper", "--combine", "reliability"])
     assert run_config_from_args(args, RunConfig(out="o")).probe.combine == "reliability"  # the flag after --paper
+
+
+def test_what_the_probes_read_is_checked_and_paper_reads_the_unified_representation() -> None:
+    from mosaic.cli import build_parser
+    from mosaic.cli.options import run_config_from_args
+    from mosaic.config import ConfigError, ProbeConfig
+
+    assert RunConfig(out="x").probe.features == "fused"
+    assert RunConfig.paper("x").probe.features == ProbeConfig.paper().features == "unified"
+    with pytest.raises(ConfigError, match="probe.features: 'tokens' is not one of fused, unified"):
+        RunConfig.from_dict({**RunConfig(out="x").to_dict(), "probe": {"features": "tokens"}})
+    parse = build_parser().parse_args
+    paper = run_config_from_args(parse(["train", "--out", "o", "--paper"]), RunConfig(out="o"))
+    assert paper.probe.features == "unified"
+    args = parse(["reproduce", "--out", "o", "--paper", "--probe-features", "fused"])
+    assert run_config_from_args(args, RunConfig(out="o")).probe.features == "fused"  # the flag after --paper
+    assert parse(["evaluate", "category", "--run", "r", "--probe-features", "unified"]).probe_features == "unified"

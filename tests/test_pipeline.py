@@ -214,7 +214,16 @@ def test_saved_model_reproduces_saved_representations(run: RunDir, cfg: RunConfi
     model = MosaicModel(shapes, reps.shape[1], dataclasses.replace(TRAIN.model, fusion="attention"))
     model.load_state_dict(load_file(str(run.unit("mosaic", 1, "tap").with_suffix(".safetensors"))))
     fit = data.rows_of(get_fold(1).train)
-    np.testing.assert_allclose(embed(model, standardize_modalities(data.modalities, fit)), reps, atol=1e-5)
+    x = standardize_modalities(data.modalities, fit)
+    np.testing.assert_allclose(embed(model, x), reps, atol=1e-5)
+    # the fused vectors saved beside them are the head's input: the model's fuse, one column per token value
+    _, _, fused = run.load_unit("mosaic", 1, "tap", "fused")
+    assert fused.shape == (len(reps), len(shapes) * TRAIN.model.dim)
+    with torch.no_grad():
+        z = model.eval().fuse({m: torch.from_numpy(a) for m, a in x.items()})
+        head = torch.nn.functional.normalize(model.head(torch.from_numpy(fused)), dim=-1).numpy()
+    np.testing.assert_allclose(fused, z.numpy(), atol=1e-5)
+    np.testing.assert_allclose(head, reps, atol=1e-5)
 
 
 def test_resume_does_not_retrain(run: RunDir, cfg: RunConfig, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -354,7 +363,8 @@ def test_cli_evaluate_category_json(run: RunDir, category: list[dict], capsys: p
     assert isinstance(rows, list) and rows == category  # the same seeds: the same numbers
     for r in rows:
         extra = ["combine", "combine_power"] if r["behavior"] == "all" else []  # how "all" was weighed
-        assert list(r) == ["method", "behavior", "probe", "mean", "std", "folds", *extra]
+        assert list(r) == ["method", "behavior", "probe", "mean", "std", "folds", "features", *extra]
+        assert r["features"] == "fused"  # what the probes read (the default)
         assert r["method"] == "mosaic" and r["probe"] == "mlp"
         assert isinstance(r["mean"], float) and all(isinstance(v, float) for v in r["folds"])
     assert _row(rows, behavior="tap")["mean"] > 45

@@ -391,7 +391,9 @@ def _model_card(cfg: dict, catalog, metrics: list[dict], centred: bool = False) 
         lines.append("(not evaluated)")
     for r in mine[:40]:
         if r["task"] == "category":
-            lines.append(f"* category, {r['behavior']}, {r['probe']} probe: {r['mean']}%")
+            read = {"fused": " on the fused vectors", "unified": " on the unified representations"}.get(
+                r.get("features"), "")
+            lines.append(f"* category, {r['behavior']}, {r['probe']} probe{read}: {r['mean']}%")
         elif r.get("wording") == "original":
             scored = {True: " (centred)", False: " (uncentred)"}.get(r.get("centred"), "")
             lines.append(f"* fetch {r['commands']}, {r['condition']}: target {r['target']}%{scored}")

@@ -77,6 +77,9 @@ class TrainConfig:
 
 #: how category recognition's "all" weighs the behaviors it combines (``ProbeConfig.combine``)
 COMBINE_RULES = ("reliability", "train-accuracy")
+#: what a category probe reads of each trial (``ProbeConfig.features``): the fused vector before the model's head
+#: projects it into the text space, or the unified representation itself (the paper's)
+PROBE_FEATURES = ("fused", "unified")
 
 
 @dataclass
@@ -96,10 +99,15 @@ class ProbeConfig:
     # reliability_power) or "train-accuracy" (the paper's: the probe's training accuracy)
     combine: str = "reliability"
     reliability_power: float = 4.0
+    # what the probe reads (PROBE_FEATURES): "fused", the fused vector the head projects into the text space
+    # (chosen on validation folds: a projection head trained for a contrastive target discards what the target
+    # does not name, e.g. look's category cues), or "unified", the unified representation (the paper's)
+    features: str = "fused"
 
     @classmethod
     def paper(cls) -> ProbeConfig:
-        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10, combine="train-accuracy")
+        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10, combine="train-accuracy",
+                   features="unified")
 
 
 @dataclass
@@ -292,6 +300,8 @@ def _check_run(cfg: RunConfig) -> None:
     _check_list("probes", cfg.probes, ["mlp", "linear"])
     if cfg.probe.combine not in COMBINE_RULES:
         raise ConfigError(f"probe.combine: {cfg.probe.combine!r:.40} is not one of {', '.join(COMBINE_RULES)}")
+    if cfg.probe.features not in PROBE_FEATURES:
+        raise ConfigError(f"probe.features: {cfg.probe.features!r:.40} is not one of {', '.join(PROBE_FEATURES)}")
     if cfg.validation and cfg.all_objects:
         raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
                           "objects of the dataset's folds, all_objects trains on every object")

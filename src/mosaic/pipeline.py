@@ -233,7 +233,8 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
                     "training_objects": fit,
                     "standardisation": {m: {"mean": s.mean.tolist(), "std": s.std.tolist()}
                                         for m, s in stats.items()}}
-            run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info)
+            run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info,
+                          fused=r.fused)
         bar.update()
     bar.close()
     return run

@@ -141,10 +141,13 @@ class RunDir:
         return self.unit(method, fold, behavior).with_suffix(".npz").exists()
 
     def save_unit(self, method: str, fold: int, behavior: str, objects: np.ndarray, trials: np.ndarray,
-                  reps: np.ndarray, state: dict, info: dict) -> None:
+                  reps: np.ndarray, state: dict, info: dict, fused: np.ndarray | None = None) -> None:
+        """One trained unit: its weights, its info, and (last) every row's representation and, where given, its
+        fused vector (``MosaicModel.fuse``: what category probes read by default)."""
         from safetensors.torch import save_file
 
-        if not np.isfinite(reps).all():  # a diverged model is never saved as a finished unit
+        arrays = {"reps": reps} if fused is None else {"reps": reps, "fused": fused}
+        if not all(np.isfinite(a).all() for a in arrays.values()):  # a diverged model is never saved as done
             raise ValueError(f"{method} fold {fold} {behavior}: non-finite representations; not saved")
         base = self.unit(method, fold, behavior)
         with atomic_path(base.with_suffix(".safetensors")) as tmp:
@@ -152,19 +155,31 @@ class RunDir:
         write_json(base.with_suffix(".json"), info)
         with atomic_path(base.with_suffix(".npz")) as tmp:  # written last: its presence marks the unit done
             with open(tmp, "wb") as f:
-                np.savez(f, objects=objects.astype(str), trials=trials, reps=reps.astype(np.float32))
+                np.savez(f, objects=objects.astype(str), trials=trials,
+                         **{k: a.astype(np.float32) for k, a in arrays.items()})
 
-    def load_unit(self, method: str, fold: int, behavior: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(objects, trials, reps)`` of one (method, fold, behavior)."""
+    def load_unit(self, method: str, fold: int, behavior: str, features: str = "unified"
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(objects, trials, x)`` of one (method, fold, behavior): ``x`` its unified representations
+        (``features`` "unified") or its fused vectors ("fused"; ``MosaicModel.fuse``)."""
+        if features not in UNIT_FEATURES:
+            raise ValueError(f"unknown unit features {features!r}; known: {', '.join(UNIT_FEATURES)}")
+        key = UNIT_FEATURES[features]
         p = self.unit(method, fold, behavior).with_suffix(".npz")
         if not p.exists():
             raise FileNotFoundError(f"no representations for {method} fold {fold} {behavior} in {self.root}; "
                                     "train them first (mosaic train)")
         try:
             with np.load(p, allow_pickle=False) as z:
-                objects, trials, reps = z["objects"], z["trials"], z["reps"]
+                held = set(z.files)
+                objects, trials = z["objects"], z["trials"]
+                reps = z[key] if key in held or "reps" not in held else None  # no reps at all: corrupt
         except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as e:  # truncated, empty, not npz
             raise ValueError(f"corrupt representation file {p}: {e}; delete it and run again to retrain") from e
+        if reps is None:
+            raise MissingFeaturesError(f"{p} holds no {features} vectors (trained by a mosaic before they were "
+                                       "saved); delete it and run again to retrain, or probe the representations "
+                                       "(--probe-features unified)")
         why = _unit_problem(objects, trials, reps)
         if why:
             raise ValueError(f"corrupt representation file {p}: {why}; delete it and run again to retrain")
@@ -184,6 +199,14 @@ class RunDir:
     def read_rows(self, name: str) -> list[dict]:
         p = self.results_dir / f"{name}.json"
         return read_json(p) if p.exists() else []
+
+
+#: what a unit file holds per row, by name: its array (the unified representation, and the head's input)
+UNIT_FEATURES = {"unified": "reps", "fused": "fused"}
+
+
+class MissingFeaturesError(ValueError):
+    """A unit file from an older mosaic lacks the vectors asked for (it has the representations)."""
 
 
 def _unit_problem(objects: np.ndarray, trials: np.ndarray, reps: np.ndarray) -> str | None:

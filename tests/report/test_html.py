@@ -65,6 +65,7 @@ def test_report_embeds_every_figure_and_the_papers_columns(run: Path) -> None:
     text = (run / "report.html").read_text()
     assert re.search(r"<td>L4</td><td>33</td>", text)  # the chance of a level with two distractors
     assert "each weighted by its reliability" in text and "to the power 4" in text  # how "all" was combined
+    assert "Probes read each trial&#x27;s fused vector" in text  # what the probes read (the default)
     assert re.search(r"\d+\.\d ± \d+\.\d", text)  # 95% intervals over the two folds
 
 
@@ -151,3 +152,16 @@ def test_tables_say_how_all_behaviors_were_combined() -> None:
     paper = [tap, {**row, "combine": "train-accuracy", "combine_power": None}]
     assert combine_note(paper).endswith("its probe's training accuracy (the paper's rule).")
     assert combine_note([tap]) is None and "All behaviors:" not in render_tables([tap], [])
+
+
+def test_tables_say_what_the_probes_read() -> None:
+    from mosaic.report.tables import category_notes, features_note, render_tables
+
+    row = {"method": "mosaic", "behavior": "tap", "probe": "mlp", "mean": 95.0, "std": 1.0, "folds": [95.0]}
+    fused, unified = {**row, "features": "fused"}, {**row, "features": "unified"}
+    assert features_note([fused]).startswith("Probes read each trial's fused vector, before the model's head")
+    assert features_note([unified]) == "Probes read each trial's unified representation (the paper's)."
+    assert features_note([row]) is None and features_note([fused, unified]) is None  # unsaid or mixed: no note
+    assert "Probes read each trial's unified representation" in render_tables([unified], [])
+    weighed = {**fused, "behavior": "all", "combine": "reliability", "combine_power": 4.0}
+    assert [n[:20] for n in category_notes([fused, weighed])] == ["Probes read each tri", "All behaviors: the i"]

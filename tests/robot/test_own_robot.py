@@ -212,9 +212,15 @@ def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, t
 
     row = {"task": "fetch", "commands": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
     card = _model_card(json.loads((bundle / "slide" / "config.json").read_text()), model.catalog,
-                       [{**row, "centred": True}, {**row, "commands": "L2", "centred": False}])
+                       [{**row, "centred": True}, {**row, "commands": "L2", "centred": False},
+                        {"task": "category", "behavior": "slide", "probe": "mlp", "mean": 80.0, "features": "fused"},
+                        {"task": "category", "behavior": "all", "probe": "linear", "mean": 85.0,
+                         "features": "unified"}])
     assert "fetch L1, interactive: target 90.0% (centred)" in card
     assert "fetch L2, interactive: target 90.0% (uncentred)" in card
+    # and what each category figure's probe read
+    assert "category, slide, mlp probe on the fused vectors: 80.0%" in card
+    assert "category, all, linear probe on the unified representations: 85.0%" in card
 
 
 def test_a_bundle_without_centring_fetches_uncentred_and_says_so(robot_run, tmp_path) -> None:

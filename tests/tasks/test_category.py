@@ -80,34 +80,84 @@ def test_probe_folds_uses_each_folds_rows() -> None:
     assert [p.train_accuracy for p in out] == [1.0, 1.0]
 
 
-def _write_unit(run, fold: int, objects: list[str], trials: list[int], reps: np.ndarray) -> None:
+def _write_unit(run, fold: int, objects: list[str], trials: list[int], reps: np.ndarray,
+                fused: np.ndarray | None = None) -> None:
     p = run.unit("mosaic", fold, "tap").with_suffix(".npz")
     p.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(p, objects=np.array(objects), trials=np.array(trials), reps=reps.astype(np.float32))
+    extra = {} if fused is None else {"fused": fused.astype(np.float32)}
+    np.savez(p, objects=np.array(objects), trials=np.array(trials), reps=reps.astype(np.float32), **extra)
+
+
+def _tap_run(tmp_path: Path, features: str, short_fold: int = 1) -> tuple:
+    """A run of tap on folds 0 and 1 whose unit files hold, in the vectors ``features`` names, each trial's
+    category exactly (one-hot), and noise in the others; fold ``short_fold`` holds half the rows, reversed."""
+    from mosaic.catalog import load_catalog
+    from mosaic.config import RunConfig
+    from mosaic.io import write_json
+    from mosaic.rundir import RunDir, write_run_config
+
+    catalog = load_catalog()
+    write_run_config(RunConfig(out=str(tmp_path), folds=[0, 1], behaviors=["tap"], probes=["linear"],
+                               probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50,
+                                                 features=features)))
+    run = RunDir(tmp_path)
+    write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
+    keys = [(o, t) for o in catalog.names for t in range(1, 6)]
+    rng = np.random.default_rng(0)
+    for fold in (0, 1):
+        ks = keys[::2][::-1] if fold == short_fold else keys  # half the rows, reversed
+        onehot = 5 * np.eye(len(catalog.categories))[[catalog.category_index(o) for o, _ in ks]]
+        noise = rng.normal(size=onehot.shape)
+        reps, fused = (onehot, noise) if features == "unified" else (noise, onehot)
+        _write_unit(run, fold, [o for o, _ in ks], [t for _, t in ks], reps, fused)
+    return run, catalog
 
 
 @pytest.mark.parametrize("short_fold", [0, 1])
 def test_category_aligns_each_folds_rows_by_object_and_trial(tmp_path: Path, short_fold: int) -> None:
     """Folds whose representation files hold other rows (half of them, another order) are each scored on their
-    own rows and labels: representations that encode the category exactly give 100% on every fold."""
-    from mosaic.catalog import load_catalog
-    from mosaic.config import RunConfig
-    from mosaic.io import write_json
-    from mosaic.rundir import RunDir, write_run_config
+    own rows and labels: vectors that encode the category exactly give 100% on every fold."""
     from mosaic.tasks.category import evaluate_category
 
-    catalog = load_catalog()
-    write_run_config(RunConfig(out=str(tmp_path), folds=[0, 1], behaviors=["tap"], probes=["linear"],
-                               probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50)))
-    run = RunDir(tmp_path)
-    write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
-    keys = [(o, t) for o in catalog.names for t in range(1, 6)]
-    for fold in (0, 1):
-        ks = keys[::2][::-1] if fold == short_fold else keys  # half the rows, reversed
-        onehot = np.eye(len(catalog.categories))[[catalog.category_index(o) for o, _ in ks]]
-        _write_unit(run, fold, [o for o, _ in ks], [t for _, t in ks], 5 * onehot)
+    _tap_run(tmp_path, "fused", short_fold)
     rows = evaluate_category(tmp_path)
     assert rows[0]["behavior"] == "tap" and rows[0]["folds"] == [100.0, 100.0]
+
+
+@pytest.mark.parametrize("features", ["fused", "unified"])
+def test_category_probes_read_the_vectors_the_probe_config_names(tmp_path: Path, features: str) -> None:
+    """The category sits in the vectors named by ``probe.features`` only (noise in the others): 100% shows which
+    were read; the rows record it, and the other choice, given on top, scores the noise."""
+    import dataclasses
+
+    from mosaic.rundir import load_run_config
+    from mosaic.tasks.category import evaluate_category
+
+    _tap_run(tmp_path, features)
+    rows = evaluate_category(tmp_path)
+    assert rows[0]["folds"] == [100.0, 100.0] and rows[0]["features"] == features
+    other = "unified" if features == "fused" else "fused"
+    probe = dataclasses.replace(load_run_config(tmp_path).probe, features=other)
+    rows = evaluate_category(tmp_path, probe_config=probe)
+    assert rows[0]["features"] == other and rows[0]["mean"] < 50
+
+
+def test_units_saved_before_fused_vectors_are_a_clear_error_unless_unified_is_probed(tmp_path: Path) -> None:
+    import dataclasses
+
+    from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config
+    from mosaic.tasks.category import evaluate_category
+
+    run, catalog = _tap_run(tmp_path, "unified")
+    for fold in (0, 1):  # as an older mosaic saved them: representations only
+        objects, trials, reps = run.load_unit("mosaic", fold, "tap")
+        _write_unit(run, fold, objects.tolist(), trials.tolist(), reps)
+    with pytest.raises(MissingFeaturesError, match=r"tap\.npz holds no fused vectors.*--probe-features unified"):
+        evaluate_category(tmp_path, probe_config=dataclasses.replace(load_run_config(tmp_path).probe,
+                                                                     features="fused"))
+    assert evaluate_category(tmp_path)[0]["folds"] == [100.0, 100.0]  # the run's own: unified
+    with pytest.raises(ValueError, match="unknown unit features 'tokens'"):
+        RunDir(tmp_path).load_unit("mosaic", 0, "tap", "tokens")
 
 
 def test_a_behaviors_weight_replaces_its_training_accuracy() -> None:

@@ -89,6 +89,11 @@ def test_one_result_per_fold_with_aligned_normalised_reps(two_folds: list, data:
         fit = data.rows_of(_fold(r.fold).train)
         x = standardize_modalities(data.modalities, fit)
         np.testing.assert_allclose(r.reps, embed(r.model, x), rtol=1e-5, atol=1e-6)
+        # its fused vectors are what the head maps to those representations
+        assert r.fused.shape == (len(data), len(data.modalities) * CONFIG.model.dim)
+        with torch.no_grad():
+            head = torch.nn.functional.normalize(r.model.head(torch.from_numpy(r.fused)), dim=-1).numpy()
+        np.testing.assert_allclose(head, r.reps, rtol=1e-5, atol=1e-6)
         row = 37
         one = embed(r.model, {m: a[row:row + 1] for m, a in x.items()})
         np.testing.assert_allclose(r.reps[row], one[0], rtol=1e-4, atol=1e-5)

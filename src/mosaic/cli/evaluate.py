@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mosaic.cli import emit
-from mosaic.cli.options import add_combine_arg, add_compute_args, add_fetch_args
+from mosaic.cli.options import add_compute_args, add_fetch_args, add_probe_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -32,12 +32,14 @@ def _category(args) -> int:
 
 
 def _probe(args):
-    """The run's own probe settings with ``--combine`` on top (None: use the run's as they are)."""
+    """The run's own probe settings with ``--combine`` and ``--probe-features`` on top (None: use the run's as
+    they are)."""
     import dataclasses
 
     from mosaic.rundir import load_run_config
 
-    return dataclasses.replace(load_run_config(args.run).probe, combine=args.combine) if args.combine else None
+    given = {k: v for k, v in (("combine", args.combine), ("features", args.probe_features)) if v is not None}
+    return dataclasses.replace(load_run_config(args.run).probe, **given) if given else None
 
 
 def _compute(args):
@@ -80,7 +82,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c = ev.add_parser("category", help="category recognition with probes on the frozen representations")
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
-    add_combine_arg(c)
+    add_probe_args(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c)
     c.set_defaults(func=_category)

@@ -15,6 +15,7 @@ from mosaic.catalog import parse_behaviors, parse_folds
 from mosaic.config import (
     COMBINE_RULES,
     ENGINES,
+    PROBE_FEATURES,
     ProbeConfig,
     RunConfig,
     TrainConfig,
@@ -57,6 +58,7 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "holdout": (["train.holdout_per_category"], int),
     "validation": (["validation"], int),
     "combine": (["probe.combine"], str),
+    "probe_features": (["probe.features"], str),
     "threads": (["train.threads"], int),
     "commands_per_fold": (["commands_per_fold"], int),
     "command_seeds": (["command_seeds"], int),
@@ -126,7 +128,7 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
                         "evaluated on them, never on its test objects (to choose settings; no baseline, no paper "
                         "columns)")
     p.add_argument("--threads", type=int, help="torch threads for training (default 0: torch's default, every core)")
-    add_combine_arg(p)
+    add_probe_args(p)
     p.add_argument("--paper", action="store_true",
                    help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "
                         "fetch without centring)")
@@ -135,7 +137,11 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
     add_compute_args(p)
 
 
-def add_combine_arg(p: argparse.ArgumentParser) -> None:
+def add_probe_args(p: argparse.ArgumentParser) -> None:
+    """How category recognition probes: ``--probe-features`` and ``--combine`` (config ``probe.*``)."""
+    p.add_argument("--probe-features", choices=PROBE_FEATURES,
+                   help="what the category probes read: fused (default: the fused vector before the head that "
+                        "projects it into the text space) or unified (--paper: the unified representation)")
     p.add_argument("--combine", choices=COMBINE_RULES,
                    help="how category recognition's 'all' weighs the behaviors: reliability (default: estimated "
                         "from each behavior's inputs on the training objects) or train-accuracy (--paper: the "

@@ -38,7 +38,9 @@ class MosaicModel(nn.Module):
             raise ValueError(f"missing modalities {missing}; the model takes {self.modalities}")
         return torch.stack([self.encoders[m](inputs[m]) for m in self.modalities], dim=1)
 
-    def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    def fuse(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``(B, fusion.out_dim)``: the fused multi-sensory vector before the head projects it into the text
+        space (what category probes read by default: ``ProbeConfig.features``)."""
         sigma = self.config.input_noise
         if self.training and sigma > 0:  # inputs are standardised by the trainer: sigma is in units of their std
             inputs = {m: x + sigma * torch.randn_like(x) for m, x in inputs.items()}
@@ -46,7 +48,10 @@ class MosaicModel(nn.Module):
         p = self.config.modality_dropout
         if self.training and p > 0 and tokens.shape[1] > 1:
             tokens = tokens * _kept_modalities(tokens, p)
-        return self.head(self.fusion(tokens))
+        return self.fusion(tokens)
+
+    def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return self.head(self.fuse(inputs))
 
 
 def _kept_modalities(tokens: torch.Tensor, p: float) -> torch.Tensor:

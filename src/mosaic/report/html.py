@@ -23,7 +23,7 @@ from mosaic.catalog import INTERACTIVE_BEHAVIORS, behavior_display, load_catalog
 from mosaic.io import atomic_path, read_json, write_text
 from mosaic.report.latent import latent_map, nearest_centroid_accuracy, plot_latent, save_figure
 from mosaic.report.plots import chance, fig_category, fig_fetch, pyplot, samples
-from mosaic.report.tables import TABLE_I_ORDER, combine_note
+from mosaic.report.tables import TABLE_I_ORDER, category_notes
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.fetch import interval95
 
@@ -337,7 +337,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         baseline_rows = read_json(base_p) if base_p.exists() else []
     else:
         baseline_rows = baseline()
-    note = combine_note(category)  # how "All behaviors" was weighed, under Table I
+    notes = category_notes(category)  # what the probes read, how "All behaviors" was weighed: under Table I
     need = [f"{m}: category reaches 95% of its all-behaviors accuracy with "
             f"{behaviors_needed([r for r in selection if r['task'] == 'category' and r['method'] == m])} behaviors"
             for m in methods if any(r["method"] == m for r in selection)]
@@ -352,7 +352,7 @@ def build_report(run_path: str | Path, out: str | Path | None = None, latent_beh
         "representation replaced by its object's mean training target.</p>",
         "<h2>Table I: category recognition (%)</h2>",
         table_one_html(category, baseline_rows, paper) if category else "",
-        f"<p>{html.escape(note)}</p>" if note else "",
+        "".join(f"<p>{html.escape(n)}</p>" for n in notes),
         figs.html("category"),
         "<h2>Table II: fetch object, target selected (%)</h2>", table_two_html(fetch, paper) if fetch else "",
         ("<h3>Table II with the commands paraphrased</h3>" + table_two_html(fetch, False, "paraphrase"))

@@ -29,6 +29,22 @@ def combine_note(category: list[dict]) -> str | None:
     return start + "its probe's training accuracy (the paper's rule)."
 
 
+def features_note(category: list[dict]) -> str | None:
+    """What the category probes read, as the rows record it (None where they do not say, or disagree)."""
+    kinds = {r["features"] for r in category if "features" in r}
+    if len(kinds) != 1:
+        return None
+    if kinds.pop() == "fused":
+        return ("Probes read each trial's fused vector, before the model's head projects it into the text space "
+                "(--probe-features unified: the unified representation, as the paper).")
+    return "Probes read each trial's unified representation (the paper's)."
+
+
+def category_notes(category: list[dict]) -> list[str]:
+    """The notes under Table I: what the probes read and how "All behaviors" combined the behaviors."""
+    return [n for n in (features_note(category), combine_note(category)) if n]
+
+
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -138,9 +154,9 @@ def scoring_note(fetch: list[dict]) -> str | None:
 def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None,
                   paper: bool = True) -> str:
     """Both tables; ``paper=False`` for data whose numbers are not comparable with the paper's (not CY101)."""
-    note = combine_note(category)
     parts = ["## Table I: category recognition accuracy (%), mean ± std over 5 object folds (MLP probe)", "",
-             table_one(category, baseline, paper=paper), "", *([note, ""] if note else [])]
+             table_one(category, baseline, paper=paper), ""]
+    parts += [x for n in category_notes(category) for x in (n, "")]
     if len({r["probe"] for r in category}) > 1:
         parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
     parts += ["## Table II: fetch object, target selection (%), mean ± 95% interval over folds x command seeds", "",

@@ -1,4 +1,5 @@
-"""Category recognition with a probe on frozen unified representations, per behavior and combined."""
+"""Category recognition with a probe on the frozen models' features of each trial (``ProbeConfig.features``: the
+fused vector before the head, or the unified representation), per behavior and combined."""
 
 from __future__ import annotations
 
@@ -68,18 +69,20 @@ def probe_folds(
     return out
 
 
-def _method_arrays(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog) -> tuple:
+def _method_arrays(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog,
+                   features: str = "unified") -> tuple:
     """The inputs of ``probe_folds`` for every (behavior, fold) of a method, behaviors in turn, read once for all
-    its probe kinds: one call trains all their probes at once. Representations, labels, keys, train and test
-    rows per fold, and each probe's seed (its fold).
+    its probe kinds: one call trains all their probes at once. Each trial's ``features`` (see
+    ``ProbeConfig.features``), labels, keys, train and test rows per fold, and each probe's seed (its fold).
 
     Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
-    parts = [_behavior_arrays(run, method, folds, b, catalog) for b in behaviors]
+    parts = [_behavior_arrays(run, method, folds, b, catalog, features) for b in behaviors]
     return (*([x for p in parts for x in p[i]] for i in range(5)), list(folds) * len(behaviors))
 
 
-def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog) -> tuple:
-    loaded = [run.load_unit(method, k, behavior) for k in folds]
+def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog,
+                     features: str = "unified") -> tuple:
+    loaded = [run.load_unit(method, k, behavior, features) for k in folds]
     keys = [list(zip(o.tolist(), t.tolist(), strict=True)) for o, t, _ in loaded]
     index = {c: i for i, c in enumerate(catalog.categories)}
     labels = [np.array([index[catalog.category_of(o)] for o in x[0]], dtype=int) for x in loaded]
@@ -143,17 +146,27 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if folds and behaviors:
             tasks += [(method, kind, folds, behaviors) for kind in probes]
-    arrays = {m: _method_arrays(run, m, folds, behaviors, catalog) for m, _, folds, behaviors in tasks}
-    # the MLP probes submitted first: the long tasks start before the short ones fill in beside them
-    submitted = sorted(range(len(tasks)), key=lambda t: tasks[t][1] != "mlp")
-    calls = []
-    for m, kind, _, _ in (tasks[t] for t in submitted):
+    arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features) for m, _, folds, behaviors in tasks}
+    # one call per (task, vector width): members of one width are stacked in one batched probe (fused vectors
+    # are as wide as their behavior's modalities), costliest first so the short calls fill in beside the long ones
+    calls, parts = [], []
+    for t, (m, kind, _, _) in enumerate(tasks):
         reps, labels, keys, train, test, seeds = arrays[m]
-        calls.append((reps, labels, keys, train, test, len(catalog.categories), dataclasses.replace(base, kind=kind),
-                      compute.device, seeds))
+        probe = dataclasses.replace(base, kind=kind)
+        for dim in dict.fromkeys(r.shape[1] for r in reps):
+            idx = [i for i, r in enumerate(reps) if r.shape[1] == dim]
+            parts.append((t, idx, len(idx) * dim * (probe.hidden if kind == "mlp" else len(catalog.categories))))
+            calls.append(([reps[i] for i in idx], [labels[i] for i in idx], [keys[i] for i in idx],
+                          [train[i] for i in idx], [test[i] for i in idx], len(catalog.categories), probe,
+                          compute.device, [seeds[i] for i in idx]))
+    order = sorted(range(len(calls)), key=lambda c: -parts[c][2])
     # bit-identical in any process and at any torch thread count (checked), so they run side by side
     weights = _combine_weights(run, cfg, catalog, tasks, base)  # first: a missing input fails before the probes
-    done = {submitted[j]: out for j, out in engine.map(probe_folds, calls, gpu=wants_gpu(compute), parallel=True)}
+    done: dict[int, list] = {t: [None] * len(arrays[m][0]) for t, (m, *_) in enumerate(tasks)}
+    for j, out in engine.map(probe_folds, [calls[c] for c in order], gpu=wants_gpu(compute), parallel=True):
+        t, idx, _ = parts[order[j]]
+        for i, p in zip(idx, out, strict=True):
+            done[t][i] = p
     rows, per_fold = [], []
     for t, (method, kind, folds, behaviors) in enumerate(tasks):
         out, n = done[t], len(folds)
@@ -162,11 +175,12 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
             for k, p in zip(folds, ps, strict=True):
                 p.weight = weights.get((b, k))
         for b in behaviors:
-            rows.append(summary_row(method, b, kind, [p.accuracy for p in preds[b]]))
+            rows.append({**summary_row(method, b, kind, [p.accuracy for p in preds[b]]), "features": base.features})
         inter = [b for b in behaviors if b in catalog.interactive_behaviors]
         if inter:
             combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
             rows.append({**summary_row(method, "all", kind, [c.accuracy for c in combined]),
+                         "features": base.features,
                          # the rule that weighed them (with fewer than two behaviors, their training accuracies)
                          "combine": "reliability" if weights else "train-accuracy",
                          "combine_power": base.reliability_power if weights else None})

@@ -58,6 +58,7 @@ class TrainResult:
     fold: int
     model: MosaicModel
     reps: np.ndarray  # (n_rows, text_dim), L2-normalised, rows as in the BehaviorData
+    fused: np.ndarray | None = None  # (n_rows, fusion.out_dim): the head's input, what category probes read
     history: list[dict] = field(default_factory=list)
     best_epoch: int | None = None
     holdout: list[str] = field(default_factory=list)
@@ -65,17 +66,26 @@ class TrainResult:
     behavior: str = ""
 
 
-@torch.no_grad()
 def embed(model: MosaicModel, mods: dict[str, np.ndarray], batch: int = 1024) -> np.ndarray:
     """Unified representations (L2-normalised) of every row, in eval mode, on the model's device."""
+    return embed_features(model, mods, batch)[0]
+
+
+@torch.no_grad()
+def embed_features(model: MosaicModel, mods: dict[str, np.ndarray], batch: int = 1024
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Every row's unified representation (L2-normalised, in the text space) and its fused vector (the head's
+    input, ``MosaicModel.fuse``), from one forward in eval mode on the model's device."""
     model.eval()
     device = next(model.parameters()).device
     n = next(iter(mods.values())).shape[0]
-    out = []
+    reps, fused = [], []
     for i in range(0, n, batch):
         x = {m: torch.from_numpy(np.ascontiguousarray(a[i:i + batch])).to(device) for m, a in mods.items()}
-        out.append(F.normalize(model(x), dim=-1))
-    return to_host(torch.cat(out))
+        z = model.fuse(x)
+        reps.append(F.normalize(model.head(z), dim=-1))
+        fused.append(z)
+    return to_host(torch.cat(reps)), to_host(torch.cat(fused))
 
 
 def _host_model(model: MosaicModel) -> MosaicModel:
@@ -362,10 +372,11 @@ def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str,
     for e, (mb, model) in enumerate(zip(members, models, strict=True)):
         model.load_state_dict(stopping.best_state[e] or {k: v[e].detach() for k, v in state.items()})
         at = history[e][(stopping.best_epoch[e] or len(history[e])) - 1]
-        reps = embed(model, prep.per_member[e])
+        reps, fused = embed_features(model, prep.per_member[e])
         results.append(TrainResult(
-            fold=mb.fold.index, model=_host_model(model), reps=reps, history=history[e], behavior=mb.data.behavior,
-            best_epoch=stopping.best_epoch[e], holdout=prep.splits[e][1], temperature=at["temperature"],
+            fold=mb.fold.index, model=_host_model(model), reps=reps, fused=fused, history=history[e],
+            behavior=mb.data.behavior, best_epoch=stopping.best_epoch[e], holdout=prep.splits[e][1],
+            temperature=at["temperature"],
         ))
     return results
 
