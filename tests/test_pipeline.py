@@ -517,7 +517,7 @@ def test_not_a_run_directory(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
 def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunConfig, tmp_path: Path) -> None:
     """The run records the transforms it applied; an exported look model embeds the *raw* feature rows (its
     colour histogram through Hellinger first) to the run's own representations."""
-    from mosaic.artifacts import UnitModel, export_model
+    from mosaic.artifacts import UnitModel, export_model, load_model
     from mosaic.data.layouts.features import load_behavior
 
     assert load_run_config(run.root).dataset.transforms == {"color": "hellinger"}
@@ -529,6 +529,13 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
     raw = load_behavior("look", cfg.dataset.root)
     _, _, reps = run.load_unit("mosaic", 0, "look")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities), reps, atol=1e-5)
+    # and their fused vectors, for a classifier of one's own, to the run's own (what its probes read)
+    _, _, fused = run.load_unit("mosaic", 0, "look", "fused")
+    np.testing.assert_allclose(unit.embed_inputs(raw.modalities, "fused"), fused, atol=1e-5)
+    model = load_model(out)
+    np.testing.assert_allclose(model.embed({"look": raw.modalities}, features="fused")["look"], fused, atol=1e-5)
+    with pytest.raises(ValueError, match="unknown features 'tokens'; known: fused, unified"):
+        model.embed(tmp_path / "no_such_folder", features="tokens")  # refused before any recording is read
 
 
 def test_units_are_split_to_at_most_the_cap_largest_first() -> None:

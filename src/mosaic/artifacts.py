@@ -34,7 +34,8 @@ class ModelFormatError(ValueError):
 
 @dataclass
 class Embedded:
-    """Representations of trials: one row per (object, trial)."""
+    """Representations of trials (or their fused vectors: ``Model.embed(..., features="fused")``): one row per
+    (object, trial)."""
 
     objects: np.ndarray
     trials: np.ndarray
@@ -72,11 +73,15 @@ class UnitModel:
                                    f"{str(e).splitlines()[0]}") from e
         self.model.eval()
 
-    def embed_inputs(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
+    def embed_inputs(self, inputs: dict[str, np.ndarray], features: str = "unified") -> np.ndarray:
         """``(n, text_dim)`` L2-normalised representations of model inputs ``{modality: (n, *input_shape)}``
-        (feature vectors, preprocessed time series), standardised with the training statistics."""
+        (feature vectors, preprocessed time series), standardised with the training statistics; ``features``
+        "fused": their fused vectors instead (``(n, fusion.out_dim)``, the head's input: what the run's category
+        probes read by default)."""
         from mosaic.data.transforms import apply_input_transforms, apply_standardization
-        from mosaic.training.trainer import embed
+        from mosaic.training.trainer import embed_features
+
+        _check_features(features)
 
         missing = [m for m in self.modalities if m not in inputs]
         if missing:
@@ -88,7 +93,15 @@ class UnitModel:
                 raise ValueError(f"{self.behavior}: {m} of shape {a.shape[1:]} per trial, the model takes "
                                  f"{self.input_shapes[m]}")
         x, _ = apply_input_transforms(x, self.transforms)
-        return embed(self.model, apply_standardization(x, self.stats))
+        reps, fused = embed_features(self.model, apply_standardization(x, self.stats))
+        return fused if features == "fused" else reps
+
+
+def _check_features(features: str) -> None:
+    from mosaic.config import PROBE_FEATURES
+
+    if features not in PROBE_FEATURES:
+        raise ValueError(f"unknown features {features!r}; known: {', '.join(PROBE_FEATURES)}")
 
 
 def _read_weights(path: Path, remedy: str = "export the model again") -> dict:
@@ -142,17 +155,20 @@ class Model:
     def behaviors(self) -> list[str]:
         return list(self.units)
 
-    def embed(self, trials: str | Path | dict, cache_dir: str | Path | None = None) -> dict:
-        """Representations of trials, per behavior.
+    def embed(self, trials: str | Path | dict, cache_dir: str | Path | None = None,
+              features: str = "unified") -> dict:
+        """Representations of trials, per behavior (``features`` "fused": their fused vectors, for a classifier of
+        your own; fetch takes the unified representations).
 
         ``trials``: a folder of recordings in the native layout (raw frames, audio, time series: the saved
         preprocessing, frozen encoders and statistics are applied) -> ``{behavior: Embedded}``; or model inputs
         ``{behavior: {modality: array}}`` -> ``{behavior: (n, dim) array}``."""
+        _check_features(features)  # before any recording is read
         if isinstance(trials, dict):
-            return {b: self.units[b].embed_inputs(x) for b, x in trials.items()}
-        return self._embed_recordings(Path(trials), cache_dir)
+            return {b: self.units[b].embed_inputs(x, features) for b, x in trials.items()}
+        return self._embed_recordings(Path(trials), cache_dir, features)
 
-    def _embed_recordings(self, root: Path, cache_dir) -> dict[str, Embedded]:
+    def _embed_recordings(self, root: Path, cache_dir, features: str) -> dict[str, Embedded]:
         from mosaic.data.layouts.native import NativeDataset
         from mosaic.data.raw.extract import ExtractOptions, extract_behavior
         from mosaic.data.raw.preprocess import BehaviorTiming
@@ -175,7 +191,7 @@ class Model:
                 encoders[m] = enc
             data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
                                     BehaviorTiming(**unit.config["timing"]))
-            out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities))
+            out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities, features))
         return out
 
     def text_encoder(self, cache_dir: str | Path | None = None):
