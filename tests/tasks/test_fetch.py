@@ -106,6 +106,22 @@ def test_evaluate_fold_distractor_positions() -> None:
     assert (out.target, out.distractors) == (0.0, [0.5, 0.5])
 
 
+def test_evaluate_fold_is_pick_over_score_commands() -> None:
+    """The rates counted for all commands at once are those of ``pick`` on each command's totals (several trials
+    an object, so the draws matter; 1 to 3 distractors a command; coarse values, so ties occur)."""
+    rng = np.random.default_rng(3)
+    names = [f"o{i}" for i in range(8)]
+    behaviors = {b: ObjectReps(np.repeat(names, 3), rng.integers(-1, 2, (24, 4)).astype(float)) for b in ("x", "y")}
+    cmds = [Command(t, "q", [d for d in rng.permutation(names).tolist() if d != t][:k])
+            for t, k in zip(rng.choice(names, 200).tolist(), rng.integers(1, 4, 200).tolist(), strict=True)]
+    q = rng.integers(-1, 2, (200, 4)).astype(float)
+    out = evaluate_fold(cmds, q, behaviors, seed=5)
+    won = [pick(t) for t in score_commands(q, cmds, behaviors, np.random.default_rng(5))]
+    assert any(w is None for w in won) and any(w == 3 for w in won)  # ties, and a third distractor picked
+    assert out.target == won.count(0) / 200
+    assert out.distractors == [won.count(d) / 200 for d in (1, 2, 3)]
+
+
 def test_evaluate_fold_empty() -> None:
     out = evaluate_fold([], np.zeros((0, 3)), _behaviors())
     assert (out.target, out.distractors, out.n) == (0.0, [], 0)

@@ -104,20 +104,29 @@ def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict
     order (default: all of them)."""
     if not commands:
         return []
+    totals, lengths = _score_matrix(queries, commands, behaviors, rng, chosen)
+    return [totals[c, :n] for c, n in enumerate(lengths)]
+
+
+def _score_matrix(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
+                  rng: np.random.Generator, chosen: list[list[str]] | None) -> tuple[np.ndarray, list[int]]:
+    """``score_commands``' totals as one ``(commands, most candidates)`` matrix, -inf past each command's own
+    candidates, and how many each has."""
     chosen = chosen if chosen is not None else [list(behaviors)] * len(commands)
     n_beh = {len(c) for c in chosen}
     if len(chosen) != len(commands) or len(n_beh) != 1:
         raise ValueError("chosen must give every command the same number of behaviors")
-    n_cmd, n_b, n_cand = len(commands), n_beh.pop(), max(len(c.candidates) for c in commands)
+    candidates = [c.candidates for c in commands]
+    n_cmd, n_b, n_cand = len(commands), n_beh.pop(), max(len(c) for c in candidates)
     q = np.asarray(queries, np.float64)
     q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
     position = {b: i for i, b in enumerate(dict.fromkeys(b for c in chosen for b in c))}
     dense = [behaviors[b].dense() for b in position]
     which = np.array([[position[b] for b in c] for c in chosen], dtype=np.int64).reshape(n_cmd, n_b)
     idx = np.full((n_cmd, n_b, n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
-    for c, cmd in enumerate(commands):
+    for c, names in enumerate(candidates):
         for j, w in enumerate(which[c]):
-            idx[c, j, :len(cmd.candidates)] = [dense[w][0].get(o, -1) for o in cmd.candidates]
+            idx[c, j, :len(names)] = [dense[w][0].get(o, -1) for o in names]
     # trials per (command, behavior, candidate), looked up in every behavior's counts laid end to end
     offsets = np.cumsum([0] + [len(n) for _, _, n in dense])[:-1]
     all_counts = np.concatenate([n for _, _, n in dense])
@@ -131,7 +140,10 @@ def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict
         cs, js = np.nonzero(which == w)  # the (command, position) pairs scored with this behavior
         picked = padded[np.maximum(idx[cs, js], 0), draws[cs, js]]  # (pairs, n_cand, dim)
         sims[cs, :, js] = np.where(has[cs, js], np.einsum("pnd,pd->pn", picked.astype(np.float64), q[cs]), 0.0)
-    return [sims[c, :len(cmd.candidates)].sum(1) for c, cmd in enumerate(commands)]
+    lengths = [len(names) for names in candidates]
+    totals = sims.sum(2)  # each candidate's total over its behaviors, in their order (as summed one by one)
+    totals[np.arange(n_cand)[None, :] >= np.array(lengths)[:, None]] = -np.inf
+    return totals, lengths
 
 
 def pick(totals: np.ndarray) -> int | None:
@@ -154,25 +166,25 @@ def evaluate_fold(
     """Selection rates of target and each distractor over one fold's commands."""
     rng = np.random.default_rng(seed)
     n_d = max((len(c.distractors) for c in commands), default=0)
-    hits, picked = 0, np.zeros(n_d)
-    for totals in score_commands(query_embeddings, commands, behaviors, rng):
-        w = pick(totals)
-        if w == 0:
-            hits += 1
-        elif w is not None:
-            picked[w - 1] += 1
     n = max(len(commands), 1)
-    return FetchOutcome(target=hits / n, distractors=(picked / n).tolist(), n=len(commands))
+    if not commands:
+        return FetchOutcome(target=0.0, distractors=[0.0] * n_d, n=0)
+    totals, _ = _score_matrix(query_embeddings, commands, behaviors, rng, None)
+    # pick() for every command at once: the highest total wins, a tie for the top picks none
+    top = totals == totals.max(1, keepdims=True)
+    won = np.where(top.sum(1) == 1, top.argmax(1), -1)
+    picked = np.array([(won == d + 1).sum() for d in range(n_d)], dtype=float)
+    return FetchOutcome(target=float((won == 0).sum()) / n, distractors=(picked / n).tolist(), n=len(commands))
 
 
 def interval95(values: list[float]) -> float | None:
     """Half-width of the 95% t-interval of the mean over ``values`` (None for fewer than two)."""
-    from scipy.stats import t
+    from scipy.special import stdtrit  # t.ppf's own function, without importing scipy.stats (about 0.6 s more)
 
     v = np.asarray(values, float)
     if len(v) < 2:
         return None
-    return float(t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+    return float(stdtrit(len(v) - 1, 0.975) * v.std(ddof=1) / np.sqrt(len(v)))
 
 
 def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOutcome],
