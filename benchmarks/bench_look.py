@@ -51,6 +51,14 @@ centred (the fold's mean training representation removed, renormalised) or stand
 training rows), each with the default probe settings, lr 1e-2, or 200 epochs.
 
     python benchmarks/bench_look.py --probe-inputs
+
+``--tokens`` asks whether the baseline's rule (one classifier per context, combined by each context's reliability)
+helps inside a model: on validation folds over ``--seeds``, both fusions, one look model per fold, the MLP probe
+on its fused vector (the default probe input), on each modality's token of it alone, and the tokens' probes
+combined, their probabilities summed with equal weights or weighted by the reliability of the modality's raw
+inputs to the power 4 (``mosaic.tasks.reliability``, the fold's fitted objects only).
+
+    python benchmarks/bench_look.py --tokens
 """
 
 from __future__ import annotations
@@ -377,6 +385,43 @@ def probe_inputs(data: str, seeds: list[int]) -> dict:
     return out
 
 
+def tokens(data: str, seeds: list[int]) -> dict:
+    """Per fusion and probe input: look accuracy (%, MLP probe, mean over validation folds) per seed."""
+    from mosaic.config import with_overrides
+    from mosaic.tasks.reliability import input_reliability, reliability_weight
+    from mosaic.training.trainer import Member, train_members
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
+    mods, n_classes = list(look.modalities), len(catalog.categories)
+    out: dict = {}
+    for seed in seeds:
+        folds, train, test = _validation_rows(catalog, look, seed)
+        probe = dataclasses.replace(base.probe, seed=seed)
+        for fusion in base.fusions:
+            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
+            fused = [r.fused for r in train_members([Member(look, bank, f) for f in folds], catalog.names, tc,
+                                                    catalog)]
+            width = fused[0].shape[1] // len(mods)  # the fused vector holds one block per modality token
+            fits = functools.partial(probe_folds, labels=y, keys=keys, train_rows=train, test_rows=test,
+                                     n_classes=n_classes, config=probe, member_seeds=[f.index for f in folds])
+            out.setdefault(f"{fusion}, fused vector", []).append(np.mean([p.accuracy for p in fits(fused)]) * 100)
+            per = {m: fits([x[:, j * width:(j + 1) * width] for x in fused]) for j, m in enumerate(mods)}
+            for m, ps in per.items():
+                out.setdefault(f"{fusion}, {m} token alone", []).append(np.mean([p.accuracy for p in ps]) * 100)
+            for power in (0.0, probe.reliability_power):
+                accs = []
+                for i, f in enumerate(folds):
+                    rows = train[i]
+                    w = {m: reliability_weight(input_reliability(look.modalities[m][rows], y[rows], look.objects[rows],
+                                                                 n_classes, seed=probe.seed * 1000 + f.index), power)
+                         for m in mods}
+                    total = sum(w[m] * per[m][i].proba for m in mods)
+                    accs.append(float((total.argmax(1) == per[mods[0]][i].labels).mean()))
+                out.setdefault(f"{fusion}, tokens combined (power {power:g})", []).append(np.mean(accs) * 100)
+        print(f"seed {seed} done", flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
@@ -388,10 +433,13 @@ def main() -> None:
     ap.add_argument("--ensemble", action="store_true", help="look models of several training seeds combined")
     ap.add_argument("--probe-inputs", action="store_true", help="the probe on centred or standardised "
                     "representations, and with other settings")
+    ap.add_argument("--tokens", action="store_true", help="each modality token probed alone, and combined")
     args = ap.parse_args()
-    if args.cross_fit or args.ensemble or args.probe_inputs:
+    if args.cross_fit or args.ensemble or args.probe_inputs or args.tokens:
         seeds = [int(s) for s in args.seeds.split(",")]
-        table = (cross_fit if args.cross_fit else ensemble if args.ensemble else probe_inputs)(args.data, seeds)
+        run = cross_fit if args.cross_fit else ensemble if args.ensemble else probe_inputs if args.probe_inputs \
+            else tokens
+        table = run(args.data, seeds)
         print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
               + "---|" * (len(seeds) + 1))
         for name, v in table.items():
