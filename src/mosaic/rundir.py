@@ -185,6 +185,19 @@ class RunDir:
             raise ValueError(f"corrupt representation file {p}: {why}; delete it and run again to retrain")
         return objects, trials, reps
 
+    def units_without(self, features: str) -> list[Path]:
+        """The run's unit files that hold no ``features`` vectors (saved by an older mosaic), in path order."""
+        key = UNIT_FEATURES[features]
+        out = []
+        for p in sorted(self.root.glob("methods/*/fold*/*.npz")):
+            try:
+                with np.load(p, allow_pickle=False) as z:
+                    if key not in z.files:
+                        out.append(p)
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile):
+                continue  # a damaged file is reported as such when it is read
+        return out
+
     def trained_units(self, method: str) -> dict[int, list[str]]:
         out: dict[int, list[str]] = {}
         for p in sorted(self.method_dir(method).glob("fold*/*.npz")):

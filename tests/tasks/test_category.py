@@ -153,6 +153,12 @@ def test_units_saved_before_fused_vectors_are_a_clear_error_unless_unified_is_pr
         objects, trials, reps = run.load_unit("mosaic", fold, "tap")
         _write_unit(run, fold, objects.tolist(), trials.tolist(), reps)
     with pytest.raises(MissingFeaturesError, match=r"tap\.npz holds no fused vectors.*--probe-features unified"):
+        run.load_unit("mosaic", 0, "tap", "fused")
+    assert [p.parent.name for p in run.units_without("fused")] == ["fold0", "fold1"]
+    assert not run.units_without("unified")
+    # evaluating says how many of the run's files are old, and names the first
+    with pytest.raises(MissingFeaturesError, match=r"2 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\); "
+                                                   r"retrain them .*--probe-features unified"):
         evaluate_category(tmp_path, probe_config=dataclasses.replace(load_run_config(tmp_path).probe,
                                                                      features="fused"))
     assert evaluate_category(tmp_path)[0]["folds"] == [100.0, 100.0]  # the run's own: unified

@@ -13,7 +13,7 @@ from mosaic.catalog import get_fold
 from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
-from mosaic.rundir import RunDir, load_run_config, method_slug
+from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 from mosaic.tasks.reliability import input_reliability, reliability_weight
 
@@ -146,7 +146,15 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if folds and behaviors:
             tasks += [(method, kind, folds, behaviors) for kind in probes]
-    arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features) for m, _, folds, behaviors in tasks}
+    try:
+        arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features)
+                  for m, _, folds, behaviors in tasks}
+    except MissingFeaturesError as e:  # a run of an older mosaic: say how many, not one file at a time
+        old = run.units_without(base.features)
+        raise MissingFeaturesError(
+            f"{run.root}: {len(old)} unit file(s) hold no {base.features} vectors (trained by a mosaic before they "
+            f"were saved; first {old[0] if old else e}); retrain them (delete them and run mosaic train again, or "
+            "train into another --out), or probe the unified representations (--probe-features unified)") from e
     # one call per (task, vector width): members of one width are stacked in one batched probe (fused vectors
     # are as wide as their behavior's modalities), costliest first so the short calls fill in beside the long ones
     calls, parts = [], []
