@@ -164,17 +164,15 @@ def evaluate_fold(
     commands: list[Command], query_embeddings: np.ndarray, behaviors: dict[str, ObjectReps], seed: int = 0
 ) -> FetchOutcome:
     """Selection rates of target and each distractor over one fold's commands."""
-    rng = np.random.default_rng(seed)
-    n_d = max((len(c.distractors) for c in commands), default=0)
-    n = max(len(commands), 1)
     if not commands:
-        return FetchOutcome(target=0.0, distractors=[0.0] * n_d, n=0)
-    totals, _ = _score_matrix(query_embeddings, commands, behaviors, rng, None)
+        return FetchOutcome(target=0.0, distractors=[], n=0)
+    n, n_d = len(commands), max(len(c.distractors) for c in commands)
+    totals, _ = _score_matrix(query_embeddings, commands, behaviors, np.random.default_rng(seed), None)
     # pick() for every command at once: the highest total wins, a tie for the top picks none
     top = totals == totals.max(1, keepdims=True)
     won = np.where(top.sum(1) == 1, top.argmax(1), -1)
     picked = np.array([(won == d + 1).sum() for d in range(n_d)], dtype=float)
-    return FetchOutcome(target=float((won == 0).sum()) / n, distractors=(picked / n).tolist(), n=len(commands))
+    return FetchOutcome(target=float((won == 0).sum()) / n, distractors=(picked / n).tolist(), n=n)
 
 
 def interval95(values: list[float]) -> float | None:
