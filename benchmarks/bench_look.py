@@ -59,6 +59,15 @@ combined, their probabilities summed with equal weights or weighted by the relia
 inputs to the power 4 (``mosaic.tasks.reliability``, the fold's fitted objects only).
 
     python benchmarks/bench_look.py --tokens
+
+``--zero-shot`` asks whether the text space itself recognises look's categories where the probe does not: on
+validation folds over ``--seeds``, both fusions, one look model per fold, each trial's unified representation
+matched to its nearest category phrase ("a ball", with the catalog's category synonyms averaged: the category
+unit of the training targets), raw and centred (each category's mean similarity over the fold's training rows
+removed), beside the MLP probe on the fused vector and the two combined (the probe's log-probabilities plus
+``LAMBDA`` times the log-softmax of the centred similarities at scale ``SCALE``).
+
+    python benchmarks/bench_look.py --zero-shot
 """
 
 from __future__ import annotations
@@ -255,6 +264,21 @@ def _validation_rows(catalog, look, seed: int) -> tuple[list, list[np.ndarray], 
     return folds, train, test
 
 
+def _validation_models(base, catalog, look, bank, seeds: list[int]):
+    """For each seed and fusion, one look model per validation fold of that seed, trained with that seed:
+    yields ``(seed, folds, train_rows, test_rows, fusion, results)`` (``results``: one ``TrainResult`` a fold)."""
+    from mosaic.config import with_overrides
+    from mosaic.training.trainer import Member, train_members
+
+    for seed in seeds:
+        folds, train, test = _validation_rows(catalog, look, seed)
+        for fusion in base.fusions:
+            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
+            yield seed, folds, train, test, fusion, train_members([Member(look, bank, f) for f in folds],
+                                                                   catalog.names, tc, catalog)
+        print(f"seed {seed} done", flush=True)
+
+
 CROSS_FIT_GROUPS = 3  # inner groups per category: a validation fold trains on 3 objects of most categories
 
 
@@ -365,60 +389,94 @@ def _probe_input(reps: list[np.ndarray], train: list[np.ndarray], how: str) -> l
 def probe_inputs(data: str, seeds: list[int]) -> dict:
     """Per fusion, probe input and probe setting: look accuracy (%, MLP probe, mean over validation folds) per
     seed, from one look model per fold and seed."""
-    from mosaic.config import with_overrides
-    from mosaic.training.trainer import Member, train_members
-
     base, catalog, look, bank, y, keys = _look_setup(data)
     out: dict = {}
-    for seed in seeds:
-        folds, train, test = _validation_rows(catalog, look, seed)
-        for fusion in base.fusions:
-            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
-            reps = [r.reps for r in train_members([Member(look, bank, f) for f in folds], catalog.names, tc, catalog)]
-            for how in PROBE_INPUTS:
-                for name, change in PROBE_SETTINGS.items():
-                    probe = dataclasses.replace(base.probe, seed=seed, **change)
-                    acc = _mlp_accuracy(_probe_input(reps, train, how), y, keys, train, test,
-                                        len(catalog.categories), probe, folds)
-                    out.setdefault(f"{fusion}, {how}, {name}", []).append(acc)
-        print(f"seed {seed} done", flush=True)
+    for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
+        reps = [r.reps for r in results]
+        for how in PROBE_INPUTS:
+            for name, change in PROBE_SETTINGS.items():
+                probe = dataclasses.replace(base.probe, seed=seed, **change)
+                acc = _mlp_accuracy(_probe_input(reps, train, how), y, keys, train, test,
+                                    len(catalog.categories), probe, folds)
+                out.setdefault(f"{fusion}, {how}, {name}", []).append(acc)
     return out
 
 
 def tokens(data: str, seeds: list[int]) -> dict:
     """Per fusion and probe input: look accuracy (%, MLP probe, mean over validation folds) per seed."""
-    from mosaic.config import with_overrides
     from mosaic.tasks.reliability import input_reliability, reliability_weight
-    from mosaic.training.trainer import Member, train_members
 
     base, catalog, look, bank, y, keys = _look_setup(data)
     mods, n_classes = list(look.modalities), len(catalog.categories)
     out: dict = {}
-    for seed in seeds:
-        folds, train, test = _validation_rows(catalog, look, seed)
+    for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
         probe = dataclasses.replace(base.probe, seed=seed)
-        for fusion in base.fusions:
-            tc = with_overrides(base, {"train.seed": seed, "train.model.fusion": fusion}).train
-            fused = [r.fused for r in train_members([Member(look, bank, f) for f in folds], catalog.names, tc,
-                                                    catalog)]
-            width = fused[0].shape[1] // len(mods)  # the fused vector holds one block per modality token
-            fits = functools.partial(probe_folds, labels=y, keys=keys, train_rows=train, test_rows=test,
-                                     n_classes=n_classes, config=probe, member_seeds=[f.index for f in folds])
-            out.setdefault(f"{fusion}, fused vector", []).append(np.mean([p.accuracy for p in fits(fused)]) * 100)
-            per = {m: fits([x[:, j * width:(j + 1) * width] for x in fused]) for j, m in enumerate(mods)}
-            for m, ps in per.items():
-                out.setdefault(f"{fusion}, {m} token alone", []).append(np.mean([p.accuracy for p in ps]) * 100)
-            for power in (0.0, probe.reliability_power):
-                accs = []
-                for i, f in enumerate(folds):
-                    rows = train[i]
-                    w = {m: reliability_weight(input_reliability(look.modalities[m][rows], y[rows], look.objects[rows],
-                                                                 n_classes, seed=probe.seed * 1000 + f.index), power)
-                         for m in mods}
-                    total = sum(w[m] * per[m][i].proba for m in mods)
-                    accs.append(float((total.argmax(1) == per[mods[0]][i].labels).mean()))
-                out.setdefault(f"{fusion}, tokens combined (power {power:g})", []).append(np.mean(accs) * 100)
-        print(f"seed {seed} done", flush=True)
+        fused = [r.fused for r in results]
+        width = fused[0].shape[1] // len(mods)  # the fused vector holds one block per modality token
+        fits = functools.partial(probe_folds, labels=y, keys=keys, train_rows=train, test_rows=test,
+                                 n_classes=n_classes, config=probe, member_seeds=[f.index for f in folds])
+        out.setdefault(f"{fusion}, fused vector", []).append(np.mean([p.accuracy for p in fits(fused)]) * 100)
+        per = {m: fits([x[:, j * width:(j + 1) * width] for x in fused]) for j, m in enumerate(mods)}
+        for m, ps in per.items():
+            out.setdefault(f"{fusion}, {m} token alone", []).append(np.mean([p.accuracy for p in ps]) * 100)
+        for power in (0.0, probe.reliability_power):
+            accs = []
+            for i, f in enumerate(folds):
+                rows = train[i]
+                w = {m: reliability_weight(input_reliability(look.modalities[m][rows], y[rows], look.objects[rows],
+                                                             n_classes, seed=probe.seed * 1000 + f.index), power)
+                     for m in mods}
+                total = sum(w[m] * per[m][i].proba for m in mods)
+                accs.append(float((total.argmax(1) == per[mods[0]][i].labels).mean()))
+            out.setdefault(f"{fusion}, tokens combined (power {power:g})", []).append(np.mean(accs) * 100)
+    return out
+
+
+ZERO_SHOT_MIXES = ((0.5, 10.0), (1.0, 10.0), (0.5, 30.0))  # (LAMBDA, SCALE) of the combination
+
+
+def category_phrases(catalog, encoder) -> np.ndarray:
+    """``(n_categories, dim)``: each category's phrase ("a ball") and its synonyms embedded, averaged, normalised
+    (the category unit of the ``factored`` recipes)."""
+    from mosaic.catalog import category_phrase
+    from mosaic.text.commands import CATEGORY_SYNONYMS
+    from mosaic.text.descriptions import article
+
+    rows = []
+    for c in catalog.categories:
+        words = (category_phrase(c),) + CATEGORY_SYNONYMS.get(c, ())
+        e = encoder.encode([f"{article(w)} {w}" for w in words]).mean(0)
+        rows.append(e / np.linalg.norm(e))
+    return np.stack(rows)
+
+
+def zero_shot(data: str, seeds: list[int]) -> dict:
+    """Per fusion and rule: look accuracy (%, mean over validation folds) per seed."""
+    from mosaic.text.encoders import load_text_encoder
+
+    base, catalog, look, bank, y, keys = _look_setup(data)
+    phrases = category_phrases(catalog, load_text_encoder(base.train.text_encoder))
+    out: dict = {}
+    for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
+        probe = dataclasses.replace(base.probe, seed=seed)
+        preds = probe_folds([r.fused for r in results], y, keys, train, test, len(catalog.categories), probe,
+                            member_seeds=[f.index for f in folds])
+        cells: dict[str, list[float]] = {}
+        for r, p, tr, te in zip(results, preds, train, test, strict=True):
+            sim = r.reps[te] @ phrases.T
+            centred = sim - (r.reps[tr] @ phrases.T).mean(0)
+            cells.setdefault("zero-shot", []).append((sim.argmax(1) == y[te]).mean())
+            cells.setdefault("zero-shot, centred", []).append((centred.argmax(1) == y[te]).mean())
+            cells.setdefault("MLP probe (fused vector)", []).append(p.accuracy)
+            for lam, scale in ZERO_SHOT_MIXES:
+                z = scale * centred
+                log_z = z - z.max(1, keepdims=True)
+                log_z -= np.log(np.exp(log_z).sum(1, keepdims=True))
+                mixed = np.log(p.proba + 1e-12) + lam * log_z
+                cells.setdefault(f"probe x zero-shot (lambda {lam:g}, scale {scale:g})", []).append(
+                    (mixed.argmax(1) == y[te]).mean())
+        for name, v in cells.items():
+            out.setdefault(f"{fusion}, {name}", []).append(float(np.mean(v)) * 100)
     return out
 
 
@@ -434,11 +492,13 @@ def main() -> None:
     ap.add_argument("--probe-inputs", action="store_true", help="the probe on centred or standardised "
                     "representations, and with other settings")
     ap.add_argument("--tokens", action="store_true", help="each modality token probed alone, and combined")
+    ap.add_argument("--zero-shot", action="store_true", help="nearest category phrase in the text space, and "
+                    "combined with the probe")
     args = ap.parse_args()
-    if args.cross_fit or args.ensemble or args.probe_inputs or args.tokens:
+    if args.cross_fit or args.ensemble or args.probe_inputs or args.tokens or args.zero_shot:
         seeds = [int(s) for s in args.seeds.split(",")]
         run = cross_fit if args.cross_fit else ensemble if args.ensemble else probe_inputs if args.probe_inputs \
-            else tokens
+            else tokens if args.tokens else zero_shot
         table = run(args.data, seeds)
         print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
               + "---|" * (len(seeds) + 1))

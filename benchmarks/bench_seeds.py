@@ -16,8 +16,13 @@ follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The paper's colu
 before the head, the unified representation) on the same trained models (a copy of each seed's run directory:
 the run's own results stay as they are), and prints each row per choice and the paired difference over seeds.
 
+``--probe-set KEY=VALUE[,KEY=VALUE...]`` (repeatable) scores category recognition again, on a copy of each seed's
+run, with each of those probe settings (``ProbeConfig`` fields, e.g. ``epochs=50``): each row (both probe kinds,
+every behavior and "all") per setting, the paired difference from the first setting over seeds, and the seconds
+each setting's category phase took: a probe setting is chosen on the same models, without retraining.
+
     python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds] [--probe-features]
-                                     [-- FLAGS...]
+                                     [--probe-set epochs=50 --probe-set epochs=25] [-- FLAGS...]
 """
 
 from __future__ import annotations
@@ -106,6 +111,64 @@ def features_table(run_dirs: dict[int, Path]) -> tuple[str, dict]:
     return "\n".join(lines), summary
 
 
+def parse_probe_setting(text: str) -> dict:
+    """``"epochs=25,lr=3e-4"`` -> ``{"epochs": 25, "lr": 0.0003}`` (values read as JSON where they parse, else as
+    strings), checked against ``ProbeConfig``'s fields."""
+    import dataclasses
+
+    from mosaic.config import ProbeConfig
+
+    fields = {f.name for f in dataclasses.fields(ProbeConfig)}
+    out = {}
+    for part in filter(None, text.split(",")):
+        key, sep, value = part.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(f"--probe-set {text!r}: {part!r} is not KEY=VALUE of a probe field "
+                             f"({', '.join(sorted(fields))})")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def settings_table(run_dirs: dict[int, Path], settings: list[str]) -> tuple[str, dict]:
+    """Category recognition per probe setting on each seed's models (a copy of the run), the paired difference
+    from the first setting over seeds, and each setting's category phase time (s)."""
+    import dataclasses
+    import time
+
+    from mosaic.rundir import load_run_config
+    from mosaic.tasks.category import evaluate_category
+
+    changes = {name: parse_probe_setting(name) for name in settings}
+    acc: dict[tuple[str, str, str, str], list[float]] = {}
+    seconds: dict[str, list[float]] = {name: [] for name in settings}
+    for seed, run in run_dirs.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            copy = Path(shutil.copytree(run, Path(tmp) / "run"))
+            for name, change in changes.items():
+                probe = dataclasses.replace(load_run_config(copy).probe, **change)
+                start = time.time()
+                for r in evaluate_category(copy, probe_config=probe):
+                    acc.setdefault((r["method"], r["behavior"], r["probe"], name), []).append(r["mean"])
+                seconds[name].append(time.time() - start)
+        print(f"seed {seed}: category scored with probe settings {'; '.join(settings)}", flush=True)
+    first = settings[0]
+    lines = ["| row | " + " | ".join(settings) + " | " + " | ".join(f"{n} - {first}" for n in settings[1:]) + " |",
+             "|---|" + "---|" * (2 * len(settings) - 1)]
+    summary: dict = {"seconds": {n: float(np.mean(v)) for n, v in seconds.items()}}
+    for method, b, kind in dict.fromkeys(k[:3] for k in acc):
+        cells = {n: acc[(method, b, kind, n)] for n in settings}
+        diffs = {n: list(np.subtract(cells[n], cells[first])) for n in settings[1:]}
+        summary[f"{method}/{b}/{kind}"] = {n: float(np.mean(v)) for n, v in cells.items()}
+        lines.append(f"| {method} {b} ({kind}) | " + " | ".join(_stat(v) for v in cells.values()) + " | "
+                     + " | ".join(_stat(v) for v in diffs.values()) + " |")
+    lines.append("| category phase (s) | " + " | ".join(_stat(v) for v in seconds.values()) + " |"
+                 + " |" * (len(settings) - 1))
+    return "\n".join(lines), summary
+
+
 def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
     seeds = list(runs)
     levels = ["L1", "L2", "L3", "L4"]
@@ -139,8 +202,12 @@ def main() -> None:
     ap.add_argument("--runs", default=str(REPO / "runs" / "bench_seeds"), help="one run directory per seed here")
     ap.add_argument("--probe-features", action="store_true",
                     help="also score category with each probe.features choice on the same models")
+    ap.add_argument("--probe-set", action="append", default=[], metavar="KEY=VALUE[,...]",
+                    help="also score category with these probe settings on the same models (repeat: one per setting)")
     ap.add_argument("flags", nargs="*", help="after --: more mosaic reproduce flags")
     args = ap.parse_args()
+    for setting in args.probe_set:
+        parse_probe_setting(setting)  # a typo fails before any training
     seeds = [int(s) for s in args.seeds.split(",")]
     flags = [*(["--validation", str(args.validation)] if args.validation else []), *args.flags]
     print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; seeds {seeds}; reproduce flags {flags}", flush=True)
@@ -157,8 +224,14 @@ def main() -> None:
         table, features = features_table({s: Path(args.runs) / f"seed-{s}" for s in seeds})
         print(f"\n## Category recognition (%, MLP probe) on {scored} by what the probe reads, mean ± std over seeds "
               "(the same models)\n\n" + table)
+    settings = {}
+    if args.probe_set:
+        table, settings = settings_table({s: Path(args.runs) / f"seed-{s}" for s in seeds}, args.probe_set)
+        print(f"\n## Category recognition (%) on {scored} by probe setting, mean ± std over seeds (the same models)"
+              "\n\n" + table)
     print(json.dumps({"seeds": seeds, "flags": flags, "category": cat_summary, "fetch": fetch_summary,
-                      **({"probe_features": features} if features else {})}))
+                      **({"probe_features": features} if features else {}),
+                      **({"probe_settings": settings} if settings else {})}))
 
 
 if __name__ == "__main__":

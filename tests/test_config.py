@@ -132,6 +132,15 @@ def test_how_all_behaviors_are_combined_is_checked_and_paper_keeps_its_rule() ->
     assert run_config_from_args(args, RunConfig(out="o")).probe.combine == "reliability"  # the flag after --paper
 
 
+def test_paper_keeps_its_probe_training_while_the_default_probe_trains_half_as_long() -> None:
+    from mosaic.cli import build_parser
+    from mosaic.cli.options import run_config_from_args
+
+    paper = run_config_from_args(build_parser().parse_args(["train", "--out", "o", "--paper"]), RunConfig(out="o"))
+    assert (paper.probe.epochs, paper.probe.lr, paper.probe.batch_size) == (50, 1e-4, 10)
+    assert RunConfig(out="x").probe.epochs == 25  # chosen on validation folds (benchmarks/bench_seeds.py --probe-set)
+
+
 def test_what_the_probes_read_is_checked_and_paper_reads_the_unified_representation() -> None:
     from mosaic.cli import build_parser
     from mosaic.cli.options import run_config_from_args

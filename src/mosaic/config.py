@@ -89,7 +89,10 @@ class ProbeConfig:
 
     kind: str = "mlp"  # "mlp" or "linear"
     hidden: int = 256  # hidden width of the mlp probe
-    epochs: int = 50  # passes over the training rows
+    # passes over the training rows (25: on validation folds, seeds 0-2, the same accuracy as 50 within 0.3 points
+    # on look and all, at half the probes' arithmetic: benchmarks/bench_seeds.py --validation 1 --probe-set
+    # epochs=50 --probe-set epochs=25; the paper's, 50)
+    epochs: int = 25
     lr: float = 1e-3  # Adam learning rate
     batch_size: int = 32  # rows per step
     weight_decay: float = 0.0  # Adam weight decay
