@@ -651,3 +651,43 @@ def test_a_modality_ablation_trains_on_the_chosen_modalities_only(real_data: Pat
         assert objects.tolist() == full[b].objects.tolist()  # the same trials as with every modality
     with pytest.raises(ValueError, match="modalities"):
         train_run(dataclasses.replace(cfg, dataset=DatasetConfig(root=str(real_data))), progress=False)
+
+
+def _drop_fused(run: RunDir, behavior: str, reps: np.ndarray | None = None) -> None:
+    """Rewrite a unit file as a mosaic before fused vectors saved it (optionally with other representations)."""
+    p = run.unit("mosaic", 0, behavior).with_suffix(".npz")
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files if k != "fused"}
+    np.savez(p, **(arrays | ({} if reps is None else {"reps": reps})))
+
+
+def test_an_older_runs_units_get_their_fused_vectors_from_their_saved_models(tmp_path: Path, real_data: Path,
+                                                                           text_cache: str) -> None:
+    """``evaluate_category`` on a run whose unit files predate fused vectors recomputes them from each unit's
+    saved model, once that model reproduces the unit's saved representations; a unit whose do not is left as it
+    was, and the error counts it."""
+    from mosaic.rundir import MissingFeaturesError
+    from mosaic.training.fused_repair import add_fused_vectors
+
+    cfg = RunConfig(out=str(tmp_path / "run"), dataset=DatasetConfig(root=str(real_data)), fusions=["attention"],
+                    folds=[0], behaviors=["look", "tap"], train=dataclasses.replace(TRAIN, epochs=2),
+                    probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=2, text_cache=text_cache)
+    run = train_run(cfg, progress=False)
+    before = evaluate_category(run.root)
+    saved = {b: run.load_unit("mosaic", 0, b, "fused")[2] for b in ("look", "tap")}
+    for b in saved:
+        _drop_fused(run, b)
+    assert len(run.units_without("fused")) == 2
+    assert [r["folds"] for r in evaluate_category(run.root)] == [r["folds"] for r in before]
+    assert not run.units_without("fused")
+    for b, fused in saved.items():
+        np.testing.assert_allclose(run.load_unit("mosaic", 0, b, "fused")[2], fused, atol=1e-5)
+    assert add_fused_vectors(run.root) == 0  # nothing left to add
+
+    objects, trials, reps = run.load_unit("mosaic", 0, "tap")
+    _drop_fused(run, "tap", reps[::-1].copy())  # representations the model does not give for these rows
+    with pytest.raises(MissingFeaturesError, match=r"1 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\), and "
+                                                   r"they could not be recomputed .*lands up to .* retrain them"):
+        evaluate_category(run.root)
+    assert [p.stem for p in run.units_without("fused")] == ["tap"]
+    np.testing.assert_array_equal(run.load_unit("mosaic", 0, "tap")[2], reps[::-1])  # the file as it was

@@ -185,6 +185,19 @@ class RunDir:
             raise ValueError(f"corrupt representation file {p}: {why}; delete it and run again to retrain")
         return objects, trials, reps
 
+    def add_fused(self, method: str, fold: int, behavior: str, fused: np.ndarray) -> None:
+        """Write ``fused`` (one row per row of the unit file) into a unit file saved without fused vectors,
+        atomically: the file keeps every array it had."""
+        p = self.unit(method, fold, behavior).with_suffix(".npz")
+        with np.load(p, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        if fused.ndim != 2 or len(fused) != len(arrays["reps"]) or not np.isfinite(fused).all():
+            raise ValueError(f"{p}: fused vectors of shape {fused.shape} (finite: {bool(np.isfinite(fused).all())}) "
+                             f"for {len(arrays['reps'])} rows")
+        with atomic_path(p) as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(f, **arrays, fused=fused.astype(np.float32))
+
     def units_without(self, features: str) -> list[Path]:
         """The run's unit files that hold no ``features`` vectors (saved by an older mosaic), in path order."""
         key = UNIT_FEATURES[features]

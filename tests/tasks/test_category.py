@@ -142,7 +142,10 @@ def test_category_probes_read_the_vectors_the_probe_config_names(tmp_path: Path,
     assert rows[0]["features"] == other and rows[0]["mean"] < 50
 
 
-def test_units_saved_before_fused_vectors_are_a_clear_error_unless_unified_is_probed(tmp_path: Path) -> None:
+def test_units_saved_before_fused_vectors_without_a_model_to_recompute_them_are_a_clear_error(tmp_path: Path
+                                                                                               ) -> None:
+    """Unit files of representations alone, and no saved model (``mosaic.training.fused_repair`` recomputes them
+    where there is one: tests/test_pipeline.py)."""
     import dataclasses
 
     from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config
@@ -156,8 +159,9 @@ def test_units_saved_before_fused_vectors_are_a_clear_error_unless_unified_is_pr
         run.load_unit("mosaic", 0, "tap", "fused")
     assert [p.parent.name for p in run.units_without("fused")] == ["fold0", "fold1"]
     assert not run.units_without("unified")
-    # evaluating says how many of the run's files are old, and names the first
-    with pytest.raises(MissingFeaturesError, match=r"2 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\); "
+    # evaluating says how many of the run's files are old, names the first, why they were not recomputed
+    with pytest.raises(MissingFeaturesError, match=r"2 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\), "
+                                                   r"and they could not be recomputed from the saved models \(.+\); "
                                                    r"retrain them .*--probe-features unified"):
         evaluate_category(tmp_path, probe_config=dataclasses.replace(load_run_config(tmp_path).probe,
                                                                      features="fused"))
