@@ -36,7 +36,11 @@ def add_fused_vectors(run_path: str | Path, progress: bool = False) -> int:
         return 0
     cfg = load_run_config(run_path)
     method_of = {run.method_dir(m).resolve(): m for m in run.methods()}
-    units = [(method_of[p.parent.parent.resolve()], int(p.parent.name[4:]), p.stem) for p in old]
+    # a folder without its method's train_config.json holds no method the run evaluates
+    units = [(method_of[p.parent.parent.resolve()], int(p.parent.name[4:]), p.stem) for p in old
+             if p.parent.parent.resolve() in method_of]
+    if not units:
+        return 0
     data = load_dataset(cfg.dataset, sorted({b for _, _, b in units}), progress=progress, compute=cfg.compute)
     for method, fold, b in units:
         run.add_fused(method, fold, b, _recomputed_fused(run, method, fold, data[b]))
