@@ -691,3 +691,12 @@ def test_an_older_runs_units_get_their_fused_vectors_from_their_saved_models(tmp
         evaluate_category(run.root)
     assert [p.stem for p in run.units_without("fused")] == ["tap"]
     np.testing.assert_array_equal(run.load_unit("mosaic", 0, "tap")[2], reps[::-1])  # the file as it was
+
+    _drop_fused(run, "look")  # and the run's data now transformed otherwise than when look was trained
+    doc = json.loads((run.root / "config.json").read_text())
+    doc["config"]["dataset"]["transforms"] = {"color": "l1"}
+    (run.root / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"look\.npz: its inputs were transformed by \{'color': 'hellinger'\} in "
+                                         r"training, the run's data now by \{'color': 'l1'\}"):
+        add_fused_vectors(run.root)
+    assert [p.stem for p in run.units_without("fused")] == ["look", "tap"]

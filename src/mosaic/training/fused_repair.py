@@ -19,8 +19,8 @@ from mosaic.models.mosaic import MosaicModel
 from mosaic.rundir import RunDir, load_run_config
 from mosaic.training.trainer import embed_features
 
-#: how far a unit's model, run again, may land from the representations it saved (float rounding of a stacked
-#: training forward against a single model's: about 1e-6)
+#: how far a unit's model, run again, may land from the representations it saved (on a default CY101 run the same
+#: forward gives them bit for bit; the margin is for another BLAS or thread count than training's)
 REPRODUCE_ATOL = 1e-4
 
 
@@ -69,10 +69,12 @@ def _recomputed_fused(run: RunDir, method: str, fold: int, data: BehaviorData) -
     index = {k: i for i, k in enumerate(zip(data.objects.tolist(), data.trials.tolist(), strict=True))}
     keys = list(zip(objects.tolist(), trials.tolist(), strict=True))
     missing = [k for k in keys if k not in index]
-    if missing or transforms != dict(data.report.transformed):
-        raise ValueError(f"{base}.npz: the run's data no longer holds the trials it was trained on ({len(missing)} "
-                         f"missing, e.g. {missing[:1]}) or is transformed otherwise ({transforms} then, "
-                         f"{dict(data.report.transformed)} now)")
+    if missing:
+        raise ValueError(f"{base}.npz: the run's data no longer holds {len(missing)} of the trials it was trained on "
+                         f"(e.g. {missing[0]})")
+    if transforms != dict(data.report.transformed):
+        raise ValueError(f"{base}.npz: its inputs were transformed by {transforms} in training, the run's data now "
+                         f"by {dict(data.report.transformed)}")
     rows = np.array([index[k] for k in keys], dtype=int)
     reps, fused = embed_features(model, apply_standardization({m: data.modalities[m][rows] for m in modalities},
                                                               stats))
