@@ -438,20 +438,20 @@ ZERO_SHOT_MIXES = ((0.5, 10.0), (1.0, 10.0), (0.5, 30.0))  # (LAMBDA, SCALE) of 
 def category_phrases(catalog, encoder) -> np.ndarray:
     """``(n_categories, dim)``: each category's phrase ("a ball") and its synonyms embedded, averaged, normalised
     (the category unit of the ``factored`` recipes)."""
-    from mosaic.catalog import category_phrase
-    from mosaic.text.commands import CATEGORY_SYNONYMS
+    from mosaic.text.commands import category_words
     from mosaic.text.descriptions import article
 
     rows = []
     for c in catalog.categories:
-        words = (category_phrase(c),) + CATEGORY_SYNONYMS.get(c, ())
-        e = encoder.encode([f"{article(w)} {w}" for w in words]).mean(0)
+        e = encoder.encode([f"{article(w)} {w}" for w in category_words(c)]).mean(0)
         rows.append(e / np.linalg.norm(e))
     return np.stack(rows)
 
 
 def zero_shot(data: str, seeds: list[int]) -> dict:
     """Per fusion and rule: look accuracy (%, mean over validation folds) per seed."""
+    from scipy.special import log_softmax
+
     from mosaic.text.encoders import load_text_encoder
 
     base, catalog, look, bank, y, keys = _look_setup(data)
@@ -469,10 +469,7 @@ def zero_shot(data: str, seeds: list[int]) -> dict:
             cells.setdefault("zero-shot, centred", []).append((centred.argmax(1) == y[te]).mean())
             cells.setdefault("MLP probe (fused vector)", []).append(p.accuracy)
             for lam, scale in ZERO_SHOT_MIXES:
-                z = scale * centred
-                log_z = z - z.max(1, keepdims=True)
-                log_z -= np.log(np.exp(log_z).sum(1, keepdims=True))
-                mixed = np.log(p.proba + 1e-12) + lam * log_z
+                mixed = np.log(p.proba + 1e-12) + lam * log_softmax(scale * centred, axis=1)
                 cells.setdefault(f"probe x zero-shot (lambda {lam:g}, scale {scale:g})", []).append(
                     (mixed.argmax(1) == y[te]).mean())
         for name, v in cells.items():

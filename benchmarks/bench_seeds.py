@@ -14,7 +14,8 @@ follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The paper's colu
 
 ``--probe-features`` also scores category recognition with each choice of ``probe.features`` (the fused vector
 before the head, the unified representation) on the same trained models (a copy of each seed's run directory:
-the run's own results stay as they are), and prints each row per choice and the paired difference over seeds.
+the run's own results stay as they are), and prints each row (MLP probe) per choice and the paired difference
+fused - unified over seeds: ``--probe-set features=unified --probe-set features=fused`` for the MLP probe alone.
 
 ``--probe-set KEY=VALUE[,KEY=VALUE...]`` (repeatable) scores category recognition again, on a copy of each seed's
 run, with each of those probe settings (``ProbeConfig`` fields, e.g. ``epochs=50``): each row (both probe kinds,
@@ -82,35 +83,6 @@ def category_table(runs: dict[int, dict]) -> tuple[str, dict]:
     return "\n".join(lines), summary
 
 
-def features_table(run_dirs: dict[int, Path]) -> tuple[str, dict]:
-    """Category recognition (MLP probe) per ``probe.features`` choice on each seed's models, and the paired
-    difference (fused - unified) over seeds; every behavior and "all"."""
-    import dataclasses
-
-    from mosaic.config import PROBE_FEATURES
-    from mosaic.rundir import load_run_config
-    from mosaic.tasks.category import evaluate_category
-
-    acc: dict[tuple[str, str, str], list[float]] = {}
-    for seed, run in run_dirs.items():
-        with tempfile.TemporaryDirectory() as tmp:
-            copy = Path(shutil.copytree(run, Path(tmp) / "run"))
-            for features in PROBE_FEATURES:
-                probe = dataclasses.replace(load_run_config(copy).probe, features=features)
-                for r in evaluate_category(copy, probes=["mlp"], probe_config=probe):
-                    acc.setdefault((r["method"], r["behavior"], features), []).append(r["mean"])
-        print(f"seed {seed}: category scored with probe features {', '.join(PROBE_FEATURES)}", flush=True)
-    lines = ["| row | " + " | ".join(PROBE_FEATURES) + " | fused - unified (paired) |", "|---|---|---|---|"]
-    summary = {}
-    for method in METHODS:
-        for b in dict.fromkeys(b for m, b, _ in acc if m == method):
-            cells = {f: acc[(method, b, f)] for f in PROBE_FEATURES}
-            diff = list(np.subtract(cells["fused"], cells["unified"]))
-            summary[f"{method}/{b}"] = {f: float(np.mean(v)) for f, v in cells.items()} | {"diff": float(np.mean(diff))}
-            lines.append(f"| {method} {b} | " + " | ".join(_stat(v) for v in cells.values()) + f" | {_stat(diff)} |")
-    return "\n".join(lines), summary
-
-
 def parse_probe_setting(text: str) -> dict:
     """``"epochs=25,lr=3e-4"`` -> ``{"epochs": 25, "lr": 0.0003}`` (values read as JSON where they parse, else as
     strings), checked against ``ProbeConfig``'s fields."""
@@ -132,9 +104,11 @@ def parse_probe_setting(text: str) -> dict:
     return out
 
 
-def settings_table(run_dirs: dict[int, Path], settings: list[str]) -> tuple[str, dict]:
+def settings_table(run_dirs: dict[int, Path], settings: list[str], probes: list[str] | None = None
+                   ) -> tuple[str, dict]:
     """Category recognition per probe setting on each seed's models (a copy of the run), the paired difference
-    from the first setting over seeds, and each setting's category phase time (s)."""
+    from the first setting over seeds, and each setting's category phase time (s); ``probes``: the probe kinds
+    (default the run's)."""
     import dataclasses
     import time
 
@@ -150,7 +124,7 @@ def settings_table(run_dirs: dict[int, Path], settings: list[str]) -> tuple[str,
             for name, change in changes.items():
                 probe = dataclasses.replace(load_run_config(copy).probe, **change)
                 start = time.time()
-                for r in evaluate_category(copy, probe_config=probe):
+                for r in evaluate_category(copy, probes=probes, probe_config=probe):
                     acc.setdefault((r["method"], r["behavior"], r["probe"], name), []).append(r["mean"])
                 seconds[name].append(time.time() - start)
         print(f"seed {seed}: category scored with probe settings {'; '.join(settings)}", flush=True)
@@ -221,7 +195,8 @@ def main() -> None:
           "seeds\n\n" + fetch)
     features = {}
     if args.probe_features:
-        table, features = features_table({s: Path(args.runs) / f"seed-{s}" for s in seeds})
+        table, features = settings_table({s: Path(args.runs) / f"seed-{s}" for s in seeds},
+                                         ["features=unified", "features=fused"], probes=["mlp"])
         print(f"\n## Category recognition (%, MLP probe) on {scored} by what the probe reads, mean ± std over seeds "
               "(the same models)\n\n" + table)
     settings = {}

@@ -58,8 +58,7 @@ class UnitModel:
             self.modalities = list(cfg["modalities"])
             self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
             self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
-            self.stats = {m: Standardizer(np.asarray(s["mean"], np.float32), np.asarray(s["std"], np.float32))
-                          for m, s in cfg["standardisation"].items()}
+            self.stats = {m: Standardizer.from_json(s) for m, s in cfg["standardisation"].items()}
             model_cfg = from_dict(ModelConfig, cfg["model"], "model")
             text_dim = int(cfg["text_encoder"]["dim"])
         except (KeyError, TypeError, AttributeError) as e:  # a field missing or of the wrong kind

@@ -231,8 +231,7 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
                     "temperature": r.temperature, "modalities": data[b].modality_names,
                     "input_shapes": {m: list(s) for m, s in data[b].input_shapes.items()},
                     "training_objects": fit,
-                    "standardisation": {m: {"mean": s.mean.tolist(), "std": s.std.tolist()}
-                                        for m, s in stats.items()}}
+                    "standardisation": {m: s.to_json() for m, s in stats.items()}}
             run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info,
                           fused=r.fused)
         bar.update()

@@ -88,6 +88,14 @@ class Standardizer:
         std = np.where(np.isfinite(std) & (std > 1e-8), std, 1.0)
         return cls(mean.astype(np.float32), std.astype(np.float32))
 
+    def to_json(self) -> dict:
+        """``{"mean": [...], "std": [...]}``, as a unit's info and an exported model's config hold it."""
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> Standardizer:
+        return cls(np.asarray(doc["mean"], np.float32), np.asarray(doc["std"], np.float32))
+
     def transform(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=np.float32)
         x = np.where(np.isfinite(x), x, self.mean)

@@ -27,6 +27,11 @@ CATEGORY_SYNONYMS: dict[str, tuple[str, ...]] = {
 }
 
 
+def category_words(category: str) -> tuple[str, ...]:
+    """The ways a category is named in text: its phrase (``cannedfood`` -> ``canned food``), then its synonyms."""
+    return (category_phrase(category),) + CATEGORY_SYNONYMS.get(category, ())
+
+
 class CommandError(ValueError):
     """Commands cannot be generated (no valid target/distractor) or a command file is malformed."""
 
@@ -105,7 +110,7 @@ def _one(level: int, test: list[str], catalog: Catalog, rng: random.Random, prop
     others = [o for o in test if catalog.category_of(o) != info.category]
     if level == 1:
         cat = info.category
-        phrase = rng.choice((category_phrase(cat),) + CATEGORY_SYNONYMS.get(cat, ()))
+        phrase = rng.choice(category_words(cat))
         ds = rng.sample(others, 1)
         qs = [f"{verb} {article(category_phrase(catalog.category_of(d)))} "
               f"{category_phrase(catalog.category_of(d))}" for d in ds]

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from functools import partial
 
 from mosaic.catalog import Catalog, category_phrase, load_catalog
-from mosaic.text.commands import CATEGORY_SYNONYMS
+from mosaic.text.commands import category_words
 from mosaic.text.descriptions import article, stable_seed
 
 Recipe = Callable[[str, str, int, int, "Catalog | None"], list[str]]
@@ -54,7 +54,7 @@ def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, catal
         return rng.choice(catalog.synonyms_of(t, v)) if rng.random() < synonym_prob else v
 
     def category() -> str:
-        c = rng.choice((category_phrase(info.category),) + CATEGORY_SYNONYMS.get(info.category, ()))
+        c = rng.choice(category_words(info.category))
         return rng.choice(CATEGORY_TEMPLATES).format(a=article(c), c=c)
 
     def value(i: int) -> str:

@@ -56,8 +56,7 @@ def _recomputed_fused(run: RunDir, method: str, fold: int, data: BehaviorData) -
     objects, trials, saved = run.load_unit(method, fold, data.behavior)
     info = read_json(base.with_suffix(".json"))
     try:
-        stats = {m: Standardizer(np.asarray(st["mean"], np.float32), np.asarray(st["std"], np.float32))
-                 for m, st in info["standardisation"].items()}
+        stats = {m: Standardizer.from_json(st) for m, st in info["standardisation"].items()}
         shapes = {m: tuple(s) for m, s in info["input_shapes"].items()}
         model = MosaicModel(shapes, saved.shape[1],
                             from_dict(ModelConfig, run.method_config(method)["train"]["model"], "model"))
