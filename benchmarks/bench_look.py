@@ -68,6 +68,15 @@ removed), beside the MLP probe on the fused vector and the two combined (the pro
 ``LAMBDA`` times the log-softmax of the centred similarities at scale ``SCALE``).
 
     python benchmarks/bench_look.py --zero-shot
+
+``--transforms`` chooses look's colour input transform (``dataset.transforms``) on validation folds over
+``--seeds``: for raw counts, ``hellinger`` and ``colour-marginals`` (the joint 8 x 8 x 8 histogram's three
+per-channel marginals, Hellinger-mapped), MOSAIC's MLP probe on the fused vector (the default probe input) and
+on the unified representation, both fusions, beside the same MLP probe on the transformed raw inputs and the
+baseline's rule (one SVM per context, weighted by inner-fold accuracy) on them, and the MLP probe and the
+baseline's SVM on the transformed colour histogram alone.
+
+    python benchmarks/bench_look.py --transforms
 """
 
 from __future__ import annotations
@@ -90,7 +99,8 @@ from mosaic.rundir import RunDir
 from mosaic.tasks.category import _behavior_arrays, evaluate_category, probe_folds
 
 REPO = Path(__file__).resolve().parents[1]
-SETTINGS = {"raw counts": {}, "hellinger (default)": {"color": "hellinger"}}
+SETTINGS = {"raw counts": {}, "hellinger": {"color": "hellinger"},
+            "colour-marginals (default)": {"color": "colour-marginals"}}
 
 
 def look_accuracy(data: str, transforms: dict, seed: int, out: Path) -> dict[tuple[str, str], float]:
@@ -148,14 +158,15 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
     return table
 
 
-def _look_setup(data: str) -> tuple:
-    """The default run config on look alone, its catalog, look's rows, their description bank, the rows'
-    category labels and (object, trial) keys: what training look's members and probing them take."""
+def _look_setup(data: str, transforms: dict | None = None) -> tuple:
+    """The default run config on look alone (its input transforms ``transforms``, else the layout's), its
+    catalog, look's rows, their description bank, the rows' category labels and (object, trial) keys: what
+    training look's members and probing them take."""
     from mosaic.data.loading import dataset_catalog
     from mosaic.text.encoders import load_text_encoder
     from mosaic.training.text_targets import description_bank
 
-    base = RunConfig(out="unused", dataset=DatasetConfig(root=data), behaviors=["look"])
+    base = RunConfig(out="unused", dataset=DatasetConfig(root=data, transforms=transforms), behaviors=["look"])
     catalog = dataset_catalog(base.dataset)
     look = load_dataset(base.dataset, ["look"], progress=False)["look"]
     bank = description_bank(load_text_encoder(base.train.text_encoder), catalog.names, ["look"],
@@ -477,6 +488,37 @@ def zero_shot(data: str, seeds: list[int]) -> dict:
     return out
 
 
+def colour_transforms(data: str, seeds: list[int]) -> dict:
+    """Per transform and classifier: look accuracy (%, mean over validation folds) per seed."""
+    from mosaic.baselines.sinapov import SinapovConfig, run_fold
+    from mosaic.data.behavior_data import BehaviorData
+
+    out: dict = {}
+    for label, chosen in SETTINGS.items():
+        base, catalog, look, bank, y, keys = _look_setup(data, chosen)
+        labels = {o: catalog.category_of(o) for o in catalog.names}
+        inputs = np.concatenate([np.asarray(a, np.float32) for a in look.modalities.values()], 1)
+        for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
+            probe = dataclasses.replace(base.probe, seed=seed)
+            fits = functools.partial(_mlp_accuracy, labels=y, keys=keys, train=train, test=test,
+                                     n_classes=len(catalog.categories), probe=probe, folds=folds)
+            out.setdefault(f"{label}: MOSAIC {fusion}, fused vector", []).append(fits([r.fused for r in results]))
+            out.setdefault(f"{label}: MOSAIC {fusion}, unified", []).append(fits([r.reps for r in results]))
+            if fusion != base.fusions[0]:
+                continue  # the raw inputs' classifiers do not depend on the fusion
+            out.setdefault(f"{label}: raw inputs, MLP probe", []).append(fits([inputs] * len(folds)))
+            colour = np.asarray(look.modalities["color"], np.float32)
+            out.setdefault(f"{label}: colour alone, MLP probe", []).append(fits([colour] * len(folds)))
+            out.setdefault(f"{label}: colour alone, the baseline's SVM", []).append(_svm_accuracy(
+                [colour.astype(np.float64)] * len(folds), [y] * len(folds), train, test))
+            raw = {"look": BehaviorData("look", look.objects, look.trials,
+                                        {m: np.asarray(a, np.float64) for m, a in look.modalities.items()})}
+            out.setdefault(f"{label}: raw inputs, baseline's rule", []).append(float(np.mean(
+                [run_fold(raw, f.train, f.test, labels, SinapovConfig(), fold=f.index).behaviors["look"]
+                 for f in folds])))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data" / "cy101"))
@@ -491,11 +533,14 @@ def main() -> None:
     ap.add_argument("--tokens", action="store_true", help="each modality token probed alone, and combined")
     ap.add_argument("--zero-shot", action="store_true", help="nearest category phrase in the text space, and "
                     "combined with the probe")
+    ap.add_argument("--transforms", action="store_true", help="look's colour input transform, on validation folds")
     args = ap.parse_args()
-    if args.cross_fit or args.ensemble or args.probe_inputs or args.tokens or args.zero_shot:
+    modes = {"cross_fit": cross_fit, "ensemble": ensemble, "probe_inputs": probe_inputs, "tokens": tokens,
+             "zero_shot": zero_shot, "transforms": colour_transforms}
+    chosen = [fn for name, fn in modes.items() if getattr(args, name)]
+    if chosen:
         seeds = [int(s) for s in args.seeds.split(",")]
-        run = cross_fit if args.cross_fit else ensemble if args.ensemble else probe_inputs if args.probe_inputs \
-            else tokens if args.tokens else zero_shot
+        run = chosen[0]
         table = run(args.data, seeds)
         print("| look, validation folds | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |\n|---|"
               + "---|" * (len(seeds) + 1))

@@ -168,7 +168,7 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
     assert saved["versions"]["cpus"] == str(os.cpu_count()) and saved["versions"]["cpu"] == cpu_model() != ""
     # recorded with the layout's default input transforms written out: a later default cannot change its meaning
     assert load_run_config(run.root) == dataclasses.replace(
-        cfg, dataset=dataclasses.replace(cfg.dataset, transforms={"color": "hellinger"}))
+        cfg, dataset=dataclasses.replace(cfg.dataset, transforms={"color": "colour-marginals"}))
     assert run.methods() == ["mosaic"]
     spec = run.method_config("mosaic")
     assert spec["train"]["model"]["fusion"] == "attention" and spec["train"]["epochs"] == TRAIN.epochs
@@ -516,19 +516,28 @@ def test_not_a_run_directory(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
 
 def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunConfig, tmp_path: Path) -> None:
     """The run records the transforms it applied; an exported look model embeds the *raw* feature rows (its
-    colour histogram through Hellinger first) to the run's own representations."""
+    colour histogram through its per-channel marginals first) to the run's own representations; a wrong shape is
+    checked where the model sees it, after the transform."""
     from mosaic.artifacts import UnitModel, export_model, load_model
     from mosaic.data.layouts.features import load_behavior
 
-    assert load_run_config(run.root).dataset.transforms == {"color": "hellinger"}
+    assert load_run_config(run.root).dataset.transforms == {"color": "colour-marginals"}
     info = json.loads(run.unit("mosaic", 0, "look").with_suffix(".json").read_text())
-    assert info["input_transforms"] == {"color": "hellinger"}
+    assert info["input_transforms"] == {"color": "colour-marginals"}
+    assert info["input_shapes"] == {"color": [24], "surf": [128]}  # what the model takes: 3 x 8 marginal bins
     assert json.loads(run.unit("mosaic", 0, "tap").with_suffix(".json").read_text())["input_transforms"] == {}
     out = export_model(run.root, tmp_path / "model", fold=0)
     unit = UnitModel(out / "look")
     raw = load_behavior("look", cfg.dataset.root)
     _, _, reps = run.load_unit("mosaic", 0, "look")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities), reps, atol=1e-5)
+    with pytest.raises(ValueError, match=r"look: colour marginals need a joint histogram of k\*\*3 bins, got 500"):
+        unit.embed_inputs({"color": raw.modalities["color"][:, :500], "surf": raw.modalities["surf"]})
+    with pytest.raises(ValueError, match=r"look: color of shape \(729,\) per trial \(after its input transform "
+                                         r"colour-marginals: \(27,\)\), the model takes \(24,\)"):
+        unit.embed_inputs({"color": np.ones((2, 729)), "surf": raw.modalities["surf"][:2]})
+    with pytest.raises(ValueError, match=r"look: surf of shape \(100,\) per trial, the model takes \(128,\)"):
+        unit.embed_inputs({"color": raw.modalities["color"], "surf": raw.modalities["surf"][:, :100]})
     # and their fused vectors, for a classifier of one's own, to the run's own (what its probes read)
     _, _, fused = run.load_unit("mosaic", 0, "look", "fused")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities, "fused"), fused, atol=1e-5)
@@ -696,7 +705,7 @@ def test_an_older_runs_units_get_their_fused_vectors_from_their_saved_models(tmp
     doc = json.loads((run.root / "config.json").read_text())
     doc["config"]["dataset"]["transforms"] = {"color": "l1"}
     (run.root / "config.json").write_text(json.dumps(doc))
-    with pytest.raises(ValueError, match=r"look\.npz: its inputs were transformed by \{'color': 'hellinger'\} in "
-                                         r"training, the run's data now by \{'color': 'l1'\}"):
+    with pytest.raises(ValueError, match=r"look\.npz: its inputs were transformed by \{'color': 'colour-marginals'\} "
+                                         r"in training, the run's data now by \{'color': 'l1'\}"):
         add_fused_vectors(run.root)
     assert [p.stem for p in run.units_without("fused")] == ["look", "tap"]

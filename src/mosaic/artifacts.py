@@ -86,12 +86,17 @@ class UnitModel:
         if missing:
             raise ValueError(f"{self.behavior}: inputs lack {', '.join(missing)} (the model takes "
                              f"{', '.join(self.modalities)})")
-        x = {m: np.asarray(inputs[m], np.float32) for m in self.modalities}
-        for m, a in x.items():
+        given = {m: np.asarray(inputs[m], np.float32) for m in self.modalities}
+        try:
+            x, _ = apply_input_transforms(given, self.transforms)
+        except ValueError as e:  # e.g. a colour histogram of the wrong size for its transform
+            raise ValueError(f"{self.behavior}: {e}") from e
+        for m, a in x.items():  # the shapes the model was built for are those after the input transforms
             if a.shape[1:] != self.input_shapes[m]:
-                raise ValueError(f"{self.behavior}: {m} of shape {a.shape[1:]} per trial, the model takes "
-                                 f"{self.input_shapes[m]}")
-        x, _ = apply_input_transforms(x, self.transforms)
+                via = f" (after its input transform {self.transforms[m]}: {a.shape[1:]})" if m in self.transforms \
+                    else ""
+                raise ValueError(f"{self.behavior}: {m} of shape {given[m].shape[1:]} per trial{via}, the model "
+                                 f"takes {self.input_shapes[m]}")
         reps, fused = embed_features(self.model, apply_standardization(x, self.stats))
         return fused if features == "fused" else reps
 

@@ -129,7 +129,7 @@ class DatasetConfig:
     batch_size: int = 64  # frames per frozen-encoder batch (clips: a quarter of it)
     cache_dir: str | None = None  # frozen-feature cache (None: $MOSAIC_CACHE/features)
     # modality -> per-row input transform before standardisation (mosaic.registry.INPUT_TRANSFORMS);
-    # None: the layout's default (features: CY101's colour histogram through "hellinger"), {}: none
+    # None: the layout's default (features: CY101's colour histogram through "colour-marginals"), {}: none
     transforms: dict[str, str] | None = None
     # the modalities used where a behavior has them, e.g. ["surf", "audio"] (None: all); a modality ablation
     modalities: list[str] | None = None

@@ -138,6 +138,7 @@ LR_SCHEDULES: Registry = _builtin(Registry("lr schedule"), {
 #: ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it had to repair
 INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
     "hellinger": "mosaic.data.transforms:hellinger",
+    "colour-marginals": "mosaic.data.transforms:colour_marginals",
     "l1": "mosaic.data.transforms:l1_normalise",
     "log1p": "mosaic.data.transforms:log1p_counts",
 })

@@ -48,4 +48,4 @@ def test_transforms_flag_and_paper_raw_features(capsys: pytest.CaptureFixture) -
     for bad in ("color", "color=sqrtt", "=hellinger"):
         with pytest.raises(SystemExit):
             build_parser().parse_args(["train", "--out", "o", "--transforms", bad])
-        assert "expected MODALITY=TRANSFORM with a transform in hellinger" in capsys.readouterr().err
+        assert "expected MODALITY=TRANSFORM with a transform in colour-marginals, hellinger" in capsys.readouterr().err

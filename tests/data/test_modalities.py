@@ -21,7 +21,8 @@ def test_features_keep_the_chosen_modalities_on_the_same_rows(real_data) -> None
         for m, a in some[b].modalities.items():
             np.testing.assert_array_equal(a, full[b].modalities[m])
     # the colour histogram's default transform is simply not needed when colour is left out
-    assert "color" not in some["look"].report.transformed and full["look"].report.transformed == {"color": "hellinger"}
+    assert "color" not in some["look"].report.transformed
+    assert full["look"].report.transformed == {"color": "colour-marginals"}
 
 
 @pytest.mark.parametrize(("modalities", "message"), [

@@ -117,6 +117,28 @@ def test_hellinger_maps_counts_to_root_proportions_and_counts_repairs() -> None:
     np.testing.assert_allclose(p, l1_normalise(x[:1])[0])
 
 
+def test_colour_marginals_sum_a_joint_histogram_per_channel_then_map_by_hellinger() -> None:
+    from mosaic.data.transforms import colour_marginals, hellinger
+
+    cube = np.zeros((3, 2, 2, 2))
+    cube[0, 1, 0, 1] = 6.0  # one colour: channel 1 at bin 1, channel 2 at bin 0, channel 3 at bin 1
+    cube[1] = 1.0  # every joint bin once: each channel's marginal is flat
+    cube[2, 0, 1, 1], cube[2, 1, 1, 0] = 3.0, -2147483519.0  # an overflowed bin, repaired to 0 and counted
+    m, repaired = colour_marginals(cube.reshape(3, 8))
+    assert m.shape == (3, 6) and repaired == 1
+    np.testing.assert_allclose(m[0], np.sqrt([0, 1, 1, 0, 0, 1]) / np.sqrt(3), rtol=1e-6)
+    np.testing.assert_allclose(m[1], np.full(6, np.sqrt(1 / 6)), rtol=1e-6)
+    np.testing.assert_allclose(m[2], np.sqrt([1, 0, 0, 1, 0, 1]) / np.sqrt(3), rtol=1e-6)
+    np.testing.assert_allclose(m, hellinger(np.concatenate(  # the same as Hellinger of the summed marginals
+        [cube.clip(0).sum((2, 3)), cube.clip(0).sum((1, 3)), cube.clip(0).sum((1, 2))], 1))[0], rtol=1e-6)
+    with_nan = cube[:1].reshape(1, 8).copy()
+    with_nan[0, 0] = np.nan  # joint bin (0, 0, 0): the first bin of each channel is missing, the rest kept
+    m, _ = colour_marginals(with_nan)
+    assert np.isnan(m[0, [0, 2, 4]]).all() and np.isfinite(m[0, [1, 3, 5]]).all()
+    with pytest.raises(ValueError, match="colour marginals need a joint histogram of k\\*\\*3 bins, got 10 per row"):
+        colour_marginals(np.ones((2, 10)))
+
+
 def test_apply_input_transforms_skips_modalities_the_data_lacks() -> None:
     from mosaic.data.transforms import apply_input_transforms
 
@@ -126,18 +148,21 @@ def test_apply_input_transforms_skips_modalities_the_data_lacks() -> None:
     assert out["surf"] is mods["surf"] and repaired == {"color": 0}
 
 
-def test_real_look_color_goes_through_hellinger_and_its_overflowed_bin_is_counted(real_data: Path) -> None:
+def test_real_look_color_goes_through_colour_marginals_and_its_overflowed_bin_is_counted(real_data: Path) -> None:
     from mosaic.config import DatasetConfig
     from mosaic.data.loading import dataset_transforms, load_dataset
 
     cfg = DatasetConfig(root=str(real_data))
-    assert dataset_transforms(cfg) == {"color": "hellinger"}
+    assert dataset_transforms(cfg) == {"color": "colour-marginals"}
     look = load_dataset(cfg, ["look"], progress=False)["look"]
     raw = load_behavior("look", real_data)
-    assert look.report.transformed == {"color": "hellinger"}
+    assert look.report.transformed == {"color": "colour-marginals"}
     assert look.report.transform_repairs == 1  # smallstuffedanimal_moose_t2: one bin of -2147483519
     moose = raw.keys().index(("smallstuffedanimal_moose", 2))
-    assert raw.modalities["color"][moose].min() < -2e9 and look.modalities["color"][moose].min() == 0.0
+    assert raw.modalities["color"][moose].min() < -2e9 and look.modalities["color"].shape == (len(raw.objects), 24)
+    counts = raw.modalities["color"][moose].clip(0).reshape(8, 8, 8)
+    np.testing.assert_allclose(look.modalities["color"][moose] ** 2 * 3 * counts.sum(), counts.sum((1, 2)).tolist()
+                               + counts.sum((0, 2)).tolist() + counts.sum((0, 1)).tolist(), rtol=1e-4)
     np.testing.assert_allclose((look.modalities["color"] ** 2).sum(1), 1.0, rtol=1e-5)
     np.testing.assert_array_equal(look.modalities["surf"], raw.modalities["surf"])
     none = load_dataset(DatasetConfig(root=str(real_data), transforms={}), ["look"], progress=False)["look"]
@@ -149,7 +174,7 @@ def test_unknown_input_transform_is_an_error_naming_the_known_ones(real_data: Pa
     from mosaic.data.loading import load_dataset
     from mosaic.registry import RegistryError
 
-    with pytest.raises(RegistryError, match="unknown input transform 'sqrtt'; known: hellinger"):
+    with pytest.raises(RegistryError, match="unknown input transform 'sqrtt'; known: colour-marginals, hellinger"):
         load_dataset(DatasetConfig(root=str(real_data), transforms={"color": "sqrtt"}), ["look"], progress=False)
     with pytest.raises(ConfigError, match="dataset.transforms must map"):
         RunConfig(out="x", dataset=DatasetConfig(transforms=["color"])).validate()

@@ -96,7 +96,7 @@ def add_dataset_args(p: argparse.ArgumentParser) -> None:
                    help="frozen audio encoder for raw layouts (default aisfx)")
     p.add_argument("--transforms", type=parse_transforms, metavar="MOD=NAME,...|none",
                    help="per-row input transforms before standardisation, e.g. color=hellinger (default: the "
-                        "layout's; features: color=hellinger; none: raw inputs)")
+                        "layout's; features: color=colour-marginals; none: raw inputs)")
     p.add_argument("--modalities", metavar="MOD,...",
                    help="use only these modalities where a behavior has them, e.g. surf,audio (a modality "
                         "ablation; default all)")

@@ -5,7 +5,9 @@ Input transforms (``mosaic.registry.INPUT_TRANSFORMS``) act on each row alone, b
 need no statistics and a saved model applies them to new trials as they were applied in training. They exist
 because standardising is the wrong geometry for some features: a colour histogram's raw bin counts depend on
 the object's size in the frame (CY101's rows sum to 1,300 .. 12,400 pixels) and a few large bins dominate, where
-the Hellinger map (proportions, then square roots) compares histograms by their shape.
+the Hellinger map (proportions, then square roots) compares histograms by their shape; and a joint colour
+histogram of few pixels over many bins is mostly empty, where its per-channel marginals (``colour_marginals``)
+are not.
 """
 
 from __future__ import annotations
@@ -36,6 +38,20 @@ def hellinger(x: np.ndarray) -> tuple[np.ndarray, int]:
     is the Hellinger distance between the histograms)."""
     p, repaired = l1_normalise(x)
     return np.sqrt(p), repaired
+
+
+def colour_marginals(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """A joint colour histogram of ``k**3`` bins (``k`` per channel, in either channel order) -> its ``3 k``
+    per-channel marginals through the Hellinger map. Why: a few hundred to a few thousand pixels spread over
+    ``k**3`` joint bins leave most of them empty, so a slight change of light moves mass into bins no training
+    trial used; each channel's marginal keeps the colour with every bin filled."""
+    c, repaired = _counts(x)
+    k = round(c.shape[-1] ** (1 / 3))
+    if k**3 != c.shape[-1]:
+        raise ValueError(f"colour marginals need a joint histogram of k**3 bins, got {c.shape[-1]} per row")
+    cube = c.reshape(*c.shape[:-1], k, k, k)
+    marginals = np.concatenate([cube.sum(axis=(-2, -1)), cube.sum(axis=(-3, -1)), cube.sum(axis=(-3, -2))], -1)
+    return hellinger(marginals)[0], repaired
 
 
 def log1p_counts(x: np.ndarray) -> tuple[np.ndarray, int]:

@@ -13,10 +13,11 @@ from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
 from mosaic.paths import require_features_dir
 
 #: The input transforms of CY101 features (``DatasetConfig.transforms`` left at None): the colour feature is a
-#: 512-bin (8 x 8 x 8) pixel-count histogram whose total scales with the object's size in the frame, so it is
-#: compared by shape (Hellinger) rather than by standardised raw counts: look category recognition about +2
-#: points over seeds (benchmarks/bench_look.py). The Sinapov 2014 baseline keeps its published recipe.
-DEFAULT_TRANSFORMS: dict[str, str] = {"color": "hellinger"}
+#: 512-bin (8 x 8 x 8) pixel-count histogram of a few thousand pixels, mostly empty bins, whose total scales with
+#: the object's size in the frame; its three per-channel marginals, Hellinger-mapped, keep the colour in 24 filled
+#: bins. Chosen on validation folds (benchmarks/bench_look.py --transforms). The Sinapov 2014 baseline keeps its
+#: published recipe (raw counts).
+DEFAULT_TRANSFORMS: dict[str, str] = {"color": "colour-marginals"}
 
 _ROW_NAME = re.compile(r"^(?P<object>.+)_t(?P<trial>\d+)$")
 
