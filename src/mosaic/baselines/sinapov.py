@@ -130,22 +130,34 @@ class PairwiseSigmoids:
 
     @classmethod
     def fit(cls, scores: np.ndarray, y: np.ndarray, n_classes: int, iterations: int = 50) -> PairwiseSigmoids:
-        """Fit on out-of-fold pair scores with Platt's smoothed targets (Newton steps, all pairs at once)."""
+        """Fit on out-of-fold pair scores with Platt's smoothed targets (Newton steps, all pairs at once).
+
+        Each pair's sigmoid sees only the rows of its two classes, so the steps run on those rows alone,
+        gathered per pair (padded with weight 0): a tenth of the rows of 20 classes."""
         pairs = class_pairs(n_classes)
-        first, second = y[:, None] == pairs[None, :, 0], y[:, None] == pairs[None, :, 1]
-        mask = (first | second) & np.isfinite(scores)
-        n_pos, n_neg = (first & mask).sum(0), (second & mask).sum(0)
-        target = np.where(first, (n_pos + 1.0) / (n_pos + 2.0), 1.0 / (n_neg + 2.0))
-        f = np.where(mask, scores, 0.0)
+        by_class = [np.flatnonzero(y == c) for c in range(n_classes)]
+        width = max([len(by_class[i]) + len(by_class[j]) for i, j in pairs.tolist()], default=0)
+        rows = np.zeros((len(pairs), width), np.int64)
+        valid = np.zeros((len(pairs), width), bool)
+        first = np.zeros((len(pairs), width), bool)
+        for p, (i, j) in enumerate(pairs.tolist()):
+            n_i, n = len(by_class[i]), len(by_class[i]) + len(by_class[j])
+            rows[p, :n] = np.concatenate([by_class[i], by_class[j]])
+            valid[p, :n], first[p, :n_i] = True, True
+        f = scores[rows, np.arange(len(pairs))[:, None]] if len(pairs) else np.zeros((0, 0))
+        mask = valid & np.isfinite(f)
+        n_pos, n_neg = (first & mask).sum(1), (~first & mask).sum(1)
+        target = np.where(first, ((n_pos + 1.0) / (n_pos + 2.0))[:, None], (1.0 / (n_neg + 2.0))[:, None])
+        f = np.where(mask, f, 0.0)
         w = mask.astype(np.float64)
         a = np.zeros(len(pairs))
         b = np.log((n_pos + 1.0) / (n_neg + 1.0))
         ridge = 1e-6
         for _ in range(iterations):
-            q = _sigmoid(a * f + b)
+            q = _sigmoid(a[:, None] * f + b[:, None])
             r, h = w * (q - target), w * q * (1.0 - q)
-            ga, gb = (r * f).sum(0) + ridge * a, r.sum(0) + ridge * b
-            haa, hab, hbb = (h * f * f).sum(0) + ridge, (h * f).sum(0), h.sum(0) + ridge
+            ga, gb = (r * f).sum(1) + ridge * a, r.sum(1) + ridge * b
+            haa, hab, hbb = (h * f * f).sum(1) + ridge, (h * f).sum(1), h.sum(1) + ridge
             det = haa * hbb - hab * hab
             da, db = (hbb * ga - hab * gb) / det, (haa * gb - hab * ga) / det
             a, b = a - np.clip(da, -10, 10), b - np.clip(db, -10, 10)
