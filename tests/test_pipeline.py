@@ -531,7 +531,9 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
     raw = load_behavior("look", cfg.dataset.root)
     _, _, reps = run.load_unit("mosaic", 0, "look")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities), reps, atol=1e-5)
-    with pytest.raises(ValueError, match=r"look: colour marginals need a joint histogram of k\*\*3 bins, got 500"):
+    with pytest.raises(ValueError, match=r"look: color: colour marginals need a joint histogram of k\*\*3 bins, "
+                                         r"got 500 per row; another input transform for it: dataset.transforms "
+                                         r"\(--transforms color=hellinger, or none\)"):
         unit.embed_inputs({"color": raw.modalities["color"][:, :500], "surf": raw.modalities["surf"]})
     with pytest.raises(ValueError, match=r"look: color of shape \(729,\) per trial \(after its input transform "
                                          r"colour-marginals: \(27,\)\), the model takes \(24,\)"):

@@ -139,13 +139,19 @@ def test_colour_marginals_sum_a_joint_histogram_per_channel_then_map_by_hellinge
         colour_marginals(np.ones((2, 10)))
 
 
-def test_apply_input_transforms_skips_modalities_the_data_lacks() -> None:
+def test_apply_input_transforms_skips_modalities_the_data_lacks_and_names_one_that_does_not_fit() -> None:
     from mosaic.data.transforms import apply_input_transforms
 
     mods = {"color": np.array([[1.0, 3.0]]), "surf": np.array([[-1.0, 2.0]])}
     out, repaired = apply_input_transforms(mods, {"color": "l1", "haptics": "hellinger"})
     np.testing.assert_allclose(out["color"], [[0.25, 0.75]])
     assert out["surf"] is mods["surf"] and repaired == {"color": 0}
+    # a transform that does not fit the data (one's own colour feature, not a k**3 joint histogram) says which
+    # modality and how to choose another
+    with pytest.raises(ValueError, match=r"^color: colour marginals need a joint histogram of k\*\*3 bins, got 2 "
+                                         r"per row; another input transform for it: dataset.transforms "
+                                         r"\(--transforms color=hellinger, or none\)$"):
+        apply_input_transforms(mods, {"color": "colour-marginals"})
 
 
 def test_real_look_color_goes_through_colour_marginals_and_its_overflowed_bin_is_counted(real_data: Path) -> None:

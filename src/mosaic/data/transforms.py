@@ -69,7 +69,12 @@ def apply_input_transforms(modalities: dict[str, np.ndarray], transforms: dict[s
     out, repaired = dict(modalities), {}
     for m, name in transforms.items():
         if m in modalities:
-            out[m], repaired[m] = INPUT_TRANSFORMS.get(name)(modalities[m])
+            transform = INPUT_TRANSFORMS.get(name)  # an unknown name is the registry's error, as it stands
+            try:
+                out[m], repaired[m] = transform(modalities[m])
+            except ValueError as e:  # e.g. a layout's default transform that does not fit one's own data
+                raise ValueError(f"{m}: {e}; another input transform for it: dataset.transforms "
+                                 f"(--transforms {m}=hellinger, or none)") from e
     return out, repaired
 
 
