@@ -19,7 +19,8 @@ def _rows(seed: int, informative: bool, n_categories: int = 5, per_category: int
     rng = np.random.default_rng(seed)
     objects, labels = _objects(n_categories, per_category, trials)
     centres = rng.standard_normal((n_categories, 12)) * (4.0 if informative else 0.0)
-    own = {o: rng.standard_normal(12) * 0.5 for o in set(objects)}  # each object's own offset from its category
+    own = {o: rng.standard_normal(12) * 0.5 for o in sorted(set(objects))}  # each object's own offset (sorted: the
+    # draws must not follow the process's string-hash order)
     x = centres[labels] + np.stack([own[o] for o in objects]) + 0.3 * rng.standard_normal((len(objects), 12))
     return x, labels, objects
 
@@ -45,12 +46,19 @@ def test_informative_inputs_are_reliable_and_noise_is_not() -> None:
 
 def test_objects_seen_only_within_their_fold_cannot_be_memorised() -> None:
     """Every object has its own random code and no category signal: a classifier that saw an object's other
-    trials would be right, one that never saw the object is at chance. The score stays near chance."""
-    rng = np.random.default_rng(3)
-    objects, labels = _objects(4, 4, 5)
-    code = {o: rng.standard_normal(30) * 5 for o in set(objects)}
-    x = np.stack([code[o] for o in objects]) + 0.1 * rng.standard_normal((len(objects), 30))
-    assert input_reliability(x, labels, objects, 4) < 0.5
+    trials would be right, one that never saw the object is at chance (0.25). One draw scores only 16 held-out
+    objects (0.625 in about 1 draw of 200), so the mean over 20 draws is what stays near chance."""
+    scores = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        objects, labels = _objects(4, 4, 5)
+        code = {o: rng.standard_normal(30) * 5 for o in sorted(set(objects))}
+        x = np.stack([code[o] for o in objects]) + 0.1 * rng.standard_normal((len(objects), 30))
+        scores.append(input_reliability(x, labels, objects, 4))
+    assert 0.15 < np.mean(scores) < 0.35
+    # the same rows named as if every trial were its own object: the other trials of its object are then in
+    # training, and the codes are memorised
+    assert input_reliability(x, labels, [f"{o}-{i}" for i, o in enumerate(objects)], 4) > 0.9
 
 
 def test_primal_and_dual_ridge_give_sklearns_scores() -> None:
