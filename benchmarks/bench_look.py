@@ -498,6 +498,9 @@ def colour_transforms(data: str, seeds: list[int]) -> dict:
         base, catalog, look, bank, y, keys = _look_setup(data, chosen)
         labels = {o: catalog.category_of(o) for o in catalog.names}
         inputs = np.concatenate([np.asarray(a, np.float32) for a in look.modalities.values()], 1)
+        colour = np.asarray(look.modalities["color"], np.float32)
+        raw = {"look": BehaviorData("look", look.objects, look.trials,
+                                    {m: np.asarray(a, np.float64) for m, a in look.modalities.items()})}
         for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
             probe = dataclasses.replace(base.probe, seed=seed)
             fits = functools.partial(_mlp_accuracy, labels=y, keys=keys, train=train, test=test,
@@ -507,12 +510,9 @@ def colour_transforms(data: str, seeds: list[int]) -> dict:
             if fusion != base.fusions[0]:
                 continue  # the raw inputs' classifiers do not depend on the fusion
             out.setdefault(f"{label}: raw inputs, MLP probe", []).append(fits([inputs] * len(folds)))
-            colour = np.asarray(look.modalities["color"], np.float32)
             out.setdefault(f"{label}: colour alone, MLP probe", []).append(fits([colour] * len(folds)))
             out.setdefault(f"{label}: colour alone, the baseline's SVM", []).append(_svm_accuracy(
                 [colour.astype(np.float64)] * len(folds), [y] * len(folds), train, test))
-            raw = {"look": BehaviorData("look", look.objects, look.trials,
-                                        {m: np.asarray(a, np.float64) for m, a in look.modalities.items()})}
             out.setdefault(f"{label}: raw inputs, baseline's rule", []).append(float(np.mean(
                 [run_fold(raw, f.train, f.test, labels, SinapovConfig(), fold=f.index).behaviors["look"]
                  for f in folds])))

@@ -144,7 +144,7 @@ class PairwiseSigmoids:
             n_i, n = len(by_class[i]), len(by_class[i]) + len(by_class[j])
             rows[p, :n] = np.concatenate([by_class[i], by_class[j]])
             valid[p, :n], first[p, :n_i] = True, True
-        f = scores[rows, np.arange(len(pairs))[:, None]] if len(pairs) else np.zeros((0, 0))
+        f = scores[rows, np.arange(len(pairs))[:, None]]
         mask = valid & np.isfinite(f)
         n_pos, n_neg = (first & mask).sum(1), (~first & mask).sum(1)
         target = np.where(first, ((n_pos + 1.0) / (n_pos + 2.0))[:, None], (1.0 / (n_neg + 2.0))[:, None])
