@@ -132,13 +132,16 @@ def test_how_all_behaviors_are_combined_is_checked_and_paper_keeps_its_rule() ->
     assert run_config_from_args(args, RunConfig(out="o")).probe.combine == "reliability"  # the flag after --paper
 
 
-def test_paper_keeps_its_probe_training_while_the_default_probe_trains_half_as_long() -> None:
+def test_paper_keeps_its_training_while_the_default_trains_less() -> None:
     from mosaic.cli import build_parser
     from mosaic.cli.options import run_config_from_args
 
     paper = run_config_from_args(build_parser().parse_args(["train", "--out", "o", "--paper"]), RunConfig(out="o"))
     assert (paper.probe.epochs, paper.probe.lr, paper.probe.batch_size) == (50, 1e-4, 10)
-    assert RunConfig(out="x").probe.epochs == 25  # chosen on validation folds (benchmarks/bench_seeds.py --probe-set)
+    assert (paper.train.epochs, paper.train.lr, paper.train.batch_size) == (50, 1e-4, 10)
+    # both chosen on validation folds for issue 11's time budget (README, "Less training")
+    default = RunConfig(out="x")
+    assert (default.train.epochs, default.train.lr, default.probe.epochs) == (22, 3e-3, 15)
 
 
 def test_what_the_probes_read_is_checked_and_paper_reads_the_unified_representation() -> None:

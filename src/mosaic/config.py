@@ -42,9 +42,11 @@ class TrainConfig:
     """How one MOSAIC model per (fold, behavior) is trained. ``paper()`` gives the paper's settings."""
 
     model: ModelConfig = field(default_factory=ModelConfig)  # the architecture
-    epochs: int = 40  # passes over the training rows (fewer with early stopping)
+    # 22 epochs at lr 3e-3: as good as 40 at 1e-3 on validation folds at 55% of the steps (README, "Less
+    # training"); the models are limited by their number of updates times the step size, not by the data seen
+    epochs: int = 22  # passes over the training rows (fewer with early stopping)
     batch_size: int = 128  # samples per contrastive batch (the negatives of each other)
-    lr: float = 1e-3  # AdamW learning rate
+    lr: float = 3e-3  # AdamW learning rate
     weight_decay: float = 1e-2  # AdamW weight decay (not on the temperature)
     lr_schedule: str = "constant"  # a name in mosaic.registry.LR_SCHEDULES: "constant" or "cosine"
     loss: str = "multi-positive"  # a name in mosaic.registry.LOSSES: "multi-positive" or "infonce" (the paper's)
@@ -89,10 +91,10 @@ class ProbeConfig:
 
     kind: str = "mlp"  # "mlp" or "linear"
     hidden: int = 256  # hidden width of the mlp probe
-    # passes over the training rows (25: on validation folds, seeds 0-2, the same accuracy as 50 within 0.3 points
-    # on look and all, at half the probes' arithmetic: benchmarks/bench_seeds.py --validation 1 --probe-set
-    # epochs=50 --probe-set epochs=25; the paper's, 50)
-    epochs: int = 25
+    # passes over the training rows (15: on validation folds, seeds 0-2, the same accuracy as 25 and 50 within 0.3
+    # points on look and all, at 60% and 30% of their arithmetic: benchmarks/bench_seeds.py --validation 1
+    # --probe-set epochs=25 --probe-set epochs=15; the paper's, 50)
+    epochs: int = 15
     lr: float = 1e-3  # Adam learning rate
     batch_size: int = 32  # rows per step
     weight_decay: float = 0.0  # Adam weight decay

@@ -1,26 +1,26 @@
-"""The text encoders take a device: MiniLM hands the resolved one to sentence-transformers."""
+"""The text encoders take a device: MiniLM hands the resolved one to the module that runs it."""
 
 from __future__ import annotations
 
 import numpy as np
-import sentence_transformers
 import torch
 
+import mosaic.text.encoders as encoders
 from mosaic.text.encoders import MiniLMEncoder, create_text_encoder
 
 
 class Recorder:
     devices: list[str] = []
 
-    def __init__(self, path, device, local_files_only) -> None:
-        Recorder.devices.append(device)
+    def __init__(self, path, batch_size, device) -> None:
+        Recorder.devices.append(str(device))
 
-    def encode(self, texts, **kw) -> np.ndarray:
+    def encode(self, texts) -> np.ndarray:
         return np.ones((len(texts), 384), np.float32)
 
 
 def test_minilm_runs_on_the_resolved_device(monkeypatch) -> None:
-    monkeypatch.setattr(sentence_transformers, "SentenceTransformer", Recorder)
+    monkeypatch.setattr(encoders, "BertSentenceEncoder", Recorder)
     Recorder.devices = []
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     create_text_encoder("minilm", device="auto").encode(["a heavy ball"])

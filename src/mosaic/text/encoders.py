@@ -9,6 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from mosaic.paths import user_cache_dir
+from mosaic.text.bert import BertFolder, BertSentenceEncoder
 from mosaic.text.cache import TextEmbeddingCache
 
 
@@ -66,15 +67,24 @@ class MiniLMEncoder:
         if not texts:
             return np.zeros((0, self.dim), np.float32)
         if self._model is None:
-            from sentence_transformers import SentenceTransformer
-
-            from mosaic.devices import resolve_device
-
-            self._model = SentenceTransformer(self.path, device=str(resolve_device(self.device)),
-                                              local_files_only=True)
+            self._model = self._load()
+        if isinstance(self._model, BertSentenceEncoder):
+            return normalise(self._model.encode(texts))
         out = self._model.encode(texts, batch_size=self.batch_size, convert_to_numpy=True,
                                  normalize_embeddings=True, show_progress_bar=len(texts) > 2000)
         return normalise(out)
+
+    def _load(self):
+        """The folder through ``mosaic.text.bert`` (no ``transformers`` import: about 6 s less on a CPU, the same
+        embeddings) where it is a plain BERT sentence folder, as the packaged MiniLM is; else sentence-transformers."""
+        from mosaic.devices import resolve_device
+
+        device = resolve_device(self.device)
+        if BertFolder(self.path).supports():
+            return BertSentenceEncoder(self.path, self.batch_size, device)
+        from sentence_transformers import SentenceTransformer
+
+        return SentenceTransformer(self.path, device=str(device), local_files_only=True)
 
 
 class SentenceTransformerEncoder:
