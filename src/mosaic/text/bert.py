@@ -5,8 +5,10 @@ embedded, as long as embedding a thousand CY101 descriptions, on every run whose
 This module reads the same folder with ``tokenizers`` and ``safetensors`` and runs the same arithmetic:
 embeddings, ``num_hidden_layers`` post-LayerNorm encoder layers (scaled dot-product attention over the unpadded
 tokens), mean pooling over the attention mask, L2 normalisation. Texts are batched as sentence-transformers
-batches them (longest first, ``batch_size`` a batch, padded to the batch's longest), so every embedding comes out
-bit for bit as sentence-transformers' does (tested): embeddings cached by either are the same.
+batches them (longest first, ``batch_size`` a batch, padded to the batch's longest), and every embedding comes out
+as sentence-transformers' to within 1e-6 (tested; 3e-8 at most on 3,000 CY101 texts, less than sentence-
+transformers' own embeddings of a text differ between thread counts), so embeddings cached by either serve the
+other.
 
 Only folders this describes are read here (``BertFolder.supports``): a ``BertModel`` with absolute positions,
 mean pooling, a ``Normalize`` module and no lower-casing by sentence-transformers; any other folder goes through
