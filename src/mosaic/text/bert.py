@@ -25,6 +25,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mosaic.devices import to_host
+
 
 def _read(path: Path) -> dict | list:
     return json.loads(path.read_text())
@@ -85,14 +87,12 @@ class BertSentenceModel(nn.Module):
         self.layers = nn.ModuleList(_Layer(d, config["num_attention_heads"], config["intermediate_size"], eps)
                                     for _ in range(config["num_hidden_layers"]))
 
-    def forward(self, ids: torch.Tensor, types: torch.Tensor, attention: torch.Tensor,
-                padded: bool | None = None) -> torch.Tensor:
+    def forward(self, ids: torch.Tensor, types: torch.Tensor, attention: torch.Tensor, padded: bool) -> torch.Tensor:
         """``(B, dim)`` mean-pooled token embeddings (not normalised) of ``ids`` ``(B, L)``; ``padded``: whether
-        any row of ``attention`` has a 0 (None: read from it, a device-to-host copy)."""
+        any row of ``attention`` has a 0 (known on the host when the batch is built: no device-to-host copy)."""
         n = ids.shape[1]
         x = self.norm(self.word(ids) + self.token_type(types) + self.position.weight[:n])
         # no padding in the batch: no mask (as transformers drops it); else each query sees the unpadded keys
-        padded = not bool(attention.all()) if padded is None else padded
         mask = attention.bool()[:, None, None, :].expand(-1, 1, n, n) if padded else None
         for layer in self.layers:
             x = layer(x, mask)
@@ -162,5 +162,5 @@ class BertSentenceEncoder:
         for i in range(0, len(texts), self.batch_size):
             idx = order[i:i + self.batch_size]
             emb = F.normalize(self.model(*self._batch([texts[j] for j in idx])), p=2, dim=1)
-            out[idx] = emb.float().cpu().numpy()
+            out[idx] = to_host(emb)
         return out
