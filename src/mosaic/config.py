@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mosaic.catalog.folds import N_FOLDS
+from mosaic.catalog.names import N_FOLDS
 from mosaic.catalog.names import BEHAVIORS
 
 

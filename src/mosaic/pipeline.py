@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds, validation_catalog
+from mosaic.catalog import Catalog, Fold, get_fold, resolve_behaviors, resolve_folds, validation_catalog
 from mosaic.config import DatasetConfig, RunConfig, TrainConfig, from_dict
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
@@ -147,14 +147,10 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
-    """``cfg`` with the default behaviors and folds (CY101's) read as "all of the dataset's"."""
-    if catalog.behaviors and cfg.behaviors == list(BEHAVIORS):
-        cfg = dataclasses.replace(cfg, behaviors=catalog.behavior_names)
-    if cfg.all_objects:
-        cfg = dataclasses.replace(cfg, folds=[0])
-    elif catalog.splits and cfg.folds == list(range(N_FOLDS)):
-        cfg = dataclasses.replace(cfg, folds=list(range(n_folds(catalog))))
-    return cfg
+    """``cfg`` with its behaviors and folds resolved against the dataset's catalog (None: all of the dataset's;
+    an ``all_objects`` run has the one fold of every object)."""
+    folds = [0] if cfg.all_objects else resolve_folds(cfg.folds, catalog)
+    return dataclasses.replace(cfg, behaviors=resolve_behaviors(cfg.behaviors, catalog), folds=folds)
 
 
 def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
@@ -169,7 +165,7 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
     if cfg.validation:  # saved with the run, so every evaluation of it scores the held-out objects
         catalog = validation_catalog(catalog, cfg.validation, cfg.train.seed)
     cfg = for_dataset(cfg, catalog)
-    behaviors = [check_behavior(b, catalog) for b in cfg.behaviors]
+    behaviors = cfg.behaviors
     folds = run_folds(cfg, catalog)
     specs = _unit_specs(cfg, run)
     inputs = _check_inputs(cfg, run, behaviors)
@@ -204,8 +200,8 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
         _log(_load_summary(cfg, b, data[b].report, inputs))
     encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device,
                                 **cfg.train.text_encoder_options)
-    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed, catalog,
-                             cfg.train.descriptions_recipe)
+    banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed,
+                             catalog=catalog, recipe=cfg.train.descriptions_recipe)
     _write_run_files(cfg, run, catalog, inputs, specs)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
     units = _stacked_units(todo, data, cfg.train.stack_behaviors)
@@ -298,7 +294,7 @@ def _costliest_first(units: list[tuple], data: dict[str, BehaviorData], text_dim
 
 
 def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
-               catalog: Catalog | None, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
+               catalog: Catalog, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
     """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
 
     ``inputs`` alternate each behavior's data and description bank (top-level arguments, so Ray resolves them

@@ -94,11 +94,12 @@ class RunDir:
         return self.root / "catalog.json"
 
     def catalog(self):
-        """The run's catalog (CY101's for a run written before runs carried theirs)."""
-        from mosaic.catalog import Catalog, load_catalog
+        """The run's catalog (``RUN/catalog.json``): the dataset's objects, categories, behaviors and folds."""
+        from mosaic.catalog import Catalog
 
         if not self.catalog_path.exists():
-            return load_catalog()
+            raise FileNotFoundError(f"{self.root} is not a trained run (no {self.catalog_path.name}); "
+                                    "train it with mosaic train")
         try:
             return Catalog.from_json(read_json(self.catalog_path))
         except InvalidJSONError as e:

@@ -89,21 +89,24 @@ def test_data_check_without_data_says_how_to_get_it(
 
 
 def test_describe(capsys: pytest.CaptureFixture[str]) -> None:
-    rc, out, _ = _run(capsys, "describe", "ball_base", "--behavior", "tap", "-n", "5", "--seed", "1", "--json")
+    rc, out, _ = _run(capsys, "describe", "ball_base", "--behavior", "tap", "-n", "5", "--seed", "1", "--json",
+                      "--recipe", "paper")
     assert rc == 0
     doc = json.loads(out)
     assert list(doc) == ["tap"] and len(doc["tap"]) == 5 and len(set(doc["tap"])) == 5
     for t in doc["tap"]:
         assert t.startswith("Performing tap action on a ball with properties: ")
-    rc, out2, _ = _run(capsys, "describe", "ball_base", "--behavior", "tap", "-n", "5", "--seed", "1")
+    rc, out2, _ = _run(capsys, "describe", "ball_base", "--behavior", "tap", "-n", "5", "--seed", "1",
+                       "--recipe", "paper")
     assert rc == 0 and out2.splitlines() == doc["tap"]
-    rc, out3, _ = _run(capsys, "describe", "cannedfood_chili", "--behavior", "press", "-n", "3", "--json")
+    rc, out3, _ = _run(capsys, "describe", "cannedfood_chili", "--behavior", "press", "-n", "3", "--json",
+                       "--recipe", "paper")
     assert rc == 0 and list(json.loads(out3)) == ["crush"]
     assert all(t.startswith("Performing press action on a canned food") for t in json.loads(out3)["crush"])
 
 
 def test_describe_every_behavior(capsys: pytest.CaptureFixture[str]) -> None:
-    rc, out, _ = _run(capsys, "describe", "weight_1", "-n", "2", "--json")
+    rc, out, _ = _run(capsys, "describe", "weight_1", "-n", "2", "--json", "--recipe", "paper")
     assert rc == 0
     doc = json.loads(out)
     assert list(doc) == list(BEHAVIORS)

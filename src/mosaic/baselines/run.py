@@ -73,7 +73,7 @@ def _pm(row: dict | None) -> str:
 def format_tables(category: list[dict], contexts: list[dict], folds: list[int], combined: list[str]) -> str:
     """Markdown: per-behavior accuracy beside the paper's Sinapov column, then behavior x modality."""
     from mosaic.baselines.published import published_category_mean
-    from mosaic.catalog import behavior_display
+    from mosaic.catalog import behavior_display, load_catalog
 
     lines = [
         "# Sinapov et al. (2014) baseline: category recognition on CY101",
@@ -87,7 +87,7 @@ def format_tables(category: list[dict], contexts: list[dict], folds: list[int], 
     for r in category:
         b = r["behavior"]
         paper = published_category_mean("sinapov2014", b)
-        name = f"all ({len(combined)} behaviors)" if b == "all" else behavior_display(b)
+        name = f"all ({len(combined)} behaviors)" if b == "all" else behavior_display(b, load_catalog())
         diff = "" if paper is None else f"{r['mean'] - paper:+.1f}"
         lines.append(f"| {name} | {'–' if paper is None else f'{paper:.1f}'} | {_pm(r)} | {diff} |")
     modalities = sorted({r["modality"] for r in contexts})
@@ -95,35 +95,40 @@ def format_tables(category: list[dict], contexts: list[dict], folds: list[int], 
     lines += ["", "## Single contexts (behavior × modality)", "",
               "| Behavior | " + " | ".join(modalities) + " |", "|---|" + "---:|" * len(modalities)]
     for b in dict.fromkeys(r["behavior"] for r in contexts):
-        lines.append(f"| {behavior_display(b)} | " + " | ".join(_pm(cells.get((b, m))) for m in modalities) + " |")
+        cells_b = " | ".join(_pm(cells.get((b, m))) for m in modalities)
+        lines.append(f"| {behavior_display(b, load_catalog())} | {cells_b} |")
     return "\n".join(lines) + "\n"
 
 
 def run_sinapov2014(
     data: str | Path | None,
     out: str | Path,
-    folds: list[int] | None = None,
-    behaviors: list[str] | None = None,
+    folds: str | list[int] | None = None,
+    behaviors: str | list[str] | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Run (or resume) the baseline into ``out``; returns the rows, the Markdown tables and what "all" combines."""
     from mosaic.baselines.sinapov import SinapovConfig, category_rows, context_rows, run_fold
-    from mosaic.catalog import BEHAVIORS, INTERACTIVE_BEHAVIORS, N_FOLDS, check_behavior, load_catalog, make_folds
+    from mosaic.catalog import (
+        BEHAVIORS,
+        INTERACTIVE_BEHAVIORS,
+        load_catalog,
+        make_folds,
+        resolve_behaviors,
+        resolve_folds,
+    )
     from mosaic.data.layouts.features import load_features
     from mosaic.io import write_json, write_text
     from mosaic.paths import require_features_dir
 
     say = progress or (lambda msg: None)
     features_dir = require_features_dir(data)
-    chosen = {check_behavior(b) for b in (BEHAVIORS if behaviors is None else behaviors)}
+    chosen = set(resolve_behaviors(behaviors, load_catalog()))
     names = [b for b in BEHAVIORS if b in chosen]
     if not names:
         raise ValueError("no behaviors selected")
-    fold_ids = sorted(set(range(N_FOLDS) if folds is None else folds))
-    for k in fold_ids:
-        if not 0 <= k < N_FOLDS:
-            raise ValueError(f"fold {k} out of range 0..{N_FOLDS - 1}")
+    fold_ids = sorted(set(resolve_folds(folds, load_catalog())))
     combine = [b for b in names if b in INTERACTIVE_BEHAVIORS]
     config = SinapovConfig(seed=seed)
     key = _fingerprint(features_dir, names, config.to_json())

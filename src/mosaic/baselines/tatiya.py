@@ -163,7 +163,7 @@ def train_fold(data: dict, labels: np.ndarray, train: np.ndarray, test: np.ndarr
 def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behaviors: list[str] | None = None,
                    seed: int = 0, epochs: int | None = None, progress: bool = True) -> dict:
     """Train and evaluate per (behavior, fold) on a recordings layout; rows as the other methods' in ``out``."""
-    from mosaic.catalog import INTERACTIVE_BEHAVIORS, N_FOLDS, get_fold
+    from mosaic.catalog import get_fold, resolve_behaviors, resolve_folds
     from mosaic.data.loading import open_recordings
     from mosaic.io import write_json, write_text
     from mosaic.report.tables import markdown_table
@@ -174,8 +174,8 @@ def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behav
         raise ValueError(f"the Tatiya 2019 baseline reads raw recordings (binary, native, raw), not {layout!r}")
     cfg = TatiyaConfig(seed=seed, **({"epochs": epochs} if epochs else {}))
     rs = open_recordings(layout, data)
-    names = rs.select(behaviors)
-    fold_ids = sorted(set(range(N_FOLDS) if folds is None else folds))
+    names = rs.select(None if behaviors is None else resolve_behaviors(behaviors, rs.catalog))
+    fold_ids = sorted(set(resolve_folds(folds, rs.catalog)))
     run = RunDir(out)
     write_json(run.config_path, {"config": {"method": "tatiya2019", "layout": layout, "data": str(rs.root),
                                             "folds": fold_ids, "behaviors": names, "network": cfg.to_json()},
@@ -190,7 +190,7 @@ def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behav
         labels = np.array([cats.index(rs.catalog.category_of(o)) for o in d["objects"]])
         preds[b] = []
         for k in fold_ids:
-            f = get_fold(k)
+            f = get_fold(k, rs.catalog)
             train = np.flatnonzero(np.isin(d["objects"], list(f.train)))
             test = np.flatnonzero(np.isin(d["objects"], list(f.test)))
             if len(train) == 0 or len(test) == 0:
@@ -201,7 +201,7 @@ def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behav
             if progress:
                 log(f"tatiya2019 {b} fold {k}: {preds[b][-1].accuracy * 100:.1f}%")
         rows.append(summary_row("tatiya2019", b, "end-to-end", [p.accuracy for p in preds[b]]))
-    inter = [b for b in names if b in INTERACTIVE_BEHAVIORS]
+    inter = [b for b in names if b in rs.catalog.interactive_behaviors]
     if inter:
         combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(fold_ids))]
         rows.append(summary_row("tatiya2019", "all", "end-to-end", [c.accuracy for c in combined]))

@@ -1,8 +1,7 @@
-"""Object folds. CY101: 5 folds, in fold k the k-th object (alphabetical) of each category is the test object.
-
-Any other dataset: the splits its catalog carries, made by a rule (:func:`kfold_splits`: k folds by object
+"""Object folds: the splits a dataset's catalog carries, made by a rule (:func:`kfold_splits`: k folds by object
 within category, any count >= 2 per category; :func:`leave_one_out_splits`) or read from a splits file
-(:func:`read_splits_file`, the format of CY101's ``objects_splits.yaml``).
+(:func:`read_splits_file`, the format of CY101's ``objects_splits.yaml``). CY101's are ``kfold`` with k = 5: in
+fold k the k-th object (alphabetical) of each category is the test object.
 """
 
 from __future__ import annotations
@@ -12,9 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mosaic.catalog.objects import Catalog, load_catalog
-
-N_FOLDS = 5
+from mosaic.catalog.objects import Catalog
 
 
 @dataclass(frozen=True)
@@ -92,23 +89,11 @@ def read_splits_file(path, catalog: Catalog) -> tuple[tuple[tuple[str, ...], tup
     return tuple(out)
 
 
-def make_folds(catalog: Catalog | None = None, n_folds: int = N_FOLDS) -> list[Fold]:
-    """The catalog's folds: its own splits where it carries them, else CY101's rule (every category needs
-    ``n_folds`` objects)."""
-    catalog = catalog or load_catalog()
-    if catalog.splits:
-        return [Fold(index=i, train=tuple(tr), test=tuple(sorted(te))) for i, (tr, te) in enumerate(catalog.splits)]
-    folds = []
-    for k in range(n_folds):
-        test = []
-        for cat in catalog.categories:
-            members = catalog.objects_of(cat)
-            if len(members) != n_folds:
-                raise ValueError(f"category {cat} has {len(members)} objects; {n_folds} folds need {n_folds}")
-            test.append(members[k])
-        train = tuple(n for n in catalog.names if n not in test)
-        folds.append(Fold(index=k, train=train, test=tuple(sorted(test))))
-    return folds
+def make_folds(catalog: Catalog) -> list[Fold]:
+    """The catalog's folds (its splits); a catalog without splits (new objects to embed) has none to train."""
+    if not catalog.splits:
+        raise SplitError(f"the {catalog.name} catalog has no folds (its objects come without training splits)")
+    return [Fold(index=i, train=tuple(tr), test=tuple(sorted(te))) for i, (tr, te) in enumerate(catalog.splits)]
 
 
 def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog: Catalog) -> tuple[list, list]:
@@ -146,25 +131,26 @@ def validation_catalog(catalog: Catalog, per_category: int, seed: int = 0) -> Ca
     return dataclasses.replace(catalog, splits=tuple(splits))
 
 
-def n_folds(catalog: Catalog | None = None) -> int:
+def n_folds(catalog: Catalog) -> int:
     """How many folds the catalog's data has."""
-    return len(catalog.splits) if catalog is not None and catalog.splits else N_FOLDS
+    return len(catalog.splits)
 
 
-def get_fold(k: int, catalog: Catalog | None = None) -> Fold:
+def get_fold(k: int, catalog: Catalog) -> Fold:
     folds = make_folds(catalog)
     if not 0 <= k < len(folds):
         raise ValueError(f"fold {k} out of range 0..{len(folds) - 1}")
     return folds[k]
 
 
-def parse_folds(spec: str | list[int] | None) -> list[int]:
-    """``"0,2"`` or ``"all"``/None -> fold indices."""
+def resolve_folds(spec: str | list[int] | None, catalog: Catalog) -> list[int]:
+    """``"0,2"``, a list, or ``"all"``/None (every fold) -> fold indices of the catalog's folds."""
+    count = n_folds(catalog)
     if spec is None or spec == "all":
-        return list(range(N_FOLDS))
+        return list(range(count))
     items = spec.split(",") if isinstance(spec, str) else spec
     out = [int(x) for x in items]
     for k in out:
-        if not 0 <= k < N_FOLDS:
-            raise ValueError(f"fold {k} out of range 0..{N_FOLDS - 1}")
+        if not 0 <= k < count:
+            raise ValueError(f"fold {k} out of range 0..{count - 1} (the {catalog.name} dataset has {count} folds)")
     return out

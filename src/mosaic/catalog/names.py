@@ -1,4 +1,5 @@
-"""Behavior and category names, and their phrases in text."""
+"""CY101's names: its behaviors, property types, category phrases and folds (used by CY101's catalog and layouts
+only; every other module receives a dataset's :class:`~mosaic.catalog.objects.Catalog`)."""
 
 from __future__ import annotations
 
@@ -8,11 +9,22 @@ BEHAVIORS: tuple[str, ...] = (
 )
 #: Trials per (object, behavior) in CY101.
 N_TRIALS = 5
+#: CY101's object folds (in fold k the k-th object of each category is the test object).
+N_FOLDS = 5
 #: The 9 behaviors that touch the object (all but ``look``).
 INTERACTIVE_BEHAVIORS: tuple[str, ...] = tuple(b for b in BEHAVIORS if b != "look")
+#: CY101's property types.
+PROPERTY_TYPES: tuple[str, ...] = (
+    "Color", "Deformability", "Hardness", "Material", "Object_state", "Reflection",
+    "Shape", "Size", "Transparency", "Usage", "Weight",
+)
+#: Property types evaluated at fetch level 5 (the paper's list; Reflection is known for too few objects).
+L5_TYPES: tuple[str, ...] = tuple(t for t in PROPERTY_TYPES if t != "Reflection")
 
-_BEHAVIOR_DISPLAY = {"crush": "press", "lift_slow": "lift", "low_drop": "drop"}
-_CATEGORY_PHRASES = {
+#: The names CY101's behaviors go by in text and tables.
+BEHAVIOR_DISPLAY = {"crush": "press", "lift_slow": "lift", "low_drop": "drop"}
+#: The words for CY101's categories in text.
+CATEGORY_PHRASES = {
     "bigstuffedanimal": "big stuffed animal",
     "smallstuffedanimal": "small stuffed animal",
     "cannedfood": "canned food",
@@ -21,46 +33,45 @@ _CATEGORY_PHRASES = {
     "pvc": "pvc pipe",
     "weight": "weight container",
 }
+#: Other words for CY101's categories in text (after their phrase).
+CATEGORY_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "cup": ("mug",),
+    "bottle": ("flask",),
+    "can": ("soda can",),
+    "timber": ("wooden block", "block of wood"),
+    "noodle": ("pool noodle",),
+    "egg": ("toy egg",),
+}
+#: CY101's modalities per behavior: ``look`` records the camera only.
+CY101_MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 
 
-def behavior_display(behavior: str, catalog=None) -> str:
+def cy101_behavior_modalities(behavior: str) -> list[str]:
+    """The modalities CY101 records for a behavior: ``["vision"]`` for look, all three otherwise."""
+    return ["vision"] if behavior == "look" else list(CY101_MODALITIES)
+
+
+def cy101_order(names) -> list[str]:
+    """CY101 behaviors among ``names``, in CY101's order."""
+    s = set(names)
+    return [b for b in BEHAVIORS if b in s]
+
+
+def behavior_display(behavior: str, catalog) -> str:
     """The name a behavior goes by in text and tables (``crush`` -> ``press``; a dataset's own phrase)."""
-    if catalog is not None and catalog.behaviors:
-        check_behavior(behavior, catalog)
-        return catalog.behaviors[behavior]
-    check_behavior(behavior)
-    return _BEHAVIOR_DISPLAY.get(behavior, behavior)
+    return catalog.behavior_display(behavior)
 
 
-def category_phrase(category: str) -> str:
-    """The words for a category in text (``cannedfood`` -> ``canned food``)."""
-    return _CATEGORY_PHRASES.get(category, category)
+def check_behavior(behavior: str, catalog) -> str:
+    """``behavior`` if it is a behavior of the catalog's dataset (display names accepted), else ValueError."""
+    return catalog.check_behavior(behavior)
 
 
-def check_behavior(behavior: str, catalog=None) -> str:
-    """Return ``behavior`` if it is a behavior of the catalog's dataset (CY101's by default; display names
-    accepted), else raise ValueError."""
-    if catalog is not None and catalog.behaviors:
-        if behavior in catalog.behaviors:
-            return behavior
-        for name, shown in catalog.behaviors.items():
-            if behavior == shown:
-                return name
-        raise ValueError(f"unknown behavior {behavior!r}; the {catalog.name} dataset has: "
-                         f"{', '.join(catalog.behaviors)}")
-    if behavior in BEHAVIORS:
-        return behavior
-    for name, shown in _BEHAVIOR_DISPLAY.items():
-        if behavior == shown:
-            return name
-    raise ValueError(f"unknown behavior {behavior!r}; known: {', '.join(BEHAVIORS)}")
-
-
-def parse_behaviors(spec: str | list[str] | None) -> list[str]:
-    """Parse ``"tap,push"``, ``"all"``, ``"interactive"`` or a list into behavior names."""
+def resolve_behaviors(spec: str | list[str] | None, catalog) -> list[str]:
+    """``"tap,push"``, ``"all"``, ``"interactive"``, a list or None (all) -> the dataset's behavior names."""
     if spec is None or spec == "all":
-        return list(BEHAVIORS)
+        return catalog.behavior_names
     if spec == "interactive":
-        return list(INTERACTIVE_BEHAVIORS)
+        return catalog.interactive_behaviors
     items = spec.split(",") if isinstance(spec, str) else list(spec)
-    return [check_behavior(b.strip()) for b in items if b.strip()]
+    return [catalog.check_behavior(b.strip()) for b in items if b.strip()]

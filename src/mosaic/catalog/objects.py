@@ -1,8 +1,8 @@
-"""Object catalogs: objects, categories, property values and synonyms; CY101's is shipped in the package.
+"""Object catalogs: a dataset's objects, categories, property values, synonyms, behaviors and splits.
 
-A catalog built from a dataset's own spec (``mosaic_dataset.json`` version 2) also carries its property types,
-its behaviors (name -> display phrase), per-object descriptions and its splits; it is saved in each run
-(``RUN/catalog.json``) so training, evaluation and fetch use the dataset's, never CY101's unless the data is CY101.
+A :class:`Catalog` is the one description of a dataset's names that every stage receives: a native dataset's comes
+from its spec (``mosaic_dataset.json`` version 2), CY101's ships in the package (:func:`load_catalog`, used only by
+the CY101 layouts). It is saved in each run (``RUN/catalog.json``) and in each exported model.
 """
 
 from __future__ import annotations
@@ -14,9 +14,15 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
-PROPERTY_TYPES: tuple[str, ...] = (
-    "Color", "Deformability", "Hardness", "Material", "Object_state", "Reflection",
-    "Shape", "Size", "Transparency", "Usage", "Weight",
+from mosaic.catalog.names import (
+    BEHAVIOR_DISPLAY,
+    BEHAVIORS,
+    CATEGORY_PHRASES,
+    CATEGORY_SYNONYMS,
+    INTERACTIVE_BEHAVIORS,
+    L5_TYPES,
+    N_FOLDS,
+    PROPERTY_TYPES,
 )
 
 
@@ -43,12 +49,15 @@ class Catalog:
 
     objects: dict[str, ObjectInfo]
     synonyms: dict[str, dict[str, tuple[str, ...]]]
-    property_types: tuple[str, ...] = PROPERTY_TYPES  # the property types of the dataset
-    behaviors: dict[str, str] = field(default_factory=dict)  # behavior -> display phrase ({}: CY101's behaviors)
+    property_types: tuple[str, ...]  # the property types of the dataset
+    behaviors: dict[str, str] = field(default_factory=dict)  # behavior -> display phrase, in the dataset's order
     descriptions: dict[str, tuple[str, ...]] = field(default_factory=dict)  # per object (text.txt), optional
-    splits: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = ()  # (train, test) per fold (): CY101's 5 folds
-    interactive: tuple[str, ...] | None = None  # behaviors that touch the object (None: all but ``look``)
-    name: str = "cy101"
+    splits: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = ()  # (train, test) per fold (): none
+    interactive: tuple[str, ...] | None = None  # behaviors that touch the object (None: every behavior)
+    name: str = "dataset"
+    category_phrases: dict[str, str] = field(default_factory=dict)  # category -> its words in text (default: name)
+    category_synonyms: dict[str, tuple[str, ...]] = field(default_factory=dict)  # other words for a category
+    fetch_types: tuple[str, ...] | None = None  # property types fetch commands ask for at L5 (None: all)
 
     def to_json(self) -> dict:
         """Everything a run needs to know about its objects, as plain JSON (``from_json`` reads it back)."""
@@ -59,32 +68,64 @@ class Catalog:
                             for n, o in self.objects.items()},
                 "synonyms": {t: {v: list(s) for v, s in d.items()} for t, d in self.synonyms.items()},
                 "descriptions": {o: list(d) for o, d in self.descriptions.items()},
-                "splits": [{"train": list(tr), "test": list(te)} for tr, te in self.splits]}
+                "splits": [{"train": list(tr), "test": list(te)} for tr, te in self.splits],
+                "category_phrases": dict(self.category_phrases),
+                "category_synonyms": {c: list(s) for c, s in self.category_synonyms.items()},
+                "fetch_types": None if self.fetch_types is None else list(self.fetch_types)}
 
     @classmethod
     def from_json(cls, d: dict) -> Catalog:
-        types = tuple(d.get("property_types", PROPERTY_TYPES))
-        base = _parse(d["objects"], d.get("synonyms", {}), types)
-        inter = d.get("interactive")
+        """The catalog ``to_json`` wrote; its property types default to those its objects name."""
+        objects = d["objects"]
+        types = tuple(d.get("property_types") or sorted({t for e in objects.values() for t in e["properties"]}))
+        base = _parse(objects, d.get("synonyms", {}), types)
+        inter, fetch_types = d.get("interactive"), d.get("fetch_types")
         return cls(objects=base.objects, synonyms=base.synonyms, property_types=types,
                    behaviors=dict(d.get("behaviors", {})),
                    descriptions={o: tuple(v) for o, v in d.get("descriptions", {}).items()},
                    splits=tuple((tuple(s["train"]), tuple(s["test"])) for s in d.get("splits", [])),
-                   interactive=None if inter is None else tuple(inter), name=d.get("name", "dataset"))
+                   interactive=None if inter is None else tuple(inter), name=d.get("name", "dataset"),
+                   category_phrases=dict(d.get("category_phrases", {})),
+                   category_synonyms={c: tuple(s) for c, s in d.get("category_synonyms", {}).items()},
+                   fetch_types=None if fetch_types is None else tuple(fetch_types))
 
     @property
     def behavior_names(self) -> list[str]:
-        """The dataset's behaviors (CY101's 10 when the catalog names none)."""
-        from mosaic.catalog.names import BEHAVIORS
-
-        return list(self.behaviors) if self.behaviors else list(BEHAVIORS)
+        """The dataset's behaviors, in its order."""
+        return list(self.behaviors)
 
     @property
     def interactive_behaviors(self) -> list[str]:
         """Behaviors that touch the object (combined in category recognition, the fetch ``interactive`` condition)."""
         if self.interactive is not None:
             return [b for b in self.behavior_names if b in self.interactive]
-        return [b for b in self.behavior_names if b != "look"]
+        return self.behavior_names
+
+    def behavior_display(self, behavior: str) -> str:
+        """The phrase a behavior goes by in text and tables (CY101: ``crush`` -> ``press``)."""
+        return self.behaviors[self.check_behavior(behavior)]
+
+    def check_behavior(self, behavior: str) -> str:
+        """``behavior`` (or the behavior a display phrase names) if the dataset has it, else ValueError."""
+        if behavior in self.behaviors:
+            return behavior
+        for name, shown in self.behaviors.items():
+            if behavior == shown:
+                return name
+        raise ValueError(f"unknown behavior {behavior!r}; the {self.name} dataset has: {', '.join(self.behaviors)}")
+
+    def category_phrase(self, category: str) -> str:
+        """The words for a category in text (CY101: ``cannedfood`` -> ``canned food``)."""
+        return self.category_phrases.get(category, category)
+
+    def category_words(self, category: str) -> tuple[str, ...]:
+        """The ways a category is named in text: its phrase, then its synonyms."""
+        return (self.category_phrase(category),) + self.category_synonyms.get(category, ())
+
+    @property
+    def l5_types(self) -> tuple[str, ...]:
+        """The property types fetch asks for at level 5."""
+        return self.property_types if self.fetch_types is None else self.fetch_types
 
     def subset(self, names: list[str]) -> Catalog:
         """The same catalog restricted to ``names`` (each split keeps its objects among them)."""
@@ -147,14 +188,26 @@ def _parse(properties: dict, synonyms: dict, types: tuple[str, ...] = PROPERTY_T
 
 
 def load_catalog_from(properties_json: Path, synonyms_json: Path) -> Catalog:
-    """Load a catalog from other files of the same format (e.g. a user's own objects)."""
-    return _parse(json.loads(Path(properties_json).read_text()), json.loads(Path(synonyms_json).read_text()))
+    """A CY101-shaped catalog (its behaviors and property types) of other objects, from files of the format of
+    CY101's ``properties.json`` and ``synonyms.json``; its folds are k=5 by object within category."""
+    return _with_cy101_names(_parse(json.loads(Path(properties_json).read_text()),
+                                    json.loads(Path(synonyms_json).read_text())))
+
+
+def _with_cy101_names(base: Catalog) -> Catalog:
+    from mosaic.catalog.folds import kfold_splits
+
+    named = dataclasses.replace(base, behaviors={b: BEHAVIOR_DISPLAY.get(b, b) for b in BEHAVIORS},
+                                interactive=INTERACTIVE_BEHAVIORS, name="cy101",
+                                category_phrases=dict(CATEGORY_PHRASES), category_synonyms=dict(CATEGORY_SYNONYMS),
+                                fetch_types=L5_TYPES)
+    return dataclasses.replace(named, splits=kfold_splits(named, N_FOLDS))
 
 
 @lru_cache(maxsize=1)
 def load_catalog() -> Catalog:
-    """The CY101 catalog shipped inside the package."""
+    """The CY101 catalog shipped inside the package: 100 objects of 20 categories, its 10 behaviors, 5 folds."""
     root = resources.files("mosaic.catalog") / "resources"
-    return _parse(
+    return _with_cy101_names(_parse(
         json.loads((root / "properties.json").read_text()), json.loads((root / "synonyms.json").read_text())
-    )
+    ))

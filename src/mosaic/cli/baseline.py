@@ -10,14 +10,18 @@ from mosaic.cli import emit
 
 def _sinapov2014(args: argparse.Namespace) -> int:
     from mosaic.baselines.run import run_sinapov2014
-    from mosaic.catalog import parse_behaviors, parse_folds
 
-    folds = parse_folds(args.folds) if args.folds else None
-    behaviors = parse_behaviors(args.behaviors) if args.behaviors else None
+    folds, behaviors = _names(args)
     res = run_sinapov2014(args.data, args.out, folds, behaviors, args.seed,
                           progress=lambda msg: print(msg, file=sys.stderr))
     emit({"category": res["category"], "contexts": res["contexts"]}, args.json, res["tables"].rstrip("\n"))
     return 0
+
+
+def _names(args) -> tuple[str | None, str | None]:
+    """``--folds`` and ``--behaviors`` as given (None: all), resolved against the dataset's catalog where the
+    baseline reads it (``mosaic.catalog.resolve_folds`` / ``resolve_behaviors``)."""
+    return args.folds, args.behaviors
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,10 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _tatiya2019(args: argparse.Namespace) -> int:
     from mosaic.baselines.tatiya import run_tatiya2019
-    from mosaic.catalog import parse_behaviors, parse_folds
 
-    res = run_tatiya2019(args.dataset, args.data, args.out, parse_folds(args.folds) if args.folds else None,
-                         parse_behaviors(args.behaviors) if args.behaviors else None, args.seed, args.epochs,
+    folds, behaviors = _names(args)
+    res = run_tatiya2019(args.dataset, args.data, args.out, folds, behaviors, args.seed, args.epochs,
                          progress=not args.json)
     emit({"category": res["category"]}, args.json, res["tables"].rstrip("\n"))
     return 0
@@ -52,7 +55,7 @@ def add_tatiya_parser(bs: argparse._SubParsersAction) -> None:
     t.add_argument("--dataset", required=True, choices=["binary", "native", "raw"], help="recordings layout")
     t.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
+    t.add_argument("--folds", help="object folds, e.g. 0,1 (default: every fold of the dataset)")
     t.add_argument("--behaviors", help="e.g. look,lift_slow (default: all the dataset has)")
     t.add_argument("--epochs", type=int, help="training epochs (default 30)")
     t.add_argument("--seed", type=int, default=0)

@@ -11,28 +11,24 @@ from pathlib import Path
 
 from mosaic.cli import emit
 from mosaic.cli.options import add_compute_args, run_config_from_args
-
-DEMO_BEHAVIORS = "look,lift_slow,shake"
-#: heavy full metal cans, light soft foam noodles, light empty metal tins: weight, hardness, material, fullness
-#: and colour all differ, and 12 of the 14 fetch levels can be formed from their 15 objects.
-DEMO_CATEGORIES = "cannedfood,noodle,tin"
+from mosaic.data.synthetic import DEMO_BEHAVIORS, DEMO_CATEGORIES
 
 
 def _demo(args) -> int:
     """Synthesize a small CY101, then train and evaluate MOSAIC on it through the raw pipeline."""
-    from mosaic.catalog import load_catalog, parse_behaviors
     from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
     from mosaic.engines import make_engine
     from mosaic.io import write_text
     from mosaic.pipeline import train_run
     from mosaic.report.tables import render_tables
+    from mosaic.rundir import RunDir
     from mosaic.tasks.category import evaluate_category
     from mosaic.tasks.fetch import evaluate_fetch
 
     t0 = time.time()
     out = Path(args.out or f"mosaic-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     args.out = str(out)
-    behaviors = parse_behaviors(args.behaviors)
+    behaviors = [b.strip() for b in args.behaviors.split(",") if b.strip()]
     w, h = parse_size(args.size)
     if args.objects:
         objects = choose_objects(args.objects)
@@ -61,7 +57,8 @@ def _demo(args) -> int:
             shutil.rmtree(tmp, ignore_errors=True)
     tables = render_tables(category, fetch, [], paper=False)  # synthetic data: the paper's CY101 numbers do not apply
     write_text(out / "tables.md", tables)
-    n_cats = len({load_catalog().category_of(o) for o in objects})
+    catalog = RunDir(out).catalog()
+    n_cats = len({catalog.category_of(o) for o in objects})
     emit({"category": category, "fetch": fetch, "run": str(out), "seconds": round(time.time() - t0, 1)},
          args.json, tables + f"\nSynthetic CY101 ({len(objects)} objects in {n_cats} categories; "
          f"{', '.join(behaviors)}): category chance is {100 / n_cats:.0f}%.\n"
@@ -93,7 +90,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--time-scale", type=float, default=0.05, help="durations as a fraction of CY101's")
     d.add_argument("--vision-encoder", default="efficientnet-lite0")
     d.add_argument("--audio-encoder", default="aisfx")
-    d.add_argument("--folds", help="default all 5")
+    d.add_argument("--folds", help="e.g. 0,1 (default: every fold)")
     d.add_argument("--epochs", type=int, help="default 5")
     d.add_argument("--batch-size", type=int, help="default 32")
     d.add_argument("--descriptions", type=int, help="default 10")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from mosaic.catalog import BEHAVIORS, behavior_display, check_behavior
+from mosaic.catalog import Catalog
 from mosaic.data.layouts.features import load_behavior
 from mosaic.data.layouts.recordings import HAPTIC_CHANNELS, RecordingError, RecordingSet
 from mosaic.data.layouts.unpickle import CorruptPickleError, UnsafePickleError
@@ -43,10 +43,12 @@ def manifest_issues(root: Path, behavior: str, hashes: dict[str, str] | None = N
     return {"modality_files_missing": missing, "checksum_mismatch": mismatch}
 
 
-def check_features(data: str | Path | None = None, behaviors: list[str] | None = None) -> tuple[dict, int]:
-    """``({"behaviors": {behavior: report}}, exit code)`` in the JSON schema of ``mosaic data check --json``; the
-    exit code is 1 when a CY101 feature file is missing or differs from the manifest's sha256."""
-    names = dict.fromkeys(check_behavior(b) for b in (behaviors or BEHAVIORS))
+def check_features(data: str | Path | None, catalog: Catalog, behaviors: list[str] | None = None
+                   ) -> tuple[dict, int]:
+    """``({"behaviors": {behavior: report}}, exit code)`` of the CY101 feature files of ``catalog``'s behaviors, in
+    the JSON schema of ``mosaic data check --json``; the exit code is 1 when a feature file is missing or differs
+    from the manifest's sha256."""
+    names = dict.fromkeys(catalog.check_behavior(b) for b in (behaviors or catalog.behavior_names))
     root = resolve_data_dir(data)
     from mosaic.data.layouts.features import DEFAULT_TRANSFORMS
     from mosaic.data.transforms import transform_dataset
@@ -54,7 +56,7 @@ def check_features(data: str | Path | None = None, behaviors: list[str] | None =
     out = {}
     for b in names:  # the repairs the default input transforms make count too (an overflowed histogram bin)
         bd = transform_dataset({b: load_behavior(b, data)}, DEFAULT_TRANSFORMS)[b]
-        out[b] = {**bd.report.to_json(), **manifest_issues(root, b)}
+        out[b] = {**bd.report.to_json(), **manifest_issues(root, b), "display": catalog.behavior_display(b)}
     bad = any(r["modality_files_missing"] or r["checksum_mismatch"] for r in out.values())
     return {"behaviors": out}, EXIT_UNUSABLE if bad else EXIT_OK
 
@@ -63,7 +65,7 @@ def format_check(result: dict) -> str:
     lines = []
     for b, r in result["behaviors"].items():
         mods = ", ".join(f"{m} ({d})" for m, d in r["modalities"].items())
-        lines.append(f"{b} [{behavior_display(b)}]: {r['trials']} trials kept; modalities: {mods}")
+        lines.append(f"{b} [{r.get('display', b)}]: {r['trials']} trials kept; modalities: {mods}")
         lines.append(f"  NaN values: {r['nan_values']} in the files, {r['nan_values_kept']} in kept trials "
                      "(repaired with the training-fold mean at use)")
         if r.get("transformed"):

@@ -8,7 +8,6 @@ path (resampling, frozen encoders behind the feature cache).
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -22,18 +21,27 @@ from mosaic.data.transforms import transform_dataset
 from mosaic.paths import DataMissingError, resolve_data_dir
 from mosaic.registry import LAYOUTS
 
-Loader = Callable[[DatasetConfig, "list[str] | None", "Catalog | None", bool], dict[str, BehaviorData]]
+Loader = Callable[..., dict[str, BehaviorData]]  # (config, behaviors, catalog, progress, compute) -> data
 
 
 @dataclass(frozen=True)
 class Layout:
-    """How to load and check one layout; ``check(data) -> (report, exit code)``, ``format_check(report)``;
-    ``default_transforms``: the input transforms its modalities get when the config names none."""
+    """One dataset layout, as registered in ``mosaic.registry.LAYOUTS``.
+
+    Attributes:
+        load: ``(config, behaviors, catalog, progress, compute) -> {behavior: BehaviorData}``.
+        check: ``(data folder) -> (report, exit code)``; ``format_check(report)`` its text.
+        catalog: ``(config) -> Catalog``: the dataset's names (objects, categories, behaviors, splits).
+        recordings: ``(root, catalog) -> RecordingSet`` for layouts of raw recordings (None: feature vectors).
+        default_transforms: the input transforms its modalities get when the config names none.
+    """
 
     name: str
     load: Loader
     check: Callable[[str | Path | None], tuple[dict, int]]
     format_check: Callable[[dict], str]
+    catalog: Callable[[DatasetConfig], Catalog]
+    recordings: Callable[[Path, Catalog | None], RecordingSet] | None = None
     default_transforms: dict[str, str] = field(default_factory=dict)
 
 
@@ -46,16 +54,14 @@ def dataset_transforms(config: DatasetConfig) -> dict[str, str]:
 
 def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, catalog: Catalog | None = None,
                  progress: bool = True, compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
-    """``{behavior: BehaviorData}`` of the dataset ``config`` describes (all its behaviors by default).
+    """``{behavior: BehaviorData}`` of the dataset ``config`` describes.
 
-    ``compute`` (device, engine) reaches the layouts whose loader takes it (the recording layouts, whose frozen
-    encoders run there); a layout registered without it loads as before.
+    Args:
+        behaviors: the behaviors to load (None: all of the dataset's).
+        catalog: the dataset's catalog (None: the layout's own, ``dataset_catalog(config)``).
+        compute: device and engine of the frozen encoders of recording layouts (None: this process, CPU).
     """
-    load = LAYOUTS.get(config.layout).load
-    if compute is not None and "compute" in inspect.signature(load).parameters:
-        data = load(config, behaviors, catalog, progress, compute=compute)
-    else:
-        data = load(config, behaviors, catalog, progress)
+    data = LAYOUTS.get(config.layout).load(config, behaviors, catalog, progress, compute)
     return transform_dataset(select_modalities(data, config.modalities), dataset_transforms(config))
 
 
@@ -89,19 +95,9 @@ def select_modalities(data: dict[str, BehaviorData], modalities: list[str] | Non
 
 
 def dataset_catalog(config: DatasetConfig) -> Catalog:
-    """The catalog of the dataset ``config`` describes: its own (objects, categories, property types, behaviors,
-    splits) for a native version-2 dataset, validated before anything runs; CY101's for every CY101 layout."""
-    from mosaic.catalog import load_catalog
-
-    if config.layout == "native":
-        from mosaic.data.layouts.native import METADATA, read_native_metadata
-        from mosaic.data.layouts.spec import spec_catalog
-
-        root = resolve_data_dir(config.root)
-        meta = read_native_metadata(root)
-        if meta["version"] == 2:
-            return spec_catalog(root / METADATA, meta)
-    return load_catalog()
+    """The catalog of the dataset ``config`` describes, from its layout (a native dataset's own, validated before
+    anything runs; CY101's for the CY101 layouts)."""
+    return LAYOUTS.get(config.layout).catalog(config)
 
 
 def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
@@ -110,8 +106,8 @@ def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, in
     return LAYOUTS.get(layout).check(data)
 
 
-# --- features -------------------------------------------------------------------------------------------------
-def _load_features(config: DatasetConfig, behaviors, catalog, progress) -> dict[str, BehaviorData]:
+# --- features ------------------------------------------------------------------------------------------------
+def _load_features(config: DatasetConfig, behaviors, catalog, progress, compute=None) -> dict[str, BehaviorData]:
     from mosaic.data.layouts.features import load_features
 
     return load_features(config.root, behaviors, catalog)
@@ -120,7 +116,7 @@ def _load_features(config: DatasetConfig, behaviors, catalog, progress) -> dict[
 def _check_features(data) -> tuple[dict, int]:
     from mosaic.data.check import check_features
 
-    return check_features(data)
+    return check_features(data, _features_catalog(None))
 
 
 def _format_features(result: dict) -> str:
@@ -129,34 +125,35 @@ def _format_features(result: dict) -> str:
     return format_check(result)
 
 
-FEATURES = Layout("features", _load_features, _check_features, _format_features,
+def _features_catalog(config) -> Catalog:
+    from mosaic.data.layouts.features import features_catalog
+
+    return features_catalog(config)
+
+
+FEATURES = Layout("features", _load_features, _check_features, _format_features, _features_catalog,
                   default_transforms=FEATURE_TRANSFORMS)
 
 
 # --- recordings (binary, native, raw) ------------------------------------------------------------------------
-def _recording_class(name: str) -> type[RecordingSet]:
-    if name == "binary":
-        from mosaic.data.layouts.binary import BinaryDataset as cls
-    elif name == "native":
-        from mosaic.data.layouts.native import NativeDataset as cls
-    else:
-        from mosaic.data.layouts.cy101_raw import RawCY101Dataset as cls
-    return cls
-
-
 def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | None = None) -> RecordingSet:
     """The recordings at ``data`` (default: ``$MOSAIC_DATA`` / the per-user data folder) in ``layout``."""
-    if layout not in ("binary", "native", "raw"):
-        raise ValueError(f"unknown recording layout {layout!r}; known: binary, native, raw")
+    opener = LAYOUTS.get(layout).recordings
+    if opener is None:
+        raise ValueError(f"the {layout} layout holds no recordings (recording layouts: "
+                         f"{', '.join(n for n in LAYOUTS.names() if LAYOUTS.get(n).recordings)})")
     root = resolve_data_dir(data)
     if not root.is_dir():
         raise DataMissingError(f"{layout} dataset not found: {root} does not exist.\n"
                                f"Make a synthetic one with:  mosaic data synthesize --out {root} --format "
                                f"{'binary' if layout != 'raw' else 'raw'}")
-    return _recording_class(layout)(root, catalog)
+    return opener(root, catalog)
 
 
-def _recordings_layout(name: str) -> Layout:
+def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], RecordingSet],
+                      catalog: Callable[[DatasetConfig], Catalog]) -> Layout:
+    """A layout of raw recordings: ``opener(root, catalog)`` indexes them; they go through the one extraction path
+    (resampling, frozen encoders behind the feature cache)."""
     def load(config: DatasetConfig, behaviors, catalog, progress,
              compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
         from mosaic.data.raw.extract import ExtractOptions, extract
@@ -176,16 +173,45 @@ def _recordings_layout(name: str) -> Layout:
     def check(data) -> tuple[dict, int]:
         from mosaic.data.check import check_dataset_dir
 
-        return check_dataset_dir(_recording_class(name), data, name)
+        return check_dataset_dir(lambda root: opener(root, None), data, name)
 
     def format_check(result: dict) -> str:
         from mosaic.data.check import format_raw_check
 
         return format_raw_check(result)
 
-    return Layout(name, load, check, format_check)
+    return Layout(name, load, check, format_check, catalog, opener)
 
 
-BINARY = _recordings_layout("binary")  # the MOSAIC binary layout (dataset_metadata.bin + pickles, read safely)
-NATIVE = _recordings_layout("native")  # mosaic_dataset.json + one .npz per trial
-RAW = _recordings_layout("raw")  # the raw CY101 download (JPEG frames, WAV, torque text files)
+def _binary(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.binary import BinaryDataset
+
+    return BinaryDataset(root, catalog)
+
+
+def _native(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.native import NativeDataset
+
+    return NativeDataset(root, catalog)
+
+
+def _raw(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.cy101_raw import RawCY101Dataset
+
+    return RawCY101Dataset(root, catalog)
+
+
+def _catalog_of(module: str, function: str) -> Callable[[DatasetConfig], Catalog]:
+    def catalog(config: DatasetConfig) -> Catalog:
+        import importlib
+
+        return getattr(importlib.import_module(module), function)(config)
+    return catalog
+
+
+# the MOSAIC binary layout (dataset_metadata.bin + pickles, read safely)
+BINARY = recordings_layout("binary", _binary, _catalog_of("mosaic.data.layouts.binary", "binary_catalog"))
+# mosaic_dataset.json + one .npz per trial
+NATIVE = recordings_layout("native", _native, _catalog_of("mosaic.data.layouts.native", "native_catalog"))
+# the raw CY101 download (JPEG frames, WAV, torque text files)
+RAW = recordings_layout("raw", _raw, _catalog_of("mosaic.data.layouts.cy101_raw", "raw_catalog"))

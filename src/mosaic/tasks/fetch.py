@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, Catalog, get_fold, load_catalog
+from mosaic.catalog import Catalog, get_fold
 from mosaic.config import RunConfig
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
@@ -204,25 +204,27 @@ def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOu
             "samples": [round(x, 2) for x in samples]}
 
 
-#: the behaviors of each fetch condition: the paper's two, and every behavior
-CONDITIONS = {"look": ["look"], "interactive": list(INTERACTIVE_BEHAVIORS), "all": ["look", *INTERACTIVE_BEHAVIORS]}
+#: fetch's conditions: the behaviors that do not touch the object, those that do, every behavior
+CONDITION_NAMES = ("look", "interactive", "all")
+#: the conditions the paper reports ("both")
 PAPER_CONDITIONS = ("look", "interactive")
 
 
 def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
-    """The behaviors of each condition for a dataset: ``look`` (those that do not touch the object),
-    ``interactive``, ``all``; CY101's are :data:`CONDITIONS`."""
+    """The behaviors of each condition (:data:`CONDITION_NAMES`) for a dataset: ``look`` (those that do not
+    touch the object), ``interactive`` (the catalog's interactive behaviors), ``all``."""
     inter = catalog.interactive_behaviors
-    return {"look": [b for b in catalog.behavior_names if b not in inter], "interactive": inter,
-            "all": catalog.behavior_names}
+    return dict(zip(CONDITION_NAMES, ([b for b in catalog.behavior_names if b not in inter], inter,
+                                      catalog.behavior_names), strict=True))
 
 
 def check_condition(condition: str | None) -> list[str]:
     """The conditions ``condition`` names (None: every one; "both": the paper's two)."""
-    conds = list(CONDITIONS) if condition is None else list(PAPER_CONDITIONS) if condition == "both" else [condition]
+    conds = list(CONDITION_NAMES) if condition is None else list(PAPER_CONDITIONS) if condition == "both" \
+        else [condition]
     for c in conds:
-        if c not in CONDITIONS:
-            raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITIONS)}, both")
+        if c not in CONDITION_NAMES:
+            raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITION_NAMES)}, both")
     return conds
 
 
@@ -265,14 +267,15 @@ def run_commands(run_path: str | Path, seed: int = 0, n: int = 20,
     run = RunDir(run_path)
     catalog = run.catalog()
     objects = trained_objects(run) or catalog.names
-    sets, notes = generate_for_objects(Path(folder) if folder else run.commands_dir, objects, seed, n, catalog)
+    sets, notes = generate_for_objects(Path(folder) if folder else run.commands_dir, objects, seed, n,
+                                       catalog=catalog)
     if notes:
-        print(f"fetch commands over {len(objects)} objects: {'; '.join(notes)} (too few distinct commands)",
+        print(f"fetch commands over {len(objects)} objects, too few distinct commands: {'; '.join(notes)}",
               file=sys.stderr, flush=True)
     return sets
 
 
-def command_files(commands: str | Path, catalog: Catalog | None = None) -> dict[str, dict[int, list[Command]]]:
+def command_files(commands: str | Path, catalog: Catalog) -> dict[str, dict[int, list[Command]]]:
     """A command file, or every ``*.yaml`` under a folder, by name."""
     p = Path(commands)
     if p.is_dir():
@@ -289,12 +292,11 @@ class TargetSide:
     """The run's training targets: the ceiling representations and the centring means (never test objects')."""
 
     def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str],
-                 catalog: Catalog | None = None) -> None:
-        catalog = catalog or load_catalog()
+                 catalog: Catalog) -> None:
         self.catalog = catalog
         self.objects = np.asarray(objects)
-        bank = description_bank(encoder, objects, behaviors, cfg.train.n_descriptions, cfg.train.seed, catalog,
-                                cfg.train.descriptions_recipe)
+        bank = description_bank(encoder, objects, behaviors, cfg.train.n_descriptions, cfg.train.seed,
+                                catalog=catalog, recipe=cfg.train.descriptions_recipe)
         self.reps = {b: ceiling_reps(bank[b]) for b in behaviors}
         self.command_mean = normalise(encoder.encode(generic_commands())).mean(0)
         self.all_objects = cfg.all_objects  # one fold trained on every object (deployment)

@@ -9,7 +9,7 @@ import numpy as np
 from mosaic.catalog import get_fold
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.fetch import (
-    CONDITIONS,
+    CONDITION_NAMES,
     TargetSide,
     centre,
     check_dims,
@@ -37,8 +37,8 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     method = method or (run.methods() or [None])[0]
     if method is None:
         raise FileNotFoundError(f"{run_path} holds no trained model")
-    if condition not in CONDITIONS:
-        raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    if condition not in CONDITION_NAMES:
+        raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITION_NAMES)}")
     reps = fold_reps(run, method, fold, conditions_of(catalog)[condition])
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")

@@ -8,28 +8,13 @@ from pathlib import Path
 
 import yaml
 
-from mosaic.catalog import PROPERTY_TYPES, Catalog, category_phrase, get_fold, load_catalog, n_folds
+from mosaic.catalog import Catalog, get_fold, n_folds
 from mosaic.io import write_text
 from mosaic.text.descriptions import article, stable_seed
 
 VERBS = ("fetch", "bring", "get")
 LEVELS = (1, 2, 3, 4, 5)
-#: Property types evaluated at L5 (the paper's list; Reflection is known for too few objects).
-L5_TYPES: tuple[str, ...] = tuple(t for t in PROPERTY_TYPES if t != "Reflection")
 COMMANDS_PER_FOLD = 20
-CATEGORY_SYNONYMS: dict[str, tuple[str, ...]] = {
-    "cup": ("mug",),
-    "bottle": ("flask",),
-    "can": ("soda can",),
-    "timber": ("wooden block", "block of wood"),
-    "noodle": ("pool noodle",),
-    "egg": ("toy egg",),
-}
-
-
-def category_words(category: str) -> tuple[str, ...]:
-    """The ways a category is named in text: its phrase (``cannedfood`` -> ``canned food``), then its synonyms."""
-    return (category_phrase(category),) + CATEGORY_SYNONYMS.get(category, ())
 
 
 class CommandError(ValueError):
@@ -96,13 +81,13 @@ def _describe_distractor(catalog: Catalog, d: str, target: str, verb: str, rng: 
     """A query that fits the distractor: one of its values the target lacks (else any of its values)."""
     own = sorted(catalog.get(d).values)
     if not own:
-        cat = category_phrase(catalog.category_of(d))
+        cat = catalog.category_phrase(catalog.category_of(d))
         return f"{verb} {article(cat)} {cat}"
     pool = [v for v in own if not catalog.get(target).has(v)] or own
     return _object_query(verb, [rng.choice(pool)])
 
 
-def _one(level: int, test: list[str], catalog: Catalog, rng: random.Random, prop_type: str | None):
+def _draw(level: int, test: list[str], catalog: Catalog, rng: random.Random, prop_type: str | None):
     """One command at ``level`` or None when the random draw has no valid distractor."""
     verb = rng.choice(VERBS)
     target = rng.choice(test)
@@ -110,10 +95,10 @@ def _one(level: int, test: list[str], catalog: Catalog, rng: random.Random, prop
     others = [o for o in test if catalog.category_of(o) != info.category]
     if level == 1:
         cat = info.category
-        phrase = rng.choice(category_words(cat))
+        phrase = rng.choice(catalog.category_words(cat))
         ds = rng.sample(others, 1)
-        qs = [f"{verb} {article(category_phrase(catalog.category_of(d)))} "
-              f"{category_phrase(catalog.category_of(d))}" for d in ds]
+        qs = [f"{verb} {article(catalog.category_phrase(catalog.category_of(d)))} "
+              f"{catalog.category_phrase(catalog.category_of(d))}" for d in ds]
         return Command(target, f"{verb} {article(phrase)} {phrase}", ds, qs)
     if level in (2, 5):
         if level == 5:
@@ -155,11 +140,12 @@ def generate_commands(
     n: int = COMMANDS_PER_FOLD,
     seed: int = 0,
     prop_type: str | None = None,
-    catalog: Catalog | None = None,
+    *,
+    catalog: Catalog,
     max_tries: int = 5000,
 ) -> list[Command]:
-    """``n`` distinct commands of ``level`` over the test objects of ``fold`` (L5 needs ``prop_type``)."""
-    catalog = catalog or load_catalog()
+    """``n`` distinct commands of ``level`` over the test objects of the catalog's ``fold`` (L5 needs
+    ``prop_type``, one of the catalog's property types)."""
     if level not in LEVELS:
         raise CommandError(f"level must be one of {LEVELS}, got {level}")
     if level == 5 and prop_type not in catalog.property_types:
@@ -172,22 +158,34 @@ def generate_commands(
     for _ in range(max_tries):
         if len(out) == n:
             break
-        cmd = _one(level, test, catalog, rng, prop_type)
+        cmd = _draw(level, test, catalog, rng, prop_type)
         if cmd is not None:
             out.setdefault((cmd.target, cmd.query, tuple(cmd.distractors)), cmd)
     if len(out) < n:
         raise CommandError(
             f"only {len(out)} distinct valid L{level}{'/' + prop_type if prop_type else ''} commands "
-            f"exist for fold {fold} (asked for {n})"
+            f"exist for fold {fold} (asked for {n}): {_why_few(level, test, catalog, prop_type)}"
         )
     return list(out.values())
 
 
+def _why_few(level: int, test: list[str], catalog: Catalog, prop_type: str | None) -> str:
+    """Why a fold's test objects allow few distinct commands (each needs a distractor that differs from it)."""
+    cats = len({catalog.category_of(o) for o in test})
+    if level == 5:
+        values = {v for o in test for v in catalog.get(o).properties.get(prop_type, ())}
+        return (f"its {len(test)} test objects hold {len(values)} distinct {prop_type} value(s) "
+                f"({', '.join(sorted(values)) or 'none'}); a command needs a distractor without the target's")
+    return f"its {len(test)} test objects are of {cats} categories; a distractor must be of another category"
+
+
 def generate_command_set(
     level: int, seed: int = 0, prop_type: str | None = None, n: int = COMMANDS_PER_FOLD,
-    folds: list[int] | None = None, catalog: Catalog | None = None,
+    folds: list[int] | None = None, *, catalog: Catalog,
 ) -> dict[int, list[Command]]:
-    return {k: generate_commands(level, k, n, seed, prop_type, catalog) for k in (folds or range(n_folds(catalog)))}
+    """``generate_commands`` for each of ``folds`` (default: every fold of the catalog)."""
+    return {k: generate_commands(level, k, n, seed, prop_type, catalog=catalog)
+            for k in (folds or range(n_folds(catalog)))}
 
 
 def level_name(level: int, prop_type: str | None = None) -> str:
@@ -283,11 +281,11 @@ def _entry(path: Path, key: str, i: int, entry) -> Command:
     return Command(target, entry["target_query"], names, queries, sound)
 
 
-def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int, list[Command]]:
-    """Read an original-format command file; unknown objects, malformed entries and files that are not the
-    command schema (too large, alias bombs, non-string fields, duplicate keys) are errors."""
-    catalog = catalog or load_catalog()
-    N_FOLDS = n_folds(catalog)  # noqa: N806
+def load_commands(path: str | Path, catalog: Catalog) -> dict[int, list[Command]]:
+    """Read an original-format command file over the catalog's objects and folds; unknown objects, malformed
+    entries and files that are not the command schema (too large, alias bombs, non-string fields, duplicate keys)
+    are errors."""
+    folds = n_folds(catalog)
     path = Path(path)
     try:
         size = path.stat().st_size
@@ -298,13 +296,13 @@ def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int,
         raise CommandError(f"cannot read command file {path}: {e}") from e
     doc = _bounded_yaml(path, text)
     if not isinstance(doc, dict):
-        raise CommandError(f"{path}: expected a mapping fold_0..fold_4 -> commands")
+        raise CommandError(f"{path}: expected a mapping fold_0..fold_{folds - 1} -> commands")
     out: dict[int, list[Command]] = {}
     for key, entries in doc.items():
         if not (isinstance(key, str) and key.startswith("fold_") and key[5:].isdigit()):
             raise CommandError(f"{path}: unexpected key {str(key)[:40]!r} (expected fold_<k>)")
-        if int(key[5:]) >= N_FOLDS:
-            raise CommandError(f"{path}: {key}: there are only folds 0..{N_FOLDS - 1}")
+        if int(key[5:]) >= folds:
+            raise CommandError(f"{path}: {key}: there are only folds 0..{folds - 1}")
         if entries is not None and not isinstance(entries, list):
             raise CommandError(f"{path}: {key} must be a list of commands, got {type(entries).__name__}")
         cmds = [_entry(path, key, i, e) for i, e in enumerate(entries or [])]
@@ -316,32 +314,30 @@ def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int,
     return out
 
 
-def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, n: int = 20,
-                         catalog: Catalog | None = None) -> tuple[dict[str, dict[int, list[Command]]], list[str]]:
+def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, n: int = 20, *,
+                         catalog: Catalog) -> tuple[dict[str, dict[int, list[Command]]], list[str]]:
     """L1-L4 and L5 per property type over ``objects``, generated once into ``commands_dir`` (one YAML per
     level) and read back; ``(command sets by level name, notes)``.
 
     With fewer objects than the catalog's (e.g. a synthetic subset), a level that has fewer than ``n`` distinct
     valid commands per fold gets as many as exist, and one with none is skipped; both are named in the notes.
     """
-    full = catalog or load_catalog()
+    full = catalog
     catalog = full if len(objects) == len(full.names) else full.subset(objects)
     out, notes = {}, []
-    l5 = L5_TYPES if full.property_types == PROPERTY_TYPES else tuple(t for t in full.property_types
-                                                                       if t != "Reflection")
-    for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in l5]:
+    for level, ptype in [(lv, None) for lv in (1, 2, 3, 4)] + [(5, t) for t in full.l5_types]:
         name = level_name(level, ptype)
         path = Path(commands_dir) / f"{name.replace('/', '_')}.yaml"
         if not path.exists():
-            k = n
+            k, why = n, ""
             while k >= 1:
                 try:
                     save_commands(path, generate_command_set(level, seed, ptype, k, catalog=catalog))
                     break
-                except CommandError:
-                    k //= 2
+                except CommandError as e:
+                    k, why = k // 2, str(e).rpartition("): ")[2]
             if k < 1:
-                notes.append(f"{name} skipped")
+                notes.append(f"{name} skipped ({why})")
                 continue
             if k < n:
                 notes.append(f"{name} {k} per fold")

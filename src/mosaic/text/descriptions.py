@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 import zlib
 
-from mosaic.catalog import Catalog, behavior_display, category_phrase, check_behavior, load_catalog
+from mosaic.catalog import Catalog
 
 
 def article(word: str) -> str:
@@ -27,7 +27,8 @@ def describe(
     behavior: str,
     n: int = 100,
     seed: int = 0,
-    catalog: Catalog | None = None,
+    *,
+    catalog: Catalog,
     synonym_prob: float = 0.5,
     type_prefix_prob: float = 0.25,
     max_tries: int = 50,
@@ -38,12 +39,11 @@ def describe(
     non-empty subset of the object's values, each possibly replaced by a synonym and sometimes prefixed by
     its property type ("material plastic"). Objects with few values give fewer than ``n`` unique texts.
     """
-    catalog = catalog or load_catalog()
     info = catalog.get(obj)
-    behavior = check_behavior(behavior, catalog)
+    behavior = catalog.check_behavior(behavior)
     pairs = [(t, v) for t, vals in info.properties.items() for v in vals]
-    cat = category_phrase(info.category)
-    head = f"Performing {behavior_display(behavior, catalog)} action on {article(cat)} {cat}"
+    cat = catalog.category_phrase(info.category)
+    head = f"Performing {catalog.behavior_display(behavior)} action on {article(cat)} {cat}"
     if not pairs:
         return [head]
     rng = random.Random(stable_seed(seed, obj, behavior))

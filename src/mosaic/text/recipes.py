@@ -1,8 +1,9 @@
 """Description recipes: the texts an object's training targets are made of (``mosaic.registry.DESCRIPTION_RECIPES``).
 
-A recipe is ``recipe(obj, behavior, n, seed, catalog) -> list[str]``: up to ``n`` texts for one (object, behavior),
-the same for the same seed. Training pairs each sample with one of them at random, so a model that fits perfectly
-outputs (about) the normalised mean of their embeddings: the fetch *ceiling* (``mosaic.tasks.fetch``).
+A recipe is ``recipe(obj, behavior, n, seed, catalog=catalog) -> list[str]``: up to ``n`` texts for one
+(object, behavior), the same for the same seed. Training pairs each sample with one of them at random, so a model
+that fits perfectly outputs (about) the normalised mean of their embeddings: the fetch *ceiling*
+(``mosaic.tasks.fetch``).
 Recipes only ever use the catalog (category, property values, their synonyms), never fetch commands.
 
 * ``paper`` (``mosaic.text.descriptions.describe``): "Performing <behavior> action on a <category> with
@@ -23,11 +24,10 @@ import random
 from collections.abc import Callable
 from functools import partial
 
-from mosaic.catalog import Catalog, category_phrase, load_catalog
-from mosaic.text.commands import category_words
+from mosaic.catalog import Catalog
 from mosaic.text.descriptions import article, stable_seed
 
-Recipe = Callable[[str, str, int, int, "Catalog | None"], list[str]]
+Recipe = Callable[..., list[str]]  # (obj, behavior, n, seed, *, catalog) -> texts
 
 #: How a single value / a pair of values / the category is put into words in a ``factored`` target.
 VALUE_TEMPLATES = ("an object that is {w}", "{a} {w} object")
@@ -35,7 +35,7 @@ PAIR_TEMPLATES = ("an object that is {w1} and {w2}",)
 CATEGORY_TEMPLATES = ("{a} {c}",)
 
 
-def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, catalog: Catalog | None = None,
+def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, *, catalog: Catalog,
                       pair_prob: float = 0.25, synonym_prob: float = 0.5, category_weight: int = 1,
                       full_unit: bool = False) -> list[str]:
     """``n`` texts (repeats allowed), each naming one unit of ``obj``: its category or one property value.
@@ -45,7 +45,6 @@ def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, catal
     value of the object, counting as the first value's unit. The category unit appears ``category_weight``
     times per cycle; ``full_unit`` adds one unit naming the category with all values.
     """
-    catalog = catalog or load_catalog()
     info = catalog.get(obj)
     rng = random.Random(stable_seed("factored", seed, obj, behavior))
     pairs = [(t, v) for t, vals in info.properties.items() for v in vals]
@@ -54,7 +53,7 @@ def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, catal
         return rng.choice(catalog.synonyms_of(t, v)) if rng.random() < synonym_prob else v
 
     def category() -> str:
-        c = rng.choice(category_words(info.category))
+        c = rng.choice(catalog.category_words(info.category))
         return rng.choice(CATEGORY_TEMPLATES).format(a=article(c), c=c)
 
     def value(i: int) -> str:
@@ -68,7 +67,7 @@ def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, catal
         return rng.choice(VALUE_TEMPLATES).format(w=w, a=article(w))
 
     def full() -> str:
-        c = category_phrase(info.category)
+        c = catalog.category_phrase(info.category)
         words = list(dict.fromkeys(say(t, v) for t, v in rng.sample(pairs, len(pairs))))
         return f"{article(c)} {c} that is {', '.join(words)}" if words else f"{article(c)} {c}"
 

@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import functional_call, stack_module_state, vmap
 
-from mosaic.catalog import Catalog, Fold, load_catalog, split_holdout
+from mosaic.catalog import Catalog, Fold, split_holdout
 from mosaic.config import TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.transforms import standardize_modalities
@@ -266,7 +266,7 @@ def train_folds(
     bank: np.ndarray,
     bank_objects: list[str],
     config: TrainConfig,
-    catalog: Catalog | None = None,
+    catalog: Catalog,
     device: str | torch.device = "cpu",
 ) -> list[TrainResult]:
     """Train one model per fold on that fold's training objects; test objects are embedded, never trained on.
@@ -282,11 +282,11 @@ def train_members(
     members: list[Member],
     bank_objects: list[str],
     config: TrainConfig,
-    catalog: Catalog | None = None,
+    catalog: Catalog,
     device: str | torch.device = "cpu",
 ) -> list[TrainResult]:
-    """Train every member's model together (see the module's docstring); results in the members' order."""
-    catalog = catalog or load_catalog()
+    """Train every member's model together (see the module's docstring); results in the members' order.
+    ``catalog`` gives the objects' categories (early-stopping holdouts are drawn per category)."""
     if not members:
         return []
     loss_fn = LOSSES.get(config.loss)
@@ -382,7 +382,7 @@ def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str,
 
 
 def train_behavior(data: BehaviorData, fold: Fold, bank: np.ndarray, bank_objects: list[str],
-                   config: TrainConfig, catalog: Catalog | None = None,
+                   config: TrainConfig, catalog: Catalog,
                    device: str | torch.device = "cpu") -> TrainResult:
     """One fold's model (see ``train_folds``)."""
     return train_folds(data, [fold], bank, bank_objects, config, catalog, device)[0]

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import Catalog
+from mosaic.catalog import Catalog, load_catalog
+from mosaic.catalog.names import cy101_order
 from mosaic.data.layouts.recordings import (
     MODALITIES,
     LayoutIssues,
@@ -30,7 +31,6 @@ from mosaic.data.layouts.recordings import (
     RecordingSet,
     Source,
     Trial,
-    canonical_order,
     refuse_outside,
     stat_identity,
 )
@@ -81,11 +81,11 @@ class BinaryDataset(RecordingSet):
     format = "binary"
 
     def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
-        super().__init__(root, catalog)
+        super().__init__(root, catalog or load_catalog())
         self.metadata = read_metadata(self.root)
 
     def behaviors(self) -> list[str]:
-        return canonical_order(k for k in self.metadata if k != "category_ids")
+        return cy101_order(k for k in self.metadata if k != "category_ids")
 
     def modalities(self, behavior: str) -> list[str]:
         return [m for m in MODALITIES if m in self.metadata[behavior]["modalities"]]
@@ -137,3 +137,8 @@ class BinaryDataset(RecordingSet):
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
         return self.read_lines(behavior, self.root / behavior / obj / "text.txt")
+
+
+def binary_catalog(config) -> Catalog:
+    """The catalog of the binary layout: CY101's."""
+    return load_catalog()

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import BEHAVIORS, Catalog
+from mosaic.catalog import BEHAVIORS, Catalog, load_catalog
 from mosaic.data.layouts.recordings import (
     HAPTIC_CHANNELS,
     LayoutIssues,
@@ -146,7 +146,7 @@ class RawCY101Dataset(RecordingSet):
     format = "raw"
 
     def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
-        super().__init__(root, catalog)
+        super().__init__(root, catalog or load_catalog())
         if not (self.root / RC_DATA).is_dir() and not any((self.root / p).is_dir() for p in VISION_PARTS):
             raise FileNotFoundError(f"not a raw CY101 download: {self.root} has neither {RC_DATA}/ nor "
                                     "vision_data_part<1..4>/")
@@ -233,3 +233,8 @@ class RawCY101Dataset(RecordingSet):
 
     def audio_rate(self, trial: Trial) -> int:
         return wav_rate(trial.sources["audio"].path) or 44100
+
+
+def raw_catalog(config) -> Catalog:
+    """The catalog of the raw layout: CY101's."""
+    return load_catalog()

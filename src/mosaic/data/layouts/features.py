@@ -40,7 +40,7 @@ class ModalityTable:
 
 def modality_files(features_dir: Path, behavior: str) -> dict[str, Path]:
     """``{modality: path}`` of a behavior's feature files."""
-    behavior = check_behavior(behavior)
+    behavior = check_behavior(behavior, load_catalog())
     found = {}
     for p in sorted(features_dir.glob(f"{behavior}_*.txt")):
         mod = p.stem[len(behavior) + 1:]
@@ -106,8 +106,8 @@ def load_behavior(
     behavior: str, data: str | Path | None = None, catalog: Catalog | None = None
 ) -> BehaviorData:
     """Aligned arrays of one behavior: only trials present in every one of its modalities."""
-    behavior = check_behavior(behavior)
     catalog = catalog or load_catalog()
+    behavior = check_behavior(behavior, catalog)
     features_dir = require_features_dir(data)
     files = modality_files(features_dir, behavior)
     if not files:
@@ -130,5 +130,12 @@ def load_features(
     data: str | Path | None = None, behaviors: list[str] | None = None, catalog: Catalog | None = None
 ) -> dict[str, BehaviorData]:
     """All (or the named) behaviors of the CY101 feature set, keyed by file name (``press`` -> ``crush``)."""
-    names = [check_behavior(b) for b in (behaviors or list(BEHAVIORS))]
+    catalog = catalog or load_catalog()
+    names = [check_behavior(b, catalog) for b in (behaviors or list(BEHAVIORS))]
     return {b: load_behavior(b, data, catalog) for b in dict.fromkeys(names)}
+
+
+
+def features_catalog(config) -> Catalog:
+    """The catalog of the features layout: CY101's."""
+    return load_catalog()

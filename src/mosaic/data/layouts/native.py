@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import Catalog
+from mosaic.catalog import Catalog, load_catalog
+from mosaic.catalog.names import cy101_behavior_modalities, cy101_order
 from mosaic.data.layouts.recordings import (
     MODALITIES,
     LayoutIssues,
@@ -37,8 +38,6 @@ from mosaic.data.layouts.recordings import (
     RecordingSet,
     Source,
     Trial,
-    behavior_modalities,
-    canonical_order,
     refuse_outside,
 )
 from mosaic.data.layouts.spec import V1_KINDS, SpecError, load_spec_json, modality_specs, spec_catalog, validate_spec
@@ -74,7 +73,7 @@ def read_native_metadata(root: Path) -> dict:
     for b, entry in behaviors.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("objects"), list):
             raise ValueError(f"{path}: behavior {b!r} needs an 'objects' list")
-        unknown = set(entry.get("modalities", behavior_modalities(b))) - set(MODALITIES)
+        unknown = set(entry.get("modalities", cy101_behavior_modalities(b))) - set(MODALITIES)
         if unknown:
             raise ValueError(f"{path}: behavior {b!r} has unknown modalities {sorted(unknown)}")
     return meta
@@ -106,20 +105,20 @@ class NativeDataset(RecordingSet):
         self.version = self.metadata["version"]
         path = Path(root) / METADATA
         self.specs = modality_specs(path, self.metadata) if self.version == 2 else {}
-        if catalog is None and self.version == 2:
-            catalog = spec_catalog(path, self.metadata)
+        if catalog is None:  # version 1 holds CY101's behaviors and modalities
+            catalog = spec_catalog(path, self.metadata) if self.version == 2 else load_catalog()
         super().__init__(root, catalog)
         self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
 
     def behaviors(self) -> list[str]:
         if self.version == 2:
             return list(self.metadata["behaviors"])
-        return canonical_order(self.metadata["behaviors"])
+        return cy101_order(self.metadata["behaviors"])
 
     def modalities(self, behavior: str) -> list[str]:
         if self.version == 2:
             return list(self.metadata["behaviors"][behavior]["modalities"])
-        mods = self.metadata["behaviors"][behavior].get("modalities", behavior_modalities(behavior))
+        mods = self.metadata["behaviors"][behavior].get("modalities", cy101_behavior_modalities(behavior))
         return [m for m in MODALITIES if m in mods]
 
     def modality_kind(self, modality: str) -> str:
@@ -210,3 +209,13 @@ class NativeDataset(RecordingSet):
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
         return self.read_lines(behavior, self.root / behavior / obj / "text.txt")
+
+
+def native_catalog(config) -> Catalog:
+    """The catalog of a native dataset: its own (objects, categories, property types, behaviors, splits) for a
+    version-2 dataset, validated before anything runs; CY101's for version 1 (CY101's behaviors and modalities)."""
+    from mosaic.paths import resolve_data_dir
+
+    root = resolve_data_dir(config.root)
+    meta = read_native_metadata(root)
+    return spec_catalog(root / METADATA, meta) if meta["version"] == 2 else load_catalog()

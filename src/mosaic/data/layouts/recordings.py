@@ -16,20 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import BEHAVIORS, Catalog, load_catalog
+from mosaic.catalog import Catalog
+from mosaic.catalog.names import cy101_behavior_modalities
 from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, VIDEO_FPS, BehaviorTiming
 
 MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 #: the kinds of CY101's modalities (a dataset of its own declares each modality's kind)
 MODALITY_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
-#: Behaviors recorded with the camera only.
-VISION_ONLY: tuple[str, ...] = ("look",)
 HAPTIC_CHANNELS = 7
-
-
-def behavior_modalities(behavior: str) -> list[str]:
-    """``["vision"]`` for look, all three modalities otherwise."""
-    return ["vision"] if behavior in VISION_ONLY else list(MODALITIES)
 
 
 class RecordingError(ValueError):
@@ -112,18 +106,18 @@ class RecordingSet(ABC):
 
     format: str = ""
 
-    def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
+    def __init__(self, root: str | Path, catalog: Catalog) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
             raise FileNotFoundError(f"{self.format} dataset not found: {self.root} is not a directory")
-        self.catalog = catalog or load_catalog()
+        self.catalog = catalog
         self._issues: dict[str, LayoutIssues] = {}
         self._trials: dict[str, list[Trial]] = {}
 
     # --- to implement -------------------------------------------------------------------------------------
     @abstractmethod
     def behaviors(self) -> list[str]:
-        """The CY101 behaviors this dataset has, in canonical order."""
+        """The behaviors this dataset has, in the dataset's order."""
 
     @abstractmethod
     def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
@@ -146,7 +140,8 @@ class RecordingSet(ABC):
 
     # --- shared -------------------------------------------------------------------------------------------
     def modalities(self, behavior: str) -> list[str]:
-        return behavior_modalities(behavior)
+        """The modalities recorded for ``behavior`` (CY101's layouts: its own per behavior)."""
+        return cy101_behavior_modalities(behavior)
 
     def modality_kind(self, modality: str) -> str:
         """``frames``, ``audio``, ``timeseries`` or ``vector``."""
@@ -232,20 +227,12 @@ class RecordingSet(ABC):
         return False
 
     def select(self, behaviors: list[str] | None) -> list[str]:
-        from mosaic.catalog import check_behavior
-
         have = self.behaviors()
         if behaviors is None:
             return have
-        wanted = [check_behavior(b, self.catalog) for b in behaviors]
+        wanted = [self.catalog.check_behavior(b) for b in behaviors]
         absent = [b for b in wanted if b not in have]
         if absent:
             raise ValueError(f"{self.format} dataset {self.root} has no {', '.join(absent)} "
                              f"(it has: {', '.join(have) or 'none'})")
         return wanted
-
-
-def canonical_order(names) -> list[str]:
-    """CY101 behaviors among ``names``, in the catalog's order."""
-    s = set(names)
-    return [b for b in BEHAVIORS if b in s]

@@ -211,9 +211,9 @@ def spec_catalog(path: Path, meta: dict) -> Catalog:
     descs = {o: tuple(e["descriptions"]) for o, e in objects.items() if e.get("descriptions")}
     descs.update({o: d for o, d in _text_files(Path(path).parent, meta).items() if o not in descs})
     behaviors = {b: e.get("display", b) for b, e in meta["behaviors"].items()}
-    inter = meta.get("interactive")
+    inter = meta.get("interactive", [b for b in behaviors if b != "look"])  # the format's documented default
     cat = Catalog(objects=infos, synonyms=syns, property_types=types, behaviors=behaviors, descriptions=descs,
-                  interactive=None if inter is None else tuple(inter), name=str(meta.get("name", "dataset")))
+                  interactive=tuple(inter), name=str(meta.get("name", "dataset")))
     splits = meta.get("splits", {"rule": "kfold"})
     try:
         if "file" in splits:

@@ -26,8 +26,8 @@ import numpy as np
 from tqdm import tqdm
 
 from mosaic.catalog import BEHAVIORS, N_TRIALS, Catalog, check_behavior, get_fold, load_catalog, n_folds
+from mosaic.catalog.names import cy101_behavior_modalities
 from mosaic.data.layouts.cy101_raw import VISION_PARTS
-from mosaic.data.layouts.recordings import behavior_modalities
 from mosaic.data.raw.preprocess import VIDEO_FPS
 from mosaic.data.synthetic.signals import (
     object_latent,
@@ -143,7 +143,7 @@ def synthesize_trial(obj: str, behavior: str, trial: int, cfg: SynthConfig,
     rng = stable_rng("trial", cfg.seed, obj, behavior, trial)
     f = trial_frames(behavior, cfg.time_scale, rng)
     out = {"vision": render_frames(lat, behavior, f, cfg.width, cfg.height, rng)}
-    if "audio" in behavior_modalities(behavior):
+    if "audio" in cy101_behavior_modalities(behavior):
         dur = f / VIDEO_FPS
         out["audio"] = render_audio(lat, behavior, dur * rng.uniform(0.98, 1.02), cfg.audio_rate, rng)
         out["torques"] = render_torques(lat, behavior, dur * rng.uniform(0.98, 1.02), cfg.haptic_rate, rng)
@@ -161,7 +161,7 @@ def synthesize(out: str | Path, fmt: str = "binary", objects: list[str] | int = 
     objs = choose_objects(objects, catalog) if isinstance(objects, int) else sorted(objects)
     for o in objs:
         catalog.get(o)
-    behaviors = [check_behavior(b) for b in (behaviors or BEHAVIORS)]
+    behaviors = [check_behavior(b, catalog) for b in (behaviors or BEHAVIORS)]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     stats: dict[str, dict[str, list]] = {b: {"frames": [], "audio": [], "haptic": [], "amin": [], "amax": [],
@@ -220,4 +220,4 @@ def _write_texts(out: Path, behaviors, objs, cfg: SynthConfig, catalog: Catalog)
     for b in behaviors:
         for o in objs:
             with atomic_path(out / b / o / "text.txt") as tmp:
-                tmp.write_text("\n".join(describe(o, b, cfg.texts, cfg.seed, catalog)) + "\n")
+                tmp.write_text("\n".join(describe(o, b, cfg.texts, cfg.seed, catalog=catalog)) + "\n")
