@@ -164,8 +164,10 @@ class Model:
         """Representations of trials, per behavior (``features`` "fused": their fused vectors, for a classifier of
         your own; fetch takes the unified representations).
 
-        ``trials``: a folder of recordings in the native layout (raw frames, audio, time series: the saved
-        preprocessing, frozen encoders and statistics are applied) -> ``{behavior: Embedded}``; or model inputs
+        ``trials``: a folder of new objects' recordings (raw frames, audio, time series: the saved preprocessing,
+        frozen encoders and statistics are applied) -> ``{behavior: Embedded}``: a native dataset of its own
+        (``mosaic_dataset.json``; no splits needed, any categories), or ``<behavior>/<object>/trial_<k>.npz``
+        laid out as the trained dataset (its recording spec travels in ``bundle.json``); or model inputs
         ``{behavior: {modality: array}}`` -> ``{behavior: (n, dim) array}``."""
         _check_features(features)  # before any recording is read
         if isinstance(trials, dict):
@@ -173,13 +175,12 @@ class Model:
         return self._embed_recordings(Path(trials), cache_dir, features)
 
     def _embed_recordings(self, root: Path, cache_dir, features: str) -> dict[str, Embedded]:
-        from mosaic.data.layouts.native import NativeDataset
         from mosaic.data.raw.extract import ExtractOptions, extract_behavior
         from mosaic.data.raw.preprocess import BehaviorTiming
         from mosaic.encoders.frozen.base import load_frozen_encoder
         from mosaic.encoders.frozen.cache import FeatureCache
 
-        ds = NativeDataset(root, catalog=_open_catalog(root, self.catalog))
+        ds = _new_objects(root, self.doc.get("recordings"), self.path / "bundle.json")
         out = {}
         for b in ds.behaviors():
             if b not in self.units:
@@ -230,19 +231,37 @@ def _read_centring(path: Path, doc: dict, dim: int) -> Centring | None:
     return out
 
 
-def _open_catalog(root: Path, catalog):
-    """New objects are not in the training catalog: a v2 folder brings its own, a v1 folder keeps every object."""
-    from mosaic.data.layouts.native import read_native_metadata
-
-    meta = read_native_metadata(root)
-    if meta["version"] == 2:
-        return None
+def _new_objects(root: Path, spec: dict | None, bundle: Path):
+    """The recordings of new objects at ``root``. Its own ``mosaic_dataset.json`` (version 2: its objects and
+    categories, no splits needed; version 1: CY101's modalities), else trials laid out as the trained dataset's
+    (``spec``: the bundle's recording spec)."""
     from mosaic.catalog import Catalog
     from mosaic.catalog.objects import ObjectInfo
+    from mosaic.data.layouts.native import (
+        METADATA,
+        UNKNOWN_CATEGORY,
+        NativeDataset,
+        discover_metadata,
+        read_native_metadata,
+    )
+    from mosaic.data.layouts.spec import spec_catalog
 
-    names = {o for e in meta["behaviors"].values() for o in e["objects"]}
-    cats = meta.get("categories", {})
-    return Catalog(objects={o: ObjectInfo(o, cats.get(o, "unknown"), {}) for o in sorted(names)}, synonyms={})
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root} is not a folder of recordings")
+    if (root / METADATA).is_file():
+        meta = read_native_metadata(root)
+        if meta["version"] == 2:
+            return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False))
+        names = {o for e in meta["behaviors"].values() for o in e["objects"]}
+        cats = meta.get("categories", {})
+        return NativeDataset(root, Catalog(objects={o: ObjectInfo(o, cats.get(o, UNKNOWN_CATEGORY), {})
+                                                    for o in sorted(names)}, synonyms={}, property_types=()))
+    if spec is None:
+        raise FileNotFoundError(f"{root} has no {METADATA}, and {bundle} carries no recording spec to read its "
+                                "trials by (it was exported from a run of another layout); describe the folder in a "
+                                f"{METADATA} (docs/dataset-format.md)")
+    meta = discover_metadata(root, spec)
+    return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
 
 
 def load_model(path: str | Path) -> Model:
@@ -325,7 +344,9 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     if fold not in units:
         raise ValueError(f"{run_path}: {method} has no fold {fold} (trained: {sorted(units)})")
     catalog = run.catalog()
-    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root) if cfg.dataset.layout != "features" else None
+    from mosaic.registry import LAYOUTS
+
+    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root) if LAYOUTS.get(cfg.dataset.layout).recordings else None
     text = load_text_encoder(cfg.train.text_encoder, cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir()
                              else None, **cfg.train.text_encoder_options)
     text_info = {"id": cfg.train.text_encoder, "dim": int(text.dim), "options": dict(cfg.train.text_encoder_options)}
@@ -359,6 +380,10 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
         write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics, centred=cfg.fetch_centre))
     doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
            "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json()}
+    if getattr(rs, "version", None) == 2:  # a native dataset's own: new objects' trials are read by its spec
+        from mosaic.data.layouts.native import recording_spec
+
+        doc["recordings"] = recording_spec(rs.metadata)
     if cfg.fetch_centre:
         doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
     write_json(out / "bundle.json", doc)

@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mosaic.catalog.names import N_FOLDS
-from mosaic.catalog.names import BEHAVIORS
+from mosaic.catalog.names import BEHAVIORS, N_FOLDS
 
 
 @dataclass

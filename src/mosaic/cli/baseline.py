@@ -31,8 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     s = bs.add_parser("sinapov2014", help="per-context RBF SVMs combined by inner-CV accuracy (Sinapov et al. 2014)")
     s.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     s.add_argument("--out", required=True, help="run directory (results are reused from a finished run)")
-    s.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
-    s.add_argument("--behaviors", help="e.g. tap,push (default: all 10; 'all' combines the interactive ones)")
+    s.add_argument("--folds", help="object folds, e.g. 0,1 (default: every fold)")
+    s.add_argument("--behaviors", help="comma-separated behaviors, or interactive (default: all of CY101's; 'all' "
+                                       "combines the interactive ones)")
     s.add_argument("--seed", type=int, default=0, help="seed of the inner cross-validation's object split")
     s.add_argument("--json", action="store_true", help='print {"category": [...], "contexts": [...]}')
     s.set_defaults(func=_sinapov2014)
@@ -56,7 +57,8 @@ def add_tatiya_parser(bs: argparse._SubParsersAction) -> None:
     t.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--folds", help="object folds, e.g. 0,1 (default: every fold of the dataset)")
-    t.add_argument("--behaviors", help="e.g. look,lift_slow (default: all the dataset has)")
+    t.add_argument("--behaviors", help="comma-separated behaviors of the dataset, or interactive (default: all "
+                                       "the dataset has)")
     t.add_argument("--epochs", type=int, help="training epochs (default 30)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--json", action="store_true")

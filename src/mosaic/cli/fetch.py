@@ -30,9 +30,21 @@ def _fetch_model(args) -> int:
     return 0
 
 
+def _command_after_trials(args) -> None:
+    """``--trials A B "bring ..."``: the command given after the paths is the last value ``--trials`` took (a
+    command is never an existing path)."""
+    from pathlib import Path
+
+    if args.command is None and args.trials and len(args.trials) > 1 and not Path(args.trials[-1]).exists():
+        args.command = args.trials.pop()
+    if args.command is None:
+        raise ValueError('mosaic fetch needs a command, e.g. "bring an object that is heavy"')
+
+
 def _fetch(args) -> int:
     from mosaic.tasks.ranking import rank_objects
 
+    _command_after_trials(args)
     if args.model:
         return _fetch_model(args)
     if not args.run or not args.objects:
@@ -54,13 +66,15 @@ def _fetch(args) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     q = sub.add_parser("fetch", help="rank objects for a command with a trained run")
-    q.add_argument("command")
+    q.add_argument("command", nargs="?", help='what to fetch, e.g. "bring an object that is heavy"')
     q.add_argument("--run", help="a run directory (with --objects)")
     q.add_argument("--fold", type=int, default=0)
     q.add_argument("--objects", help="comma-separated object names of the run")
     q.add_argument("--model", metavar="DIR", help="a model exported by mosaic export (with --trials)")
-    q.add_argument("--trials", nargs="+", metavar="PATH", help="folders of new objects' recordings (native layout)")
-    q.add_argument("--method", help="mosaic or mosaic-w/o-sa (default: the first trained)")
+    q.add_argument("--trials", nargs="+", metavar="PATH",
+                   help="folders of new objects' recordings (with --model): a native dataset of their own, or "
+                        "<behavior>/<object>/trial_<k>.npz laid out as the trained dataset's")
+    q.add_argument("--method", help="a method of the run, e.g. mosaic or mosaic-w/o-sa (default: the first trained)")
     q.add_argument("--condition", choices=["look", "interactive", "all"], default="interactive")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,

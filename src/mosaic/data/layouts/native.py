@@ -100,8 +100,10 @@ class NativeDataset(RecordingSet):
 
     format = "native"
 
-    def __init__(self, root: str | Path, catalog: Catalog | None = None) -> None:
-        self.metadata = read_native_metadata(Path(root))
+    def __init__(self, root: str | Path, catalog: Catalog | None = None, metadata: dict | None = None) -> None:
+        """``metadata``: the dataset's spec when it comes from elsewhere than ``root/mosaic_dataset.json`` (a
+        folder of new objects laid out as a trained dataset, :func:`discover_metadata`)."""
+        self.metadata = read_native_metadata(Path(root)) if metadata is None else metadata
         self.version = self.metadata["version"]
         path = Path(root) / METADATA
         self.specs = modality_specs(path, self.metadata) if self.version == 2 else {}
@@ -219,3 +221,51 @@ def native_catalog(config) -> Catalog:
     root = resolve_data_dir(config.root)
     meta = read_native_metadata(root)
     return spec_catalog(root / METADATA, meta) if meta["version"] == 2 else load_catalog()
+
+
+#: the category of a new object whose folder names none
+UNKNOWN_CATEGORY = "unknown"
+
+
+def recording_spec(meta: dict) -> dict:
+    """What a folder of new objects' trials must share with a version-2 dataset to be read as it is: its
+    modalities and each behavior's modalities and display phrase (no objects, no splits)."""
+    return {"modalities": meta["modalities"],
+            "behaviors": {b: {"modalities": list(e["modalities"]), "display": e.get("display", b)}
+                          for b, e in meta["behaviors"].items()}}
+
+
+def discover_metadata(root: Path, spec: dict) -> dict:
+    """The version-2 metadata of a folder ``<behavior>/<object>/trial_<k>.npz`` of new objects (no
+    ``mosaic_dataset.json``), read as the trained dataset's ``spec`` (:func:`recording_spec`) describes its
+    modalities; objects of category :data:`UNKNOWN_CATEGORY`. A folder holding none of the spec's behaviors is an
+    error naming them."""
+    root = Path(root)
+    behaviors, objects = {}, {}
+    for b, e in spec["behaviors"].items():
+        found = _trials_of(root, b)
+        if found:
+            behaviors[b] = {**e, "objects": sorted(found), "trials": sorted({k for ks in found.values() for k in ks})}
+            objects.update({o: {"category": UNKNOWN_CATEGORY, "properties": {}} for o in found})
+    if not behaviors:
+        raise FileNotFoundError(f"{root}: no {METADATA} and no trials laid out as <behavior>/<object>/trial_<k>.npz "
+                                f"for the behaviors {', '.join(spec['behaviors'])}")
+    meta = {"format": FORMAT, "version": 2, "name": root.name, "modalities": spec["modalities"],
+            "behaviors": behaviors, "objects": objects}
+    validate_spec(root / METADATA, meta)
+    return meta
+
+
+def _trials_of(root: Path, behavior: str) -> dict[str, list[int]]:
+    """``{object: trial numbers}`` under ``root/behavior`` (folders that link out of ``root`` are not read)."""
+    from mosaic.data.layouts.recordings import inside
+
+    folder = root / behavior
+    if not folder.is_dir() or not inside(folder, root):
+        return {}
+    out = {}
+    for d in sorted(p for p in folder.iterdir() if p.is_dir() and inside(p, root)):
+        ks = sorted(int(f.stem[6:]) for f in d.glob("trial_*.npz") if f.stem[6:].isdigit())
+        if ks:
+            out[d.name] = ks
+    return out

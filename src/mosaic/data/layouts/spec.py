@@ -201,8 +201,9 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
     return mods
 
 
-def spec_catalog(path: Path, meta: dict) -> Catalog:
-    """The dataset's catalog (objects, categories, property types, synonyms, descriptions, behaviors, splits)."""
+def spec_catalog(path: Path, meta: dict, splits: bool = True) -> Catalog:
+    """The dataset's catalog (objects, categories, property types, synonyms, descriptions, behaviors and, with
+    ``splits``, its folds; new objects to embed need none)."""
     objects = meta["objects"]
     types = tuple(meta.get("property_types") or sorted({t for e in objects.values() for t in e.get("properties", {})}))
     infos = {o: ObjectInfo(o, e["category"], {t: tuple(v) for t, v in e.get("properties", {}).items() if v})
@@ -214,6 +215,8 @@ def spec_catalog(path: Path, meta: dict) -> Catalog:
     inter = meta.get("interactive", [b for b in behaviors if b != "look"])  # the format's documented default
     cat = Catalog(objects=infos, synonyms=syns, property_types=types, behaviors=behaviors, descriptions=descs,
                   interactive=tuple(inter), name=str(meta.get("name", "dataset")))
+    if not splits:
+        return cat
     splits = meta.get("splits", {"rule": "kfold"})
     try:
         if "file" in splits:
