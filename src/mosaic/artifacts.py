@@ -356,10 +356,7 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     metrics = _metrics(run, method)
     for b in behaviors:
         base = run.unit(method, fold, b)
-        info = read_json(base.with_suffix(".json"))
-        if "standardisation" not in info:
-            raise ValueError(f"{base.with_suffix('.json')} has no standardisation statistics (trained by an older "
-                             "mosaic); retrain the run to export it")
+        info = run.unit_info(method, fold, b).to_json()
         timing = rs.timing(b).to_json() if rs is not None else None
         cfg_doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method,
                    "behavior": b, "behavior_display": catalog.behaviors.get(b, b), "fold": fold,

@@ -11,6 +11,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_t
 from mosaic.io import InvalidJSONError, read_json, write_json, write_text
 from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
+from mosaic.records import UnitInfo
 from mosaic.registry import FUSIONS
 from mosaic.rundir import RunDir, method_of_fusion, run_lock, write_run_config
 from mosaic.tasks.category import evaluate_category
@@ -172,9 +174,9 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
     todo = []
     for _path, spec, tc in specs:
         for b in behaviors:
-            missing = [f for f in folds if not run.has_unit(spec["method"], f.index, b)]
+            missing = tuple(f for f in folds if not run.has_unit(spec["method"], f.index, b))
             if missing:
-                todo.append((spec["method"], tc, b, missing))
+                todo.append(MissingUnits(spec["method"], tc, b, missing))
     if not todo:
         _write_run_files(cfg, run, catalog, inputs, specs)
         return run
@@ -192,9 +194,57 @@ def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict
         write_json(cfg_path, spec)
 
 
-def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list, todo: list,
-                engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
-    needed = sorted({t[2] for t in todo})
+@dataclass(frozen=True)
+class MissingUnits:
+    """A method's behavior whose ``folds`` the run has not trained yet."""
+
+    method: str
+    train: TrainConfig
+    behavior: str
+    folds: tuple[Fold, ...]
+
+
+@dataclass(frozen=True)
+class TrainingUnit:
+    """The members, ``(behavior, fold)`` pairs of one method, trained together in one vectorised step."""
+
+    method: str
+    train: TrainConfig
+    members: tuple[tuple[str, Fold], ...]
+
+    @property
+    def behaviors(self) -> list[str]:
+        return list(dict.fromkeys(b for b, _ in self.members))
+
+
+@dataclass(frozen=True)
+class UnitJob:
+    """Everything :func:`train_unit` takes besides its behaviors' data and description banks, which travel as
+    top-level arguments (so Ray resolves them from its object store): each behavior's data, then each one's bank,
+    in the order of ``behaviors``."""
+
+    behaviors: tuple[str, ...]
+    members: tuple[tuple[str, Fold], ...]
+    bank_objects: tuple[str, ...]
+    train: TrainConfig
+    device: str
+    catalog: Catalog
+
+    def arguments(self, shared: dict[str, tuple]) -> tuple:
+        """``(self, data..., bank...)``: the call's arguments, from ``{behavior: (data, bank)}``."""
+        return (self, *(shared[b][0] for b in self.behaviors), *(shared[b][1] for b in self.behaviors))
+
+    def unpack(self, inputs: tuple) -> dict[str, tuple[BehaviorData, np.ndarray]]:
+        """``{behavior: (data, bank)}`` from the inputs ``arguments`` laid out."""
+        n = len(self.behaviors)
+        if len(inputs) != 2 * n:
+            raise ValueError(f"a training unit of {n} behaviors takes {2 * n} inputs, got {len(inputs)}")
+        return {b: (inputs[i], inputs[n + i]) for i, b in enumerate(self.behaviors)}
+
+
+def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
+                todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
+    needed = sorted({t.behavior for t in todo})
     data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
     for b in needed:
         _log(_load_summary(cfg, b, data[b].report, inputs))
@@ -207,85 +257,79 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
     units = _stacked_units(todo, data, cfg.train.stack_behaviors)
     units = _split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
     units = _costliest_first(units, data, {b: banks[b].shape[-1] for b in needed})
-    calls = []
-    for _method, tc, pairs in units:
-        behaviors = list(dict.fromkeys(b for b, _ in pairs))
-        spec = [(behaviors.index(b), f) for b, f in pairs]
-        calls.append((spec, catalog.names, tc, cfg.compute.device, catalog,
-                      *(x for b in behaviors for x in shared[b])))
+    calls = [UnitJob(tuple(u.behaviors), u.members, tuple(catalog.names), u.train, cfg.compute.device,
+                     catalog).arguments(shared) for u in units]
     bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute), parallel=True):
-        method, _tc, pairs = units[i]  # saved as each unit finishes: a stopped run keeps what is done
-        bar.set_postfix_str(f"{method} {', '.join(dict.fromkeys(b for b, _ in pairs))}")
-        fold_of = {(b, f.index): f for b, f in pairs}
+        unit = units[i]  # saved as each unit finishes: a stopped run keeps what is done
+        bar.set_postfix_str(f"{unit.method} {', '.join(unit.behaviors)}")
+        fold_of = {(b, f.index): f for b, f in unit.members}
         for r in results:
-            b = r.behavior
-            fit = [o for o in fold_of[(b, r.fold)].train if o not in set(r.holdout)]
-            stats = standardization_stats(data[b].modalities, data[b].rows_of(fit))
-            info = {"history": r.history, "best_epoch": r.best_epoch, "holdout": r.holdout,
-                    "input_transforms": dict(data[b].report.transformed),
-                    "temperature": r.temperature, "modalities": data[b].modality_names,
-                    "input_shapes": {m: list(s) for m, s in data[b].input_shapes.items()},
-                    "training_objects": fit,
-                    "standardisation": {m: s.to_json() for m, s in stats.items()}}
-            run.save_unit(method, r.fold, b, data[b].objects, data[b].trials, r.reps, r.model.state_dict(), info,
-                          fused=r.fused)
+            d = data[r.behavior]
+            run.save_unit(unit.method, r.fold, r.behavior, d.objects, d.trials, r.reps, r.model.state_dict(),
+                          _unit_info(r, d, fold_of[(r.behavior, r.fold)]), fused=r.fused)
         bar.update()
     bar.close()
     return run
+
+
+def _unit_info(result: TrainResult, data: BehaviorData, fold: Fold) -> UnitInfo:
+    """What a trained unit records: its inputs' shapes, transforms and training statistics, and its training."""
+    fit = [o for o in fold.train if o not in set(result.holdout)]
+    stats = standardization_stats(data.modalities, data.rows_of(fit))
+    return UnitInfo(modalities=tuple(data.modality_names), input_shapes=dict(data.input_shapes),
+                    input_transforms=dict(data.report.transformed), standardisation=stats,
+                    training_objects=tuple(fit), holdout=tuple(result.holdout), history=tuple(result.history),
+                    best_epoch=result.best_epoch, temperature=result.temperature)
 
 
 def _input_signature(data: BehaviorData) -> tuple:
     return tuple((m, a.shape[1:], a.dtype.str) for m, a in data.modalities.items())
 
 
-def _stacked_units(todo: list[tuple], data: dict[str, BehaviorData], stack: bool) -> list[tuple]:
-    """``(method, train config, [(behavior, fold), ...])`` per training unit: with ``stack``, every behavior of
-    a method whose inputs have the same shapes trains in one unit (one vectorised step for all of them)."""
-    units: dict[tuple, tuple] = {}
-    for method, tc, b, missing in todo:
-        key = (method, _input_signature(data[b])) if stack else (method, b)
-        units.setdefault(key, (method, tc, []))[2].extend((b, f) for f in missing)
-    return list(units.values())
+def _stacked_units(todo: list[MissingUnits], data: dict[str, BehaviorData], stack: bool) -> list[TrainingUnit]:
+    """The training units: with ``stack``, every behavior of a method whose inputs have the same shapes trains in
+    one unit (one vectorised step for all of them)."""
+    units: dict[tuple, tuple[MissingUnits, list]] = {}
+    for t in todo:
+        key = (t.method, _input_signature(data[t.behavior])) if stack else (t.method, t.behavior)
+        units.setdefault(key, (t, []))[1].extend((t.behavior, f) for f in t.folds)
+    return [TrainingUnit(t.method, t.train, tuple(members)) for t, members in units.values()]
 
 
 #: the most members a training unit holds when it trains on a CPU
 CPU_UNIT_MEMBERS = 10
 
 
-def _split_units(units: list[tuple], most: int | None) -> list[tuple]:
+def _split_units(units: list[TrainingUnit], most: int | None) -> list[TrainingUnit]:
     """Each unit split into near-equal parts of at most ``most`` members (None: whole), the largest first.
 
-    Stacking all of a shape's behaviors (CY101: 8 behaviors x 5 folds) gives one unit so large that it alone is
-    the critical path while other workers idle; on a CPU a vectorised step costs about the same per member at 5,
-    10, 20 or 40 members (measured: training is compute-bound there), so CPU units are cut to
-    ``CPU_UNIT_MEMBERS``. An accelerator gains from the largest stacks, so its units stay whole. The split
-    depends only on that, never on the engine or the number of workers, so every engine trains the same stacks
-    and saves the same bits."""
+    On a CPU a vectorised step costs about the same per member at any stack size, and one large stack would be
+    the critical path while other workers idle, so CPU units are cut to ``CPU_UNIT_MEMBERS``; an accelerator
+    gains from the largest stacks, so its units stay whole (docs/scale.md). The split depends only on that, never
+    on the engine or the number of workers, so every engine trains the same stacks and saves the same bits."""
     if most is None:
         return units
     parts = []
-    for method, tc, pairs in units:  # array_split: sizes differ by at most one, the larger first
-        parts += [(method, tc, [pairs[i] for i in idx])
-                  for idx in np.array_split(np.arange(len(pairs)), math.ceil(len(pairs) / most))]
-    return sorted(parts, key=lambda u: -len(u[2]))  # stable: equal sizes keep their order
+    for u in units:  # array_split: sizes differ by at most one, the larger first
+        parts += [TrainingUnit(u.method, u.train, tuple(u.members[i] for i in idx))
+                  for idx in np.array_split(np.arange(len(u.members)), math.ceil(len(u.members) / most))]
+    return sorted(parts, key=lambda u: -len(u.members))  # stable: equal sizes keep their order
 
 
-def _costliest_first(units: list[tuple], data: dict[str, BehaviorData], text_dims: dict[str, int]) -> list[tuple]:
+def _costliest_first(units: list[TrainingUnit], data: dict[str, BehaviorData],
+                     text_dims: dict[str, int]) -> list[TrainingUnit]:
     """The units in order of their arithmetic, largest first (stable), so that the last to start are the
     shortest and the workers finish together. A unit's arithmetic: each member's ``sample_flops`` times its
-    training rows. CY101 on a CPU: a 5-member attention unit of grasp costs more than a 10-member concat unit
-    of another shape, so member counts alone left a worker idle at the end of training (4.6 s of 107). The order
-    only schedules: every unit seeds itself, so the models saved do not depend on it."""
+    training rows. The order only schedules: every unit seeds itself, so the models saved do not depend on it."""
     per_sample: dict[tuple, float] = {}
 
-    def cost(unit: tuple) -> float:
-        _method, tc, pairs = unit
+    def cost(unit: TrainingUnit) -> float:
         total = 0.0
-        for b, fold in pairs:
-            key = (repr(tc.model), text_dims[b], _input_signature(data[b]))
+        for b, fold in unit.members:
+            key = (repr(unit.train.model), text_dims[b], _input_signature(data[b]))
             if key not in per_sample:
-                per_sample[key] = sample_flops(data[b].input_shapes, text_dims[b], tc.model)
+                per_sample[key] = sample_flops(data[b].input_shapes, text_dims[b], unit.train.model)
             total += per_sample[key] * len(data[b].rows_of(fold.train))
         return total
 
@@ -293,19 +337,17 @@ def _costliest_first(units: list[tuple], data: dict[str, BehaviorData], text_dim
     return [units[i] for i in sorted(range(len(units)), key=lambda i: -costs[i])]
 
 
-def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainConfig, device: str,
-               catalog: Catalog, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
+def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
     """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
 
-    ``inputs`` alternate each behavior's data and description bank (top-level arguments, so Ray resolves them
-    from its object store); ``spec`` names each member's behavior (an index into them) and fold. The unit sets
-    its own torch threads and every member seeds itself, so it gives the same models in this process and on a
-    Ray worker; ``device`` (``auto`` too) is resolved where it runs.
+    ``inputs``: each of ``job.behaviors``' data, then each one's description bank (``UnitJob.arguments``). The
+    unit sets its own torch threads and every member seeds itself, so it gives the same models in this process
+    and on a Ray worker; ``job.device`` (``auto`` too) is resolved where it runs.
     """
-    datas, banks = inputs[0::2], inputs[1::2]
-    with torch_threads(tc.threads):
-        return train_members([Member(datas[i], banks[i], f) for i, f in spec], bank_objects, tc, catalog,
-                             device=device)
+    given = job.unpack(inputs)
+    members = [Member(*given[b], f) for b, f in job.members]
+    with torch_threads(job.train.threads):
+        return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device)
 
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:

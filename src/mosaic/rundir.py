@@ -32,6 +32,7 @@ import numpy as np
 
 from mosaic.config import RunConfig
 from mosaic.io import InvalidJSONError, atomic_path, read_json, write_json, write_text
+from mosaic.records import UnitInfo
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
 
@@ -142,7 +143,7 @@ class RunDir:
         return self.unit(method, fold, behavior).with_suffix(".npz").exists()
 
     def save_unit(self, method: str, fold: int, behavior: str, objects: np.ndarray, trials: np.ndarray,
-                  reps: np.ndarray, state: dict, info: dict, fused: np.ndarray | None = None) -> None:
+                  reps: np.ndarray, state: dict, info: UnitInfo, fused: np.ndarray | None = None) -> None:
         """One trained unit: its weights, its info, and (last) every row's representation and, where given, its
         fused vector (``MosaicModel.fuse``: what category probes read by default)."""
         from safetensors.torch import save_file
@@ -153,7 +154,7 @@ class RunDir:
         base = self.unit(method, fold, behavior)
         with atomic_path(base.with_suffix(".safetensors")) as tmp:
             save_file({k: v.contiguous() for k, v in state.items()}, str(tmp))
-        write_json(base.with_suffix(".json"), info)
+        write_json(base.with_suffix(".json"), info.to_json())
         with atomic_path(base.with_suffix(".npz")) as tmp:  # written last: its presence marks the unit done
             with open(tmp, "wb") as f:
                 np.savez(f, objects=objects.astype(str), trials=trials,
@@ -211,6 +212,16 @@ class RunDir:
             except (ValueError, OSError, EOFError, zipfile.BadZipFile):
                 continue  # a damaged file is reported as such when it is read
         return out
+
+    def unit_info(self, method: str, fold: int, behavior: str) -> UnitInfo:
+        """What the unit records beside its weights (``<behavior>.json``)."""
+        p = self.unit(method, fold, behavior).with_suffix(".json")
+        if not p.exists():
+            raise FileNotFoundError(f"no trained unit {method} fold {fold} {behavior} in {self.root} (no {p.name})")
+        try:
+            return UnitInfo.from_json(read_json(p), p)
+        except InvalidJSONError as e:
+            raise ValueError(f"{p}: {e.reason}; delete the unit's files and run mosaic train again") from e
 
     def trained_units(self, method: str) -> dict[int, list[str]]:
         out: dict[int, list[str]] = {}

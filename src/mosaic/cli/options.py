@@ -11,7 +11,6 @@ import argparse
 import dataclasses
 from typing import Any
 
-from mosaic.catalog import parse_behaviors, parse_folds
 from mosaic.config import (
     COMBINE_RULES,
     ENGINES,
@@ -43,8 +42,8 @@ FLAGS: dict[str, tuple[list[str], Any]] = {
     "audio_encoder": (["dataset.audio_encoder"], str),
     "modalities": (["dataset.modalities"], lambda v: [m.strip() for m in v.split(",") if m.strip()]),
     "fusion": (["fusions"], lambda f: [f]),
-    "folds": (["folds"], parse_folds),
-    "behaviors": (["behaviors"], parse_behaviors),
+    "folds": (["folds"], lambda v: [int(x) for x in v.split(",") if x.strip()]),
+    "behaviors": (["behaviors"], lambda v: [x.strip() for x in v.split(",") if x.strip()]),
     "text_encoder": (["train.text_encoder"], str),
     "text_encoder_path": (["train.text_encoder_options"], lambda p: {"path": p}),
     "epochs": (["train.epochs"], int),

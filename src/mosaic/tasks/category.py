@@ -13,6 +13,7 @@ from mosaic.catalog import get_fold
 from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
+from mosaic.records import CategoryRow
 from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 from mosaic.tasks.reliability import input_reliability, reliability_weight
@@ -69,19 +70,57 @@ def probe_folds(
     return out
 
 
-def _method_arrays(run: RunDir, method: str, folds: list[int], behaviors: list[str], catalog,
-                   features: str = "unified") -> tuple:
-    """The inputs of ``probe_folds`` for every (behavior, fold) of a method, behaviors in turn, read once for all
-    its probe kinds: one call trains all their probes at once. Each trial's ``features`` (see
-    ``ProbeConfig.features``), labels, keys, train and test rows per fold, and each probe's seed (its fold).
+@dataclass(frozen=True)
+class ProbeTask:
+    """One method's probes of one kind: one probe per (behavior, fold), a behavior's folds in turn."""
 
-    Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
-    parts = [_behavior_arrays(run, method, folds, b, catalog, features) for b in behaviors]
-    return (*([x for p in parts for x in p[i]] for i in range(5)), list(folds) * len(behaviors))
+    method: str
+    kind: str
+    folds: tuple[int, ...]
+    behaviors: tuple[str, ...]
 
 
-def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, catalog,
-                     features: str = "unified") -> tuple:
+@dataclass(frozen=True)
+class ProbeInputs:
+    """``probe_folds``' inputs, one entry per probe: each probe's trial features, labels and (object, trial)
+    keys, its fold's training and test rows, and its seed (its fold)."""
+
+    features: list[np.ndarray]
+    labels: list[np.ndarray]
+    keys: list[list[tuple[str, int]]]
+    train_rows: list[np.ndarray]
+    test_rows: list[np.ndarray]
+    seeds: list[int]
+
+    def __len__(self) -> int:
+        return len(self.features)
+
+    def take(self, idx: list[int]) -> ProbeInputs:
+        """The probes at ``idx``."""
+        return ProbeInputs(*([part[i] for i in idx] for part in (self.features, self.labels, self.keys,
+                                                                   self.train_rows, self.test_rows, self.seeds)))
+
+
+@dataclass(frozen=True)
+class ProbeBatch:
+    """Probes of one task and one feature width, fitted in one batched call; ``cost`` orders the calls."""
+
+    task: int
+    probes: list[int]
+    cost: float
+
+
+def probe_inputs(run: RunDir, method: str, folds: tuple[int, ...], behaviors: tuple[str, ...], catalog,
+                 features: str = "unified") -> ProbeInputs:
+    """The inputs of every (behavior, fold) probe of a method, behaviors in turn, read once for all its probe
+    kinds. Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
+    parts = [_behavior_inputs(run, method, folds, b, catalog, features) for b in behaviors]
+    return ProbeInputs(*([x for p in parts for x in getattr(p, name)] for name in
+                         ("features", "labels", "keys", "train_rows", "test_rows", "seeds")))
+
+
+def _behavior_inputs(run: RunDir, method: str, folds: tuple[int, ...], behavior: str, catalog,
+                     features: str = "unified") -> ProbeInputs:
     loaded = [run.load_unit(method, k, behavior, features) for k in folds]
     keys = [list(zip(o.tolist(), t.tolist(), strict=True)) for o, t, _ in loaded]
     index = {c: i for i, c in enumerate(catalog.categories)}
@@ -91,8 +130,8 @@ def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, 
     if len(dims) > 1:
         raise ValueError(f"{run.root} {method} {behavior}: the folds' representations have different "
                          f"dimensions {sorted(dims)}")
-    return ([x[2] for x in loaded], labels, keys, [np.flatnonzero(np.isin(o, f.train)) for o, f in fl],
-            [np.flatnonzero(np.isin(o, f.test)) for o, f in fl])
+    return ProbeInputs([x[2] for x in loaded], labels, keys, [np.flatnonzero(np.isin(o, f.train)) for o, f in fl],
+                       [np.flatnonzero(np.isin(o, f.test)) for o, f in fl], list(folds))
 
 
 def _add_fused_vectors(run: RunDir) -> None:
@@ -156,78 +195,94 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
     catalog = run.catalog()
     probes = probes or cfg.probes
     base = probe_config or cfg.probe
-    tasks = []  # (method, kind, folds, behaviors), in the order of the rows
+    tasks = []  # in the order of the rows
     for method in run.methods():
         units = run.trained_units(method)
-        folds = sorted(units)
-        behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
+        folds = tuple(sorted(units))
+        behaviors = tuple(b for b in catalog.behavior_names if all(b in units[k] for k in folds))
         if folds and behaviors:
-            tasks += [(method, kind, folds, behaviors) for kind in probes]
+            tasks += [ProbeTask(method, kind, folds, behaviors) for kind in probes]
     try:
-        arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features)
-                  for m, _, folds, behaviors in tasks}
+        inputs = {t.method: probe_inputs(run, t.method, t.folds, t.behaviors, catalog, base.features)
+                  for t in tasks}
     except MissingFeaturesError:  # a run of an older mosaic: its fused vectors recomputed from its saved models
         _add_fused_vectors(run)
-        arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features)
-                  for m, _, folds, behaviors in tasks}
-    # one call per (task, vector width): members of one width are stacked in one batched probe (fused vectors
-    # are as wide as their behavior's modalities), costliest first so the short calls fill in beside the long ones
-    calls, parts = [], []
-    for t, (m, kind, _, _) in enumerate(tasks):
-        reps, labels, keys, train, test, seeds = arrays[m]
-        probe = dataclasses.replace(base, kind=kind)
-        for dim in dict.fromkeys(r.shape[1] for r in reps):
-            idx = [i for i, r in enumerate(reps) if r.shape[1] == dim]
-            parts.append((t, idx, len(idx) * dim * (probe.hidden if kind == "mlp" else len(catalog.categories))))
-            calls.append(([reps[i] for i in idx], [labels[i] for i in idx], [keys[i] for i in idx],
-                          [train[i] for i in idx], [test[i] for i in idx], len(catalog.categories), probe,
-                          compute.device, [seeds[i] for i in idx]))
-    order = sorted(range(len(calls)), key=lambda c: -parts[c][2])
+        inputs = {t.method: probe_inputs(run, t.method, t.folds, t.behaviors, catalog, base.features)
+                  for t in tasks}
+    batches, calls = _probe_calls(tasks, inputs, base, len(catalog.categories), compute.device)
+    order = sorted(range(len(calls)), key=lambda c: -batches[c].cost)
     # bit-identical in any process and at any torch thread count (checked), so they run side by side
     weights = _combine_weights(run, cfg, catalog, tasks, base)  # first: a missing input fails before the probes
-    done: dict[int, list] = {t: [None] * len(arrays[m][0]) for t, (m, *_) in enumerate(tasks)}
+    done: dict[int, list] = {i: [None] * len(inputs[t.method]) for i, t in enumerate(tasks)}
     for j, out in engine.map(probe_folds, [calls[c] for c in order], gpu=wants_gpu(compute), parallel=True):
-        t, idx, _ = parts[order[j]]
-        for i, p in zip(idx, out, strict=True):
-            done[t][i] = p
+        batch = batches[order[j]]
+        for i, p in zip(batch.probes, out, strict=True):
+            done[batch.task][i] = p
     rows, per_fold = [], []
-    for t, (method, kind, folds, behaviors) in enumerate(tasks):
-        out, n = done[t], len(folds)
-        preds = {b: out[j * n:(j + 1) * n] for j, b in enumerate(behaviors)}
+    for i, task in enumerate(tasks):
+        out, n = done[i], len(task.folds)
+        preds = {b: out[j * n:(j + 1) * n] for j, b in enumerate(task.behaviors)}
         for b, ps in preds.items():
-            for k, p in zip(folds, ps, strict=True):
+            for k, p in zip(task.folds, ps, strict=True):
                 p.weight = weights.get((b, k))
-        for b in behaviors:
-            rows.append({**summary_row(method, b, kind, [p.accuracy for p in preds[b]]), "features": base.features})
-        inter = [b for b in behaviors if b in catalog.interactive_behaviors]
-        if inter:
-            combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(folds))]
-            rows.append({**summary_row(method, "all", kind, [c.accuracy for c in combined]),
-                         "features": base.features,
-                         # the rule that weighed them (with fewer than two behaviors, their training accuracies)
-                         "combine": "reliability" if weights else "train-accuracy",
-                         "combine_power": base.reliability_power if weights else None})
-        save_predictions(run, method, kind, folds, preds)
-        for b, ps in preds.items():
-            for k, p in zip(folds, ps, strict=True):
-                per_fold.append({"method": method, "behavior": b, "probe": kind, "fold": k,
-                                 "accuracy": round(p.accuracy * 100, 2),
-                                 "train_accuracy": round(p.train_accuracy * 100, 2),
-                                 "weight": round(p.combine_weight, 4)})
+        rows += _category_rows(task, preds, catalog, base, bool(weights))
+        save_predictions(run, task.method, task.kind, list(task.folds), preds)
+        per_fold += _fold_rows(task, preds)
+    rows = [r.to_json() for r in rows]
     run.write_rows("category", rows)
     run.write_rows("category_folds", per_fold)
     return rows
 
 
-def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[tuple], probe: ProbeConfig
+def _probe_calls(tasks: list[ProbeTask], inputs: dict[str, ProbeInputs], base: ProbeConfig, n_classes: int,
+                 device: str) -> tuple[list[ProbeBatch], list[tuple]]:
+    """One ``probe_folds`` call per (task, feature width): probes of one width are stacked in one batched probe
+    (fused vectors are as wide as their behavior's modalities); each with its batch, whose cost orders them."""
+    batches, calls = [], []
+    for t, task in enumerate(tasks):
+        x = inputs[task.method]
+        probe = dataclasses.replace(base, kind=task.kind)
+        for dim in dict.fromkeys(r.shape[1] for r in x.features):
+            idx = [i for i, r in enumerate(x.features) if r.shape[1] == dim]
+            batches.append(ProbeBatch(t, idx, len(idx) * dim * (probe.hidden if task.kind == "mlp" else n_classes)))
+            part = x.take(idx)
+            calls.append((part.features, part.labels, part.keys, part.train_rows, part.test_rows, n_classes, probe,
+                          device, part.seeds))
+    return batches, calls
+
+
+def _category_rows(task: ProbeTask, preds: dict[str, list[FoldPrediction]], catalog, base: ProbeConfig,
+                   reliability: bool) -> list[CategoryRow]:
+    """A task's rows: one per behavior, and "all" of its interactive behaviors combined (naming them)."""
+    rows = [CategoryRow(**summary_row(task.method, b, task.kind, [p.accuracy for p in preds[b]]),
+                        features=base.features) for b in task.behaviors]
+    inter = [b for b in task.behaviors if b in catalog.interactive_behaviors]
+    if inter:
+        combined = [combine_behaviors({b: preds[b][i] for b in inter}) for i in range(len(task.folds))]
+        # the rule that weighed them (with fewer than two behaviors, their training accuracies)
+        rows.append(CategoryRow(**summary_row(task.method, "all", task.kind, [c.accuracy for c in combined]),
+                                features=base.features, combine="reliability" if reliability else "train-accuracy",
+                                combine_power=base.reliability_power if reliability else None,
+                                combines=tuple(inter)))
+    return rows
+
+
+def _fold_rows(task: ProbeTask, preds: dict[str, list[FoldPrediction]]) -> list[dict]:
+    return [{"method": task.method, "behavior": b, "probe": task.kind, "fold": k,
+             "accuracy": round(p.accuracy * 100, 2), "train_accuracy": round(p.train_accuracy * 100, 2),
+             "weight": round(p.combine_weight, 4)}
+            for b, ps in preds.items() for k, p in zip(task.folds, ps, strict=True)]
+
+
+def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[ProbeTask], probe: ProbeConfig
                      ) -> dict[tuple[str, int], float]:
     """``{(behavior, fold): weight}`` of the interactive behaviors "all" combines, by ``probe.combine``
     (``mosaic.tasks.reliability``); empty where the probes' training accuracies weigh them (``train-accuracy``,
     or fewer than two behaviors to combine)."""
     if probe.combine not in COMBINE_RULES:
         raise ValueError(f"unknown probe.combine {probe.combine!r}; known: {', '.join(COMBINE_RULES)}")
-    wanted = sorted({(b, k) for _, _, folds, behaviors in tasks for b in behaviors
-                     if b in catalog.interactive_behaviors for k in folds})
+    wanted = sorted({(b, k) for t in tasks for b in t.behaviors if b in catalog.interactive_behaviors
+                     for k in t.folds})
     if probe.combine != "reliability" or len({b for b, _ in wanted}) < 2:
         return {}
     from mosaic.data.loading import load_dataset
