@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from importlib import resources
 from pathlib import Path
@@ -14,16 +15,20 @@ from mosaic.catalog import (
     INTERACTIVE_BEHAVIORS,
     N_FOLDS,
     PROPERTY_TYPES,
+    Catalog,
+    SplitError,
     behavior_display,
-    category_phrase,
     check_behavior,
     get_fold,
+    kfold_splits,
     load_catalog,
     load_catalog_from,
     make_folds,
-    parse_behaviors,
-    parse_folds,
+    n_folds,
+    resolve_behaviors,
+    resolve_folds,
 )
+from mosaic.catalog import names as cy101_names
 
 SHIPPED = resources.files("mosaic.catalog") / "resources"
 
@@ -184,19 +189,53 @@ def test_ten_behaviors_and_nine_interactive() -> None:
     ("weight", "weight container"),
 ])
 def test_category_phrases(category: str, phrase: str) -> None:
-    assert category_phrase(category) == phrase
+    assert load_catalog().category_phrase(category) == phrase
+    assert cy101_names.CATEGORY_PHRASES[category] == phrase
 
 
 def test_other_categories_are_their_own_phrase() -> None:
     special = {"bigstuffedanimal", "smallstuffedanimal", "cannedfood", "eggcoloringcup", "timber", "pvc", "weight"}
-    others = [c for c in load_catalog().categories if c not in special]
+    cat = load_catalog()
+    others = [c for c in cat.categories if c not in special]
     assert len(others) == 13
     for c in others:
-        assert category_phrase(c) == c
+        assert cat.category_phrase(c) == c
+
+
+def test_category_words_are_the_phrase_then_the_synonyms() -> None:
+    cat = load_catalog()
+    assert cat.category_synonyms == cy101_names.CATEGORY_SYNONYMS
+    assert cat.category_words("timber") == ("wooden block", "wooden block", "block of wood")
+    assert cat.category_words("cup") == ("cup", "mug")
+    assert cat.category_words("cannedfood") == ("canned food",)
+
+
+def test_cy101_catalog_carries_its_names() -> None:
+    cat = load_catalog()
+    assert cat.name == "cy101"
+    assert cat.behavior_names == list(BEHAVIORS)
+    assert cat.interactive_behaviors == list(INTERACTIVE_BEHAVIORS)
+    assert cat.property_types == PROPERTY_TYPES
+    assert cat.l5_types == cy101_names.L5_TYPES == tuple(t for t in PROPERTY_TYPES if t != "Reflection")
+    assert n_folds(cat) == N_FOLDS == 5
+
+
+def test_a_catalog_of_its_own_names_nothing_of_cy101s() -> None:
+    cat = Catalog.from_json({"name": "toys", "objects": {
+        "toy_a": {"category": "toy", "properties": {"Smell": ["sweet"]}}}, "behaviors": {"squeeze": "squeeze"}})
+    assert cat.property_types == ("Smell",)  # the types its objects name
+    assert cat.behavior_names == ["squeeze"]
+    assert cat.interactive_behaviors == ["squeeze"]  # interactive=None: every behavior
+    assert cat.category_phrase("toy") == "toy" and cat.category_words("toy") == ("toy",)
+    assert cat.l5_types == ("Smell",)
+    with pytest.raises(ValueError, match="unknown behavior 'look'; the toys dataset has: squeeze"):
+        cat.check_behavior("look")
 
 
 def test_behavior_display_names() -> None:
-    shown = {b: behavior_display(b) for b in BEHAVIORS}
+    cat = load_catalog()
+    shown = {b: behavior_display(b, cat) for b in BEHAVIORS}
+    assert shown == {b: cat.behavior_display(b) for b in BEHAVIORS} == cat.behaviors
     assert shown["crush"] == "press"
     assert shown["lift_slow"] == "lift"
     assert shown["low_drop"] == "drop"
@@ -206,28 +245,39 @@ def test_behavior_display_names() -> None:
 
 
 def test_check_behavior_accepts_file_and_display_names() -> None:
-    assert check_behavior("tap") == "tap"
-    assert check_behavior("press") == "crush"
-    assert check_behavior("lift") == "lift_slow"
-    assert check_behavior("drop") == "low_drop"
+    cat = load_catalog()
+    assert check_behavior("tap", cat) == "tap"
+    assert check_behavior("press", cat) == "crush"
+    assert check_behavior("lift", cat) == "lift_slow"
+    assert cat.check_behavior("drop") == "low_drop"
 
 
 @pytest.mark.parametrize("bad", ["squeeze", "Tap", "", "lift_fast"])
 def test_unknown_behavior_is_a_clear_error(bad: str) -> None:
-    with pytest.raises(ValueError, match=r"unknown behavior .*known: look, crush"):
-        check_behavior(bad)
+    cat = load_catalog()
+    with pytest.raises(ValueError, match=r"unknown behavior .*the cy101 dataset has: look, crush"):
+        check_behavior(bad, cat)
     with pytest.raises(ValueError, match="unknown behavior"):
-        behavior_display(bad)
+        behavior_display(bad, cat)
 
 
-def test_parse_behaviors() -> None:
-    assert parse_behaviors(None) == list(BEHAVIORS)
-    assert parse_behaviors("all") == list(BEHAVIORS)
-    assert parse_behaviors("interactive") == list(INTERACTIVE_BEHAVIORS)
-    assert parse_behaviors("tap, push") == ["tap", "push"]
-    assert parse_behaviors(["press", "drop"]) == ["crush", "low_drop"]
+def test_names_need_the_catalog() -> None:
+    for f in (check_behavior, behavior_display, resolve_behaviors, resolve_folds, get_fold):
+        with pytest.raises(TypeError):
+            f("tap" if f is not get_fold else 0)
+    with pytest.raises(TypeError):
+        make_folds()
+
+
+def test_resolve_behaviors() -> None:
+    cat = load_catalog()
+    assert resolve_behaviors(None, cat) == list(BEHAVIORS)
+    assert resolve_behaviors("all", cat) == list(BEHAVIORS)
+    assert resolve_behaviors("interactive", cat) == list(INTERACTIVE_BEHAVIORS)
+    assert resolve_behaviors("tap, push", cat) == ["tap", "push"]
+    assert resolve_behaviors(["press", "drop"], cat) == ["crush", "low_drop"]
     with pytest.raises(ValueError, match="unknown behavior 'jump'"):
-        parse_behaviors("tap,jump")
+        resolve_behaviors("tap,jump", cat)
 
 
 # ---- folds --------------------------------------------------------------------------------------------------
@@ -235,7 +285,7 @@ def test_parse_behaviors() -> None:
 
 def test_make_folds_equals_the_published_splits(real_data: Path) -> None:
     published = yaml.safe_load((real_data / "objects_splits.yaml").read_text())
-    folds = make_folds()
+    folds = make_folds(load_catalog())
     assert len(folds) == N_FOLDS == len(published) == 5
     for fold in folds:
         ref = published[f"fold_{fold.index}"]
@@ -260,25 +310,40 @@ def test_fold_rule_kth_object_of_each_category_is_tested() -> None:
 
 
 def test_get_fold_and_out_of_range() -> None:
-    assert get_fold(3) == make_folds()[3]
+    cat = load_catalog()
+    assert get_fold(3, cat) == make_folds(cat)[3]
     for bad in (-1, 5):
         with pytest.raises(ValueError, match="out of range 0..4"):
-            get_fold(bad)
+            get_fold(bad, cat)
 
 
-def test_make_folds_needs_n_objects_per_category(tmp_path: Path) -> None:
+def test_kfold_needs_k_objects_per_category() -> None:
     props = {f"alpha_{i}": {"category": "alpha", "properties": {"Color": ["red"]}} for i in range(4)}
-    cat = load_catalog_from(*_write_catalog(tmp_path, props))
-    with pytest.raises(ValueError, match="category alpha has 4 objects; 5 folds need 5"):
-        make_folds(cat)
-    folds = make_folds(cat, n_folds=4)
+    cat = Catalog.from_json({"objects": props})
+    with pytest.raises(SplitError, match=r"5 folds by object within category need 5 objects per category; "
+                                         r"too few: alpha \(4\)"):
+        kfold_splits(cat, 5)
+    folds = make_folds(dataclasses.replace(cat, splits=kfold_splits(cat, 4)))
     assert [f.test for f in folds] == [(f"alpha_{i}",) for i in range(4)]
+    assert kfold_splits(cat) == kfold_splits(cat, 4)  # k defaults to the smallest category's count
 
 
-def test_parse_folds() -> None:
-    assert parse_folds(None) == [0, 1, 2, 3, 4]
-    assert parse_folds("all") == [0, 1, 2, 3, 4]
-    assert parse_folds("0,2") == [0, 2]
-    assert parse_folds([4]) == [4]
-    with pytest.raises(ValueError, match="fold 5 out of range"):
-        parse_folds("1,5")
+def test_a_catalog_without_splits_has_no_folds() -> None:
+    props = {f"alpha_{i}": {"category": "alpha", "properties": {"Color": ["red"]}} for i in range(5)}
+    cat = Catalog.from_json({"name": "toys", "objects": props})
+    assert n_folds(cat) == 0
+    with pytest.raises(SplitError, match="the toys catalog has no folds"):
+        make_folds(cat)
+    with pytest.raises(SplitError, match="the toys catalog has no folds"):
+        get_fold(0, cat)
+    assert resolve_folds(None, cat) == []
+
+
+def test_resolve_folds() -> None:
+    cat = load_catalog()
+    assert resolve_folds(None, cat) == [0, 1, 2, 3, 4]
+    assert resolve_folds("all", cat) == [0, 1, 2, 3, 4]
+    assert resolve_folds("0,2", cat) == [0, 2]
+    assert resolve_folds([4], cat) == [4]
+    with pytest.raises(ValueError, match=r"fold 5 out of range 0..4 \(the cy101 dataset has 5 folds\)"):
+        resolve_folds("1,5", cat)

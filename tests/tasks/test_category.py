@@ -101,6 +101,7 @@ def _tap_run(tmp_path: Path, features: str, short_fold: int = 1) -> tuple:
                                probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50,
                                                  features=features)))
     run = RunDir(tmp_path)
+    write_json(run.catalog_path, catalog.to_json())  # a trained run carries its dataset's catalog
     write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
     keys = [(o, t) for o in catalog.names for t in range(1, 6)]
     rng = np.random.default_rng(0)

@@ -145,6 +145,7 @@ def _synthetic_run(root, dim: int, text_cache):
     names = load_catalog().names
     write_run_config(RunConfig(out=str(root), folds=[0], behaviors=["look"], text_cache=str(text_cache)))
     run = RunDir(root)
+    write_json(run.catalog_path, load_catalog().to_json())  # a trained run carries its dataset's catalog
     write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})
     p = run.unit("mosaic", 0, "look").with_suffix(".npz")
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -154,9 +155,10 @@ def _synthetic_run(root, dim: int, text_cache):
 
 
 def _l1(path, folds):
+    from mosaic.catalog import load_catalog
     from mosaic.text.commands import generate_command_set, save_commands
 
-    save_commands(path, generate_command_set(1, n=2, folds=folds))
+    save_commands(path, generate_command_set(1, n=2, folds=folds, catalog=load_catalog()))
     return path
 
 

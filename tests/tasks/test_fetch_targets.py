@@ -6,14 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, get_fold, load_catalog
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, Catalog, get_fold, load_catalog
 from mosaic.tasks.fetch import (
-    CONDITIONS,
+    CONDITION_NAMES,
     FetchOutcome,
     TargetSide,
     ceiling_reps,
     centre,
     check_condition,
+    conditions_of,
     fetch_row,
 )
 
@@ -39,7 +40,7 @@ def _side(reps: dict[str, np.ndarray], objects: list[str]) -> TargetSide:
 
 def test_centring_means_come_from_training_objects_only() -> None:
     names = load_catalog().names
-    fold = get_fold(0)
+    fold = get_fold(0, load_catalog())
     test = set(fold.test)
     reps = np.array([[1e6, 0.0] if o in test else [0.0, 1.0] for o in names])
     side = _side({"tap": reps}, names)
@@ -49,12 +50,31 @@ def test_centring_means_come_from_training_objects_only() -> None:
 
 
 def test_conditions_include_all_behaviors() -> None:
-    assert CONDITIONS["all"] == ["look", *INTERACTIVE_BEHAVIORS]
+    conditions = conditions_of(load_catalog())
+    assert list(conditions) == list(CONDITION_NAMES) == ["look", "interactive", "all"]
+    assert conditions["all"] == ["look", *INTERACTIVE_BEHAVIORS]
+    assert conditions["look"] == ["look"] and conditions["interactive"] == list(INTERACTIVE_BEHAVIORS)
     assert check_condition(None) == ["look", "interactive", "all"]
     assert check_condition("both") == ["look", "interactive"]
     assert check_condition("all") == ["all"]
     with pytest.raises(ValueError, match="unknown condition 'smell'"):
         check_condition("smell")
+
+
+def test_conditions_of_a_dataset_of_its_own() -> None:
+    def catalog(interactive):
+        return Catalog.from_json({"objects": {}, "behaviors": {"watch": "watch", "squeeze": "squeeze",
+                                                               "roll": "roll"}, "interactive": interactive})
+    assert conditions_of(catalog(["squeeze", "roll"])) == {
+        "look": ["watch"], "interactive": ["squeeze", "roll"], "all": ["watch", "squeeze", "roll"]}
+    # interactive None: every behavior touches the object, none is a look
+    assert conditions_of(catalog(None)) == {
+        "look": [], "interactive": ["watch", "squeeze", "roll"], "all": ["watch", "squeeze", "roll"]}
+
+
+def test_target_side_needs_the_catalog() -> None:
+    with pytest.raises(TypeError):
+        TargetSide(None, None, [], [])  # type: ignore[call-arg]
 
 
 def test_fetch_row_over_folds_x_command_seeds() -> None:

@@ -9,11 +9,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mosaic.catalog import Catalog, category_phrase, get_fold, load_catalog, load_catalog_from
+from mosaic.catalog import Catalog, SplitError, get_fold, load_catalog, load_catalog_from
+from mosaic.catalog import names as cy101_names
 from mosaic.text.commands import (
-    CATEGORY_SYNONYMS,
     COMMANDS_PER_FOLD,
-    L5_TYPES,
     VERBS,
     Command,
     CommandError,
@@ -26,7 +25,7 @@ from mosaic.text.commands import (
 from mosaic.text.descriptions import article
 
 CATALOG = load_catalog()
-LEVEL_SPECS = [(1, None), (2, None), (3, None), (4, None), *[(5, t) for t in L5_TYPES]]
+LEVEL_SPECS = [(1, None), (2, None), (3, None), (4, None), *[(5, t) for t in CATALOG.l5_types]]
 _VERB = "(?P<verb>fetch|bring|get)"
 _L1 = re.compile(rf"^{_VERB} (?P<art>an?) (?P<phrase>.+)$")
 _ONE = re.compile(rf"^{_VERB} an object that is (?P<w1>[^,]+?)$")
@@ -61,13 +60,13 @@ def check_command(cmd: Command, level: int, fold: int, prop_type: str | None, ca
     if level == 1:
         m = _L1.match(cmd.query)
         assert m, where
-        phrases = {category_phrase(target.category), *CATEGORY_SYNONYMS.get(target.category, ())}
+        phrases = set(catalog.category_words(target.category))
         assert m["phrase"] in phrases, where
         assert m["art"] == article(m["phrase"]), where
         for d, q in zip(cmd.distractors, cmd.distractor_queries, strict=True):
-            d_phrases = {category_phrase(catalog.category_of(d)), *CATEGORY_SYNONYMS.get(catalog.category_of(d), ())}
+            d_phrases = set(catalog.category_words(catalog.category_of(d)))
             assert m["phrase"] not in d_phrases, where
-            phrase = category_phrase(catalog.category_of(d))
+            phrase = catalog.category_phrase(catalog.category_of(d))
             assert q == f"{m['verb']} {article(phrase)} {phrase}", where
         return
 
@@ -104,11 +103,11 @@ def check_command(cmd: Command, level: int, fold: int, prop_type: str | None, ca
 
 @pytest.fixture(scope="module")
 def all_commands() -> dict[tuple[int, str | None], dict[int, list[Command]]]:
-    return {(lv, t): generate_command_set(lv, seed=0, prop_type=t) for lv, t in LEVEL_SPECS}
+    return {(lv, t): generate_command_set(lv, seed=0, prop_type=t, catalog=CATALOG) for lv, t in LEVEL_SPECS}
 
 
 def test_every_rule_on_every_fold_and_level(all_commands: dict) -> None:
-    assert len(all_commands) == 4 + len(L5_TYPES)
+    assert len(all_commands) == 4 + len(CATALOG.l5_types)
     for (level, prop_type), by_fold in all_commands.items():
         assert sorted(by_fold) == [0, 1, 2, 3, 4]
         for fold, cmds in by_fold.items():
@@ -123,13 +122,14 @@ def test_rules_hold_for_other_seeds() -> None:
     for seed in (1,):
         for level, prop_type in LEVEL_SPECS:
             for fold in range(5):
-                for c in generate_commands(level, fold, seed=seed, prop_type=prop_type):
+                for c in generate_commands(level, fold, seed=seed, prop_type=prop_type, catalog=CATALOG):
                     check_command(c, level, fold, prop_type)
 
 
 def test_l5_types_are_the_paper_list() -> None:
-    assert "Reflection" not in L5_TYPES and len(L5_TYPES) == 10
-    assert {"Weight", "Color", "Material", "Hardness", "Object_state"} <= set(L5_TYPES)
+    assert CATALOG.l5_types == cy101_names.L5_TYPES
+    assert "Reflection" not in CATALOG.l5_types and len(CATALOG.l5_types) == 10
+    assert {"Weight", "Color", "Material", "Hardness", "Object_state"} <= set(CATALOG.l5_types)
 
 
 def test_all_verbs_and_varied_targets(all_commands: dict) -> None:
@@ -146,14 +146,15 @@ def test_all_verbs_and_varied_targets(all_commands: dict) -> None:
 
 def test_l1_uses_category_synonyms_sometimes(all_commands: dict) -> None:
     phrases = {c.query.split(" ", 2)[2] for cmds in all_commands[(1, None)].values() for c in cmds}
-    syns = {s for v in CATEGORY_SYNONYMS.values() for s in v}
+    syns = {s for v in CATALOG.category_synonyms.values() for s in v}
+    assert CATALOG.category_synonyms == cy101_names.CATEGORY_SYNONYMS
     assert phrases & syns
     assert phrases - syns
 
 
 def test_the_checker_catches_broken_commands() -> None:
     """The rule checker above is not vacuous: each of these commands breaks one rule and is refused."""
-    test = list(get_fold(0).test)
+    test = list(get_fold(0, CATALOG).test)
     tgt = "ball_base"
     info = CATALOG.get(tgt)
     others = [o for o in test if CATALOG.category_of(o) != "ball"]
@@ -189,29 +190,47 @@ def test_the_checker_catches_broken_commands() -> None:
 def test_same_seed_same_file_other_seed_other_file(tmp_path: Path) -> None:
     for level, prop_type in [(2, None), (5, "Weight")]:
         a, b, c = (tmp_path / f"{level}{s}.yaml" for s in "abc")
-        save_commands(a, generate_command_set(level, seed=5, prop_type=prop_type))
-        save_commands(b, generate_command_set(level, seed=5, prop_type=prop_type))
-        save_commands(c, generate_command_set(level, seed=6, prop_type=prop_type))
+        save_commands(a, generate_command_set(level, seed=5, prop_type=prop_type, catalog=CATALOG))
+        save_commands(b, generate_command_set(level, seed=5, prop_type=prop_type, catalog=CATALOG))
+        save_commands(c, generate_command_set(level, seed=6, prop_type=prop_type, catalog=CATALOG))
         assert a.read_bytes() == b.read_bytes()
         assert a.read_bytes() != c.read_bytes()
 
 
 def test_property_type_only_matters_at_level_5() -> None:
-    assert generate_commands(2, 1, prop_type="Weight") == generate_commands(2, 1)
-    assert generate_commands(5, 1, prop_type="Weight") != generate_commands(5, 1, prop_type="Color")
+    assert generate_commands(2, 1, prop_type="Weight", catalog=CATALOG) == generate_commands(2, 1, catalog=CATALOG)
+    assert (generate_commands(5, 1, prop_type="Weight", catalog=CATALOG)
+            != generate_commands(5, 1, prop_type="Color", catalog=CATALOG))
 
 
 def test_generation_errors() -> None:
     with pytest.raises(CommandError, match="level must be one of"):
-        generate_commands(6, 0)
+        generate_commands(6, 0, catalog=CATALOG)
     with pytest.raises(CommandError, match="level 5 needs a property type"):
-        generate_commands(5, 0)
+        generate_commands(5, 0, catalog=CATALOG)
     with pytest.raises(CommandError, match="level 5 needs a property type"):
-        generate_commands(5, 0, prop_type="Smell")
+        generate_commands(5, 0, prop_type="Smell", catalog=CATALOG)
     with pytest.raises(CommandError, match=r"only \d+ distinct valid L1 commands exist for fold 0 \(asked for 5000\)"):
-        generate_commands(1, 0, n=5000)
+        generate_commands(1, 0, n=5000, catalog=CATALOG)
     with pytest.raises(ValueError, match="out of range"):
-        generate_commands(1, 7)
+        generate_commands(1, 7, catalog=CATALOG)
+
+
+def test_commands_need_the_catalog_and_its_folds(tmp_path: Path) -> None:
+    with pytest.raises(TypeError):
+        generate_commands(1, 0)  # the catalog is keyword-only and required
+    with pytest.raises(TypeError):
+        generate_command_set(1, 0)
+    path = tmp_path / "c.yaml"
+    save_commands(path, generate_command_set(1, 0, None, 2, folds=[0], catalog=CATALOG))
+    with pytest.raises(TypeError):
+        load_commands(path)
+    no_splits = Catalog.from_json({"name": "toys", "objects": {
+        f"{c}_{i}": {"category": c, "properties": {"Color": [c]}} for c in ("aa", "bb") for i in range(2)}})
+    with pytest.raises(SplitError, match="the toys catalog has no folds"):
+        generate_commands(1, 0, n=1, catalog=no_splits)
+    with pytest.raises(CommandError, match="fold_0: there are only folds"):
+        load_commands(path, no_splits)
 
 
 # ---- synonyms shared between values (custom catalogs make the cases certain) -----------------------------------
@@ -257,7 +276,7 @@ def test_round_trip_of_the_original_format(tmp_path: Path, all_commands: dict) -
     for key in [(1, None), (4, None), (5, "Material")]:
         path = tmp_path / f"{level_name(*key).replace('/', '_')}.yaml"
         save_commands(path, all_commands[key])
-        assert load_commands(path) == all_commands[key]
+        assert load_commands(path, CATALOG) == all_commands[key]
         doc = yaml.safe_load(path.read_text())
         assert list(doc) == [f"fold_{k}" for k in range(5)]
         for k, entries in doc.items():
@@ -294,7 +313,7 @@ fold_3:
 def test_read_a_hand_written_original_file(tmp_path: Path) -> None:
     path = tmp_path / "hand.yaml"
     path.write_text(HAND_WRITTEN)
-    got = load_commands(path)
+    got = load_commands(path, CATALOG)
     assert sorted(got) == [0, 3]
     (c,) = got[0]
     assert c == Command("ball_base", "fetch an object that is green", ["cup_blue"],
@@ -306,7 +325,7 @@ def test_read_a_hand_written_original_file(tmp_path: Path) -> None:
     assert c3.candidates == ["weight_4", "ball_yellow_purple", "noodle_4"]
     # written back, it reads the same again
     save_commands(tmp_path / "again.yaml", got)
-    assert load_commands(tmp_path / "again.yaml") == got
+    assert load_commands(tmp_path / "again.yaml", CATALOG) == got
 
 
 @pytest.mark.parametrize(("text", "match"), [
@@ -328,12 +347,12 @@ def test_malformed_files_are_command_errors(tmp_path: Path, text: str, match: st
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(CommandError, match=match):
-        load_commands(path)
+        load_commands(path, CATALOG)
 
 
 def test_missing_file_is_a_command_error(tmp_path: Path) -> None:
     with pytest.raises(CommandError, match="cannot read command file"):
-        load_commands(tmp_path / "none.yaml")
+        load_commands(tmp_path / "none.yaml", CATALOG)
 
 
 def _bomb(levels: int = 9) -> str:
@@ -351,7 +370,7 @@ def test_alias_bomb_command_file_is_refused_at_once(tmp_path: Path) -> None:
     assert path.stat().st_size < 1000
     t0 = time.perf_counter()
     with pytest.raises(CommandError, match="more than 1000000 YAML nodes once its aliases are expanded"):
-        load_commands(path)
+        load_commands(path, CATALOG)
     assert time.perf_counter() - t0 < 5
 
 
@@ -362,7 +381,7 @@ def test_command_file_over_the_size_limit_is_refused(tmp_path: Path, monkeypatch
     path = tmp_path / "big.yaml"
     path.write_text("fold_0: []\n" + "#" * 200)
     with pytest.raises(CommandError, match="refused: 211 bytes"):
-        load_commands(path)
+        load_commands(path, CATALOG)
 
 
 _OK = "  distractor_objects:\n  - distractor_object: cup_blue\n"
@@ -385,4 +404,4 @@ def test_command_file_outside_the_schema_is_refused(tmp_path: Path, text: str, m
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(CommandError, match=match):
-        load_commands(path)
+        load_commands(path, CATALOG)

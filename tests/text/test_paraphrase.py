@@ -17,7 +17,7 @@ from mosaic.text.commands import (
 
 
 def test_paraphrase_keeps_target_and_distractors_and_the_property_words() -> None:
-    sets = {lv: generate_command_set(lv, 0, None, 5, folds=[0]) for lv in (1, 2, 4)}
+    sets = {lv: generate_command_set(lv, 0, None, 5, folds=[0], catalog=load_catalog()) for lv in (1, 2, 4)}
     for lv, by_fold in sets.items():
         para = reword(by_fold, "paraphrase", 0)
         for c, p in zip(by_fold[0], para[0], strict=True):
@@ -34,7 +34,7 @@ def test_paraphrase_keeps_target_and_distractors_and_the_property_words() -> Non
 
 
 def test_a_query_of_another_form_is_kept() -> None:
-    cmd = generate_command_set(2, 0, None, 1, folds=[0])[0][0]
+    cmd = generate_command_set(2, 0, None, 1, folds=[0], catalog=load_catalog())[0][0]
     cmd.query = "the heavy one please"
     assert paraphrase(cmd).query == "the heavy one please"
 

@@ -28,7 +28,7 @@ CONFIG = TrainConfig(model=ModelConfig(dim=8, fusion_options={"heads": 2}, hidde
 
 def _fold(k: int) -> Fold:
     """The real fold ``k`` restricted to the objects in the synthetic data."""
-    f = get_fold(k)
+    f = get_fold(k, CATALOG)
     return Fold(k, tuple(o for o in f.train if o in OBJECTS), tuple(o for o in f.test if o in OBJECTS))
 
 
@@ -75,7 +75,7 @@ def bank() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def two_folds(data: BehaviorData, bank: np.ndarray) -> list:
-    return train_folds(data, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG)
+    return train_folds(data, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG, CATALOG)
 
 
 def test_one_result_per_fold_with_aligned_normalised_reps(two_folds: list, data: BehaviorData) -> None:
@@ -120,7 +120,7 @@ def test_no_test_fold_leakage(two_folds: list, data: BehaviorData, bank: np.ndar
     poisoned["audio"][test_rows] = 1e4
     poisoned["haptic"][test_rows[::2]] = np.nan
     bad = dataclasses.replace(data, modalities=poisoned)
-    again = train_folds(bad, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG)
+    again = train_folds(bad, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG, CATALOG)
     assert _states_equal(again[0].model, two_folds[0].model)  # exactly equal: standardiser and batches
     train_rows = data.rows_of(_fold(0).train)
     np.testing.assert_array_equal(again[0].reps[train_rows], two_folds[0].reps[train_rows])
@@ -133,10 +133,10 @@ def test_no_test_fold_leakage(two_folds: list, data: BehaviorData, bank: np.ndar
 def test_vectorised_folds_equal_each_fold_alone(two_folds: list, data: BehaviorData, bank: np.ndarray) -> None:
     """Without dropout, a fold's model is the same whether trained alone or beside others."""
     for k, r in enumerate(two_folds):
-        alone = train_behavior(data, _fold(k), bank, OBJECTS, CONFIG)
+        alone = train_behavior(data, _fold(k), bank, OBJECTS, CONFIG, CATALOG)
         assert _states_equal(alone.model, r.model, atol=1e-5)
         np.testing.assert_allclose(alone.reps, r.reps, atol=1e-5)
-    reordered = train_folds(data, [_fold(1), _fold(0)], bank, OBJECTS, CONFIG)
+    reordered = train_folds(data, [_fold(1), _fold(0)], bank, OBJECTS, CONFIG, CATALOG)
     assert [r.fold for r in reordered] == [1, 0]
     assert _states_equal(reordered[1].model, two_folds[0].model, atol=1e-5)
 
@@ -160,7 +160,7 @@ def test_matrices_are_optimised_transposed_with_the_same_values(two_folds: list,
     assert torch.equal(trainer._model_layout(leaves, flipped)["sq"], stacked["sq"] + 1.0)
 
     monkeypatch.setattr(trainer, "_matrices_transposed", lambda s: (s, set()))
-    plain = train_folds(data, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG)
+    plain = train_folds(data, [_fold(0), _fold(1)], bank, OBJECTS, CONFIG, CATALOG)
     for a, b in zip(two_folds, plain, strict=True):
         sa, sb = a.model.state_dict(), b.model.state_dict()
         assert sa.keys() == sb.keys()
@@ -172,10 +172,10 @@ def test_matrices_are_optimised_transposed_with_the_same_values(two_folds: list,
 
 def test_training_is_deterministic_given_the_seed(data: BehaviorData, bank: np.ndarray) -> None:
     cfg = dataclasses.replace(CONFIG, epochs=1, model=dataclasses.replace(CONFIG.model, dropout=0.1))
-    a = train_behavior(data, _fold(2), bank, OBJECTS, cfg)
-    b = train_behavior(data, _fold(2), bank, OBJECTS, cfg)
+    a = train_behavior(data, _fold(2), bank, OBJECTS, cfg, CATALOG)
+    b = train_behavior(data, _fold(2), bank, OBJECTS, cfg, CATALOG)
     assert _states_equal(a.model, b.model)
-    c = train_behavior(data, _fold(2), bank, OBJECTS, dataclasses.replace(cfg, seed=1))
+    c = train_behavior(data, _fold(2), bank, OBJECTS, dataclasses.replace(cfg, seed=1), CATALOG)
     assert not _states_equal(a.model, c.model, atol=1e-4)
 
 
@@ -183,7 +183,7 @@ def test_holdout_early_stopping(data: BehaviorData, bank: np.ndarray) -> None:
     cfg = dataclasses.replace(CONFIG, epochs=30, holdout_per_category=1, patience=2, lr=2e-2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        results = train_folds(data, [_fold(0), _fold(3)], bank, OBJECTS, cfg)
+        results = train_folds(data, [_fold(0), _fold(3)], bank, OBJECTS, cfg, CATALOG)
     # the eval-mode holdout loss stays on the vmap-batched attention path (no slow per-model fallback)
     assert not [w for w in caught if "batching rule" in str(w.message)]
     for r in results:
@@ -205,9 +205,9 @@ def test_holdout_early_stopping(data: BehaviorData, bank: np.ndarray) -> None:
 def test_holdout_model_is_the_best_epochs(data: BehaviorData, bank: np.ndarray) -> None:
     """The returned model is the best holdout epoch's: training only up to that epoch gives it again."""
     cfg = dataclasses.replace(CONFIG, epochs=12, holdout_per_category=1, patience=100, lr=5e-2)
-    full = train_behavior(data, _fold(1), bank, OBJECTS, cfg)
+    full = train_behavior(data, _fold(1), bank, OBJECTS, cfg, CATALOG)
     assert full.best_epoch is not None and full.best_epoch < cfg.epochs  # overfits: holdout loss turns up
-    short = train_behavior(data, _fold(1), bank, OBJECTS, dataclasses.replace(cfg, epochs=full.best_epoch))
+    short = train_behavior(data, _fold(1), bank, OBJECTS, dataclasses.replace(cfg, epochs=full.best_epoch), CATALOG)
     assert _states_equal(full.model, short.model, atol=1e-6)
 
 
@@ -220,9 +220,9 @@ def test_best_epoch_restores_buffers_too(data: BehaviorData, bank: np.ndarray, r
     register(MODALITY_ENCODERS, "test-linear-batchnorm", _linear_batchnorm)
     model = dataclasses.replace(CONFIG.model, encoders={"audio": "test-linear-batchnorm"})
     cfg = dataclasses.replace(CONFIG, model=model, epochs=12, holdout_per_category=1, patience=100, lr=5e-2)
-    full = train_behavior(data, _fold(2), bank, OBJECTS, cfg)
+    full = train_behavior(data, _fold(2), bank, OBJECTS, cfg, CATALOG)
     assert full.best_epoch is not None and full.best_epoch < cfg.epochs
-    short = train_behavior(data, _fold(2), bank, OBJECTS, dataclasses.replace(cfg, epochs=full.best_epoch))
+    short = train_behavior(data, _fold(2), bank, OBJECTS, dataclasses.replace(cfg, epochs=full.best_epoch), CATALOG)
     bn = "encoders.audio.1."
     assert int(full.model.state_dict()[bn + "num_batches_tracked"]) == int(
         short.model.state_dict()[bn + "num_batches_tracked"]) > 0
@@ -240,7 +240,7 @@ def test_split_holdout() -> None:
 
 
 def test_infonce_loss_trains(data: BehaviorData, bank: np.ndarray) -> None:
-    r = train_behavior(data, _fold(4), bank, OBJECTS, dataclasses.replace(CONFIG, loss="infonce", epochs=3))
+    r = train_behavior(data, _fold(4), bank, OBJECTS, dataclasses.replace(CONFIG, loss="infonce", epochs=3), CATALOG)
     assert r.history[-1]["train_loss"] < r.history[0]["train_loss"]
 
 
@@ -251,7 +251,7 @@ def test_signal_modality_with_batchnorm_trains(bank: np.ndarray) -> None:
     d = BehaviorData("tap", objs, np.tile([1, 2], len(OBJECTS)),
                      {"haptic": rng.standard_normal((len(objs), 8, 7)).astype(np.float32)})
     cfg = dataclasses.replace(CONFIG, epochs=1, batch_size=8)
-    r = train_behavior(d, _fold(0), bank, OBJECTS, cfg)
+    r = train_behavior(d, _fold(0), bank, OBJECTS, cfg, CATALOG)
     bn = r.model.encoders["haptic"].bn1
     assert int(bn.num_batches_tracked) > 0 and not torch.allclose(bn.running_var, torch.ones_like(bn.running_var))
     assert r.reps.shape == (len(objs), TEXT_DIM) and np.isfinite(r.reps).all()
@@ -259,12 +259,12 @@ def test_signal_modality_with_batchnorm_trains(bank: np.ndarray) -> None:
 
 def test_errors(data: BehaviorData, bank: np.ndarray) -> None:
     with pytest.raises(ValueError, match="unknown loss 'hinge'"):
-        train_folds(data, [_fold(0)], bank, OBJECTS, dataclasses.replace(CONFIG, loss="hinge"))
+        train_folds(data, [_fold(0)], bank, OBJECTS, dataclasses.replace(CONFIG, loss="hinge"), CATALOG)
     with pytest.raises(ValueError, match="no descriptions for objects"):
-        train_folds(data, [_fold(0)], bank[:-1], OBJECTS[:-1], CONFIG)
+        train_folds(data, [_fold(0)], bank[:-1], OBJECTS[:-1], CONFIG, CATALOG)
     with pytest.raises(ValueError, match="epochs must be at least 1"):
-        train_folds(data, [_fold(0)], bank, OBJECTS, dataclasses.replace(CONFIG, epochs=0))
-    assert train_folds(data, [], bank, OBJECTS, CONFIG) == []
+        train_folds(data, [_fold(0)], bank, OBJECTS, dataclasses.replace(CONFIG, epochs=0), CATALOG)
+    assert train_folds(data, [], bank, OBJECTS, CONFIG, CATALOG) == []
 
 
 def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
@@ -310,13 +310,13 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     dense = MosaicModel({"audio": (4,)}, TEXT_DIM, cfg.model)
     assert not trainer.vectorised(conv, torch.device("cpu")) and trainer.vectorised(conv, torch.device("meta"))
     assert trainer.vectorised(dense, torch.device("cpu"))
-    stacked = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg)
+    stacked = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg, CATALOG)
     # one by one, each member computes what it does alone (dropout mask and BatchNorm statistics included), and
     # what one vmapped step over the members computes, up to rounding (the attention's key bias, whose gradient
     # is zero but for rounding, is left out of the comparison of parameters: Adam turns that noise into steps)
-    alone = train_behavior(d, _fold(1), bank, OBJECTS, cfg)
+    alone = train_behavior(d, _fold(1), bank, OBJECTS, cfg, CATALOG)
     monkeypatch.setattr(trainer, "vectorised", lambda model, device: True)
-    vmapped = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg)
+    vmapped = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg, CATALOG)
     pairs = [(alone, stacked[1], 1e-5)] + [(a, b, 1e-4) for a, b in zip(stacked, vmapped, strict=True)]
     for a, b, tol in pairs:
         np.testing.assert_allclose(a.reps, b.reps, atol=tol)
@@ -340,13 +340,13 @@ def test_cosine_schedule_decays_the_lr_of_every_step_from_lr_to_zero(data: Behav
 
     monkeypatch.setattr(torch.optim.AdamW, "step", recording_step)
     cfg = dataclasses.replace(CONFIG, epochs=4, lr_schedule="cosine")
-    cosine = train_behavior(data, _fold(0), bank, OBJECTS, cfg)
+    cosine = train_behavior(data, _fold(0), bank, OBJECTS, cfg, CATALOG)
     n = len(seen)
     assert n % 4 == 0 and n >= 8
     np.testing.assert_allclose(seen, [cfg.lr * 0.5 * (1 + np.cos(np.pi * i / n)) for i in range(n)], rtol=1e-12)
     seen.clear()
-    constant = train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="constant"))
+    constant = train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="constant"), CATALOG)
     assert seen == [cfg.lr] * n
     assert not _states_equal(cosine.model, constant.model, atol=1e-4)
     with pytest.raises(ValueError, match="unknown lr schedule 'linear'"):
-        train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="linear"))
+        train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="linear"), CATALOG)

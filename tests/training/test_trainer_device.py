@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from test_trainer import CONFIG, OBJECTS, _bank, _data, _fold
+from test_trainer import CATALOG, CONFIG, OBJECTS, _bank, _data, _fold
 
 from mosaic.training import trainer
 
@@ -38,7 +38,7 @@ def meta_host(monkeypatch):
 @pytest.mark.parametrize("holdout", [0, 1])
 def test_every_training_tensor_is_on_the_device(meta_host, holdout: int) -> None:
     cfg = dataclasses.replace(CONFIG, epochs=2, holdout_per_category=holdout)
-    results = trainer.train_folds(_data(), [_fold(0), _fold(1)], _bank(), OBJECTS, cfg, device="meta")
+    results = trainer.train_folds(_data(), [_fold(0), _fold(1)], _bank(), OBJECTS, cfg, CATALOG, device="meta")
     assert [r.fold for r in results] == [0, 1]
     assert meta_host and set(meta_host) == {"meta"}  # losses, temperatures, reps and parameters all were there
     assert all(p.device.type == "meta" for r in results for p in r.model.parameters())
@@ -46,9 +46,9 @@ def test_every_training_tensor_is_on_the_device(meta_host, holdout: int) -> None
 
 def test_cpu_results_are_unchanged_by_the_device_argument() -> None:
     cfg = dataclasses.replace(CONFIG, epochs=2)
-    a = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg)
-    b = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg, device="cpu")
-    c = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg, device=torch.device("cpu"))
+    a = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg, CATALOG)
+    b = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg, CATALOG, device="cpu")
+    c = trainer.train_folds(_data(), [_fold(0)], _bank(), OBJECTS, cfg, CATALOG, device=torch.device("cpu"))
     assert np.array_equal(a[0].reps, b[0].reps) and np.array_equal(a[0].reps, c[0].reps)
     assert a[0].history == b[0].history
     assert all(p.device.type == "cpu" for p in a[0].model.parameters())
