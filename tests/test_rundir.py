@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
+import re
 import shutil
 import socket
 from pathlib import Path
@@ -11,10 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
 from mosaic.io import read_json
 from mosaic.pipeline import train_run
-from mosaic.rundir import RunDir, RunLockedError, load_run_config, run_lock
+from mosaic.rundir import RUN_FORMAT, RunDir, RunFormatError, RunLockedError, load_run_config, run_lock
 
 TINY = TrainConfig(model=ModelConfig(dim=16, fusion_options={"heads": 2}, hidden=32), epochs=1, n_descriptions=2)
 
@@ -132,9 +135,78 @@ def test_non_finite_representation_file_is_refused(tmp_path: Path) -> None:
 
 
 def test_corrupt_run_config_names_the_file(tmp_path: Path) -> None:
-    (tmp_path / "config.json").write_text('{"config": {"out": "x", "train": {"epochs": "many"}}}')
+    (tmp_path / "config.json").write_text(f'{{"run_format": {RUN_FORMAT}, "config": {{"out": "x", '
+                                          '"train": {"epochs": "many"}}}')
     with pytest.raises(ValueError, match=r"config.json: train.epochs must be an integer, got 'many'"):
         load_run_config(tmp_path)
     (tmp_path / "config.json").write_text("\x00garbage")
     with pytest.raises(ValueError, match=r"corrupt run config .*config.json"):
         load_run_config(tmp_path)
+
+
+def test_unit_file_without_the_vectors_asked_for_is_a_corrupt_file(tmp_path: Path) -> None:
+    run = RunDir(tmp_path)
+    p = run.unit("mosaic", 0, "tap").with_suffix(".npz")
+    p.parent.mkdir(parents=True)
+    np.savez(p, objects=np.array(["a"]), trials=np.array([1]), reps=np.ones((1, 4), np.float32))
+    assert run.load_unit("mosaic", 0, "tap")[2].tolist() == [[1.0] * 4]
+    with pytest.raises(ValueError, match=r"corrupt representation file .*fold0/tap\.npz: .*fused.*; delete it and "
+                                         r"run again to retrain"):
+        run.load_unit("mosaic", 0, "tap", "fused")
+    with pytest.raises(ValueError, match="unknown unit features 'tokens'; known: unified, fused"):
+        run.load_unit("mosaic", 0, "tap", "tokens")
+
+
+# --- 7. a run of another run format is refused ----------------------------------------------------------------
+def test_a_fresh_run_records_the_run_format(trained: RunConfig) -> None:
+    doc = read_json(RunDir(trained.out).config_path)
+    assert RUN_FORMAT == 1 and doc["run_format"] == 1
+    assert list(doc) == ["run_format", "config", "versions", "written"]
+
+
+def _other_format(trained: RunConfig, tmp_path: Path, version: int | None) -> Path:
+    """A copy of the trained run whose ``config.json`` has no run format (``version`` None) or ``version``."""
+    copy = tmp_path / "old"
+    shutil.copytree(trained.out, copy)
+    doc = read_json(copy / "config.json")
+    doc.pop("run_format")
+    doc["versions"]["mosaic"] = "0.0.9"
+    if version is not None:
+        doc["run_format"] = version
+    (copy / "config.json").write_text(json.dumps(doc))
+    return copy
+
+
+def _refusal(copy: Path, version: int | None) -> str:
+    why = "None (written before runs had one)" if version is None else str(version)
+    return re.escape(f"{copy / 'config.json'}: run format version {why}; this mosaic (") + r"[^)]+" + re.escape(
+        ") reads run format version 1: train into a new --out, or use the mosaic version that wrote it (0.0.9)")
+
+
+@pytest.mark.parametrize("version", [None, RUN_FORMAT + 1])
+def test_a_run_of_another_format_is_refused_by_load_run_config(trained: RunConfig, tmp_path: Path,
+                                                               version: int | None) -> None:
+    copy = _other_format(trained, tmp_path, version)
+    with pytest.raises(RunFormatError, match=_refusal(copy, version)):
+        load_run_config(copy)
+
+
+@pytest.mark.parametrize("version", [None, RUN_FORMAT + 1])
+def test_a_run_of_another_format_is_refused_by_evaluate(trained: RunConfig, tmp_path: Path, version: int | None,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    copy = _other_format(trained, tmp_path, version)
+    assert main(["evaluate", "category", "--run", str(copy)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("mosaic: error: ")
+    assert re.fullmatch(_refusal(copy, version), err[-1].removeprefix("mosaic: error: "))
+    assert not (copy / "results").exists()
+
+
+@pytest.mark.parametrize("version", [None, RUN_FORMAT + 1])
+def test_resuming_a_run_of_another_format_is_refused_before_anything_is_written(
+        trained: RunConfig, tmp_path: Path, version: int | None) -> None:
+    copy = _other_format(trained, tmp_path, version)
+    before = {p.relative_to(copy): p.read_bytes() for p in sorted(copy.rglob("*")) if p.is_file()}
+    with pytest.raises(RunFormatError, match=_refusal(copy, version)):
+        train_run(dataclasses.replace(trained, out=str(copy), folds=[0, 1]), progress=False)
+    assert {p.relative_to(copy): p.read_bytes() for p in sorted(copy.rglob("*")) if p.is_file()} == before

@@ -17,7 +17,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds, validation_catalog
-from mosaic.config import DatasetConfig, RunConfig, TrainConfig, from_dict
+from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
@@ -27,7 +27,7 @@ from mosaic.io import InvalidJSONError, read_json, write_json, write_text
 from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
-from mosaic.rundir import RunDir, method_of_fusion, run_lock, write_run_config
+from mosaic.rundir import RunDir, check_run_format, method_of_fusion, run_lock, write_run_config
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
@@ -50,19 +50,6 @@ def _first_difference(old, new, where: str = "") -> str | None:
     return None if old == new else f"{where}: {old!r} in the run, {new!r} now"
 
 
-def _with_defaults(held: dict) -> dict:
-    """A method's saved settings with the options added since it was written set to their defaults, which train
-    as before they existed: a run from an older version resumes."""
-    out = dict(held)
-    for key, cls in (("train", TrainConfig), ("dataset", DatasetConfig)):
-        if isinstance(out.get(key), dict):
-            try:
-                out[key] = dataclasses.asdict(from_dict(cls, out[key], key))
-            except (ValueError, TypeError):  # unknown or malformed options: compared as written, so named
-                pass
-    return out
-
-
 def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConfig]]:
     """Per fusion: its method's ``train_config.json``, the settings it must hold (checked on resume) and its
     training config."""
@@ -80,7 +67,7 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
                 held = read_json(cfg_path)
             except InvalidJSONError as e:
                 raise ValueError(f"corrupt {cfg_path}: {e.reason}; delete it (and its method folder) to retrain") from e
-            diff = _first_difference(_with_defaults(held), spec)
+            diff = _first_difference(held, spec)
             if diff:
                 raise ValueError(f"{cfg_path} was trained with other settings ({diff}); use another --out, "
                                  "or delete it")
@@ -138,6 +125,7 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     for d in (run.root, *run.root.parents):
         if d.exists() and not d.is_dir():
             raise ValueError(f"--out {run.root}: {d} is a file, not a folder")
+    check_run_format(run)  # a run of another format is refused before anything is written to it
     try:
         run.root.mkdir(parents=True, exist_ok=True)
     except OSError as e:

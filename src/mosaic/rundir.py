@@ -1,12 +1,13 @@
 """The run directory: config, versions, trained models, representations and results, written atomically.
 
-Layout::
+Layout (run format ``RUN_FORMAT``, recorded in ``RUN/config.json``; a run of another format is refused)::
 
     RUN/.lock                             held (flock) by the one process writing the run: pid, host, since
-    RUN/config.json                       the run's configuration, seeds, package versions and CPU
+    RUN/config.json                       the run format, the run's configuration, seeds, package versions and CPU
+    RUN/catalog.json                      the dataset's objects, categories, property types, behaviors and splits
     RUN/inputs.json                       fingerprint of the input files (refuses resuming on changed data)
     RUN/methods/<method>/train_config.json
-    RUN/methods/<method>/fold<k>/<behavior>.npz          unified representations of every trial
+    RUN/methods/<method>/fold<k>/<behavior>.npz          unified representations and fused vectors of every trial
     RUN/methods/<method>/fold<k>/<behavior>.safetensors  the trained model
     RUN/methods/<method>/fold<k>/<behavior>.json         loss history, temperature, holdout objects
     RUN/commands/*.yaml                   generated fetch commands (original MOSAIC format)
@@ -30,10 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
+from mosaic import __version__
 from mosaic.config import RunConfig
 from mosaic.io import InvalidJSONError, atomic_path, read_json, write_json, write_text
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
+#: the version of this module's layout, saved as ``config.json``'s "run_format"; raise it when the layout or what
+#: a file holds changes: runs of another version are refused, never read or upgraded
+RUN_FORMAT = 1
+
+
+class RunFormatError(ValueError):
+    """A run directory written by another run format (or before runs recorded one)."""
 
 
 def method_slug(method: str) -> str:
@@ -53,9 +62,8 @@ def versions() -> dict[str, str]:
 
 
 def cpu_model() -> str:
-    """The processor's model name (Linux: ``/proc/cpuinfo``), else what ``platform`` knows. A run's seconds depend
-    on it as much as on the core count: the same CY101 reproduce, bit for bit, took 113 s warm on a 2-core AMD
-    EPYC and 93 s on a 2-core Xeon."""
+    """The processor's model name (Linux: ``/proc/cpuinfo``), else what ``platform`` knows, else "unknown";
+    recorded beside the core count in ``config.json``'s versions."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
@@ -171,45 +179,14 @@ class RunDir:
                                     "train them first (mosaic train)")
         try:
             with np.load(p, allow_pickle=False) as z:
-                held = set(z.files)
                 objects, trials = z["objects"], z["trials"]
-                reps = z[key] if key in held or "reps" not in held else None  # no reps at all: corrupt
+                reps = z[key]
         except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as e:  # truncated, empty, not npz
             raise ValueError(f"corrupt representation file {p}: {e}; delete it and run again to retrain") from e
-        if reps is None:
-            raise MissingFeaturesError(f"{p} holds no {features} vectors (trained by a mosaic before they were "
-                                       "saved); delete it and run again to retrain, or probe the representations "
-                                       "(--probe-features unified)")
         why = _unit_problem(objects, trials, reps)
         if why:
             raise ValueError(f"corrupt representation file {p}: {why}; delete it and run again to retrain")
         return objects, trials, reps
-
-    def add_fused(self, method: str, fold: int, behavior: str, fused: np.ndarray) -> None:
-        """Write ``fused`` (one row per row of the unit file) into a unit file saved without fused vectors,
-        atomically: the file keeps every array it had."""
-        p = self.unit(method, fold, behavior).with_suffix(".npz")
-        with np.load(p, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        if fused.ndim != 2 or len(fused) != len(arrays["reps"]) or not np.isfinite(fused).all():
-            raise ValueError(f"{p}: fused vectors of shape {fused.shape} (finite: {bool(np.isfinite(fused).all())}) "
-                             f"for {len(arrays['reps'])} rows")
-        with atomic_path(p) as tmp:
-            with open(tmp, "wb") as f:
-                np.savez(f, **arrays, fused=fused.astype(np.float32))
-
-    def units_without(self, features: str) -> list[Path]:
-        """The run's unit files that hold no ``features`` vectors (saved by an older mosaic), in path order."""
-        key = UNIT_FEATURES[features]
-        out = []
-        for p in sorted(self.root.glob("methods/*/fold*/*.npz")):
-            try:
-                with np.load(p, allow_pickle=False) as z:
-                    if key not in z.files:
-                        out.append(p)
-            except (ValueError, OSError, EOFError, zipfile.BadZipFile):
-                continue  # a damaged file is reported as such when it is read
-        return out
 
     def trained_units(self, method: str) -> dict[int, list[str]]:
         out: dict[int, list[str]] = {}
@@ -229,10 +206,6 @@ class RunDir:
 
 #: what a unit file holds per row, by name: its array (the unified representation, and the head's input)
 UNIT_FEATURES = {"unified": "reps", "fused": "fused"}
-
-
-class MissingFeaturesError(ValueError):
-    """A unit file from an older mosaic lacks the vectors asked for (it has the representations)."""
 
 
 def _unit_problem(objects: np.ndarray, trials: np.ndarray, reps: np.ndarray) -> str | None:
@@ -310,28 +283,51 @@ def run_lock(run: RunDir) -> Iterator[None]:
 
 
 def write_run_config(cfg: RunConfig) -> None:
-    """``RUN/config.json``: the configuration, the package versions and when it was written."""
-    import time
+    """``RUN/config.json``: the run format, the configuration, the package versions and when it was written."""
+    write_json(RunDir(cfg.out).config_path, {"run_format": RUN_FORMAT, "config": cfg.to_dict(),
+                                             "versions": versions(), "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
 
-    write_json(RunDir(cfg.out).config_path, {"config": cfg.to_dict(), "versions": versions(),
-                                             "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+
+def check_run_format(run: RunDir) -> None:
+    """Nothing for a folder without ``config.json`` (a new run) or with one of this ``RUN_FORMAT``; otherwise a
+    ``RunFormatError`` (a ``ValueError``) naming the file, or a ``ValueError`` where it is not JSON."""
+    if run.config_path.exists():
+        _read_run_doc(run.config_path)
 
 
 def load_run_config(run: str | Path) -> RunConfig:
-    """The ``RunConfig`` a run directory was made with."""
+    """The ``RunConfig`` a run directory of this ``RUN_FORMAT`` was made with. Raises ``FileNotFoundError``
+    where it has no ``config.json``, ``RunFormatError`` where that was written by another run format, and
+    ``ValueError`` where it is damaged."""
     p = RunDir(run).config_path
     if not p.exists():
         raise FileNotFoundError(f"{run} is not a run directory (no config.json); create one with mosaic train")
-    try:
-        doc = read_json(p)
-    except InvalidJSONError as e:
-        raise ValueError(f"corrupt run config {p}: {e.reason}") from e
-    if not isinstance(doc, dict) or not isinstance(doc.get("config"), dict):
+    doc = _read_run_doc(p)
+    if not isinstance(doc.get("config"), dict):
         raise ValueError(f"corrupt run config {p}: no \"config\" mapping")
     try:
         return RunConfig.from_dict(doc["config"])
     except ValueError as e:
         raise ValueError(f"{p}: {e}") from e
+
+
+def _read_run_doc(p: Path) -> dict:
+    """``config.json``'s document, checked to be a mapping of this ``RUN_FORMAT``."""
+    try:
+        doc = read_json(p)
+    except InvalidJSONError as e:
+        raise ValueError(f"corrupt run config {p}: {e.reason}") from e
+    if not isinstance(doc, dict):
+        raise ValueError(f"corrupt run config {p}: not a mapping")
+    found = doc.get("run_format")
+    if found != RUN_FORMAT:
+        packages = doc.get("versions")
+        by = packages.get("mosaic") if isinstance(packages, dict) else None
+        raise RunFormatError(
+            f"{p}: run format version {found!r}{' (written before runs had one)' if found is None else ''}; this "
+            f"mosaic ({__version__}) reads run format version {RUN_FORMAT}: train into a new --out, or use "
+            f"the mosaic version that wrote it{f' ({by})' if by else ''}")
+    return doc
 
 
 def eval_text_cache(cfg: RunConfig) -> str | None:

@@ -142,34 +142,6 @@ def test_category_probes_read_the_vectors_the_probe_config_names(tmp_path: Path,
     assert rows[0]["features"] == other and rows[0]["mean"] < 50
 
 
-def test_units_saved_before_fused_vectors_without_a_model_to_recompute_them_are_a_clear_error(tmp_path: Path
-                                                                                               ) -> None:
-    """Unit files of representations alone, and no saved model (``mosaic.training.fused_repair`` recomputes them
-    where there is one: tests/test_pipeline.py)."""
-    import dataclasses
-
-    from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config
-    from mosaic.tasks.category import evaluate_category
-
-    run, catalog = _tap_run(tmp_path, "unified")
-    for fold in (0, 1):  # as an older mosaic saved them: representations only
-        objects, trials, reps = run.load_unit("mosaic", fold, "tap")
-        _write_unit(run, fold, objects.tolist(), trials.tolist(), reps)
-    with pytest.raises(MissingFeaturesError, match=r"tap\.npz holds no fused vectors.*--probe-features unified"):
-        run.load_unit("mosaic", 0, "tap", "fused")
-    assert [p.parent.name for p in run.units_without("fused")] == ["fold0", "fold1"]
-    assert not run.units_without("unified")
-    # evaluating says how many of the run's files are old, names the first, why they were not recomputed
-    with pytest.raises(MissingFeaturesError, match=r"2 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\), "
-                                                   r"and they could not be recomputed from the saved models \(.+\); "
-                                                   r"retrain them .*--probe-features unified"):
-        evaluate_category(tmp_path, probe_config=dataclasses.replace(load_run_config(tmp_path).probe,
-                                                                     features="fused"))
-    assert evaluate_category(tmp_path)[0]["folds"] == [100.0, 100.0]  # the run's own: unified
-    with pytest.raises(ValueError, match="unknown unit features 'tokens'"):
-        RunDir(tmp_path).load_unit("mosaic", 0, "tap", "tokens")
-
-
 def test_a_behaviors_weight_replaces_its_training_accuracy() -> None:
     keys = [("cup", 1)]
     tap = _pred(keys, [[0.3, 0.7]], [0], 1.0)  # wrong

@@ -13,7 +13,7 @@ from mosaic.catalog import get_fold
 from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
-from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config, method_slug
+from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 from mosaic.tasks.reliability import input_reliability, reliability_weight
 
@@ -95,23 +95,6 @@ def _behavior_arrays(run: RunDir, method: str, folds: list[int], behavior: str, 
             [np.flatnonzero(np.isin(o, f.test)) for o, f in fl])
 
 
-def _add_fused_vectors(run: RunDir) -> None:
-    """``mosaic.training.fused_repair.add_fused_vectors`` for a run whose unit files lack them; where that cannot
-    be done, one error that counts the files still without them, names the first, says why and gives the ways on."""
-    from mosaic.training.fused_repair import add_fused_vectors
-
-    try:
-        add_fused_vectors(run.root)
-    except (ValueError, OSError) as e:
-        old = run.units_without("fused")
-        raise MissingFeaturesError(
-            f"{run.root}: {len(old)} unit file(s) hold no fused vectors (trained by a mosaic before they were saved; "
-            f"first {old[0] if old else '-'}), and they could not be recomputed from the saved models "
-            f"({' '.join(str(e).split())}); "
-            "retrain them (delete them and run mosaic train again, or train into another --out), or probe the "
-            "unified representations (--probe-features unified)") from e
-
-
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
     """Sum each behavior's class probabilities weighted by its ``combine_weight`` (its reliability, else its
     probe's training accuracy: ``mosaic.tasks.reliability``), aligned by (object, trial).
@@ -163,13 +146,7 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = [b for b in catalog.behavior_names if all(b in units[k] for k in folds)]
         if folds and behaviors:
             tasks += [(method, kind, folds, behaviors) for kind in probes]
-    try:
-        arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features)
-                  for m, _, folds, behaviors in tasks}
-    except MissingFeaturesError:  # a run of an older mosaic: its fused vectors recomputed from its saved models
-        _add_fused_vectors(run)
-        arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features)
-                  for m, _, folds, behaviors in tasks}
+    arrays = {m: _method_arrays(run, m, folds, behaviors, catalog, base.features) for m, _, folds, behaviors in tasks}
     # one call per (task, vector width): members of one width are stacked in one batched probe (fused vectors
     # are as wide as their behavior's modalities), costliest first so the short calls fill in beside the long ones
     calls, parts = [], []
