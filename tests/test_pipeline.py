@@ -260,27 +260,24 @@ def test_resume_trains_only_the_missing_fold(mini: RunConfig, monkeypatch: pytes
     assert (run.root / "methods" / "mosaic-w_o-sa" / "fold2" / "look.npz").exists()  # file-system slug
 
 
-def test_run_written_before_an_option_existed_resumes(mini: RunConfig, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A method's settings saved without an option added later (here ``input_noise``, ``lr_schedule``) are read
-    with its default, which trains as before: the run resumes (only the fold it lacks trains); a value other than
-    the default is still a changed setting."""
-    import mosaic.pipeline as pipeline
+def test_a_method_saved_without_an_option_is_a_changed_setting(mini: RunConfig) -> None:
+    """A method's ``train_config.json`` is compared with the settings asked for as it is: an option it lacks is
+    named as changed, and nothing trains or is written (a run of this run format holds every option)."""
     from mosaic.io import read_json, write_json
 
     run = RunDir(mini.out)
     path = run.method_dir("mosaic-w/o-sa") / "train_config.json"
+    text = path.read_text()
     held = read_json(path)
-    del held["train"]["model"]["input_noise"], held["train"]["lr_schedule"]
+    del held["train"]["model"]["input_noise"]
     write_json(path, held)
-    calls = []
-    real = pipeline.train_members
-    monkeypatch.setattr(pipeline, "train_members", lambda members, *a, **k: calls.append(len(members)) or real(
-        members, *a, **k))
-    train_run(dataclasses.replace(mini, folds=[0, 3]), progress=False)
-    assert calls == [1]
-    noisy = dataclasses.replace(mini.train, model=dataclasses.replace(mini.train.model, input_noise=0.5))
-    with pytest.raises(ValueError, match="input_noise"):
-        train_run(dataclasses.replace(mini, train=noisy), progress=False)
+    try:
+        with pytest.raises(ValueError, match=r"train_config\.json was trained with other settings "
+                                             r"\(train\.model\.input_noise: None in the run, 0\.0 now\)"):
+            train_run(dataclasses.replace(mini, folds=[0, 3]), progress=False)
+        assert not run.has_unit("mosaic-w/o-sa", 3, "look")
+    finally:
+        path.write_text(text)
 
 
 def test_changed_training_config_into_the_same_run_raises(mini: RunConfig) -> None:

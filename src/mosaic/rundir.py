@@ -319,15 +319,20 @@ def _read_run_doc(p: Path) -> dict:
         raise ValueError(f"corrupt run config {p}: {e.reason}") from e
     if not isinstance(doc, dict):
         raise ValueError(f"corrupt run config {p}: not a mapping")
-    found = doc.get("run_format")
-    if found != RUN_FORMAT:
-        packages = doc.get("versions")
-        by = packages.get("mosaic") if isinstance(packages, dict) else None
-        raise RunFormatError(
-            f"{p}: run format version {found!r}{' (written before runs had one)' if found is None else ''}; this "
-            f"mosaic ({__version__}) reads run format version {RUN_FORMAT}: train into a new --out, or use "
-            f"the mosaic version that wrote it{f' ({by})' if by else ''}")
+    if doc.get("run_format") != RUN_FORMAT:
+        raise _other_format(p, doc)
     return doc
+
+
+def _other_format(p: Path, doc: dict) -> RunFormatError:
+    """The refusal of ``config.json`` ``p`` of another run format: the version found, and the ways on."""
+    found = doc.get("run_format")
+    packages = doc.get("versions")
+    by = packages.get("mosaic") if isinstance(packages, dict) else None
+    return RunFormatError(
+        f"{p}: run format version {found!r}{' (written before runs had one)' if found is None else ''}; this "
+        f"mosaic ({__version__}) reads run format version {RUN_FORMAT}: train into a new --out, or use "
+        f"the mosaic version that wrote it{f' ({by})' if by else ''}")
 
 
 def eval_text_cache(cfg: RunConfig) -> str | None:
