@@ -260,27 +260,24 @@ def test_resume_trains_only_the_missing_fold(mini: RunConfig, monkeypatch: pytes
     assert (run.root / "methods" / "mosaic-w_o-sa" / "fold2" / "look.npz").exists()  # file-system slug
 
 
-def test_run_written_before_an_option_existed_resumes(mini: RunConfig, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A method's settings saved without an option added later (here ``input_noise``, ``lr_schedule``) are read
-    with its default, which trains as before: the run resumes (only the fold it lacks trains); a value other than
-    the default is still a changed setting."""
-    import mosaic.pipeline as pipeline
+def test_a_method_saved_without_an_option_is_a_changed_setting(mini: RunConfig) -> None:
+    """A method's ``train_config.json`` is compared with the settings asked for as it is: an option it lacks is
+    named as changed, and nothing trains or is written (a run of this run format holds every option)."""
     from mosaic.io import read_json, write_json
 
     run = RunDir(mini.out)
     path = run.method_dir("mosaic-w/o-sa") / "train_config.json"
+    text = path.read_text()
     held = read_json(path)
-    del held["train"]["model"]["input_noise"], held["train"]["lr_schedule"]
+    del held["train"]["model"]["input_noise"]
     write_json(path, held)
-    calls = []
-    real = pipeline.train_members
-    monkeypatch.setattr(pipeline, "train_members", lambda members, *a, **k: calls.append(len(members)) or real(
-        members, *a, **k))
-    train_run(dataclasses.replace(mini, folds=[0, 3]), progress=False)
-    assert calls == [1]
-    noisy = dataclasses.replace(mini.train, model=dataclasses.replace(mini.train.model, input_noise=0.5))
-    with pytest.raises(ValueError, match="input_noise"):
-        train_run(dataclasses.replace(mini, train=noisy), progress=False)
+    try:
+        with pytest.raises(ValueError, match=r"train_config\.json was trained with other settings "
+                                             r"\(train\.model\.input_noise: None in the run, 0\.0 now\)"):
+            train_run(dataclasses.replace(mini, folds=[0, 3]), progress=False)
+        assert not run.has_unit("mosaic-w/o-sa", 3, "look")
+    finally:
+        path.write_text(text)
 
 
 def test_changed_training_config_into_the_same_run_raises(mini: RunConfig) -> None:
@@ -662,52 +659,3 @@ def test_a_modality_ablation_trains_on_the_chosen_modalities_only(real_data: Pat
         assert objects.tolist() == full[b].objects.tolist()  # the same trials as with every modality
     with pytest.raises(ValueError, match="modalities"):
         train_run(dataclasses.replace(cfg, dataset=DatasetConfig(root=str(real_data))), progress=False)
-
-
-def _drop_fused(run: RunDir, behavior: str, reps: np.ndarray | None = None) -> None:
-    """Rewrite a unit file as a mosaic before fused vectors saved it (optionally with other representations)."""
-    p = run.unit("mosaic", 0, behavior).with_suffix(".npz")
-    with np.load(p) as z:
-        arrays = {k: z[k] for k in z.files if k != "fused"}
-    np.savez(p, **(arrays | ({} if reps is None else {"reps": reps})))
-
-
-def test_an_older_runs_units_get_their_fused_vectors_from_their_saved_models(tmp_path: Path, real_data: Path,
-                                                                           text_cache: str) -> None:
-    """``evaluate_category`` on a run whose unit files predate fused vectors recomputes them from each unit's
-    saved model, once that model reproduces the unit's saved representations; a unit whose do not is left as it
-    was, and the error counts it."""
-    from mosaic.rundir import MissingFeaturesError
-    from mosaic.training.fused_repair import add_fused_vectors
-
-    cfg = RunConfig(out=str(tmp_path / "run"), dataset=DatasetConfig(root=str(real_data)), fusions=["attention"],
-                    folds=[0], behaviors=["look", "tap"], train=dataclasses.replace(TRAIN, epochs=2),
-                    probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=2, text_cache=text_cache)
-    run = train_run(cfg, progress=False)
-    before = evaluate_category(run.root)
-    saved = {b: run.load_unit("mosaic", 0, b, "fused")[2] for b in ("look", "tap")}
-    for b in saved:
-        _drop_fused(run, b)
-    assert len(run.units_without("fused")) == 2
-    assert [r["folds"] for r in evaluate_category(run.root)] == [r["folds"] for r in before]
-    assert not run.units_without("fused")
-    for b, fused in saved.items():
-        np.testing.assert_allclose(run.load_unit("mosaic", 0, b, "fused")[2], fused, atol=1e-5)
-    assert add_fused_vectors(run.root) == 0  # nothing left to add
-
-    objects, trials, reps = run.load_unit("mosaic", 0, "tap")
-    _drop_fused(run, "tap", reps[::-1].copy())  # representations the model does not give for these rows
-    with pytest.raises(MissingFeaturesError, match=r"1 unit file\(s\) hold no fused vectors.*fold0/tap\.npz\), and "
-                                                   r"they could not be recomputed .*lands up to .* retrain them"):
-        evaluate_category(run.root)
-    assert [p.stem for p in run.units_without("fused")] == ["tap"]
-    np.testing.assert_array_equal(run.load_unit("mosaic", 0, "tap")[2], reps[::-1])  # the file as it was
-
-    _drop_fused(run, "look")  # and the run's data now transformed otherwise than when look was trained
-    doc = json.loads((run.root / "config.json").read_text())
-    doc["config"]["dataset"]["transforms"] = {"color": "l1"}
-    (run.root / "config.json").write_text(json.dumps(doc))
-    with pytest.raises(ValueError, match=r"look\.npz: its inputs were transformed by \{'color': 'colour-marginals'\} "
-                                         r"in training, the run's data now by \{'color': 'l1'\}"):
-        add_fused_vectors(run.root)
-    assert [p.stem for p in run.units_without("fused")] == ["look", "tap"]

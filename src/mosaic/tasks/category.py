@@ -14,7 +14,7 @@ from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.records import CategoryRow
-from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config, method_slug
+from mosaic.rundir import RunDir, load_run_config, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 from mosaic.tasks.reliability import input_reliability, reliability_weight
 
@@ -134,23 +134,6 @@ def _behavior_inputs(run: RunDir, method: str, folds: tuple[int, ...], behavior:
                        [np.flatnonzero(np.isin(o, f.test)) for o, f in fl], list(folds))
 
 
-def _add_fused_vectors(run: RunDir) -> None:
-    """``mosaic.training.fused_repair.add_fused_vectors`` for a run whose unit files lack them; where that cannot
-    be done, one error that counts the files still without them, names the first, says why and gives the ways on."""
-    from mosaic.training.fused_repair import add_fused_vectors
-
-    try:
-        add_fused_vectors(run.root)
-    except (ValueError, OSError) as e:
-        old = run.units_without("fused")
-        raise MissingFeaturesError(
-            f"{run.root}: {len(old)} unit file(s) hold no fused vectors (trained by a mosaic before they were saved; "
-            f"first {old[0] if old else '-'}), and they could not be recomputed from the saved models "
-            f"({' '.join(str(e).split())}); "
-            "retrain them (delete them and run mosaic train again, or train into another --out), or probe the "
-            "unified representations (--probe-features unified)") from e
-
-
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
     """Sum each behavior's class probabilities weighted by its ``combine_weight`` (its reliability, else its
     probe's training accuracy: ``mosaic.tasks.reliability``), aligned by (object, trial).
@@ -202,13 +185,7 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         behaviors = tuple(b for b in catalog.behavior_names if all(b in units[k] for k in folds))
         if folds and behaviors:
             tasks += [ProbeTask(method, kind, folds, behaviors) for kind in probes]
-    try:
-        inputs = {t.method: probe_inputs(run, t.method, t.folds, t.behaviors, catalog, base.features)
-                  for t in tasks}
-    except MissingFeaturesError:  # a run of an older mosaic: its fused vectors recomputed from its saved models
-        _add_fused_vectors(run)
-        inputs = {t.method: probe_inputs(run, t.method, t.folds, t.behaviors, catalog, base.features)
-                  for t in tasks}
+    inputs = {t.method: probe_inputs(run, t.method, t.folds, t.behaviors, catalog, base.features) for t in tasks}
     batches, calls = _probe_calls(tasks, inputs, base, len(catalog.categories), compute.device)
     order = sorted(range(len(calls)), key=lambda c: -batches[c].cost)
     # bit-identical in any process and at any torch thread count (checked), so they run side by side
