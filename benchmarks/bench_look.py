@@ -1,16 +1,17 @@
 """Look category recognition by input transform, over several training seeds (issue 10's look target: the
 reproduced Sinapov 2014 look, 63.5 on the same features).
 
-For each setting of ``dataset.transforms`` (the colour histogram as raw counts, and the default ``hellinger``):
-train look alone (both fusions, 5 folds) for each seed, probe (MLP and linear), and print each fold-mean and the
-mean over seeds. Look is the one CY101 behavior with a colour histogram, so the interactive behaviors are not
-affected by these settings.
+For each setting of ``dataset.transforms`` (the colour histogram as raw counts, through ``hellinger``, and
+through the default ``colour-marginals``, the features layout's ``DEFAULT_TRANSFORMS``): train look alone (both
+fusions, 5 folds) for each seed, probe (MLP and linear), and print each fold-mean and the mean over seeds. Look is
+the one CY101 behavior with a colour histogram, so the interactive behaviors are not affected by these settings.
 
     python benchmarks/bench_look.py [--data ../shared/data/cy101] [--seeds 0,1,2]
 
-``--inputs`` asks where look's information is lost, on the default setting and seed 0: the same probes (the
-paper's MLP and the linear one) on the standardised raw inputs, each modality alone and together, beside the
-learned representation, and the baseline's SVM (one context, nothing combined) on each of them.
+``--inputs`` asks where look's information is lost, on the default setting (``colour-marginals``) and seed 0: the
+same probes (the paper's MLP and the linear one) on the standardised raw inputs, each modality alone and
+together, beside the learned representation, and the baseline's SVM (one context, nothing combined) on each of
+them.
 
     python benchmarks/bench_look.py --inputs
 
@@ -533,7 +534,8 @@ def main() -> None:
     ap.add_argument("--tokens", action="store_true", help="each modality token probed alone, and combined")
     ap.add_argument("--zero-shot", action="store_true", help="nearest category phrase in the text space, and "
                     "combined with the probe")
-    ap.add_argument("--transforms", action="store_true", help="look's colour input transform, on validation folds")
+    ap.add_argument("--transforms", action="store_true", help="look's colour input transform (raw counts, hellinger, "
+                    "the default colour-marginals), on validation folds")
     args = ap.parse_args()
     modes = {"cross_fit": cross_fit, "ensemble": ensemble, "probe_inputs": probe_inputs, "tokens": tokens,
              "zero_shot": zero_shot, "transforms": colour_transforms}

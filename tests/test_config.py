@@ -139,7 +139,7 @@ def test_paper_keeps_its_training_while_the_default_trains_less() -> None:
     paper = run_config_from_args(build_parser().parse_args(["train", "--out", "o", "--paper"]), RunConfig(out="o"))
     assert (paper.probe.epochs, paper.probe.lr, paper.probe.batch_size) == (50, 1e-4, 10)
     assert (paper.train.epochs, paper.train.lr, paper.train.batch_size) == (50, 1e-4, 10)
-    # both chosen on validation folds for issue 11's time budget (README, "Less training")
+    # both chosen on validation folds for issue 11's time budget (docs/experiments.md, "Less training")
     default = RunConfig(out="x")
     assert (default.train.epochs, default.train.lr, default.probe.epochs) == (22, 3e-3, 15)
 
