@@ -2,72 +2,116 @@
 
 ``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a ``TrainConfig``
 (with its ``ModelConfig``), a ``ProbeConfig`` and a ``ComputeConfig`` (where it runs: device, engine; never what
-it computes, so a run trained on one machine resumes on another). Unknown keys are refused wherever a config is
-read, so a typo or a file from another version is an error, not a silently ignored setting. ``load_config`` reads
-YAML or JSON (a bare config, or a run's ``config.json``); ``with_overrides`` applies dotted-path settings such as
-``{"train.epochs": 5}``, which is how the command line's flags reach a config.
+it computes, so a run trained on one machine resumes on another).
+
+Each option is defined once, by its field: :func:`opt` puts its default, help text, range or choices and command
+line flag in the field's metadata. :meth:`RunConfig.validate` checks every option from that metadata, and
+``mosaic.cli.options`` generates the flags and their help from it. Unknown keys are refused wherever a config
+is read, so a typo or a file from another version is an error, not a silently ignored setting.
+
+A run's settings are applied in this order, each over the one before: the dataclasses' defaults (and the
+command's own, e.g. ``mosaic train`` trains one fusion), then a preset (``--paper``: ``mosaic/presets/paper.yaml``,
+:func:`with_preset`), then a config file (``--config FILE``, YAML or JSON, a bare config or a run's
+``config.json``: :func:`with_file`), then the command line's flags, ``--set PATH=VALUE`` last
+(:func:`with_overrides`, dotted paths such as ``{"train.epochs": 5}``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
+import math
 import re
+import types
 import typing
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mosaic.catalog.folds import N_FOLDS
-from mosaic.catalog.names import BEHAVIORS
+
+def opt(default: Any = MISSING, *, help: str, **meta: Any) -> Any:
+    """A config field defined in one place: its default and, in its metadata, ``help`` and what applies of
+    ``low``/``high`` (inclusive bounds), ``choices`` (a tuple), ``registry`` (the ``mosaic.registry`` name
+    its values come from, resolved when used), ``flag`` (its command line flag), ``keys`` (flags that set a key
+    of a mapping: ``{"--flag": (key path, type, help)}``), ``parse`` (a named flag parser), ``metavar``,
+    ``shown`` (how help shows the default) and ``path`` (a file system path). A dataclass, list or dict default
+    is copied for every instance."""
+    meta = {"help": help, **meta}
+    if isinstance(default, type):
+        return field(default_factory=default, metadata=meta)
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+class Options:
+    """What every config class shares: ``validate`` from its fields' metadata."""
+
+    def validate(self, where: str = ""):
+        """``self`` if every option is of its type and in its range, else ConfigError naming the option."""
+        _check_fields(self, where)
+        return self
 
 
 @dataclass
-class ModelConfig:
+class ModelConfig(Options):
     """Architecture of one MOSAIC model: per-modality encoders -> fusion -> MLP head."""
 
-    dim: int = 128  # token dimension D of every modality encoder
-    fusion: str = "attention"  # a name in mosaic.registry.FUSIONS
-    fusion_options: dict[str, Any] = field(default_factory=dict)  # passed to the fusion, e.g. {"heads": 8}
-    hidden: int = 256  # width of the MLP head after the fusion
-    dropout: float = 0.1  # dropout of the head (and of the ``mlp`` modality encoders)
-    encoders: dict[str, str] = field(default_factory=dict)  # modality -> encoder name (default by input shape)
-    encoder_options: dict[str, dict] = field(default_factory=dict)  # per modality, e.g. {"haptic": {"width": 16}}
-    modality_dropout: float = 0.0  # chance a sample's modality token is zeroed in training (one always kept)
-    input_noise: float = 0.0  # std of Gaussian noise added to the (standardised) inputs in training
+    dim: int = opt(128, help="token dimension D of every modality encoder", low=1, flag="--dim")
+    fusion: str = opt("attention", help="the fusion (each of RunConfig.fusions trains its own)", registry="FUSIONS")
+    fusion_options: dict[str, Any] = opt({}, help="passed to the fusion, e.g. {heads: 8}")
+    hidden: int = opt(256, help="width of the MLP head after the fusion", low=1)
+    dropout: float = opt(0.1, help="dropout of the head (and of the mlp modality encoders)", low=0.0, high=0.99)
+    encoders: dict[str, str] = opt({}, help="modality -> encoder name ({}: chosen by input shape)", keys={
+        "--haptic-encoder": ("haptic", str, "trainable encoder of the raw haptic signal, e.g. resnet18")})
+    encoder_options: dict[str, dict] = opt({}, help="per modality, e.g. {haptic: {width: 16}}", keys={
+        "--haptic-width": ("haptic.width", int, "base channels of the haptic ResNet-18")})
+    modality_dropout: float = opt(0.0, help="chance a sample's modality token is zeroed in training (one is "
+                                  "always kept)", low=0.0, high=0.99)
+    input_noise: float = opt(0.0, help="std of Gaussian noise added to the standardised inputs in training",
+                             low=0.0)
 
 
 @dataclass
-class TrainConfig:
-    """How one MOSAIC model per (fold, behavior) is trained. ``paper()`` gives the paper's settings."""
+class TrainConfig(Options):
+    """How one MOSAIC model per (fold, behavior) is trained."""
 
-    model: ModelConfig = field(default_factory=ModelConfig)  # the architecture
-    # 22 epochs at lr 3e-3: as good as 40 at 1e-3 on validation folds at 55% of the steps (README, "Less
-    # training"); the models are limited by their number of updates times the step size, not by the data seen
-    epochs: int = 22  # passes over the training rows (fewer with early stopping)
-    batch_size: int = 128  # samples per contrastive batch (the negatives of each other)
-    lr: float = 3e-3  # AdamW learning rate
-    weight_decay: float = 1e-2  # AdamW weight decay (not on the temperature)
-    lr_schedule: str = "constant"  # a name in mosaic.registry.LR_SCHEDULES: "constant" or "cosine"
-    loss: str = "multi-positive"  # a name in mosaic.registry.LOSSES: "multi-positive" or "infonce" (the paper's)
-    init_temperature: float = 0.07  # initial temperature of the learnable logit scale
-    descriptions_recipe: str = "factored-cat2"  # training texts: a name in mosaic.registry.DESCRIPTION_RECIPES
-    n_descriptions: int = 20  # descriptions per (object, behavior) sampled from during training
-    holdout_per_category: int = 0  # training objects per category held out for early stopping (0: none)
-    patience: int = 10  # epochs without a better holdout loss before stopping
-    seed: int = 0  # seeds the initialisation, batches and descriptions of every fold
-    text_encoder: str = "minilm"  # a name in mosaic.registry.TEXT_ENCODERS
-    text_encoder_options: dict[str, Any] = field(default_factory=dict)  # e.g. {"path": DIR} (sentence-transformers)
-    # train behaviors of equal input shapes in one vectorised unit (faster; on a CPU cut to units of at most
-    # mosaic.pipeline.CPU_UNIT_MEMBERS members, on a GPU whole)
-    stack_behaviors: bool = True
-    threads: int = 0  # torch threads for training; 0 = torch's default (every core: stacked units are large)
+    model: ModelConfig = opt(ModelConfig, help="the architecture")
+    epochs: int = opt(22, help="passes over the training rows (fewer with early stopping)", low=1, flag="--epochs")
+    batch_size: int = opt(128, help="samples per contrastive batch (the negatives of each other)", low=1,
+                          flag="--batch-size")
+    lr: float = opt(3e-3, help="AdamW learning rate", low=1e-12, high=10.0, flag="--lr")
+    weight_decay: float = opt(1e-2, help="AdamW weight decay (not on the temperature)", low=0.0)
+    lr_schedule: str = opt("constant", help="learning-rate schedule", registry="LR_SCHEDULES", flag="--lr-schedule")
+    loss: str = opt("multi-positive", help="contrastive loss (the paper's: infonce)", registry="LOSSES",
+                    flag="--loss")
+    init_temperature: float = opt(0.07, help="initial temperature of the learnable logit scale", low=1e-4,
+                                  high=100.0)
+    descriptions_recipe: str = opt("factored-cat2", help="training texts (the paper's: paper)",
+                                   registry="DESCRIPTION_RECIPES", flag="--descriptions-recipe")
+    n_descriptions: int = opt(20, help="descriptions per (object, behavior) sampled from in training", low=1,
+                              flag="--descriptions")
+    # 4 training objects per category in a CY101 fold: at most 3 held out, so one or more is fitted
+    holdout_per_category: int = opt(0, help="training objects per category held out for early stopping (0: none)",
+                                    low=0, high=3, flag="--holdout")
+    patience: int = opt(10, help="epochs without a better holdout loss before stopping", low=1)
+    seed: int = opt(0, help="seed of training, probes and fetch commands", low=0, high=2**32 - 1, flag="--seed")
+    text_encoder: str = opt("minilm", help="text encoder of the descriptions and commands",
+                            registry="TEXT_ENCODERS", flag="--text-encoder")
+    text_encoder_options: dict[str, Any] = opt({}, help="passed to the text encoder", keys={
+        "--text-encoder-path": ("path", str, "model folder of the text encoder (any local sentence-transformers "
+                                "model with --text-encoder sentence-transformers)")})
+    stack_behaviors: bool = opt(True, help="train behaviors of equal input shapes in one vectorised unit (on a CPU "
+                                "in units of at most mosaic.pipeline.CPU_UNIT_MEMBERS members)")
+    threads: int = opt(0, help="torch threads for training (0: torch's default, every core)", low=0, high=1024,
+                       flag="--threads")
 
     @classmethod
     def paper(cls) -> TrainConfig:
-        """The paper's settings: Adam, lr 1e-4, batch 10, 50 epochs, D=512, standard InfoNCE, its descriptions."""
-        return cls(model=ModelConfig(dim=512, hidden=512), epochs=50, batch_size=10, lr=1e-4, weight_decay=0.0,
-                   loss="infonce", descriptions_recipe="paper", n_descriptions=100, stack_behaviors=False)
+        """The paper's training settings (the ``paper`` preset's)."""
+        return RunConfig.paper("").train
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -77,6 +121,8 @@ class TrainConfig:
         return from_dict(cls, d, "train")
 
 
+#: the probes ``ProbeConfig.kind`` and ``RunConfig.probes`` take
+PROBE_KINDS = ("mlp", "linear")
 #: how category recognition's "all" weighs the behaviors it combines (``ProbeConfig.combine``)
 COMBINE_RULES = ("reliability", "train-accuracy")
 #: what a category probe reads of each trial (``ProbeConfig.features``): the fused vector before the model's head
@@ -85,56 +131,58 @@ PROBE_FEATURES = ("fused", "unified")
 
 
 @dataclass
-class ProbeConfig:
-    """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256, classes); Adam,
-    lr 1e-4, 50 epochs), ``linear`` a true linear probe."""
+class ProbeConfig(Options):
+    """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256, classes); Adam),
+    ``linear`` a true linear probe."""
 
-    kind: str = "mlp"  # "mlp" or "linear"
-    hidden: int = 256  # hidden width of the mlp probe
-    # passes over the training rows (15: on validation folds, seeds 0-2, the same accuracy as 25 and 50 within 0.3
-    # points on look and all, at 60% and 30% of their arithmetic: benchmarks/bench_seeds.py --validation 1
-    # --probe-set epochs=25 --probe-set epochs=15; the paper's, 50)
-    epochs: int = 15
-    lr: float = 1e-3  # Adam learning rate
-    batch_size: int = 32  # rows per step
-    weight_decay: float = 0.0  # Adam weight decay
-    seed: int = 0  # initialisation and batch order
-    # how "all" weighs each behavior's probabilities (mosaic.tasks.reliability): "reliability" (inner
-    # cross-validated accuracy of a ridge classifier on the behavior's inputs, training objects only, to the power
-    # reliability_power) or "train-accuracy" (the paper's: the probe's training accuracy)
-    combine: str = "reliability"
-    reliability_power: float = 4.0
-    # what the probe reads (PROBE_FEATURES): "fused", the fused vector the head projects into the text space
-    # (chosen on validation folds: a projection head trained for a contrastive target discards what the target
-    # does not name, e.g. look's category cues), or "unified", the unified representation (the paper's)
-    features: str = "fused"
+    kind: str = opt("mlp", help="the probe", choices=PROBE_KINDS)
+    hidden: int = opt(256, help="hidden width of the mlp probe", low=1)
+    epochs: int = opt(15, help="passes over the training rows", low=1)
+    lr: float = opt(1e-3, help="Adam learning rate", low=1e-12, high=10.0)
+    batch_size: int = opt(32, help="rows per step", low=1)
+    weight_decay: float = opt(0.0, help="Adam weight decay", low=0.0)
+    seed: int = opt(0, help="initialisation and batch order", low=0, high=2**32 - 1, flag="--seed")
+    combine: str = opt("reliability", choices=COMBINE_RULES, flag="--combine", help=(
+        "how category recognition's 'all' weighs the behaviors (mosaic.tasks.reliability): reliability (estimated "
+        "from each behavior's inputs on the training objects) or train-accuracy (the paper's: the probes' training "
+        "accuracy)"))
+    reliability_power: float = opt(4.0, help="power of the reliabilities 'all' weighs by", low=0.0, high=64.0)
+    features: str = opt("fused", choices=PROBE_FEATURES, flag="--probe-features", help=(
+        "what the category probes read: fused (the fused vector before the head that projects it into the text "
+        "space) or unified (the paper's: the unified representation)"))
 
     @classmethod
     def paper(cls) -> ProbeConfig:
-        return cls(kind="mlp", hidden=256, epochs=50, lr=1e-4, batch_size=10, combine="train-accuracy",
-                   features="unified")
+        """The paper's probe settings (the ``paper`` preset's)."""
+        return RunConfig.paper("").probe
 
 
 @dataclass
-class DatasetConfig:
+class DatasetConfig(Options):
     """What to read and how raw recordings become model inputs (the extraction options enter cache keys)."""
 
-    layout: str = "features"  # a name in mosaic.registry.LAYOUTS: features, binary, native, raw
-    root: str | None = None  # data folder (None: $MOSAIC_DATA, else the per-user data folder)
-    vision_encoder: str = "efficientnet-lite0"  # frozen image encoder of raw layouts (mosaic.registry.FROZEN_ENCODERS)
-    audio_encoder: str = "aisfx"  # frozen audio encoder of raw layouts
-    vision_options: dict[str, Any] = field(default_factory=dict)  # passed to the image encoder, e.g. {"path": DIR}
-    audio_options: dict[str, Any] = field(default_factory=dict)  # passed to the audio encoder
-    vision_params: dict[str, Any] = field(default_factory=dict)  # passed to the image encoder's preprocess
-    audio_params: dict[str, Any] = field(default_factory=dict)  # passed to the audio encoder's preprocess
-    antialias: bool = True  # low-pass before resampling recordings in time
-    batch_size: int = 64  # frames per frozen-encoder batch (clips: a quarter of it)
-    cache_dir: str | None = None  # frozen-feature cache (None: $MOSAIC_CACHE/features)
-    # modality -> per-row input transform before standardisation (mosaic.registry.INPUT_TRANSFORMS);
-    # None: the layout's default (features: CY101's colour histogram through "colour-marginals"), {}: none
-    transforms: dict[str, str] | None = None
-    # the modalities used where a behavior has them, e.g. ["surf", "audio"] (None: all); a modality ablation
-    modalities: list[str] | None = None
+    layout: str = opt("features", help="input layout: features (CY101 hand-crafted), binary (MOSAIC .bin), native, "
+                      "raw", registry="LAYOUTS", flag="--dataset")
+    root: str | None = opt(None, help="data directory", path=True, flag="--data",
+                           shown="$MOSAIC_DATA, else the per-user data folder")
+    vision_encoder: str = opt("efficientnet-lite0", help="frozen image encoder of raw layouts",
+                              registry="FROZEN_ENCODERS", flag="--vision-encoder")
+    audio_encoder: str = opt("aisfx", help="frozen audio encoder of raw layouts", registry="FROZEN_ENCODERS",
+                             flag="--audio-encoder")
+    vision_options: dict[str, Any] = opt({}, help="passed to the image encoder, e.g. {path: DIR}")
+    audio_options: dict[str, Any] = opt({}, help="passed to the audio encoder")
+    vision_params: dict[str, Any] = opt({}, help="passed to the image encoder's preprocess")
+    audio_params: dict[str, Any] = opt({}, help="passed to the audio encoder's preprocess")
+    antialias: bool = opt(True, help="low-pass before resampling recordings in time")
+    batch_size: int = opt(64, help="frames per frozen-encoder batch (clips: a quarter of it)", low=1)
+    cache_dir: str | None = opt(None, help="frozen-feature cache", path=True, shown="$MOSAIC_CACHE/features")
+    transforms: dict[str, str] | None = opt(
+        None, help="per-row input transforms before standardisation (mosaic.registry.INPUT_TRANSFORMS), e.g. "
+        "color=hellinger; none: raw inputs", flag="--transforms", parse="transforms", metavar="MOD=NAME,...|none",
+        shown="the layout's; features: color=colour-marginals")
+    modalities: list[str] | None = opt(None, help="use only these modalities where a behavior has them, e.g. "
+                                       "surf,audio (a modality ablation)", flag="--modalities", metavar="MOD,...",
+                                       shown="all")
 
 
 #: the engines ``ComputeConfig.engine`` takes
@@ -151,49 +199,66 @@ def check_device(name: str) -> str:
 
 
 @dataclass
-class ComputeConfig:
+class ComputeConfig(Options):
     """Where a run's work executes; results on CPU are the same whatever is chosen here."""
 
-    device: str = "auto"  # auto (a GPU when present, resolved where the work runs), cpu, cuda, cuda:N, mps
-    half: bool = False  # frozen-encoder extraction in float16 on a CUDA GPU (enters the feature-cache key)
-    engine: str = "local"  # "local" (this machine) or "ray" (training units, probes, extraction as Ray tasks)
-    workers: int = 0  # local engine: processes for training units / extraction (0: one per core from the CLI)
-    ray_address: str | None = None  # Ray cluster to join (None: $RAY_ADDRESS, else a local Ray started here)
+    device: str = opt("auto", help="where training, probes and frozen encoders run (auto: a GPU when present)",
+                      flag="--device", parse="device", metavar="auto|cpu|cuda|cuda:N|mps")
+    half: bool = opt(False, help="frozen-encoder extraction in float16 on a CUDA GPU (training stays float32)",
+                     flag="--half")
+    engine: str = opt("local", help="local (this machine) or ray: units as Ray tasks (pip install "
+                      "'mosaic-multisensory[ray]')", choices=ENGINES, flag="--engine")
+    workers: int = opt(0, help="local engine: processes training units (and extracting behaviors) side by side (0: "
+                       "one per core on a CPU, one on a GPU from the CLI; from Python: 1)", low=0, high=1024,
+                       flag="--workers")
+    ray_address: str | None = opt(None, help="Ray cluster for --engine ray", flag="--ray-address",
+                                  shown="$RAY_ADDRESS, else a local Ray started here")
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # checked when built: a ComputeConfig travels to workers on its own
         check_device(self.device)
         if self.engine not in ENGINES:
             raise ValueError(f"unknown engine {self.engine!r}; use {' or '.join(ENGINES)}")
 
 
+ALL = "all of the dataset's"
+
+
 @dataclass
-class RunConfig:
+class RunConfig(Options):
     """Everything a run depends on; saved as ``config.json`` in the run directory."""
 
-    out: str  # the run directory
-    dataset: DatasetConfig = field(default_factory=DatasetConfig)  # the input data
-    fusions: list[str] = field(default_factory=lambda: ["attention", "concat"])  # one method per fusion
-    folds: list[int] = field(default_factory=lambda: list(range(N_FOLDS)))  # object folds to train
-    behaviors: list[str] = field(default_factory=lambda: list(BEHAVIORS))  # one model per (fold, behavior)
-    train: TrainConfig = field(default_factory=TrainConfig)  # training of every model
-    probe: ProbeConfig = field(default_factory=ProbeConfig)  # category-recognition probe settings
-    probes: list[str] = field(default_factory=lambda: ["mlp", "linear"])  # probe kinds evaluated
-    fetch_seed: int = 0  # seeds the generated fetch commands and the trial drawn per candidate
-    commands_per_fold: int = 20  # generated fetch commands per fold and level
-    command_seeds: int = 3  # generated command sets (seeds fetch_seed, fetch_seed + 1, ...); intervals: folds x seeds
-    fetch_centre: bool = True  # fetch scored after removing the mean training target / generic-command embedding
-    text_cache: str | None = None  # text-embedding cache folder (None: $MOSAIC_CACHE/text)
-    compute: ComputeConfig = field(default_factory=ComputeConfig)  # device and engine (not part of the results)
-    all_objects: bool = False  # train on every object (one fold, no test objects): a model to deploy, not evaluate
-    # > 0: validation folds: each fold trains without this many of its training objects per category and is
-    # evaluated on them; its test objects are never used (to choose settings; mosaic.catalog.validation_catalog)
-    validation: int = 0
+    out: str = opt(help="the run directory", path=True)
+    dataset: DatasetConfig = opt(DatasetConfig, help="the input data")
+    fusions: list[str] = opt(["attention", "concat"], help="the fusions, one method each", registry="FUSIONS",
+                             flag="--fusion", metavar="FUSION,...")
+    # None, "all", "0,2" or [0, 2]; resolved against the dataset's folds (catalog.resolve_folds) when training
+    folds: list[int] | str | None = opt(None, help="object folds to train, e.g. 0,1", flag="--folds", shown=ALL)
+    # None, "all", "interactive", "tap,push" or a list (catalog.resolve_behaviors)
+    behaviors: list[str] | str | None = opt(None, help="one model per (fold, behavior), e.g. tap,push or "
+                                            "interactive", flag="--behaviors", shown=ALL)
+    train: TrainConfig = opt(TrainConfig, help="training of every model")
+    probe: ProbeConfig = opt(ProbeConfig, help="category-recognition probe settings")
+    probes: list[str] = opt(["mlp", "linear"], help="probe kinds evaluated", choices=PROBE_KINDS)
+    fetch_seed: int = opt(0, help="seeds the generated fetch commands and the trial drawn per candidate", low=0,
+                          high=2**32 - 1, flag="--seed")
+    commands_per_fold: int = opt(20, help="generated fetch commands per fold and level", low=1,
+                                 flag="--commands-per-fold")
+    command_seeds: int = opt(3, help="generated command sets (seeds fetch_seed, fetch_seed + 1, ...), for "
+                             "intervals over folds x seeds", low=1, flag="--command-seeds")
+    fetch_centre: bool = opt(True, help="score fetch after removing the mean training target and generic-command "
+                             "embedding", flag="--centre")
+    text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")
+    compute: ComputeConfig = opt(ComputeConfig, help="device and engine (not part of the results)")
+    all_objects: bool = opt(False, help="train on every object (one fold, no test objects): a model to deploy")
+    # how many a category can hold out depends on the dataset's folds (checked when training)
+    validation: int = opt(0, help="validation folds: each fold trains without N of its training objects per "
+                          "category and is evaluated on them, never on its test objects (to choose settings; no "
+                          "baseline, no paper columns)", low=0, flag="--validation", metavar="N")
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:
-        """The paper's training and probe settings (and fetch scored without centring)."""
-        return cls(out=out, train=TrainConfig.paper(), probe=ProbeConfig.paper(), fetch_centre=False,
-                   dataset=DatasetConfig(transforms={}))
+        """The paper's training and probe settings, fetch scored without centring (the ``paper`` preset)."""
+        return with_preset(cls(out=out), "paper")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -217,11 +282,13 @@ class RunConfig:
             return "is not on the real CY101 features"
         return None
 
-    def validate(self) -> RunConfig:
+    def validate(self, where: str = "") -> RunConfig:
         """``self`` if every option is of its type and in its range, else ConfigError naming the option.
 
-        The one place option ranges are checked: every config built from flags or read from a file passes here,
-        and ``train_run`` checks a config built in code."""
+        The one place options are checked: every config built from flags or read from a file passes here, and
+        ``train_run`` checks a config built in code. Names from a registry are checked where they are used;
+        behaviors and folds against the dataset's, when training."""
+        _check_fields(self, where)
         _check_run(self)
         return self
 
@@ -230,105 +297,122 @@ class ConfigError(ValueError):
     """An option of the wrong type or out of its range; the message names the option."""
 
 
-#: per config class: option -> (kind, low, high); None is unbounded; "int" accepts no bool, "float" any finite real
-_RANGES: dict[str, dict[str, tuple[str, float | None, float | None]]] = {
-    "ModelConfig": {"dim": ("int", 1, None), "hidden": ("int", 1, None), "dropout": ("float", 0.0, 0.99),
-                    "modality_dropout": ("float", 0.0, 0.99), "input_noise": ("float", 0.0, None)},
-    "TrainConfig": {
-        "epochs": ("int", 1, None), "batch_size": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
-        "weight_decay": ("float", 0.0, None), "init_temperature": ("float", 1e-4, 100.0),
-        "n_descriptions": ("int", 1, None),
-        # 4 training objects per category in a fold: at most 3 held out, so at least one is fitted
-        "holdout_per_category": ("int", 0, 3), "patience": ("int", 1, None), "seed": ("int", 0, 2**32 - 1),
-        "threads": ("int", 0, 1024),
-    },
-    "ProbeConfig": {"hidden": ("int", 1, None), "epochs": ("int", 1, None), "lr": ("float", 1e-12, 10.0),
-                    "batch_size": ("int", 1, None), "weight_decay": ("float", 0.0, None),
-                    "seed": ("int", 0, 2**32 - 1), "reliability_power": ("float", 0.0, 64.0)},
-    "DatasetConfig": {"batch_size": ("int", 1, None)},
-    "ComputeConfig": {"workers": ("int", 0, 1024)},
-    # validation: how many a category can hold out depends on the dataset's folds (checked when training)
-    "RunConfig": {"fetch_seed": ("int", 0, 2**32 - 1), "commands_per_fold": ("int", 1, None),
-                  "validation": ("int", 0, None)},
-}
+def option_fields(cls: type, where: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
+    """``(dotted path, field, type)`` of every option of ``cls``, nested configs' included, in field order."""
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from option_fields(hints[f.name], _join(where, f.name))
+        else:
+            yield _join(where, f.name), f, hints[f.name]
 
 
-def _check_value(name: str, value: Any, kind: str, low: float | None, high: float | None) -> None:
-    import math
+def option_type(path: str) -> Any:
+    """The type of the option at ``path`` (``Any`` inside a mapping option, e.g. ``train.model.encoders.x``)."""
+    for p, _f, hint in option_fields(RunConfig):
+        if path == p:
+            return hint
+        if path.startswith(p + ".") and _mapping(hint):
+            return Any
+    raise ValueError(f"unknown option {path}")
 
-    if kind == "int" and (isinstance(value, bool) or not isinstance(value, int)):
-        raise ConfigError(f"{name} must be an integer, got {value!r:.40}")
-    if kind == "float" and (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)):
-        raise ConfigError(f"{name} must be a finite number, got {value!r:.40}")
-    if (low is not None and value < low) or (high is not None and value > high):
-        bounds = f"at least {low}" if high is None else f"in {low}..{high}"
-        raise ConfigError(f"{name} must be {bounds}, got {value}")
+
+def field_default(f: dataclasses.Field) -> Any:
+    return f.default_factory() if f.default is MISSING and f.default_factory is not MISSING else f.default
 
 
 def _check_fields(obj: Any, where: str) -> None:
+    hints = typing.get_type_hints(type(obj))
     for f in dataclasses.fields(obj):  # nested configs first: --seed sets train.seed, named before fetch_seed
-        v = getattr(obj, f.name)
-        if dataclasses.is_dataclass(v):
-            _check_fields(v, _join(where, f.name))
-    for name, (kind, low, high) in _RANGES.get(type(obj).__name__, {}).items():
-        _check_value(_join(where, name), getattr(obj, name), kind, low, high)
+        if dataclasses.is_dataclass(hints[f.name]):
+            _check_fields(getattr(obj, f.name), _join(where, f.name))
+    for f in dataclasses.fields(obj):
+        if not dataclasses.is_dataclass(hints[f.name]):
+            _check_option(_join(where, f.name), getattr(obj, f.name), hints[f.name], f.metadata)
 
 
-def _check_list(name: str, value: Any, allowed: Any) -> None:
-    if not isinstance(value, list) or not value:
-        raise ConfigError(f"{name} must be a non-empty list, got {value!r:.60}")
-    for v in value:
-        if isinstance(v, bool) or v not in allowed:
-            shown = ", ".join(map(str, allowed)) if len(allowed) < 100 else "0, 1, 2, ..."
-            raise ConfigError(f"{name}: {v!r:.40} is not one of {shown}")
-    if len(set(value)) != len(value):
-        raise ConfigError(f"{name} lists an entry twice: {value}")
+def _check_option(name: str, value: Any, hint: Any, meta: typing.Mapping) -> None:
+    if not _is(value, hint):
+        raise ConfigError(f"{name} must be {_kind(hint, meta)}, got {value!r:.40}")
+    if meta.get("path") and isinstance(value, str) and "\0" in value:
+        raise ConfigError(f"{name} contains a NUL character")
+    low, high = meta.get("low"), meta.get("high")
+    if (low is not None and value < low) or (high is not None and value > high):
+        bounds = f"at least {low}" if high is None else f"in {low}..{high}"
+        raise ConfigError(f"{name} must be {bounds}, got {value}")
+    if "choices" in meta:
+        for v in value if isinstance(value, list) else [value]:
+            if v not in meta["choices"]:
+                raise ConfigError(f"{name}: {v!r:.40} is not one of {', '.join(meta['choices'])}")
 
 
-def _check_names(name: str, value: Any) -> None:
-    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+def _is(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is of ``hint`` (int accepts no bool, float any finite real)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is(value, a) for a in args)
+    if hint is Any:
+        return True
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if origin is list:
+        return isinstance(value, list) and all(_is(v, args[0]) for v in value)
+    if origin is dict:
+        return isinstance(value, dict) and all(_is(k, args[0]) and _is(v, args[1]) for k, v in value.items())
+    return isinstance(value, hint)
+
+
+def _kind(hint: Any, meta: typing.Mapping) -> str:
+    """How an error message names the type ``hint``."""
+    words = {int: "an integer", float: "a finite number", bool: "true or false", str: "a string", Any: "a value",
+             dict: "a mapping", type(None): "null"}
+    if meta.get("path"):
+        return "a path (a string)"
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_kind(a, {}) for a in args if a is not type(None) or len(args) == 1)
+    if origin is list:
+        return f"a list of {_kind(args[0], {}).split(' ', 1)[1]}s"
+    if origin is dict:
+        return f"a mapping of {_kind(args[0], {}).split(' ', 1)[1]}s to {_kind(args[1], {}).split(' ', 1)[1]}s"
+    return words.get(hint, str(hint))
+
+
+def _mapping(hint: Any) -> bool:
+    return dict in (typing.get_origin(hint), hint) or any(_mapping(a) for a in typing.get_args(hint)
+                                                          if typing.get_origin(hint) in (typing.Union, types.UnionType))
+
+
+def _check_names(name: str, value: list) -> None:
+    if not value or any(isinstance(v, str) and not v for v in value):
         raise ConfigError(f"{name} must be a non-empty list of names, got {value!r:.60}")
     if len(set(value)) != len(value):
         raise ConfigError(f"{name} lists an entry twice: {value}")
 
 
+def spec_items(spec: str | list) -> list:
+    """The entries of a behaviors or folds option: ``"tap, push"`` -> ``["tap", "push"]``; a list as it is."""
+    return [s.strip() for s in spec.split(",") if s.strip()] if isinstance(spec, str) else spec
+
+
 def _check_run(cfg: RunConfig) -> None:
-    _check_fields(cfg, "")
-    if cfg.dataset.layout == "native":  # a dataset of its own: behaviors and folds are checked against it in train
-        _check_list("folds", cfg.folds, range(0, 1 << 20))
-        _check_names("behaviors", cfg.behaviors)
-    else:
-        _check_list("folds", cfg.folds, list(range(N_FOLDS)))
-        _check_list("behaviors", cfg.behaviors, list(BEHAVIORS))
-    if not isinstance(cfg.fusions, list) or not cfg.fusions or not all(isinstance(f, str) and f for f in cfg.fusions):
-        raise ConfigError(f"fusions must be a non-empty list of names, got {cfg.fusions!r:.60}")
-    _check_list("probes", cfg.probes, ["mlp", "linear"])
-    if cfg.probe.combine not in COMBINE_RULES:
-        raise ConfigError(f"probe.combine: {cfg.probe.combine!r:.40} is not one of {', '.join(COMBINE_RULES)}")
-    if cfg.probe.features not in PROBE_FEATURES:
-        raise ConfigError(f"probe.features: {cfg.probe.features!r:.40} is not one of {', '.join(PROBE_FEATURES)}")
+    if isinstance(cfg.behaviors, list) or cfg.behaviors not in (None, "all", "interactive"):
+        _check_names("behaviors", spec_items(cfg.behaviors))
+    if cfg.folds is not None and cfg.folds != "all":
+        folds = spec_items(cfg.folds)
+        bad = [k for k in folds if not (isinstance(k, int) or str(k).isdigit()) or int(k) < 0]
+        if bad:
+            raise ConfigError(f"folds: {bad[0]!r:.40} is not a fold index (0, 1, 2, ...)")
+        _check_names("folds", [int(k) for k in folds])
+    _check_names("fusions", cfg.fusions)
+    _check_names("probes", cfg.probes)
+    if cfg.dataset.modalities is not None:
+        _check_names("dataset.modalities", cfg.dataset.modalities)
     if cfg.validation and cfg.all_objects:
         raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
                           "objects of the dataset's folds, all_objects trains on every object")
-    _check_transforms(cfg.dataset.transforms)
-    mods = cfg.dataset.modalities
-    if mods is not None and (not isinstance(mods, list) or not mods or not all(isinstance(m, str) and m for m in mods)):
-        raise ConfigError(f"dataset.modalities must be a non-empty list of modality names, got {mods!r:.60}")
-    for name in ("out", "text_cache", "dataset.root", "dataset.cache_dir"):
-        obj, attr = (cfg.dataset, name[8:]) if name.startswith("dataset.") else (cfg, name)
-        v = getattr(obj, attr)
-        if v is not None and not isinstance(v, str):
-            raise ConfigError(f"{name} must be a path (a string), got {v!r:.40}")
-        if isinstance(v, str) and "\0" in v:
-            raise ConfigError(f"{name} contains a NUL character")
-
-
-def _check_transforms(transforms: Any) -> None:
-    """The shape of ``dataset.transforms``; its names are looked up in the registry when the data loads, before
-    anything is written."""
-    if transforms is not None and (not isinstance(transforms, dict) or not all(
-            isinstance(k, str) and isinstance(v, str) for k, v in transforms.items())):
-        raise ConfigError(f"dataset.transforms must map modality names to transform names, got {transforms!r:.60}")
 
 
 def from_dict(cls: type, d: Any, where: str) -> Any:
@@ -356,23 +440,42 @@ def _join(where: str, key: str) -> str:
 
 
 def with_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
-    """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out": "RUN"}``."""
+    """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out": "RUN"}``; a path
+    may go on into a mapping option (``train.model.encoders.haptic``), whose other keys stay."""
     d = cfg.to_dict()
     for path, value in overrides.items():
-        node = d
+        option_type(path)  # an unknown option is an error naming it
         *parents, leaf = path.split(".")
+        node = d
         for p in parents:
-            if not isinstance(node.get(p), dict):
-                raise ValueError(f"unknown option {path}")
+            if node.get(p) is None:
+                node[p] = {}
+            if not isinstance(node[p], dict):
+                raise ValueError(f"unknown option {path} ({p} is not a mapping)")
             node = node[p]
-        if leaf not in node:
-            raise ValueError(f"unknown option {path}")
-        node[leaf] = value
+        node[leaf] = copy.deepcopy(value)
     return RunConfig.from_dict(d)
 
 
-def load_config(path: str | Path) -> RunConfig:
-    """A ``RunConfig`` from YAML or JSON: a bare config, or a run's ``config.json`` (``{"config": ...}``)."""
+def _merged(cls: type, base: dict, doc: dict) -> dict:
+    """``base`` (a config as a dict) with the options ``doc`` names replaced, nested configs merged key by key."""
+    hints = typing.get_type_hints(cls)
+    out = dict(base)
+    for k, v in doc.items():
+        nested = dataclasses.is_dataclass(hints.get(k)) and isinstance(v, dict) and isinstance(base.get(k), dict)
+        out[k] = _merged(hints[k], base[k], v) if nested else v
+    return out
+
+
+def with_doc(cfg: RunConfig, doc: Any, where: str = "config") -> RunConfig:
+    """``cfg`` with the options a (partial) config document names replaced; the others stay."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(doc).__name__}")
+    return RunConfig.from_dict(_merged(RunConfig, cfg.to_dict(), doc))
+
+
+def read_config_file(path: str | Path) -> dict:
+    """The config document in a YAML or JSON file: a bare config, or a run's ``config.json``'s ``config``."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"config file {p} does not exist")
@@ -388,9 +491,38 @@ def load_config(path: str | Path) -> RunConfig:
         raise ValueError(f"cannot parse config file {p}: {e}") from e
     if isinstance(doc, dict) and isinstance(doc.get("config"), dict):
         doc = doc["config"]
-    if isinstance(doc, dict) and "out" not in doc:
-        doc = {**doc, "out": ""}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{p}: expected a mapping, got {type(doc).__name__}")
+    return doc
+
+
+def with_file(cfg: RunConfig, path: str | Path) -> RunConfig:
+    """``cfg`` with the options the config file at ``path`` names (``--config FILE``)."""
+    doc = read_config_file(path)
     try:
-        return RunConfig.from_dict(doc)
+        return with_doc(cfg, doc)
     except ValueError as e:
-        raise ValueError(f"{p}: {e}") from e
+        raise ValueError(f"{path}: {e}") from e
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """A ``RunConfig`` from YAML or JSON: a bare config over the defaults, or a run's ``config.json``."""
+    return with_file(RunConfig(out=""), path)
+
+
+def preset(name: str) -> dict:
+    """The preset ``name`` shipped in ``mosaic/presets/`` (``paper``: the paper's settings), as a config
+    document."""
+    from importlib import resources
+
+    import yaml
+
+    file = resources.files("mosaic.presets") / f"{name}.yaml"
+    if not file.is_file():
+        raise ValueError(f"unknown preset {name!r}")
+    return yaml.safe_load(file.read_text())
+
+
+def with_preset(cfg: RunConfig, name: str) -> RunConfig:
+    """``cfg`` with the options the preset ``name`` names (``--paper``: ``with_preset(cfg, "paper")``)."""
+    return with_doc(cfg, preset(name), f"preset {name}")

@@ -16,7 +16,15 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import BEHAVIORS, N_FOLDS, Catalog, Fold, check_behavior, get_fold, n_folds, validation_catalog
+from mosaic.catalog import (
+    Catalog,
+    Fold,
+    check_behavior,
+    get_fold,
+    resolve_behaviors,
+    resolve_folds,
+    validation_catalog,
+)
 from mosaic.config import DatasetConfig, RunConfig, TrainConfig, from_dict
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
@@ -27,7 +35,7 @@ from mosaic.io import InvalidJSONError, read_json, write_json, write_text
 from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
-from mosaic.rundir import RunDir, method_of_fusion, run_lock, write_run_config
+from mosaic.rundir import RunDir, load_run_config, method_of_fusion, run_lock, write_run_config
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
@@ -147,14 +155,10 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
-    """``cfg`` with the default behaviors and folds (CY101's) read as "all of the dataset's"."""
-    if catalog.behaviors and cfg.behaviors == list(BEHAVIORS):
-        cfg = dataclasses.replace(cfg, behaviors=catalog.behavior_names)
-    if cfg.all_objects:
-        cfg = dataclasses.replace(cfg, folds=[0])
-    elif catalog.splits and cfg.folds == list(range(N_FOLDS)):
-        cfg = dataclasses.replace(cfg, folds=list(range(n_folds(catalog))))
-    return cfg
+    """``cfg`` with its behaviors and folds resolved against the dataset's (None: all of them), as the run
+    saves them."""
+    folds = [0] if cfg.all_objects else resolve_folds(cfg.folds, catalog)
+    return dataclasses.replace(cfg, behaviors=resolve_behaviors(cfg.behaviors, catalog), folds=folds)
 
 
 def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
@@ -385,6 +389,7 @@ def _sinapov_rows(cfg: RunConfig) -> list[dict]:
     from mosaic.baselines.run import run_sinapov2014
 
     _log("running the Sinapov 2014 baseline")
-    out = run_sinapov2014(cfg.dataset.root, Path(cfg.out) / "baselines" / "sinapov2014", cfg.folds, cfg.behaviors,
-                          cfg.train.seed)
+    saved = load_run_config(cfg.out)  # its behaviors and folds resolved against the dataset's
+    out = run_sinapov2014(cfg.dataset.root, Path(cfg.out) / "baselines" / "sinapov2014", saved.folds,
+                          saved.behaviors, cfg.train.seed)
     return out["category"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from importlib import resources
 from pathlib import Path
@@ -18,11 +19,12 @@ from mosaic.catalog import (
     category_phrase,
     check_behavior,
     get_fold,
+    kfold_splits,
     load_catalog,
     load_catalog_from,
     make_folds,
-    parse_behaviors,
-    parse_folds,
+    resolve_behaviors,
+    resolve_folds,
 )
 
 SHIPPED = resources.files("mosaic.catalog") / "resources"
@@ -220,14 +222,21 @@ def test_unknown_behavior_is_a_clear_error(bad: str) -> None:
         behavior_display(bad)
 
 
-def test_parse_behaviors() -> None:
-    assert parse_behaviors(None) == list(BEHAVIORS)
-    assert parse_behaviors("all") == list(BEHAVIORS)
-    assert parse_behaviors("interactive") == list(INTERACTIVE_BEHAVIORS)
-    assert parse_behaviors("tap, push") == ["tap", "push"]
-    assert parse_behaviors(["press", "drop"]) == ["crush", "low_drop"]
+def test_resolve_behaviors_against_the_catalog() -> None:
+    cy101 = load_catalog()
+    assert resolve_behaviors(None, cy101) == list(BEHAVIORS)
+    assert resolve_behaviors("all", cy101) == list(BEHAVIORS)
+    assert resolve_behaviors("interactive", cy101) == list(INTERACTIVE_BEHAVIORS)
+    assert resolve_behaviors("tap, push", cy101) == ["tap", "push"]
+    assert resolve_behaviors(["press", "drop"], cy101) == ["crush", "low_drop"]
     with pytest.raises(ValueError, match="unknown behavior 'jump'"):
-        parse_behaviors("tap,jump")
+        resolve_behaviors("tap,jump", cy101)
+    other = dataclasses.replace(cy101, behaviors={"squeeze": "squeeze", "look": "look"}, interactive=("squeeze",),
+                                name="robot")
+    assert resolve_behaviors(None, other) == ["squeeze", "look"]
+    assert resolve_behaviors("interactive", other) == ["squeeze"]
+    with pytest.raises(ValueError, match="unknown behavior 'tap'; the robot dataset has: squeeze, look"):
+        resolve_behaviors("tap", other)
 
 
 # ---- folds --------------------------------------------------------------------------------------------------
@@ -275,10 +284,15 @@ def test_make_folds_needs_n_objects_per_category(tmp_path: Path) -> None:
     assert [f.test for f in folds] == [(f"alpha_{i}",) for i in range(4)]
 
 
-def test_parse_folds() -> None:
-    assert parse_folds(None) == [0, 1, 2, 3, 4]
-    assert parse_folds("all") == [0, 1, 2, 3, 4]
-    assert parse_folds("0,2") == [0, 2]
-    assert parse_folds([4]) == [4]
+def test_resolve_folds_against_the_catalog() -> None:
+    cy101 = load_catalog()
+    assert resolve_folds(None, cy101) == [0, 1, 2, 3, 4]
+    assert resolve_folds("all", cy101) == [0, 1, 2, 3, 4]
+    assert resolve_folds("0,2", cy101) == [0, 2]
+    assert resolve_folds([4], cy101) == [4]
     with pytest.raises(ValueError, match="fold 5 out of range"):
-        parse_folds("1,5")
+        resolve_folds("1,5", cy101)
+    three = dataclasses.replace(cy101, splits=kfold_splits(cy101, 3))
+    assert resolve_folds(None, three) == [0, 1, 2]
+    with pytest.raises(ValueError, match="fold 3 out of range 0..2"):
+        resolve_folds([3], three)

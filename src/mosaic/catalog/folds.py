@@ -158,13 +158,15 @@ def get_fold(k: int, catalog: Catalog | None = None) -> Fold:
     return folds[k]
 
 
-def parse_folds(spec: str | list[int] | None) -> list[int]:
-    """``"0,2"`` or ``"all"``/None -> fold indices."""
+def resolve_folds(spec: str | list[int] | None, catalog: Catalog) -> list[int]:
+    """The fold indices ``spec`` names among the catalog's folds: ``"0,2"`` or ``[0, 2]``; ``None`` or ``"all"``:
+    every one (``RunConfig.folds``)."""
+    count = len(make_folds(catalog))
     if spec is None or spec == "all":
-        return list(range(N_FOLDS))
-    items = spec.split(",") if isinstance(spec, str) else spec
+        return list(range(count))
+    items = [x for x in spec.split(",") if x.strip()] if isinstance(spec, str) else spec
     out = [int(x) for x in items]
     for k in out:
-        if not 0 <= k < N_FOLDS:
-            raise ValueError(f"fold {k} out of range 0..{N_FOLDS - 1}")
+        if not 0 <= k < count:
+            raise ValueError(f"fold {k} out of range 0..{count - 1} (the {catalog.name} dataset has {count} folds)")
     return out

@@ -56,11 +56,12 @@ def check_behavior(behavior: str, catalog=None) -> str:
     raise ValueError(f"unknown behavior {behavior!r}; known: {', '.join(BEHAVIORS)}")
 
 
-def parse_behaviors(spec: str | list[str] | None) -> list[str]:
-    """Parse ``"tap,push"``, ``"all"``, ``"interactive"`` or a list into behavior names."""
+def resolve_behaviors(spec: str | list[str] | None, catalog) -> list[str]:
+    """The behaviors ``spec`` names among the catalog's: ``"tap,push"`` or a list (display names accepted),
+    ``"interactive"`` (those that touch the object); ``None`` or ``"all"``: every one (``RunConfig.behaviors``)."""
     if spec is None or spec == "all":
-        return list(BEHAVIORS)
+        return catalog.behavior_names
     if spec == "interactive":
-        return list(INTERACTIVE_BEHAVIORS)
+        return catalog.interactive_behaviors
     items = spec.split(",") if isinstance(spec, str) else list(spec)
-    return [check_behavior(b.strip()) for b in items if b.strip()]
+    return [check_behavior(b.strip(), catalog) for b in items if b.strip()]

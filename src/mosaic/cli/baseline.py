@@ -10,14 +10,25 @@ from mosaic.cli import emit
 
 def _sinapov2014(args: argparse.Namespace) -> int:
     from mosaic.baselines.run import run_sinapov2014
-    from mosaic.catalog import parse_behaviors, parse_folds
 
-    folds = parse_folds(args.folds) if args.folds else None
-    behaviors = parse_behaviors(args.behaviors) if args.behaviors else None
+    folds, behaviors = _chosen(args, "features")
     res = run_sinapov2014(args.data, args.out, folds, behaviors, args.seed,
                           progress=lambda msg: print(msg, file=sys.stderr))
     emit({"category": res["category"], "contexts": res["contexts"]}, args.json, res["tables"].rstrip("\n"))
     return 0
+
+
+def _chosen(args: argparse.Namespace, layout: str) -> tuple[list[int] | None, list[str] | None]:
+    """``--folds`` and ``--behaviors`` resolved against the dataset's (None where not given: all of them)."""
+    from mosaic.catalog import resolve_behaviors, resolve_folds
+    from mosaic.config import DatasetConfig
+    from mosaic.data.loading import dataset_catalog
+
+    if not args.folds and not args.behaviors:
+        return None, None
+    catalog = dataset_catalog(DatasetConfig(layout=layout, root=args.data))
+    return (resolve_folds(args.folds, catalog) if args.folds else None,
+            resolve_behaviors(args.behaviors, catalog) if args.behaviors else None)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -27,8 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     s = bs.add_parser("sinapov2014", help="per-context RBF SVMs combined by inner-CV accuracy (Sinapov et al. 2014)")
     s.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     s.add_argument("--out", required=True, help="run directory (results are reused from a finished run)")
-    s.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
-    s.add_argument("--behaviors", help="e.g. tap,push (default: all 10; 'all' combines the interactive ones)")
+    s.add_argument("--folds", help="object folds, e.g. 0,1 (default: all of the dataset's)")
+    s.add_argument("--behaviors", help="e.g. tap,push or interactive (default: all of the dataset's)")
     s.add_argument("--seed", type=int, default=0, help="seed of the inner cross-validation's object split")
     s.add_argument("--json", action="store_true", help='print {"category": [...], "contexts": [...]}')
     s.set_defaults(func=_sinapov2014)
@@ -37,10 +48,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _tatiya2019(args: argparse.Namespace) -> int:
     from mosaic.baselines.tatiya import run_tatiya2019
-    from mosaic.catalog import parse_behaviors, parse_folds
 
-    res = run_tatiya2019(args.dataset, args.data, args.out, parse_folds(args.folds) if args.folds else None,
-                         parse_behaviors(args.behaviors) if args.behaviors else None, args.seed, args.epochs,
+    folds, behaviors = _chosen(args, args.dataset)
+    res = run_tatiya2019(args.dataset, args.data, args.out, folds, behaviors, args.seed, args.epochs,
                          progress=not args.json)
     emit({"category": res["category"]}, args.json, res["tables"].rstrip("\n"))
     return 0
@@ -52,8 +62,8 @@ def add_tatiya_parser(bs: argparse._SubParsersAction) -> None:
     t.add_argument("--dataset", required=True, choices=["binary", "native", "raw"], help="recordings layout")
     t.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--folds", help="object folds, e.g. 0,1 (default: all 5)")
-    t.add_argument("--behaviors", help="e.g. look,lift_slow (default: all the dataset has)")
+    t.add_argument("--folds", help="object folds, e.g. 0,1 (default: all of the dataset's)")
+    t.add_argument("--behaviors", help="e.g. look,lift_slow (default: all of the dataset's)")
     t.add_argument("--epochs", type=int, help="training epochs (default 30)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--json", action="store_true")

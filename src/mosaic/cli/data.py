@@ -28,14 +28,15 @@ def _check(args) -> int:
 
 
 def _synthesize(args) -> int:
-    from mosaic.catalog import parse_behaviors
+    from mosaic.catalog import load_catalog, resolve_behaviors
     from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
 
     w, h = parse_size(args.size)
     cfg = SynthConfig(width=w, height=h, time_scale=args.time_scale, audio_rate=args.audio_rate, seed=args.seed)
     cats = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
     objects = choose_objects(args.objects, categories=cats)
-    s = synthesize(args.out, args.format, objects, parse_behaviors(args.behaviors), cfg, progress=not args.quiet)
+    behaviors = resolve_behaviors(args.behaviors, load_catalog())  # a synthetic CY101
+    s = synthesize(args.out, args.format, objects, behaviors, cfg, progress=not args.quiet)
     print(f"wrote a synthetic CY101 ({args.format} layout) to {args.out}: {len(s['objects'])} objects in "
           f"{len(s['categories'])} categories ({', '.join(s['categories'])}), {len(s['behaviors'])} behaviors, "
           f"{s['trials']} trials, {w}x{h} frames")
@@ -43,14 +44,14 @@ def _synthesize(args) -> int:
 
 
 def _convert(args) -> int:
-    from mosaic.catalog import parse_behaviors
+    from mosaic.catalog import resolve_behaviors
     from mosaic.data.loading import open_recordings
     from mosaic.data.writers import convert_to_native
 
     if args.dataset not in ("binary", "raw"):
         raise ValueError(f"--dataset must be binary or raw (the layouts converted to native), got {args.dataset!r}")
     rs = open_recordings(args.dataset, args.data)
-    behaviors = None if args.behaviors == "all" else parse_behaviors(args.behaviors)
+    behaviors = None if args.behaviors == "all" else resolve_behaviors(args.behaviors, rs.catalog)
     report = convert_to_native(rs, args.out, behaviors, progress=not args.json)
     lines = [f"converted {rs.root} ({args.dataset}) to the native layout in {args.out}"]
     for b, r in report["behaviors"].items():
@@ -83,7 +84,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="objects, taken as whole categories of 5 (N // 5 categories) so the 5 folds work; "
                         "default 25; 100 = all")
     s.add_argument("--categories", help="comma-separated categories instead of --objects")
-    s.add_argument("--behaviors", default="all", help="e.g. look,tap; default all 10")
+    s.add_argument("--behaviors", default="all", help="e.g. look,tap (default: all of CY101's)")
     s.add_argument("--size", default="64x48", help="frame size WIDTHxHEIGHT (default 64x48; CY101: 320x240)")
     s.add_argument("--time-scale", type=float, default=0.25,
                    help="durations as a fraction of CY101's (default 0.25)")

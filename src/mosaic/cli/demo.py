@@ -20,7 +20,7 @@ DEMO_CATEGORIES = "cannedfood,noodle,tin"
 
 def _demo(args) -> int:
     """Synthesize a small CY101, then train and evaluate MOSAIC on it through the raw pipeline."""
-    from mosaic.catalog import load_catalog, parse_behaviors
+    from mosaic.catalog import load_catalog, resolve_behaviors
     from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize
     from mosaic.engines import make_engine
     from mosaic.io import write_text
@@ -32,7 +32,7 @@ def _demo(args) -> int:
     t0 = time.time()
     out = Path(args.out or f"mosaic-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     args.out = str(out)
-    behaviors = parse_behaviors(args.behaviors)
+    behaviors = resolve_behaviors(args.behaviors, load_catalog())  # a synthetic CY101
     w, h = parse_size(args.size)
     if args.objects:
         objects = choose_objects(args.objects)
@@ -46,7 +46,7 @@ def _demo(args) -> int:
                    SynthConfig(width=w, height=h, time_scale=args.time_scale, seed=args.seed), progress=True)
         cfg = run_config_from_args(args, demo_config(out, data, tmp / "frozen-features"))
         _log(f"[demo] frozen features ({args.vision_encoder}, {args.audio_encoder}), then training "
-             f"{len(cfg.fusions)} fusions x {len(cfg.folds)} folds x {len(behaviors)} behaviors")
+             f"{len(cfg.fusions)} fusions x folds {cfg.folds or 'all'} x {len(behaviors)} behaviors")
         engine = make_engine(cfg.compute)
         with engine.started(imports=("mosaic.pipeline", "mosaic.tasks.category")):  # they train, then probe
             train_run(cfg, progress=True, engine=engine)
@@ -93,7 +93,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--time-scale", type=float, default=0.05, help="durations as a fraction of CY101's")
     d.add_argument("--vision-encoder", default="efficientnet-lite0")
     d.add_argument("--audio-encoder", default="aisfx")
-    d.add_argument("--folds", help="default all 5")
+    d.add_argument("--folds", help="e.g. 0,1 (default: all)")
     d.add_argument("--epochs", type=int, help="default 5")
     d.add_argument("--batch-size", type=int, help="default 32")
     d.add_argument("--descriptions", type=int, help="default 10")

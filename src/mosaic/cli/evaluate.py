@@ -91,7 +91,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--commands", help="a command file (original MOSAIC format) or a folder of them; "
                                       "default: the run's generated L1-L5 commands")
     f.add_argument("--condition", choices=["look", "interactive", "all", "both"],
-                   help="look, interactive (9 behaviors), all (10) or both (the paper's two); default every one")
+                   help="look, interactive (the behaviors that touch the object), all or both (the paper's two); "
+                        "default every one")
     f.add_argument("--ceiling", action="store_true",
                    help="add method 'ceiling' (representations = each object's mean training target)")
     add_fetch_args(f)

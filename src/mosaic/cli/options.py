@@ -1,79 +1,139 @@
-"""Arguments shared by the commands that make a run, and the one path from them to a ``RunConfig``.
+"""The flags of the commands that make a run, generated from the config's fields, and the one path from them
+to a ``RunConfig``.
 
-A run's settings come from, in order: the command's defaults (or ``--paper``), then ``--config FILE`` (YAML
-or JSON; a run's own ``config.json`` works and reproduces that run), then every flag given on the command line.
-Flags default to ``None`` so that only the ones given override the config.
+Each flag, its help, default, choices and type come from the field it sets (``mosaic.config.opt``); every other
+option is set with ``--set PATH=VALUE``. A run's settings are, each over the one before: the dataclasses'
+defaults (and the command's own), ``--paper`` (the ``paper`` preset), ``--config FILE``, the flags given, then
+``--set``. Flags default to ``None`` so that only the ones given override.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import types
+import typing
+from collections.abc import Callable
 from typing import Any
 
-from mosaic.catalog import parse_behaviors, parse_folds
 from mosaic.config import (
-    COMBINE_RULES,
-    ENGINES,
-    PROBE_FEATURES,
-    ProbeConfig,
     RunConfig,
-    TrainConfig,
     check_device,
-    load_config,
+    field_default,
+    option_fields,
+    option_type,
+    with_file,
     with_overrides,
-)
-from mosaic.registry import (
-    DESCRIPTION_RECIPES,
-    FROZEN_ENCODERS,
-    FUSIONS,
-    INPUT_TRANSFORMS,
-    LAYOUTS,
-    LOSSES,
-    LR_SCHEDULES,
-    TEXT_ENCODERS,
+    with_preset,
 )
 
-#: argparse destination -> the config fields it sets (and how its text becomes a value)
-FLAGS: dict[str, tuple[list[str], Any]] = {
-    "data": (["dataset.root"], str),
-    "dataset": (["dataset.layout"], str),
-    "vision_encoder": (["dataset.vision_encoder"], str),
-    "transforms": (["dataset.transforms"], lambda v: v),  # parsed by parse_transforms already
-    "audio_encoder": (["dataset.audio_encoder"], str),
-    "modalities": (["dataset.modalities"], lambda v: [m.strip() for m in v.split(",") if m.strip()]),
-    "fusion": (["fusions"], lambda f: [f]),
-    "folds": (["folds"], parse_folds),
-    "behaviors": (["behaviors"], parse_behaviors),
-    "text_encoder": (["train.text_encoder"], str),
-    "text_encoder_path": (["train.text_encoder_options"], lambda p: {"path": p}),
-    "epochs": (["train.epochs"], int),
-    "batch_size": (["train.batch_size"], int),
-    "lr": (["train.lr"], float),
-    "lr_schedule": (["train.lr_schedule"], str),
-    "dim": (["train.model.dim"], int),
-    "loss": (["train.loss"], str),
-    "descriptions": (["train.n_descriptions"], int),
-    "descriptions_recipe": (["train.descriptions_recipe"], str),
-    "holdout": (["train.holdout_per_category"], int),
-    "validation": (["validation"], int),
-    "combine": (["probe.combine"], str),
-    "probe_features": (["probe.features"], str),
-    "threads": (["train.threads"], int),
-    "commands_per_fold": (["commands_per_fold"], int),
-    "command_seeds": (["command_seeds"], int),
-    "centre": (["fetch_centre"], bool),
-    "seed": (["train.seed", "probe.seed", "fetch_seed"], int),
-    "device": (["compute.device"], str),
-    "half": (["compute.half"], bool),
-    "engine": (["compute.engine"], str),
-    "ray_address": (["compute.ray_address"], str),
-    "workers": (["compute.workers"], int),
-}
+#: the options of ``mosaic evaluate fetch``'s flags
+FETCH_OPTIONS = ("fetch_centre", "command_seeds")
+
+
+@dataclasses.dataclass(frozen=True)
+class Flag:
+    """One command line flag: the options it sets (``--seed``: three), and the field that defines it."""
+
+    name: str
+    paths: tuple[str, ...]
+    field: dataclasses.Field
+    hint: Any  # the type of its value
+    help: str
+    key: bool = False  # it sets a key of a mapping option (``--haptic-width``), not a whole option
+
+    @property
+    def dest(self) -> str:
+        return self.name[2:].replace("-", "_")
+
+
+def run_flags() -> dict[str, Flag]:
+    """Every flag the config's fields name, in field order; a flag named by several fields sets them all."""
+    out: dict[str, Flag] = {}
+    for path, f, hint in option_fields(RunConfig):
+        named = [(f.metadata["flag"], path, hint, f.metadata["help"], False)] if "flag" in f.metadata else []
+        named += [(n, f"{path}.{k}", t, h, True) for n, (k, t, h) in f.metadata.get("keys", {}).items()]
+        for name, p, t, text, key in named:
+            first = out.get(name)
+            out[name] = dataclasses.replace(first, paths=(*first.paths, p)) if first else Flag(
+                name, (p,), f, t, text, key)
+    return out
+
+
+def add_flags(p: argparse.ArgumentParser, keep: Callable[[Flag], bool], defaults: dict | None = None) -> None:
+    """The flags ``keep`` selects; their help shows the dataclasses' defaults, or the command's ``defaults``
+    (by option path) where it has its own."""
+    for flag in run_flags().values():
+        if keep(flag):
+            p.add_argument(flag.name, **_argument(flag, defaults or {}))
+
+
+def _argument(flag: Flag, defaults: dict) -> dict:
+    meta = flag.field.metadata
+    text = f"{flag.help} (default: {shown_default(flag, defaults)})".replace("%", "%%")
+    if _base(flag.hint) is bool:
+        return {"action": argparse.BooleanOptionalAction, "default": None, "help": text}
+    kw: dict[str, Any] = {"help": text, "type": _parser(flag), "metavar": meta.get("metavar")}
+    if typing.get_origin(_base(flag.hint)) is not list and not flag.key:
+        kw["choices"] = choices_of(meta)
+    return kw
+
+
+def shown_default(flag: Flag, defaults: dict | None = None) -> str:
+    """How a flag's help shows its default: the field's (or the command's), as written on the command line."""
+    if flag.key:
+        return "not set"
+    if "shown" in flag.field.metadata:
+        return flag.field.metadata["shown"]
+    value = (defaults or {}).get(flag.paths[0], field_default(flag.field))
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, list):
+        return ",".join(map(str, value))
+    return "none" if value is None else str(value)
+
+
+def choices_of(meta: typing.Mapping) -> list | None:
+    """A field's choices: its own, or its registry's names now (entries registered by then included)."""
+    if "registry" in meta:
+        import mosaic.registry
+
+        return getattr(mosaic.registry, meta["registry"]).names()
+    return list(meta["choices"]) if "choices" in meta else None
+
+
+def _base(hint: Any) -> Any:
+    """``hint`` without ``None``: ``str | None`` -> ``str``; a union of several stays."""
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    return args[0] if typing.get_origin(hint) in (typing.Union, types.UnionType) and len(args) == 1 else hint
+
+
+def _parser(flag: Flag) -> Callable[[str], Any]:
+    """The flag's value from its text: the field's named parser, a comma list, or its scalar type (a union
+    such as ``--behaviors``' keeps the text, resolved against the dataset later)."""
+    hint = _base(flag.hint)
+    if "parse" in flag.field.metadata and not flag.key:
+        return PARSERS[flag.field.metadata["parse"]]
+    if typing.get_origin(hint) is list:
+        return _comma_list(typing.get_args(hint)[0], choices_of(flag.field.metadata))
+    return hint if hint in (int, float) else str
+
+
+def _comma_list(item: type, choices: list | None) -> Callable[[str], list]:
+    def parse(text: str) -> list:
+        items = [item(x.strip()) for x in text.split(",") if x.strip()]
+        bad = [x for x in items if choices is not None and x not in choices]
+        if bad:
+            raise argparse.ArgumentTypeError(f"invalid choice: {bad[0]!r} (choose from {', '.join(choices)})")
+        return items
+
+    return parse
 
 
 def parse_transforms(spec: str) -> dict[str, str]:
     """``"color=hellinger,surf=l1"`` -> ``{"color": "hellinger", "surf": "l1"}``; ``"none"`` -> ``{}``."""
+    from mosaic.registry import INPUT_TRANSFORMS
+
     if spec.strip() == "none":
         return {}
     out = {}
@@ -86,109 +146,91 @@ def parse_transforms(spec: str) -> dict[str, str]:
     return out
 
 
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``"train.model.modality_dropout=0.3"`` -> ``("train.model.modality_dropout", 0.3)``: the value as YAML
+    (a scalar, ``[a, b]``, ``{k: v}``), a number given to a text option kept as text; checked by validation."""
+    import yaml
+
+    path, sep, raw = text.partition("=")
+    if not sep or not path.strip():
+        raise argparse.ArgumentTypeError(f"{text!r}: expected PATH=VALUE, e.g. train.epochs=5")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as e:
+        raise argparse.ArgumentTypeError(f"{text!r}: the value is not YAML ({e})") from e
+    return path.strip(), _coerced(path.strip(), value, raw)
+
+
+def _coerced(path: str, value: Any, raw: str) -> Any:
+    try:
+        hint = option_type(path)
+    except ValueError:
+        return value  # an unknown option: named when it is applied
+    kinds = typing.get_args(hint) or (hint,)
+    if float in kinds and isinstance(value, (int, str)) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    if str in kinds and not isinstance(value, (str, list, dict)) and not (value is None and type(None) in kinds):
+        return raw.strip()
+    return value
+
+
+#: the parsers a field's ``parse`` metadata names
+PARSERS: dict[str, Callable[[str], Any]] = {"transforms": parse_transforms, "device": check_device}
+
+
 def add_dataset_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
-    p.add_argument("--dataset", choices=LAYOUTS.names(),
-                   help="input layout: features (CY101 hand-crafted, default), binary (MOSAIC .bin), native, raw")
-    p.add_argument("--vision-encoder", choices=FROZEN_ENCODERS.names(),
-                   help="frozen image encoder for raw layouts (default efficientnet-lite0)")
-    p.add_argument("--audio-encoder", choices=FROZEN_ENCODERS.names(),
-                   help="frozen audio encoder for raw layouts (default aisfx)")
-    p.add_argument("--transforms", type=parse_transforms, metavar="MOD=NAME,...|none",
-                   help="per-row input transforms before standardisation, e.g. color=hellinger (default: the "
-                        "layout's; features: color=colour-marginals; none: raw inputs)")
-    p.add_argument("--modalities", metavar="MOD,...",
-                   help="use only these modalities where a behavior has them, e.g. surf,audio (a modality "
-                        "ablation; default all)")
-    p.add_argument("--haptic-encoder", help="trainable encoder of raw torques (default resnet18)")
-    p.add_argument("--haptic-width", type=int, help="base channels of the haptic ResNet-18 (default 64)")
+    """The flags of ``dataset.*``."""
+    add_flags(p, lambda f: f.paths[0].startswith("dataset."))
 
 
-def add_train_args(p: argparse.ArgumentParser, fusion: bool) -> None:
+def add_train_args(p: argparse.ArgumentParser, fusion: bool, defaults: dict | None = None) -> None:
+    """``--config``, ``--paper``, ``--set`` and the flags of every option but ``dataset.*`` (``--fusion`` where
+    ``fusion``); help shows the command's ``defaults`` where it has its own."""
     p.add_argument("--config", help="a run config (YAML or JSON, e.g. RUN/config.json); flags override it")
-    if fusion:
-        p.add_argument("--fusion", choices=FUSIONS.names(), help="default attention")
-    p.add_argument("--folds", help="e.g. 0,1 (default all 5)")
-    p.add_argument("--behaviors", help="e.g. tap,push; 'interactive'; default all 10")
-    p.add_argument("--text-encoder", choices=TEXT_ENCODERS.names(), help="default minilm (offline)")
-    p.add_argument("--text-encoder-path", help="model folder of the text encoder (any local sentence-transformers "
-                                               "model with --text-encoder sentence-transformers)")
-    p.add_argument("--epochs", type=int)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--lr", type=float)
-    p.add_argument("--lr-schedule", choices=LR_SCHEDULES.names(), help="learning-rate schedule (default constant)")
-    p.add_argument("--dim", type=int, help="token dimension D")
-    p.add_argument("--loss", choices=LOSSES.names())
-    p.add_argument("--descriptions", type=int, help="descriptions per (object, behavior)")
-    p.add_argument("--descriptions-recipe", choices=DESCRIPTION_RECIPES.names(),
-                   help="training texts (default factored-cat2; --paper: paper)")
-    p.add_argument("--holdout", type=int, help="training objects per category held out for early stopping")
-    p.add_argument("--validation", type=int, metavar="N",
-                   help="validation folds: each fold trains without N of its training objects per category and is "
-                        "evaluated on them, never on its test objects (to choose settings; no baseline, no paper "
-                        "columns)")
-    p.add_argument("--threads", type=int, help="torch threads for training (default 0: torch's default, every core)")
-    add_probe_args(p)
-    p.add_argument("--paper", action="store_true",
-                   help="the paper's settings (Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, "
-                        "fetch without centring)")
-    add_fetch_args(p)
-    p.add_argument("--seed", type=int, help="seed of training, probes and fetch commands (default 0)")
-    add_compute_args(p)
+    p.add_argument("--paper", action="store_true", help="the paper's settings (the preset mosaic/presets/paper.yaml: "
+                   "Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, fetch without centring); "
+                   "--config and flags override it")
+    add_flags(p, lambda f: not f.paths[0].startswith("dataset.") and (fusion or f.name != "--fusion"), defaults)
+    p.add_argument("--set", type=parse_setting, action="append", metavar="PATH=VALUE",
+                   help="set any option by its path, e.g. train.model.modality_dropout=0.3 (the value as YAML; "
+                        "repeatable; applied after the other flags)")
 
 
 def add_probe_args(p: argparse.ArgumentParser) -> None:
-    """How category recognition probes: ``--probe-features`` and ``--combine`` (config ``probe.*``)."""
-    p.add_argument("--probe-features", choices=PROBE_FEATURES,
-                   help="what the category probes read: fused (default: the fused vector before the head that "
-                        "projects it into the text space) or unified (--paper: the unified representation)")
-    p.add_argument("--combine", choices=COMBINE_RULES,
-                   help="how category recognition's 'all' weighs the behaviors: reliability (default: estimated "
-                        "from each behavior's inputs on the training objects) or train-accuracy (--paper: the "
-                        "probes' training accuracy)")
+    """The flags of ``probe.*``: ``--combine``, ``--probe-features``."""
+    add_flags(p, lambda f: f.paths[0].startswith("probe."))
 
 
 def add_compute_args(p: argparse.ArgumentParser) -> None:
-    """Where the work runs: ``--device``, ``--half``, ``--engine``, ``--ray-address``, ``--workers`` (config
-    ``compute.*``)."""
-    p.add_argument("--device", type=check_device, metavar="auto|cpu|cuda|cuda:N|mps",
-                   help="where training, probes and frozen encoders run (default auto: a GPU when present)")
-    p.add_argument("--half", action="store_true", default=None,
-                   help="frozen-encoder extraction in float16 on a CUDA GPU (training stays float32)")
-    p.add_argument("--engine", choices=ENGINES, help="local (default) or ray: units as Ray tasks (pip install "
-                   "'mosaic-multisensory[ray]')")
-    p.add_argument("--ray-address", help="Ray cluster address for --engine ray (default $RAY_ADDRESS, else local)")
-    p.add_argument("--workers", type=int, help="local engine: processes training units (and extracting behaviors) "
-                   "side by side (default 0: one per core on a CPU, one on a GPU; from Python: 1)")
+    """The flags of ``compute.*``: where the work runs."""
+    add_flags(p, lambda f: f.paths[0].startswith("compute."))
 
 
 def add_fetch_args(p: argparse.ArgumentParser) -> None:
-    """How fetch is scored: centring and the number of generated command sets."""
-    p.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,
-                   help="score fetch after removing the mean training target and generic-command embedding "
-                        "(default on; --paper: off)")
-    p.add_argument("--command-seeds", type=int, help="generated command sets, for intervals over folds x seeds "
-                                                     "(default 3)")
+    """How fetch is scored: ``--centre``, ``--command-seeds``."""
+    add_flags(p, lambda f: f.paths[0] in FETCH_OPTIONS)
+
+
+def flag_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The options the flags given set, by path, ``--set``'s last, and ``--out``."""
+    out: dict[str, Any] = {}
+    for flag in run_flags().values():
+        value = getattr(args, flag.dest, None)
+        if value is not None:
+            out.update({path: value for path in flag.paths})
+    out.update(dict(getattr(args, "set", None) or []))
+    if getattr(args, "out", None):
+        out["out"] = str(args.out)
+    return out
 
 
 def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:
-    """``base`` (the command's defaults), then ``--paper``, ``--config`` and the flags given, in that order."""
-    cfg = load_config(args.config) if getattr(args, "config", None) else base
-    overrides: dict[str, Any] = {}
-    if getattr(args, "paper", False):
-        overrides["train"] = dataclasses.asdict(TrainConfig.paper())
-        overrides["probe"] = dataclasses.asdict(ProbeConfig.paper())
-        overrides["fetch_centre"] = RunConfig.paper("").fetch_centre
-        overrides["dataset.transforms"] = RunConfig.paper("").dataset.transforms
-    for dest, (paths, convert) in FLAGS.items():
-        value = getattr(args, dest, None)
-        if value is not None:
-            overrides.update({p: convert(value) for p in paths})
-    model = cfg.train.model if "train" not in overrides else TrainConfig.paper().model
-    if getattr(args, "haptic_encoder", None):
-        overrides["train.model.encoders"] = {**model.encoders, "haptic": args.haptic_encoder}
-    if getattr(args, "haptic_width", None):
-        overrides["train.model.encoder_options"] = {**model.encoder_options, "haptic": {"width": args.haptic_width}}
-    if getattr(args, "out", None):
-        overrides["out"] = str(args.out)
-    return with_overrides(cfg, overrides)
+    """``base`` (the dataclasses' and the command's defaults), then ``--paper``, ``--config FILE``, the flags
+    and ``--set``, each over the one before."""
+    cfg = with_preset(base, "paper") if getattr(args, "paper", False) else base
+    if getattr(args, "config", None):
+        cfg = with_file(cfg, args.config)
+    return with_overrides(cfg, flag_overrides(args))

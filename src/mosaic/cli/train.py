@@ -7,6 +7,9 @@ import sys
 
 from mosaic.cli.options import add_dataset_args, add_train_args, run_config_from_args
 
+#: where ``mosaic train``'s defaults differ from the dataclasses' (by option path): one fusion
+TRAIN_DEFAULTS = {"fusions": ["attention"]}
+
 
 def _train(args) -> int:
     import dataclasses
@@ -14,7 +17,7 @@ def _train(args) -> int:
     from mosaic.config import RunConfig
     from mosaic.pipeline import train_run
 
-    cfg = run_config_from_args(args, RunConfig(out=args.out, fusions=["attention"]))
+    cfg = run_config_from_args(args, RunConfig(out=args.out, **TRAIN_DEFAULTS))
     if args.all_objects:
         cfg = dataclasses.replace(cfg, all_objects=True)
     run = train_run(cfg)
@@ -31,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train MOSAIC per (fold, behavior)")
     add_dataset_args(t)
     t.add_argument("--out", required=True, help="run directory")
-    add_train_args(t, fusion=True)
+    add_train_args(t, fusion=True, defaults=TRAIN_DEFAULTS)
     t.add_argument("--all-objects", action="store_true",
                    help="train on every object (one fold, no test objects): a model to export and deploy")
     t.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
