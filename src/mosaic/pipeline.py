@@ -29,7 +29,7 @@ from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.records import UnitInfo
 from mosaic.registry import FUSIONS
-from mosaic.rundir import RunDir, check_run_format, method_of_fusion, run_lock, write_run_config
+from mosaic.rundir import RunDir, check_run_format, load_run_config, method_of_fusion, run_lock, write_run_config
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
@@ -411,6 +411,7 @@ def _sinapov_rows(cfg: RunConfig) -> list[dict]:
     from mosaic.baselines.run import run_sinapov2014
 
     _log("running the Sinapov 2014 baseline")
-    out = run_sinapov2014(cfg.dataset.root, Path(cfg.out) / "baselines" / "sinapov2014", cfg.folds, cfg.behaviors,
-                          cfg.train.seed)
+    saved = load_run_config(cfg.out)  # its behaviors and folds resolved against the dataset's
+    out = run_sinapov2014(cfg.dataset.root, Path(cfg.out) / "baselines" / "sinapov2014", saved.folds,
+                          saved.behaviors, cfg.train.seed)
     return out["category"]

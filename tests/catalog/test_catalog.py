@@ -280,6 +280,23 @@ def test_resolve_behaviors() -> None:
         resolve_behaviors("tap,jump", cat)
 
 
+def test_resolve_behaviors_against_the_catalog() -> None:
+    cy101 = load_catalog()
+    assert resolve_behaviors(None, cy101) == list(BEHAVIORS)
+    assert resolve_behaviors("all", cy101) == list(BEHAVIORS)
+    assert resolve_behaviors("interactive", cy101) == list(INTERACTIVE_BEHAVIORS)
+    assert resolve_behaviors("tap, push", cy101) == ["tap", "push"]
+    assert resolve_behaviors(["press", "drop"], cy101) == ["crush", "low_drop"]
+    with pytest.raises(ValueError, match="unknown behavior 'jump'"):
+        resolve_behaviors("tap,jump", cy101)
+    other = dataclasses.replace(cy101, behaviors={"squeeze": "squeeze", "look": "look"}, interactive=("squeeze",),
+                                name="robot")
+    assert resolve_behaviors(None, other) == ["squeeze", "look"]
+    assert resolve_behaviors("interactive", other) == ["squeeze"]
+    with pytest.raises(ValueError, match="unknown behavior 'tap'; the robot dataset has: squeeze, look"):
+        resolve_behaviors("tap", other)
+
+
 # ---- folds --------------------------------------------------------------------------------------------------
 
 
@@ -347,3 +364,17 @@ def test_resolve_folds() -> None:
     assert resolve_folds([4], cat) == [4]
     with pytest.raises(ValueError, match=r"fold 5 out of range 0..4 \(the cy101 dataset has 5 folds\)"):
         resolve_folds("1,5", cat)
+
+
+def test_resolve_folds_against_the_catalog() -> None:
+    cy101 = load_catalog()
+    assert resolve_folds(None, cy101) == [0, 1, 2, 3, 4]
+    assert resolve_folds("all", cy101) == [0, 1, 2, 3, 4]
+    assert resolve_folds("0,2", cy101) == [0, 2]
+    assert resolve_folds([4], cy101) == [4]
+    with pytest.raises(ValueError, match="fold 5 out of range"):
+        resolve_folds("1,5", cy101)
+    three = dataclasses.replace(cy101, splits=kfold_splits(cy101, 3))
+    assert resolve_folds(None, three) == [0, 1, 2]
+    with pytest.raises(ValueError, match="fold 3 out of range 0..2"):
+        resolve_folds([3], three)
