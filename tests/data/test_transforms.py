@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mosaic.catalog import get_fold
+from mosaic.catalog import get_fold, load_catalog
 from mosaic.data.layouts.features import load_behavior
 from mosaic.data.transforms import Standardizer, standardize_modalities
 
@@ -89,7 +89,7 @@ def test_real_hold_vibro_nan_row_is_repaired_with_the_training_mean(tmp_path: Pa
     assert hold.report.nan_values == 100 and hold.report.nan_values_kept == 100
     otter = hold.keys().index(("smallstuffedanimal_otter", 3))
     assert np.isnan(hold.modalities["vibro"][otter]).all()
-    fold = get_fold(0)
+    fold = get_fold(0, load_catalog())
     train_idx = hold.rows_of(fold.train)
     assert otter in set(train_idx.tolist())  # the otter is a training object in fold 0
     out = standardize_modalities(hold.modalities, train_idx)["vibro"]

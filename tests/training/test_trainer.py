@@ -350,3 +350,11 @@ def test_cosine_schedule_decays_the_lr_of_every_step_from_lr_to_zero(data: Behav
     assert not _states_equal(cosine.model, constant.model, atol=1e-4)
     with pytest.raises(ValueError, match="unknown lr schedule 'linear'"):
         train_behavior(data, _fold(0), bank, OBJECTS, dataclasses.replace(cfg, lr_schedule="linear"), CATALOG)
+
+
+def test_training_needs_the_catalog() -> None:
+    """Early-stopping holdouts are drawn per category of the dataset's catalog: it is passed, never assumed."""
+    with pytest.raises(TypeError):
+        train_folds(_data(), [_fold(0)], _bank(), OBJECTS, CONFIG)  # type: ignore[call-arg]
+    with pytest.raises(TypeError):
+        train_behavior(_data(), _fold(0), _bank(), OBJECTS, CONFIG)  # type: ignore[call-arg]

@@ -27,25 +27,26 @@ def test_choose_objects_takes_whole_categories():
     assert choose_objects(0 or 5, categories=["cup"]) == cat.objects_of("cup")
     with pytest.raises(ValueError, match="unknown categories"):
         choose_objects(5, categories=["spaceship"])
-    # the chosen subset supports the 5-fold by-object protocol
-    from mosaic.catalog import Catalog
+    # the chosen subset supports the 5-fold by-object protocol: CY101's folds, restricted to it
+    from mosaic.catalog import kfold_splits
 
-    sub = Catalog(objects={o: cat.get(o) for o in choose_objects(15)}, synonyms=cat.synonyms)
+    sub = cat.subset(choose_objects(15))
     folds = make_folds(sub)
     assert len(folds) == 5 and all(len(f.test) == 3 for f in folds)
+    assert sub.splits == kfold_splits(sub, 5)
 
 
 def test_default_set_has_commands_at_every_fetch_level(tmp_path) -> None:
     # the greedy cover of property values alone left L5/Weight without commands in some folds (and so skipped)
     from mosaic.data.synthetic.synthesize import fetch_levels_supported
-    from mosaic.text.commands import L5_TYPES, generate_for_objects
+    from mosaic.text.commands import generate_for_objects
 
     cat = load_catalog()
     objs = choose_objects(25)
     assert len(objs) == 25
-    assert fetch_levels_supported(sorted({cat.category_of(o) for o in objs}), cat) == 5 * len(L5_TYPES)
-    sets, notes = generate_for_objects(tmp_path, objs)
-    assert sorted(sets) == sorted(["L1", "L2", "L3", "L4", *(f"L5/{t}" for t in L5_TYPES)])
+    assert fetch_levels_supported(sorted({cat.category_of(o) for o in objs}), cat) == 5 * len(cat.l5_types)
+    sets, notes = generate_for_objects(tmp_path, objs, catalog=cat)
+    assert sorted(sets) == sorted(["L1", "L2", "L3", "L4", *(f"L5/{t}" for t in cat.l5_types)])
     assert not any("skipped" in n for n in notes)
     assert all(len(cmds) >= 5 for by_fold in sets.values() for cmds in by_fold.values())
 
