@@ -4,8 +4,20 @@ trials with an exported model (``--model DIR --trials PATH...``)."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from mosaic.cli import emit
+
+
+def _command_of(args) -> str:
+    """The command to fetch for. ``--trials PATH...`` takes every word after it, so the documented
+    ``--model DIR --trials PATH... "bring ..."`` leaves the command as its last word: it is taken back from there
+    (a command is never a folder of recordings)."""
+    if args.command is not None:
+        return args.command
+    if args.trials and len(args.trials) > 1 and not Path(args.trials[-1]).exists():
+        return args.trials.pop()
+    raise ValueError('mosaic fetch needs a command, e.g. mosaic fetch --model DIR --trials PATH "bring ..."')
 
 
 def _fetch_model(args) -> int:
@@ -33,13 +45,14 @@ def _fetch_model(args) -> int:
 def _fetch(args) -> int:
     from mosaic.tasks.ranking import rank_objects
 
+    args.command = _command_of(args)
     if args.model:
         return _fetch_model(args)
     if not args.run or not args.objects:
         raise ValueError("mosaic fetch needs --run RUN --objects A,B, or --model DIR --trials PATH...")
     objects = [o.strip() for o in args.objects.split(",") if o.strip()]
     if len(objects) < 2:
-        raise ValueError("--objects needs at least two objects, e.g. --objects ball_base,cup_blue")
+        raise ValueError("--objects needs at least two objects, e.g. --objects A,B (objects of the run)")
     res = rank_objects(args.run, args.fold, objects, args.command, args.method, args.condition, args.seed,
                        args.centre)
     lines = [f"{res['command']!r} ({res['method']}, fold {res['fold']}, {res['condition']}"
@@ -54,7 +67,8 @@ def _fetch(args) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     q = sub.add_parser("fetch", help="rank objects for a command with a trained run")
-    q.add_argument("command")
+    q.add_argument("command", nargs="?", help='what to fetch, e.g. "bring an object that is heavy" (before or '
+                                              'after the options)')
     q.add_argument("--run", help="a run directory (with --objects)")
     q.add_argument("--fold", type=int, default=0)
     q.add_argument("--objects", help="comma-separated object names of the run")
