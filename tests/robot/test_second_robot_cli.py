@@ -60,8 +60,14 @@ def table_rows(text: str) -> list[list[str]]:
 
 
 def names_behavior(text: str, behavior: str) -> bool:
-    """``text`` names ``behavior`` by its name or its display phrase."""
-    return behavior in text or robot.DISPLAY[behavior] in text
+    """``text`` names ``behavior`` by its name or its display phrase (tables capitalise it)."""
+    return behavior in text.lower() or robot.DISPLAY[behavior] in text.lower()
+
+
+def cy101_words(text: str) -> list[str]:
+    """The CY101 behaviors (any case) and property types that ``text`` names."""
+    return ([w for w in CY101_BEHAVIORS if re.search(rf"\b{w}\b", text, re.IGNORECASE)]
+            + [w for w in CY101_TYPES if re.search(rf"\b{w}\b", text)])
 
 
 # --- the dataset and the run, once per module -----------------------------------------------------------------
@@ -141,6 +147,13 @@ def test_train_behaviors_takes_the_datasets_names(data) -> None:
     assert json.loads((out / "config.json").read_text())["config"]["behaviors"] == ["roll"]
 
 
+def test_train_behaviors_interactive_is_the_datasets(data) -> None:
+    out = data["tmp"] / "run-interactive"
+    ok("train", "--dataset", "native", "--data", data["dataset"], "--out", out, "--epochs", 1, "--folds", "0",
+       "--behaviors", "interactive")
+    assert json.loads((out / "config.json").read_text())["config"]["behaviors"] == robot.BEHAVIORS
+
+
 def test_train_refuses_a_behavior_and_a_fold_the_dataset_lacks(data) -> None:
     base = ["train", "--dataset", "native", "--data", data["dataset"], "--epochs", 2]
     rc, _, err = cli(*base, "--out", data["tmp"] / "run-bad-b", "--behaviors", "push")
@@ -207,8 +220,7 @@ def test_report_shows_the_datasets_behaviors_and_property_types(report) -> None:
 
 def test_report_shows_nothing_of_cy101(report) -> None:
     page = _page(report)
-    for word in CY101_BEHAVIORS + CY101_TYPES:
-        assert not re.search(rf"\b{word}\b", page), f"report.html names CY101's {word!r}"
+    assert not cy101_words(page), f"report.html names CY101's {cy101_words(page)}"
 
 
 def test_report_chance_is_of_five_categories(report) -> None:
@@ -225,13 +237,33 @@ def test_report_has_no_duplicate_condition_columns(report) -> None:
     assert not ({"interactive mosaic (ours)", "all mosaic (ours)"} <= set(header)), header
 
 
+def svg_text(path: Path) -> str:
+    """The words of a figure (the report writes SVG text as text)."""
+    return " ".join(re.findall(r"<text[^>]*>([^<]*)</text>", path.read_text()))
+
+
+def test_report_figures_show_the_datasets_behaviors_and_levels(report, run) -> None:
+    _page(report)
+    figures = run / "report"
+    category = svg_text(figures / "category.svg")
+    assert all(names_behavior(category, b) for b in robot.BEHAVIORS), f"category figure: {category}"
+    fetch = svg_text(figures / "fetch.svg")
+    assert all(t in fetch for t in robot.PROPERTY_TYPES), f"fetch figure: {fetch}"
+    per_behavior = sorted(figures.glob("fetch_behaviors_*.svg"))
+    assert per_behavior
+    for svg in per_behavior:
+        assert all(names_behavior(svg_text(svg), b) for b in robot.BEHAVIORS), f"{svg.name}: {svg_text(svg)}"
+    named = {svg.name: cy101_words(svg_text(svg)) for svg in sorted(figures.glob("*.svg"))}
+    assert not any(named.values()), {k: v for k, v in named.items() if v}
+
+
 def test_report_writes_tables_md(report, run) -> None:
     _page(report)
     tables = run / "tables.md"
     assert tables.is_file(), "mosaic report wrote no tables.md"
     text = tables.read_text()
     assert all(names_behavior(text, b) for b in robot.BEHAVIORS) and "L5/Mass" in text
-    assert not any(re.search(rf"\b{w}\b", text) for w in CY101_BEHAVIORS + CY101_TYPES)
+    assert not cy101_words(text), cy101_words(text)
 
 
 def test_plot_latent_colours_by_a_dataset_property_type(run, data) -> None:
@@ -281,7 +313,7 @@ def test_export_writes_a_model_per_behavior(model) -> None:
     for b in robot.BEHAVIORS:
         assert (model / b / "model.safetensors").is_file() and (model / b / "README.md").is_file()
     card = (model / "roll" / "README.md").read_text()
-    assert "Hue" in card and not any(re.search(rf"\b{w}\b", card) for w in CY101_BEHAVIORS + CY101_TYPES)
+    assert "Hue" in card and not cy101_words(card), cy101_words(card)
 
 
 def _ranks_the_new_objects(out: str) -> None:
