@@ -51,7 +51,7 @@ def _fetch(args) -> int:
         raise ValueError("mosaic fetch needs --run RUN --objects A,B, or --model DIR --trials PATH...")
     objects = [o.strip() for o in args.objects.split(",") if o.strip()]
     if len(objects) < 2:
-        raise ValueError("--objects needs at least two objects, e.g. --objects ball_base,cup_blue")
+        raise ValueError("--objects needs at least two objects, e.g. --objects A,B (objects of the run)")
     res = rank_objects(args.run, args.fold, objects, args.command, args.method, args.condition, args.seed,
                        args.centre)
     lines = [f"{res['command']!r} ({res['method']}, fold {res['fold']}, {res['condition']}"
