@@ -15,6 +15,7 @@ import io
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -180,7 +181,8 @@ def test_evaluate_fetch_scores_the_datasets_property_types(evaluated) -> None:
     assert "look" not in conditions and "interactive" in conditions  # no behavior of this robot only looks
 
 
-def test_evaluate_fetch_condition_of_the_dataset(run) -> None:
+def test_evaluate_fetch_condition_of_the_dataset(run, tmp_path) -> None:
+    run = Path(shutil.copytree(run, tmp_path / "run"))  # each evaluation rewrites RUN/results/fetch.json
     out = ok("evaluate", "fetch", "--run", run, "--condition", "interactive")
     rows = table_rows(out)
     assert rows and {r[2] for r in rows} == {"interactive"}, out
@@ -348,6 +350,6 @@ def test_help_names_nothing_of_cy101(command) -> None:
                           env=env, timeout=120)
     assert done.returncode == 0, done.stderr
     text = " ".join(done.stdout.split())  # argparse wraps lines
-    for phrase in ("all 5", "all 10", "9 behaviors", "(10)", "push", "tap,", "Weight)", "Material",
-                   "ball_base", "cup_blue"):
-        assert phrase not in text, f"mosaic {' '.join(command)} --help says {phrase!r}:\n{done.stdout}"
+    said = [p for p in ("all 5", "all 10", "9 behaviors", "(10)", "push", "tap,", "Weight)", "Material",
+                        "ball_base", "cup_blue") if p in text]
+    assert not said, f"mosaic {' '.join(command)} --help says {said}:\n{done.stdout}"
