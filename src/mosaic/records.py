@@ -26,7 +26,7 @@ class UnitInfo:
         training_objects: the objects the model was fitted on (the fold's training objects less ``holdout``).
         holdout: training objects held out for early stopping.
         history: one entry per epoch (``epoch``, ``train_loss``, ``temperature``, ``val_loss`` with a holdout).
-        best_epoch: the epoch whose model was kept.
+        best_epoch: the epoch whose model was kept (None: the last, without early stopping).
         temperature: the learned temperature of that model.
     """
 
@@ -37,7 +37,7 @@ class UnitInfo:
     training_objects: tuple[str, ...]
     holdout: tuple[str, ...]
     history: tuple[dict, ...]
-    best_epoch: int
+    best_epoch: int | None
     temperature: float
 
     def to_json(self) -> dict:
@@ -57,7 +57,8 @@ class UnitInfo:
                        input_transforms=dict(doc["input_transforms"]),
                        standardisation={m: Standardizer.from_json(s) for m, s in doc["standardisation"].items()},
                        training_objects=tuple(doc["training_objects"]), holdout=tuple(doc["holdout"]),
-                       history=tuple(doc["history"]), best_epoch=int(doc["best_epoch"]),
+                       history=tuple(doc["history"]),
+                       best_epoch=None if doc["best_epoch"] is None else int(doc["best_epoch"]),
                        temperature=float(doc["temperature"]))
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(f"{where}: not a trained unit's record ({type(e).__name__}: {e}); delete the unit's "

@@ -54,11 +54,20 @@ def test_conditions_include_all_behaviors() -> None:
     assert list(conditions) == list(CONDITION_NAMES) == ["look", "interactive", "all"]
     assert conditions["all"] == ["look", *INTERACTIVE_BEHAVIORS]
     assert conditions["look"] == ["look"] and conditions["interactive"] == list(INTERACTIVE_BEHAVIORS)
-    assert check_condition(None) == ["look", "interactive", "all"]
-    assert check_condition("both") == ["look", "interactive"]
-    assert check_condition("all") == ["all"]
+    cy101 = load_catalog()
+    assert check_condition(None, cy101) == ["look", "interactive", "all"]
+    assert check_condition("both", cy101) == ["look", "interactive"]
+    assert check_condition("all", cy101) == ["all"]
     with pytest.raises(ValueError, match="unknown condition 'smell'"):
-        check_condition("smell")
+        check_condition("smell", cy101)
+
+
+def test_a_condition_of_no_behavior_of_the_dataset_is_an_error() -> None:
+    robot = Catalog.from_json({"name": "robot", "objects": {}, "behaviors": {"squeeze": "squeeze", "heft": "heft"}})
+    assert check_condition(None, robot) == ["interactive", "all"]  # every behavior touches the object
+    with pytest.raises(ValueError, match=r"condition 'look' holds no behavior of the robot dataset \(its "
+                                         r"conditions: interactive \(2 behaviors\), all \(2 behaviors\)\)"):
+        check_condition("look", robot)
 
 
 def test_conditions_of_a_dataset_of_its_own() -> None:

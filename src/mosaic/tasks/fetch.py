@@ -218,13 +218,19 @@ def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
                                       catalog.behavior_names), strict=True))
 
 
-def check_condition(condition: str | None) -> list[str]:
-    """The conditions ``condition`` names (None: every one; "both": the paper's two)."""
-    conds = list(CONDITION_NAMES) if condition is None else list(PAPER_CONDITIONS) if condition == "both" \
-        else [condition]
+def check_condition(condition: str | None, catalog: Catalog) -> list[str]:
+    """The conditions ``condition`` names (None: every one the dataset has behaviors for; "both": the paper's
+    two); a condition of no behavior of the dataset is an error naming the dataset's."""
+    have = {c: bs for c, bs in conditions_of(catalog).items() if bs}
+    if condition is None:
+        return list(have)
+    conds = list(PAPER_CONDITIONS) if condition == "both" else [condition]
     for c in conds:
         if c not in CONDITION_NAMES:
             raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITION_NAMES)}, both")
+        if c not in have:
+            raise ValueError(f"condition {c!r} holds no behavior of the {catalog.name} dataset (its conditions: "
+                             f"{', '.join(f'{k} ({len(v)} behaviors)' for k, v in have.items())})")
     return conds
 
 
@@ -340,7 +346,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
     centred = cfg.fetch_centre if centre_scores is None else centre_scores
     sets_by_seed = ({s: command_files(commands, catalog) for s in seeds} if commands
                     else generated_commands(run_path, cfg, seeds))
-    conds = check_condition(condition)
+    conds = check_condition(condition, catalog)
     if commands:
         _untrained_folds(sets_by_seed[seeds[0]], run)
     encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
@@ -390,5 +396,13 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                             folds.append(k)
                     if outcomes:  # "centred": how it was scored, for whoever reads the results later
                         rows.append({**fetch_row(method, cond, name, outcomes, wording, folds), "centred": centred})
-    run.write_rows("fetch" if not commands else "fetch_" + Path(commands).stem, rows)
+    name = "fetch" if not commands else "fetch_" + Path(commands).stem
+    run.write_rows(name, rows if condition is None else _kept_rows(run.read_rows(name), rows))
     return rows
+
+
+def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
+    """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s: evaluating one condition
+    keeps the others' results."""
+    scored = {r["condition"] for r in new}
+    return [r for r in saved if r["condition"] not in scored] + new
