@@ -7,6 +7,7 @@ import dataclasses
 import io
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -659,3 +660,37 @@ def test_a_modality_ablation_trains_on_the_chosen_modalities_only(real_data: Pat
         assert objects.tolist() == full[b].objects.tolist()  # the same trials as with every modality
     with pytest.raises(ValueError, match="modalities"):
         train_run(dataclasses.replace(cfg, dataset=DatasetConfig(root=str(real_data))), progress=False)
+
+
+def test_evaluating_an_incomplete_run_is_refused_unless_partial(mini: RunConfig, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture) -> None:
+    """A run stopped before every planned unit is trained is not evaluated as if complete."""
+    run = tmp_path / "run"
+    shutil.copytree(mini.out, run)
+    doc = json.loads((run / "config.json").read_text())
+    doc["config"]["behaviors"] = ["look", "tap"]  # planned, never trained
+    (run / "config.json").write_text(json.dumps(doc))
+    assert main(["evaluate", "category", "--run", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"{run} is incomplete: 1 of its planned units are not trained (first: mosaic-w/o-sa fold 0 tap)" in err
+    assert not (run / "results" / "category.json").exists() or "partial" not in (run / "results" /
+                                                                               "category.json").read_text()
+    assert main(["evaluate", "category", "--run", str(run), "--partial", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows and all(r["partial"] is True for r in rows) and {r["behavior"] for r in rows} == {"look"}
+
+
+def test_evaluating_a_run_another_process_writes_is_refused(mini: RunConfig, capsys: pytest.CaptureFixture) -> None:
+    import subprocess
+    import sys
+
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from mosaic.rundir import RunDir, run_lock\n"
+                               f"with run_lock(RunDir({mini.out!r})):\n    print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert main(["evaluate", "fetch", "--run", mini.out]) == 2
+        assert f"{mini.out} is in use by pid {holder.pid}" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()

@@ -294,6 +294,32 @@ def run_lock(run: RunDir) -> Iterator[None]:
         os.close(fd)  # releases the flock
 
 
+class IncompleteRunError(ValueError):
+    """A run whose planned units are not all trained (stopped, or still training)."""
+
+
+def untrained_units(run: RunDir, cfg: RunConfig) -> list[str]:
+    """``"<method> fold <k> <behavior>"`` of every unit the run's config plans and the run does not hold."""
+    return [f"{method_of_fusion(f)} fold {k} {b}" for f in cfg.fusions for k in cfg.folds for b in cfg.behaviors
+            if not run.has_unit(method_of_fusion(f), k, b)]
+
+
+@contextmanager
+def evaluating(run_path: str | Path, partial: bool = False) -> Iterator[tuple[RunDir, RunConfig]]:
+    """``(run, config)`` held for an evaluation: the run's lock (a run another process is writing is refused,
+    naming it), and every planned unit trained (else :class:`IncompleteRunError` counting and naming the missing;
+    ``partial``: evaluate what is trained, the rows then say ``"partial": true``)."""
+    run, cfg = RunDir(run_path), load_run_config(run_path)
+    with run_lock(run):
+        missing = untrained_units(run, cfg)
+        if missing and not partial:
+            raise IncompleteRunError(f"{run.root} is incomplete: {len(missing)} of its planned units are not trained "
+                                     f"(first: {missing[0]}); resume it (mosaic train --config "
+                                     f"{run.config_path} --out {run.root}), or evaluate what is trained with "
+                                     "--partial")
+        yield run, cfg
+
+
 def write_run_config(cfg: RunConfig) -> None:
     """``RUN/config.json``: the run format, the configuration, the package versions and when it was written."""
     write_json(RunDir(cfg.out).config_path, {"run_format": RUN_FORMAT, "config": cfg.to_dict(),

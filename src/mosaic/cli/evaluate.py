@@ -26,7 +26,7 @@ def _category(args) -> int:
     from mosaic.tasks.category import evaluate_category
 
     rows = evaluate_category(args.run, probes=parse_probes(args.probe), probe_config=_probe(args),
-                             compute=_compute(args))
+                             compute=_compute(args), partial=args.partial)
     emit(rows, args.json, table_probes(rows))
     return 0
 
@@ -57,7 +57,7 @@ def _fetch(args) -> int:
     from mosaic.tasks.fetch import evaluate_fetch
 
     rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
-                          command_seeds=args.command_seeds)
+                          command_seeds=args.command_seeds, partial=args.partial)
     text = markdown_table(["wording", "method", "condition", "commands", "target % (95% interval)", "distractors %"],
                           [[r["wording"], r["method"], r["condition"], r["commands"], fetch_cell(r),
                             ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
@@ -77,12 +77,19 @@ def _behaviors(args) -> int:
     return 0
 
 
+def _add_partial(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--partial", action="store_true",
+                   help="evaluate a run whose planned units are not all trained (its rows say partial); default: "
+                        "refuse it")
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     ev = sub.add_parser("evaluate", help="evaluate a run").add_subparsers(dest="task", required=True)
     c = ev.add_parser("category", help="category recognition with probes on the frozen representations")
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
     add_probe_args(c)
+    _add_partial(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c)
     c.set_defaults(func=_category)
@@ -96,6 +103,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--ceiling", action="store_true",
                    help="add method 'ceiling' (representations = each object's mean training target)")
     add_fetch_args(f)
+    _add_partial(f)
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=_fetch)
     s = ev.add_parser("behaviors", help="accuracy vs the number of behaviors performed (behavior selection)")

@@ -14,7 +14,7 @@ from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.records import CategoryRow
-from mosaic.rundir import RunDir, load_run_config, method_slug
+from mosaic.rundir import RunDir, evaluating, method_slug
 from mosaic.tasks.probe import fit_probes, predict_proba
 from mosaic.tasks.reliability import input_reliability, reliability_weight
 
@@ -165,14 +165,23 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
 
 def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
                       probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None,
-                      engine: LocalEngine | RayEngine | None = None) -> list[dict]:
+                      engine: LocalEngine | RayEngine | None = None, partial: bool = False) -> list[dict]:
     """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
     ``RUN/results/category*.{json,csv}``. ``compute`` (default: the run's): the device and engine of the probes,
     one task per (method, probe kind), every behavior's folds trained together, the tasks side by side.
     ``engine``: one already started (e.g. ``reproduce``'s, whose workers trained the models), else the
-    ``compute`` settings' own."""
-    run = RunDir(run_path)
-    cfg = load_run_config(run_path)
+    ``compute`` settings' own. The run is locked meanwhile; an incomplete run is refused unless ``partial``
+    (``mosaic.rundir.evaluating``)."""
+    with evaluating(run_path, partial) as (run, cfg):
+        rows = _evaluate_category(run, cfg, probes, probe_config, compute, engine)
+        if partial:
+            rows = [{**r, "partial": True} for r in rows]
+        run.write_rows("category", rows)
+        return rows
+
+
+def _evaluate_category(run: RunDir, cfg: RunConfig, probes: list[str] | None, probe_config: ProbeConfig | None,
+                       compute: ComputeConfig | None, engine: LocalEngine | RayEngine | None) -> list[dict]:
     compute = compute or cfg.compute
     engine = engine or make_engine(compute)
     catalog = run.catalog()
@@ -205,10 +214,8 @@ def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
         rows += _category_rows(task, preds, catalog, base, bool(weights))
         save_predictions(run, task.method, task.kind, list(task.folds), preds)
         per_fold += _fold_rows(task, preds)
-    rows = [r.to_json() for r in rows]
-    run.write_rows("category", rows)
     run.write_rows("category_folds", per_fold)
-    return rows
+    return [r.to_json() for r in rows]
 
 
 def _probe_calls(tasks: list[ProbeTask], inputs: dict[str, ProbeInputs], base: ProbeConfig, n_classes: int,

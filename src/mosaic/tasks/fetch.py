@@ -18,7 +18,7 @@ import numpy as np
 
 from mosaic.catalog import Catalog, get_fold
 from mosaic.config import RunConfig
-from mosaic.rundir import RunDir, eval_text_cache, load_run_config
+from mosaic.rundir import RunDir, eval_text_cache, evaluating
 from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
 from mosaic.text.encoders import CachedTextEncoder, load_text_encoder, normalise
 from mosaic.training.text_targets import description_bank
@@ -329,16 +329,29 @@ def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -
 
 def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
-                   command_seeds: int | None = None) -> list[dict]:
+                   command_seeds: int | None = None, partial: bool = False) -> list[dict]:
     """Target and distractor selection rates per wording, method, condition and command set, mean over folds x
     command seeds; written to ``RUN/results/fetch*.{json,csv}``.
 
     Generated commands: ``command_seeds`` sets (default the run's ``command_seeds``), seeds ``seed``, ``seed + 1``,
     ...; a given command file is the same for every seed, the seed then only draws the trials. ``ceiling`` adds
-    method ``ceiling``; ``centre_scores`` (default the run's ``fetch_centre``) scores centred.
+    method ``ceiling``; ``centre_scores`` (default the run's ``fetch_centre``) scores centred. ``condition``: one
+    of the dataset's (the saved rows of the others are kept). The run is locked meanwhile; an incomplete run is
+    refused unless ``partial`` (``mosaic.rundir.evaluating``).
     """
-    run = RunDir(run_path)
-    cfg = load_run_config(run_path)
+    with evaluating(run_path, partial) as (run, cfg):
+        rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds)
+        if partial:
+            rows = [{**r, "partial": True} for r in rows]
+        name = "fetch" if not commands else "fetch_" + Path(commands).stem
+        run.write_rows(name, rows if condition is None else _kept_rows(run.read_rows(name), rows))
+        return rows
+
+
+def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, condition: str | None,
+                    seed: int | None, ceiling: bool, centre_scores: bool | None,
+                    command_seeds: int | None) -> list[dict]:
+    run_path = run.root
     catalog = run.catalog()
     conditions = conditions_of(catalog)
     seed = cfg.fetch_seed if seed is None else seed
@@ -396,8 +409,6 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                             folds.append(k)
                     if outcomes:  # "centred": how it was scored, for whoever reads the results later
                         rows.append({**fetch_row(method, cond, name, outcomes, wording, folds), "centred": centred})
-    name = "fetch" if not commands else "fetch_" + Path(commands).stem
-    run.write_rows(name, rows if condition is None else _kept_rows(run.read_rows(name), rows))
     return rows
 
 
