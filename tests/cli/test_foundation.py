@@ -43,6 +43,8 @@ def _check_report(doc: dict) -> None:
     assert "noodle_1_t1" in b["tap"]["missing_trials"]
     assert b["push"]["missing_trials"] == []
     assert "haptics:no_object_t1" in b["tap"]["excluded_rows"]
+    assert {n: r["display"] for n, r in b.items()} == load_catalog().behaviors  # each row names its display name
+    assert b["crush"]["display"] == "press" and b["tap"]["display"] == "tap"
 
 
 def test_data_check_json(capsys: pytest.CaptureFixture[str], real_data: Path) -> None:
@@ -138,7 +140,7 @@ def test_commands_generate_writes_the_original_format(capsys: pytest.CaptureFixt
     assert list(doc) == [f"fold_{k}" for k in range(5)]
     catalog = load_catalog()
     for key, entries in doc.items():
-        test = set(get_fold(int(key[5:])).test)
+        test = set(get_fold(int(key[5:]), catalog).test)
         assert len(entries) == 20
         for e in entries:
             assert set(e) == {"target_object_name", "target_query", "target_sound_behavior", "distractor_objects"}
@@ -152,7 +154,7 @@ def test_commands_generate_writes_the_original_format(capsys: pytest.CaptureFixt
             named = [v for v in target_w if word in catalog.synonyms_of("Weight", v)]
             d_w = catalog.get(d).properties["Weight"]
             assert named and any(v not in d_w for v in named), e
-    assert sum(map(len, load_commands(out_file).values())) == 100
+    assert sum(map(len, load_commands(out_file, catalog).values())) == 100
     # the same seed writes the same file
     again = tmp_path / "again.yaml"
     assert main(["commands", "generate", "--level", "5", "--property-type", "Weight", "--seed", "3",
@@ -164,7 +166,7 @@ def test_commands_generate_levels_and_n(capsys: pytest.CaptureFixture[str], tmp_
     for level in (1, 4):
         f = tmp_path / f"l{level}.yaml"
         assert main(["commands", "generate", "--level", str(level), "-n", "7", "--out", str(f)]) == 0
-        cmds = load_commands(f)
+        cmds = load_commands(f, load_catalog())
         assert sorted(cmds) == [0, 1, 2, 3, 4] and all(len(c) == 7 for c in cmds.values())
         assert all(len(c.distractors) == (2 if level == 4 else 1) for cs in cmds.values() for c in cs)
     capsys.readouterr()
@@ -215,13 +217,13 @@ def test_data_check_reports_missing_and_mismatched_files(real_data: Path, tmp_pa
     lines = audio.read_text().splitlines(keepends=True)
     audio.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:40])  # cut mid-row
     (root / "features" / "tap_vibro.txt").unlink()
-    result, rc = check_features(root, ["tap"])
+    result, rc = check_features(root, load_catalog(), ["tap"])
     assert rc == 1
     assert result["behaviors"]["tap"]["checksum_mismatch"] == ["tap_audio.txt"]
     assert result["behaviors"]["tap"]["modality_files_missing"] == ["tap_vibro.txt"]
     text = format_check(result)
     assert "modality files missing (in the CY101 manifest): 1: tap_vibro.txt" in text
-    assert check_features(real_data, ["tap"])[1] == 0
+    assert check_features(real_data, load_catalog(), ["tap"])[1] == 0
 
 
 def test_train_summarises_what_it_dropped_per_behavior(capsys: pytest.CaptureFixture[str], real_data: Path,
@@ -257,3 +259,64 @@ def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, caps
     page = lambda run: (run / "report.html").read_text().replace(str(run), "RUN")  # noqa: E731
     assert re.sub(r"&quot;(written|workers)&quot;: [^,\n]*", "", page(one)) == \
         re.sub(r"&quot;(written|workers)&quot;: [^,\n]*", "", page(out))
+
+
+def test_describe_defaults_to_the_training_recipe(capsys: pytest.CaptureFixture[str]) -> None:
+    from mosaic.config import TrainConfig
+    from mosaic.text.recipes import get_recipe
+
+    rc, out, _ = _run(capsys, "describe", "ball_base", "--behavior", "tap", "-n", "8", "--seed", "1", "--json")
+    assert rc == 0
+    recipe = TrainConfig().descriptions_recipe
+    assert recipe == "factored-cat2"
+    texts = get_recipe(recipe)("ball_base", "tap", 8, 1, catalog=load_catalog())
+    assert json.loads(out) == {"tap": list(dict.fromkeys(texts))}  # its texts, each once
+    assert not any(t.startswith("Performing") for t in json.loads(out)["tap"])
+
+
+def _run_of_its_own(root: Path, recipe: str) -> object:
+    """A run directory of a dataset of its own: 2 categories of 2 objects, one behavior, 2 folds."""
+    import dataclasses
+
+    from mosaic.catalog import Catalog, kfold_splits
+    from mosaic.config import RunConfig, TrainConfig
+    from mosaic.io import write_json
+    from mosaic.rundir import RunDir, write_run_config
+
+    cat = Catalog.from_json({"name": "toys", "behaviors": {"squeeze": "squish"}, "objects": {
+        f"{c}_{i}": {"category": c, "properties": {"Color": [f"{c}{i}"]}} for c in ("toy", "box") for i in (1, 2)}})
+    cat = dataclasses.replace(cat, splits=kfold_splits(cat, 2))
+    write_run_config(RunConfig(out=str(root), train=TrainConfig(descriptions_recipe=recipe)))
+    write_json(RunDir(root).catalog_path, cat.to_json())
+    return cat
+
+
+def test_describe_and_commands_of_a_runs_dataset(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    cat = _run_of_its_own(run, "paper")
+    rc, out, _ = _run(capsys, "describe", "toy_1", "--run", str(run), "-n", "3", "--json")  # the run's recipe
+    assert rc == 0
+    doc = json.loads(out)
+    assert list(doc) == ["squeeze"]  # the run's dataset's behaviors, its phrases
+    assert sorted(doc["squeeze"]) == ["Performing squish action on a toy with properties: color toy1",
+                                      "Performing squish action on a toy with properties: toy1"]
+    rc, _, err = _run(capsys, "describe", "ball_base", "--run", str(run))
+    assert rc == 2 and "unknown object 'ball_base'" in err
+    rc, _, err = _run(capsys, "describe", "toy_1", "--behavior", "tap", "--run", str(run))
+    assert rc == 2 and "unknown behavior 'tap'; the toys dataset has: squeeze" in err
+    f = tmp_path / "l1.yaml"
+    rc, out, _ = _run(capsys, "commands", "generate", "--level", "1", "-n", "2", "--run", str(run), "--out", str(f))
+    assert rc == 0 and f"wrote 4 L1 commands (2 folds) to {f}" in out
+    cmds = load_commands(f, cat)
+    assert sorted(cmds) == [0, 1]
+    for k, cs in cmds.items():
+        test = set(get_fold(k, cat).test)
+        assert all(c.target in test and set(c.distractors) <= test for c in cs)
+    rc, _, err = _run(capsys, "commands", "generate", "--level", "5", "--property-type", "Weight", "--run", str(run),
+                      "--out", str(tmp_path / "l5.yaml"))
+    assert rc == 2 and "one of the toys dataset's: Color" in err
+
+
+def test_describe_of_a_folder_that_is_not_a_run(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    rc, _, err = _run(capsys, "describe", "ball_base", "--run", str(tmp_path))
+    assert rc != 0 and "is not a trained run (no catalog.json)" in err and "Traceback" not in err
