@@ -23,7 +23,7 @@ from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
 from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_threads, wants_gpu
-from mosaic.io import InvalidJSONError, read_json, write_json, write_text
+from mosaic.io import InvalidJSONError, read_json, write_json
 from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.registry import FUSIONS
@@ -314,7 +314,7 @@ def train_unit(spec: list[tuple[int, Fold]], bank_objects: list[str], tc: TrainC
 
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:
     """Both fusions x folds x behaviors, both tasks, all generated levels, the baseline; tables printed."""
-    from mosaic.report.tables import render_tables
+    from mosaic.report.tables import write_tables
 
     t0 = time.time()
     timing: dict[str, float] = {}
@@ -336,11 +336,10 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
-        _write_report(cfg, baseline_rows, first_figures)
+        _write_report(cfg, [baseline_rows, first_figures])
         timing["report"] = time.time() - t
         baseline = baseline_rows()
-    tables = render_tables(category, fetch, baseline, paper=cfg.paper_comparable())
-    write_text(Path(cfg.out) / "tables.md", tables)
+    tables = write_tables(cfg.out)
     timing["total"] = time.time() - t0
     write_json(Path(cfg.out) / "results" / "reproduce.json",
                {"category": category, "fetch": fetch, "baseline": baseline,
@@ -349,18 +348,20 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
     return {"category": category, "fetch": fetch, "baseline": baseline, "tables": tables}
 
 
-def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
-                  first_figures: Callable[[], dict | None] | None = None) -> None:
-    """The HTML report from the results saved in the run (its figures, ``RUN/category.png`` and ``fetch.png``
-    among them), and its screenshot where a Chromium is installed. ``baseline()`` and ``first_figures()`` (see
-    ``_figures_before_fetch``; None: drawn here) are asked for once the other figures are drawn: work still
-    running in another process finishes meanwhile."""
+def _write_report(cfg: RunConfig, pending: list[Callable[[], object]]) -> None:
+    """The fetch figures drawn here while the work in ``pending`` (the baseline, the figures drawn in a worker)
+    finishes elsewhere; then, that done, the HTML report of the finished run (it reuses the figures saved in
+    ``RUN/report``) and its screenshot where a Chromium is installed."""
     try:
+        from mosaic.report.figures import draw_fetch_figures
         from mosaic.report.html import build_report
     except ImportError as e:  # matplotlib is a dependency; a broken install (or one replaced mid-run) only loses
         _log(f"no figures or report written: {e}")  # the figures, and says which import failed
         return
-    page = build_report(cfg.out, baseline=baseline, drawn=first_figures)
+    draw_fetch_figures(cfg.out)
+    for wait in pending:
+        wait()
+    page = build_report(cfg.out)
     _log(f"report: {page}")
     from mosaic.report.render import find_browser, screenshot
 
@@ -371,10 +372,10 @@ def _write_report(cfg: RunConfig, baseline: Callable[[], list[dict]],
 
 
 def _figures_before_fetch(out: str) -> dict | None:
-    """The report's figures that need no fetch result (``draw_figures_before_fetch``), drawn wherever this runs;
-    None without matplotlib (the report is skipped then anyway)."""
+    """The report's figures that need no fetch result (``draw_figures_before_fetch``), drawn and saved in
+    ``RUN/report`` wherever this runs; None without matplotlib (the report is skipped then anyway)."""
     try:
-        from mosaic.report.html import draw_figures_before_fetch
+        from mosaic.report.figures import draw_figures_before_fetch
     except ImportError:
         return None
     return draw_figures_before_fetch(out)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mosaic.catalog import load_catalog
 from mosaic.cli import main
 from mosaic.report.latent import LatentMap, latent_map, nearest_centroid_accuracy, project
 from mosaic.report.render import screenshot
@@ -83,7 +84,7 @@ def test_latent_map_of_push_puts_test_objects_near_their_category(run: Path) -> 
     for kind in ("pca", "autoencoder"):
         m = latent_map(RunDir(run), "mosaic", "push", 0, kind)
         assert m.coords.shape == (len(m.objects), 2) and m.test.sum() == 100
-        assert nearest_centroid_accuracy(m) > 0.05 * 2  # chance: 1 in 20 categories
+        assert nearest_centroid_accuracy(m, load_catalog()) > 0.05 * 2  # chance: 1 in 20 categories
 
 
 def test_projection_is_fit_on_training_rows_only() -> None:
@@ -100,7 +101,7 @@ def test_nearest_centroid_on_a_clean_map() -> None:
     objects = np.array(["ball_base", "ball_blue", "cup_blue", "cup_isu"])
     coords = np.array([[0.0, 0], [0.1, 0], [5, 5], [5.1, 5]])
     m = LatentMap(coords, objects, np.array([False, True, False, True]), "pca", "push", "mosaic", 0)
-    assert nearest_centroid_accuracy(m) == 1.0
+    assert nearest_centroid_accuracy(m, load_catalog()) == 1.0
 
 
 def test_behavior_selection_adds_by_combination_weight(run: Path) -> None:
@@ -120,12 +121,13 @@ def test_behavior_selection_adds_by_combination_weight(run: Path) -> None:
 
 def test_figures_drawn_in_another_process_before_fetch_give_the_same_page(run: Path, tmp_path: Path) -> None:
     """reproduce has a worker draw the figures that need no fetch result (category, confusion matrices, curves,
-    latent maps) while fetch runs; the page it then writes is the page drawn in one process, figure for figure."""
+    latent maps) while fetch runs; the report then reuses them, and the page is the page drawn in one process."""
     import shutil
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from mosaic.report.html import build_report, draw_figures_before_fetch
+    from mosaic.report.figures import draw_figures_before_fetch
+    from mosaic.report.html import build_report
 
     here, there = tmp_path / "a" / "run", tmp_path / "b" / "run"
     for d in (here, there):
@@ -135,8 +137,10 @@ def test_figures_drawn_in_another_process_before_fetch_give_the_same_page(run: P
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
         drawn = pool.submit(draw_figures_before_fetch, there).result()
     assert {s for s, _, _ in drawn["figures"]} == {"category", "confusion", "curves", "latent"}
-    assert len(drawn["latent_notes"]) == 2 and (there / "category.png").exists()
-    build_report(there, drawn=lambda: drawn)
+    assert len(drawn["notes"]) == 2 and (there / "category.png").exists()
+    saved = {p.name: p.stat().st_mtime_ns for p in (there / "report").glob("*.png")}
+    build_report(there)
+    assert all((there / "report" / n).stat().st_mtime_ns == t for n, t in saved.items())  # reused, not redrawn
     strip = lambda p: (p / "report.html").read_text().replace(str(p), "RUN")  # noqa: E731 (the page names its run)
     assert strip(here) == strip(there)
     assert sorted(p.name for p in (here / "report").iterdir()) == sorted(p.name for p in (there / "report").iterdir())
@@ -148,10 +152,11 @@ def test_tables_say_how_all_behaviors_were_combined() -> None:
     row = {"method": "mosaic", "behavior": "all", "probe": "mlp", "mean": 95.0, "std": 1.0, "folds": [95.0]}
     tap = {**row, "behavior": "tap"}
     weighed = [tap, {**row, "combine": "reliability", "combine_power": 2.0}]
-    assert "to the power 2);" in combine_note(weighed) and "to the power 2);" in render_tables(weighed, [])
+    assert "to the power 2);" in combine_note(weighed)
+    assert "to the power 2);" in render_tables(weighed, [], load_catalog())
     paper = [tap, {**row, "combine": "train-accuracy", "combine_power": None}]
     assert combine_note(paper).endswith("its probe's training accuracy (the paper's rule).")
-    assert combine_note([tap]) is None and "All behaviors:" not in render_tables([tap], [])
+    assert combine_note([tap]) is None and "All behaviors:" not in render_tables([tap], [], load_catalog())
 
 
 def test_tables_say_what_the_probes_read() -> None:
@@ -162,6 +167,6 @@ def test_tables_say_what_the_probes_read() -> None:
     assert features_note([fused]).startswith("Probes read each trial's fused vector, before the model's head")
     assert features_note([unified]) == "Probes read each trial's unified representation (the paper's)."
     assert features_note([row]) is None and features_note([fused, unified]) is None  # unsaid or mixed: no note
-    assert "Probes read each trial's unified representation" in render_tables([unified], [])
+    assert "Probes read each trial's unified representation" in render_tables([unified], [], load_catalog())
     weighed = {**fused, "behavior": "all", "combine": "reliability", "combine_power": 4.0}
     assert [n[:20] for n in category_notes([fused, weighed])] == ["Probes read each tri", "All behaviors: the i"]

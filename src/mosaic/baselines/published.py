@@ -22,6 +22,9 @@ FETCH_L5_TYPES: tuple[str, ...] = (
 #: Levels of Table II, in table order.
 FETCH_LEVELS: tuple[str, ...] = ("L1", "L2", "L3", "L4") + tuple(f"L5/{t}" for t in FETCH_L5_TYPES)
 
+#: Property types the report colours the paper's dataset's latent maps by (beside the category).
+LATENT_MAP_TYPES: tuple[str, ...] = ("Material", "Deformability", "Hardness")
+
 MeanStd = tuple[float, float | None]
 
 
@@ -44,6 +47,11 @@ def published_category() -> dict[str, dict[str, MeanStd | None]]:
             for b, c in cells.items()
         }
     return out
+
+
+def published_behaviors() -> list[str]:
+    """Table I's behavior rows in the paper's order (without ``all``)."""
+    return [b for b in _document()["category"]["values"]["mosaic"] if b != "all"]
 
 
 def published_category_mean(method: str, behavior: str) -> float | None:

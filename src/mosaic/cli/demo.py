@@ -26,6 +26,7 @@ def _demo(args) -> int:
     from mosaic.io import write_text
     from mosaic.pipeline import train_run
     from mosaic.report.tables import render_tables
+    from mosaic.rundir import RunDir
     from mosaic.tasks.category import evaluate_category
     from mosaic.tasks.fetch import evaluate_fetch
 
@@ -59,7 +60,7 @@ def _demo(args) -> int:
             _log(f"[demo] synthetic data kept in {tmp}")
         else:
             shutil.rmtree(tmp, ignore_errors=True)
-    tables = render_tables(category, fetch, [], paper=False)  # synthetic data: the paper's CY101 numbers do not apply
+    tables = render_tables(category, fetch, RunDir(out).catalog(), [], paper=False)  # synthetic: not the paper's
     write_text(out / "tables.md", tables)
     n_cats = len({load_catalog().category_of(o) for o in objects})
     emit({"category": category, "fetch": fetch, "run": str(out), "seconds": round(time.time() - t0, 1)},

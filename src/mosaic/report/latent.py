@@ -1,5 +1,6 @@
 """2-D maps of unified representations (the paper's figure): PCA and a linear autoencoder, fit on the fold's
-training objects only, with the test objects marked."""
+training objects only, with the test objects marked; coloured by category or by a property type of the run's
+catalog."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mosaic.catalog import PROPERTY_TYPES, get_fold, load_catalog
+from mosaic.baselines.published import LATENT_MAP_TYPES
+from mosaic.catalog import Catalog, get_fold
 from mosaic.io import atomic_path
 from mosaic.rundir import RunDir
 
@@ -59,31 +61,36 @@ def _linear_autoencoder(x: np.ndarray, fit_rows: np.ndarray, seed: int, steps: i
         return enc(xt).double().numpy()
 
 
+def latent_colors(catalog: Catalog) -> tuple[str, ...]:
+    """What the report colours latent maps by: the category, then the paper's property types where the catalog
+    has them all (CY101's), else every property type of the catalog."""
+    paper = [t for t in LATENT_MAP_TYPES if t in catalog.property_types]
+    return ("category", *(paper if len(paper) == len(LATENT_MAP_TYPES) else catalog.property_types))
+
+
 def latent_map(run: RunDir, method: str, behavior: str, fold: int = 0, kind: str = "pca") -> LatentMap:
+    """The 2-D map of a trained unit's representations, fit on the fold's training objects (the run's folds)."""
     objects, _trials, reps = run.load_unit(method, fold, behavior)
-    f = get_fold(fold)
+    f = get_fold(fold, run.catalog())
     test = np.isin(objects, list(f.test))
     return LatentMap(project(reps, np.flatnonzero(~test), kind), objects, test, kind, behavior, method, fold)
 
 
-def color_values(objects: np.ndarray, color_by: str) -> list[str]:
-    """Each row's category, or its value of a property type (``-`` where unknown, the first of several)."""
-    catalog = load_catalog()
+def color_values(objects: np.ndarray, color_by: str, catalog: Catalog) -> list[str]:
+    """Each row's category, or its value of one of the catalog's property types (``-`` where unknown, the first
+    of several)."""
     if color_by.lower() == "category":
         return [catalog.category_of(o) for o in objects]
-    out = []
-    for o in objects:
-        vals = catalog.get(o).properties.get(color_by)
-        if vals is None and color_by not in PROPERTY_TYPES:
-            raise ValueError(f"unknown property type {color_by!r}; known: category, "
-                             f"{', '.join(PROPERTY_TYPES)}")
-        out.append(vals[0] if vals else "-")
-    return out
+    if color_by not in catalog.property_types:
+        raise ValueError(f"unknown property type {color_by!r}; known: category, "
+                         f"{', '.join(catalog.property_types)}")
+    vals = [catalog.get(o).properties.get(color_by) for o in objects]
+    return [v[0] if v else "-" for v in vals]
 
 
-def nearest_centroid_accuracy(m: LatentMap) -> float:
+def nearest_centroid_accuracy(m: LatentMap, catalog: Catalog) -> float:
     """Share of test rows whose nearest training-category centroid in 2-D is their own category."""
-    cats = np.array(color_values(m.objects, "category"))
+    cats = np.array(color_values(m.objects, "category", catalog))
     train = ~m.test
     names = sorted(set(cats[train]))
     centroids = np.stack([m.coords[train & (cats == c)].mean(0) for c in names])
@@ -91,14 +98,14 @@ def nearest_centroid_accuracy(m: LatentMap) -> float:
     return float((np.array(names)[d.argmin(1)] == cats[m.test]).mean())
 
 
-def plot_latent(m: LatentMap, color_by: str, ax=None):
-    """Scatter of the map coloured by ``color_by``; test objects drawn large with a black edge."""
+def plot_latent(m: LatentMap, color_by: str, catalog: Catalog, ax=None):
+    """Scatter of the map coloured by ``color_by`` (``color_values``); test objects drawn large, black-edged."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    values = np.array(color_values(m.objects, color_by))
+    values = np.array(color_values(m.objects, color_by, catalog))
     names = sorted(set(values))
     cmap = plt.get_cmap("tab20" if len(names) > 10 else "tab10")
     fig = None

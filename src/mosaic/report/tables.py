@@ -1,12 +1,60 @@
-"""The paper's two result tables in Markdown, with the published numbers beside ours."""
+"""The paper's two result tables in Markdown, with the published numbers beside ours; rows, columns and names
+from the run's catalog."""
 
 from __future__ import annotations
 
-from mosaic.baselines.published import FETCH_LEVELS, published_category, published_fetch
-from mosaic.catalog import BEHAVIORS, behavior_display
+from pathlib import Path
 
-#: Table I's row order (as the paper: look, then the interactive behaviors, press last).
-TABLE_I_ORDER = ("look", "grasp", "hold", "lift_slow", "low_drop", "poke", "push", "shake", "tap", "crush", "all")
+from mosaic.baselines.published import FETCH_LEVELS, published_behaviors, published_category, published_fetch
+from mosaic.catalog import Catalog, behavior_display, n_folds
+from mosaic.io import read_json, write_text
+from mosaic.rundir import RunDir, load_run_config
+from mosaic.tasks.fetch import conditions_of
+
+
+def behavior_rows(catalog: Catalog) -> list[str]:
+    """Table I's rows: the catalog's behaviors (those in the paper's table first, in its order), then ``all``."""
+    names = catalog.behavior_names
+    paper = [b for b in published_behaviors() if b in names]
+    return paper + [b for b in names if b not in paper] + ["all"]
+
+
+def behavior_name(behavior: str, catalog: Catalog) -> str:
+    """A Table I row's name: ``All behaviors`` or the behavior's display name in the catalog."""
+    return "All behaviors" if behavior == "all" else behavior_display(behavior, catalog)
+
+
+def level_order(levels, catalog: Catalog) -> list[str]:
+    """Fetch levels (``L1``..``L4``, ``L5/<type>``) in table order: by level, L5 by the catalog's property types."""
+    types = list(catalog.property_types)
+
+    def key(level: str) -> tuple:
+        head, _, ptype = level.partition("/")
+        return head, types.index(ptype) if ptype in types else len(types), ptype
+
+    return sorted(set(levels), key=key)
+
+
+def shown_conditions(catalog: Catalog) -> list[str]:
+    """The fetch conditions worth a column (``conditions_of``): those with behaviors, each with other behaviors
+    than every condition before it (no ``all`` column that repeats ``interactive``)."""
+    out, seen = [], []
+    for name, behaviors in conditions_of(catalog).items():
+        if behaviors and set(behaviors) not in seen:
+            out.append(name)
+            seen.append(set(behaviors))
+    return out
+
+
+def report_probe(category: list[dict]) -> str:
+    """The probe Table I and the figures show: the paper's ``mlp`` where the run has it, else the first."""
+    probes = sorted({r["probe"] for r in category if "probe" in r})
+    return "mlp" if "mlp" in probes or not probes else probes[0]
+
+
+def probe_label(probe: str) -> str:
+    """A probe's name in titles (``mlp`` -> ``MLP``)."""
+    return {"mlp": "MLP"}.get(probe, probe)
 
 
 def _cell(mean: float | None, std: float | None = None) -> str:
@@ -55,7 +103,8 @@ def _index(rows: list[dict], probe: str) -> dict[tuple[str, str], dict]:
     return {(r["method"], r["behavior"]): r for r in rows if r.get("probe", probe) == probe}
 
 
-def table_one(category: list[dict], baseline: list[dict] | None = None, probe: str = "mlp", paper: bool = True) -> str:
+def table_one(category: list[dict], catalog: Catalog, baseline: list[dict] | None = None, probe: str = "mlp",
+              paper: bool = True) -> str:
     """Table I: category recognition accuracy (%) per behavior; (paper) = published, (ours) = this run.
     ``paper=False`` (data that is not the real CY101 features) leaves the published columns out."""
     pub = published_category()
@@ -64,10 +113,8 @@ def table_one(category: list[dict], baseline: list[dict] | None = None, probe: s
     header = ["Behavior", "Sinapov 2014 (paper)", "Sinapov 2014 (ours)", "Tatiya 2019 (paper)",
               "MOSAIC-w/o-SA (paper)", "MOSAIC-w/o-SA (ours)", "MOSAIC (paper)", "MOSAIC (ours)"]
     rows = []
-    order = [b for b in TABLE_I_ORDER if b == "all" or b in BEHAVIORS]
-    for b in order:
-        name = "All behaviors" if b == "all" else behavior_display(b).capitalize()
-        row = [name]
+    for b in behavior_rows(catalog):
+        row = [behavior_name(b, catalog).capitalize()]
         row.append(_cell(*(pub["sinapov2014"].get(b) or (None,))))
         row.append(_cell(base[b]["mean"], base[b]["std"]) if b in base else "-")
         row.append(_cell(*(pub["tatiya2019"].get(b) or (None,))))
@@ -82,17 +129,17 @@ def table_one(category: list[dict], baseline: list[dict] | None = None, probe: s
     return markdown_table(header, rows)
 
 
-def table_probes(category: list[dict]) -> str:
+def table_probes(category: list[dict], catalog: Catalog) -> str:
     """Ours with the paper's MLP probe against a true linear probe."""
     methods = sorted({r["method"] for r in category})
     probes = sorted({r["probe"] for r in category})
     idx = {(r["method"], r["behavior"], r["probe"]): r for r in category}
     header = ["Behavior"] + [f"{m} ({p})" for m in methods for p in probes]
     rows = []
-    for b in TABLE_I_ORDER:
+    for b in behavior_rows(catalog):
         cells = [idx.get((m, b, p)) for m in methods for p in probes]
         if any(cells):
-            name = "All behaviors" if b == "all" else behavior_display(b).capitalize()
+            name = behavior_name(b, catalog).capitalize()
             rows.append([name] + [_cell(c["mean"], c["std"]) if c else "-" for c in cells])
     return markdown_table(header, rows)
 
@@ -110,16 +157,18 @@ def _label(condition: str, method: str) -> str:
     return f"{condition.capitalize()} {names.get(method, method)}"
 
 
-def table_two(fetch: list[dict], wording: str = "original", paper: bool = True) -> str:
+def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", paper: bool = True) -> str:
     """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run (mean ± 95%
     interval over folds x command seeds); then this run's other columns (the ceiling, the ``all`` condition).
-    ``paper=False`` leaves the published columns out. ``chance`` is 1 / (1 + the level's distractors)."""
+    ``paper=False`` leaves the published columns out (and the paper's levels this run lacks); a condition
+    ``shown_conditions`` leaves out has no column. ``chance`` is 1 / (1 + the level's distractors)."""
     pub = published_fetch()
     rows_w = [r for r in fetch if r.get("wording", "original") == wording]
     ours = {(r["condition"], r["method"], r["commands"]): r for r in rows_w}
-    cols = [(c, m) for c in ("look", "interactive") for m in ("mosaic-w/o-sa", "mosaic")]
+    shown = shown_conditions(catalog)
+    cols = [(c, m) for c in ("look", "interactive") if c in shown for m in ("mosaic-w/o-sa", "mosaic")]
     order = {"look": 0, "interactive": 1, "all": 2}
-    extra = sorted({(r["condition"], r["method"]) for r in rows_w} - set(cols),
+    extra = sorted({(r["condition"], r["method"]) for r in rows_w if r["condition"] in shown} - set(cols),
                    key=lambda cm: (cm[1] == "ceiling", order.get(cm[0], 3), cm))
     header = ["Level", "chance"]
     for c, m in cols:
@@ -127,7 +176,7 @@ def table_two(fetch: list[dict], wording: str = "original", paper: bool = True) 
     header += [f"{_label(c, m)} (ours)" for c, m in extra]
     n_distractors = {r["commands"]: len(r["distractors"]) for r in rows_w}
     rows = []
-    for lvl in FETCH_LEVELS:
+    for lvl in level_order(set(n_distractors) | set(FETCH_LEVELS if paper else ()), catalog):
         row = [lvl.replace("_", " ")]
         row.append(f"{100 / (1 + n_distractors[lvl]):.0f}" if lvl in n_distractors else "-")
         for c, m in cols:
@@ -151,17 +200,36 @@ def scoring_note(fetch: list[dict]) -> str | None:
             "generic-command embedding from the commands." if kinds.pop() else "Scored uncentred (plain cosine).")
 
 
-def render_tables(category: list[dict], fetch: list[dict], baseline: list[dict] | None = None,
+def render_tables(category: list[dict], fetch: list[dict], catalog: Catalog, baseline: list[dict] | None = None,
                   paper: bool = True) -> str:
-    """Both tables; ``paper=False`` for data whose numbers are not comparable with the paper's (not CY101)."""
-    parts = ["## Table I: category recognition accuracy (%), mean ± std over 5 object folds (MLP probe)", "",
-             table_one(category, baseline, paper=paper), ""]
+    """Both tables of the catalog's dataset; ``paper=False`` for data whose numbers are not comparable with the
+    paper's (not the real CY101 features)."""
+    probe = report_probe(category)
+    parts = [f"## Table I: category recognition accuracy (%), mean ± std over {n_folds(catalog)} object folds "
+             f"({probe_label(probe)} probe)", "", table_one(category, catalog, baseline, probe, paper), ""]
     parts += [x for n in category_notes(category) for x in (n, "")]
     if len({r["probe"] for r in category}) > 1:
-        parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category), ""]
+        parts += ["### Probes: the paper's MLP probe and a linear probe", "", table_probes(category, catalog), ""]
     parts += ["## Table II: fetch object, target selection (%), mean ± 95% interval over folds x command seeds", "",
-              table_two(fetch, paper=paper), "", *([scoring, ""] if (scoring := scoring_note(fetch)) else [])]
+              table_two(fetch, catalog, paper=paper), "", *([scoring, ""] if (scoring := scoring_note(fetch)) else [])]
     if any(r.get("wording") == "paraphrase" for r in fetch):
         parts += ["### Table II with the commands paraphrased (same targets and distractors)", "",
-                  table_two(fetch, "paraphrase", paper), ""]
+                  table_two(fetch, catalog, "paraphrase", paper), ""]
     return "\n".join(parts)
+
+
+def baseline_rows(run: RunDir) -> list[dict]:
+    """The Sinapov 2014 baseline's category rows saved in the run (``RUN/baselines/sinapov2014``); [] without."""
+    path = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
+    return read_json(path) if path.exists() else []
+
+
+def write_tables(run_path: str | Path) -> str:
+    """Both tables of a run, from the results, baseline and catalog saved in it, written to ``RUN/tables.md``;
+    returns their text."""
+    run = RunDir(run_path)
+    paper = load_run_config(run.root).paper_comparable()
+    tables = render_tables(run.read_rows("category"), run.read_rows("fetch"), run.catalog(), baseline_rows(run),
+                           paper=paper)
+    write_text(run.root / "tables.md", tables)
+    return tables
