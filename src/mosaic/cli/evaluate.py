@@ -23,11 +23,12 @@ def parse_probes(spec: str | None) -> list[str] | None:
 
 def _category(args) -> int:
     from mosaic.report.tables import table_probes
+    from mosaic.rundir import RunDir
     from mosaic.tasks.category import evaluate_category
 
     rows = evaluate_category(args.run, probes=parse_probes(args.probe), probe_config=_probe(args),
                              compute=_compute(args))
-    emit(rows, args.json, table_probes(rows))
+    emit(rows, args.json, table_probes(rows, RunDir(args.run).catalog()))
     return 0
 
 
