@@ -55,7 +55,7 @@ def _demo(args) -> int:
             _log(f"[demo] synthetic data kept in {tmp}")
         else:
             shutil.rmtree(tmp, ignore_errors=True)
-    tables = render_tables(category, fetch, [], paper=False)  # synthetic data: the paper's CY101 numbers do not apply
+    tables = render_tables(category, fetch, RunDir(out).catalog(), [], paper=False)  # synthetic: not the paper's
     write_text(out / "tables.md", tables)
     catalog = RunDir(out).catalog()
     n_cats = len({catalog.category_of(o) for o in objects})
