@@ -233,9 +233,9 @@ class RunConfig(Options):
                              flag="--fusion", metavar="FUSION,...")
     # None, "all", "0,2" or [0, 2]; resolved against the dataset's folds (catalog.resolve_folds) when training
     folds: list[int] | str | None = opt(None, help="object folds to train, e.g. 0,1", flag="--folds", shown=ALL)
-    # None, "all", "interactive", "tap,push" or a list (catalog.resolve_behaviors)
-    behaviors: list[str] | str | None = opt(None, help="one model per (fold, behavior), e.g. tap,push or "
-                                            "interactive", flag="--behaviors", shown=ALL)
+    # None, "all", "interactive", "b1,b2" or a list (catalog.resolve_behaviors)
+    behaviors: list[str] | str | None = opt(None, help="one model per (fold, behavior): behaviors of the dataset, "
+                                            "comma-separated, or interactive", flag="--behaviors", shown=ALL)
     train: TrainConfig = opt(TrainConfig, help="training of every model")
     probe: ProbeConfig = opt(ProbeConfig, help="category-recognition probe settings")
     probes: list[str] = opt(["mlp", "linear"], help="probe kinds evaluated", choices=PROBE_KINDS)
