@@ -32,9 +32,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def table(rows: list[dict], title: str) -> str:
     pub = published_fetch()[("interactive", "mosaic")]
-    levels = [lv for lv in pub if any(r["commands"] == lv for r in rows)]
+    levels = [lv for lv in pub if any(r["level"] == lv for r in rows)]
     keys = list(dict.fromkeys((r["method"], r["wording"]) for r in rows))
-    idx = {(r["method"], r["wording"], r["commands"]): r for r in rows}
+    idx = {(r["method"], r["wording"], r["level"]): r for r in rows}
     lines = [f"\n### {title}", "", "| row | " + " | ".join(lv.replace("L5/", "") for lv in levels) + " | L5 >= paper |",
              "|---|" + "---|" * (len(levels) + 1),
              "| paper MOSAIC | " + " | ".join(f"{pub[lv]:.0f}" for lv in levels) + " | |"]

@@ -97,7 +97,7 @@ from mosaic.config import DatasetConfig, RunConfig
 from mosaic.data.loading import load_dataset
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
-from mosaic.tasks.category import _behavior_arrays, evaluate_category, probe_folds
+from mosaic.tasks.category import _behavior_inputs, evaluate_category, probe_folds
 
 REPO = Path(__file__).resolve().parents[1]
 SETTINGS = {"raw counts": {}, "hellinger": {"color": "hellinger"},
@@ -152,9 +152,9 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
             table[f"raw {name}"][kind] = float(np.mean([p.accuracy for p in preds]) * 100)
     category = {(r["method"], r["probe"]): r["mean"] for r in evaluate_category(out) if r["behavior"] == "look"}
     for method in run.methods():  # each fold's own representation file and rows, as the probes read them
-        reps, labels, _, train_rows, test_rows = _behavior_arrays(run, method, sorted(run.trained_units(method)),
-                                                                  "look", catalog)
-        table[f"representation {method}"] = {"svm": _svm_accuracy(reps, labels, train_rows, test_rows),
+        rows = _behavior_inputs(run, method, tuple(sorted(run.trained_units(method))), "look", catalog)
+        table[f"representation {method}"] = {"svm": _svm_accuracy(rows.features, rows.labels, rows.train_rows,
+                                                                  rows.test_rows),
                                              "mlp": category[(method, "mlp")], "linear": category[(method, "linear")]}
     return table
 
@@ -171,7 +171,8 @@ def _look_setup(data: str, transforms: dict | None = None) -> tuple:
     catalog = dataset_catalog(base.dataset)
     look = load_dataset(base.dataset, ["look"], progress=False)["look"]
     bank = description_bank(load_text_encoder(base.train.text_encoder), catalog.names, ["look"],
-                            base.train.n_descriptions, base.train.seed, catalog, base.train.descriptions_recipe)["look"]
+                            base.train.n_descriptions, base.train.seed, catalog=catalog,
+                            recipe=base.train.descriptions_recipe)["look"]
     index = {c: i for i, c in enumerate(catalog.categories)}
     y = np.array([index[catalog.category_of(o)] for o in look.objects])
     keys = list(zip(look.objects.tolist(), look.trials.tolist(), strict=True))
@@ -450,12 +451,11 @@ ZERO_SHOT_MIXES = ((0.5, 10.0), (1.0, 10.0), (0.5, 30.0))  # (LAMBDA, SCALE) of 
 def category_phrases(catalog, encoder) -> np.ndarray:
     """``(n_categories, dim)``: each category's phrase ("a ball") and its synonyms embedded, averaged, normalised
     (the category unit of the ``factored`` recipes)."""
-    from mosaic.text.commands import category_words
     from mosaic.text.descriptions import article
 
     rows = []
     for c in catalog.categories:
-        e = encoder.encode([f"{article(w)} {w}" for w in category_words(c)]).mean(0)
+        e = encoder.encode([f"{article(w)} {w}" for w in catalog.category_words(c)]).mean(0)
         rows.append(e / np.linalg.norm(e))
     return np.stack(rows)
 

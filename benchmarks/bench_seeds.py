@@ -153,7 +153,7 @@ def fetch_table(runs: dict[int, dict]) -> tuple[str, dict]:
         lines.append(f"| paper {method} | " + " | ".join(f"{pub[lv]:.0f}" for lv in levels)
                      + f" | {np.mean([v for lv, v in pub.items() if lv.startswith('L5/')]):.1f} | |")
         for wording in ("original", "paraphrase"):
-            rows = {s: {r["commands"]: r["target"] for r in runs[s]["fetch"] if r["condition"] == "interactive"
+            rows = {s: {r["level"]: r["target"] for r in runs[s]["fetch"] if r["condition"] == "interactive"
                         and r["method"] == method and r.get("wording", "original") == wording} for s in seeds}
             mean = {lv: float(np.mean([rows[s][lv] for s in seeds])) for lv in rows[seeds[0]]}
             l5 = [lv for lv in mean if lv.startswith("L5/")]

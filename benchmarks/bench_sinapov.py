@@ -17,7 +17,9 @@ from pathlib import Path
 
 from mosaic.baselines.published import published_category_mean
 from mosaic.baselines.run import run_sinapov2014
-from mosaic.catalog import behavior_display
+from mosaic.catalog import Catalog, behavior_display
+from mosaic.config import DatasetConfig
+from mosaic.data.loading import dataset_catalog
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_S = 120.0
@@ -31,13 +33,13 @@ def default_data() -> str | None:
     return str(shared) if (shared / "features").is_dir() else None
 
 
-def comparison(category: list[dict], n_combined: int) -> str:
+def comparison(category: list[dict], n_combined: int, catalog: Catalog) -> str:
     """Plain-text table: behavior, paper's Sinapov 2014, ours (mean ± std), difference; ``*`` marks > 5 points."""
     lines = [f"{'behavior':<14}{'paper':>8}{'ours':>16}{'diff':>8}"]
     for r in category:
         b = r["behavior"]
         paper = published_category_mean("sinapov2014", b)
-        name = f"all ({n_combined})" if b == "all" else behavior_display(b)
+        name = f"all ({n_combined})" if b == "all" else behavior_display(b, catalog)
         ours = f"{r['mean']:.1f} ± {r['std']:.1f}"
         if paper is None:
             lines.append(f"{name:<14}{'-':>8}{ours:>16}{'':>8}")
@@ -63,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         res = run_sinapov2014(args.data, out, seed=args.seed, progress=_fold_progress)
         wall = time.perf_counter() - start
-    print(comparison(res["category"], len(res["all_combines"])))
+    print(comparison(res["category"], len(res["all_combines"]), dataset_catalog(DatasetConfig(root=args.data))))
     print(f"\nwall time: {wall:.1f} s (target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'MISSED'}); "
           f"* = more than 5 points from the paper")
     return 0

@@ -94,7 +94,8 @@ def main() -> None:
     if len({tuple(data[b].input_shapes.items()) for b in behaviors}) > 1:
         raise SystemExit(f"--behaviors {args.behaviors}: their inputs differ in shape, so they train in separate units")
     banks = description_bank(load_text_encoder(cfg.train.text_encoder), catalog.names, behaviors,
-                             cfg.train.n_descriptions, cfg.train.seed, catalog, cfg.train.descriptions_recipe)
+                             cfg.train.n_descriptions, cfg.train.seed, catalog=catalog,
+                             recipe=cfg.train.descriptions_recipe)
     members = [trainer.Member(data[b], banks[b], get_fold(k, catalog)) for b in behaviors
                for k in range(n_folds(catalog))][:CPU_UNIT_MEMBERS]
     if args.compile:

@@ -50,7 +50,7 @@ def build_and_train(out: Path) -> Path:
         probes=["linear"], command_seeds=1, commands_per_fold=10)
     run = mosaic.train(cfg, progress=False)
     category = {(r["method"], r["behavior"]): r["mean"] for r in mosaic.evaluate_category(run.root)}
-    fetch = {(r["method"], r["condition"], r["commands"]): r["target"] for r in mosaic.evaluate_fetch(run.root)
+    fetch = {(r["method"], r["condition"], r["level"]): r["target"] for r in mosaic.evaluate_fetch(run.root)
              if r["wording"] == "original"}
     for method in ("mosaic", "mosaic-w/o-sa"):
         print(f"{method}: category (all behaviors) {category[(method, 'all')]:.1f}% (chance 25%); fetch L1 "

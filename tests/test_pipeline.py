@@ -112,7 +112,7 @@ def test_fetch_beats_chance(run: RunDir, l1_file: Path) -> None:
     # L1, one distractor: chance is 50 %
     every = evaluate_fetch(run.root, l1_file)
     assert RunDir(run.root).read_rows("fetch_L1") == every
-    assert {(r["condition"], r["commands"], r["wording"]) for r in every} == {
+    assert {(r["condition"], r["level"], r["wording"]) for r in every} == {
         (c, "L1.yaml", w) for c in ("look", "interactive", "all") for w in ("original", "paraphrase")}
     rows = [r for r in every if r["wording"] == "original"]
     inter = _row(rows, condition="interactive")
@@ -336,12 +336,12 @@ def test_evaluate_fetch_command_folder(run: RunDir, l1_file: Path, tmp_path: Pat
     two = {k: cmds[:3] for k, cmds in load_commands(run.commands_dir / "L2.yaml").items()}
     save_commands(tmp_path / "L2.yaml", two)
     rows = [r for r in evaluate_fetch(run.root, tmp_path, condition="interactive") if r["wording"] == "original"]
-    assert [(r["condition"], r["commands"]) for r in rows] == [("interactive", "L2.yaml"),
+    assert [(r["condition"], r["level"]) for r in rows] == [("interactive", "L2.yaml"),
                                                                ("interactive", "sub/easy.yaml")]
     # the same commands give the same rates whichever way they are given
     single = evaluate_fetch(run.root, l1_file, condition="interactive")
-    assert {k: v for k, v in rows[1].items() if k != "commands"} == {k: v for k, v in single[0].items()
-                                                                     if k != "commands"}
+    assert {k: v for k, v in rows[1].items() if k != "level"} == {k: v for k, v in single[0].items()
+                                                                     if k != "level"}
     with pytest.raises(FileNotFoundError, match="command file .*missing.yaml does not exist"):
         evaluate_fetch(run.root, tmp_path / "missing.yaml")
     (tmp_path / "empty").mkdir()
@@ -446,9 +446,9 @@ def test_cli_evaluate_fetch_json(run: RunDir, fetch: list[dict], capsys: pytest.
     rows = json.loads(capsys.readouterr().out)
     assert rows == fetch
     for r in rows:
-        assert {"method", "condition", "commands", "target", "distractors"} <= set(r)
+        assert {"method", "condition", "level", "target", "distractors"} <= set(r)
         assert r["condition"] in ("look", "interactive", "all")
-    assert {r["commands"] for r in rows} >= {"L1", "L4", "L5/Color"}
+    assert {r["level"] for r in rows} >= {"L1", "L4", "L5/Color"}
     assert len(_row(rows, condition="look", commands="L4", wording="original")["distractors"]) == 2
 
 

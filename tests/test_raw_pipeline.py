@@ -27,7 +27,7 @@ def test_tiny_synthetic_run_beats_chance_on_fetch_l1(tmp_path) -> None:
                     fusions=["attention"], behaviors=["look", "lift_slow", "shake"], train=train,
                     probes=["linear"], text_cache=str(tmp_path / "text"))
     train_run(cfg, progress=False)
-    fetch = {(r["condition"], r["commands"]): r for r in evaluate_fetch(cfg.out) if r["wording"] == "original"}
+    fetch = {(r["condition"], r["level"]): r for r in evaluate_fetch(cfg.out) if r["wording"] == "original"}
     l1 = fetch[("interactive", "L1")]
     assert l1["target"] >= 75.0, l1  # chance with one distractor: 50 %
     category = {r["behavior"]: r["mean"] for r in evaluate_category(cfg.out)}

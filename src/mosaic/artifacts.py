@@ -438,6 +438,6 @@ def _model_card(cfg: dict, catalog, metrics: list[dict], centred: bool = False) 
             lines.append(f"* category, {r['behavior']}, {r['probe']} probe{read}: {r['mean']}%")
         elif r.get("wording") == "original":
             scored = {True: " (centred)", False: " (uncentred)"}.get(r.get("centred"), "")
-            lines.append(f"* fetch {r['commands']}, {r['condition']}: target {r['target']}%{scored}")
+            lines.append(f"* fetch {r['level']}, {r['condition']}: target {r['target']}%{scored}")
     lines += ["", f"mosaic {cfg['mosaic_version']}; load with `mosaic.load_model(<bundle folder>)`.", ""]
     return "\n".join(lines)

@@ -27,7 +27,7 @@ def test_demo_runs_the_whole_raw_pipeline(tmp_path, capsys, monkeypatch):
     assert "(paper)" not in tables and "(ours)" in tables  # synthetic data: no CY101 numbers beside it
     cat = {(r["method"], r["behavior"], r["probe"]) for r in res["category"]}
     assert {("mosaic", "look", "mlp"), ("mosaic-w/o-sa", "tap", "linear"), ("mosaic", "all", "mlp")} <= cat
-    levels = {r["commands"] for r in res["fetch"]}
+    levels = {r["level"] for r in res["fetch"]}
     assert "L2" in levels and all(not lv.endswith(".yaml") for lv in levels)
     assert {r["condition"] for r in res["fetch"]} == {"look", "interactive", "all"}
     config = json.loads((out / "config.json").read_text())["config"]

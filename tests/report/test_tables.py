@@ -32,7 +32,7 @@ def test_table_one_columns_follow_what_is_comparable_and_what_ran() -> None:
 def test_table_two_says_how_fetch_was_scored() -> None:
     from mosaic.report.tables import render_tables, scoring_note
 
-    row = {"method": "mosaic", "condition": "interactive", "commands": "L1", "wording": "original", "target": 99.0,
+    row = {"method": "mosaic", "condition": "interactive", "level": "L1", "wording": "original", "target": 99.0,
            "interval95": 1.0, "distractors": [1.0], "folds": [99.0], "samples": [99.0]}
     assert "Scored centred:" in render_tables(CATEGORY, [{**row, "centred": True}], CY101)
     assert scoring_note([{**row, "centred": False}]) == "Scored uncentred (plain cosine)."

@@ -54,7 +54,7 @@ def test_run_carries_the_datasets_catalog_behaviors_and_folds(robot_run) -> None
 
 def test_category_and_fetch_beat_chance_on_the_robot(robot_run) -> None:
     category = {(r["method"], r["behavior"]): r["mean"] for r in evaluate_category(robot_run.out)}
-    fetch = {(r["method"], r["condition"], r["commands"]): r for r in evaluate_fetch(robot_run.out)
+    fetch = {(r["method"], r["condition"], r["level"]): r for r in evaluate_fetch(robot_run.out)
              if r["wording"] == "original"}
     print("category", category)
     print("fetch", {k: v["target"] for k, v in fetch.items()})
@@ -210,9 +210,9 @@ def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, t
     assert "Fetch with this bundle is scored centred" in (bundle / "slide" / "README.md").read_text()
     from mosaic.artifacts import _model_card
 
-    row = {"task": "fetch", "commands": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
+    row = {"task": "fetch", "level": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
     card = _model_card(json.loads((bundle / "slide" / "config.json").read_text()), model.catalog,
-                       [{**row, "centred": True}, {**row, "commands": "L2", "centred": False},
+                       [{**row, "centred": True}, {**row, "level": "L2", "centred": False},
                         {"task": "category", "behavior": "slide", "probe": "mlp", "mean": 80.0, "features": "fused"},
                         {"task": "category", "behavior": "all", "probe": "linear", "mean": 85.0,
                          "features": "unified"}])

@@ -98,8 +98,8 @@ def _tap_run(tmp_path: Path, features: str, short_fold: int = 1) -> tuple:
 
     catalog = load_catalog()
     write_run_config(RunConfig(out=str(tmp_path), folds=[0, 1], behaviors=["tap"], probes=["linear"],
-                               probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50,
-                                                 features=features)))
+                               fusions=["attention"],
+                               probe=ProbeConfig(kind="linear", epochs=40, lr=1e-2, batch_size=50, features=features)))
     run = RunDir(tmp_path)
     write_json(run.catalog_path, catalog.to_json())  # a trained run carries its dataset's catalog
     write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})

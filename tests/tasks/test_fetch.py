@@ -129,10 +129,11 @@ def test_evaluate_fold_empty() -> None:
 
 def test_fetch_row_means_over_folds() -> None:
     outs = [FetchOutcome(0.5, [0.25, 0.25], 4), FetchOutcome(1.0, [0.0, 0.0], 4), FetchOutcome(0.75, [0.25, 0.0], 4)]
-    row = fetch_row("mosaic", "interactive", "L4", outs)
-    assert row == {"method": "mosaic", "condition": "interactive", "commands": "L4", "wording": "original",
+    row = fetch_row("mosaic", "interactive", "L4", outs, centred=True, behaviors=("tap", "push")).to_json()
+    assert row == {"method": "mosaic", "condition": "interactive", "level": "L4", "wording": "original",
                    "target": 75.0, "interval95": 62.1, "distractors": [round(50 / 3, 2), round(25 / 3, 2)],
-                   "folds": [50.0, 100.0, 75.0], "samples": [50.0, 100.0, 75.0]}
+                   "folds": [50.0, 100.0, 75.0], "samples": [50.0, 100.0, 75.0], "centred": True,
+                   "behaviors": ["tap", "push"]}
 
 
 def _synthetic_run(root, dim: int, text_cache):
@@ -143,7 +144,8 @@ def _synthetic_run(root, dim: int, text_cache):
     from mosaic.rundir import RunDir, write_run_config
 
     names = load_catalog().names
-    write_run_config(RunConfig(out=str(root), folds=[0], behaviors=["look"], text_cache=str(text_cache)))
+    write_run_config(RunConfig(out=str(root), folds=[0], behaviors=["look"], fusions=["attention"],
+                               text_cache=str(text_cache)))
     run = RunDir(root)
     write_json(run.catalog_path, load_catalog().to_json())  # a trained run carries its dataset's catalog
     write_json(run.method_dir("mosaic") / "train_config.json", {"method": "mosaic"})

@@ -88,9 +88,9 @@ def test_target_side_needs_the_catalog() -> None:
 
 def test_fetch_row_over_folds_x_command_seeds() -> None:
     outs = [FetchOutcome(t, [1 - t], 4) for t in (0.5, 1.0, 0.75, 0.25)]
-    row = fetch_row("ceiling", "all", "L2", outs, "paraphrase", folds=[0, 1, 0, 1])  # 2 folds x 2 seeds
+    row = fetch_row("ceiling", "all", "L2", outs, folds=[0, 1, 0, 1], wording="paraphrase").to_json()  # 2 x 2
     assert (row["method"], row["condition"], row["wording"]) == ("ceiling", "all", "paraphrase")
     assert row["target"] == 62.5 and row["samples"] == [50.0, 100.0, 75.0, 25.0]
     assert row["folds"] == [62.5, 62.5]  # "folds": the mean per fold, whatever the number of seeds
     assert row["interval95"] == pytest.approx(3.1824 * np.std([50, 100, 75, 25], ddof=1) / 2, abs=0.02)
-    assert fetch_row("m", "look", "L1", outs[:1])["interval95"] is None
+    assert fetch_row("m", "look", "L1", outs[:1]).interval95 is None

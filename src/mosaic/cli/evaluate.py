@@ -59,8 +59,8 @@ def _fetch(args) -> int:
 
     rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
                           command_seeds=args.command_seeds, partial=args.partial)
-    text = markdown_table(["wording", "method", "condition", "commands", "target % (95% interval)", "distractors %"],
-                          [[r["wording"], r["method"], r["condition"], r["commands"], fetch_cell(r),
+    text = markdown_table(["wording", "method", "condition", "level", "target % (95% interval)", "distractors %"],
+                          [[r["wording"], r["method"], r["condition"], r["level"], fetch_cell(r),
                             ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
     emit(rows, args.json, text)
     return 0
@@ -71,8 +71,8 @@ def _behaviors(args) -> int:
     from mosaic.tasks.behaviors import evaluate_behaviors
 
     rows = evaluate_behaviors(args.run, args.probe or "mlp")
-    text = markdown_table(["task", "method", "commands", "behaviors", "accuracy %"],
-                          [[r["task"], r["method"], r.get("commands", "-"), str(r["behaviors"]), f"{r['mean']:.1f}"]
+    text = markdown_table(["task", "method", "level", "behaviors", "accuracy %"],
+                          [[r["task"], r["method"], r.get("level", "-"), str(r["behaviors"]), f"{r['mean']:.1f}"]
                            for r in rows])
     emit(rows, args.json, text)
     return 0

@@ -81,9 +81,9 @@ def table_two_html(fetch: list[dict], catalog: Catalog, paper: bool, wording: st
     shown = shown_conditions(catalog)
     fetch = [r for r in fetch if r.get("wording", "original") == wording and r["condition"] in shown]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
-    idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
+    idx = {(r["condition"], r["method"], r["level"]): r for r in fetch}
     pub = published_fetch()
-    levels = level_order({r["commands"] for r in fetch}, catalog)
+    levels = level_order({r["level"] for r in fetch}, catalog)
     header = ["Level", "chance"]
     for c, m in keys:
         header += ([f"{c} {m} (paper)"] if paper and (c, m) in pub else []) + [f"{c} {m} (ours)"]

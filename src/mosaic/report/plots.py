@@ -59,8 +59,8 @@ def fig_fetch(fetch: list[dict], catalog: Catalog):
     shown = shown_conditions(catalog)
     fetch = [r for r in fetch if r.get("wording", "original") == "original" and r["condition"] in shown]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
-    idx = {(r["condition"], r["method"], r["commands"]): r for r in fetch}
-    levels = level_order({r["commands"] for r in fetch}, catalog)
+    idx = {(r["condition"], r["method"], r["level"]): r for r in fetch}
+    levels = level_order({r["level"] for r in fetch}, catalog)
     fig, ax = plt.subplots(figsize=(12, 3.8))
     w = 0.8 / max(len(keys), 1)
     for i, (c, m) in enumerate(keys):
@@ -91,7 +91,7 @@ def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], m
     for i, b in enumerate(behaviors):
         ax.bar(np.arange(len(levels)) + i * w, [contrib[lv].get(b, np.nan) for lv in levels], w,
                label=behavior_display(b, catalog))
-    combined = {r["commands"]: r["target"] for r in fetch if r["method"] == method and r["condition"] == "interactive"
+    combined = {r["level"]: r["target"] for r in fetch if r["method"] == method and r["condition"] == "interactive"
                 and r.get("wording", "original") == "original"}
     ax.plot(np.arange(len(levels)) + 0.4, [combined.get(lv, np.nan) for lv in levels], "k_", ms=18, mew=2,
             label="all interactive")
@@ -112,7 +112,7 @@ def fig_selection(rows: list[dict]):
         cat = [r for r in rows if r["task"] == "category" and r["method"] == m]
         a.plot([r["behaviors"] for r in cat], [r["mean"] for r in cat], "o-", label=m)
         for lv in ("L1", "L2", "L3", "L4"):
-            f = [r for r in rows if r["task"] == "fetch" and r["method"] == m and r["commands"] == lv]
+            f = [r for r in rows if r["task"] == "fetch" and r["method"] == m and r["level"] == lv]
             if f:
                 b.plot([r["behaviors"] for r in f], [r["mean"] for r in f], "o-", ms=3, label=f"{m} {lv}")
     a.set_title("category: behaviors added by their combination weight", fontsize=9)

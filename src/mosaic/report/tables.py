@@ -164,7 +164,7 @@ def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", pa
     ``shown_conditions`` leaves out has no column. ``chance`` is 1 / (1 + the level's distractors)."""
     pub = published_fetch()
     rows_w = [r for r in fetch if r.get("wording", "original") == wording]
-    ours = {(r["condition"], r["method"], r["commands"]): r for r in rows_w}
+    ours = {(r["condition"], r["method"], r["level"]): r for r in rows_w}
     shown = shown_conditions(catalog)
     cols = [(c, m) for c in ("look", "interactive") if c in shown for m in ("mosaic-w/o-sa", "mosaic")]
     order = {"look": 0, "interactive": 1, "all": 2}
@@ -174,7 +174,7 @@ def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", pa
     for c, m in cols:
         header += [f"{_label(c, m)} (paper)", f"{_label(c, m)} (ours)"]
     header += [f"{_label(c, m)} (ours)" for c, m in extra]
-    n_distractors = {r["commands"]: len(r["distractors"]) for r in rows_w}
+    n_distractors = {r["level"]: len(r["distractors"]) for r in rows_w}
     rows = []
     for lvl in level_order(set(n_distractors) | set(FETCH_LEVELS if paper else ()), catalog):
         row = [lvl.replace("_", " ")]

@@ -70,7 +70,7 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
             for n in range(1, len(reps) + 1):
                 totals = score_commands(q, cmds, reps, rng, [ranked[:n] for ranked in ranks])
                 hits.setdefault(n, []).append(sum(pick(t) == 0 for t in totals) / len(cmds))
-        rows += [{"task": "fetch", "method": method, "commands": level, "behaviors": n,
+        rows += [{"task": "fetch", "method": method, "level": level, "behaviors": n,
                   "mean": round(float(np.mean(v) * 100), 2), "folds": [round(x * 100, 2) for x in v]}
                  for n, v in sorted(hits.items())]
     return rows

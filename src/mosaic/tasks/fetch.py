@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from mosaic.catalog import Catalog, get_fold
 from mosaic.config import RunConfig
+from mosaic.records import FetchRow
 from mosaic.rundir import RunDir, eval_text_cache, evaluating
 from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
 from mosaic.text.encoders import CachedTextEncoder, load_text_encoder, normalise
@@ -185,23 +187,22 @@ def interval95(values: list[float]) -> float | None:
     return float(stdtrit(len(v) - 1, 0.975) * v.std(ddof=1) / np.sqrt(len(v)))
 
 
-def fetch_row(method: str, condition: str, commands: str, outcomes: list[FetchOutcome],
-              wording: str = "original", folds: list[int] | None = None) -> dict:
+def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutcome], folds: list[int] | None = None,
+              *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = ()) -> FetchRow:
     """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each outcome; default:
-    one outcome per fold) groups them: ``"folds"`` is the mean per fold, ``"samples"`` every outcome, and
-    ``"interval95"`` the half-width of the 95% t-interval over the samples."""
+    one outcome per fold) groups them: the row's ``folds`` is the mean per fold, ``samples`` every outcome, and
+    ``interval95`` the half-width of the 95% t-interval over the samples."""
     folds = list(range(len(outcomes))) if folds is None else folds
     samples = [o.target * 100 for o in outcomes]
     n_d = max(len(o.distractors) for o in outcomes)
     d = [np.mean([o.distractors[i] for o in outcomes if len(o.distractors) > i]) * 100 for i in range(n_d)]
     per_fold = {k: [x for f, x in zip(folds, samples, strict=True) if f == k] for k in dict.fromkeys(folds)}
     ci = interval95(samples)
-    return {"method": method, "condition": condition, "commands": commands, "wording": wording,
-            "target": round(float(np.mean(samples)), 2),
-            "interval95": None if ci is None else round(ci, 2),
-            "distractors": [round(float(x), 2) for x in d],
-            "folds": [round(float(np.mean(v)), 2) for v in per_fold.values()],
-            "samples": [round(x, 2) for x in samples]}
+    return FetchRow(method=method, condition=condition, level=level, wording=wording,
+                    target=round(float(np.mean(samples)), 2), interval95=None if ci is None else round(ci, 2),
+                    distractors=tuple(round(float(x), 2) for x in d),
+                    folds=tuple(round(float(np.mean(v)), 2) for v in per_fold.values()),
+                    samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors))
 
 
 #: fetch's conditions: the behaviors that do not touch the object, those that do, every behavior
@@ -394,22 +395,33 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
         for method, method_units in units.items():
             for cond in conds:
                 for name in names:
-                    outcomes, folds = [], []
-                    for s in seeds:
-                        for k, cmds in sorted(worded[(wording, s)].get(name, {}).items()):
-                            if k not in method_units or not cmds:
-                                continue
-                            reps = {b: r for b, r in reps_of(method, k).items() if b in conditions[cond]}
-                            if not reps:
-                                continue
-                            q = np.stack([emb[c.query] for c in cmds])
-                            if centred:
-                                q = centre(q, targets.command_mean)
-                            outcomes.append(evaluate_fold(cmds, q, reps, seed=s + k))
-                            folds.append(k)
-                    if outcomes:  # "centred": how it was scored, for whoever reads the results later
-                        rows.append({**fetch_row(method, cond, name, outcomes, wording, folds), "centred": centred})
+                    per_seed = {s: worded[(wording, s)].get(name, {}) for s in seeds}
+                    scored = _score_level(per_seed, method_units, partial(reps_of, method), conditions[cond],
+                                          emb, targets.command_mean if centred else None)
+                    if scored[0]:  # "centred": how it was scored, for whoever reads the results later
+                        rows.append(fetch_row(method, cond, name, *scored[:2], wording=wording, centred=centred,
+                                              behaviors=scored[2]).to_json())
     return rows
+
+
+def _score_level(per_seed: dict[int, dict[int, list[Command]]], trained: dict, reps_of, behaviors: list[str],
+                 emb: dict[str, np.ndarray], command_mean: np.ndarray | None
+                 ) -> tuple[list[FetchOutcome], list[int], tuple[str, ...]]:
+    """One level's outcomes over its folds x command seeds with ``behaviors`` (those of a condition), each
+    outcome's fold, and the behaviors that scored it (every trained one of the condition)."""
+    outcomes, folds, used = [], [], set()
+    for s, by_fold in per_seed.items():
+        for k, cmds in sorted(by_fold.items()):
+            if k not in trained or not cmds:
+                continue
+            reps = {b: r for b, r in reps_of(k).items() if b in behaviors}
+            if not reps:
+                continue
+            q = centre(np.stack([emb[c.query] for c in cmds]), command_mean)
+            outcomes.append(evaluate_fold(cmds, q, reps, seed=s + k))
+            folds.append(k)
+            used |= set(reps)
+    return outcomes, folds, tuple(b for b in behaviors if b in used)
 
 
 def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
