@@ -16,7 +16,7 @@ import torch
 import yaml
 
 from mosaic import __version__
-from mosaic.catalog import INTERACTIVE_BEHAVIORS, Fold, get_fold
+from mosaic.catalog import INTERACTIVE_BEHAVIORS, Fold, get_fold, load_catalog
 from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
@@ -36,6 +36,7 @@ FOLDS = [0, 1]
 # the paper's texts and loss: with 2 descriptions each target names the category (a factored recipe needs more)
 TRAIN = TrainConfig(model=ModelConfig(dim=32, fusion_options={"heads": 2}, hidden=64), epochs=10, n_descriptions=2,
                     threads=1, descriptions_recipe="paper", loss="infonce")
+CY101 = load_catalog()
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +71,7 @@ def fetch(run: RunDir) -> list[dict]:
 def l1_file(tmp_path_factory) -> Path:
     """20 L1 commands for each trained fold, in the original MOSAIC format."""
     path = tmp_path_factory.mktemp("commands") / "L1.yaml"
-    save_commands(path, generate_command_set(1, seed=0, n=20, folds=FOLDS))
+    save_commands(path, generate_command_set(1, seed=0, n=20, folds=FOLDS, catalog=CY101))
     return path
 
 
@@ -201,7 +202,7 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
     assert list(entry) == ["target_object_name", "target_query", "target_sound_behavior", "distractor_objects"]
     assert len(entry["distractor_objects"]) == 2
     assert set(entry["distractor_objects"][0]) == {"distractor_object", "distractor_object_query"}
-    assert entry["target_object_name"] in get_fold(0).test
+    assert entry["target_object_name"] in get_fold(0, run.catalog()).test
 
 
 def test_saved_model_reproduces_saved_representations(run: RunDir, cfg: RunConfig) -> None:
@@ -214,7 +215,7 @@ def test_saved_model_reproduces_saved_representations(run: RunDir, cfg: RunConfi
     shapes = {m: a.shape[1:] for m, a in data.modalities.items()}
     model = MosaicModel(shapes, reps.shape[1], dataclasses.replace(TRAIN.model, fusion="attention"))
     model.load_state_dict(load_file(str(run.unit("mosaic", 1, "tap").with_suffix(".safetensors"))))
-    fit = data.rows_of(get_fold(1).train)
+    fit = data.rows_of(get_fold(1, run.catalog()).train)
     x = standardize_modalities(data.modalities, fit)
     np.testing.assert_allclose(embed(model, x), reps, atol=1e-5)
     # the fused vectors saved beside them are the head's input: the model's fuse, one column per token value
@@ -333,7 +334,7 @@ def test_damaged_json_files_of_a_run_name_themselves(tmp_path: Path, mini: RunCo
 def test_evaluate_fetch_command_folder(run: RunDir, l1_file: Path, tmp_path: Path) -> None:
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "easy.yaml").write_bytes(l1_file.read_bytes())
-    two = {k: cmds[:3] for k, cmds in load_commands(run.commands_dir / "L2.yaml").items()}
+    two = {k: cmds[:3] for k, cmds in load_commands(run.commands_dir / "L2.yaml", run.catalog()).items()}
     save_commands(tmp_path / "L2.yaml", two)
     rows = [r for r in evaluate_fetch(run.root, tmp_path, condition="interactive") if r["wording"] == "original"]
     assert [(r["condition"], r["level"]) for r in rows] == [("interactive", "L2.yaml"),
@@ -459,7 +460,7 @@ def test_ranking_scores_as_the_fetch_evaluation_does(run: RunDir) -> None:
     from mosaic.text.encoders import load_text_encoder
 
     cfg = load_run_config(run.root)
-    objects = get_fold(1).test[:3]
+    objects = get_fold(1, run.catalog()).test[:3]
     encoder = load_text_encoder(cfg.train.text_encoder, cfg.text_cache)
     q = encoder.encode(["bring an object that is soft"])[0]
     behaviors = [b for b in INTERACTIVE_BEHAVIORS if b in cfg.behaviors]
@@ -477,9 +478,9 @@ def test_ranking_scores_as_the_fetch_evaluation_does(run: RunDir) -> None:
 
 
 def test_cli_fetch_ranks_objects(run: RunDir, capsys: pytest.CaptureFixture) -> None:
-    test0 = get_fold(0).test
+    test0 = get_fold(0, run.catalog()).test
     a, b = test0[0], test0[5]
-    train_obj = get_fold(0).train[0]
+    train_obj = get_fold(0, run.catalog()).train[0]
     capsys.readouterr()
     args = ["fetch", "--run", str(run.root), "--fold", "0", "--objects", f"{a},{b},{train_obj}", "fetch a ball"]
     assert main([*args, "--json"]) == 0
@@ -625,9 +626,9 @@ def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_c
                     probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=3, command_seeds=1,
                     text_cache=text_cache, validation=1)
     run = train_run(cfg, progress=False)
-    fold, test = get_fold(0, run.catalog()), set(get_fold(0).test)
+    fold, test = get_fold(0, run.catalog()), set(get_fold(0, CY101).test)
     held = set(fold.test)
-    assert len(held) == 20 and held <= set(get_fold(0).train)
+    assert len(held) == 20 and held <= set(get_fold(0, CY101).train)
     info = json.loads(run.unit("mosaic-w/o-sa", 0, "tap").with_suffix(".json").read_text())
     assert set(info["training_objects"]) == set(fold.train) and not set(info["training_objects"]) & (held | test)
     evaluate_category(run.root)
@@ -635,8 +636,10 @@ def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_c
         scored = set(z["tap/0/objects"].tolist())
     assert scored == held  # every held-out object's trials, no test object's
     evaluate_fetch(run.root)
-    named = {c.target for f in (run.commands_dir).glob("*.yaml") for c in load_commands(f)[0]}
-    named |= {d for f in run.commands_dir.glob("*.yaml") for c in load_commands(f)[0] for d in c.distractors}
+    catalog = run.catalog()  # the validation folds: fold 0 tests its held-out training objects
+    named = {c.target for f in (run.commands_dir).glob("*.yaml") for c in load_commands(f, catalog)[0]}
+    named |= {d for f in run.commands_dir.glob("*.yaml") for c in load_commands(f, catalog)[0]
+              for d in c.distractors}
     assert named and named <= held
     with pytest.raises(ValueError, match="validation"):  # its models are not to be scored on the test folds
         train_run(dataclasses.replace(cfg, validation=0), progress=False)

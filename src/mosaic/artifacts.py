@@ -34,12 +34,17 @@ class ModelFormatError(ValueError):
 
 @dataclass
 class Embedded:
-    """Representations of trials (or their fused vectors: ``Model.embed(..., features="fused")``): one row per
-    (object, trial)."""
+    """One behavior's trials embedded by a model: one row per (object, trial).
+
+    Attributes:
+        vectors: ``(n, dim)``: the unified representations (``features`` "unified", what fetch compares with a
+            command) or the fused vectors before the head ("fused": ``Model.embed(..., features="fused")``).
+    """
 
     objects: np.ndarray
     trials: np.ndarray
-    reps: np.ndarray
+    vectors: np.ndarray
+    features: str = "unified"
 
 
 class UnitModel:
@@ -196,7 +201,7 @@ class Model:
                 encoders[m] = enc
             data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
                                     BehaviorTiming(**unit.config["timing"]))
-            out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities, features))
+            out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities, features), features)
         return out
 
     def text_encoder(self, cache_dir: str | Path | None = None):
@@ -264,6 +269,20 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
     return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
 
 
+def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarray]]:
+    """``{object: {behavior: (n_trials, dim) representations}}`` of ``Model.embed``'s output: what :func:`fetch`
+    ranks. Fused vectors are not in the text space, so they are refused."""
+    fused = [b for b, e in embedded.items() if e.features != "unified"]
+    if fused:
+        raise ValueError(f"fetch compares unified representations with the command; {', '.join(fused)} holds "
+                         "fused vectors (embed with features='unified')")
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for b, e in embedded.items():
+        for o in np.unique(e.objects).tolist():
+            out.setdefault(o, {})[b] = e.vectors[e.objects == o]
+    return out
+
+
 def load_model(path: str | Path) -> Model:
     """A bundle written by ``mosaic export`` / :func:`export_model`."""
     return Model(path)
@@ -287,11 +306,7 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
         raise ValueError(f"{models.path} carries no fetch centring (exported from a run scored uncentred, or by an "
                          "older mosaic); fetch with centre=False (--no-centre), or export the run again")
     if candidates and all(isinstance(v, Embedded) for v in candidates.values()):
-        by_obj: dict[str, dict[str, np.ndarray]] = {}
-        for b, e in candidates.items():
-            for o in np.unique(e.objects).tolist():
-                by_obj.setdefault(o, {})[b] = e.reps[e.objects == o]
-        candidates = by_obj
+        candidates = candidates_of(candidates)
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float32)
     q = q / max(float(np.linalg.norm(q)), 1e-12)
     if centring is not None:

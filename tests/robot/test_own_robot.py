@@ -74,7 +74,7 @@ for n, c in FAKE_ENCODERS.items():
 import mosaic
 model = mosaic.load_model({bundle!r})
 emb = model.embed({data!r}, cache_dir={cache!r})
-np.savez({out!r}, **{{b + "/" + k: getattr(e, k) for b, e in emb.items() for k in ("objects", "trials", "reps")}})
+np.savez({out!r}, **{{b + "/" + k: getattr(e, k) for b, e in emb.items() for k in ("objects", "trials", "vectors")}})
 ranking = mosaic.fetch("bring an object that is heavy", emb, model, text_cache={text!r})
 print("TOP", ranking[0]["object"], sorted(ranking[0]["behaviors"]))
 """
@@ -104,7 +104,7 @@ def test_export_reload_in_a_fresh_process_gives_the_same_representations(robot_r
         for b in ("squeeze", "slide"):
             objects, trials, reps = run.load_unit("mosaic", 0, b)
             assert z[f"{b}/objects"].tolist() == objects.tolist() and z[f"{b}/trials"].tolist() == trials.tolist()
-            np.testing.assert_allclose(z[f"{b}/reps"], reps, atol=1e-6)
+            np.testing.assert_allclose(z[f"{b}/vectors"], reps, atol=1e-6)
 
 
 def test_a_version_mismatch_on_load_is_a_clear_error(robot_run, tmp_path) -> None:

@@ -13,12 +13,12 @@ def _fetch_model(args) -> int:
 
     if not args.trials:
         raise ValueError("--model needs --trials PATH... (folders of recordings in the native layout)")
+    from mosaic.artifacts import candidates_of
+
     model = mosaic.load_model(args.model)
     candidates: dict = {}
-    for path in args.trials:
-        for b, e in model.embed(path).items():
-            for o in sorted(set(e.objects.tolist())):
-                candidates.setdefault(o, {})[b] = e.reps[e.objects == o]
+    for path in args.trials:  # the objects of every folder: a folder's object named again replaces it
+        candidates.update(candidates_of(model.embed(path)))
     ranking = mosaic.fetch(args.command, candidates, model, centre=args.centre)
     centred = model.centring is not None if args.centre is None else args.centre
     lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates{', centred' if centred else ''})"]
