@@ -138,3 +138,46 @@ def test_corrupt_run_config_names_the_file(tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text("\x00garbage")
     with pytest.raises(ValueError, match=r"corrupt run config .*config.json"):
         load_run_config(tmp_path)
+
+
+# --- nothing written outside the run ---------------------------------------------------------------------------
+def _save(run: RunDir, method: str, behavior: str) -> None:
+    import torch
+
+    run.save_unit(method, 0, behavior, np.array(["a"]), np.array([1]), np.ones((1, 4)), {"w": torch.zeros(2)}, {})
+
+
+@pytest.mark.parametrize("behavior", ["../../x", "L/../../../victim/evil", "..", "a\x00b", "tap "])
+def test_a_unit_named_as_a_path_is_refused_and_nothing_is_written(tmp_path: Path, behavior: str) -> None:
+    run = RunDir(tmp_path / "run")
+    with pytest.raises(ValueError, match=r"unsafe behavior name"):
+        _save(run, "mosaic", behavior)
+    assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
+
+
+def test_a_method_named_as_a_path_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"unsafe method name '\.\.'"):
+        RunDir(tmp_path).method_dir("..")
+    assert RunDir(tmp_path).method_dir("mosaic-w/o-sa") == tmp_path / "methods" / "mosaic-w_o-sa"
+
+
+def test_a_run_folder_linked_outside_the_run_is_refused_naming_it(tmp_path: Path) -> None:
+    run = RunDir(tmp_path / "run")
+    (tmp_path / "victim").mkdir()
+    (run.root / "methods" / "mosaic").mkdir(parents=True)
+    (run.root / "methods" / "mosaic" / "fold0").symlink_to(tmp_path / "victim")
+    with pytest.raises(ValueError, match=r"fold0/tap resolves to .*victim/tap, outside the run directory"):
+        _save(run, "mosaic", "tap")
+    assert list((tmp_path / "victim").iterdir()) == []
+
+
+def test_a_run_catalog_with_an_unsafe_name_is_refused_naming_the_file(tmp_path: Path) -> None:
+    from mosaic.catalog import load_catalog
+    from mosaic.io import write_json
+
+    doc = load_catalog().subset(["ball_blue", "ball_base"]).to_json()
+    run = RunDir(tmp_path)
+    for key, bad in [("behaviors", {"../../x": "tap"}), ("objects", {"a/b": doc["objects"]["ball_blue"]})]:
+        write_json(run.catalog_path, {**doc, key: bad})
+        with pytest.raises(ValueError, match=rf"{run.catalog_path}: catalog: {key}: unsafe"):
+            run.catalog()

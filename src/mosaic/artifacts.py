@@ -23,6 +23,7 @@ import numpy as np
 
 from mosaic import __version__
 from mosaic.io import InvalidJSONError, read_json, write_json, write_text
+from mosaic.names import check_name
 
 FORMAT = "mosaic-model"
 VERSION = 1
@@ -148,8 +149,10 @@ class Model:
         self.doc = doc
         try:
             self.method = doc["method"]
-            self.catalog = Catalog.from_json(doc["catalog"])
+            self.catalog = Catalog.from_json(doc["catalog"], f"{self.path / 'bundle.json'}: catalog")
             behaviors, self.text, dim = list(doc["behaviors"]), doc["text_encoder"], int(doc["text_encoder"]["dim"])
+            for b in behaviors:  # each a folder of the bundle: never a path out of it
+                check_name("behavior", b, f"{self.path / 'bundle.json'}: behaviors")
         except (KeyError, TypeError, AttributeError) as e:
             raise ModelFormatError(f"{self.path / 'bundle.json'}: incomplete bundle ({type(e).__name__}: {e})") from e
         self.units = {b: UnitModel(self.path / b) for b in behaviors}

@@ -32,6 +32,7 @@ import numpy as np
 
 from mosaic.config import RunConfig
 from mosaic.io import InvalidJSONError, atomic_path, read_json, write_json, write_text
+from mosaic.names import check_name
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
 
@@ -79,10 +80,19 @@ class RunDir:
         return self.root / "config.json"
 
     def method_dir(self, method: str) -> Path:
-        return self.root / "methods" / method_slug(method)
+        slug = check_name("method", method_slug(method), f"{self.root}: method {method!r}")
+        return self.inside(self.root / "methods" / slug)
 
     def unit(self, method: str, fold: int, behavior: str) -> Path:
-        return self.method_dir(method) / f"fold{fold}" / behavior
+        check_name("behavior", behavior, f"{self.root}: unit {method} fold {fold}")
+        return self.inside(self.method_dir(method) / f"fold{int(fold)}" / behavior)
+
+    def inside(self, path: Path) -> Path:
+        """``path`` when it resolves (links followed) inside the run directory; else a ValueError naming both."""
+        if not path.resolve().is_relative_to(self.root.resolve()):
+            raise ValueError(f"{path} resolves to {path.resolve()}, outside the run directory {self.root}; "
+                             "refused (nothing is written outside a run)")
+        return path
 
     @property
     def inputs_path(self) -> Path:

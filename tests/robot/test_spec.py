@@ -126,3 +126,74 @@ def test_text_files_become_the_objects_descriptions(tmp_path) -> None:
     (root / "slide" / "sponge_1" / "text.txt").write_text("a grippy yellow sponge\n\nsomething soft\n")
     catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
     assert catalog.descriptions == {"sponge_1": ("a grippy yellow sponge", "something soft")}
+
+
+def _rename(spec: dict, kind: str, old: str, new: str) -> dict:
+    """``spec`` with the behavior / object / modality ``old`` renamed ``new`` everywhere it is used."""
+    spec = copy.deepcopy(spec)
+    spec[kind] = {new if k == old else k: v for k, v in spec[kind].items()}
+    field = {"objects": "objects", "modalities": "modalities"}.get(kind)
+    for e in spec["behaviors"].values():
+        if field:
+            e[field] = [new if x == old else x for x in e[field]]
+    return spec
+
+
+@pytest.mark.parametrize("kind, old, new", [
+    ("behaviors", "slide", "../../x"),
+    ("behaviors", "slide", ".."),
+    ("objects", "sponge_1", "sponge/1"),
+    ("objects", "sponge_1", "sponge\\1"),
+    ("modalities", "wrench", "wre\x07nch"),
+    ("behaviors", "slide", " slide"),
+    ("behaviors", "slide", "s" * 101),
+])
+def test_an_unsafe_name_in_a_spec_is_refused_naming_the_file_and_the_name(tmp_path, kind, old, new) -> None:
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1]))
+    (root / METADATA).write_text(json.dumps(_rename(robot_spec(OBJECTS, [1]), kind, old, new)))
+    with pytest.raises(SpecError) as e:
+        NativeDataset(root)
+    assert str(root / METADATA) in str(e.value) and repr(new)[:100] in str(e.value) and kind in str(e.value)
+
+
+def test_an_unsafe_category_is_refused(tmp_path) -> None:
+    spec = robot_spec(OBJECTS, [1])
+    spec["objects"]["sponge_1"]["category"] = "../sponge"
+    root = _write(tmp_path / "d", spec)
+    with pytest.raises(SpecError, match=r"objects.sponge_1.category: unsafe category name '\.\./sponge'"):
+        NativeDataset(root)
+
+
+def test_a_v1_spec_with_an_unsafe_behavior_or_object_is_refused(tmp_path) -> None:
+    meta = {"format": "mosaic-native", "version": 1, "behaviors": {"../tap": {"objects": ["ball_blue"]}}}
+    (tmp_path / METADATA).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"mosaic_dataset.json: behaviors: unsafe behavior name '\.\./tap'"):
+        NativeDataset(tmp_path)
+    meta["behaviors"] = {"tap": {"objects": ["a/../../b"]}}
+    (tmp_path / METADATA).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"behaviors.tap.objects: unsafe object name 'a/\.\./\.\./b'"):
+        NativeDataset(tmp_path)
+
+
+@pytest.mark.parametrize("name", ["../../x", "L/" + "../" * 10 + "{victim}/evil", "L/../../victim/evil"])
+def test_train_on_a_behavior_named_as_a_path_writes_nothing_outside(tmp_path, capsys, name) -> None:
+    """A behavior named as a path (through a link ``L`` that stays inside the dataset root) is refused before
+    anything is written: neither the victim's files nor anything beside the dataset or the run."""
+    from mosaic.cli import main
+
+    name = name.format(victim=str(tmp_path / "victim").lstrip("/"))
+    root = _write(tmp_path / "data", robot_spec(OBJECTS, [1]))
+    (root / "sub").mkdir()
+    (root / "L").symlink_to(root / "sub")
+    spec = _rename(robot_spec(OBJECTS, [1]), "behaviors", "slide", name)
+    (root / METADATA).write_text(json.dumps(spec))
+    def outside_run() -> list:
+        return sorted(p for p in tmp_path.rglob("*") if not p.is_relative_to(tmp_path / "run"))
+
+    before = outside_run()
+    rc = main(["train", "--dataset", "native", "--data", str(root), "--out", str(tmp_path / "run"),
+               "--epochs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and str(root / METADATA) in err and f"unsafe behavior name {name!r}" in err
+    assert not (tmp_path / "victim" / "evil.json").exists() and not (tmp_path / "x.json").exists()
+    assert outside_run() == before  # nothing written beside the data, in it, or anywhere else but the run's lock

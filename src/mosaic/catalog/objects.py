@@ -14,6 +14,8 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+from mosaic.names import check_name
+
 PROPERTY_TYPES: tuple[str, ...] = (
     "Color", "Deformability", "Hardness", "Material", "Object_state", "Reflection",
     "Shape", "Size", "Transparency", "Usage", "Weight",
@@ -62,9 +64,12 @@ class Catalog:
                 "splits": [{"train": list(tr), "test": list(te)} for tr, te in self.splits]}
 
     @classmethod
-    def from_json(cls, d: dict) -> Catalog:
+    def from_json(cls, d: dict, where: str = "catalog") -> Catalog:
+        """The catalog ``to_json`` wrote; its object, category and behavior names are checked to be safe file
+        names (:func:`mosaic.names.check_name`; ``where`` names the file in the error)."""
         types = tuple(d.get("property_types", PROPERTY_TYPES))
         base = _parse(d["objects"], d.get("synonyms", {}), types)
+        _check_names(base, d.get("behaviors", {}), where)
         inter = d.get("interactive")
         return cls(objects=base.objects, synonyms=base.synonyms, property_types=types,
                    behaviors=dict(d.get("behaviors", {})),
@@ -132,6 +137,14 @@ class Catalog:
     def all_values(self, prop_type: str | None = None) -> list[str]:
         types = [prop_type] if prop_type else list(self.property_types)
         return sorted({v for o in self.objects.values() for t in types for v in o.properties.get(t, ())})
+
+
+def _check_names(catalog: Catalog, behaviors: dict, where: str) -> None:
+    for o, info in catalog.objects.items():
+        check_name("object", o, f"{where}: objects")
+        check_name("category", info.category, f"{where}: objects.{o}.category")
+    for b in behaviors:
+        check_name("behavior", b, f"{where}: behaviors")
 
 
 def _parse(properties: dict, synonyms: dict, types: tuple[str, ...] = PROPERTY_TYPES) -> Catalog:

@@ -41,7 +41,15 @@ from mosaic.data.layouts.recordings import (
     canonical_order,
     refuse_outside,
 )
-from mosaic.data.layouts.spec import V1_KINDS, SpecError, load_spec_json, modality_specs, spec_catalog, validate_spec
+from mosaic.data.layouts.spec import (
+    V1_KINDS,
+    SpecError,
+    load_spec_json,
+    modality_specs,
+    safe_name,
+    spec_catalog,
+    validate_spec,
+)
 from mosaic.data.raw.preprocess import VIDEO_FPS
 
 METADATA = "mosaic_dataset.json"
@@ -77,7 +85,22 @@ def read_native_metadata(root: Path) -> dict:
         unknown = set(entry.get("modalities", behavior_modalities(b))) - set(MODALITIES)
         if unknown:
             raise ValueError(f"{path}: behavior {b!r} has unknown modalities {sorted(unknown)}")
+    _v1_safe_names(path, meta)
     return meta
+
+
+def _v1_safe_names(path: Path, meta: dict) -> None:
+    """A v1 spec's behavior, object and category names are safe file names (:func:`mosaic.names.name_problem`)."""
+    for b, entry in meta["behaviors"].items():
+        safe_name(path, "behaviors", "behavior", b)
+        for o in entry["objects"]:
+            safe_name(path, f"behaviors.{b}.objects", "object", o)
+    cats = meta.get("categories") or {}
+    if not isinstance(cats, dict):
+        raise ValueError(f"{path}: 'categories' must map objects to their categories")
+    for o, c in cats.items():
+        safe_name(path, "categories", "object", o)
+        safe_name(path, f"categories.{o}", "category", c)
 
 
 def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:

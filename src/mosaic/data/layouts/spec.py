@@ -27,6 +27,7 @@ from pathlib import Path
 
 from mosaic.catalog import Catalog, kfold_splits, leave_one_out_splits, read_splits_file
 from mosaic.catalog.objects import ObjectInfo
+from mosaic.names import UnsafeNameError, check_name
 
 #: modality kinds: camera frames, an audio waveform, a multichannel time series, a feature vector
 KINDS = ("frames", "audio", "timeseries", "vector")
@@ -73,6 +74,15 @@ def load_spec_json(path: Path) -> dict:
 
 def _err(path: Path, where: str, msg: str) -> SpecError:
     return SpecError(f"{path}: {where}: {msg}")
+
+
+def safe_name(path: Path, where: str, kind: str, name) -> str:
+    """``name`` when it is safe to become a file name (:func:`mosaic.names.check_name`), else a spec error naming
+    the file, the field, the kind and the name."""
+    try:
+        return check_name(kind, name, f"{path}: {where}")
+    except UnsafeNameError as e:
+        raise SpecError(str(e)) from None
 
 
 def _names(path: Path, where: str, v, allow_empty: bool = False) -> list[str]:
@@ -198,7 +208,20 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
     k = splits.get("k")
     if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
         raise _err(path, "splits.k", f"must be an integer >= 2, got {k!r:.40}")
+    _safe_names(path, meta)
     return mods
+
+
+def _safe_names(path: Path, meta: dict) -> None:
+    """Every modality, object, category and behavior name of a checked v2 spec is a safe file name (the objects
+    and modalities a behavior lists are among these)."""
+    for m in meta["modalities"]:
+        safe_name(path, "modalities", "modality", m)
+    for o, e in meta["objects"].items():
+        safe_name(path, "objects", "object", o)
+        safe_name(path, f"objects.{o}.category", "category", e["category"])
+    for b in meta["behaviors"]:
+        safe_name(path, "behaviors", "behavior", b)
 
 
 def spec_catalog(path: Path, meta: dict) -> Catalog:
