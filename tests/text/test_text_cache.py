@@ -103,6 +103,43 @@ def test_stored_vectors_of_another_dimension_are_ignored(tmp_path: Path) -> None
     assert len(wider) == 2
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_cache_holding_non_finite_embeddings_is_refused_naming_it(tmp_path: Path, bad: float) -> None:
+    """A valid SQLite cache whose vectors are NaN: refused when read (naming the file and the way on), never used."""
+    import sqlite3
+
+    CachedTextEncoder(CountingEncoder(), tmp_path).encode(["a", "b"])
+    path = tmp_path / text_cache.cache_file_name("fake-v1")
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE emb SET vec = ? WHERE text = 'b'", (np.full(8, bad, np.float32).tobytes(),))
+    fake = CountingEncoder()
+    with pytest.raises(ValueError, match=rf"text cache {path} holds a non-finite embedding \(of 'b'\).*delete "):
+        CachedTextEncoder(fake, tmp_path).encode(["a", "b"])
+    assert CachedTextEncoder(fake, tmp_path).encode(["a"]).shape == (1, 8)  # a finite entry is still served
+    path.unlink()
+    assert np.isfinite(CachedTextEncoder(fake, tmp_path).encode(["a", "b"])).all()  # deleted: rebuilt
+
+
+@pytest.mark.parametrize("schema", [
+    "CREATE TABLE other (x INTEGER)",
+    "CREATE TABLE emb (text TEXT PRIMARY KEY, vector BLOB)",
+    "CREATE TABLE emb (text TEXT PRIMARY KEY, vec BLOB NOT NULL); CREATE TABLE extra (y TEXT)",
+])
+def test_a_cache_of_another_schema_is_moved_aside_and_rebuilt(tmp_path: Path, capsys, schema: str) -> None:
+    import sqlite3
+
+    path = tmp_path / text_cache.cache_file_name("fake-v1")
+    with sqlite3.connect(path) as db:
+        db.executescript(schema)
+    got = CachedTextEncoder(CountingEncoder(), tmp_path).encode(["a", "b"])
+    np.testing.assert_array_equal(got, CountingEncoder().encode(["a", "b"]))
+    err = capsys.readouterr().err
+    assert f"text cache {path} was corrupt (another schema" in err and "rebuilt" in err
+    assert path.with_name(path.name + ".corrupt").exists()
+    assert CachedTextEncoder(CountingEncoder(), tmp_path).encode(["a"]).shape == (1, 8)
+    assert capsys.readouterr().err == ""  # the rebuilt cache is a cache: no second warning
+
+
 def test_many_texts_in_one_query(tmp_path: Path) -> None:
     cache = TextEmbeddingCache(tmp_path, "fake", dim=2)
     texts = [f"t{i}" for i in range(2500)]  # more than SQLite's parameter limit per query

@@ -33,7 +33,7 @@ class TextEmbeddingCache:
         self.dim = dim
         try:
             self._db = self._open()
-        except sqlite3.DatabaseError as e:  # not an SQLite file (or a damaged one): it is only a cache, rebuild it
+        except sqlite3.DatabaseError as e:  # not an SQLite file, a damaged one or another schema: only a cache
             aside = self.path.with_name(self.path.name + ".corrupt")
             os.replace(self.path, aside)
             print(f"mosaic: text cache {self.path} was corrupt ({e}); moved to {aside.name} and rebuilt",
@@ -46,6 +46,7 @@ class TextEmbeddingCache:
         except sqlite3.OperationalError as e:  # e.g. the folder is not writable
             raise ValueError(f"cannot open text cache {self.path}: {e}; set MOSAIC_CACHE to a writable folder") from e
         try:
+            _check_schema(db)
             db.execute("CREATE TABLE IF NOT EXISTS emb (text TEXT PRIMARY KEY, vec BLOB NOT NULL)")
             db.commit()
             db.execute("SELECT COUNT(*) FROM emb").fetchone()
@@ -69,8 +70,15 @@ class TextEmbeddingCache:
             for text, blob in self._db.execute(q, chunk):
                 vec = np.frombuffer(blob, dtype=np.float32)
                 if vec.shape == (self.dim,):
-                    found[text] = vec
+                    found[text] = self._finite(text, vec)
         return found
+
+    def _finite(self, text: str, vec: np.ndarray) -> np.ndarray:
+        """``vec`` when every value is finite; a poisoned cache is refused, never used (nor saved in results)."""
+        if not np.isfinite(vec).all():
+            raise ValueError(f"text cache {self.path} holds a non-finite embedding (of {text!r:.60}); it is only a "
+                             f"cache: delete {self.path} and run again to rebuild it")
+        return vec
 
     def put(self, texts: list[str], vecs: np.ndarray) -> None:
         rows = [(t, np.ascontiguousarray(v, dtype=np.float32).tobytes()) for t, v in zip(texts, vecs, strict=True)]
@@ -82,3 +90,18 @@ class TextEmbeddingCache:
 
     def close(self) -> None:
         self._db.close()
+
+
+#: the one table a text cache holds, and its columns
+SCHEMA = {"emb": ["text", "vec"]}
+
+
+def _check_schema(db: sqlite3.Connection) -> None:
+    """A file with other tables, or an ``emb`` of other columns, is not a text cache: a DatabaseError (the cache is
+    moved aside and rebuilt). A new, empty file passes."""
+    tables = sorted(r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                    if not r[0].startswith("sqlite_"))
+    columns = [r[1] for r in db.execute("PRAGMA table_info(emb)")]
+    if tables and (tables != list(SCHEMA) or columns != SCHEMA["emb"]):
+        raise sqlite3.DatabaseError(f"another schema: tables {', '.join(tables)}; emb columns "
+                                    f"{', '.join(columns) or 'none'}, expected emb (text, vec)")
