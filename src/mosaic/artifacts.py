@@ -16,6 +16,10 @@ embeds new trials, :func:`fetch` ranks candidates for a command, scored as the r
 
 from __future__ import annotations
 
+import os
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -156,6 +160,7 @@ class Model:
         except (KeyError, TypeError, AttributeError) as e:
             raise ModelFormatError(f"{self.path / 'bundle.json'}: incomplete bundle ({type(e).__name__}: {e})") from e
         self.units = {b: UnitModel(self.path / b) for b in behaviors}
+        _check_parts(self.path / "bundle.json", doc, self.units)
         self.centring = _read_centring(self.path / "bundle.json", doc, dim)
 
     @property
@@ -205,6 +210,36 @@ class Model:
         from mosaic.text.encoders import load_text_encoder
 
         return load_text_encoder(self.text["id"], cache_dir, **self.text.get("options", {}))
+
+
+def _check_parts(bundle: Path, doc: dict, units: dict[str, UnitModel]) -> None:
+    """Every unit is of the bundle's method and fold and (a bundle with checksums) its files are those exported
+    with it: a folder mixing two exports is refused, naming the file. A bundle of an older mosaic has no checksums
+    and is checked by method and fold only."""
+    for b, unit in units.items():
+        want = {"method": doc.get("method"), "behavior": b, "fold": doc.get("fold")}
+        for k, v in want.items():
+            if unit.config.get(k) != v:
+                raise ModelFormatError(f"{unit.path / 'config.json'} is a unit of {k} {unit.config.get(k)!r}, "
+                                       f"{bundle} of {v!r}: the folder mixes two exports; export it again")
+        if "units" in doc:
+            _check_checksums(bundle, _get(doc["units"], b), want["fold"], unit.path)
+
+
+def _check_checksums(bundle: Path, entry, fold, unit: Path) -> None:
+    """The unit folder's files against its ``bundle.json`` entry ``{"fold", "sha256": {file: hex}}``."""
+    if _get(entry, "fold") != fold:
+        raise ModelFormatError(f"{bundle}: units.{unit.name} records fold {_get(entry, 'fold')!r}, the bundle is of "
+                               f"fold {fold!r}; the folder is damaged, export it again")
+    for f in UNIT_FILES:
+        if _sha256(unit / f) != _get(entry.get("sha256"), f):
+            raise ModelFormatError(f"{unit / f} is not the file exported with {bundle} (its sha256 differs from the "
+                                   "one recorded): the folder mixes two exports or was changed; export it again")
+
+
+def _get(d, key: str):
+    """``d[key]`` where ``d`` is a mapping holding it, else None (a damaged ``bundle.json``)."""
+    return d.get(key) if isinstance(d, dict) else None
 
 
 @dataclass
@@ -313,7 +348,11 @@ def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
 
 def export_model(run_path: str | Path, out: str | Path, method: str | None = None, fold: int | None = None) -> Path:
     """Bundle one method's models of a run (one per behavior, of ``fold``; an ``--all-objects`` run's single
-    fold by default) into ``out``: a folder :func:`load_model` and ``mosaic fetch --model`` read."""
+    fold by default) into ``out``: a folder :func:`load_model` and ``mosaic fetch --model`` read.
+
+    The bundle is written into a staging folder beside ``out`` and renamed into place only once complete (an
+    existing export is moved aside, replaced, then deleted), under a lock: an export that fails or is killed
+    leaves ``out`` as it was, and a second export to the same folder meanwhile is refused."""
     from mosaic.data.loading import open_recordings
     from mosaic.rundir import RunDir, load_run_config
     from mosaic.text.encoders import load_text_encoder
@@ -333,39 +372,114 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                              else None, **cfg.train.text_encoder_options)
     text_info = {"id": cfg.train.text_encoder, "dim": int(text.dim), "options": dict(cfg.train.text_encoder_options)}
     out = Path(out)
-    spec = run.method_config(method)
     behaviors = [b for b in catalog.behavior_names if b in units[fold]]
-    metrics = _metrics(run, method)
-    for b in behaviors:
-        base = run.unit(method, fold, b)
-        info = read_json(base.with_suffix(".json"))
-        if "standardisation" not in info:
-            raise ValueError(f"{base.with_suffix('.json')} has no standardisation statistics (trained by an older "
-                             "mosaic); retrain the run to export it")
-        timing = rs.timing(b).to_json() if rs is not None else None
-        cfg_doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method,
-                   "behavior": b, "behavior_display": catalog.behaviors.get(b, b), "fold": fold,
-                   "model": spec["train"]["model"], "modalities": info["modalities"],
-                   "input_shapes": info["input_shapes"],
-                   "modality_kinds": {m: rs.modality_kind(m) for m in info["modalities"]} if rs is not None else {},
-                   "frozen_encoders": _frozen_encoders(cfg, rs, b) if rs is not None else {},
-                   "timing": timing, "text_encoder": text_info, "standardisation": info["standardisation"],
-                   "input_transforms": info.get("input_transforms", {}),
-                   "training_objects": info["training_objects"], "train": spec["train"],
-                   "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
-        d = out / b
-        d.mkdir(parents=True, exist_ok=True)
-        write_json(d / "config.json", cfg_doc)
-        weights = base.with_suffix(".safetensors")
-        _read_weights(weights, f"delete {base.with_suffix('.npz')} and run mosaic train again to retrain the unit")
-        (d / "model.safetensors").write_bytes(weights.read_bytes())
-        write_text(d / "README.md", _model_card(cfg_doc, catalog, metrics, centred=cfg.fetch_centre))
-    doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
-           "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json()}
-    if cfg.fetch_centre:
-        doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
-    write_json(out / "bundle.json", doc)
+    target = Path(os.path.abspath(out))  # its parent holds the staging folder, whatever the working directory
+    with _export_lock(target), _staging(target) as stage:
+        doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method, "fold": fold,
+               "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json(),
+               "units": {b: _export_unit(run, cfg, rs, catalog, method, fold, b, text_info, stage / b)
+                         for b in behaviors}}
+        if cfg.fetch_centre:
+            doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
+        write_json(stage / "bundle.json", doc)
+        _replace_folder(stage, target)
     return out
+
+
+#: the files of a unit folder whose checksums ``bundle.json`` records (its README is only a description)
+UNIT_FILES = ("config.json", "model.safetensors")
+
+
+def _export_unit(run, cfg, rs, catalog, method: str, fold: int, b: str, text_info: dict, d: Path) -> dict:
+    """Write behavior ``b``'s unit folder ``d``; its entry in ``bundle.json`` (fold, sha256 of each file)."""
+    base = run.unit(method, fold, b)
+    info = read_json(base.with_suffix(".json"))
+    if "standardisation" not in info:
+        raise ValueError(f"{base.with_suffix('.json')} has no standardisation statistics (trained by an older "
+                         "mosaic); retrain the run to export it")
+    spec = run.method_config(method)
+    cfg_doc = {"format": FORMAT, "version": VERSION, "mosaic_version": __version__, "method": method,
+               "behavior": b, "behavior_display": catalog.behaviors.get(b, b), "fold": fold,
+               "model": spec["train"]["model"], "modalities": info["modalities"],
+               "input_shapes": info["input_shapes"],
+               "modality_kinds": {m: rs.modality_kind(m) for m in info["modalities"]} if rs is not None else {},
+               "frozen_encoders": _frozen_encoders(cfg, rs, b) if rs is not None else {},
+               "timing": rs.timing(b).to_json() if rs is not None else None, "text_encoder": text_info,
+               "standardisation": info["standardisation"], "input_transforms": info.get("input_transforms", {}),
+               "training_objects": info["training_objects"], "train": spec["train"],
+               "dataset": {"name": catalog.name, "layout": cfg.dataset.layout}}
+    d.mkdir(parents=True)
+    write_json(d / "config.json", cfg_doc)
+    weights = base.with_suffix(".safetensors")
+    _read_weights(weights, f"delete {base.with_suffix('.npz')} and run mosaic train again to retrain the unit")
+    (d / "model.safetensors").write_bytes(weights.read_bytes())
+    write_text(d / "README.md", _model_card(cfg_doc, catalog, _metrics(run, method), centred=cfg.fetch_centre))
+    return {"fold": fold, "sha256": {f: _sha256(d / f) for f in UNIT_FILES}}
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _aside(out: Path, what: str) -> Path:
+    """The hidden folder beside ``out`` an export stages into (``new``) or moves the previous export to (``old``)."""
+    return out.parent / f".{out.name}.export-{what}"
+
+
+@contextmanager
+def _export_lock(out: Path) -> Iterator[None]:
+    """Hold ``.<out>.export-lock`` beside ``out`` for the whole export; a second export to ``out`` is refused."""
+    from filelock import FileLock, Timeout
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(_aside(out, "lock")), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise ValueError(f"another export to {out} is under way (it holds {lock.lock_file}); wait for it to end, "
+                         "or export to another --out") from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+@contextmanager
+def _staging(out: Path) -> Iterator[Path]:
+    """A fresh staging folder beside ``out`` (removed afterwards, whatever happens). Run under the export lock, it
+    first clears what a killed export left: a previous export moved aside and not replaced goes back to ``out``."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} is a file; export to a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "bundle.json").is_file():
+        raise ValueError(f"{out} is a folder that holds no model (no bundle.json); an export replaces its folder "
+                         "whole: export to a new or empty folder")
+    stage, old = _aside(out, "new"), _aside(out, "old")
+    if old.is_dir() and not out.exists():
+        os.rename(old, out)
+    for leftover in (old, stage):
+        shutil.rmtree(leftover, ignore_errors=True)
+    stage.mkdir()
+    try:
+        yield stage
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _replace_folder(stage: Path, out: Path) -> None:
+    """Put the complete ``stage`` in place of ``out``: the old export aside, the new one in (one rename each), the
+    old one deleted."""
+    old = _aside(out, "old")
+    if out.exists():
+        os.rename(out, old)
+    try:
+        os.rename(stage, out)
+    except BaseException:
+        if old.exists():  # the previous export back in place (killed here, the next export puts it back)
+            os.rename(old, out)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _centring(cfg, run, catalog, encoder, behaviors: list[str], fold: int) -> dict:

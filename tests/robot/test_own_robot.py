@@ -293,3 +293,142 @@ def test_a_damaged_model_folder_is_a_clear_error_naming_the_file(robot_run, tmp_
             export_model(robot_run.out, tmp_path / "c", method="mosaic", fold=0)
     finally:
         unit.write_bytes(saved)
+
+
+# --- model folders: written whole or not at all, never mixed ---------------------------------------------------
+def _tree(folder) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _leftovers(out) -> list[str]:
+    return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.export-")
+                  and not p.name.endswith("-lock"))
+
+
+@pytest.mark.parametrize("fail_at", ["README.md of the second unit", "the rename into place"])
+def test_a_re_export_that_fails_midway_leaves_the_previous_export_as_it_was(robot_run, tmp_path, monkeypatch,
+                                                                            fail_at) -> None:
+    import errno
+    import os
+
+    import mosaic.artifacts as artifacts
+
+    out = export_model_(robot_run, tmp_path / "b", fold=0)
+    before = _tree(out)
+    calls = {"n": 0}
+
+    def full(real, at: int):  # the disk is full at the at-th call
+        def f(*a, **k):
+            calls["n"] += 1
+            if calls["n"] == at:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real(*a, **k)
+        return f
+
+    if fail_at.startswith("README"):
+        monkeypatch.setattr(artifacts, "write_text", full(artifacts.write_text, 2))
+    else:  # the old export moved aside, then the new one cannot come in
+        monkeypatch.setattr(artifacts.os, "rename", full(os.rename, 2))
+    with pytest.raises(OSError, match="No space left"):
+        export_model_(robot_run, out, fold=1)
+    monkeypatch.undo()
+    assert _tree(out) == before and _leftovers(out) == []
+    from mosaic.artifacts import load_model
+
+    model = load_model(out)
+    assert model.doc["fold"] == 0 and all(u.config["fold"] == 0 for u in model.units.values())
+
+
+def export_model_(robot_run, out, fold: int):
+    from mosaic.artifacts import export_model
+
+    return export_model(robot_run.out, out, method="mosaic", fold=fold)
+
+
+def test_an_export_killed_between_its_renames_is_put_back_by_the_next(robot_run, tmp_path) -> None:
+    import os
+
+    from mosaic.artifacts import _aside, load_model
+
+    out = export_model_(robot_run, tmp_path / "b", fold=0)
+    os.rename(out, _aside(out, "old"))  # what SIGKILL between the two renames leaves
+    (tmp_path / ".b.export-new").mkdir()
+    export_model_(robot_run, out, fold=1)
+    assert load_model(out).doc["fold"] == 1 and _leftovers(out) == []
+
+
+def test_a_model_folder_mixing_two_exports_is_refused_naming_the_file(robot_run, tmp_path) -> None:
+    import shutil
+
+    from mosaic.artifacts import ModelFormatError, load_model
+
+    a, b = export_model_(robot_run, tmp_path / "a", fold=0), export_model_(robot_run, tmp_path / "b", fold=1)
+    good = _tree(a)
+    doc = json.loads((a / "bundle.json").read_text())
+    assert doc["units"]["slide"]["fold"] == 0 and set(doc["units"]["slide"]["sha256"]) == {"config.json",
+                                                                                          "model.safetensors"}
+    shutil.copy(b / "slide" / "model.safetensors", a / "slide" / "model.safetensors")  # fold 1's weights
+    with pytest.raises(ModelFormatError, match=r"a/slide/model\.safetensors is not the file exported with .*a/"
+                                               r"bundle\.json \(its sha256 differs"):
+        load_model(a)
+    shutil.copy(b / "slide" / "config.json", a / "slide" / "config.json")  # the whole unit of fold 1
+    with pytest.raises(ModelFormatError, match=r"a/slide/config\.json is a unit of fold 1, .*a/bundle\.json of 0"):
+        load_model(a)
+    (a / "bundle.json").write_text(json.dumps({k: v for k, v in doc.items() if k != "units"}))  # an older bundle
+    with pytest.raises(ModelFormatError, match=r"a/slide/config\.json is a unit of fold 1"):
+        load_model(a)
+    for f, content in good.items():
+        (a / f).write_bytes(content)
+    assert load_model(a).behaviors == ["squeeze", "slide"]  # restored, it loads
+    (a / "bundle.json").write_text(json.dumps({**doc, "units": {**doc["units"], "slide": {"fold": 1}}}))
+    with pytest.raises(ModelFormatError, match=r"bundle\.json: units\.slide records fold 1, the bundle is of fold 0"):
+        load_model(a)
+
+
+def test_a_second_export_to_the_same_folder_meanwhile_is_refused(robot_run, tmp_path) -> None:
+    import threading
+
+    from filelock import FileLock
+
+    from mosaic.artifacts import _aside, load_model
+
+    out = tmp_path / "b"
+    with FileLock(str(_aside(out, "lock"))):  # another export holds the folder
+        with pytest.raises(ValueError, match=r"another export to .*b is under way"):
+            export_model_(robot_run, out, fold=0)
+    assert not out.exists()
+    results: list = []
+
+    def export(fold: int) -> None:
+        try:
+            results.append(export_model_(robot_run, out, fold=fold))
+        except ValueError as e:
+            results.append(e)
+
+    threads = [threading.Thread(target=export, args=(k,)) for k in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(r == out or "under way" in str(r) for r in results) and out in results
+    model = load_model(out)  # whichever came last, whole
+    assert {u.config["fold"] for u in model.units.values()} == {model.doc["fold"]} and _leftovers(out) == []
+
+
+def test_an_export_never_replaces_a_folder_that_is_not_a_model(robot_run, tmp_path) -> None:
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    with pytest.raises(ValueError, match=r"mine is a folder that holds no model"):
+        export_model_(robot_run, tmp_path / "mine", fold=0)
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
+def test_a_bundle_whose_behavior_is_a_path_is_refused(robot_run, tmp_path) -> None:
+    from mosaic.artifacts import load_model
+
+    out = export_model_(robot_run, tmp_path / "b", fold=0)
+    doc = json.loads((out / "bundle.json").read_text())
+    for bad in ("../../other/squeeze", str(tmp_path / "b" / "squeeze")):
+        (out / "bundle.json").write_text(json.dumps({**doc, "behaviors": [bad]}))
+        with pytest.raises(ValueError, match=r"b/bundle\.json: behaviors: unsafe behavior name"):
+            load_model(out)
