@@ -31,6 +31,8 @@ from mosaic.names import check_name
 
 FORMAT = "mosaic-model"
 VERSION = 1
+#: the files of a unit folder whose checksums ``bundle.json`` records (its README is only a description)
+UNIT_FILES = ("config.json", "model.safetensors")
 
 
 class ModelFormatError(ValueError):
@@ -384,10 +386,6 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
         write_json(stage / "bundle.json", doc)
         _replace_folder(stage, target)
     return out
-
-
-#: the files of a unit folder whose checksums ``bundle.json`` records (its README is only a description)
-UNIT_FILES = ("config.json", "model.safetensors")
 
 
 def _export_unit(run, cfg, rs, catalog, method: str, fold: int, b: str, text_info: dict, d: Path) -> dict:
