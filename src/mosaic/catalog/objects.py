@@ -24,6 +24,7 @@ from mosaic.catalog.names import (
     N_FOLDS,
     PROPERTY_TYPES,
 )
+from mosaic.names import check_name
 
 
 @dataclass(frozen=True)
@@ -74,11 +75,14 @@ class Catalog:
                 "fetch_types": None if self.fetch_types is None else list(self.fetch_types)}
 
     @classmethod
-    def from_json(cls, d: dict) -> Catalog:
-        """The catalog ``to_json`` wrote; its property types default to those its objects name."""
+    def from_json(cls, d: dict, where: str = "catalog") -> Catalog:
+        """The catalog ``to_json`` wrote; its property types default to those its objects name. Its object,
+        category and behavior names are checked to be safe file names (:func:`mosaic.names.check_name`; ``where``
+        names the file in the error)."""
         objects = d["objects"]
         types = tuple(d.get("property_types") or sorted({t for e in objects.values() for t in e["properties"]}))
         base = _parse(objects, d.get("synonyms", {}), types)
+        _check_names(base, d.get("behaviors", {}), where)
         inter, fetch_types = d.get("interactive"), d.get("fetch_types")
         return cls(objects=base.objects, synonyms=base.synonyms, property_types=types,
                    behaviors=dict(d.get("behaviors", {})),
@@ -173,6 +177,14 @@ class Catalog:
     def all_values(self, prop_type: str | None = None) -> list[str]:
         types = [prop_type] if prop_type else list(self.property_types)
         return sorted({v for o in self.objects.values() for t in types for v in o.properties.get(t, ())})
+
+
+def _check_names(catalog: Catalog, behaviors: dict, where: str) -> None:
+    for o, info in catalog.objects.items():
+        check_name("object", o, f"{where}: objects")
+        check_name("category", info.category, f"{where}: objects.{o}.category")
+    for b in behaviors:
+        check_name("behavior", b, f"{where}: behaviors")
 
 
 def _parse(properties: dict, synonyms: dict, types: tuple[str, ...] = PROPERTY_TYPES) -> Catalog:
