@@ -1,5 +1,6 @@
 """A dataset's catalog (objects, categories, properties, synonyms, behaviors, folds); CY101's ships here."""
 
+from mosaic.catalog.cy101 import load_catalog, load_catalog_from
 from mosaic.catalog.folds import (
     Fold,
     SplitError,
@@ -23,7 +24,7 @@ from mosaic.catalog.names import (
     check_behavior,
     resolve_behaviors,
 )
-from mosaic.catalog.objects import Catalog, ObjectInfo, load_catalog, load_catalog_from
+from mosaic.catalog.objects import Catalog, ObjectInfo
 
 __all__ = [
     "BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", "PROPERTY_TYPES", "Catalog", "Fold", "ObjectInfo",

@@ -8,22 +8,9 @@ the CY101 layouts). It is saved in each run (``RUN/catalog.json``) and in each e
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
-from functools import lru_cache
-from importlib import resources
-from pathlib import Path
 
-from mosaic.catalog.names import (
-    BEHAVIOR_DISPLAY,
-    BEHAVIORS,
-    CATEGORY_PHRASES,
-    CATEGORY_SYNONYMS,
-    INTERACTIVE_BEHAVIORS,
-    L5_TYPES,
-    N_FOLDS,
-    PROPERTY_TYPES,
-)
+from mosaic.catalog.names import PROPERTY_TYPES
 from mosaic.names import check_name
 
 
@@ -197,29 +184,3 @@ def _parse(properties: dict, synonyms: dict, types: tuple[str, ...] = PROPERTY_T
         objects[name] = ObjectInfo(name=name, category=entry["category"], properties=props)
     syns = {t: {v: tuple(s) for v, s in d.items()} for t, d in synonyms.items()}
     return Catalog(objects=dict(sorted(objects.items())), synonyms=syns, property_types=tuple(types))
-
-
-def load_catalog_from(properties_json: Path, synonyms_json: Path) -> Catalog:
-    """A CY101-shaped catalog (its behaviors and property types) of other objects, from files of the format of
-    CY101's ``properties.json`` and ``synonyms.json``; its folds are k=5 by object within category."""
-    return _with_cy101_names(_parse(json.loads(Path(properties_json).read_text()),
-                                    json.loads(Path(synonyms_json).read_text())))
-
-
-def _with_cy101_names(base: Catalog) -> Catalog:
-    from mosaic.catalog.folds import kfold_splits
-
-    named = dataclasses.replace(base, behaviors={b: BEHAVIOR_DISPLAY.get(b, b) for b in BEHAVIORS},
-                                interactive=INTERACTIVE_BEHAVIORS, name="cy101",
-                                category_phrases=dict(CATEGORY_PHRASES), category_synonyms=dict(CATEGORY_SYNONYMS),
-                                fetch_types=L5_TYPES)
-    return dataclasses.replace(named, splits=kfold_splits(named, N_FOLDS))
-
-
-@lru_cache(maxsize=1)
-def load_catalog() -> Catalog:
-    """The CY101 catalog shipped inside the package: 100 objects of 20 categories, its 10 behaviors, 5 folds."""
-    root = resources.files("mosaic.catalog") / "resources"
-    return _with_cy101_names(_parse(
-        json.loads((root / "properties.json").read_text()), json.loads((root / "synonyms.json").read_text())
-    ))
