@@ -73,4 +73,5 @@ def test_registry_and_config_import_nothing_heavy() -> None:
     """Everything may import the registry and the configs: they import no torch, no encoder, no data module."""
     graph = import_graph()
     assert graph["mosaic.registry"] == set()
-    assert graph["mosaic.config"] <= {"mosaic.catalog.folds", "mosaic.catalog.names"}
+    assert graph["mosaic.config"] <= {"mosaic.fields", "mosaic.registry"}  # no catalog: no dataset's defaults
+    assert graph["mosaic.fields"] == set()

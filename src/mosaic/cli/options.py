@@ -163,7 +163,7 @@ def parse_setting(text: str) -> tuple[str, Any]:
 
 def _coerced(path: str, value: Any, raw: str) -> Any:
     try:
-        hint = option_type(path)
+        hint = option_type(RunConfig, path)
     except ValueError:
         return value  # an unknown option: named when it is applied
     kinds = typing.get_args(hint) or (hint,)
