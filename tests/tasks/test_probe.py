@@ -74,7 +74,7 @@ def test_training_is_deterministic_given_the_seed() -> None:
 
 def test_unknown_kind_raises() -> None:
     x, y = _separable(2, 0)
-    with pytest.raises(ValueError, match="unknown probe 'svm'; known: mlp, linear"):
+    with pytest.raises(ValueError, match="kind: 'svm' is not one of mlp, linear"):
         fit_probes([x], [y], 3, ProbeConfig(kind="svm"))
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import get_fold
-from mosaic.config import COMBINE_RULES, ComputeConfig, ProbeConfig, RunConfig
+from mosaic.config import ComputeConfig, ProbeConfig, RunConfig
 from mosaic.engines import LocalEngine, RayEngine, make_engine, wants_gpu
 from mosaic.io import atomic_path
 from mosaic.rundir import MissingFeaturesError, RunDir, load_run_config, method_slug
@@ -224,8 +224,7 @@ def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[tuple], p
     """``{(behavior, fold): weight}`` of the interactive behaviors "all" combines, by ``probe.combine``
     (``mosaic.tasks.reliability``); empty where the probes' training accuracies weigh them (``train-accuracy``,
     or fewer than two behaviors to combine)."""
-    if probe.combine not in COMBINE_RULES:
-        raise ValueError(f"unknown probe.combine {probe.combine!r}; known: {', '.join(COMBINE_RULES)}")
+    probe.validate("probe")
     wanted = sorted({(b, k) for _, _, folds, behaviors in tasks for b in behaviors
                      if b in catalog.interactive_behaviors for k in folds})
     if probe.combine != "reliability" or len({b for b, _ in wanted}) < 2:

@@ -13,11 +13,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mosaic.config import ProbeConfig
+from mosaic.config import PROBE_KINDS, ProbeConfig
 from mosaic.devices import fused_optimizer, resolve_device, to_host
 
 #: the probe kinds ``ProbeConfig.kind`` takes
-PROBES = ("mlp", "linear")
+PROBES = PROBE_KINDS
 
 
 class BatchedProbe(nn.Module):
@@ -63,8 +63,7 @@ def fit_probes(
     ``member_seeds`` entry (default its position), and the loss is the sum of the probes' own mean losses: with
     the same batch size and steps per epoch (set by the largest and smallest member), a probe trains the same,
     up to float rounding, whether alone or stacked beside others (e.g. every behavior's folds in one call)."""
-    if config.kind not in PROBES:
-        raise ValueError(f"unknown probe {config.kind!r}; known: mlp, linear")
+    config.validate()
     e, d = len(xs), xs[0].shape[1]
     seeds = list(range(e)) if member_seeds is None else [int(s) for s in member_seeds]
     if len(seeds) != e:

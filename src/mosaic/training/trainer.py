@@ -291,8 +291,7 @@ def train_members(
         return []
     loss_fn = LOSSES.get(config.loss)
     schedule = LR_SCHEDULES.get(config.lr_schedule)
-    if config.epochs < 1:
-        raise ValueError(f"epochs must be at least 1, got {config.epochs}")
+    config.validate()
     dev = resolve_device(device)
     prep = _prepare(members, bank_objects, config, catalog, dev)
     models, params, buffers, base = _stack_models(prep, members, members[0].bank.shape[-1], config, dev)
