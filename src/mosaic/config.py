@@ -155,7 +155,7 @@ class DatasetConfig(Options):
     transforms: dict[str, str] | None = opt(
         None, help="per-row input transforms before standardisation (mosaic.registry.INPUT_TRANSFORMS), e.g. "
         "color=hellinger; none: raw inputs", flag="--transforms", parse="transforms", metavar="MOD=NAME,...|none",
-        shown="the layout's; features: color=colour-marginals")
+        shown="the layout's; features: color=colour-marginals", must="map modality names to transform names")
     modalities: list[str] | None = opt(None, help="use only these modalities where a behavior has them, e.g. "
                                        "surf,audio (a modality ablation)", flag="--modalities", metavar="MOD,...",
                                        shown="all")

@@ -22,8 +22,8 @@ def opt(default: Any = MISSING, *, help: str, **meta: Any) -> Any:
     ``low``/``high`` (inclusive bounds), ``choices`` (a tuple), ``registry`` (the ``mosaic.registry`` name
     its values come from, resolved when used), ``flag`` (its command line flag), ``keys`` (flags that set a key
     of a mapping: ``{"--flag": (key path, type, help)}``), ``parse`` (a named flag parser), ``metavar``,
-    ``shown`` (how help shows the default) and ``path`` (a file system path). A dataclass, list or dict default
-    is copied for every instance."""
+    ``shown`` (how help shows the default), ``must`` (what a value of another type is told it must do) and
+    ``path`` (a file system path). A dataclass, list or dict default is copied for every instance."""
     meta = {"help": help, **meta}
     if isinstance(default, type):
         return field(default_factory=default, metadata=meta)
@@ -81,7 +81,7 @@ def _check_fields(obj: Any, where: str) -> None:
 
 def _check_option(name: str, value: Any, hint: Any, meta: typing.Mapping) -> None:
     if not _is(value, hint):
-        raise ConfigError(f"{name} must be {_kind(hint, meta)}, got {value!r:.40}")
+        raise ConfigError(f"{name} must {meta.get('must') or 'be ' + _kind(hint, meta)}, got {value!r:.40}")
     if meta.get("path") and isinstance(value, str) and "\0" in value:
         raise ConfigError(f"{name} contains a NUL character")
     low, high = meta.get("low"), meta.get("high")
