@@ -196,7 +196,7 @@ class ComputeConfig(Options):
             raise ValueError(f"unknown engine {self.engine!r}; use {' or '.join(ENGINES)}")
 
 
-ALL = "all of the dataset's"
+_ALL = "all of the dataset's"
 
 
 @dataclass
@@ -208,10 +208,10 @@ class RunConfig(Options):
     fusions: list[str] = opt(["attention", "concat"], help="the fusions, one method each", registry="FUSIONS",
                              flag="--fusion", metavar="FUSION,...")
     # None, "all", "0,2" or [0, 2]; resolved against the dataset's folds (catalog.resolve_folds) when training
-    folds: list[int] | str | None = opt(None, help="object folds to train, e.g. 0,1", flag="--folds", shown=ALL)
+    folds: list[int] | str | None = opt(None, help="object folds to train, e.g. 0,1", flag="--folds", shown=_ALL)
     # None, "all", "interactive", "tap,push" or a list (catalog.resolve_behaviors)
     behaviors: list[str] | str | None = opt(None, help="one model per (fold, behavior), e.g. tap,push or "
-                                            "interactive", flag="--behaviors", shown=ALL)
+                                            "interactive", flag="--behaviors", shown=_ALL)
     train: TrainConfig = opt(TrainConfig, help="training of every model")
     probe: ProbeConfig = opt(ProbeConfig, help="category-recognition probe settings")
     probes: list[str] = opt(["mlp", "linear"], help="probe kinds evaluated", choices=PROBE_KINDS)

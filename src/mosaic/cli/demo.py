@@ -10,9 +10,15 @@ import time
 from pathlib import Path
 
 from mosaic.cli import emit
-from mosaic.cli.options import add_compute_args, run_config_from_args
+from mosaic.cli.options import add_compute_args, add_flags, run_config_from_args
 
 DEMO_BEHAVIORS = "look,lift_slow,shake"
+#: where the demo's defaults differ from the dataclasses' (by option path): a small, fast run on synthetic data
+DEMO_DEFAULTS = {"dataset.layout": "binary", "behaviors": DEMO_BEHAVIORS, "train.epochs": 5, "train.batch_size": 32,
+                 "train.threads": 2, "train.n_descriptions": 10, "commands_per_fold": 10}
+#: the run's options the demo takes flags for
+DEMO_FLAGS = ("--vision-encoder", "--audio-encoder", "--folds", "--epochs", "--batch-size", "--descriptions",
+              "--commands-per-fold", "--threads", "--seed")
 #: heavy full metal cans, light soft foam noodles, light empty metal tins: weight, hardness, material, fullness
 #: and colour all differ, and 12 of the 14 fetch levels can be formed from their 15 objects.
 DEMO_CATEGORIES = "cannedfood,noodle,tin"
@@ -41,11 +47,11 @@ def _demo(args) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="mosaic-demo-"))
     try:
         data = tmp / "cy101-synthetic"
+        cfg = run_config_from_args(args, demo_config(out, data, tmp / "frozen-features"))
         _log(f"[demo] synthesizing {len(objects)} objects x {len(behaviors)} behaviors x 5 trials in {data}")
         synthesize(data, "binary", objects, behaviors,
-                   SynthConfig(width=w, height=h, time_scale=args.time_scale, seed=args.seed), progress=True)
-        cfg = run_config_from_args(args, demo_config(out, data, tmp / "frozen-features"))
-        _log(f"[demo] frozen features ({args.vision_encoder}, {args.audio_encoder}), then training "
+                   SynthConfig(width=w, height=h, time_scale=args.time_scale, seed=cfg.train.seed), progress=True)
+        _log(f"[demo] frozen features ({cfg.dataset.vision_encoder}, {cfg.dataset.audio_encoder}), then training "
              f"{len(cfg.fusions)} fusions x folds {cfg.folds or 'all'} x {len(behaviors)} behaviors")
         engine = make_engine(cfg.compute)
         with engine.started(imports=("mosaic.pipeline", "mosaic.tasks.category")):  # they train, then probe
@@ -74,12 +80,11 @@ def _log(msg: str) -> None:
 
 
 def demo_config(out: Path, data: Path, cache: Path):
-    """The demo's defaults: a small, fast run on the synthetic binary set; its flags override them."""
-    from mosaic.config import DatasetConfig, RunConfig, TrainConfig
+    """The demo's defaults (``DEMO_DEFAULTS``) on the synthetic binary set; its flags override them."""
+    from mosaic.config import DatasetConfig, RunConfig, with_overrides
 
-    return RunConfig(out=str(out), dataset=DatasetConfig(layout="binary", root=str(data), cache_dir=str(cache)),
-                     fusions=["attention", "concat"], behaviors=DEMO_BEHAVIORS.split(","),
-                     train=TrainConfig(epochs=5, batch_size=32, threads=2, n_descriptions=10), commands_per_fold=10)
+    base = RunConfig(out=str(out), dataset=DatasetConfig(root=str(data), cache_dir=str(cache)))
+    return with_overrides(base, DEMO_DEFAULTS)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -91,16 +96,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--behaviors", default=DEMO_BEHAVIORS, help=f"default {DEMO_BEHAVIORS}")
     d.add_argument("--size", default="32x24", help="frame size (default 32x24)")
     d.add_argument("--time-scale", type=float, default=0.05, help="durations as a fraction of CY101's")
-    d.add_argument("--vision-encoder", default="efficientnet-lite0")
-    d.add_argument("--audio-encoder", default="aisfx")
-    d.add_argument("--folds", help="e.g. 0,1 (default: all)")
-    d.add_argument("--epochs", type=int, help="default 5")
-    d.add_argument("--batch-size", type=int, help="default 32")
-    d.add_argument("--descriptions", type=int, help="default 10")
-    d.add_argument("--commands", dest="commands_per_fold", type=int, help="fetch commands per fold and level "
-                   "(default 10)")
-    d.add_argument("--threads", type=int, help="torch threads (default 2; 1 is steadier on a busy machine)")
-    d.add_argument("--seed", type=int, default=0)
+    add_flags(d, lambda f: f.name in DEMO_FLAGS, DEMO_DEFAULTS, aliases={"--commands-per-fold": "--commands"})
     add_compute_args(d)
     d.add_argument("--keep-data", action="store_true", help="keep the synthetic data folder")
     d.add_argument("--json", action="store_true")

@@ -2,9 +2,8 @@
 to a ``RunConfig``.
 
 Each flag, its help, default, choices and type come from the field it sets (``mosaic.config.opt``); every other
-option is set with ``--set PATH=VALUE``. A run's settings are, each over the one before: the dataclasses'
-defaults (and the command's own), ``--paper`` (the ``paper`` preset), ``--config FILE``, the flags given, then
-``--set``. Flags default to ``None`` so that only the ones given override.
+option is set with ``--set PATH=VALUE``. The order the settings apply in is ``mosaic.config``'s (defaults,
+``--paper``, ``--config FILE``, flags, ``--set``); flags default to ``None`` so that only the ones given override.
 """
 
 from __future__ import annotations
@@ -60,17 +59,20 @@ def run_flags() -> dict[str, Flag]:
     return out
 
 
-def add_flags(p: argparse.ArgumentParser, keep: Callable[[Flag], bool], defaults: dict | None = None) -> None:
-    """The flags ``keep`` selects; their help shows the dataclasses' defaults, or the command's ``defaults``
-    (by option path) where it has its own."""
+def add_flags(p: argparse.ArgumentParser, keep: Callable[[Flag], bool], defaults: dict | None = None,
+              shown: str | None = None, aliases: dict[str, str] | None = None) -> None:
+    """The flags ``keep`` selects; their help shows the dataclasses' defaults, the command's ``defaults`` (by
+    option path) where it has its own, or ``shown`` for every flag (``"the run's"``: a command on a run).
+    ``aliases``: a second name of a flag (``{"--commands-per-fold": "--commands"}``)."""
     for flag in run_flags().values():
         if keep(flag):
-            p.add_argument(flag.name, **_argument(flag, defaults or {}))
+            names = [flag.name, *([aliases[flag.name]] if aliases and flag.name in aliases else [])]
+            p.add_argument(*names, dest=flag.dest, **_argument(flag, defaults or {}, shown))
 
 
-def _argument(flag: Flag, defaults: dict) -> dict:
+def _argument(flag: Flag, defaults: dict, shown: str | None) -> dict:
     meta = flag.field.metadata
-    text = f"{flag.help} (default: {shown_default(flag, defaults)})".replace("%", "%%")
+    text = f"{flag.help} (default: {shown or shown_default(flag, defaults)})".replace("%", "%%")
     if _base(flag.hint) is bool:
         return {"action": argparse.BooleanOptionalAction, "default": None, "help": text}
     kw: dict[str, Any] = {"help": text, "type": _parser(flag), "metavar": meta.get("metavar")}
@@ -199,19 +201,19 @@ def add_train_args(p: argparse.ArgumentParser, fusion: bool, defaults: dict | No
                         "repeatable; applied after the other flags)")
 
 
-def add_probe_args(p: argparse.ArgumentParser) -> None:
+def add_probe_args(p: argparse.ArgumentParser, shown: str | None = None) -> None:
     """The flags of ``probe.*``: ``--combine``, ``--probe-features``."""
-    add_flags(p, lambda f: f.paths[0].startswith("probe."))
+    add_flags(p, lambda f: f.paths[0].startswith("probe."), shown=shown)
 
 
-def add_compute_args(p: argparse.ArgumentParser) -> None:
+def add_compute_args(p: argparse.ArgumentParser, shown: str | None = None) -> None:
     """The flags of ``compute.*``: where the work runs."""
-    add_flags(p, lambda f: f.paths[0].startswith("compute."))
+    add_flags(p, lambda f: f.paths[0].startswith("compute."), shown=shown)
 
 
-def add_fetch_args(p: argparse.ArgumentParser) -> None:
+def add_fetch_args(p: argparse.ArgumentParser, shown: str | None = None) -> None:
     """How fetch is scored: ``--centre``, ``--command-seeds``."""
-    add_flags(p, lambda f: f.paths[0] in FETCH_OPTIONS)
+    add_flags(p, lambda f: f.paths[0] in FETCH_OPTIONS, shown=shown)
 
 
 def flag_overrides(args: argparse.Namespace) -> dict[str, Any]:

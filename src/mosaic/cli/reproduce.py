@@ -27,7 +27,7 @@ def _reproduce(args) -> int:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    r = sub.add_parser("reproduce", help="both fusions x 5 folds x 10 behaviors, both tasks, the paper's tables")
+    r = sub.add_parser("reproduce", help="both fusions x every fold x behavior, both tasks, the paper's tables")
     add_dataset_args(r)
     r.add_argument("--out", required=True)
     add_train_args(r, fusion=False)
