@@ -73,4 +73,6 @@ def test_registry_and_config_import_nothing_heavy() -> None:
     """Everything may import the registry and the configs: they import no torch, no encoder, no data module."""
     graph = import_graph()
     assert graph["mosaic.registry"] == set()
-    assert graph["mosaic.config"] <= {"mosaic.catalog.folds", "mosaic.catalog.names"}
+    # mosaic.io: the bounded YAML/JSON reader (standard library and yaml only)
+    assert graph["mosaic.config"] <= {"mosaic.catalog.folds", "mosaic.catalog.names", "mosaic.io"}
+    assert graph["mosaic.io"] == set()

@@ -11,7 +11,6 @@ YAML or JSON (a bare config, or a run's ``config.json``); ``with_overrides`` app
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
 import typing
 from dataclasses import dataclass, field
@@ -376,15 +375,11 @@ def load_config(path: str | Path) -> RunConfig:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"config file {p} does not exist")
-    text = p.read_text()
-    try:
-        if p.suffix in (".yaml", ".yml"):
-            import yaml
+    from mosaic.io import DocumentError, read_document
 
-            doc = yaml.safe_load(text)
-        else:
-            doc = json.loads(text)
-    except Exception as e:  # any parse error means the same to the user: the file is not a config
+    try:  # bounded: an alias bomb or a deeply nested file is refused, never expanded
+        doc = read_document(p)
+    except (DocumentError, OSError) as e:  # any parse error means the same to the user: the file is not a config
         raise ValueError(f"cannot parse config file {p}: {e}") from e
     if isinstance(doc, dict) and isinstance(doc.get("config"), dict):
         doc = doc["config"]

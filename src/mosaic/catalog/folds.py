@@ -61,12 +61,12 @@ def read_splits_file(path, catalog: Catalog) -> tuple[tuple[tuple[str, ...], tup
     ``objects_splits.yaml`` form); unknown objects, overlaps and missing keys are errors naming the file."""
     from pathlib import Path
 
-    import yaml
+    from mosaic.io import DocumentError, read_yaml
 
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except (OSError, yaml.YAMLError) as e:
+    try:  # bounded: an alias bomb or a deeply nested file is refused, never expanded
+        doc = read_yaml(p)  # a JSON splits file is YAML too
+    except (OSError, DocumentError) as e:
         raise SplitError(f"{p}: cannot read the splits file ({e})") from e
     if not isinstance(doc, dict) or not doc:
         raise SplitError(f"{p}: expected a mapping fold_<k> -> {{train: [...], test: [...]}}")

@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 
 from mosaic.catalog import PROPERTY_TYPES, Catalog, category_phrase, get_fold, load_catalog, n_folds
-from mosaic.io import write_text
+from mosaic.io import DocumentError, read_yaml, write_text
 from mosaic.text.descriptions import article, stable_seed
 
 VERBS = ("fetch", "bring", "get")
@@ -206,53 +206,6 @@ MAX_COMMAND_NODES = 1_000_000
 _TEXT_FIELDS = ("target_object_name", "target_query")
 
 
-#: libyaml's parser where PyYAML was built with it (about 10x faster than the pure-Python one), same documents
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
-def _bounded_yaml(path: Path, text: str):
-    """The YAML document of ``text``, refused before construction when its node graph, with every alias
-    expanded, exceeds MAX_COMMAND_NODES (an alias bomb is a few hundred bytes that expand to billions), or when
-    a top-level key appears twice (YAML lets a later ``fold_0`` silently replace an earlier one)."""
-    try:
-        root = yaml.compose(text, Loader=_SAFE_LOADER)
-    except yaml.YAMLError as e:
-        raise CommandError(f"cannot read command file {path}: {str(e)[:300]}") from e
-    if root is None:
-        return None
-    sizes: dict[int, int] = {}  # node id -> expanded size: a shared (aliased) node is counted once per use
-
-    def size(node) -> int:
-        if id(node) in sizes:
-            return sizes[id(node)]
-        sizes[id(node)] = MAX_COMMAND_NODES + 1  # a recursive alias is refused as unbounded
-        if isinstance(node, yaml.SequenceNode):
-            n = 1 + sum(size(c) for c in node.value)
-        elif isinstance(node, yaml.MappingNode):
-            n = 1 + sum(size(k) + size(v) for k, v in node.value)
-        else:
-            n = 1
-        sizes[id(node)] = n = min(n, MAX_COMMAND_NODES + 1)
-        return n
-
-    if size(root) > MAX_COMMAND_NODES:
-        raise CommandError(f"{path}: refused: more than {MAX_COMMAND_NODES} YAML nodes once its aliases are "
-                           "expanded (not a command file)")
-    _duplicate_keys(path, root)
-    # bounded now: built from the nodes already composed (aliases share their constructed objects)
-    return yaml.constructor.SafeConstructor().construct_document(root)
-
-
-def _duplicate_keys(path: Path, root) -> None:
-    if isinstance(root, yaml.MappingNode):
-        seen = set()
-        for k, _v in root.value:
-            if isinstance(k, yaml.ScalarNode):
-                if k.value in seen:
-                    raise CommandError(f"{path}: key {k.value[:40]!r} appears twice")
-                seen.add(k.value)
-
-
 def _entry(path: Path, key: str, i: int, entry) -> Command:
     """One command entry checked against the schema: every name and query a string, distractors a list."""
     where = f"{path}: {key}[{i}]"
@@ -289,14 +242,13 @@ def load_commands(path: str | Path, catalog: Catalog | None = None) -> dict[int,
     catalog = catalog or load_catalog()
     N_FOLDS = n_folds(catalog)  # noqa: N806
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_COMMAND_FILE_BYTES:
-            raise CommandError(f"{path}: refused: {size} bytes (a command file is at most {MAX_COMMAND_FILE_BYTES})")
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
+    try:  # bounded: refused before any value is constructed (mosaic.io.read_yaml)
+        doc = read_yaml(path, MAX_COMMAND_FILE_BYTES, MAX_COMMAND_NODES)
+    except OSError as e:
         raise CommandError(f"cannot read command file {path}: {e}") from e
-    doc = _bounded_yaml(path, text)
+    except DocumentError as e:
+        raise CommandError(f"{e} (not a command file)" if "refused" in e.reason else
+                           f"cannot read command file {e}") from e
     if not isinstance(doc, dict):
         raise CommandError(f"{path}: expected a mapping fold_0..fold_4 -> commands")
     out: dict[int, list[Command]] = {}

@@ -20,7 +20,6 @@ Every error names the file and the field; :func:`validate_spec` runs before anyt
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,12 +62,12 @@ def _no_duplicates(path: Path):
 
 
 def load_spec_json(path: Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=_no_duplicates(path))
-    except SpecError:
-        raise
-    except (ValueError, UnicodeDecodeError) as e:
-        raise SpecError(f"{path}: not valid JSON ({e})") from e
+    from mosaic.io import InvalidJSONError, read_json
+
+    try:  # bounded: too large or too deeply nested is refused
+        return read_json(path, object_pairs_hook=_no_duplicates(path))
+    except InvalidJSONError as e:
+        raise SpecError(f"{path}: not valid JSON ({e.reason})") from e
 
 
 def _err(path: Path, where: str, msg: str) -> SpecError:
