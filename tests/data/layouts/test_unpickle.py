@@ -110,3 +110,56 @@ def test_safe_load_array_refuses_non_arrays_and_object_arrays(tmp_path):
     p.write_bytes(pickle.dumps(np.array([1, "x"], dtype=object)))
     with pytest.raises(CorruptPickleError, match="numeric"):
         safe_load_array(p)
+
+
+def _shared_bomb(levels: int = 9, ways: int = 10):
+    """A list shared ``ways`` ways at each of ``levels`` levels: ways**levels references, a few hundred bytes."""
+    node: list = ["lol"]
+    for _ in range(levels):
+        node = [node] * ways
+    return node
+
+
+def test_a_metadata_file_sharing_one_list_a_billion_ways_is_refused_at_once(tmp_path: Path) -> None:
+    from bounded import run_capped
+
+    meta = {"push": {"objects": _shared_bomb(), "trials": ["trial-0"], "modalities": {"vision": {"avg_frames": 9}}}}
+    (tmp_path / "dataset_metadata.bin").write_bytes(pickle.dumps(meta, protocol=2))
+    assert (tmp_path / "dataset_metadata.bin").stat().st_size < 1100
+    r = run_capped(f"""
+        from mosaic.data.check import check_dataset_dir
+        from mosaic.data.layouts.binary import BinaryDataset
+        report, rc = check_dataset_dir(BinaryDataset, {str(tmp_path)!r}, "binary")
+        print("RC", rc, report.get("error"))
+        """, timeout=30)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "RC 3" in r.stdout and "dataset_metadata.bin: refused: more than 1000000 objects once its shared " \
+                                  "references are followed" in r.stdout
+
+
+def test_pickle_expansion_and_allocation_caps(monkeypatch: pytest.MonkeyPatch) -> None:
+    import mosaic.data.layouts.unpickle as unpickle
+
+    monkeypatch.setattr(unpickle, "MAX_PICKLE_OBJECTS", 1000)
+    monkeypatch.setattr(unpickle, "MAX_CONSTRUCTED_BYTES", 1000)  # small: nothing large is tried on older code
+    assert len(safe_loads(pickle.dumps(_shared_bomb(levels=2)))) == 10  # 111 objects: well within
+    with pytest.raises(UnsafePickleError, match="meta.bin: refused: more than 1000 objects"):
+        safe_loads(pickle.dumps(_shared_bomb(levels=3)), "meta.bin")
+    loop: list = []
+    loop.append(loop)
+    with pytest.raises(UnsafePickleError, match="refused: more than 1000 objects"):
+        safe_loads(pickle.dumps(loop))
+
+    class _Alloc:
+        def __init__(self, f, *args):
+            self.f, self.args = f, args
+
+        def __reduce__(self):
+            return (self.f, self.args)
+
+    reconstruct = np.ndarray.__reduce__(np.zeros(1))[0]  # numpy's own _reconstruct, as pickles name it
+    for bomb in (_Alloc(bytearray, 10**5), _Alloc(np.ndarray, (100, 100)), _Alloc(reconstruct, np.ndarray, (10**5,),
+                                                                                   b"b")):
+        with pytest.raises(UnsafePickleError, match=r"x.bin: refused: .* would allocate \d+ bytes \(at most 1000\)"):
+            safe_loads(pickle.dumps(bomb, protocol=2), "x.bin")
+    assert safe_loads(pickle.dumps(np.arange(10**4), protocol=2)).shape == (10**4,)  # data in the file: no cap

@@ -36,6 +36,24 @@ class UnsafePickleError(pickle.UnpicklingError):
         self.refused = refused
 
 
+#: objects a pickle may hold once every shared reference is followed: a dataset's metadata holds ~10^4 (behaviors x
+#: objects x trials), an array is one; a pickle of a few hundred bytes can share one list 10^9 ways
+MAX_PICKLE_OBJECTS = 1_000_000
+#: the most a pickled constructor call may allocate beyond the file's own bytes (``bytearray(n)``,
+#: ``numpy.ndarray(shape)``): arrays' data are in the file, so legitimate pickles allocate nothing here
+MAX_CONSTRUCTED_BYTES = 1 << 20
+
+
+class PickleBombError(UnsafePickleError):
+    """A pickle that would expand past :data:`MAX_PICKLE_OBJECTS` or allocate past :data:`MAX_CONSTRUCTED_BYTES`;
+    refused (nothing from it was used)."""
+
+    def __init__(self, path: str, what: str) -> None:
+        pickle.UnpicklingError.__init__(self, f"{path}: refused: {what} (a memory bomb, not a dataset file)")
+        self.path = path
+        self.refused = what
+
+
 class CorruptPickleError(pickle.UnpicklingError):
     """A pickle that cannot be read (truncated, not a pickle, ...)."""
 
@@ -47,18 +65,46 @@ def _latin1_encode(obj: str, encoding: str = "utf-8", errors: str = "strict") ->
     return codecs.encode(obj, "latin1", errors)
 
 
+def _capped(n: int, what: str) -> None:
+    if n > MAX_CONSTRUCTED_BYTES:
+        raise PickleBombError("<pickle>", f"{what} would allocate {n} bytes (at most {MAX_CONSTRUCTED_BYTES})")
+
+
+def _bytearray(*args: Any) -> bytearray:
+    if args and isinstance(args[0], int):
+        _capped(args[0], "bytearray(n)")
+    return bytearray(*args)
+
+
+def _nbytes(shape: Any, dtype: Any) -> int:
+    dims = (shape,) if isinstance(shape, int) else tuple(shape)
+    return int(np.prod([int(d) for d in dims], dtype=object)) * np.dtype(dtype).itemsize
+
+
+def _ndarray(shape: Any, dtype: Any = float, buffer: Any = None, *args: Any) -> np.ndarray:
+    if buffer is None:
+        _capped(_nbytes(shape, dtype), "numpy.ndarray(shape)")
+    return np.ndarray(shape, dtype, buffer, *args)
+
+
+def _reconstruct(subtype: Any, shape: Any, dtype: Any) -> np.ndarray:
+    _capped(_nbytes(shape, dtype if isinstance(dtype, np.dtype) else "u1"), "numpy _reconstruct")
+    return _multiarray._reconstruct(np.ndarray if subtype is _ndarray else subtype, shape, dtype)
+
+
 _ALLOWED: dict[tuple[str, str], Any] = {}
 for _mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
-    _ALLOWED[(_mod, "_reconstruct")] = _multiarray._reconstruct
+    _ALLOWED[(_mod, "_reconstruct")] = _reconstruct
     _ALLOWED[(_mod, "scalar")] = _multiarray.scalar
 for _mod in ("numpy.core.numeric", "numpy._core.numeric"):
     _ALLOWED[(_mod, "_frombuffer")] = _numeric._frombuffer
-_ALLOWED[("numpy", "ndarray")] = np.ndarray
+_ALLOWED[("numpy", "ndarray")] = _ndarray
 _ALLOWED[("numpy", "dtype")] = np.dtype
 _ALLOWED[("_codecs", "encode")] = _latin1_encode
 _ALLOWED[("codecs", "encode")] = _latin1_encode
-for _name in ("dict", "list", "tuple", "set", "frozenset", "bytearray", "complex"):
+for _name in ("dict", "list", "tuple", "set", "frozenset", "complex"):
     _ALLOWED[("builtins", _name)] = getattr(builtins, _name)
+_ALLOWED[("builtins", "bytearray")] = _bytearray
 _ALLOWED[("collections", "OrderedDict")] = collections.OrderedDict
 
 ALLOWED_GLOBALS: frozenset[str] = frozenset(f"{m}.{n}" for m, n in _ALLOWED)
@@ -87,12 +133,45 @@ class RestrictedUnpickler(pickle.Unpickler):
 def safe_loads(data: bytes, name: str = "<bytes>") -> Any:
     """Unpickle ``data`` with the allow-list; ``name`` is used in error messages."""
     try:
-        return RestrictedUnpickler(io.BytesIO(data), name).load()
+        obj = RestrictedUnpickler(io.BytesIO(data), name).load()
+    except PickleBombError as e:
+        raise PickleBombError(name, e.refused) from None
     except UnsafePickleError:
         raise
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError,
             MemoryError, OverflowError) as e:
         raise CorruptPickleError(f"{name}: not a readable pickle ({type(e).__name__}: {e})") from e
+    _check_expansion(obj, name)
+    return obj
+
+
+def _children(obj: Any) -> list:
+    if isinstance(obj, dict):
+        return [c for kv in obj.items() for c in kv]
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return list(obj)
+    if isinstance(obj, np.ndarray) and obj.dtype.hasobject:
+        return list(obj.flat)
+    return []
+
+
+def _check_expansion(root: Any, name: str) -> None:
+    """Refuse an object graph of more than :data:`MAX_PICKLE_OBJECTS` once every shared reference is followed
+    (each use of a shared object counts its whole size; an object inside itself is unbounded), before any caller
+    walks, formats or copies it."""
+    cap = MAX_PICKLE_OBJECTS
+    sizes: dict[int, int] = {}
+    stack = [(root, False)]
+    while stack:  # iterative post-order, memoised by identity: linear in the distinct objects
+        obj, done = stack.pop()
+        if done:
+            sizes[id(obj)] = min(cap + 1, 1 + sum(sizes[id(c)] for c in _children(obj)))
+        elif id(obj) not in sizes:
+            sizes[id(obj)] = cap + 1  # in progress: met again before it is done, it contains itself
+            stack.append((obj, True))
+            stack.extend((c, False) for c in _children(obj))
+    if sizes[id(root)] > cap:
+        raise PickleBombError(name, f"more than {cap} objects once its shared references are followed")
 
 
 def safe_load(path: str | Path) -> Any:
