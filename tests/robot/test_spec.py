@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import io
 import json
 
 import numpy as np
@@ -126,3 +127,79 @@ def test_text_files_become_the_objects_descriptions(tmp_path) -> None:
     (root / "slide" / "sponge_1" / "text.txt").write_text("a grippy yellow sponge\n\nsomething soft\n")
     catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
     assert catalog.descriptions == {"sponge_1": ("a grippy yellow sponge", "something soft")}
+
+
+def _zeros_member(path, name: str, shape: tuple[int, ...]) -> None:
+    """Add ``name`` to the zip at ``path``: an ``.npy`` of zeros of ``shape``, streamed (never in memory whole) and
+    compressed to a few hundred kB."""
+    import zipfile
+
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "|u1", "fortran_order": False, "shape": shape})
+    chunk = bytes(1 << 20)
+    left = int(np.prod(shape))
+    with zipfile.ZipFile(path, "a", zipfile.ZIP_DEFLATED) as zf, zf.open(name, "w", force_zip64=True) as f:
+        f.write(header.getvalue())
+        while left:
+            f.write(chunk[:min(left, len(chunk))])
+            left -= min(left, len(chunk))
+
+
+def _rebuilt_with_zeros(root, frames: int):
+    """Trial 1 of squeeze/sponge_1 rewritten: its wrench as it was, its camera ``frames`` zero frames (compressed)."""
+    f = trial_file(root, "squeeze", "sponge_1", 1)
+    with np.load(f) as z:
+        wrench = z["wrench"]
+    write_native_trial(f, {"wrench": wrench})
+    _zeros_member(f, "camera.npy", (frames, 24, 32, 3))
+    assert f.stat().st_size < 1 << 20
+    return f
+
+
+def test_a_small_trial_whose_frames_decompress_to_far_more_is_refused_unread(tmp_path, monkeypatch) -> None:
+    """A trial of a few hundred kB whose camera member decompresses to 64 MB (a 6 MB file of 6 GB, scaled down):
+    refused from its header, before it is decompressed, naming the file and member; by the duration its rate
+    allows (970.9 s at 30 fps) and by the cap on any member's size."""
+    import mosaic.data.layouts.native as native
+    from mosaic.data.loading import check_dataset
+
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
+    f = _rebuilt_with_zeros(root, (64 << 20) // (24 * 32 * 3))
+    monkeypatch.setattr(np, "load", None)  # nothing may be read: the trials are judged from their headers
+    defective = NativeDataset(root).issues("squeeze").defective
+    assert defective == [f"sponge_1_t1 ({f.name}: camera lasts 970.9 s at its declared rate, more than the 300 s a "
+                         "trial may last)"]
+    monkeypatch.setattr(native, "MAX_MEMBER_BYTES", 16 << 20)
+    defective = NativeDataset(root).issues("squeeze").defective
+    assert len(defective) == 1 and f"sponge_1_t1 ({f.name} unreadable: camera.npy declares shape (29127, 24, 32, " \
+                                    "3) (67108608 bytes of uint8), more than the 16777216 bytes" in defective[0]
+    monkeypatch.undo()
+    report, rc = check_dataset("native", root)
+    assert rc == 1 and report["behaviors"]["squeeze"]["usable_trials"] == 7
+
+
+@pytest.mark.parametrize(("rate", "message"), [
+    (1e-6, "brick_1_t1 (trial_1.npz: camera lasts 6e+07 s at its declared rate, more than the 300 s a trial may "
+           "last)"),
+    (120, "brick_1_t1 (trial_1.npz: wrench lasts 2 s but camera 0.5 s at their declared rates (is a rate wrong?))"),
+])
+def test_a_declared_rate_the_recordings_disagree_with_refuses_their_trials(tmp_path, rate, message) -> None:
+    """``rate: 1e-6`` made train allocate 37-86 GiB: a trial's modalities must last what their rates say, the same
+    time (within 25%) and at most 300 s; each refused trial names the modality."""
+    spec = robot_spec(OBJECTS, [1, 2])
+    root = _write(tmp_path / "d", spec)
+    spec["modalities"]["camera"]["rate"] = rate
+    (root / METADATA).write_text(json.dumps(spec))
+    ds = NativeDataset(root)
+    assert ds.trials("squeeze") == [] and ds.issues("squeeze").defective[0] == message
+    assert len(ds.trials("slide")) == 8  # the wrench alone lasts what its rate says
+    with pytest.raises(ValueError, match="no usable trial of squeeze"):
+        ds.timing("squeeze")
+
+
+def test_a_rate_beyond_the_documented_maximum_is_refused(tmp_path) -> None:
+    def fast(spec):
+        spec["modalities"]["wrench"]["rate"] = 1e7
+
+    assert "modalities.wrench.rate: must be a positive number (fps / Hz) <= 1e+06, got 10000000.0" in _bad(tmp_path,
+                                                                                                            fast)

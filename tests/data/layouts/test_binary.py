@@ -171,3 +171,18 @@ def test_every_trial_is_resampled_to_the_behaviors_average_lengths(tiny_binary, 
     assert set(vis.lengths) == {int(mods["vision"]["avg_frames"] + 1e-6)}  # ... and all become the average
     assert set(aud.lengths) == {int(mods["audio"]["avg_frames"] + 1e-6)}
     assert out.modalities["haptic"].shape[1] == int(50 * mods["vision"]["avg_frames"] / 10 + 1e-6)
+
+
+@pytest.mark.parametrize(("vision", "audio", "message"), [
+    (1e12, None, "avg_frames 1e\\+12 makes a trial of 1e\\+11 s \\(at most 300\\)"),
+    (float("nan"), None, "avg_frames must be a finite number > 0, got nan"),
+    (50, {"avg_frames": 10, "sample_rate": 0}, "audio_rate must be a finite number > 0, got 0"),
+    (50, {"avg_frames": 1e12}, "avg_audio_samples 1e\\+12 makes a trial of"),
+])
+def test_declared_lengths_that_would_size_terabytes_are_refused(tmp_path, vision, audio, message):
+    """``avg_frames`` sizes every resampled trial: bounded (finite, > 0, at most 300 s) when the metadata is read."""
+    mods = {"vision": {"avg_frames": vision}} | ({"audio": audio} if audio else {})
+    meta = {"push": {"objects": ["ball_base"], "trials": ["trial-0"], "modalities": mods}}
+    (tmp_path / "dataset_metadata.bin").write_bytes(pickle.dumps(meta))
+    with pytest.raises(ValueError, match="dataset_metadata.bin: push: " + message):
+        BinaryDataset(tmp_path)

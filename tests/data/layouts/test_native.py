@@ -93,6 +93,10 @@ def test_object_arrays_are_never_unpickled(native_root, copy_of):
     ({"format": "mosaic-native", "version": 1, "behaviors": {}}, "'behaviors' must map"),
     ({"format": "mosaic-native", "version": 1, "behaviors": {"tap": {"objects": [], "modalities": ["smell"]}}},
      "unknown modalities"),
+    ({"format": "mosaic-native", "version": 1, "video_fps": 0, "behaviors": {"tap": {"objects": []}}},
+     r"mosaic_dataset.json: video_fps must be a rate > 0 and <= 1e\+06, got 0"),
+    ({"format": "mosaic-native", "version": 1, "audio_rate": 1e9, "behaviors": {"tap": {"objects": []}}},
+     "audio_rate must be a rate > 0"),
 ])
 def test_bad_metadata_is_a_clear_error(tmp_path, meta, message):
     (tmp_path / METADATA).write_text(json.dumps(meta))

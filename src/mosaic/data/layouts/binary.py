@@ -33,6 +33,7 @@ from mosaic.data.layouts.recordings import (
     canonical_order,
     refuse_outside,
     stat_identity,
+    timing_problem,
 )
 from mosaic.data.layouts.unpickle import CorruptPickleError, UnsafePickleError, safe_load, safe_load_array
 from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, BehaviorTiming
@@ -72,7 +73,28 @@ def read_metadata(root: Path) -> dict:
         for m, info in entry["modalities"].items():
             if not isinstance(info, dict) or "avg_frames" not in info:
                 raise ValueError(f"{path}: {b}/{m} needs 'avg_frames'")
+        _check_timing(path, b, entry["modalities"])
     return meta
+
+
+def _timing(mods: dict) -> BehaviorTiming:
+    audio = mods.get("audio")
+    rate = int(audio.get("sample_rate", DEFAULT_AUDIO_RATE)) if audio else DEFAULT_AUDIO_RATE
+    return BehaviorTiming(avg_frames=float(mods["vision"]["avg_frames"]),
+                          avg_audio_samples=float(audio["avg_frames"]) if audio else None, audio_rate=rate)
+
+
+def _check_timing(path: Path, behavior: str, mods: dict) -> None:
+    """A behavior's declared lengths bounded (finite, > 0, at most MAX_TRIAL_SECONDS long) before they size
+    anything."""
+    if "vision" not in mods:
+        return
+    try:
+        why = timing_problem(_timing(mods))
+    except (TypeError, ValueError, OverflowError) as e:
+        why = f"avg_frames and sample_rate must be numbers ({e})"
+    if why:
+        raise ValueError(f"{path}: {behavior}: {why}")
 
 
 class BinaryDataset(RecordingSet):
@@ -126,11 +148,7 @@ class BinaryDataset(RecordingSet):
         raise NotImplementedError("the binary layout takes lengths from its metadata")
 
     def timing(self, behavior: str) -> BehaviorTiming:
-        mods = self.metadata[behavior]["modalities"]
-        audio = mods.get("audio")
-        rate = int(audio.get("sample_rate", DEFAULT_AUDIO_RATE)) if audio else DEFAULT_AUDIO_RATE
-        return BehaviorTiming(avg_frames=float(mods["vision"]["avg_frames"]),
-                              avg_audio_samples=float(audio["avg_frames"]) if audio else None, audio_rate=rate)
+        return _timing(self.metadata[behavior]["modalities"])
 
     def audio_rate(self, trial: Trial) -> int:
         return self.timing(trial.behavior).audio_rate

@@ -31,6 +31,8 @@ import numpy as np
 
 from mosaic.catalog import Catalog
 from mosaic.data.layouts.recordings import (
+    MAX_MEMBER_BYTES,
+    MAX_RATE,
     MODALITIES,
     LayoutIssues,
     RecordingError,
@@ -39,6 +41,7 @@ from mosaic.data.layouts.recordings import (
     Trial,
     behavior_modalities,
     canonical_order,
+    duration_problem,
     refuse_outside,
 )
 from mosaic.data.layouts.spec import V1_KINDS, SpecError, load_spec_json, modality_specs, spec_catalog, validate_spec
@@ -68,6 +71,10 @@ def read_native_metadata(root: Path) -> dict:
     if meta["version"] == 2:
         validate_spec(path, meta)
         return meta
+    for key in ("video_fps", "audio_rate", "haptic_rate"):
+        r = meta.get(key, 1)
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0 < r <= MAX_RATE:  # NaN fails too
+            raise ValueError(f"{path}: {key} must be a rate > 0 and <= {MAX_RATE:g}, got {r!r:.40}")
     behaviors = meta.get("behaviors")
     if not isinstance(behaviors, dict) or not behaviors:
         raise ValueError(f"{path}: 'behaviors' must map behavior names to their objects and trials")
@@ -89,6 +96,9 @@ def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
         shape, _, dtype = read(f)
         offset = f.tell()
     declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if declared > MAX_MEMBER_BYTES:  # refused before a byte of it is decompressed
+        raise ValueError(f"{member} declares shape {tuple(shape)} ({declared} bytes of {dtype}), more than the "
+                         f"{MAX_MEMBER_BYTES} bytes a recording may hold")
     size = zf.getinfo(member).file_size
     if offset + declared != size:
         raise ValueError(f"{member} declares shape {tuple(shape)} ({declared} bytes of {dtype}) but holds "
@@ -172,11 +182,27 @@ class NativeDataset(RecordingSet):
                     continue
                 for m, shp in shapes.items():
                     self._check_shape(path, m, shp)
+                # version 1 declares its camera and audio rates only loosely: bounded, not compared
+                why = duration_problem(self._durations(shapes), compare=self.version == 2)
+                if why:
+                    issues.defective.append(f"{obj}_t{k} ({path.name}: {why})")
+                    continue
                 self._shapes[path] = shapes
                 srcs = {m: Source(path, f"{path.resolve()}:{m}:{infos[m].CRC:08x}:{infos[m].file_size}", m)
                         for m in mods}
                 out.append(Trial(behavior, obj, k, srcs))
         return out
+
+    def _durations(self, shapes: dict[str, tuple[int, ...]]) -> dict[str, float]:
+        """Seconds of each timed modality of a trial: its length over its declared rate (a version-1 dataset's
+        torques have none honoured: they are resampled by length)."""
+        return {m: shp[0] / rate for m, shp in shapes.items() if shp and (rate := self._declared_rate(m)) is not None}
+
+    def _declared_rate(self, modality: str) -> float | None:
+        if self.version == 2:
+            return self.specs[modality].rate if self.specs[modality].kind != "vector" else None
+        return {"vision": float(self.metadata.get("video_fps", VIDEO_FPS)),
+                "audio": float(self.metadata.get("audio_rate", 44100))}.get(modality)
 
     def _trial_numbers(self, behavior: str, entry: dict) -> list[int]:
         trials = entry.get("trials", list(range(1, 6)))
@@ -190,6 +216,8 @@ class NativeDataset(RecordingSet):
     def read(self, trial: Trial, modality: str) -> np.ndarray:
         src = trial.sources[modality]
         try:
+            with zipfile.ZipFile(src.path) as zf:  # its header bounded again: the file may have changed since
+                npy_member_shape(zf, f"{modality}.npy")
             with np.load(src.path, allow_pickle=False) as z:
                 a = z[modality]
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as e:

@@ -9,6 +9,7 @@ and are reported and dropped, never fatal.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import BEHAVIORS, Catalog, load_catalog
-from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, VIDEO_FPS, BehaviorTiming
+from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, HAPTIC_HZ, VIDEO_FPS, BehaviorTiming
 
 MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 #: the kinds of CY101's modalities (a dataset of its own declares each modality's kind)
@@ -25,6 +26,16 @@ MODALITY_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
 #: Behaviors recorded with the camera only.
 VISION_ONLY: tuple[str, ...] = ("look",)
 HAPTIC_CHANNELS = 7
+
+#: the longest trial a dataset may hold or a model may be built for, in seconds (robot interactions last seconds
+#: to a minute); it bounds every length derived from a rate: frames, samples and the preprocessed inputs
+MAX_TRIAL_SECONDS = 300.0
+#: the highest rate (Hz, fps) a modality may declare: above any microphone, camera or force sensor
+MAX_RATE = 1_000_000.0
+#: the most bytes one recording (an ``.npz`` member) may hold once decompressed, whatever its shape
+MAX_MEMBER_BYTES = 2 << 30
+#: the modalities of one trial must agree on its duration: within this fraction of the longest, or 0.5 s
+DURATION_TOLERANCE = 0.25
 
 
 def behavior_modalities(behavior: str) -> list[str]:
@@ -89,6 +100,42 @@ def refuse_outside(path: Path, root: Path) -> None:
     """Raise for a metadata file that links out of its dataset root."""
     if not inside(path, root):
         raise RecordingError(f"{path} links outside the dataset root {root}; refused", "refused")
+
+
+def duration_problem(durations: dict[str, float], compare: bool = True) -> str | None:
+    """Why a trial's modalities' durations (seconds: length over declared rate) cannot be used: one longer than
+    :data:`MAX_TRIAL_SECONDS`, or (``compare``) two that disagree beyond :data:`DURATION_TOLERANCE` (a wrong
+    declared rate); None when they are fine."""
+    for m, s in durations.items():
+        if s > MAX_TRIAL_SECONDS:
+            return f"{m} lasts {s:.4g} s at its declared rate, more than the {MAX_TRIAL_SECONDS:g} s a trial may last"
+    if compare and len(durations) > 1:
+        (lo, a), (hi, b) = min(durations.items(), key=lambda x: x[1]), max(durations.items(), key=lambda x: x[1])
+        if b - a > max(0.5, DURATION_TOLERANCE * b):
+            return f"{hi} lasts {b:.4g} s but {lo} {a:.4g} s at their declared rates (is a rate wrong?)"
+    return None
+
+
+def timing_problem(t: BehaviorTiming) -> str | None:
+    """Why a behavior's target lengths cannot be used (a model folder's ``timing``): non-finite or non-positive
+    fields, a rate above :data:`MAX_RATE`, a duration above :data:`MAX_TRIAL_SECONDS`, preprocessed lengths above
+    those of the longest trial at mosaic's rates; None when they are fine."""
+    fields = {k: v for k, v in t.to_json().items() if v is not None}
+    bad = next((k for k, v in fields.items() if isinstance(v, bool) or not isinstance(v, (int, float))
+                or not math.isfinite(v) or v <= 0), None)
+    if bad:
+        return f"{bad} must be a finite number > 0, got {fields[bad]!r:.40}"
+    fast = next((k for k in ("audio_rate", "video_fps", "haptic_hz", "source_fps") if fields[k] > MAX_RATE), None)
+    if fast:
+        return f"{fast} {fields[fast]:g} is above the highest rate mosaic takes ({MAX_RATE:g})"
+    seconds = {"avg_frames": t.duration} | ({"avg_audio_samples": t.avg_audio_samples / t.audio_rate}
+                                            if t.avg_audio_samples is not None else {})
+    long = next((k for k, s in seconds.items() if s > MAX_TRIAL_SECONDS), None)
+    if long:
+        return f"{long} {fields[long]:g} makes a trial of {seconds[long]:.4g} s (at most {MAX_TRIAL_SECONDS:g})"
+    if t.video_frames > MAX_TRIAL_SECONDS * VIDEO_FPS or t.haptic_samples > MAX_TRIAL_SECONDS * HAPTIC_HZ:
+        return f"video_fps {t.video_fps:g} / haptic_hz {t.haptic_hz:g} resample longer than a trial may last"
+    return None
 
 
 def stat_identity(path: Path) -> str:

@@ -84,6 +84,7 @@ def _names(path: Path, where: str, v, allow_empty: bool = False) -> list[str]:
 
 
 def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
+    from mosaic.data.layouts.recordings import MAX_RATE
     from mosaic.registry import FROZEN_ENCODERS, MODALITY_ENCODERS
 
     mods = meta.get("modalities")
@@ -102,8 +103,10 @@ def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
             raise _err(path, f"{where}.kind", f"must be one of {', '.join(KINDS)}, got {kind!r:.40}")
         rate = e.get("rate")
         if kind != "vector" or rate is not None:
-            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-                raise _err(path, f"{where}.rate", f"must be a positive number (fps / Hz), got {rate!r:.40}")
+            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) \
+                    or not 0 < rate <= MAX_RATE:
+                raise _err(path, f"{where}.rate", f"must be a positive number (fps / Hz) <= {MAX_RATE:g}, got "
+                           f"{rate!r:.40}")
         shape = e.get("shape")
         if shape is not None:
             if not isinstance(shape, list) or not all(s is None or (isinstance(s, int) and not isinstance(s, bool)
