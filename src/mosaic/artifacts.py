@@ -60,10 +60,12 @@ class UnitModel:
             self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
             self.stats = {m: Standardizer.from_json(s) for m, s in cfg["standardisation"].items()}
             model_cfg = from_dict(ModelConfig, cfg["model"], "model")
-            text_dim = int(cfg["text_encoder"]["dim"])
+            text_dim = cfg["text_encoder"]["dim"]
         except (KeyError, TypeError, AttributeError) as e:  # a field missing or of the wrong kind
             raise ModelFormatError(f"{self.path / 'config.json'}: incomplete model config ({type(e).__name__}: "
                                    f"{e})") from e
+        # sizes checked against the weights' header before anything is allocated (a "dim": 20000 took 9.8 GB)
+        _check_sizes(self.path, self.input_shapes, text_dim, model_cfg, cfg.get("timing"))
         self.model = MosaicModel(self.input_shapes, text_dim, model_cfg)
         try:
             self.model.load_state_dict(_read_weights(self.path / "model.safetensors"))
@@ -99,6 +101,98 @@ class UnitModel:
                                  f"takes {self.input_shapes[m]}")
         reps, fused = embed_features(self.model, apply_standardization(x, self.stats))
         return fused if features == "fused" else reps
+
+
+def _positive_int(path: Path, field: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+        raise ModelFormatError(f"{path}: {field} must be an integer > 0, got {v!r:.40}")
+
+
+def _check_sizes(folder: Path, input_shapes: dict, text_dim, model_cfg, timing) -> None:
+    """A unit's sizes (model.dim, model.hidden, fusion heads, input_shapes, text_encoder.dim: integers > 0) and
+    timing (bounded: mosaic.data.layouts.recordings.timing_problem), then the model they make compared, tensor by
+    tensor, with the shapes the weights' safetensors header declares; each a one-line ModelFormatError naming the
+    file and field."""
+    path = folder / "config.json"
+    _positive_int(path, "model.dim", model_cfg.dim)
+    _positive_int(path, "model.hidden", model_cfg.hidden)
+    if "heads" in model_cfg.fusion_options:
+        _positive_int(path, "model.fusion_options.heads", model_cfg.fusion_options["heads"])
+    _positive_int(path, "text_encoder.dim", text_dim)
+    for m, shape in input_shapes.items():
+        if not shape:
+            raise ModelFormatError(f"{path}: input_shapes.{m} must be a list of sizes, got {list(shape)}")
+        for s in shape:
+            _positive_int(path, f"input_shapes.{m}", s)
+    _check_timing(path, timing)
+    _compare_with_weights(folder, input_shapes, text_dim, model_cfg)
+
+
+def _check_timing(path: Path, timing) -> None:
+    from mosaic.data.layouts.recordings import timing_problem
+    from mosaic.data.raw.preprocess import BehaviorTiming
+
+    if timing is None:  # a model of feature vectors: no preprocessing
+        return
+    try:
+        why = timing_problem(BehaviorTiming(**timing))
+    except TypeError as e:  # not a mapping, or unknown / missing fields
+        why = f"must map {', '.join(BehaviorTiming.__dataclass_fields__)} to numbers ({e})"
+    if why:
+        raise ModelFormatError(f"{path}: timing: {why}")
+
+
+def _weight_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    """Tensor shapes from a safetensors header: nothing is loaded."""
+    from safetensors import safe_open
+
+    if not path.is_file():
+        raise ModelFormatError(f"{path} (the weights) is missing; export the model again")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+    except Exception as e:  # every reader error means the same: the file is bad
+        raise ModelFormatError(f"cannot read weights file {path} (truncated or corrupt?): {e}; export the model "
+                               "again") from e
+
+
+def _compare_with_weights(folder: Path, input_shapes: dict, text_dim: int, model_cfg) -> None:
+    """The model the config makes, built on the meta device (shapes, no memory), against the weights' header."""
+    import logging
+
+    import torch
+
+    from mosaic.models.mosaic import MosaicModel
+
+    path, weights = folder / "config.json", folder / "model.safetensors"
+    held = _weight_shapes(weights)
+    quiet = logging.getLogger("mosaic.encoders")  # its random-initialisation note is for the real model
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    try:
+        with torch.device("meta"):
+            made = MosaicModel(input_shapes, text_dim, model_cfg).state_dict()
+    except (ValueError, TypeError) as e:  # e.g. heads that do not divide dim, an option an encoder lacks
+        raise ModelFormatError(f"{path}: model: {e}") from e
+    finally:
+        quiet.setLevel(level)
+    for k in sorted(set(made) | set(held)):
+        want, have = tuple(made[k].shape) if k in made else None, held.get(k)
+        if want != have:
+            raise ModelFormatError(f"{weights} does not fit {path}: {_field_of(k)} makes {k} "
+                                   f"{list(want) if want else 'absent'}, the weights hold "
+                                   f"{list(have) if have else 'none'}")
+
+
+def _field_of(tensor: str) -> str:
+    """The config fields that size a tensor of a MosaicModel."""
+    if tensor.startswith("encoders."):
+        return f"model.dim / input_shapes.{tensor.split('.')[1]}"
+    if tensor.startswith("head.3"):
+        return "text_encoder.dim / model.hidden"
+    if tensor.startswith("head."):
+        return "model.hidden / model.dim"
+    return "model.dim / model.fusion_options"
 
 
 def _check_features(features: str) -> None:
