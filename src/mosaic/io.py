@@ -119,7 +119,9 @@ def read_yaml(path: str | os.PathLike, max_bytes: int | None = None, max_nodes: 
         _check_yaml_nodes(path, root, max_nodes)
         # bounded now: built from the nodes already composed (aliases share their constructed objects)
         return yaml.constructor.SafeConstructor().construct_document(root)
-    except yaml.YAMLError as e:
+    except DocumentError:
+        raise
+    except (yaml.YAMLError, ValueError) as e:  # ValueError: e.g. a timestamp of month 13
         raise DocumentError(path, f"not valid YAML ({' '.join(str(e).split())[:300]})") from e
     except RecursionError as e:
         raise DocumentError(path, "nested too deeply") from e

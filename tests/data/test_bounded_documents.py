@@ -93,3 +93,9 @@ def test_a_document_over_the_size_cap_is_refused_unread(tmp_path: Path, monkeypa
     (tmp_path / "big.yaml").write_text("a: " + "x" * 200)
     with pytest.raises(DocumentError, match=r"big.yaml: refused: 203 bytes"):
         read_yaml(tmp_path / "big.yaml")
+
+
+def test_a_yaml_value_that_cannot_be_built_names_the_file(tmp_path: Path) -> None:
+    (tmp_path / "c.yaml").write_text("a: 2020-13-45\n")
+    with pytest.raises(DocumentError, match=r"c.yaml: not valid YAML \(month must be in 1..12\)"):
+        read_yaml(tmp_path / "c.yaml")
