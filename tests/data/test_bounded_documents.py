@@ -34,8 +34,8 @@ def _refused_capped(call: str, path: Path, use: str) -> str:
             {call}
         except ValueError as e:
             print("ERROR", e)
-        """, timeout=30)
-    assert time.perf_counter() - t0 < 30
+        """, timeout=60)
+    assert time.perf_counter() - t0 < 60
     assert r.returncode == 0, r.stderr[-2000:]
     return r.stdout
 

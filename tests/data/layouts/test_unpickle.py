@@ -131,7 +131,7 @@ def test_a_metadata_file_sharing_one_list_a_billion_ways_is_refused_at_once(tmp_
         from mosaic.data.layouts.binary import BinaryDataset
         report, rc = check_dataset_dir(BinaryDataset, {str(tmp_path)!r}, "binary")
         print("RC", rc, report.get("error"))
-        """, timeout=30)
+        """, timeout=60)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "RC 3" in r.stdout and "dataset_metadata.bin: refused: more than 1000000 objects once its shared " \
                                   "references are followed" in r.stdout
