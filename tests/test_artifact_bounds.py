@@ -81,6 +81,7 @@ def test_the_bundle_loads(bundle: Path) -> None:
     ({"model.fusion_options": {"heads": 0}}, r"model\.fusion_options\.heads must be an integer > 0, got 0"),
     ({"model.fusion_options": {"heads": 3}}, r"config\.json: model: token dim 16 is not divisible by 3 heads"),
     ({"model.fusion_options": {"nope": 1}}, r"config\.json: model: .*nope"),
+    ({"model.encoder_options": {"wrench": {"width": -1}}}, r"config\.json: model: .*negative dimension -1"),
     ({"text_encoder.dim": "abc"}, r"config\.json: text_encoder\.dim must be an integer > 0, got 'abc'"),
     ({"input_shapes.wrench": [-40, 6]}, r"input_shapes\.wrench must be an integer > 0, got -40"),
     ({"timing.avg_frames": 1e12}, r"config\.json: timing: avg_frames 1e\+12 makes a trial of 1e\+11 s \(at most "

@@ -172,7 +172,7 @@ def _compare_with_weights(folder: Path, input_shapes: dict, text_dim: int, model
     try:
         with torch.device("meta"):
             made = MosaicModel(input_shapes, text_dim, model_cfg).state_dict()
-    except (ValueError, TypeError) as e:  # e.g. heads that do not divide dim, an option an encoder lacks
+    except (ValueError, TypeError, RuntimeError) as e:  # heads not dividing dim, an unknown option, a width of -1
         raise ModelFormatError(f"{path}: model: {e}") from e
     finally:
         quiet.setLevel(level)
