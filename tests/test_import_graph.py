@@ -73,5 +73,7 @@ def test_registry_and_config_import_nothing_heavy() -> None:
     """Everything may import the registry and the configs: they import no torch, no encoder, no data module."""
     graph = import_graph()
     assert graph["mosaic.registry"] == set()
-    assert graph["mosaic.config"] <= {"mosaic.fields", "mosaic.registry"}  # no catalog: no dataset's defaults
-    assert graph["mosaic.fields"] == set()
+    # mosaic.io: the bounded YAML/JSON reader (standard library and yaml only); no catalog: no dataset's defaults
+    assert graph["mosaic.config"] <= {"mosaic.fields", "mosaic.registry", "mosaic.io"}
+    assert graph["mosaic.fields"] <= {"mosaic.io"}
+    assert graph["mosaic.io"] == set()

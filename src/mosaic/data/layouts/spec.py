@@ -20,7 +20,6 @@ Every error names the file and the field; :func:`validate_spec` runs before anyt
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,12 +63,12 @@ def _no_duplicates(path: Path):
 
 
 def load_spec_json(path: Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=_no_duplicates(path))
-    except SpecError:
-        raise
-    except (ValueError, UnicodeDecodeError) as e:
-        raise SpecError(f"{path}: not valid JSON ({e})") from e
+    from mosaic.io import InvalidJSONError, read_json
+
+    try:  # bounded: too large or too deeply nested is refused
+        return read_json(path, object_pairs_hook=_no_duplicates(path))
+    except InvalidJSONError as e:
+        raise SpecError(f"{path}: not valid JSON ({e.reason})") from e
 
 
 def _err(path: Path, where: str, msg: str) -> SpecError:
@@ -95,6 +94,7 @@ def _names(path: Path, where: str, v, allow_empty: bool = False) -> list[str]:
 
 
 def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
+    from mosaic.data.layouts.recordings import MAX_RATE
     from mosaic.registry import FROZEN_ENCODERS, MODALITY_ENCODERS
 
     mods = meta.get("modalities")
@@ -113,8 +113,10 @@ def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
             raise _err(path, f"{where}.kind", f"must be one of {', '.join(KINDS)}, got {kind!r:.40}")
         rate = e.get("rate")
         if kind != "vector" or rate is not None:
-            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-                raise _err(path, f"{where}.rate", f"must be a positive number (fps / Hz), got {rate!r:.40}")
+            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) \
+                    or not 0 < rate <= MAX_RATE:
+                raise _err(path, f"{where}.rate", f"must be a positive number (fps / Hz) <= {MAX_RATE:g}, got "
+                           f"{rate!r:.40}")
         shape = e.get("shape")
         if shape is not None:
             if not isinstance(shape, list) or not all(s is None or (isinstance(s, int) and not isinstance(s, bool)
