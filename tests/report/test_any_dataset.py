@@ -90,6 +90,8 @@ def test_build_report_takes_no_callbacks() -> None:
 
 
 def test_the_report_reuses_the_figures_the_pipeline_saved(robot_run: Path, tmp_path: Path, monkeypatch) -> None:
+    from types import SimpleNamespace
+
     from mosaic import pipeline
     from mosaic.report import figures
     from mosaic.report.html import build_report
@@ -97,16 +99,23 @@ def test_the_report_reuses_the_figures_the_pipeline_saved(robot_run: Path, tmp_p
     run = tmp_path / "run"
     shutil.copytree(robot_run, run)
     shutil.rmtree(run / "report")
+    (run / "report.html").unlink()
     assert pipeline._figures_before_fetch(str(run))["figures"]  # what reproduce has a worker draw during fetch
-    figures.draw_fetch_figures(run)  # and what it draws itself before the report
-    saved = {p.name: p.stat().st_mtime_ns for p in (run / "report").glob("*.png")}
 
     def refuse(*args, **kwargs):
         raise AssertionError("drawn again")
 
+    seen = []
+
+    def wait() -> None:  # the baseline and the worker's figures, finishing while the fetch figures are drawn
+        seen.append(((run / "report" / "figures_fetch.json").exists(), (run / "report.html").exists()))
+
     monkeypatch.setattr(figures, "draw_figures_before_fetch", refuse)
+    pipeline._write_report(SimpleNamespace(out=str(run)), [wait])
+    assert seen == [(True, False)]  # the fetch figures drawn before waiting, the page after
+    saved = {p.name: p.stat().st_mtime_ns for p in (run / "report").glob("*.png")}
     monkeypatch.setattr(figures, "draw_fetch_figures", refuse)
-    page = build_report(run)
+    page = build_report(run)  # every figure reused
     assert all((run / "report" / n).stat().st_mtime_ns == t for n, t in saved.items())
     strip = lambda p: p.read_text().replace(str(run), "RUN").replace(str(robot_run), "RUN")  # noqa: E731
     assert page == run / "report.html" and strip(page) == strip(robot_run / "report.html")  # the same page
