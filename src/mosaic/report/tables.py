@@ -166,8 +166,8 @@ def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", pa
     rows_w = [r for r in fetch if r.get("wording", "original") == wording]
     ours = {(r["condition"], r["method"], r["commands"]): r for r in rows_w}
     shown = shown_conditions(catalog)
-    cols = [(c, m) for c in ("look", "interactive") if c in shown for m in ("mosaic-w/o-sa", "mosaic")]
-    order = {"look": 0, "interactive": 1, "all": 2}
+    cols = [(c, m) for c, m in pub if c in shown]  # the paper's columns, those the catalog tells apart
+    order = {c: i for i, c in enumerate(conditions_of(catalog))}
     extra = sorted({(r["condition"], r["method"]) for r in rows_w if r["condition"] in shown} - set(cols),
                    key=lambda cm: (cm[1] == "ceiling", order.get(cm[0], 3), cm))
     header = ["Level", "chance"]
