@@ -24,6 +24,8 @@ FETCH_LEVELS: tuple[str, ...] = ("L1", "L2", "L3", "L4") + tuple(f"L5/{t}" for t
 
 #: Property types the report colours the paper's dataset's latent maps by (beside the category).
 LATENT_MAP_TYPES: tuple[str, ...] = ("Material", "Deformability", "Hardness")
+#: The behavior the report maps the paper's dataset's latent space of, where a run trained it.
+LATENT_MAP_BEHAVIOR = "push"
 
 MeanStd = tuple[float, float | None]
 

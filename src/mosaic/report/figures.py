@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mosaic.baselines.published import LATENT_MAP_BEHAVIOR
 from mosaic.catalog import Catalog, behavior_display
 from mosaic.io import atomic_path, read_json, write_json
 from mosaic.report.latent import latent_colors, latent_map, nearest_centroid_accuracy, plot_latent, save_figure
@@ -83,8 +84,9 @@ def saved_group(run: RunDir, group: str, latent_behavior: str | None = None) -> 
 
 
 def latent_behavior_of(run: RunDir, method: str, requested: str | None = None) -> str | None:
-    """The behavior of the latent maps: ``requested``, else the run's first interactive behavior trained in
-    its first fold (else that fold's first); None without trained units."""
+    """The behavior of the latent maps: ``requested``, else the paper's dataset's (``LATENT_MAP_BEHAVIOR``) or the
+    run's first interactive behavior trained in its first fold (else that fold's first); None without trained
+    units."""
     units = run.trained_units(method)
     if not units:
         return None
@@ -93,7 +95,8 @@ def latent_behavior_of(run: RunDir, method: str, requested: str | None = None) -
         if requested not in trained:
             raise ValueError(f"no trained {requested!r} unit for the latent maps; trained: {', '.join(trained)}")
         return requested
-    return ([b for b in run.catalog().interactive_behaviors if b in trained] or trained)[0]
+    interactive = [b for b in run.catalog().interactive_behaviors if b in trained]
+    return LATENT_MAP_BEHAVIOR if LATENT_MAP_BEHAVIOR in interactive else (interactive or trained)[0]
 
 
 def draw_figures_before_fetch(run_path: str | Path, latent_behavior: str | None = None) -> dict:
