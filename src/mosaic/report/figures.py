@@ -193,7 +193,7 @@ def fig_curves(run: RunDir, method: str, catalog: Catalog):
         for k in sorted(units):
             if b not in units[k]:
                 continue
-            h = read_json(run.unit(method, k, b).with_suffix(".json"))["history"]
+            h = list(run.unit_info(method, k, b).history)
             ep = [r["epoch"] for r in h]
             line, = ax.plot(ep, [r["train_loss"] for r in h], lw=1, label=f"fold {k}")
             if "val_loss" in h[0]:

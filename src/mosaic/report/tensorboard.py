@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mosaic.io import read_json
 from mosaic.rundir import RunDir, method_slug
 
 
@@ -21,7 +20,7 @@ def export_histories(run_path: str | Path, logdir: str | Path) -> int:
     for method in run.methods():
         for fold, behaviors in sorted(run.trained_units(method).items()):
             for b in behaviors:
-                history = read_json(run.unit(method, fold, b).with_suffix(".json"))["history"]
+                history = run.unit_info(method, fold, b).history
                 with SummaryWriter(str(Path(logdir) / method_slug(method) / b / f"fold{fold}")) as w:
                     for row in history:
                         w.add_scalar("loss/train", row["train_loss"], row["epoch"])
