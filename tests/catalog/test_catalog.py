@@ -161,6 +161,11 @@ def test_load_catalog_from_own_files(tmp_path: Path) -> None:
     assert cat.categories == ["alpha", "zeta"]
     assert cat.get("zeta_b").properties == {"Color": ("red",)}  # empty types are left out
     assert cat.synonyms_of("Color", "red") == ("red", "crimson")
+    # CY101-shaped: its behaviors and phrases; objects to embed come without folds
+    assert cat.behavior_names == list(BEHAVIORS) and cat.category_phrase("timber") == "wooden block"
+    assert cat.splits == () and n_folds(cat) == 0
+    with pytest.raises(SplitError, match="the cy101 catalog has no folds"):
+        make_folds(cat)
 
 
 def test_load_catalog_from_rejects_unknown_property_types(tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mosaic.catalog import Catalog, SplitError, get_fold, load_catalog, load_catalog_from
+from mosaic.catalog import Catalog, SplitError, get_fold, kfold_splits, load_catalog, load_catalog_from
 from mosaic.catalog import names as cy101_names
 from mosaic.text.commands import (
     COMMANDS_PER_FOLD,
@@ -240,7 +241,8 @@ def _catalog(tmp_path: Path, per_category: dict[str, dict], synonyms: dict) -> C
     props = {f"{c}_{i}": {"category": c, "properties": p} for c, p in per_category.items() for i in range(5)}
     (tmp_path / "p.json").write_text(json.dumps(props))
     (tmp_path / "s.json").write_text(json.dumps(synonyms))
-    return load_catalog_from(tmp_path / "p.json", tmp_path / "s.json")
+    cat = load_catalog_from(tmp_path / "p.json", tmp_path / "s.json")  # objects without folds
+    return dataclasses.replace(cat, splits=kfold_splits(cat, 5))  # fold 0 tests <category>_0 of each category
 
 
 def test_a_word_the_distractor_also_answers_is_never_the_query(tmp_path: Path) -> None:
