@@ -38,7 +38,8 @@ def bundle(tmp_path_factory) -> Path:
 
 
 def _config(**changes) -> dict:
-    doc = {"format": "mosaic-model", "version": VERSION, "behavior": "squeeze", "modalities": list(SHAPES),
+    doc = {"format": "mosaic-model", "version": VERSION, "method": "mosaic", "behavior": "squeeze",
+           "modalities": list(SHAPES),
            "input_shapes": SHAPES, "input_transforms": {}, "model": MODEL, "timing": TIMING,
            "standardisation": {m: {"mean": [0.0] * s[-1], "std": [1.0] * s[-1]} for m, s in SHAPES.items()},
            "text_encoder": {"id": "minilm", "dim": 8}}

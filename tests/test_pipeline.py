@@ -133,7 +133,7 @@ def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]
         assert len(r["folds"]) == 2 and len(r["samples"]) == 4
         assert r["target"] == pytest.approx(np.mean(r["samples"]), abs=0.01)
     assert (run.root / "commands" / "seed_1" / "L1.yaml").exists()  # the second command set, kept beside the first
-    ceil = _row(rows, method="ceiling", wording="original", commands="L1")
+    ceil = _row(rows, method="ceiling", wording="original", level="L1")
     assert ceil["target"] > 75  # perfect perception: L1 names the category, which every target carries
     plain = evaluate_fetch(run.root, condition="interactive", centre_scores=False, command_seeds=1)
     assert {r["method"] for r in plain} == {"mosaic"} and all(len(r["samples"]) == 2 for r in plain)
@@ -361,7 +361,7 @@ def test_cli_evaluate_category_json(run: RunDir, category: list[dict], capsys: p
     rows = json.loads(capsys.readouterr().out)  # exactly one JSON document
     assert isinstance(rows, list) and rows == category  # the same seeds: the same numbers
     for r in rows:
-        extra = ["combine", "combine_power"] if r["behavior"] == "all" else []  # how "all" was weighed
+        extra = ["combine", "combine_power", "combines"] if r["behavior"] == "all" else []  # how "all" was weighed
         assert list(r) == ["method", "behavior", "probe", "mean", "std", "folds", "features", *extra]
         assert r["features"] == "fused"  # what the probes read (the default)
         assert r["method"] == "mosaic" and r["probe"] == "mlp"
@@ -450,7 +450,7 @@ def test_cli_evaluate_fetch_json(run: RunDir, fetch: list[dict], capsys: pytest.
         assert {"method", "condition", "level", "target", "distractors"} <= set(r)
         assert r["condition"] in ("look", "interactive", "all")
     assert {r["level"] for r in rows} >= {"L1", "L4", "L5/Color"}
-    assert len(_row(rows, condition="look", commands="L4", wording="original")["distractors"]) == 2
+    assert len(_row(rows, condition="look", level="L4", wording="original")["distractors"]) == 2
 
 
 def test_ranking_scores_as_the_fetch_evaluation_does(run: RunDir) -> None:
@@ -551,19 +551,20 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
 def test_units_are_split_to_at_most_the_cap_largest_first() -> None:
     """Every member is in exactly one part, no part holds more than the cap, parts keep their members' order,
     the largest come first; no cap (an accelerator): unchanged."""
-    from mosaic.pipeline import CPU_UNIT_MEMBERS, _split_units
+    from mosaic.pipeline import CPU_UNIT_MEMBERS, TrainingUnit, _split_units
 
-    units = [("mosaic", "tc", [("look", k) for k in range(5)]),
-             ("mosaic", "tc", [(b, k) for b in ("tap", "push", "poke", "shake") for k in range(5)]),
-             ("mosaic-w/o-sa", "tc", [(b, k) for b in ("tap", "push", "poke", "shake", "drop") for k in range(5)])]
+    units = [TrainingUnit("mosaic", "tc", tuple(("look", k) for k in range(5))),
+             TrainingUnit("mosaic", "tc", tuple((b, k) for b in ("tap", "push", "poke", "shake") for k in range(5))),
+             TrainingUnit("mosaic-w/o-sa", "tc",
+                          tuple((b, k) for b in ("tap", "push", "poke", "shake", "drop") for k in range(5)))]
     assert _split_units(units, None) == units
     parts = _split_units(units, 10)
-    assert [(p[0], len(p[2])) for p in parts] == [("mosaic", 10), ("mosaic", 10), ("mosaic-w/o-sa", 9),
-                                                   ("mosaic-w/o-sa", 8), ("mosaic-w/o-sa", 8), ("mosaic", 5)]
-    for method, members in (("mosaic", units[0][2] + units[1][2]), ("mosaic-w/o-sa", units[2][2])):
-        assert sorted(m for p in parts if p[0] == method for m in p[2]) == sorted(members)
-    assert parts[0][2] == units[1][2][:10] and parts[1][2] == units[1][2][10:]  # order within a unit kept
-    assert _split_units(units[:1], 1) == [("mosaic", "tc", [("look", k)]) for k in range(5)]
+    assert [(p.method, len(p.members)) for p in parts] == [("mosaic", 10), ("mosaic", 10), ("mosaic-w/o-sa", 9),
+                                                           ("mosaic-w/o-sa", 8), ("mosaic-w/o-sa", 8), ("mosaic", 5)]
+    for method, members in (("mosaic", units[0].members + units[1].members), ("mosaic-w/o-sa", units[2].members)):
+        assert sorted(m for p in parts if p.method == method for m in p.members) == sorted(members)
+    assert parts[0].members == units[1].members[:10] and parts[1].members == units[1].members[10:]  # order kept
+    assert _split_units(units[:1], 1) == [TrainingUnit("mosaic", "tc", (("look", k),)) for k in range(5)]
     assert CPU_UNIT_MEMBERS >= 5  # a behavior's five folds still train in one step
 
 
@@ -573,7 +574,7 @@ def test_units_are_scheduled_costliest_first() -> None:
     of a wider behavior goes before a 10-member concat unit (as grasp's does on CY101), equal costs keep their
     order, and every unit is kept."""
     from mosaic.models.flops import sample_flops
-    from mosaic.pipeline import _costliest_first
+    from mosaic.pipeline import TrainingUnit, _costliest_first
 
     objects = np.repeat([f"o{i}" for i in range(4)], 2)
     trials = np.tile([1, 2], 4)
@@ -584,14 +585,14 @@ def test_units_are_scheduled_costliest_first() -> None:
     data = {"narrow": behavior("narrow", (10, 10)), "wide": behavior("wide", (10, 10, 10, 10, 10, 10))}
     attention, concat = (TrainConfig(model=ModelConfig(dim=32, hidden=64, fusion=f)) for f in ("attention", "concat"))
     folds = [Fold(k, ("o0", "o1", "o2"), ("o3",)) for k in range(10)]
-    units = [("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
-             ("mosaic-w/o-sa", concat, [("narrow", f) for f in folds]),
-             ("mosaic", attention, [("wide", f) for f in folds[:5]])]
+    units = [TrainingUnit("mosaic-w/o-sa", concat, tuple(("narrow", f) for f in folds)),
+             TrainingUnit("mosaic-w/o-sa", concat, tuple(("narrow", f) for f in folds)),
+             TrainingUnit("mosaic", attention, tuple(("wide", f) for f in folds[:5]))]
     cost = {name: sample_flops(data[name].input_shapes, 6, tc.model)
             for name, tc in (("narrow", concat), ("wide", attention))}
     assert 5 * cost["wide"] > 10 * cost["narrow"]  # the premise: fewer members, more arithmetic
     ordered = _costliest_first(units, data, {"narrow": 6, "wide": 6})
-    assert [u[0] for u in ordered] == ["mosaic", "mosaic-w/o-sa", "mosaic-w/o-sa"]
+    assert [u.method for u in ordered] == ["mosaic", "mosaic-w/o-sa", "mosaic-w/o-sa"]
     assert ordered[1] is units[0] and ordered[2] is units[1]
 
 # --- validation folds ---------------------------------------------------------------------------------------
@@ -675,7 +676,9 @@ def test_evaluating_an_incomplete_run_is_refused_unless_partial(mini: RunConfig,
     (run / "config.json").write_text(json.dumps(doc))
     assert main(["evaluate", "category", "--run", str(run)]) == 2
     err = capsys.readouterr().err
-    assert f"{run} is incomplete: 1 of its planned units are not trained (first: mosaic-w/o-sa fold 0 tap)" in err
+    planned = json.loads((run / "config.json").read_text())["config"]["fusions"]
+    assert f"{run} is incomplete: {len(planned)} of its planned units are not trained (first: " in err
+    assert "fold 0 tap)" in err
     assert not (run / "results" / "category.json").exists() or "partial" not in (run / "results" /
                                                                                "category.json").read_text()
     assert main(["evaluate", "category", "--run", str(run), "--partial", "--json"]) == 0

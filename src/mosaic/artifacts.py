@@ -418,7 +418,9 @@ def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarr
 
 
 def load_model(path: str | Path) -> Model:
-    """A bundle written by ``mosaic export`` / :func:`export_model`."""
+    """The bundle written by ``mosaic export`` / :func:`export_model` at ``path``; a folder whose parts disagree
+    (units of another fold or checksum, sizes that do not fit the weights) is a :class:`ModelFormatError`
+    naming the file."""
     return Model(path)
 
 
@@ -427,10 +429,19 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
     """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's trials to the
     command's embedding; the total over behaviors orders them (best first).
 
-    ``candidates``: ``{object: {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
-    ``{behavior: Embedded}`` (its objects are the candidates). ``centre`` (default: whether the bundle carries a
-    centring) removes the bundle's mean training target from each behavior's representations and the mean
-    generic-command embedding from the command, as the run's fetch evaluation did."""
+    Args:
+        command: what to fetch, e.g. "bring an object that is heavy".
+        candidates: ``{object: {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
+            ``{behavior: Embedded}`` (its objects are the candidates).
+        models: the bundle whose text encoder embeds the command.
+        text_cache: the text-embedding cache folder (None: the default one).
+        centre: remove the bundle's mean training target from each behavior's representations and the mean
+            generic-command embedding from the command, as the run's fetch evaluation did (None: whether the
+            bundle carries a centring).
+
+    Returns:
+        ``[{"object", "total", "behaviors": {behavior: score}}]``, best first.
+    """
     from mosaic.tasks.fetch import centre as remove_mean
 
     if not command.strip():
@@ -477,8 +488,17 @@ def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
 
 
 def export_model(run_path: str | Path, out: str | Path, method: str | None = None, fold: int | None = None) -> Path:
-    """Bundle one method's models of a run (one per behavior, of ``fold``; an ``--all-objects`` run's single
-    fold by default) into ``out``: a folder :func:`load_model` and ``mosaic fetch --model`` read.
+    """Bundle one method's models of a run, one per behavior, into ``out``: a folder :func:`load_model` and
+    ``mosaic fetch --model`` read.
+
+    Args:
+        run_path: a trained run.
+        out: the model folder to write (an earlier export there is replaced; any other folder is refused).
+        method: the method to export (default: the run's first).
+        fold: the fold whose models are exported (default: an ``--all-objects`` run's single fold, else 0).
+
+    Returns:
+        ``out``.
 
     The bundle is written into a staging folder beside ``out`` and renamed into place only once complete (an
     existing export is moved aside, replaced, then deleted), under a lock: an export that fails or is killed

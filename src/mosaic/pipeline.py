@@ -120,8 +120,18 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here.
 
     The run directory is locked for the whole run; nothing is written to it before the options are valid, the
-    settings agree with what it holds and the data loaded: a failed command leaves it as it was. ``engine``: one
-    already started whose workers then go on to other work (``reproduce``), else the ``compute`` settings' own."""
+    settings agree with what it holds and the data loaded: a failed command leaves it as it was.
+
+    Args:
+        cfg: the run's configuration; its ``behaviors`` and ``folds`` (None: all) are resolved against the
+            dataset's catalog and saved so in ``RUN/config.json``.
+        progress: progress bars and per-behavior loading summaries on stderr.
+        engine: one already started, whose workers then go on to other work (``reproduce``); None: the
+            ``compute`` settings' own.
+
+    Returns:
+        The run directory.
+    """
     cfg = _resolved(cfg.validate())
     run = RunDir(cfg.out)
     for d in (run.root, *run.root.parents):

@@ -166,12 +166,23 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
 def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
                       probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None,
                       engine: LocalEngine | RayEngine | None = None, partial: bool = False) -> list[dict]:
-    """Per behavior and "all" (interactive behaviors combined), mean +- std over the run's folds; written to
-    ``RUN/results/category*.{json,csv}``. ``compute`` (default: the run's): the device and engine of the probes,
-    one task per (method, probe kind), every behavior's folds trained together, the tasks side by side.
-    ``engine``: one already started (e.g. ``reproduce``'s, whose workers trained the models), else the
-    ``compute`` settings' own. The run is locked meanwhile; an incomplete run is refused unless ``partial``
-    (``mosaic.rundir.evaluating``)."""
+    """Category recognition per behavior and "all" (the interactive behaviors combined), mean +- std over the
+    run's folds; written to ``RUN/results/category*.{json,csv}``. The run is locked meanwhile.
+
+    Args:
+        run_path: a trained run.
+        probes: the probe kinds (default: the run's ``probes``).
+        probe_config: the probe settings (default: the run's ``probe``).
+        compute: device and engine of the probes (default: the run's): one task per (method, probe kind),
+            every behavior's folds trained together, the tasks side by side.
+        engine: one already started (e.g. ``reproduce``'s, whose workers trained the models), else
+            ``compute``'s own.
+        partial: evaluate a run whose planned units are not all trained (its rows say ``"partial": true``);
+            else such a run is refused (``mosaic.rundir.evaluating``).
+
+    Returns:
+        The rows (``mosaic.records.CategoryRow.to_json``), as saved.
+    """
     with evaluating(run_path, partial) as (run, cfg):
         rows = _evaluate_category(run, cfg, probes, probe_config, compute, engine)
         if partial:

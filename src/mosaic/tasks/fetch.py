@@ -331,14 +331,25 @@ def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -
 def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
                    command_seeds: int | None = None, partial: bool = False) -> list[dict]:
-    """Target and distractor selection rates per wording, method, condition and command set, mean over folds x
-    command seeds; written to ``RUN/results/fetch*.{json,csv}``.
+    """Target and distractor selection rates per wording, method, condition and level (command set), mean over
+    folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked meanwhile.
 
-    Generated commands: ``command_seeds`` sets (default the run's ``command_seeds``), seeds ``seed``, ``seed + 1``,
-    ...; a given command file is the same for every seed, the seed then only draws the trials. ``ceiling`` adds
-    method ``ceiling``; ``centre_scores`` (default the run's ``fetch_centre``) scores centred. ``condition``: one
-    of the dataset's (the saved rows of the others are kept). The run is locked meanwhile; an incomplete run is
-    refused unless ``partial`` (``mosaic.rundir.evaluating``).
+    Args:
+        run_path: a trained run.
+        commands: a command file or folder of them (default: the run's generated L1-L5 commands over its
+            objects, ``command_seeds`` sets seeded ``seed``, ``seed + 1``, ...; a given file is the same for
+            every seed, the seed then only draws the trials).
+        condition: one of the dataset's conditions, or "both" (default: every one); the saved rows of the
+            others are kept.
+        seed: the first command seed (default: the run's ``fetch_seed``).
+        ceiling: add method ``ceiling`` (each representation replaced by its object's mean training target).
+        centre_scores: score centred (default: the run's ``fetch_centre``).
+        command_seeds: how many generated command sets (default: the run's).
+        partial: evaluate a run whose planned units are not all trained (its rows say ``"partial": true``);
+            else such a run is refused (``mosaic.rundir.evaluating``).
+
+    Returns:
+        The rows (``mosaic.records.FetchRow.to_json``), as saved.
     """
     with evaluating(run_path, partial) as (run, cfg):
         rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds)
@@ -425,7 +436,13 @@ def _score_level(per_seed: dict[int, dict[int, list[Command]]], trained: dict, r
 
 
 def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
-    """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s: evaluating one condition
-    keeps the others' results."""
-    scored = {r["condition"] for r in new}
-    return [r for r in saved if r["condition"] not in scored] + new
+    """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s, in place (new ones last):
+    evaluating one condition keeps the others' results and the rows' order."""
+    def key(r: dict) -> tuple:
+        return r["wording"], r["method"], r["condition"], r["level"]
+
+    scored, fresh = {r["condition"] for r in new}, {key(r): r for r in new}
+    out = [fresh.pop(key(r), None) if r["condition"] in scored else r for r in saved]
+    return [r for r in out if r is not None] + list(fresh.values())
+
+
