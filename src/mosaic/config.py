@@ -297,6 +297,7 @@ def _check_run(cfg: RunConfig) -> None:
         raise ConfigError("validation and all_objects exclude each other: validation folds hold out training "
                           "objects of the dataset's folds, all_objects trains on every object")
 
+
 def with_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
     """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out": "RUN"}``; a path
     may go on into a mapping option (``train.model.encoders.haptic``), whose other keys stay."""
