@@ -275,16 +275,16 @@ def _check_names(name: str, value: list) -> None:
         raise ConfigError(f"{name} lists an entry twice: {value}")
 
 
-def spec_items(spec: str | list) -> list:
+def _spec_items(spec: str | list) -> list:
     """The entries of a behaviors or folds option: ``"tap, push"`` -> ``["tap", "push"]``; a list as it is."""
     return [s.strip() for s in spec.split(",") if s.strip()] if isinstance(spec, str) else spec
 
 
 def _check_run(cfg: RunConfig) -> None:
     if isinstance(cfg.behaviors, list) or cfg.behaviors not in (None, "all", "interactive"):
-        _check_names("behaviors", spec_items(cfg.behaviors))
+        _check_names("behaviors", _spec_items(cfg.behaviors))
     if cfg.folds is not None and cfg.folds != "all":
-        folds = spec_items(cfg.folds)
+        folds = _spec_items(cfg.folds)
         bad = [k for k in folds if not (isinstance(k, int) or str(k).isdigit()) or int(k) < 0]
         if bad:
             raise ConfigError(f"folds: {bad[0]!r:.40} is not a fold index (0, 1, 2, ...)")
