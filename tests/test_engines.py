@@ -13,8 +13,9 @@ import ray
 import ray.cloudpickle
 from fakes import exit_unless_in
 
+from mosaic import engines
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray
+from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray, usable_cores, worker_cap
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -86,10 +87,30 @@ def test_local_workers_run_calls_in_other_processes() -> None:
     out = dict(LocalEngine(workers=2).map(os.getpid, [(), (), ()], parallel=True))
     assert sorted(out) == [0, 1, 2] and os.getpid() not in out.values()
     assert dict(LocalEngine(workers=2).map(pow, [(2, 5), (3, 3)], parallel=True)) == {0: 32, 1: 27}
-    assert make_engine(ComputeConfig(device="cpu", workers=3)).workers == 3
+    assert make_engine(ComputeConfig(device="cpu", workers=2)).workers == min(2, worker_cap()[0])
     assert make_engine(ComputeConfig(device="cpu")).workers == 1  # auto, outside the command line: one process
     with auto_workers():  # the command line: one per core
-        assert make_engine(ComputeConfig(device="cpu")).workers == os.cpu_count()
+        assert make_engine(ComputeConfig(device="cpu")).workers == worker_cap()[0] == usable_cores()
+
+
+@pytest.mark.parametrize("asked", [3, 60, 1000])
+def test_workers_are_capped_by_cores_and_memory_and_the_cap_is_said_once(monkeypatch, capsys, asked) -> None:
+    """``--workers 60`` on 2 cores started 61 processes (12.7 GB, nothing trained) and 1000 was accepted: at most
+    one per usable core and per ``WORKER_MEMORY`` of available memory, the capped number said on stderr once."""
+    monkeypatch.setattr(engines, "usable_cores", lambda: 2)
+    monkeypatch.setattr(engines, "available_memory", lambda: 64 << 30)
+    monkeypatch.setattr(engines, "_REPORTED", set())
+    assert [make_engine(ComputeConfig(device="cpu", workers=asked)).workers for _ in range(3)] == [2, 2, 2]
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"mosaic: --workers {asked}: 2 local workers (2 usable cores)"]
+    assert make_engine(ComputeConfig(device="cpu", workers=2)).workers == 2 and not capsys.readouterr().err
+    monkeypatch.setattr(engines, "available_memory", lambda: 3 << 29)  # 1.5 GiB: one worker of 1 GiB
+    assert make_engine(ComputeConfig(device="cpu", workers=asked)).workers == 1
+    assert "1.5 GiB of memory available, 1 GiB a worker" in capsys.readouterr().err
+    with auto_workers():  # one per core is capped by memory too
+        assert make_engine(ComputeConfig(device="cpu")).workers == 1
+    monkeypatch.setattr(engines, "available_memory", lambda: None)  # unknown: cores only
+    assert make_engine(ComputeConfig(device="cpu", workers=asked)).workers == 2
 
 
 def test_workers_started_ahead_serve_every_map_of_the_block() -> None:
@@ -144,6 +165,61 @@ def test_workers_end_when_the_run_that_started_them_is_killed(tmp_path) -> None:
     while time.time() < deadline and _alive(worker):
         time.sleep(0.2)
     assert not _alive(worker)
+
+
+_KILLED_WHILE_STARTING = """
+import multiprocessing, os, signal, sys, time
+from pathlib import Path
+from mosaic.engines import LocalEngine
+from mosaic.registry import LOSSES
+
+if __name__ == "__main__":  # a worker re-imports this module, as light as the mosaic command
+    import slow_plugin
+
+    LOSSES.register("slow", slow_plugin.loss)  # a plugin: unpickled in each worker, importing its slow module
+    os.environ["SLOW_PLUGIN_IMPORT"] = "30"  # in the workers, as heavy as torch on a loaded machine
+    with LocalEngine(workers=2).started() as engine:
+        pids = [p.pid for p in multiprocessing.active_children()]
+        Path(sys.argv[1]).write_text(" ".join(map(str, pids)))
+        while len(list(Path(sys.argv[1]).parent.glob("importing.*"))) < len(pids):
+            time.sleep(0.01)  # every worker in its heavy imports: still starting
+        os.kill(os.getpid(), signal.SIGKILL)  # killed as `kill -9` would: no cleanup runs here
+"""
+
+_SLOW_PLUGIN = """
+import os, time
+from pathlib import Path
+
+if os.environ.get("SLOW_PLUGIN_IMPORT"):
+    Path(__file__).with_name(f"importing.{os.getpid()}").touch()
+    time.sleep(float(os.environ["SLOW_PLUGIN_IMPORT"]))
+
+
+def loss(*args):
+    return 0.0
+"""
+
+
+def test_workers_still_starting_end_within_two_seconds_of_a_killed_parent(tmp_path) -> None:
+    """The parent watch starts before the heavy imports (torch, the plugins' modules): workers killed while still
+    starting outlived their parent by 4-110 s, the watch then starting only after them."""
+    import subprocess
+    import time
+
+    script, pidfile = tmp_path / "parent.py", tmp_path / "workers.pid"
+    script.write_text(_KILLED_WHILE_STARTING)
+    (tmp_path / "slow_plugin.py").write_text(_SLOW_PLUGIN)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    with open(tmp_path / "stderr", "w") as err:  # not a pipe: the workers would hold it open, run would wait
+        proc = subprocess.run([sys.executable, str(script), str(pidfile)], stdout=subprocess.DEVNULL, stderr=err,
+                              timeout=120, env=env, cwd=tmp_path)
+    killed = time.time()
+    assert proc.returncode == -9, (tmp_path / "stderr").read_text()[-2000:]
+    pids = [int(p) for p in pidfile.read_text().split()]
+    assert len(pids) == 2
+    while time.time() < killed + 2 and any(map(_alive, pids)):
+        time.sleep(0.05)
+    assert not any(map(_alive, pids)), f"workers {[p for p in pids if _alive(p)]} outlived their parent by 2 s"
 
 
 def _alive(pid: int) -> bool:

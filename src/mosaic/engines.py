@@ -6,7 +6,10 @@ produced it and the workers need no access to the run directory. The function an
 same for both engines, and every call seeds itself, so results are bit-identical between them.
 
 The local engine runs independent units (training units, frozen extraction per behavior) in ``workers``
-processes side by side (``ComputeConfig.workers``; default one per core on a CPU, one with a GPU).
+processes side by side (``ComputeConfig.workers``; default one per core on a CPU, one with a GPU), at most one
+per usable core and one per ``WORKER_MEMORY`` of available memory (``worker_cap``): more only shares the cores
+out thinner and holds an interpreter with torch each (about 0.3 GB before any work). A worker exits as soon as
+the process that started it is gone, even while it is still starting (``_start_worker``).
 
 Ray is optional (``pip install 'mosaic-multisensory[ray]'``). A Ray task whose worker dies is retried
 (``MAX_RETRIES``); a task asks for one GPU when the cluster has GPUs and the run's device is not ``cpu``.
@@ -17,6 +20,7 @@ from __future__ import annotations
 import functools
 import logging
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -31,6 +35,11 @@ log = logging.getLogger(__name__)
 
 #: Ray task retries after a worker dies (a node lost, a process killed); application errors are not retried
 MAX_RETRIES = 3
+#: available memory a local worker is counted to need: an interpreter with torch and mosaic (about 0.3 GB before
+#: any work) and a training unit's or an extraction's tensors
+WORKER_MEMORY = 1 << 30
+#: how often a local worker checks that the process that started it is still there (seconds)
+PARENT_WATCH_EVERY = 0.1
 
 
 class LocalEngine:
@@ -130,7 +139,7 @@ class LocalEngine:
 
 def _threads_each(n: int) -> int:
     """Torch threads of each of ``n`` workers: the cores shared out."""
-    return max(1, (os.cpu_count() or 1) // n)
+    return max(1, usable_cores() // n)
 
 
 def _completed(pool: ProcessPoolExecutor, fn: Callable, calls: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
@@ -151,9 +160,12 @@ def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
     """``n`` worker processes, each with ``threads`` torch threads and this process's registries. Spawned: fresh
     interpreters, not forks of this one with torch's thread pools already started."""
     import multiprocessing
+    import pickle
 
+    # the registries travel pickled, unpickled only once the worker watches its parent: unpickling a plugin
+    # imports its module, as heavy as the worker wants, and the process object's arguments are unpickled first
     return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
-                               initargs=(threads, snap, os.getpid()))
+                               initargs=(os.getpid(), threads, pickle.dumps(snap)))
 
 
 class Pending:
@@ -190,19 +202,23 @@ def _picklable_registries() -> dict | None:
     return snap
 
 
-def _start_worker(threads: int, snap: dict, parent: int) -> None:
-    """A worker process: its torch threads, the registries of the process that started it (plugins), and a
-    watch that ends it when that process is gone."""
+def _start_worker(parent: int, threads: int, snap: bytes) -> None:
+    """A worker process: first a watch that ends it when the process that started it is gone, then (the heavy
+    part: torch's import is seconds of CPU each on a loaded machine) its torch threads and that process's
+    registries (plugins). Started after them, the watch let a worker killed while starting outlive its parent by
+    4-110 s."""
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
+    import pickle
+
     import torch
 
     from mosaic.registry import restore
 
     torch.set_num_threads(threads)
-    restore(snap)
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
+    restore(pickle.loads(snap))
 
 
-def _exit_with_parent(parent: int, every: float = 0.5) -> None:
+def _exit_with_parent(parent: int, every: float = PARENT_WATCH_EVERY) -> None:
     """Exit as soon as ``parent`` is no longer this process's parent: a run killed with SIGTERM or SIGKILL (not
     Ctrl-C, which reaches the whole process group) would otherwise leave its workers training on, holding the
     cores, with nobody to save what they compute."""
@@ -295,15 +311,62 @@ def auto_workers() -> Iterator[None]:
 
 def local_workers(compute: ComputeConfig) -> int:
     """``compute.workers``, or (0) from the command line one per CPU core when the work runs on the CPU, else
-    one (a single GPU, or a script: see ``auto_workers``)."""
+    one (a single GPU, or a script: see ``auto_workers``); at most ``worker_cap()``, a capped number reported on
+    stderr once."""
     if compute.workers:
-        return compute.workers
+        return capped_workers(compute.workers)
     if not _AUTO_WORKERS:
         return 1
     from mosaic.devices import resolve_device
 
     on_cpu = compute.device == "cpu" or (compute.device == "auto" and resolve_device("auto").type == "cpu")
-    return (os.cpu_count() or 1) if on_cpu else 1
+    return capped_workers(usable_cores(), auto=True) if on_cpu else 1
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity: a container's or ``taskset``'s share), else all."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to new processes without swapping (Linux ``MemAvailable``), None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def worker_cap() -> tuple[int, str]:
+    """The most local workers worth starting here, and why: one per usable core (a worker more only shares the
+    cores out thinner) and one per ``WORKER_MEMORY`` of available memory, at least one."""
+    cores = usable_cores()
+    memory = available_memory()
+    by_memory = max(1, memory // WORKER_MEMORY) if memory is not None else cores
+    if by_memory < cores:
+        return by_memory, f"{memory / 2**30:.1f} GiB of memory available, {WORKER_MEMORY / 2**30:g} GiB a worker"
+    return cores, f"{cores} usable core{'s' if cores != 1 else ''}"
+
+
+_REPORTED: set[tuple[int, int]] = set()
+
+
+def capped_workers(asked: int, auto: bool = False) -> int:
+    """``asked`` workers, at most ``worker_cap()``; a capped number is reported on stderr, once a process."""
+    cap, why = worker_cap()
+    if asked <= cap:
+        return asked
+    if (asked, cap) not in _REPORTED:
+        _REPORTED.add((asked, cap))
+        what = "one per core" if auto else f"--workers {asked}"
+        print(f"mosaic: {what}: {cap} local worker{'s' if cap != 1 else ''} ({why})", file=sys.stderr)
+    return cap
 
 
 def wants_gpu(compute: ComputeConfig) -> bool:
