@@ -34,10 +34,12 @@ from mosaic.fields import ConfigError, Options, field_default, from_dict, opt, o
 class ModelConfig(Options):
     """Architecture of one MOSAIC model: per-modality encoders -> fusion -> MLP head."""
 
-    dim: int = opt(128, help="token dimension D of every modality encoder", low=1, flag="--dim")
+    # upper bounds here and below: a typo of a few digits is an error naming the option, not a MemoryError
+    dim: int = opt(128, help="token dimension D of every modality encoder (at most 4096: the paper's is 512)", low=1,
+                   high=4096, flag="--dim")
     fusion: str = opt("attention", help="the fusion (each of RunConfig.fusions trains its own)", registry="FUSIONS")
     fusion_options: dict[str, Any] = opt({}, help="passed to the fusion, e.g. {heads: 8}")
-    hidden: int = opt(256, help="width of the MLP head after the fusion", low=1)
+    hidden: int = opt(256, help="width of the MLP head after the fusion (at most 16384)", low=1, high=16384)
     dropout: float = opt(0.1, help="dropout of the head (and of the mlp modality encoders)", low=0.0, high=0.99)
     encoders: dict[str, str] = opt({}, help="modality -> encoder name ({}: chosen by input shape)", keys={
         "--haptic-encoder": ("haptic", str, "trainable encoder of the raw haptic signal, e.g. resnet18")})
@@ -66,8 +68,8 @@ class TrainConfig(Options):
                                   high=100.0)
     descriptions_recipe: str = opt("factored-cat2", help="training texts (the paper's: paper)",
                                    registry="DESCRIPTION_RECIPES", flag="--descriptions-recipe")
-    n_descriptions: int = opt(20, help="descriptions per (object, behavior) sampled from in training", low=1,
-                              flag="--descriptions")
+    n_descriptions: int = opt(20, help="descriptions per (object, behavior) sampled from in training (at most "
+                              "1000: the paper's is 100)", low=1, high=1000, flag="--descriptions")
     # 4 training objects per category in a CY101 fold: at most 3 held out, so one or more is fitted
     holdout_per_category: int = opt(0, help="training objects per category held out for early stopping (0: none)",
                                     low=0, high=3, flag="--holdout")
@@ -184,8 +186,9 @@ class ComputeConfig(Options):
     engine: str = opt("local", help="local (this machine) or ray: units as Ray tasks (pip install "
                       "'mosaic-multisensory[ray]')", choices=ENGINES, flag="--engine")
     workers: int = opt(0, help="local engine: processes training units (and extracting behaviors) side by side (0: "
-                       "one per core on a CPU, one on a GPU from the CLI; from Python: 1)", low=0, high=1024,
-                       flag="--workers")
+                       "one per core on a CPU, one on a GPU from the CLI; from Python: 1); at most one per usable "
+                       "core and per GiB of available memory (mosaic.engines.worker_cap), a capped number said on "
+                       "stderr", low=0, high=1024, flag="--workers")
     ray_address: str | None = opt(None, help="Ray cluster for --engine ray", flag="--ray-address",
                                   shown="$RAY_ADDRESS, else a local Ray started here")
 
@@ -216,10 +219,10 @@ class RunConfig(Options):
     probes: list[str] = opt(["mlp", "linear"], help="probe kinds evaluated", choices=PROBE_KINDS)
     fetch_seed: int = opt(0, help="seeds the generated fetch commands and the trial drawn per candidate", low=0,
                           high=2**32 - 1, flag="--seed")
-    commands_per_fold: int = opt(20, help="generated fetch commands per fold and level", low=1,
-                                 flag="--commands-per-fold")
+    commands_per_fold: int = opt(20, help="generated fetch commands per fold and level (at most 10000)", low=1,
+                                 high=10000, flag="--commands-per-fold")
     command_seeds: int = opt(3, help="generated command sets (seeds fetch_seed, fetch_seed + 1, ...), for "
-                             "intervals over folds x seeds", low=1, flag="--command-seeds")
+                             "intervals over folds x seeds (1..100)", low=1, high=100, flag="--command-seeds")
     fetch_centre: bool = opt(True, help="score fetch after removing the mean training target and generic-command "
                              "embedding", flag="--centre")
     text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")

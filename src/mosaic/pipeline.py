@@ -123,6 +123,10 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     settings agree with what it holds and the data loaded: a failed command leaves it as it was. ``engine``: one
     already started whose workers then go on to other work (``reproduce``), else the ``compute`` settings' own."""
     cfg = _resolved(cfg.validate())
+    if cfg.compute.engine == "local" and not isinstance(engine, RayEngine):
+        from mosaic.devices import resolve_device
+
+        resolve_device(cfg.compute.device)  # the device is there, before any file is written (Ray: on the workers)
     run = RunDir(cfg.out)
     for d in (run.root, *run.root.parents):
         if d.exists() and not d.is_dir():

@@ -10,6 +10,7 @@ no test object and no test command enters a mean). Commands are never used for t
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import dataclass, field
 from functools import partial
@@ -356,7 +357,9 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
     catalog = run.catalog()
     conditions = conditions_of(catalog)
     seed = cfg.fetch_seed if seed is None else seed
-    seeds = [seed + i for i in range(max(cfg.command_seeds if command_seeds is None else command_seeds, 1))]
+    n_seeds = cfg.command_seeds if command_seeds is None else command_seeds
+    dataclasses.replace(cfg, command_seeds=n_seeds).validate()  # 0 or -5 refused naming it (was used as 1)
+    seeds = [seed + i for i in range(n_seeds)]
     centred = cfg.fetch_centre if centre_scores is None else centre_scores
     sets_by_seed = ({s: command_files(commands, catalog) for s in seeds} if commands
                     else generated_commands(run_path, cfg, seeds))
