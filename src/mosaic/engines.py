@@ -332,15 +332,25 @@ def usable_cores() -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to new processes without swapping (Linux ``MemAvailable``), None where unknown."""
+    """Bytes of memory available to new processes without swapping (Linux ``MemAvailable``, and within a cgroup
+    v2 memory limit what is left of it), None where unknown."""
+    found = None
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    found = int(line.split()[1]) * 1024
+                    break
     except (OSError, ValueError, IndexError):
         pass
-    return None
+    try:  # a container's limit
+        limit = open("/sys/fs/cgroup/memory.max").read().strip()
+        if limit != "max":
+            left = int(limit) - int(open("/sys/fs/cgroup/memory.current").read())
+            found = left if found is None else min(found, left)
+    except (OSError, ValueError):
+        pass
+    return None if found is None else max(0, found)
 
 
 def worker_cap() -> tuple[int, str]:
