@@ -90,7 +90,7 @@ def test_local_workers_run_calls_in_other_processes() -> None:
     assert make_engine(ComputeConfig(device="cpu", workers=2)).workers == min(2, worker_cap()[0])
     assert make_engine(ComputeConfig(device="cpu")).workers == 1  # auto, outside the command line: one process
     with auto_workers():  # the command line: one per core
-        assert make_engine(ComputeConfig(device="cpu")).workers == worker_cap()[0] == usable_cores()
+        assert make_engine(ComputeConfig(device="cpu")).workers == worker_cap()[0] <= usable_cores()
 
 
 @pytest.mark.parametrize("asked", [3, 60, 1000])

@@ -27,12 +27,12 @@ def _error(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     (["--epochs", "0"], "train.epochs must be at least 1, got 0"),
     (["--batch-size", "0"], "train.batch_size must be at least 1, got 0"),
     (["--batch-size", "-1"], "train.batch_size must be at least 1, got -1"),
-    (["--dim", "0"], "train.model.dim must be at least 1, got 0"),
-    (["--dim", "-1"], "train.model.dim must be at least 1, got -1"),
+    (["--dim", "0"], "train.model.dim must be in 1..4096, got 0"),
+    (["--dim", "-1"], "train.model.dim must be in 1..4096, got -1"),
     (["--holdout", "9"], "train.holdout_per_category must be in 0..3, got 9"),
     (["--behaviors", ","], "behaviors must be a non-empty list"),
     (["--seed", "-1"], "train.seed must be in 0..4294967295, got -1"),
-    (["--descriptions", "0"], "train.n_descriptions must be at least 1, got 0"),
+    (["--descriptions", "0"], "train.n_descriptions must be in 1..1000, got 0"),
 ])
 def test_out_of_range_option_is_refused_before_anything_is_written(
         capsys: pytest.CaptureFixture[str], tmp_path: Path, real_data: Path, flags: list[str], message: str) -> None:
