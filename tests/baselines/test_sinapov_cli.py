@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 
 import pytest
 
@@ -15,6 +16,21 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
     rc = main(["baseline", "sinapov2014", *args])
     out = capsys.readouterr()
     return rc, out.out, out.err
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _own_empty_cache(tmp_path_factory):
+    """These tests assert "fold k: done": a baseline cache an earlier run left (``.ci/run``'s MOSAIC_TEST_CACHE
+    outlives a run) would serve those folds as "reused", so the module has its own empty cache."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MOSAIC_CACHE", str(tmp_path_factory.mktemp("sinapov-cache")))
+        yield
+
+
+def test_the_module_starts_from_an_empty_cache_whatever_an_earlier_run_left():
+    """``bash .ci/run`` a second time failed here: the first run's baseline folds were reused."""
+    cache = os.environ["MOSAIC_CACHE"]
+    assert cache != os.environ.get("MOSAIC_TEST_CACHE") and "sinapov-cache" in cache
 
 
 @pytest.fixture(scope="module")

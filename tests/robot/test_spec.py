@@ -107,9 +107,9 @@ def test_split_rules(tmp_path) -> None:
     (root / METADATA).write_text(json.dumps(spec))
     with pytest.raises(ValueError, match=r"splits.*too few: sponge \(1\)"):
         dataset_catalog(DatasetConfig(layout="native", root=str(root)))
-    (tmp_path / "s.yaml").write_text("fold_0: {train: [sponge_1], test: [brick_1]}\n"
-                                     "fold_1: {train: [brick_1], test: [sponge_1]}\n")
-    spec["splits"] = {"file": str(tmp_path / "s.yaml")}
+    (root / "s.yaml").write_text("fold_0: {train: [sponge_1], test: [brick_1]}\n"
+                                 "fold_1: {train: [brick_1], test: [sponge_1]}\n")
+    spec["splits"] = {"file": str(root / "s.yaml")}
     (root / METADATA).write_text(json.dumps(spec))
     catalog = dataset_catalog(DatasetConfig(layout="native", root=str(root)))
     assert [f.test for f in make_folds(catalog)] == [("brick_1",), ("sponge_1",)]
@@ -274,3 +274,50 @@ def test_a_rate_beyond_the_documented_maximum_is_refused(tmp_path) -> None:
 
     assert "modalities.wrench.rate: must be a positive number (fps / Hz) <= 1e+06, got 10000000.0" in _bad(tmp_path,
                                                                                                             fast)
+
+
+def test_unknown_fields_inside_a_behavior_or_an_object_are_refused(tmp_path) -> None:
+    """``"trails"`` in a behavior and ``"propertys"`` in an object were ignored (the docs say refused)."""
+    def trails(spec):
+        spec["behaviors"]["squeeze"]["trails"] = [1, 2]
+
+    def propertys(spec):
+        spec["objects"]["sponge_1"]["propertys"] = {"Friction": ["grippy"]}
+
+    assert "behaviors.squeeze: unknown fields trails" in _bad(tmp_path / "b", trails)
+    assert "objects.sponge_1: unknown fields propertys" in _bad(tmp_path / "o", propertys)
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    (["squeeze", "knock"], "interactive: behavior 'knock' is not in 'behaviors'"),
+    ("squeeze", "interactive: must be a list of behavior names, got 'squeeze'"),
+])
+def test_a_wrong_interactive_value_is_refused_naming_the_field(tmp_path, value, message) -> None:
+    """A behavior not in the dataset, or a string for the list, silently dropped the "All behaviors" row."""
+    def f(spec):
+        spec["interactive"] = value
+
+    assert message in _bad(tmp_path, f)
+
+
+def test_behavior_names_that_differ_only_by_case_are_refused(tmp_path) -> None:
+    """``tap`` and ``TAP`` printed as one "Tap" row."""
+    def f(spec):
+        spec["behaviors"]["SQUEEZE"] = copy.deepcopy(spec["behaviors"]["squeeze"])
+
+    assert "behaviors: names 'squeeze' and 'SQUEEZE' differ only by case" in _bad(tmp_path, f)
+
+
+def test_a_splits_file_outside_the_dataset_root_is_refused(tmp_path) -> None:
+    (tmp_path / "s.yaml").write_text("fold_0: {train: [sponge_1], test: [brick_1]}\n"
+                                     "fold_1: {train: [brick_1], test: [sponge_1]}\n")
+
+    def outside(spec):
+        spec["splits"] = {"file": str(tmp_path / "s.yaml")}
+
+    def relative(spec):
+        spec["splits"] = {"file": "../s.yaml"}
+
+    assert "splits.file" in _bad(tmp_path / "a", outside) and "outside the dataset root" in _bad(tmp_path / "a",
+                                                                                                   outside)
+    assert "outside the dataset root" in _bad(tmp_path / "r", relative)

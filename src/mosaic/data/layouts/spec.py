@@ -35,6 +35,9 @@ FROZEN_KIND = {"frames": "vision", "audio": "audio"}
 #: v1 modality names -> their kinds
 V1_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
 SPLIT_RULES = ("kfold", "leave-one-object-out")
+#: the fields of a v2 spec's behavior and object entries (any other is refused)
+BEHAVIOR_FIELDS = frozenset({"display", "modalities", "objects", "trials"})
+OBJECT_FIELDS = frozenset({"category", "properties", "descriptions"})
 
 
 class SpecError(ValueError):
@@ -163,6 +166,11 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         types = _names(path, "property_types", types)
     for o, e in objects.items():
         where = f"objects.{o}"
+        if isinstance(e, dict):
+            unknown = sorted(set(e) - OBJECT_FIELDS)
+            if unknown:
+                raise _err(path, where, f"unknown fields {', '.join(unknown)} "
+                           f"(known: {', '.join(sorted(OBJECT_FIELDS))})")
         if not isinstance(e, dict) or not isinstance(e.get("category"), str) or not e["category"]:
             raise _err(path, f"{where}.category", "every object needs a category (a non-empty name)")
         props = e.get("properties", {})
@@ -182,6 +190,10 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         where = f"behaviors.{b}"
         if not isinstance(e, dict):
             raise _err(path, where, "must be a mapping")
+        unknown = sorted(set(e) - BEHAVIOR_FIELDS)
+        if unknown:
+            raise _err(path, where, f"unknown fields {', '.join(unknown)} "
+                       f"(known: {', '.join(sorted(BEHAVIOR_FIELDS))})")
         if "objects" not in e or not e["objects"]:
             raise _err(path, f"{where}.objects", "a behavior needs its objects (a non-empty list)")
         for o in _names(path, f"{where}.objects", e["objects"]):
@@ -202,6 +214,20 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         display = e.get("display", b)
         if not isinstance(display, str) or not display:
             raise _err(path, f"{where}.display", "must be a phrase (a non-empty string)")
+    folded: dict[str, str] = {}
+    for b in behaviors:
+        if isinstance(b, str) and b.casefold() in folded:
+            raise _err(path, "behaviors", f"names {folded[b.casefold()]!r} and {b!r} differ only by case (their rows "
+                       "would print as one)")
+        folded[str(b).casefold()] = b
+    inter = meta.get("interactive")
+    if inter is not None:
+        if not isinstance(inter, list) or not all(isinstance(x, str) for x in inter):
+            raise _err(path, "interactive", f"must be a list of behavior names, got {inter!r:.60}")
+        for x in inter:
+            if x not in behaviors:
+                raise _err(path, "interactive", f"behavior {x!r:.40} is not in 'behaviors' "
+                           f"({', '.join(behaviors)})")
     splits = meta.get("splits", {"rule": "kfold"})
     if not isinstance(splits, dict) or not (("rule" in splits) ^ ("file" in splits)):
         raise _err(path, "splits", "must be {rule: kfold, k: K}, {rule: leave-one-object-out} or {file: PATH}")
@@ -210,8 +236,23 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
     k = splits.get("k")
     if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
         raise _err(path, "splits.k", f"must be an integer >= 2, got {k!r:.40}")
+    if "file" in splits:
+        _splits_path(path, splits["file"])
     _safe_names(path, meta)
     return mods
+
+
+def _splits_path(path: Path, file) -> Path:
+    """A ``splits.file``: a path (relative to the spec's folder) that resolves inside the dataset root."""
+    from mosaic.data.layouts.recordings import inside
+
+    if not isinstance(file, str) or not file:
+        raise _err(path, "splits.file", f"must be a path inside the dataset root, got {file!r:.60}")
+    root = Path(path).parent
+    f = Path(file) if Path(file).is_absolute() else root / file
+    if not inside(f, root):
+        raise _err(path, "splits.file", f"{file!r:.100} is outside the dataset root {root} (refused)")
+    return f
 
 
 def _safe_names(path: Path, meta: dict) -> None:
@@ -245,8 +286,7 @@ def spec_catalog(path: Path, meta: dict, splits: bool = True) -> Catalog:
     splits = meta.get("splits", {"rule": "kfold"})
     try:
         if "file" in splits:
-            f = Path(splits["file"])
-            s = read_splits_file(f if f.is_absolute() else Path(path).parent / f, cat)
+            s = read_splits_file(_splits_path(path, splits["file"]), cat)
         elif splits["rule"] == "kfold":
             s = kfold_splits(cat, splits.get("k"))
         else:
