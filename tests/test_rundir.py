@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import socket
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,50 @@ def test_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path: Path) -> None
     with run_lock(run):
         assert f"pid={os.getpid()}" in run.lock_path.read_text()
     assert run.lock_path.read_text() == ""
+
+
+def test_the_run_lock_needs_neither_fcntl_nor_pread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lock used ``fcntl`` and ``os.pread``, so mosaic could not train on Windows: it is ``filelock``'s
+    portable lock now (as on Windows: no ``fcntl`` module, no ``os.pread``), refusal and release as before."""
+    import filelock  # noqa: F401  (its platform backend chosen before fcntl goes)
+
+    monkeypatch.setitem(sys.modules, "fcntl", None)
+    monkeypatch.delattr(os, "pread", raising=False)
+    monkeypatch.delattr(os, "pwrite", raising=False)
+    run = RunDir(tmp_path / "run")
+    with run_lock(run):
+        assert f"pid={os.getpid()}" in run.lock_path.read_text()
+        with pytest.raises(RunLockedError, match=rf"in use by pid {os.getpid()} on {socket.gethostname()}"):
+            with run_lock(run):
+                pass
+    assert run.lock_path.read_text() == ""
+    with run_lock(run):  # released
+        pass
+
+
+@pytest.mark.parametrize("alive", [False, True])
+def test_where_file_locks_are_unsupported_a_stale_lock_is_taken_over_and_a_live_one_refused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, alive: bool) -> None:
+    import errno
+
+    import filelock
+
+    def unsupported(self, *a, **k):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(filelock.FileLock, "acquire", unsupported)
+    run = RunDir(tmp_path / "run")
+    run.root.mkdir()
+    holder = os.getppid() if alive else 999999999
+    run.lock_path.write_text(f"pid={holder}\nhost={socket.gethostname()}\nsince=yesterday\n")
+    if alive:
+        with pytest.raises(RunLockedError, match=rf"in use by pid {holder} on {socket.gethostname()} \(since "
+                                                  r"yesterday\)"):
+            with run_lock(run):
+                pass
+    else:
+        with run_lock(run):
+            assert f"pid={os.getpid()}" in run.lock_path.read_text()
 
 
 # --- 2. resuming on changed data -------------------------------------------------------------------------------

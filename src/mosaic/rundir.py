@@ -2,7 +2,8 @@
 
 Layout (run format ``RUN_FORMAT``, recorded in ``RUN/config.json``; a run of another format is refused)::
 
-    RUN/.lock                             held (flock) by the one process writing the run: pid, host, since
+    RUN/.lock                             the one process writing the run: pid, host, since
+    RUN/.lock.os                          held (filelock: flock / LockFileEx) by that process
     RUN/config.json                       the run format, the run's configuration, seeds, package versions and CPU
     RUN/catalog.json                      the dataset's objects, categories, property types, behaviors and splits
     RUN/inputs.json                       fingerprint of the input files (refuses resuming on changed data)
@@ -131,6 +132,10 @@ class RunDir:
         return self.root / ".lock"
 
     @property
+    def os_lock_path(self) -> Path:
+        return self.root / ".lock.os"
+
+    @property
     def commands_dir(self) -> Path:
         return self.root / "commands"
 
@@ -249,6 +254,16 @@ class RunLockedError(ValueError):
 
 
 def _pid_alive(pid: int) -> bool:
+    if os.name == "nt":  # os.kill(pid, 0) would end the process on Windows
+        import ctypes
+
+        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
+        if not handle:
+            return ctypes.windll.kernel32.GetLastError() == 5  # access denied: alive, someone else's
+        code = ctypes.c_ulong()
+        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
+        ctypes.windll.kernel32.CloseHandle(handle)
+        return code.value == 259  # STILL_ACTIVE
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -273,35 +288,50 @@ def _refuse(run: RunDir, holder: dict) -> None:
 
 @contextmanager
 def run_lock(run: RunDir) -> Iterator[None]:
-    """Hold ``RUN/.lock`` for the whole of a run: a second process writing the same directory is refused, naming
-    the holder. The OS releases a flock when its process dies; where flock is unsupported (some network file
-    systems) a lock file whose pid no longer runs on this host is taken over as stale."""
-    import fcntl
+    """Hold the run's lock for the whole of a run: a second process writing the same directory is refused, naming
+    the holder. Portable (``filelock``: ``flock`` on POSIX, ``LockFileEx`` on Windows) on ``RUN/.lock.os``; the
+    holder (pid, host, since) is named in ``RUN/.lock``. The OS releases the lock when its process dies; where
+    file locks are unsupported (some network file systems) a ``RUN/.lock`` whose pid no longer runs on this host
+    is taken over as stale."""
+    from filelock import FileLock, Timeout
 
     run.root.mkdir(parents=True, exist_ok=True)
-    fd = os.open(run.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    lock = FileLock(str(run.os_lock_path), timeout=0)
+    held_os_lock = False
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            _refuse(run, _holder(os.pread(fd, 4096, 0).decode(errors="replace")))
-        except OSError as e:
-            if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
-                raise
-            held = _holder(os.pread(fd, 4096, 0).decode(errors="replace"))
-            pid = held.get("pid", "")
-            if pid.isdigit() and int(pid) != os.getpid() and (held.get("host") != socket.gethostname()
-                                                              or _pid_alive(int(pid))):
-                _refuse(run, held)
+        lock.acquire()
+        held_os_lock = True
+    except Timeout:
+        _refuse(run, _read_holder(run))
+    except OSError as e:
+        if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+            raise
+        held = _read_holder(run)
+        pid = held.get("pid", "")
+        if pid.isdigit() and int(pid) != os.getpid() and (held.get("host") != socket.gethostname()
+                                                          or _pid_alive(int(pid))):
+            _refuse(run, held)
+    try:
         me = f"pid={os.getpid()}\nhost={socket.gethostname()}\nsince={time.strftime('%Y-%m-%dT%H:%M:%S%z')}\n"
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, me.encode(), 0)
+        run.lock_path.write_text(me, encoding="utf-8")
         try:
             yield
         finally:
-            os.ftruncate(fd, 0)  # an empty lock file names no holder
+            try:
+                run.lock_path.write_text("", encoding="utf-8")  # an empty lock file names no holder
+            except OSError:
+                pass
     finally:
-        os.close(fd)  # releases the flock
+        if held_os_lock:
+            lock.release()
+
+
+def _read_holder(run: RunDir) -> dict:
+    try:
+        with open(run.lock_path, "rb") as f:
+            return _holder(f.read(4096).decode(errors="replace"))
+    except OSError:
+        return {}
 
 
 class IncompleteRunError(ValueError):

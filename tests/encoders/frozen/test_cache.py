@@ -107,3 +107,28 @@ def test_haptic_preprocessed_inputs_are_cached(tiny_binary, tmp_path):
 def test_unknown_dataset_option_is_a_clear_error(tiny_binary):
     with pytest.raises(ValueError, match=r"unknown options dataset\.colour"):
         RunConfig.from_dict({"out": "x", "dataset": {"layout": "binary", "root": str(tiny_binary), "colour": "blue"}})
+
+
+def test_an_entry_of_another_dimension_than_the_encoder_is_recomputed(tmp_path):
+    """Entries of the wrong dimension were used (a 100-d camera model trained without error): given the
+    encoder's dim, such an entry is a miss, recomputed and counted as repaired, naming its shape."""
+    cache = FeatureCache(tmp_path)
+    cache.put(_key(), np.ones((3, 100), np.float32))
+    assert cache.get(_key(), dim=16) is None
+    assert cache.stats.repaired == 1 and "shape (3, 100), the encoder's dim is 16" in cache.stats.repaired_entries[0]
+    cache.put(_key(), np.ones((3, 16), np.float32))
+    assert cache.get(_key(), dim=16).shape == (3, 16)
+
+
+def test_a_cached_entry_of_the_wrong_dimension_never_reaches_training(tiny_binary, tmp_path):
+    cache_dir = tmp_path / "c"
+    good = _load(tiny_binary, cache_dir)
+    for f in cache_dir.rglob("*.npz"):
+        with np.load(f, allow_pickle=False) as z:
+            key, value = str(z["key"]), z["value"]
+        if value.ndim == 2 and value.dtype.kind == "f" and '"haptic' not in key:
+            with open(f, "wb") as out:
+                np.savez(out, value=np.zeros((value.shape[0], value.shape[1] + 7), value.dtype), key=np.array(key))
+    again = _load(tiny_binary, cache_dir)
+    for m, v in good.modalities.items():
+        assert again.modalities[m].shape == v.shape, m

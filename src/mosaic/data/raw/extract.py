@@ -156,7 +156,7 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
     params = opts.vision_params if kind == "frames" else opts.audio_params
     todo = []
     for t in trials:
-        v = cache.get(key_of(enc, t, timing, opts, modality))
+        v = cache.get(key_of(enc, t, timing, opts, modality), dim=enc.dim)
         if v is None:
             todo.append(t)
         else:

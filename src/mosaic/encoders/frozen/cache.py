@@ -77,8 +77,9 @@ class FeatureCache:
         d = key.digest
         return self.root / _safe(key.encoder_id) / _safe(key.weights_hash[:16]) / d[:2] / f"{d}.npz"
 
-    def get(self, key: CacheKey) -> np.ndarray | None:
-        """The stored array, or None (missing, unreadable or for another key: counted as a miss)."""
+    def get(self, key: CacheKey, dim: int | None = None) -> np.ndarray | None:
+        """The stored array, or None (missing, unreadable, for another key, or, given the encoder's ``dim``, of
+        another dimension or not finite: counted as a miss, repaired by recomputing it)."""
         path = self.path_of(key)
         if not path.exists():
             self.stats.misses += 1
@@ -92,6 +93,12 @@ class FeatureCache:
             return None
         if stored_key != key.text:
             self._repair(path, "key mismatch")
+            return None
+        if dim is not None and (value.ndim == 0 or value.shape[-1] != dim):
+            self._repair(path, f"shape {tuple(value.shape)}, the encoder's dim is {dim}")
+            return None
+        if np.issubdtype(value.dtype, np.floating) and not np.isfinite(value).all():
+            self._repair(path, "non-finite values")
             return None
         self.stats.hits += 1
         return value
