@@ -305,6 +305,11 @@ class Model:
                 encoders[m] = enc
             data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
                                     BehaviorTiming(**unit.config["timing"]))
+            if data.report.dropped_rows:  # left out as train leaves them out, never without a word
+                import warnings
+
+                warnings.warn(f"{root}: {b}: {len(data.report.dropped_rows)} trials left out (defective): "
+                              f"{'; '.join(data.report.dropped_rows)}", stacklevel=3)
             out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities, features), features)
         return out
 

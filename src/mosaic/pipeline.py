@@ -97,10 +97,39 @@ def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
     return {**recorded, **now}
 
 
+def _check_recordings_first(cfg: RunConfig, behaviors: list[str]) -> None:
+    """Before any extraction (minutes of frozen encoders), the checks ``mosaic data check`` makes from the
+    recordings' headers (missing files, wrong shapes or dtypes, durations the declared rates disagree with): the
+    defective trials of every behavior named at once, and a behavior without a usable trial an error now rather
+    than after the behaviors before it were extracted. Nothing for the features layout."""
+    from mosaic.data.loading import LAYOUTS, open_recordings
+
+    if LAYOUTS.get(cfg.dataset.layout).recordings is None:
+        return
+    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root)
+    empty = []
+    for b in behaviors:
+        trials, issues = rs.trials(b), rs.issues(b)
+        bad = issues.defective + issues.refused
+        if bad:
+            _log(f"{b}: {len(bad)} trial{'s' * (len(bad) > 1)} defective, left out: {'; '.join(bad[:5])}"
+                 f"{f'; ... (+{len(bad) - 5})' if len(bad) > 5 else ''}")
+        for note in rs.notes(b):
+            _log(f"warning: {note}")
+        if not trials:
+            empty.append(f"{b} ({'; '.join((bad + issues.missing)[:3]) or 'no trials'})")
+    if empty:
+        raise ValueError(f"{rs.format} dataset {rs.root}: no usable trial of {', '.join(empty)}; see mosaic data "
+                         f"check --dataset {cfg.dataset.layout} --data {rs.root}")
+
+
 def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost silently)."""
-    parts = [f"{report.trials} trials kept", f"{len(report.dropped_rows)} rows dropped (malformed)",
-             f"{report.nan_values_kept} NaN values repaired", f"{len(report.missing_trials)} trials missing"]
+    dropped = report.dropped_rows
+    shown = f": {'; '.join(dropped[:3])}{f'; ... (+{len(dropped) - 3})' if len(dropped) > 3 else ''}" if dropped \
+        else ""
+    parts = [f"{report.trials} trials kept", f"{len(dropped)} rows dropped (malformed){shown}",
+             f"{report.nan_values_kept} non-finite values repaired", f"{len(report.missing_trials)} trials missing"]
     if report.transformed:
         parts.append(f"{', '.join(f'{m} through {t}' for m, t in report.transformed.items())} "
                      f"({report.transform_repairs} values repaired)")
@@ -233,6 +262,7 @@ class UnitJob:
 def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
                 todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
     needed = sorted({t.behavior for t in todo})
+    _check_recordings_first(cfg, needed)
     data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
     for b in needed:
         _log(_load_summary(cfg, b, data[b].report, inputs))

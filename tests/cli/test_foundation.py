@@ -234,8 +234,8 @@ def test_train_summarises_what_it_dropped_per_behavior(capsys: pytest.CaptureFix
                "--epochs", "1", "--dim", "16", "--descriptions", "2"])
     err = capsys.readouterr().err
     assert rc == 0
-    assert re.search(r"tap: 498 trials kept; 0 rows dropped \(malformed\); 0 NaN values repaired; 2 trials missing; "
-                     r"modality files missing: tap_vibro.txt", err), err
+    assert re.search(r"tap: 498 trials kept; 0 rows dropped \(malformed\); 0 non-finite values repaired; "
+                     r"2 trials missing; modality files missing: tap_vibro.txt", err), err
 
 
 def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, capsys):

@@ -432,3 +432,28 @@ def test_a_bundle_whose_behavior_is_a_path_is_refused(robot_run, tmp_path) -> No
         (out / "bundle.json").write_text(json.dumps({**doc, "behaviors": [bad]}))
         with pytest.raises(ValueError, match=r"b/bundle\.json: behaviors: unsafe behavior name"):
             load_model(out)
+
+
+def test_model_embed_names_the_float_frames_it_leaves_out(robot_run, tmp_path) -> None:
+    """Float frames in [0, 1] were dropped by ``Model.embed`` without a word: the trial is left out (as ``train``
+    and ``data check`` leave it out) with a warning naming the file and the dtype."""
+    import shutil
+
+    import numpy as np
+
+    from mosaic.artifacts import export_model, load_model
+    from mosaic.data.layouts.native import trial_file
+    from mosaic.data.writers import write_native_trial
+
+    data = tmp_path / "data"
+    shutil.copytree(robot_run.dataset.root, data)
+    f = trial_file(data, "squeeze", "sponge_1", 1)
+    with np.load(f, allow_pickle=False) as z:
+        held = {m: z[m] for m in z.files}
+    write_native_trial(f, {**held, "camera": held["camera"].astype(np.float32) / 255})
+    model = load_model(export_model(robot_run.out, tmp_path / "bundle", method="mosaic", fold=0))
+    with pytest.warns(UserWarning, match=r"squeeze: 1 trials left out \(defective\): sponge_1_t1 \(trial_1.npz: "
+                                         r"camera has dtype float32; frames must be uint8"):
+        emb = model.embed(data, cache_dir=tmp_path / "cache")
+    assert ("sponge_1", 1) not in set(zip(emb["squeeze"].objects.tolist(), emb["squeeze"].trials.tolist(), strict=True))
+    assert ("sponge_1", 1) in set(zip(emb["slide"].objects.tolist(), emb["slide"].trials.tolist(), strict=True))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import io
 import json
 
@@ -83,9 +84,7 @@ def test_bad_specs_name_the_file_and_the_field(tmp_path) -> None:
     assert "modalities.wrench.rate" in _bad(tmp_path, set_(["modalities", "wrench", "rate"], 0))
     assert "behaviors.slide.objects" in _bad(tmp_path, set_(["behaviors", "slide", "objects"], []))
     assert "objects.sponge_1.category" in _bad(tmp_path, set_(["objects", "sponge_1", "category"], ""))
-    assert "modalities.camera.shape" in _bad(tmp_path, set_(["modalities", "camera", "shape"], [None, 48, 64, 3]))
     assert "duplicate" in _bad(tmp_path, set_(["behaviors", "slide", "objects"], ["sponge_1", "sponge_1"]))
-    assert "modalities.wrench" in _bad(tmp_path, set_(["modalities", "wrench", "channels"], ["fx", "fy"]))
 
 
 def test_duplicate_keys_are_refused(tmp_path) -> None:
@@ -321,3 +320,119 @@ def test_a_splits_file_outside_the_dataset_root_is_refused(tmp_path) -> None:
     assert "splits.file" in _bad(tmp_path / "a", outside) and "outside the dataset root" in _bad(tmp_path / "a",
                                                                                                    outside)
     assert "outside the dataset root" in _bad(tmp_path / "r", relative)
+
+
+def _rewrite(root, behavior: str, obj: str, k: int, **arrays) -> None:
+    f = trial_file(root, behavior, obj, k)
+    with np.load(f, allow_pickle=False) as z:
+        held = {m: z[m] for m in z.files}
+    write_native_trial(f, {**held, **arrays})
+
+
+def test_a_shape_mismatch_leaves_out_each_bad_trial_naming_every_file(tmp_path) -> None:
+    """A shape mismatch stopped the whole run naming only the first bad file, while the docs say such trials are
+    "defective; left out": they are left out, each named with its file and both shapes, in the loader, in
+    ``data check`` (exit 1) and in ``train``."""
+    from mosaic.data.loading import check_dataset
+
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
+    wide = np.zeros((60, 48, 64, 3), np.uint8)
+    _rewrite(root, "squeeze", "sponge_1", 2, camera=wide)
+    _rewrite(root, "squeeze", "brick_2", 1, camera=wide)
+    ds = NativeDataset(root)
+    assert len(ds.trials("squeeze")) == 6
+    assert ds.issues("squeeze").defective == [
+        "brick_2_t1 (trial_1.npz: camera of shape [60, 48, 64, 3], declared [None, 24, 32, 3] "
+        "(modalities.camera.shape))",
+        "sponge_1_t2 (trial_2.npz: camera of shape [60, 48, 64, 3], declared [None, 24, 32, 3] "
+        "(modalities.camera.shape))"]
+    report, rc = check_dataset("native", root)
+    assert rc == 1 and [d[:11] for d in report["behaviors"]["squeeze"]["defective"]] == ["brick_2_t1 ", "sponge_1_t2"]
+    spec = robot_spec(OBJECTS, [1, 2])
+    spec["modalities"]["wrench"]["channels"] = ["fx", "fy"]  # the spec wrong: every trial named
+    (root / METADATA).write_text(json.dumps(spec))
+    ds = NativeDataset(root)
+    assert ds.trials("slide") == [] and len(ds.issues("slide").defective) == 8
+    assert all("wrench of shape [200, 6], declared [None, 2]" in d for d in ds.issues("slide").defective)
+    with pytest.raises(ValueError, match="no usable trial of slide"):
+        ds.timing("slide")
+
+
+def test_float_frames_are_refused_naming_the_file_and_dtype_in_the_loader_and_data_check(tmp_path) -> None:
+    """Float frames in [0, 1] passed ``data check`` as usable and were dropped by ``train`` without a name: they
+    are a defective trial everywhere, named with the file and the dtype (from the ``.npy`` header, unread)."""
+    from mosaic.data.loading import check_dataset
+
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
+    _rewrite(root, "squeeze", "sponge_1", 1, camera=np.random.default_rng(0).random((60, 24, 32, 3)))
+    ds = NativeDataset(root)
+    assert len(ds.trials("squeeze")) == 7
+    assert ds.issues("squeeze").defective == [
+        "sponge_1_t1 (trial_1.npz: camera has dtype float64; frames must be uint8 (0-255): scale float frames in "
+        "[0, 1] by 255 and convert them)"]
+    report, rc = check_dataset("native", root)
+    squeeze = report["behaviors"]["squeeze"]
+    assert rc == 1 and squeeze["usable_trials"] == 7 and "float64" in squeeze["defective"][0]
+
+
+def _native_cfg(root, tmp_path):
+    from mosaic.config import RunConfig, TrainConfig
+
+    return RunConfig(out=str(tmp_path / "run"), dataset=DatasetConfig(layout="native", root=str(root),
+                                                                      cache_dir=str(tmp_path / "c")),
+                     train=TrainConfig(epochs=1), text_cache=str(tmp_path / "t"))
+
+
+def test_train_runs_the_checks_of_data_check_before_any_extraction(tmp_path, monkeypatch, capsys) -> None:
+    """``data check`` found in 1.5 s what ``train`` reached after 90 s of extraction: train checks the recordings'
+    headers first, naming every defective trial, and a behavior without a usable one is an error before anything
+    is extracted or written."""
+    from mosaic import pipeline
+
+    def extraction(*a, **k):
+        raise AssertionError("extraction started")
+
+    monkeypatch.setattr(pipeline, "load_dataset", extraction)
+    root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
+    _rewrite(root, "squeeze", "sponge_1", 1, camera=np.ones((60, 24, 32, 3), np.float32))
+    with pytest.raises(AssertionError, match="extraction started"):
+        pipeline.train_run(_native_cfg(root, tmp_path), progress=False)
+    assert "squeeze: 1 trial defective, left out: sponge_1_t1 (trial_1.npz: camera has dtype float32" in \
+        capsys.readouterr().err
+    for o in OBJECTS:
+        for k in (1, 2):
+            _rewrite(root, "squeeze", o, k, camera=np.ones((60, 48, 64, 3), np.uint8))
+    with pytest.raises(ValueError, match=r"no usable trial of squeeze \(brick_1_t1 \(trial_1.npz: camera of shape "
+                                         r"\[60, 48, 64, 3\], declared"):
+        pipeline.train_run(_native_cfg(root, tmp_path), progress=False)
+    assert not (tmp_path / "run" / "config.json").exists()
+
+
+def test_a_time_series_declared_at_a_tenth_of_its_rate(tmp_path, monkeypatch, capsys) -> None:
+    """A wrench declared at 25 Hz (really 250) trained 10x longer inputs with no warning: with a camera in the
+    trial its trials are defective (their durations disagree); alone (no modality to compare with) a warning in
+    ``data check`` and in ``train``, naming the modality, its rate and the duration it gives."""
+    from mosaic import pipeline
+    from mosaic.data.loading import check_dataset
+
+    spec = robot_spec(OBJECTS, [1, 2], hz=25)
+    root = _write(tmp_path / "d", spec, hz=250)
+    ds = NativeDataset(root)
+    assert ds.trials("squeeze") == [] and ds.issues("squeeze").defective[0] == (
+        "brick_1_t1 (trial_1.npz: wrench lasts 20 s but camera 2 s at their declared rates (is a rate wrong?))")
+    note = ("slide: wrench's declared rate (25 Hz) is confirmed by no other modality (no usable trial records wrench "
+            "with another timed modality); at it, its trials last 20 s on average (check modalities.wrench.rate)")
+    assert ds.notes("slide") == [note] and ds.notes("squeeze") == []
+    report, _ = check_dataset("native", root)
+    assert report["behaviors"]["slide"]["notes"] == [note]
+
+    def extraction(*a, **k):
+        raise AssertionError("extraction started")
+
+    monkeypatch.setattr(pipeline, "load_dataset", extraction)
+    cfg = dataclasses.replace(_native_cfg(root, tmp_path), behaviors=["slide"])
+    with pytest.raises(AssertionError, match="extraction started"):
+        pipeline.train_run(cfg, progress=False)
+    assert f"warning: {note}" in capsys.readouterr().err
+    good = _write(tmp_path / "g", robot_spec(OBJECTS, [1, 2]))  # the camera confirms the wrench's rate
+    assert NativeDataset(good).notes("slide") == []

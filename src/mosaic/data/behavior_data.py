@@ -92,12 +92,12 @@ def assemble(behavior: str, keys: list[tuple[str, int]], rows: dict[str, list[np
              shapes: dict[str, tuple[int, ...]], report: BehaviorReport) -> BehaviorData:
     """The one way every layout builds a ``BehaviorData``: per modality, the kept trials' rows (in ``keys``
     order) stacked as float32 (an empty array of the modality's ``shapes`` when none is kept); the report
-    gets the modality shapes, the trial count and the NaN values left in the kept trials."""
+    gets the modality shapes, the trial count and the non-finite values (NaN, inf) left in the kept trials."""
     arrays = {m: np.stack(r).astype(np.float32, copy=False) if r else np.zeros((0, *shapes[m]), np.float32)
               for m, r in rows.items()}
     report.modalities = {m: list(a.shape[1:]) for m, a in arrays.items()}
     report.trials = len(keys)
-    report.nan_values_kept = int(sum(np.isnan(a).sum() for a in arrays.values()))
+    report.nan_values_kept = int(sum((~np.isfinite(a)).sum() for a in arrays.values()))  # inf as NaN: repaired
     return BehaviorData(
         behavior=behavior,
         objects=np.array([k[0] for k in keys], dtype=str),

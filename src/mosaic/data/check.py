@@ -85,17 +85,19 @@ def format_check(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _validate(modality: str, a: np.ndarray) -> str | None:
-    """Why an array cannot be that modality, or None."""
-    if modality == "vision":
+def _validate(modality: str, a: np.ndarray, kind: str | None = None, channels: int = HAPTIC_CHANNELS) -> str | None:
+    """Why an array cannot be that modality (of that kind: frames, audio, timeseries; CY101's by its modality's
+    name), or None: the checks extraction makes, so what ``data check`` calls usable ``train`` uses."""
+    kind = kind or {"vision": "frames", "audio": "audio", "haptic": "timeseries"}.get(modality)
+    if kind == "frames":
         if a.ndim != 4 or a.shape[-1] != 3 or a.dtype != np.uint8 or a.shape[0] == 0:
-            return f"vision must be (frames >= 1, H, W, 3) uint8, got {a.shape} {a.dtype}"
-    elif modality == "audio":
+            return f"{modality} must be (frames >= 1, H, W, 3) uint8, got {a.shape} {a.dtype}"
+    elif kind == "audio":
         if a.ndim not in (1, 2) or a.shape[0] == 0:
-            return f"audio must be (samples,) or (samples, channels), got {a.shape}"
-    elif modality == "haptic":
-        if a.ndim != 2 or a.shape[1] != HAPTIC_CHANNELS or a.shape[0] < 2:
-            return f"haptic must be (samples >= 2, {HAPTIC_CHANNELS}), got {a.shape}"
+            return f"{modality} must be (samples,) or (samples, channels), got {a.shape}"
+    elif kind == "timeseries":
+        if a.ndim != 2 or a.shape[1] != channels or a.shape[0] < 2:
+            return f"{modality} must be (samples >= 2, {channels}), got {a.shape}"
     return None
 
 
@@ -120,7 +122,8 @@ def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progr
                     (issues.refused if e.kind == "refused" else issues.defective).append(f"{m}:{t.name} ({e})")
                     ok = False
                     continue
-                why = _validate(m, a)
+                kind = rs.modality_kind(m)
+                why = _validate(m, a, kind, rs.channels(m) if kind == "timeseries" else HAPTIC_CHANNELS)
                 if why:
                     issues.defective.append(f"{m}:{t.name} ({why})")
                     ok = False
@@ -138,6 +141,7 @@ def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progr
             "trials": len(trials), "usable_trials": usable, "nan_values": nan_values,
             "objects_with_text": len(texts),
             **issues.to_json(),
+            "notes": rs.notes(b),
         }
         result["behaviors"][b] = entry
         totals["trials"] += len(trials)
@@ -179,6 +183,7 @@ def format_raw_check(result: dict) -> str:
             items = r[key]
             shown = "; ".join(items[:5]) + (f"; ... (+{len(items) - 5})" if len(items) > 5 else "")
             lines.append(f"  {key}: {len(items)}" + (f": {shown}" if items else ""))
+        lines += [f"  warning: {n}" for n in r.get("notes", [])]
     t = result["totals"]
     lines.append(f"totals: {t['usable']} of {t['trials']} trials usable, {t['missing']} missing, "
                  f"{t['defective']} defective, {t['refused']} refused, {t['repaired']} repaired "

@@ -57,6 +57,10 @@ def fingerprint(config: DatasetConfig, behaviors: list[str]) -> dict[str, dict]:
     return out
 
 
+#: what identifies a file's content in a fingerprint entry (its ``behavior`` is who reads it, not what it holds)
+CONTENT_KEYS = ("size", "sha256", "mtime_ns")
+
+
 def changed_inputs(recorded: dict[str, dict], now: dict[str, dict], behaviors: list[str]) -> list[str]:
     """Why the inputs of ``behaviors`` differ from those recorded: one line per changed, gone or new file."""
     why = []
@@ -66,9 +70,10 @@ def changed_inputs(recorded: dict[str, dict], now: dict[str, dict], behaviors: l
         new = now.get(rel)
         if new is None:
             why.append(f"{rel} is gone")
-        elif new != old:
-            diff = ", ".join(f"{k} {old.get(k)} -> {new.get(k)}" for k in ("size", "sha256", "mtime_ns")
-                             if old.get(k) != new.get(k))
+            continue
+        # the content only: a file recorded before its behavior was trained (owned by none) is no change
+        diff = ", ".join(f"{k} {old.get(k)} -> {new.get(k)}" for k in CONTENT_KEYS if old.get(k) != new.get(k))
+        if diff:
             why.append(f"{rel} changed ({diff})")
     trained = {e.get("behavior") for e in recorded.values()}
     for rel, new in sorted(now.items()):

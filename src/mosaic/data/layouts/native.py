@@ -45,7 +45,6 @@ from mosaic.data.layouts.recordings import (
 )
 from mosaic.data.layouts.spec import (
     V1_KINDS,
-    SpecError,
     load_spec_json,
     modality_specs,
     safe_name,
@@ -112,6 +111,11 @@ def _v1_safe_names(path: Path, meta: dict) -> None:
 def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
     """Shape of an ``.npy`` member read from its header only, checked against the member's size: a header that
     declares more data than the member holds (a lying header) is a ValueError, before its lengths are used."""
+    return npy_member_header(zf, member)[0]
+
+
+def npy_member_header(zf: zipfile.ZipFile, member: str) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype of an ``.npy`` member from its header only (checked as :func:`npy_member_shape`)."""
     with zf.open(member) as f:
         major, _ = np.lib.format.read_magic(f)
         read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
@@ -125,7 +129,7 @@ def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
     if offset + declared != size:
         raise ValueError(f"{member} declares shape {tuple(shape)} ({declared} bytes of {dtype}) but holds "
                          f"{size - offset} bytes")
-    return tuple(shape)
+    return tuple(shape), dtype
 
 
 class NativeDataset(RecordingSet):
@@ -144,6 +148,7 @@ class NativeDataset(RecordingSet):
             catalog = spec_catalog(path, self.metadata) if self.version == 2 else load_catalog()
         super().__init__(root, catalog)
         self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
+        self._rate_confirmed: set[str] = set()  # timed modalities a trial's other modality agreed with
 
     def behaviors(self) -> list[str]:
         if self.version == 2:
@@ -172,14 +177,22 @@ class NativeDataset(RecordingSet):
     def frozen_encoder(self, modality: str) -> str | None:
         return self.specs[modality].encoder if self.version == 2 else None
 
-    def _check_shape(self, path: Path, modality: str, shape: tuple[int, ...]) -> None:
-        """A trial whose array disagrees with its modality's declared shape is a spec error naming both."""
+    def _array_problem(self, modality: str, shape: tuple[int, ...], dtype: np.dtype) -> str | None:
+        """Why a trial's member cannot be its modality (from its header): a shape other than the declared one
+        (``modalities.<m>.shape``), frames that are not uint8 (float frames in [0, 1] among them), no numbers;
+        None when it can. Such a trial is defective and left out, named with its file (docs/dataset-format.md)."""
+        if dtype.kind not in "biuf":
+            return f"{modality} has dtype {dtype}, expected numbers"
+        if self.modality_kind(modality) == "frames" and dtype != np.uint8:
+            return (f"{modality} has dtype {dtype}; frames must be uint8 (0-255): scale float frames in [0, 1] by "
+                    "255 and convert them")
         declared = self.specs[modality].shape if self.version == 2 else None
         if declared is None:
-            return
+            return None
         if len(shape) != len(declared) or any(d is not None and d != s for d, s in zip(declared, shape, strict=True)):
-            raise SpecError(f"{self.root / METADATA}: modalities.{modality}.shape: declared "
-                            f"{[d for d in declared]}, but {path} holds {modality} of shape {list(shape)}")
+            shown = [d for d in declared]
+            return f"{modality} of shape {list(shape)}, declared {shown} (modalities.{modality}.shape)"
+        return None
 
     def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
         entry = self.metadata["behaviors"][behavior]
@@ -197,25 +210,52 @@ class NativeDataset(RecordingSet):
                     with zipfile.ZipFile(path) as zf:
                         infos = {i.filename[:-4]: i for i in zf.infolist() if i.filename.endswith(".npy")}
                         absent = [m for m in mods if m not in infos]
-                        shapes = {m: npy_member_shape(zf, f"{m}.npy") for m in mods if m in infos}
+                        headers = {m: npy_member_header(zf, f"{m}.npy") for m in mods if m in infos}
                 except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
                     issues.defective.append(f"{obj}_t{k} ({path.name} unreadable: {e})")
                     continue
                 if absent:
                     issues.missing.append(f"{obj}_t{k} ({', '.join(absent)} missing in {path.name})")
                     continue
-                for m, shp in shapes.items():
-                    self._check_shape(path, m, shp)
+                shapes = {m: shp for m, (shp, _) in headers.items()}
+                bad = [why for m, (shp, dt) in headers.items() if (why := self._array_problem(m, shp, dt))]
+                if bad:
+                    issues.defective.append(f"{obj}_t{k} ({path.name}: {'; '.join(bad)})")
+                    continue
                 # version 1 declares its camera and audio rates only loosely: bounded, not compared
                 why = duration_problem(self._durations(shapes), compare=self.version == 2)
                 if why:
                     issues.defective.append(f"{obj}_t{k} ({path.name}: {why})")
                     continue
                 self._shapes[path] = shapes
+                timed = self._durations(shapes)
+                if self.version == 2 and len(timed) > 1:
+                    self._rate_confirmed.update(timed)
                 srcs = {m: Source(path, f"{path.resolve()}:{m}:{infos[m].CRC:08x}:{infos[m].file_size}", m)
                         for m in mods}
                 out.append(Trial(behavior, obj, k, srcs))
         return out
+
+    def notes(self, behavior: str) -> list[str]:
+        """A behavior whose only timed modality's declared rate no trial confirms (no behavior records it with
+        another timed modality whose duration agrees: a wrench declared at 25 Hz but recorded at 250 would give
+        10x longer inputs unnoticed): a warning naming the modality, its rate and the duration it gives."""
+        if self.version != 2:
+            return []
+        trials = self.trials(behavior)
+        timed = [m for m in self.modalities(behavior) if self._declared_rate(m) is not None]
+        if len(timed) != 1 or not trials:
+            return []
+        m = timed[0]
+        for b in self.behaviors():  # index the behaviors that could confirm it
+            if b != behavior and m in self.modalities(b):
+                self.trials(b)
+        if m in self._rate_confirmed:
+            return []
+        seconds = float(np.mean([self.length(t, m) for t in trials])) / self._declared_rate(m)
+        return [f"{behavior}: {m}'s declared rate ({self._declared_rate(m):g} Hz) is confirmed by no other modality "
+                f"(no usable trial records {m} with another timed modality); at it, its trials last {seconds:.3g} s "
+                f"on average (check modalities.{m}.rate)"]
 
     def _durations(self, shapes: dict[str, tuple[int, ...]]) -> dict[str, float]:
         """Seconds of each timed modality of a trial: its length over its declared rate (a version-1 dataset's
@@ -246,8 +286,9 @@ class NativeDataset(RecordingSet):
                 a = z[modality]
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as e:
             raise RecordingError(f"{src.path}: cannot read {modality} ({type(e).__name__}: {e})", "corrupt") from e
-        if a.dtype.kind not in "biuf":
-            raise RecordingError(f"{src.path}: {modality} has dtype {a.dtype}, expected numbers", "corrupt")
+        why = self._array_problem(modality, a.shape, a.dtype)
+        if why:  # the file changed since it was indexed
+            raise RecordingError(f"{src.path}: {why}", "corrupt")
         return a
 
     def length(self, trial: Trial, modality: str) -> int:

@@ -237,6 +237,10 @@ class RecordingSet(ABC):
             return None
         return [ln.rstrip() for ln in path.read_text().splitlines() if ln.strip()]
 
+    def notes(self, behavior: str) -> list[str]:
+        """Warnings about a behavior's trials that leave them usable (e.g. a declared rate nothing can confirm)."""
+        return []
+
     def issues(self, behavior: str) -> LayoutIssues:
         self.trials(behavior)
         return self._issues[behavior]
