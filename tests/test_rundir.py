@@ -39,7 +39,8 @@ def text_cache(tmp_path_factory) -> str:
 
 
 def _cfg(out: Path, data: str | None, text_cache: str, **kw) -> RunConfig:
-    return RunConfig(out=str(out), dataset=DatasetConfig(root=data), fusions=["attention"], folds=kw.pop("folds", [0]),
+    return RunConfig(out=str(out), dataset=DatasetConfig(root=data), fusions=kw.pop("fusions", ["attention"]),
+                     folds=kw.pop("folds", [0]),
                      behaviors=["tap"], train=kw.pop("train", TINY), probe=ProbeConfig(epochs=2), probes=["linear"],
                      text_cache=text_cache, **kw)
 
@@ -301,3 +302,16 @@ def test_a_run_catalog_with_an_unsafe_name_is_refused_naming_the_file(tmp_path: 
         write_json(run.catalog_path, {**doc, key: bad})
         with pytest.raises(ValueError, match=rf"{run.catalog_path}: catalog: {key}: unsafe"):
             run.catalog()
+
+
+def test_config_json_records_every_fusion_the_run_holds(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
+    """After ``train --fusion concat`` into a run holding attention models, ``config.json`` recorded only
+    ``[concat]``: it records the union, in the registry's order, whatever order the fusions were trained in."""
+    cfg = _cfg(tmp_path / "run", str(tap_data), text_cache, fusions=["concat"])
+    train_run(cfg, progress=False)
+    assert load_run_config(cfg.out).fusions == ["concat"]
+    train_run(dataclasses.replace(cfg, fusions=["attention"]), progress=False)
+    assert load_run_config(cfg.out).fusions == ["attention", "concat"]
+    train_run(dataclasses.replace(cfg, fusions=["concat"]), progress=False)  # nothing to train: still both
+    assert load_run_config(cfg.out).fusions == ["attention", "concat"]
+    assert set(RunDir(cfg.out).methods()) == {"mosaic", "mosaic-w/o-sa"}

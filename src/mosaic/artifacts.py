@@ -255,7 +255,11 @@ class Model:
         try:
             self.method = doc["method"]
             self.catalog = Catalog.from_json(doc["catalog"], f"{self.path / 'bundle.json'}: catalog")
-            behaviors, self.text, dim = list(doc["behaviors"]), doc["text_encoder"], int(doc["text_encoder"]["dim"])
+            behaviors, self.text, dim = doc["behaviors"], doc["text_encoder"], doc["text_encoder"]["dim"]
+            if not isinstance(behaviors, list) or not behaviors:  # a string would be taken letter by letter
+                raise ModelFormatError(f"{self.path / 'bundle.json'}: behaviors must be a non-empty list of names, "
+                                       f"got {behaviors!r:.60}")
+            _positive_int(self.path / "bundle.json", "text_encoder.dim", dim)
             for b in behaviors:  # each a folder of the bundle: never a path out of it
                 check_name("behavior", b, f"{self.path / 'bundle.json'}: behaviors")
         except (KeyError, TypeError, AttributeError) as e:

@@ -203,12 +203,24 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
 
 
 def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list) -> None:
-    """Written only once the options are valid, every method's settings agree with the run and the data loaded."""
-    write_run_config(cfg)
+    """Written only once the options are valid, every method's settings agree with the run and the data loaded;
+    ``config.json`` records every fusion the run holds (a ``--fusion concat`` into a run of attention models
+    keeps both), in the registry's order."""
+    write_run_config(dataclasses.replace(cfg, fusions=_held_fusions(run, cfg.fusions)))
     write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
+
+
+def _held_fusions(run: RunDir, fusions: list[str]) -> list[str]:
+    """The union of ``fusions`` and those of the run's ``config.json`` (if any), in a stable order: the fusion
+    registry's, then any other in the order first met."""
+    held = list(fusions)
+    if run.config_path.exists():
+        held = [*load_run_config(run.root).fusions, *held]
+    known = [f for f in FUSIONS.names() if f in held]
+    return known + [f for f in dict.fromkeys(held) if f not in known]
 
 
 @dataclass(frozen=True)

@@ -457,3 +457,22 @@ def test_model_embed_names_the_float_frames_it_leaves_out(robot_run, tmp_path) -
         emb = model.embed(data, cache_dir=tmp_path / "cache")
     assert ("sponge_1", 1) not in set(zip(emb["squeeze"].objects.tolist(), emb["squeeze"].trials.tolist(), strict=True))
     assert ("sponge_1", 1) in set(zip(emb["slide"].objects.tolist(), emb["slide"].trials.tolist(), strict=True))
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("dim", "abc", r"bundle\.json: text_encoder\.dim must be an integer > 0, got 'abc'"),
+    ("behaviors", "squeeze", r"bundle\.json: behaviors must be a non-empty list of names, got 'squeeze'"),
+])
+def test_a_bundle_field_of_the_wrong_type_names_the_file(robot_run, tmp_path, field, value, message) -> None:
+    """``text_encoder.dim: "abc"`` named no file; a string ``behaviors`` was taken letter by letter."""
+    from mosaic.artifacts import ModelFormatError, export_model, load_model
+
+    bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=0)
+    doc = json.loads((bundle / "bundle.json").read_text())
+    if field == "dim":
+        doc["text_encoder"]["dim"] = value
+    else:
+        doc[field] = value
+    (bundle / "bundle.json").write_text(json.dumps(doc))
+    with pytest.raises(ModelFormatError, match=message):
+        load_model(bundle)

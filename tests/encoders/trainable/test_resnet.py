@@ -82,11 +82,32 @@ def test_trainable_gradients_reach_first_conv() -> None:
     assert enc.conv1.weight.grad is not None and enc.conv1.weight.grad.abs().sum() > 0
 
 
-def test_random_init_warns(caplog: pytest.LogCaptureFixture) -> None:
+def test_random_init_warns(caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mosaic.encoders.trainable import resnet
+
+    monkeypatch.setattr(resnet, "_warned_no_pretrained", False)
     with caplog.at_level(logging.WARNING, logger="mosaic.encoders.trainable.resnet"):
         MODALITY_ENCODERS.create("resnet18", (20, 7), 8, width=8)
     assert NO_PRETRAINED_MESSAGE in caplog.text
     assert NO_PRETRAINED_MESSAGE == "resnet18: no pretrained weights given, starting from random initialisation"
+
+
+def test_the_no_pretrained_warning_is_said_once_per_process(caplog: pytest.LogCaptureFixture,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """The "no pretrained weights" line printed 8 times a run (one ResNet per fold, behavior and fusion); a
+    model built for counting its FLOPs (warnings held back) does not use it up."""
+    from mosaic.config import ModelConfig
+    from mosaic.encoders.trainable import resnet
+    from mosaic.models.flops import sample_flops
+
+    monkeypatch.setattr(resnet, "_warned_no_pretrained", False)
+    with caplog.at_level(logging.WARNING, logger="mosaic"):
+        sample_flops({"haptic": (20, 7)}, 8, ModelConfig(dim=8, hidden=16, encoders={"haptic": "resnet18"},
+                                                           encoder_options={"haptic": {"width": 8}}))
+        assert NO_PRETRAINED_MESSAGE not in caplog.text
+        for _ in range(8):
+            MODALITY_ENCODERS.create("resnet18", (20, 7), 8, width=8)
+    assert caplog.text.count(NO_PRETRAINED_MESSAGE) == 1
 
 
 def fake_imagenet_state() -> dict[str, torch.Tensor]:

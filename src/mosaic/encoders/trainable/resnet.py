@@ -300,6 +300,18 @@ def load_torchvision_resnet18(model: ResNet18Trunk, path: str | Path) -> None:
     model.load_state_dict(state, strict=False)
 
 
+_warned_no_pretrained = False
+
+
+def _warn_no_pretrained() -> None:
+    """:data:`NO_PRETRAINED_MESSAGE` once per process (a run builds one ResNet per fold, behavior and fusion: it
+    printed 8 times); a model built while mosaic's warnings are held back (counted for FLOPs) does not use it up."""
+    global _warned_no_pretrained
+    if not _warned_no_pretrained and log.isEnabledFor(logging.WARNING):
+        log.warning(NO_PRETRAINED_MESSAGE)
+        _warned_no_pretrained = True
+
+
 def resnet18_encoder(input_shape: tuple[int, ...], dim: int, pretrained: str | Path | None = None,
               width: int = 64) -> nn.Module:
     """Trainable ResNet-18 for ``(T, C)`` inputs; ``pretrained`` = local torchvision ImageNet weights file."""
@@ -309,6 +321,6 @@ def resnet18_encoder(input_shape: tuple[int, ...], dim: int, pretrained: str | P
     if pretrained:
         load_torchvision_resnet18(model, pretrained)
     else:
-        log.warning(NO_PRETRAINED_MESSAGE)
+        _warn_no_pretrained()
     model.trim(*input_shape)  # after the initialisation and loading: the kept taps hold the same values
     return model
