@@ -450,6 +450,9 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
                          "older mosaic); fetch with centre=False (--no-centre), or export the run again")
     if candidates and all(isinstance(v, Embedded) for v in candidates.values()):
         candidates = candidates_of(candidates)
+    if not any(len(r) for per_b in candidates.values() for r in per_b.values()):
+        raise ValueError("no candidates to rank: no object with a trial of the model's behaviors "
+                         f"({', '.join(models.behaviors)}); check the trials with mosaic data check")
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float32)
     q = q / max(float(np.linalg.norm(q)), 1e-12)
     if centring is not None:

@@ -367,6 +367,18 @@ def _costliest_first(units: list[TrainingUnit], data: dict[str, BehaviorData],
     return [units[i] for i in sorted(range(len(units)), key=lambda i: -costs[i])]
 
 
+def unit_threads(threads: int, device: str) -> int:
+    """The torch threads a unit trains with: ``threads``, or (0) one on a CPU, wherever the unit runs. The
+    float sums of a convolution depend on the thread count, so a count that followed the engine (every core in
+    this process, the cores shared out in ``--workers`` processes, which ``mosaic train`` starts and a script does
+    not) gave the command line and the Python API different models for one seed; on a GPU (0) torch's default."""
+    if threads:
+        return threads
+    from mosaic.devices import resolve_device
+
+    return 1 if resolve_device(device).type == "cpu" else 0
+
+
 def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
     """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
 
@@ -376,7 +388,7 @@ def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainRe
     """
     given = job.unpack(inputs)
     members = [Member(*given[b], f) for b, f in job.members]
-    with torch_threads(job.train.threads):
+    with torch_threads(unit_threads(job.train.threads, job.device)):
         return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device)
 
 

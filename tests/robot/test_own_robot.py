@@ -476,3 +476,18 @@ def test_a_bundle_field_of_the_wrong_type_names_the_file(robot_run, tmp_path, fi
     (bundle / "bundle.json").write_text(json.dumps(doc))
     with pytest.raises(ModelFormatError, match=message):
         load_model(bundle)
+
+
+def test_fetch_with_no_candidates_is_refused(robot_run, tmp_path) -> None:
+    """An empty candidate list printed "0 candidates" and exited 0."""
+    import numpy as np
+
+    import mosaic
+    from mosaic.artifacts import Embedded, export_model, load_model
+
+    model = load_model(export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=0))
+    empty = {"squeeze": Embedded(np.array([], str), np.array([], np.int64), np.zeros((0, 32), np.float32),
+                                 "unified")}
+    for candidates in ({}, empty):
+        with pytest.raises(ValueError, match="no candidates to rank"):
+            mosaic.fetch("bring an object that is heavy", candidates, model, text_cache=robot_run.text_cache)
