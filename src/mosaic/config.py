@@ -80,8 +80,8 @@ class TrainConfig(Options):
                                 "model with --text-encoder sentence-transformers)")})
     stack_behaviors: bool = opt(True, help="train behaviors of equal input shapes in one vectorised unit (on a CPU "
                                 "in units of at most mosaic.pipeline.CPU_UNIT_MEMBERS members)")
-    threads: int = opt(0, help="torch threads for training (0: torch's default, every core)", low=0, high=1024,
-                       flag="--threads")
+    threads: int = opt(0, help="torch threads for training (0: one on a CPU, torch's default on a GPU)", low=0,
+                       high=1024, flag="--threads")
 
     @classmethod
     def paper(cls) -> TrainConfig:
