@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import socket
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,8 @@ def text_cache(tmp_path_factory) -> str:
 
 
 def _cfg(out: Path, data: str | None, text_cache: str, **kw) -> RunConfig:
-    return RunConfig(out=str(out), dataset=DatasetConfig(root=data), fusions=["attention"], folds=kw.pop("folds", [0]),
+    return RunConfig(out=str(out), dataset=DatasetConfig(root=data), fusions=kw.pop("fusions", ["attention"]),
+                     folds=kw.pop("folds", [0]),
                      behaviors=["tap"], train=kw.pop("train", TINY), probe=ProbeConfig(epochs=2), probes=["linear"],
                      text_cache=text_cache, **kw)
 
@@ -66,6 +68,50 @@ def test_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path: Path) -> None
     with run_lock(run):
         assert f"pid={os.getpid()}" in run.lock_path.read_text()
     assert run.lock_path.read_text() == ""
+
+
+def test_the_run_lock_needs_neither_fcntl_nor_pread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lock used ``fcntl`` and ``os.pread``, so mosaic could not train on Windows: it is ``filelock``'s
+    portable lock now (as on Windows: no ``fcntl`` module, no ``os.pread``), refusal and release as before."""
+    import filelock  # noqa: F401  (its platform backend chosen before fcntl goes)
+
+    monkeypatch.setitem(sys.modules, "fcntl", None)
+    monkeypatch.delattr(os, "pread", raising=False)
+    monkeypatch.delattr(os, "pwrite", raising=False)
+    run = RunDir(tmp_path / "run")
+    with run_lock(run):
+        assert f"pid={os.getpid()}" in run.lock_path.read_text()
+        with pytest.raises(RunLockedError, match=rf"in use by pid {os.getpid()} on {socket.gethostname()}"):
+            with run_lock(run):
+                pass
+    assert run.lock_path.read_text() == ""
+    with run_lock(run):  # released
+        pass
+
+
+@pytest.mark.parametrize("alive", [False, True])
+def test_where_file_locks_are_unsupported_a_stale_lock_is_taken_over_and_a_live_one_refused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, alive: bool) -> None:
+    import errno
+
+    import filelock
+
+    def unsupported(self, *a, **k):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(filelock.FileLock, "acquire", unsupported)
+    run = RunDir(tmp_path / "run")
+    run.root.mkdir()
+    holder = os.getppid() if alive else 999999999
+    run.lock_path.write_text(f"pid={holder}\nhost={socket.gethostname()}\nsince=yesterday\n")
+    if alive:
+        with pytest.raises(RunLockedError, match=rf"in use by pid {holder} on {socket.gethostname()} \(since "
+                                                  r"yesterday\)"):
+            with run_lock(run):
+                pass
+    else:
+        with run_lock(run):
+            assert f"pid={os.getpid()}" in run.lock_path.read_text()
 
 
 # --- 2. resuming on changed data -------------------------------------------------------------------------------
@@ -256,3 +302,16 @@ def test_a_run_catalog_with_an_unsafe_name_is_refused_naming_the_file(tmp_path: 
         write_json(run.catalog_path, {**doc, key: bad})
         with pytest.raises(ValueError, match=rf"{run.catalog_path}: catalog: {key}: unsafe"):
             run.catalog()
+
+
+def test_config_json_records_every_fusion_the_run_holds(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
+    """After ``train --fusion concat`` into a run holding attention models, ``config.json`` recorded only
+    ``[concat]``: it records the union, in the registry's order, whatever order the fusions were trained in."""
+    cfg = _cfg(tmp_path / "run", str(tap_data), text_cache, fusions=["concat"])
+    train_run(cfg, progress=False)
+    assert load_run_config(cfg.out).fusions == ["concat"]
+    train_run(dataclasses.replace(cfg, fusions=["attention"]), progress=False)
+    assert load_run_config(cfg.out).fusions == ["attention", "concat"]
+    train_run(dataclasses.replace(cfg, fusions=["concat"]), progress=False)  # nothing to train: still both
+    assert load_run_config(cfg.out).fusions == ["attention", "concat"]
+    assert set(RunDir(cfg.out).methods()) == {"mosaic", "mosaic-w/o-sa"}

@@ -255,7 +255,11 @@ class Model:
         try:
             self.method = doc["method"]
             self.catalog = Catalog.from_json(doc["catalog"], f"{self.path / 'bundle.json'}: catalog")
-            behaviors, self.text, dim = list(doc["behaviors"]), doc["text_encoder"], int(doc["text_encoder"]["dim"])
+            behaviors, self.text, dim = doc["behaviors"], doc["text_encoder"], doc["text_encoder"]["dim"]
+            if not isinstance(behaviors, list) or not behaviors:  # a string would be taken letter by letter
+                raise ModelFormatError(f"{self.path / 'bundle.json'}: behaviors must be a non-empty list of names, "
+                                       f"got {behaviors!r:.60}")
+            _positive_int(self.path / "bundle.json", "text_encoder.dim", dim)
             for b in behaviors:  # each a folder of the bundle: never a path out of it
                 check_name("behavior", b, f"{self.path / 'bundle.json'}: behaviors")
         except (KeyError, TypeError, AttributeError) as e:
@@ -305,6 +309,11 @@ class Model:
                 encoders[m] = enc
             data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
                                     BehaviorTiming(**unit.config["timing"]))
+            if data.report.dropped_rows:  # left out as train leaves them out, never without a word
+                import warnings
+
+                warnings.warn(f"{root}: {b}: {len(data.report.dropped_rows)} trials left out (defective): "
+                              f"{'; '.join(data.report.dropped_rows)}", stacklevel=3)
             out[b] = Embedded(data.objects, data.trials, unit.embed_inputs(data.modalities, features), features)
         return out
 
@@ -452,6 +461,9 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
                          "older mosaic); fetch with centre=False (--no-centre), or export the run again")
     if candidates and all(isinstance(v, Embedded) for v in candidates.values()):
         candidates = candidates_of(candidates)
+    if not any(len(r) for per_b in candidates.values() for r in per_b.values()):
+        raise ValueError("no candidates to rank: no object with a trial of the model's behaviors "
+                         f"({', '.join(models.behaviors)}); check the trials with mosaic data check")
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float32)
     q = q / max(float(np.linalg.norm(q)), 1e-12)
     if centring is not None:

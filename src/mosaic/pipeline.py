@@ -97,10 +97,39 @@ def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
     return {**recorded, **now}
 
 
+def _check_recordings_first(cfg: RunConfig, behaviors: list[str]) -> None:
+    """Before any extraction (minutes of frozen encoders), the checks ``mosaic data check`` makes from the
+    recordings' headers (missing files, wrong shapes or dtypes, durations the declared rates disagree with): the
+    defective trials of every behavior named at once, and a behavior without a usable trial an error now rather
+    than after the behaviors before it were extracted. Nothing for the features layout."""
+    from mosaic.data.loading import LAYOUTS, open_recordings
+
+    if LAYOUTS.get(cfg.dataset.layout).recordings is None:
+        return
+    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root)
+    empty = []
+    for b in behaviors:
+        trials, issues = rs.trials(b), rs.issues(b)
+        bad = issues.defective + issues.refused
+        if bad:
+            _log(f"{b}: {len(bad)} trial{'s' * (len(bad) > 1)} defective, left out: {'; '.join(bad[:5])}"
+                 f"{f'; ... (+{len(bad) - 5})' if len(bad) > 5 else ''}")
+        for note in rs.notes(b):
+            _log(f"warning: {note}")
+        if not trials:
+            empty.append(f"{b} ({'; '.join((bad + issues.missing)[:3]) or 'no trials'})")
+    if empty:
+        raise ValueError(f"{rs.format} dataset {rs.root}: no usable trial of {', '.join(empty)}; see mosaic data "
+                         f"check --dataset {cfg.dataset.layout} --data {rs.root}")
+
+
 def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost silently)."""
-    parts = [f"{report.trials} trials kept", f"{len(report.dropped_rows)} rows dropped (malformed)",
-             f"{report.nan_values_kept} NaN values repaired", f"{len(report.missing_trials)} trials missing"]
+    dropped = report.dropped_rows
+    shown = f": {'; '.join(dropped[:3])}{f'; ... (+{len(dropped) - 3})' if len(dropped) > 3 else ''}" if dropped \
+        else ""
+    parts = [f"{report.trials} trials kept", f"{len(dropped)} rows dropped (malformed){shown}",
+             f"{report.nan_values_kept} non-finite values repaired", f"{len(report.missing_trials)} trials missing"]
     if report.transformed:
         parts.append(f"{', '.join(f'{m} through {t}' for m, t in report.transformed.items())} "
                      f"({report.transform_repairs} values repaired)")
@@ -188,12 +217,24 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
 
 
 def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list) -> None:
-    """Written only once the options are valid, every method's settings agree with the run and the data loaded."""
-    write_run_config(cfg)
+    """Written only once the options are valid, every method's settings agree with the run and the data loaded;
+    ``config.json`` records every fusion the run holds (a ``--fusion concat`` into a run of attention models
+    keeps both), in the registry's order."""
+    write_run_config(dataclasses.replace(cfg, fusions=_held_fusions(run, cfg.fusions)))
     write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
     for cfg_path, spec, _tc in specs:
         write_json(cfg_path, spec)
+
+
+def _held_fusions(run: RunDir, fusions: list[str]) -> list[str]:
+    """The union of ``fusions`` and those of the run's ``config.json`` (if any), in a stable order: the fusion
+    registry's, then any other in the order first met."""
+    held = list(fusions)
+    if run.config_path.exists():
+        held = [*load_run_config(run.root).fusions, *held]
+    known = [f for f in FUSIONS.names() if f in held]
+    return known + [f for f in dict.fromkeys(held) if f not in known]
 
 
 @dataclass(frozen=True)
@@ -247,6 +288,7 @@ class UnitJob:
 def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
                 todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
     needed = sorted({t.behavior for t in todo})
+    _check_recordings_first(cfg, needed)
     data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
     for b in needed:
         _log(_load_summary(cfg, b, data[b].report, inputs))
@@ -339,6 +381,18 @@ def _costliest_first(units: list[TrainingUnit], data: dict[str, BehaviorData],
     return [units[i] for i in sorted(range(len(units)), key=lambda i: -costs[i])]
 
 
+def unit_threads(threads: int, device: str) -> int:
+    """The torch threads a unit trains with: ``threads``, or (0) one on a CPU, wherever the unit runs. The
+    float sums of a convolution depend on the thread count, so a count that followed the engine (every core in
+    this process, the cores shared out in ``--workers`` processes, which ``mosaic train`` starts and a script does
+    not) gave the command line and the Python API different models for one seed; on a GPU (0) torch's default."""
+    if threads:
+        return threads
+    from mosaic.devices import resolve_device
+
+    return 1 if resolve_device(device).type == "cpu" else 0
+
+
 def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
     """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
 
@@ -348,7 +402,7 @@ def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainRe
     """
     given = job.unpack(inputs)
     members = [Member(*given[b], f) for b, f in job.members]
-    with torch_threads(job.train.threads):
+    with torch_threads(unit_threads(job.train.threads, job.device)):
         return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device)
 
 
