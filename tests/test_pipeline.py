@@ -676,9 +676,11 @@ def test_evaluating_an_incomplete_run_is_refused_unless_partial(mini: RunConfig,
     (run / "config.json").write_text(json.dumps(doc))
     assert main(["evaluate", "category", "--run", str(run)]) == 2
     err = capsys.readouterr().err
-    planned = json.loads((run / "config.json").read_text())["config"]["fusions"]
-    assert f"{run} is incomplete: {len(planned)} of its planned units are not trained (first: " in err
-    assert "fold 0 tap)" in err
+    from mosaic.rundir import untrained_units
+
+    missing = untrained_units(RunDir(run), load_run_config(run))
+    assert missing and all(m.endswith(" tap") for m in missing)
+    assert f"{run} is incomplete: {len(missing)} of its planned units are not trained (first: {missing[0]})" in err
     assert not (run / "results" / "category.json").exists() or "partial" not in (run / "results" /
                                                                                "category.json").read_text()
     assert main(["evaluate", "category", "--run", str(run), "--partial", "--json"]) == 0

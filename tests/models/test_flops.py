@@ -45,9 +45,12 @@ def test_sample_flops_leaves_the_random_stream_alone() -> None:
     assert torch.equal(torch.rand(4), expected)
 
 
-def test_counting_a_model_logs_nothing(caplog: pytest.LogCaptureFixture) -> None:
+def test_counting_a_model_logs_nothing(caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
     """The haptic ResNet warns that it starts from random weights where the model is built to train; the copy
     built only to be counted stays quiet, and the logger's level is restored."""
+    from mosaic.encoders.trainable import resnet
+
+    monkeypatch.setattr(resnet, "_warned_no_pretrained", False)  # said once per process: not yet in this one
     config = ModelConfig(dim=16, hidden=32, encoder_options={"haptic": {"width": 8}})
     with caplog.at_level(logging.WARNING):
         assert sample_flops({"haptic": (29, 7)}, 24, config) > 0

@@ -38,7 +38,10 @@ def test_vectors_of_different_dims() -> None:
     assert not torch.allclose(model(x2), out)
 
 
-def test_signal_modality_gets_resnet18(caplog: pytest.LogCaptureFixture) -> None:
+def test_signal_modality_gets_resnet18(caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mosaic.encoders.trainable import resnet
+
+    monkeypatch.setattr(resnet, "_warned_no_pretrained", False)  # said once per process: not yet in this one
     torch.manual_seed(0)
     with caplog.at_level(logging.WARNING):
         model = MosaicModel({"haptic": (16, 7), "audio": (4,)}, text_dim=5, config=SMALL).eval()
