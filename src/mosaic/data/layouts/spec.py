@@ -210,8 +210,24 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
     k = splits.get("k")
     if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
         raise _err(path, "splits.k", f"must be an integer >= 2, got {k!r:.40}")
+    _check_synonyms(path, meta.get("synonyms"))
     _safe_names(path, meta)
     return mods
+
+
+def _check_synonyms(path: Path, syns) -> None:
+    """``synonyms``: ``{property type: {value: [other words]}}`` (a string where a list belongs would be read as
+    its characters)."""
+    if syns is None:
+        return
+    if not isinstance(syns, dict):
+        raise _err(path, "synonyms", f"must map property types to {{value: [synonyms]}}, got {syns!r:.60}")
+    for t, per_value in syns.items():
+        if not isinstance(per_value, dict):
+            raise _err(path, f"synonyms.{t}", f"must map property values to lists of synonyms, got "
+                       f"{per_value!r:.60}")
+        for v, words in per_value.items():
+            _names(path, f"synonyms.{t}.{v}", words)
 
 
 def _safe_names(path: Path, meta: dict) -> None:
