@@ -21,11 +21,18 @@ def resolve_device(name: str | torch.device = "auto") -> torch.device:
     if name == "auto":
         if torch.cuda.is_available():
             return torch.device("cuda")
-        mps = getattr(torch.backends, "mps", None)
-        return torch.device("mps" if mps is not None and mps.is_available() else "cpu")
+        return torch.device("mps" if _mps_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"device {name!r} asked for, but torch sees no CUDA GPU (torch {torch.__version__})")
+    if name.startswith("mps") and not _mps_available():
+        raise ValueError(f"device {name!r} asked for, but torch sees no Apple MPS device (torch {torch.__version__}); "
+                         "use --device cpu or auto")
     return torch.device(name)
+
+
+def _mps_available() -> bool:
+    mps = getattr(torch.backends, "mps", None)
+    return mps is not None and mps.is_available()
 
 
 def to_host(t: torch.Tensor) -> np.ndarray:

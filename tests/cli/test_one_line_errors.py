@@ -54,3 +54,13 @@ def test_wrong_typed_synonyms_in_a_native_spec_are_one_line_naming_the_field(tmp
     err = one_line_error(capsys, ["train", "--dataset", "native", "--data", str(root), "--out",
                                   str(tmp_path / "run"), "--epochs", "1"])
     assert f"{root / METADATA}: {field}: must" in err
+
+
+def test_device_mps_where_there_is_none_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    import torch
+
+    monkeypatch.setattr(torch.backends.mps, "is_available", lambda: False)  # whatever this machine has
+    root, _ = _wrench_dataset(tmp_path / "data")
+    err = one_line_error(capsys, ["train", "--dataset", "native", "--data", str(root), "--out",
+                                  str(tmp_path / "run"), "--epochs", "1", "--device", "mps", "--workers", "1"])
+    assert "device 'mps' asked for, but torch sees no Apple MPS device" in err
