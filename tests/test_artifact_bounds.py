@@ -32,13 +32,14 @@ def bundle(tmp_path_factory) -> Path:
     save_file(model.state_dict(), str(root / "squeeze" / "model.safetensors"))
     (root / "squeeze" / "config.json").write_text(json.dumps(_config()))
     (root / "bundle.json").write_text(json.dumps({
-        "format": "mosaic-model", "version": VERSION, "method": "mosaic", "behaviors": ["squeeze"],
+        "format": "mosaic-model", "version": VERSION, "method": "mosaic", "fold": 0, "behaviors": ["squeeze"],
         "text_encoder": {"id": "minilm", "dim": 8}, "catalog": load_catalog().to_json()}))
     return root
 
 
 def _config(**changes) -> dict:
-    doc = {"format": "mosaic-model", "version": VERSION, "behavior": "squeeze", "modalities": list(SHAPES),
+    doc = {"format": "mosaic-model", "version": VERSION, "method": "mosaic", "fold": 0, "behavior": "squeeze",
+           "modalities": list(SHAPES),
            "input_shapes": SHAPES, "input_transforms": {}, "model": MODEL, "timing": TIMING,
            "standardisation": {m: {"mean": [0.0] * s[-1], "std": [1.0] * s[-1]} for m, s in SHAPES.items()},
            "text_encoder": {"id": "minilm", "dim": 8}}
