@@ -16,6 +16,7 @@ embeds new trials, :func:`fetch` ranks candidates for a command, scored as the r
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from collections.abc import Iterator
@@ -27,7 +28,7 @@ import numpy as np
 
 from mosaic import __version__
 from mosaic.io import InvalidJSONError, read_json, write_json, write_text
-from mosaic.names import check_name
+from mosaic.names import UnsafeNameError, check_name
 
 FORMAT = "mosaic-model"
 VERSION = 1
@@ -57,33 +58,49 @@ class Embedded:
 class UnitModel:
     """One behavior's trained model with its preprocessing: :meth:`embed` maps model inputs to representations."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, root: str | Path | None = None) -> None:
+        """``root``: the model folder the unit belongs to (its files may link within it, never out of it;
+        default: the unit folder itself)."""
         from mosaic.config import ModelConfig, from_dict
         from mosaic.data.transforms import Standardizer
         from mosaic.models.mosaic import MosaicModel
 
         self.path = Path(path)
-        cfg = _read_config(self.path / "config.json")
+        where = self.path / "config.json"
+        _check_inside(Path(root or self.path), [self.path / f for f in UNIT_FILES],
+                      "unit folder" if root is None else "model folder")
+        cfg = _read_config(where)
         self.config = cfg
         try:
             self.behavior = cfg["behavior"]
             self.modalities = list(cfg["modalities"])
             self.input_shapes = {m: tuple(cfg["input_shapes"][m]) for m in self.modalities}
             self.transforms = dict(cfg.get("input_transforms", {}))  # before standardisation, as in training
-            self.stats = {m: Standardizer.from_json(s) for m, s in cfg["standardisation"].items()}
-            model_cfg = from_dict(ModelConfig, cfg["model"], "model")
-            text_dim = cfg["text_encoder"]["dim"]
-        except (KeyError, TypeError, AttributeError) as e:  # a field missing or of the wrong kind
-            raise ModelFormatError(f"{self.path / 'config.json'}: incomplete model config ({type(e).__name__}: "
-                                   f"{e})") from e
+            model_doc, text_dim = cfg["model"], cfg["text_encoder"]["dim"]
+        except (KeyError, TypeError, AttributeError, ValueError) as e:  # a field missing or of the wrong kind
+            raise ModelFormatError(f"{where}: incomplete model config ({type(e).__name__}: {e})") from e
+        try:
+            model_cfg = from_dict(ModelConfig, model_doc, "model")
+        except ValueError as e:  # an unknown or missing option: named with its file
+            raise ModelFormatError(f"{where}: {e}") from e
         # sizes checked against the weights' header before anything is allocated (a "dim": 20000 took 9.8 GB)
         _check_sizes(self.path, self.input_shapes, text_dim, model_cfg, cfg.get("timing"))
+        _check_modality_fields(where, cfg, self.modalities)
+        self.text = _text_encoder_doc(where, "text_encoder", cfg["text_encoder"])
+        self.stats = {m: Standardizer(*_standardisation(where, m, cfg["standardisation"].get(m),
+                                                        _stats_length(self.input_shapes[m])))
+                      for m in self.modalities}
         self.model = MosaicModel(self.input_shapes, text_dim, model_cfg)
+        weights = _read_weights(self.path / "model.safetensors")
         try:
-            self.model.load_state_dict(_read_weights(self.path / "model.safetensors"))
+            self.model.load_state_dict(weights)
         except RuntimeError as e:
-            raise ModelFormatError(f"{self.path / 'model.safetensors'} does not fit {self.path / 'config.json'}: "
+            raise ModelFormatError(f"{self.path / 'model.safetensors'} does not fit {where}: "
                                    f"{str(e).splitlines()[0]}") from e
+        bad = next((k for k, t in weights.items() if t.is_floating_point() and not bool(t.isfinite().all())), None)
+        if bad is not None:
+            raise ModelFormatError(f"{self.path / 'model.safetensors'}: tensor {bad} holds non-finite values (NaN or "
+                                   "inf); the model would score everything NaN: export it again")
         self.model.eval()
 
     def embed_inputs(self, inputs: dict[str, np.ndarray], features: str = "unified") -> np.ndarray:
@@ -113,6 +130,93 @@ class UnitModel:
                                  f"takes {self.input_shapes[m]}")
         reps, fused = embed_features(self.model, apply_standardization(x, self.stats))
         return fused if features == "fused" else reps
+
+
+def _check_inside(root: Path, paths, what: str) -> None:
+    """Each of ``paths`` resolves inside ``root`` (a link out of a model folder is refused, naming it): a model
+    folder is self-contained."""
+    top = root.resolve()
+    for p in paths:
+        if os.path.lexists(p) and not Path(os.path.realpath(p)).is_relative_to(top):
+            raise ModelFormatError(f"{p} leads out of its {what} {root} (to {os.path.realpath(p)}): a model folder "
+                                   "holds its own files; copy them in instead of linking them")
+
+
+def _check_modality_fields(path: Path, cfg: dict, modalities: list) -> None:
+    """The fields keyed by modality name the modalities of the unit, each once: ``modalities`` (safe, distinct
+    names), ``input_shapes`` and ``standardisation`` (exactly those), ``input_transforms`` (registered transforms
+    of some of them), ``frozen_encoders`` and ``modality_kinds`` (of some of them)."""
+    from mosaic.registry import INPUT_TRANSFORMS
+
+    if not modalities:
+        raise ModelFormatError(f"{path}: modalities: a model takes at least one modality")
+    for m in modalities:
+        check_name("modality", m, f"{path}: modalities")
+    if len(set(modalities)) != len(modalities):
+        raise ModelFormatError(f"{path}: modalities: {modalities!r:.80} names a modality twice")
+    for field, exact in (("input_shapes", True), ("standardisation", True), ("input_transforms", False),
+                         ("frozen_encoders", False), ("modality_kinds", False)):
+        v = cfg.get(field, {})
+        if not isinstance(v, dict):
+            raise ModelFormatError(f"{path}: {field} must map modality names to values, got {v!r:.40}")
+        other = sorted(set(v) - set(modalities))
+        lacking = sorted(set(modalities) - set(v)) if exact else []
+        if other or lacking:
+            raise ModelFormatError(f"{path}: {field} " + (f"names {', '.join(map(str, other))}, not a modality of "
+                                                          f"the model ({', '.join(modalities)})" if other else
+                                                          f"lacks {', '.join(lacking)}"))
+    for m, name in cfg.get("input_transforms", {}).items():
+        if not isinstance(name, str) or name not in INPUT_TRANSFORMS.names():
+            raise ModelFormatError(f"{path}: input_transforms.{m}: unknown input transform {name!r:.40}; known: "
+                                   f"{', '.join(INPUT_TRANSFORMS.names())}")
+
+
+def _stats_length(shape: tuple) -> int:
+    """The length of a modality's standardisation statistics: its features (a vector's size, a series' last axis;
+    ``mosaic.data.transforms.apply_standardization``)."""
+    return int(shape[0]) if len(shape) == 1 else int(shape[-1])
+
+
+def _finite_vector(path: Path, field: str, v, n: int | None = None, why: str = "") -> np.ndarray:
+    """``v`` as a float32 vector: a list of (``n``) numbers, each finite as float32; else a ModelFormatError."""
+    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise ModelFormatError(f"{path}: {field} must be a list of numbers, got {v!r:.40}")
+    if n is not None and len(v) != n:
+        raise ModelFormatError(f"{path}: {field} has {len(v)} values, {why or f'{n} expected'}")
+    with np.errstate(over="ignore"):
+        a = np.asarray(v, np.float64).astype(np.float32)
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise ModelFormatError(f"{path}: {field} holds non-finite values ({v[bad[0]]!r} at index {bad[0]}); the "
+                               "folder is damaged, export it again")
+    return a
+
+
+def _standardisation(path: Path, m: str, doc, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Modality ``m``'s training mean and std: ``n`` finite numbers each (the features ``input_shapes`` gives
+    it), every std > 0."""
+    if not isinstance(doc, dict) or set(doc) != {"mean", "std"}:
+        raise ModelFormatError(f"{path}: standardisation.{m} must be {{mean: [...], std: [...]}}, got {doc!r:.40}")
+    why = f"input_shapes.{m} makes {n} features"
+    mean = _finite_vector(path, f"standardisation.{m}.mean", doc["mean"], n, why)
+    std = _finite_vector(path, f"standardisation.{m}.std", doc["std"], n, why)
+    if not (std > 0).all():
+        i = int(np.flatnonzero(~(std > 0))[0])
+        raise ModelFormatError(f"{path}: standardisation.{m}.std must be > 0, got {float(std[i])!r} at index {i}")
+    return mean, std
+
+
+def _text_encoder_doc(path: Path, field: str, doc) -> dict:
+    """A text encoder's record ``{id, dim, options}`` (options {} where absent), checked for its types."""
+    if not isinstance(doc, dict) or not set(doc) <= {"id", "dim", "options"}:
+        raise ModelFormatError(f"{path}: {field} must be {{id, dim, options}}, got {doc!r:.60}")
+    if not isinstance(doc.get("id"), str) or not doc["id"]:
+        raise ModelFormatError(f"{path}: {field}.id must name a text encoder, got {doc.get('id')!r:.40}")
+    _positive_int(path, f"{field}.dim", doc.get("dim"))
+    options = doc.get("options", {})
+    if not isinstance(options, dict):
+        raise ModelFormatError(f"{path}: {field}.options must be a mapping, got {options!r:.40}")
+    return {"id": doc["id"], "dim": doc["dim"], "options": options}
 
 
 def _positive_int(path: Path, field: str, v) -> None:
@@ -250,19 +354,27 @@ class Model:
         from mosaic.catalog import Catalog
 
         self.path = Path(path)
-        doc = _read_config(self.path / "bundle.json")
+        top = self.path / "bundle.json"
+        _check_inside(self.path, [top], "model folder")
+        doc = _read_config(top)
         self.doc = doc
         try:
             self.method = doc["method"]
-            self.catalog = Catalog.from_json(doc["catalog"], f"{self.path / 'bundle.json'}: catalog")
-            behaviors, self.text, dim = list(doc["behaviors"]), doc["text_encoder"], int(doc["text_encoder"]["dim"])
+            self.catalog = Catalog.from_json(doc["catalog"], f"{top}: catalog")
+            behaviors, text = list(doc["behaviors"]), doc["text_encoder"]
             for b in behaviors:  # each a folder of the bundle: never a path out of it
-                check_name("behavior", b, f"{self.path / 'bundle.json'}: behaviors")
+                check_name("behavior", b, f"{top}: behaviors")
         except (KeyError, TypeError, AttributeError) as e:
-            raise ModelFormatError(f"{self.path / 'bundle.json'}: incomplete bundle ({type(e).__name__}: {e})") from e
-        self.units = {b: UnitModel(self.path / b) for b in behaviors}
-        _check_parts(self.path / "bundle.json", doc, self.units)
-        self.centring = _read_centring(self.path / "bundle.json", doc, dim)
+            raise ModelFormatError(f"{top}: incomplete bundle ({type(e).__name__}: {e})") from e
+        except UnsafeNameError as e:
+            raise ModelFormatError(str(e)) from None
+        if len(set(behaviors)) != len(behaviors):
+            raise ModelFormatError(f"{top}: behaviors: {behaviors!r:.80} names a behavior twice")
+        self.text = _text_encoder_doc(top, "text_encoder", text)
+        _check_inside(self.path, [self.path / b for b in behaviors], "model folder")  # no unit linked in from out
+        self.units = {b: UnitModel(self.path / b, self.path) for b in behaviors}
+        _check_parts(top, doc, self.units)
+        self.centring = _read_centring(top, doc, self.text["dim"])
 
     @property
     def behaviors(self) -> list[str]:
@@ -309,9 +421,17 @@ class Model:
         return out
 
     def text_encoder(self, cache_dir: str | Path | None = None):
+        """The text encoder the units were trained with (``bundle.json``'s, which every unit's equals); one of
+        another dimension than recorded (a path option naming another model) is refused."""
         from mosaic.text.encoders import load_text_encoder
 
-        return load_text_encoder(self.text["id"], cache_dir, **self.text.get("options", {}))
+        enc = load_text_encoder(self.text["id"], cache_dir, **self.text["options"])
+        if int(enc.dim) != self.text["dim"]:
+            given = f" (options {json.dumps(self.text['options'], sort_keys=True):.120})" if self.text["options"] \
+                else ""
+            raise ModelFormatError(f"{self.path / 'bundle.json'}: text_encoder {self.text['id']}{given} makes "
+                                   f"{enc.dim}-d embeddings, the model was trained with {self.text['dim']}-d ones")
+        return enc
 
 
 def _check_parts(bundle: Path, doc: dict, units: dict[str, UnitModel]) -> None:
@@ -324,8 +444,18 @@ def _check_parts(bundle: Path, doc: dict, units: dict[str, UnitModel]) -> None:
             if unit.config.get(k) != v:
                 raise ModelFormatError(f"{unit.path / 'config.json'} is a unit of {k} {unit.config.get(k)!r}, "
                                        f"{bundle} of {v!r}: the folder mixes two exports; export it again")
+        text = _text_encoder_doc(bundle, "text_encoder", doc.get("text_encoder"))
+        if unit.text != text:  # the one fetch embeds commands with is the one the unit was trained with
+            raise ModelFormatError(f"{bundle}: text_encoder {_describe_text(text)} is not the one "
+                                   f"{unit.path / 'config.json'} was trained with ({_describe_text(unit.text)}): "
+                                   "commands would be embedded by another model; export the folder again")
         if "units" in doc:
             _check_checksums(bundle, _get(doc["units"], b), want["fold"], unit.path)
+
+
+def _describe_text(t: dict) -> str:
+    return f"{t['id']} ({t['dim']}-d" + (f", options {json.dumps(t['options'], sort_keys=True):.120})" if t["options"]
+                                        else ")")
 
 
 def _check_checksums(bundle: Path, entry, fold, unit: Path) -> None:
@@ -357,17 +487,21 @@ def _read_centring(path: Path, doc: dict, dim: int) -> Centring | None:
     c = doc.get("centring")  # absent: exported from a run scored uncentred, or by an older mosaic
     if c is None:
         return None
-    try:
-        out = Centring(np.asarray(c["command_mean"], np.float32),
-                       {b: np.asarray(v, np.float32) for b, v in c["target_means"].items()})
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise ModelFormatError(f"{path}: malformed centring ({e})") from e
-    bad = [k for k, v in [("command_mean", out.command_mean), *out.target_means.items()] if v.shape != (dim,)]
-    missing = [b for b in doc["behaviors"] if b not in out.target_means]
-    if bad or missing:
-        raise ModelFormatError(f"{path}: centring " + (f"vectors {', '.join(bad)} are not {dim}-d" if bad else
-                                                       f"has no mean for {', '.join(missing)}"))
-    return out
+    if not isinstance(c, dict) or set(c) != {"command_mean", "target_means"} or not isinstance(c["target_means"],
+                                                                                              dict):
+        raise ModelFormatError(f"{path}: malformed centring (must be {{command_mean: [...], target_means: "
+                               f"{{behavior: [...]}}}}, got {c!r:.60})")
+    vectors = {"command_mean": c["command_mean"], **{f"target_means.{b}": v for b, v in c["target_means"].items()}}
+    bad = [k for k, v in vectors.items() if not isinstance(v, list) or len(v) != dim]
+    missing = [b for b in doc["behaviors"] if b not in c["target_means"]]
+    other = [b for b in c["target_means"] if b not in doc["behaviors"]]
+    if bad or missing or other:
+        raise ModelFormatError(f"{path}: centring " + (
+            f"vectors {', '.join(k.removeprefix('target_means.') for k in bad)} are not {dim}-d" if bad else
+            f"has no mean for {', '.join(missing)}" if missing else
+            f"has means for {', '.join(map(str, other))}, not behaviors of the bundle"))
+    means = {k: _finite_vector(path, f"centring.{k}", v, dim) for k, v in vectors.items()}  # NaN: an all-NaN ranking
+    return Centring(means.pop("command_mean"), {k.removeprefix("target_means."): v for k, v in means.items()})
 
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):

@@ -432,3 +432,40 @@ def test_a_bundle_whose_behavior_is_a_path_is_refused(robot_run, tmp_path) -> No
         (out / "bundle.json").write_text(json.dumps({**doc, "behaviors": [bad]}))
         with pytest.raises(ValueError, match=r"b/bundle\.json: behaviors: unsafe behavior name"):
             load_model(out)
+
+
+@pytest.mark.parametrize(("file", "field", "value", "message"), [
+    ("bundle.json", ("centring", "command_mean"), "nan", r"centring\.command_mean holds non-finite values"),
+    ("squeeze/config.json", ("standardisation", "wrench", "mean"), "nan", r"standardisation\.wrench\.mean holds "
+                                                                          r"non-finite"),
+    ("squeeze/config.json", ("standardisation", "wrench", "std"), [1.0], r"standardisation\.wrench\.std has 1 "
+                                                                         r"values, input_shapes\.wrench makes 6"),
+    ("bundle.json", ("text_encoder", "options"), {"path": "OTHER"}, r"bundle\.json: text_encoder minilm \(384-d, "
+                                                                    r"options .*\) is not the one .*squeeze/config"),
+])
+def test_fetch_with_an_exported_folder_changed_in_one_field_is_refused(robot_run, tmp_path, capsys, file, field,
+                                                                       value, message) -> None:
+    """A real export with NaN centring or statistics printed an all-``+nan`` ranking with exit 0; a statistics
+    vector of length 1 and a bundle text encoder pointing at another model changed the ranking with exit 0. The
+    units' checksums are dropped from the bundle (as an older mosaic wrote it) so that only the field differs."""
+    import re
+
+    from mosaic.cli import main
+
+    out = export_model_(robot_run, tmp_path / "b", fold=0)
+    bundle = json.loads((out / "bundle.json").read_text())
+    (out / "bundle.json").write_text(json.dumps({k: v for k, v in bundle.items() if k != "units"}))
+    doc = json.loads((out / file).read_text())
+    node = doc
+    for k in field[:-1]:
+        node = node[k]
+    old = node[field[-1]]
+    node[field[-1]] = ([float("nan")] * len(old) if value == "nan" else
+                       {"path": str(tmp_path / "another-model")} if value == {"path": "OTHER"} else value)
+    (out / file).write_text(json.dumps(doc))
+    capsys.readouterr()
+    rc = main(["fetch", "bring an object that is heavy", "--model", str(out), "--trials", robot_run.dataset.root])
+    captured = capsys.readouterr()
+    assert rc == 2 and "nan" not in captured.out, captured.out
+    assert captured.err.startswith("mosaic: error:") and captured.err.count("\n") == 1 and str(out / file) in \
+        captured.err and re.search(message, captured.err), captured.err
