@@ -76,6 +76,21 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
+class UnitSaveError(OSError):
+    """A trained unit that could not be written (the disk full, the folder unwritable): one line naming the unit
+    and the file. Nothing half-written is left (each file is written beside and moved into place; the ``.npz``,
+    the unit's mark of completion, last), the units saved before it are kept, and the same command resumes."""
+
+    def __init__(self, cause: Exception, unit: str, path: Path) -> None:
+        code = getattr(cause, "errno", None)
+        text = " ".join(str(getattr(cause, "strerror", None) or cause).split())
+        if code is None and ("StorageFull" in text or "code: 28," in text):  # safetensors' own error of ENOSPC
+            code = errno.ENOSPC
+        reason = os.strerror(code) if code and not getattr(cause, "strerror", None) else text
+        super().__init__(code or errno.EIO, f"cannot save the trained unit {unit} ({reason}); the units saved "
+                         "before it are kept: free the space and run the same command again to resume", str(path))
+
+
 @dataclass(frozen=True)
 class RunDir:
     root: Path
@@ -164,19 +179,26 @@ class RunDir:
                   reps: np.ndarray, state: dict, info: UnitInfo, fused: np.ndarray | None = None) -> None:
         """One trained unit: its weights, its info, and (last) every row's representation and, where given, its
         fused vector (``MosaicModel.fuse``: what category probes read by default)."""
+        from safetensors import SafetensorError
         from safetensors.torch import save_file
 
         arrays = {"reps": reps} if fused is None else {"reps": reps, "fused": fused}
         if not all(np.isfinite(a).all() for a in arrays.values()):  # a diverged model is never saved as done
             raise ValueError(f"{method} fold {fold} {behavior}: non-finite representations; not saved")
         base = self.unit(method, fold, behavior)
-        with atomic_path(base.with_suffix(".safetensors")) as tmp:
-            save_file({k: v.contiguous() for k, v in state.items()}, str(tmp))
-        write_json(base.with_suffix(".json"), info.to_json())
-        with atomic_path(base.with_suffix(".npz")) as tmp:  # written last: its presence marks the unit done
-            with open(tmp, "wb") as f:
-                np.savez(f, objects=objects.astype(str), trials=trials,
-                         **{k: a.astype(np.float32) for k, a in arrays.items()})
+        target = base.with_suffix(".safetensors")
+        try:
+            with atomic_path(target) as tmp:
+                save_file({k: v.contiguous() for k, v in state.items()}, str(tmp))
+            target = base.with_suffix(".json")
+            write_json(target, info.to_json())
+            target = base.with_suffix(".npz")
+            with atomic_path(target) as tmp:  # written last: its presence marks the unit done
+                with open(tmp, "wb") as f:
+                    np.savez(f, objects=objects.astype(str), trials=trials,
+                             **{k: a.astype(np.float32) for k, a in arrays.items()})
+        except (OSError, SafetensorError) as e:  # the disk full (safetensors says so in its own error), unwritable
+            raise UnitSaveError(e, f"{method} fold {fold} {behavior}", target) from e
 
     def load_unit(self, method: str, fold: int, behavior: str, features: str = "unified"
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

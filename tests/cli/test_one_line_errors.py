@@ -64,3 +64,60 @@ def test_device_mps_where_there_is_none_is_one_line(tmp_path, capsys, monkeypatc
     err = one_line_error(capsys, ["train", "--dataset", "native", "--data", str(root), "--out",
                                   str(tmp_path / "run"), "--epochs", "1", "--device", "mps", "--workers", "1"])
     assert "device 'mps' asked for, but torch sees no Apple MPS device" in err
+
+
+def _unit_files(run) -> dict[str, bytes]:
+    return {str(p.relative_to(run)): p.read_bytes() for p in sorted((run / "methods").rglob("fold*/*"))}
+
+
+def _full_disk_errors():
+    import errno
+
+    from safetensors import SafetensorError
+
+    return {"OSError": OSError(errno.ENOSPC, "No space left on device"),  # what a plain write raises
+            # what safetensors raised on a full disk: its own error, not an OSError (it used to be a traceback)
+            "SafetensorError": SafetensorError('Error while serializing: IoError(Os { code: 28, kind: StorageFull, '
+                                               'message: "No space left on device" })')}
+
+
+@pytest.mark.parametrize("error", ["OSError", "SafetensorError"])
+def test_disk_full_while_training_is_one_line_and_the_run_resumes_to_the_same_files(tmp_path, capsys, monkeypatch,
+                                                                                    error) -> None:
+    """The disk fills while the second unit's weights are written (``RunDir.save_unit``): one line naming the unit
+    and the file, exit 2; the first unit stays saved, nothing half-written is left, and running the same command
+    again gives unit files byte for byte those of a run the disk never stopped."""
+    import safetensors.torch
+
+    root, _ = _wrench_dataset(tmp_path / "data")
+
+    def train(out) -> int:
+        return main(["train", "--dataset", "native", "--data", str(root), "--out", str(out), "--epochs", "2",
+                     "--folds", "0,1", "--fusion", "attention", "--dim", "16", "--descriptions", "2",
+                     "--workers", "1"])
+
+    assert train(tmp_path / "undisturbed") == 0
+    undisturbed = _unit_files(tmp_path / "undisturbed")
+    assert len(undisturbed) == 6  # npz, safetensors, json of slide in folds 0 and 1
+
+    real, calls = safetensors.torch.save_file, []
+
+    def full_at_the_second(*a, **k):
+        calls.append(a[1])
+        if len(calls) == 2:
+            raise _full_disk_errors()[error]
+        return real(*a, **k)
+
+    monkeypatch.setattr(safetensors.torch, "save_file", full_at_the_second)
+    run = tmp_path / "run"
+    err = one_line_error(capsys, ["train", "--dataset", "native", "--data", str(root), "--out", str(run),
+                                  "--epochs", "2", "--folds", "0,1", "--fusion", "attention", "--dim", "16",
+                                  "--descriptions", "2", "--workers", "1"])
+    assert "cannot save the trained unit mosaic fold" in err and "No space left on device" in err
+    assert "slide.safetensors" in err and "run the same command again to resume" in err
+    saved = _unit_files(run)
+    assert len(saved) == 3 and all(undisturbed[f] == b for f, b in saved.items())  # the first unit, whole
+    assert not [p for p in run.rglob("*.tmp")]  # nothing half-written
+    monkeypatch.undo()
+    assert train(run) == 0
+    assert _unit_files(run) == undisturbed

@@ -46,16 +46,29 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except DataMissingError as e:
-        print(f"mosaic: {e}", file=sys.stderr)
+        _say(f"mosaic: {e}")
         return 2
     except (DownloadError, ValueError, KeyError, FileNotFoundError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        print(f"mosaic: error: {msg}", file=sys.stderr)
+        _say(f"mosaic: error: {msg}")
         return 2
     except OSError as e:  # a path that is a folder, under a file, unwritable: the message names it
         where = f"{e.filename}: " if e.filename else ""
-        print(f"mosaic: error: {where}{e.strerror or e}", file=sys.stderr)
+        _say(f"mosaic: error: {where}{e.strerror or e}")
         return 2
+
+
+def _say(line: str) -> None:
+    """``line`` on stderr, on a line of its own: a progress bar the error stopped is closed first (it would
+    otherwise end the line the error begins)."""
+    try:
+        from tqdm import tqdm
+
+        for bar in list(getattr(tqdm, "_instances", ())):
+            bar.close()
+    except Exception:  # noqa: BLE001 (the error matters, not the bar)
+        pass
+    print(line, file=sys.stderr)
 
 
 if __name__ == "__main__":
