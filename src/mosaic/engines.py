@@ -253,10 +253,43 @@ class RayEngine:
             self._remote[fn] = self.ray.remote(fn)
         task = self._remote[fn].options(num_gpus=1 if gpu and self.has_gpus() else 0, max_retries=MAX_RETRIES)
         pending = {task.remote(*args): i for i, args in enumerate(calls)}
+        lost = _lost_worker_errors(self.ray)
         while pending:
             done, _ = self.ray.wait(list(pending), num_returns=1)
             for ref in done:
-                yield pending.pop(ref), self.ray.get(ref)
+                i = pending.pop(ref)
+                try:
+                    result = self.ray.get(ref)
+                except lost as e:  # retried MAX_RETRIES times already: one line naming the call, the rest stopped
+                    for other in pending:
+                        self.ray.cancel(other)
+                    raise WorkerLostError(f"{describe_call(fn, calls[i], i)}: its Ray worker was lost "
+                                          f"{MAX_RETRIES + 1} times ({type(e).__name__}: "
+                                          f"{' '.join(str(e).split())[:200]}); what finished before is kept: run "
+                                          "the same command again to resume (--engine local runs it here)") from e
+                yield i, result
+
+
+class WorkerLostError(RuntimeError):
+    """A call whose workers kept dying (Ray's retries exhausted: a node lost, a process killed each time); the
+    message names the call (a training unit: its method, folds and behaviors)."""
+
+
+def _lost_worker_errors(ray) -> tuple[type[BaseException], ...]:
+    """Ray's errors of a worker, node or object lost (not the call's own error, which Ray raises as itself)."""
+    names = ("WorkerCrashedError", "NodeDiedError", "ObjectLostError", "LocalRayletDiedError", "OutOfMemoryError")
+    return tuple(getattr(ray.exceptions, n) for n in names if hasattr(ray.exceptions, n))
+
+
+def describe_call(fn: Callable, args: tuple, index: int) -> str:
+    """A call in words: its first argument's ``describe()`` (a training unit's), else the function and index."""
+    describe = getattr(args[0], "describe", None) if args else None
+    if callable(describe):
+        try:
+            return str(describe())
+        except Exception:  # noqa: BLE001 (a description is never worth a second error)
+            pass
+    return f"{getattr(fn, '__name__', fn)} (call {index + 1})"
 
 
 def require_ray():

@@ -229,6 +229,13 @@ class UnitJob:
             raise ValueError(f"a training unit of {n} behaviors takes {2 * n} inputs, got {len(inputs)}")
         return {b: (inputs[i], inputs[n + i]) for i, b in enumerate(self.behaviors)}
 
+    def describe(self) -> str:
+        """The unit in words, for an engine's errors: ``mosaic fold 0 tap, fold 1 tap``."""
+        from mosaic.rundir import method_of_fusion
+
+        return f"{method_of_fusion(self.train.model.fusion)} " + ", ".join(f"fold {f.index} {b}"
+                                                                           for b, f in self.members)
+
 
 def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
                 todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool) -> RunDir:

@@ -121,3 +121,48 @@ def test_disk_full_while_training_is_one_line_and_the_run_resumes_to_the_same_fi
     monkeypatch.undo()
     assert train(run) == 0
     assert _unit_files(run) == undisturbed
+
+
+def _always_dies(*args):
+    """Kills its worker process every time (a node lost again and again)."""
+    import os
+
+    os._exit(1)
+
+
+def test_ray_retries_exhausted_are_one_line_naming_the_unit(tmp_path, capsys, monkeypatch) -> None:
+    """A training unit whose Ray worker dies on every try: after the retries, one line naming the unit (method,
+    fold, behavior) and the way on, exit 2 (was ray's WorkerCrashedError traceback)."""
+    import sys
+
+    ray = pytest.importorskip("ray")
+
+    import mosaic.engines
+    import mosaic.pipeline
+
+    # the workers cannot import this test module: its functions travel by value
+    pytest.importorskip("ray.cloudpickle").register_pickle_by_value(sys.modules[__name__])
+    monkeypatch.setattr(mosaic.engines, "MAX_RETRIES", 1)  # two deaths are enough to tell
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        monkeypatch.setattr(mosaic.pipeline, "train_unit", _always_dies)
+        root, _ = _wrench_dataset(tmp_path / "data")
+        err = one_line_error(capsys, ["train", "--dataset", "native", "--data", str(root), "--out",
+                                      str(tmp_path / "run"), "--epochs", "1", "--folds", "0", "--fusion",
+                                      "attention", "--engine", "ray", "--device", "cpu"])
+        assert "mosaic: error: mosaic fold 0 slide: its Ray worker was lost 2 times (WorkerCrashedError" in err
+        assert "run the same command again to resume" in err
+
+        from mosaic.engines import RayEngine, WorkerLostError
+
+        class Unit:
+            def describe(self) -> str:
+                return "mosaic fold 3 squeeze"
+
+        with pytest.raises(WorkerLostError, match=r"^mosaic fold 3 squeeze: its Ray worker was lost 2 times "
+                                                  r"\(WorkerCrashedError"):
+            list(RayEngine().map(_always_dies, [(Unit(),)]))
+        with pytest.raises(WorkerLostError, match=r"^_always_dies \(call 1\): its Ray worker was lost"):
+            list(RayEngine().map(_always_dies, [(1,)]))
+    finally:
+        ray.shutdown()

@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from mosaic.data.download import DownloadError
-    from mosaic.engines import auto_workers
+    from mosaic.engines import WorkerLostError, auto_workers
     from mosaic.paths import DataMissingError
 
     try:
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     except DataMissingError as e:
         _say(f"mosaic: {e}")
         return 2
-    except (DownloadError, ValueError, KeyError, FileNotFoundError) as e:
+    except (DownloadError, ValueError, KeyError, FileNotFoundError, WorkerLostError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         _say(f"mosaic: error: {msg}")
         return 2
