@@ -204,12 +204,28 @@ def test_a_text_encoder_of_another_dimension_than_recorded_is_refused(bundle, mo
     ("squeeze/config.json", "standardisation.feat.mean", [0.5], r"standardisation\.feat\.mean has 1 values"),
     ("bundle.json", "text_encoder.options", {"path": "/elsewhere"}, r"text_encoder minilm .* is not the one"),
     ("bundle.json", "text_encoder.dim", "abc", r"text_encoder\.dim must be an integer > 0"),
+    # item 7's model configs that were tracebacks (checked since the meta-device size checks), through the CLI
+    ("squeeze/config.json", "model.fusion_options", {"heads": 0}, r"model\.fusion_options\.heads must be an "
+                                                                  r"integer > 0, got 0"),
+    ("squeeze/config.json", "model.dim", "abc", r"model\.dim must be an integer > 0, got 'abc'"),
+    ("squeeze/config.json", "model.dim", 16.0, r"model\.dim must be an integer > 0, got 16\.0"),
+    ("squeeze/config.json", "model.dim", -16, r"model\.dim must be an integer > 0, got -16"),
+    ("squeeze/config.json", "input_shapes.wrench", [-40, 6], r"input_shapes\.wrench must be an integer > 0, got -40"),
+    ("squeeze/config.json", "model.fusion_options", {"nope": 1}, r"config\.json: model: .*nope"),
+    ("squeeze/config.json", "timing", [1, 2], r"config\.json: timing: must map avg_frames"),
+    ("squeeze/config.json", "timing.avg_frames", -20.0, r"timing: avg_frames must be a finite number > 0"),
+    ("squeeze/config.json", None, "[" * 100_000 + "]" * 100_000, r"config\.json is not valid JSON \(nested too "
+                                                                  r"deeply\)"),
+    ("bundle.json", None, "[" * 100_000 + "]" * 100_000, r"bundle\.json is not valid JSON \(nested too deeply\)"),
 ])
 def test_fetch_with_a_model_folder_that_does_not_fit_is_one_line(bundle, capsys, file, field, value,
                                                                  message) -> None:
     from mosaic.cli import main
 
-    _change(bundle, file, field, value)
+    if field is None:  # the whole file
+        (bundle / file).write_text(value)
+    else:
+        _change(bundle, file, field, value)
     capsys.readouterr()
     rc = main(["fetch", "bring an object that is heavy", "--model", str(bundle), "--trials", str(bundle)])
     err = capsys.readouterr().err

@@ -166,3 +166,26 @@ def test_ray_retries_exhausted_are_one_line_naming_the_unit(tmp_path, capsys, mo
             list(RayEngine().map(_always_dies, [(1,)]))
     finally:
         ray.shutdown()
+
+
+def test_a_yaml_alias_bomb_splits_file_is_one_line_from_train(tmp_path) -> None:
+    """A native dataset whose ``splits.file`` is a 456-byte alias bomb (a MemoryError after 36 s, once): ``train``
+    refuses it at once, one line naming the file, in a child whose memory is capped (a bound that does not hold
+    fails there)."""
+    from bounded import run_capped
+
+    root, spec = _wrench_dataset(tmp_path / "data")
+    bomb = ['&a0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']  # 9**9 strings once expanded
+    bomb += [f"&a{i} [{','.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 9)]
+    (root / "splits.yaml").write_text(f"fold_0: {{train: [{', '.join(bomb)}], test: [sponge_1]}}\n")
+    assert (root / "splits.yaml").stat().st_size < 500
+    (root / METADATA).write_text(json.dumps({**spec, "splits": {"file": "splits.yaml"}}))
+    r = run_capped(f"""
+        import sys
+        from mosaic.cli import main
+        sys.exit(main(["train", "--dataset", "native", "--data", {str(root)!r}, "--out", {str(tmp_path / "run")!r},
+                       "--epochs", "1"]))
+        """, memory=6 << 30, timeout=120)
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mosaic: error:")]
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert "splits.yaml" in lines[0] and "more than 1000000 YAML nodes" in lines[0]
