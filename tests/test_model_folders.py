@@ -101,6 +101,8 @@ BUNDLE_CASES = [
     ("centring.target_means.squeeze", [0.0] * 7 + [math.inf],
      r"bundle\.json: centring\.target_means\.squeeze holds non-finite values \(inf at index 7\)"),
     ("centring.target_means.squeeze", [1e39] * 8, r"centring\.target_means\.squeeze holds non-finite values"),
+    ("centring.command_mean", [0] * 7 + [10**400], r"centring\.command_mean holds non-finite values \(1000.* at index "
+                                                   r"7\)"),
     ("centring.command_mean", ["a"] * 8, r"bundle\.json: centring\.command_mean must be a list of numbers"),
     ("centring.command_mean", [0.0] * 7, r"bundle\.json: centring vectors command_mean are not 8-d"),
     ("centring.target_means.slide", [0.0] * 8, r"bundle\.json: centring has means for slide, not behaviors of the "

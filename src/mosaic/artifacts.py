@@ -151,7 +151,10 @@ def _check_modality_fields(path: Path, cfg: dict, modalities: list) -> None:
     if not modalities:
         raise ModelFormatError(f"{path}: modalities: a model takes at least one modality")
     for m in modalities:
-        check_name("modality", m, f"{path}: modalities")
+        try:
+            check_name("modality", m, f"{path}: modalities")
+        except UnsafeNameError as e:
+            raise ModelFormatError(str(e)) from None
     if len(set(modalities)) != len(modalities):
         raise ModelFormatError(f"{path}: modalities: {modalities!r:.80} names a modality twice")
     for field, exact in (("input_shapes", True), ("standardisation", True), ("input_transforms", False),
@@ -184,12 +187,19 @@ def _finite_vector(path: Path, field: str, v, n: int | None = None, why: str = "
     if n is not None and len(v) != n:
         raise ModelFormatError(f"{path}: {field} has {len(v)} values, {why or f'{n} expected'}")
     with np.errstate(over="ignore"):
-        a = np.asarray(v, np.float64).astype(np.float32)
+        a = np.asarray([_as_float(x) for x in v], np.float64).astype(np.float32)
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
         raise ModelFormatError(f"{path}: {field} holds non-finite values ({v[bad[0]]!r} at index {bad[0]}); the "
                                "folder is damaged, export it again")
     return a
+
+
+def _as_float(x: int | float) -> float:
+    try:
+        return float(x)
+    except OverflowError:  # an integer beyond any float
+        return float("inf")
 
 
 def _standardisation(path: Path, m: str, doc, n: int) -> tuple[np.ndarray, np.ndarray]:
