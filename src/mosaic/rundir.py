@@ -87,8 +87,9 @@ class UnitSaveError(OSError):
         if code is None and ("StorageFull" in text or "code: 28," in text):  # safetensors' own error of ENOSPC
             code = errno.ENOSPC
         reason = os.strerror(code) if code and not getattr(cause, "strerror", None) else text
+        fix = "free some space" if code == errno.ENOSPC else "make it writable"
         super().__init__(code or errno.EIO, f"cannot save the trained unit {unit} ({reason}); the units saved "
-                         "before it are kept: free the space and run the same command again to resume", str(path))
+                         f"before it are kept: {fix} and run the same command again to resume", str(path))
 
 
 @dataclass(frozen=True)
