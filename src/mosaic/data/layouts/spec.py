@@ -238,6 +238,7 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         raise _err(path, "splits.k", f"must be an integer >= 2, got {k!r:.40}")
     if "file" in splits:
         _splits_path(path, splits["file"])
+    _check_synonyms(path, meta.get("synonyms"))
     _safe_names(path, meta)
     return mods
 
@@ -253,6 +254,21 @@ def _splits_path(path: Path, file) -> Path:
     if not inside(f, root):
         raise _err(path, "splits.file", f"{file!r:.100} is outside the dataset root {root} (refused)")
     return f
+
+
+def _check_synonyms(path: Path, syns) -> None:
+    """``synonyms``: ``{property type: {value: [other words]}}`` (a string where a list belongs would be read as
+    its characters)."""
+    if syns is None:
+        return
+    if not isinstance(syns, dict):
+        raise _err(path, "synonyms", f"must map property types to {{value: [synonyms]}}, got {syns!r:.60}")
+    for t, per_value in syns.items():
+        if not isinstance(per_value, dict):
+            raise _err(path, f"synonyms.{t}", f"must map property values to lists of synonyms, got "
+                       f"{per_value!r:.60}")
+        for v, words in per_value.items():
+            _names(path, f"synonyms.{t}.{v}", words)
 
 
 def _safe_names(path: Path, meta: dict) -> None:
