@@ -208,7 +208,7 @@ def test_an_exported_model_fetches_centred_as_the_run_was_evaluated(robot_run, t
     assert [r["behaviors"] for r in centred] != [r["behaviors"] for r in plain]
     # the model card says how the bundle fetches and how each fetch figure of the run was scored
     assert "Fetch with this bundle is scored centred" in (bundle / "slide" / "README.md").read_text()
-    from mosaic.artifacts import _model_card
+    from mosaic.artifacts.export import _model_card
 
     row = {"task": "fetch", "level": "L1", "condition": "interactive", "wording": "original", "target": 90.0}
     card = _model_card(json.loads((bundle / "slide" / "config.json").read_text()), model.catalog,
@@ -311,7 +311,7 @@ def test_a_re_export_that_fails_midway_leaves_the_previous_export_as_it_was(robo
     import errno
     import os
 
-    import mosaic.artifacts as artifacts
+    import mosaic.artifacts.export as artifacts
 
     out = export_model_(robot_run, tmp_path / "b", fold=0)
     before = _tree(out)
@@ -348,7 +348,8 @@ def export_model_(robot_run, out, fold: int):
 def test_an_export_killed_between_its_renames_is_put_back_by_the_next(robot_run, tmp_path) -> None:
     import os
 
-    from mosaic.artifacts import _aside, load_model
+    from mosaic.artifacts import load_model
+    from mosaic.artifacts.export import _aside
 
     out = export_model_(robot_run, tmp_path / "b", fold=0)
     os.rename(out, _aside(out, "old"))  # what SIGKILL between the two renames leaves
@@ -390,7 +391,8 @@ def test_a_second_export_to_the_same_folder_meanwhile_is_refused(robot_run, tmp_
 
     from filelock import FileLock
 
-    from mosaic.artifacts import _aside, load_model
+    from mosaic.artifacts import load_model
+    from mosaic.artifacts.export import _aside
 
     out = tmp_path / "b"
     with FileLock(str(_aside(out, "lock"))):  # another export holds the folder
