@@ -1,7 +1,8 @@
-"""Wall time of ``mosaic reproduce --dataset binary`` on the default ``mosaic data synthesize`` set (issue: < 10 min
-on 2 cores), cold: a fresh synthetic set, an empty frozen-feature and text cache, default settings (full-width
-haptic ResNet-18, both fusions, 5 folds, every behavior). Prints the phases reproduce records, and how long the
-frozen-feature extraction took inside training (the time to the first training unit).
+"""Wall time of ``mosaic reproduce --dataset binary`` on the default ``mosaic data synthesize`` set
+(issue: < 10 min on 2 cores), cold: a fresh synthetic set, an empty frozen-feature and text cache,
+default settings (full-width haptic ResNet-18, both fusions, 5 folds, every behavior). Prints the
+phases reproduce records, and how long the frozen-feature extraction took inside training (the time
+to the first training unit).
 
     python benchmarks/bench_binary.py [--keep DIR]
 """

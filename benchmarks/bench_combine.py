@@ -1,10 +1,12 @@
-"""How category recognition's "all" depends on the rule that weighs the behaviors (``probe.combine``).
+"""How category recognition's "all" depends on the rule that weighs the behaviors
+(``probe.combine``).
 
-For run directories that already hold their category results (e.g. ``bench_seeds.py``'s, on validation folds to
-choose a setting: ``--validation 1``), the saved test predictions of every behavior are combined again, without
-refitting a probe: with equal weights (what the paper's training-accuracy rule gives when every probe fits its
-training rows), with the probes' training accuracies, and with each behavior's reliability (``mosaic.tasks.
-reliability``) to each power in ``--powers``. Prints "all" per run and rule (mean over folds) and the mean over runs.
+For run directories that already hold their category results (e.g. ``bench_seeds.py``'s, on
+validation folds to choose a setting: ``--validation 1``), the saved test predictions of every
+behavior are combined again, without refitting a probe: with equal weights (what the paper's
+training-accuracy rule gives when every probe fits its training rows), with the probes' training
+accuracies, and with each behavior's reliability (``mosaic.tasks. reliability``) to each power in
+``--powers``. Prints "all" per run and rule (mean over folds) and the mean over runs.
 
     python benchmarks/bench_combine.py RUN [RUN ...] [--probe mlp] [--powers 1,2,4,8,16]
 """
@@ -22,7 +24,8 @@ from mosaic.tasks.category import _combine_weights, combine_behaviors, load_pred
 
 
 def all_accuracy(preds: dict, inter: list[str], folds: list[int], weights: dict | None) -> float:
-    """Mean over folds of "all" (percent) with ``weights`` {(behavior, fold): w} (None: the saved weights)."""
+    """Mean over folds of "all" (percent) with ``weights`` {(behavior, fold): w} (None: the saved
+    weights)."""
     accs = []
     for k in folds:
         fold = {b: dataclasses.replace(preds[b][k], weight=None if weights is None else weights[(b, k)])

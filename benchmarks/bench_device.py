@@ -2,9 +2,10 @@
 
 On whatever device is present (``--device auto``: the GPU when there is one) it times
 
-1. a small ``reproduce``-style run on the CY101 features (training both fusions for ``--behaviors`` and
-   ``--folds``, then category probes), on the chosen device and on the CPU;
-2. raw frozen extraction (efficientnet-lite0 over synthetic frames) on the device, float32 and, on CUDA, float16.
+1. a small ``reproduce``-style run on the CY101 features (training both fusions for ``--behaviors``
+   and ``--folds``, then category probes), on the chosen device and on the CPU;
+2. raw frozen extraction (efficientnet-lite0 over synthetic frames) on the device, float32 and, on
+   CUDA, float16.
 
 Every number is printed with the device that produced it; compare timings only on the same machine.
 """

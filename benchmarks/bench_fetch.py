@@ -1,13 +1,16 @@
-"""Fetch object, learned MOSAIC vs its ceiling, per level and wording, mean ± 95% interval; and timings.
+"""Fetch object, learned MOSAIC vs its ceiling, per level and wording, mean ± 95% interval; and
+timings.
 
-For each description recipe: one training run (attention fusion, the 9 interactive behaviors, 5 folds; optionally
-several training seeds), then ``evaluate_fetch`` with the ceiling (method ``ceiling``: every representation
-replaced by its object's mean training target), both wordings (original, paraphrase) over ``--command-seeds``
-generated command sets, scored centred (the default) and, with ``--plain``, without centring; and category
-recognition (MLP probe, interactive behaviors combined). Cells: mean over folds x command seeds ± half-width of
-the 95% t-interval. Commands are never used for training.
+For each description recipe: one training run (attention fusion, the 9 interactive behaviors, 5
+folds; optionally several training seeds), then ``evaluate_fetch`` with the ceiling (method
+``ceiling``: every representation replaced by its object's mean training target), both wordings
+(original, paraphrase) over ``--command-seeds`` generated command sets, scored centred (the default)
+and, with ``--plain``, without centring; and category recognition (MLP probe, interactive behaviors
+combined). Cells: mean over folds x command seeds ± half-width of the 95% t-interval. Commands are
+never used for training.
 
-    python benchmarks/bench_fetch.py [--recipes factored-cat2,paper] [--loss multi-positive] [--train-seeds 0,1]
+    python benchmarks/bench_fetch.py [--recipes factored-cat2,paper] [--loss multi-positive]
+    [--train-seeds 0,1]
 """
 
 from __future__ import annotations

@@ -1,12 +1,13 @@
-"""Training-step time of the haptic ResNet-18 on ``(T, 7)`` torques, on one thread: mosaic's (used taps only,
-every thin-map convolution one matrix product on a tap-major kernel), the same network as plain ``nn.Conv2d``
-layers, and as it was before (the used taps sliced out of the full kernels at every step, 2-d convolutions).
+"""Training-step time of the haptic ResNet-18 on ``(T, 7)`` torques, on one thread: mosaic's (used
+taps only, every thin-map convolution one matrix product on a tap-major kernel), the same network as
+plain ``nn.Conv2d`` layers, and as it was before (the used taps sliced out of the full kernels at
+every step, 2-d convolutions).
 
     python benchmarks/bench_haptic.py [--shapes 29x100,75x100,215x10] [--steps 20] [--width 64]
 
-``TxB``: T time steps, batch B (binary reproduce: 29-75 x 100; paper scale: 215 x 10). Each step is a forward,
-a backward and a fused Adam step, as in training. Also prints how far the two networks' outputs are apart.
-"""
+``TxB``: T time steps, batch B (binary reproduce: 29-75 x 100; paper scale: 215 x 10). Each step is
+a forward, a backward and a fused Adam step, as in training. Also prints how far the two networks'
+outputs are apart. """
 
 from __future__ import annotations
 
@@ -48,7 +49,8 @@ def _plain(width: int, seed: int) -> nn.Module:
 
 
 def _sliced(width: int, seed: int) -> nn.Module:
-    """The network as it was: full kernels as parameters, the used taps sliced out at every step, 2-d convolutions."""
+    """The network as it was: full kernels as parameters, the used taps sliced out at every step,
+    2-d convolutions."""
     torch.manual_seed(seed)
     model = resnet.SignalResNet18(128, width=width)
     for m in model.modules():

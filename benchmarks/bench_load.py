@@ -1,8 +1,9 @@
-"""How long loading the CY101 features takes: ``python benchmarks/bench_load.py [DATA_DIR] [--repeat N]``.
+"""How long loading the CY101 features takes: ``python benchmarks/bench_load.py [DATA_DIR] [--repeat
+N]``.
 
-DATA_DIR defaults to ``$MOSAIC_DATA``, else ``$MOSAIC_TEST_DATA``, else ``../shared/data/cy101`` beside the checkout.
-Prints the time of each behavior and of all 10 (best of ``--repeat`` runs, each from a cold parse).
-"""
+DATA_DIR defaults to ``$MOSAIC_DATA``, else ``$MOSAIC_TEST_DATA``, else ``../shared/data/cy101``
+beside the checkout. Prints the time of each behavior and of all 10 (best of ``--repeat`` runs, each
+from a cold parse). """
 
 from __future__ import annotations
 

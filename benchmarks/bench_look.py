@@ -1,81 +1,88 @@
-"""Look category recognition by input transform, over several training seeds (issue 10's look target: the
-reproduced Sinapov 2014 look, 63.5 on the same features).
+"""Look category recognition by input transform, over several training seeds (issue 10's look
+target: the reproduced Sinapov 2014 look, 63.5 on the same features).
 
-For each setting of ``dataset.transforms`` (the colour histogram as raw counts, through ``hellinger``, and
-through the default ``colour-marginals``, the features layout's ``DEFAULT_TRANSFORMS``): train look alone (both
-fusions, 5 folds) for each seed, probe (MLP and linear), and print each fold-mean and the mean over seeds. Look is
-the one CY101 behavior with a colour histogram, so the interactive behaviors are not affected by these settings.
+For each setting of ``dataset.transforms`` (the colour histogram as raw counts, through
+``hellinger``, and through the default ``colour-marginals``, the features layout's
+``DEFAULT_TRANSFORMS``): train look alone (both fusions, 5 folds) for each seed, probe (MLP and
+linear), and print each fold-mean and the mean over seeds. Look is the one CY101 behavior with a
+colour histogram, so the interactive behaviors are not affected by these settings.
 
     python benchmarks/bench_look.py [--data ../shared/data/cy101] [--seeds 0,1,2]
 
-``--inputs`` asks where look's information is lost, on the default setting (``colour-marginals``) and seed 0: the
-same probes (the paper's MLP and the linear one) on the standardised raw inputs, each modality alone and
-together, beside the learned representation, and the baseline's SVM (one context, nothing combined) on each of
-them.
+``--inputs`` asks where look's information is lost, on the default setting (``colour-marginals``)
+and seed 0: the same probes (the paper's MLP and the linear one) on the standardised raw inputs,
+each modality alone and together, beside the learned representation, and the baseline's SVM (one
+context, nothing combined) on each of them.
 
     python benchmarks/bench_look.py --inputs
 
-``--sweep`` trains look with other regularisation (dropout 0.3, weight decay 0.1, 20 epochs) beside the default,
-over ``--seeds``, and scores each twice: on the test objects, and on held-out *training* objects (one per
-category of each fold, never trained on; the test objects are not used), the split a choice between settings may
-be made on.
+``--sweep`` trains look with other regularisation (dropout 0.3, weight decay 0.1, 20 epochs) beside
+the default, over ``--seeds``, and scores each twice: on the test objects, and on held-out
+*training* objects (one per category of each fold, never trained on; the test objects are not used),
+the split a choice between settings may be made on.
 
     python benchmarks/bench_look.py --sweep
 
-``--contexts`` asks what the baseline's combination of contexts gives, on validation folds (one held-out training
-object per category, ``--validation 1``; the test objects are not used) over ``--seeds``: per modality (colour
-histogram, SURF) and for both, the baseline's context SVM on the raw inputs and on MOSAIC's representation of a
-model trained on that modality alone (``dataset.modalities``), MOSAIC's MLP probe on that representation, and the
-baseline's rule (calibrated context SVMs weighted by their inner-fold accuracy) over the two single-modality
+``--contexts`` asks what the baseline's combination of contexts gives, on validation folds (one
+held-out training object per category, ``--validation 1``; the test objects are not used) over
+``--seeds``: per modality (colour histogram, SURF) and for both, the baseline's context SVM on the
+raw inputs and on MOSAIC's representation of a model trained on that modality alone
+(``dataset.modalities``), MOSAIC's MLP probe on that representation, and the baseline's rule
+(calibrated context SVMs weighted by their inner-fold accuracy) over the two single-modality
 representations.
 
     python benchmarks/bench_look.py --contexts
 
-``--cross-fit`` asks whether the probe loses by learning from representations of the very objects the model was
-fitted on (a training object's representation sits nearer its target than a new object's): on validation folds
-over ``--seeds``, both fusions, the probes fitted on each training object's *out-of-fold* representation (from
-one of three inner models, each trained without a third of the fold's training objects per category) beside the
-usual in-sample ones; the held-out objects are embedded by the fold's model, or by the mean of its inner models.
+``--cross-fit`` asks whether the probe loses by learning from representations of the very objects
+the model was fitted on (a training object's representation sits nearer its target than a new
+object's): on validation folds over ``--seeds``, both fusions, the probes fitted on each training
+object's *out-of-fold* representation (from one of three inner models, each trained without a third
+of the fold's training objects per category) beside the usual in-sample ones; the held-out objects
+are embedded by the fold's model, or by the mean of its inner models.
 
     python benchmarks/bench_look.py --cross-fit
 
-``--ensemble`` asks how much of look's gap is one model's variance: on validation folds over ``--seeds`` (the
-validation splits and probe seeds), both fusions, five look models per fold trained with training seeds 100-104,
-each alone and their representations averaged (3 and 5 of them, renormalised) or concatenated (3), under the
-same MLP probe.
+``--ensemble`` asks how much of look's gap is one model's variance: on validation folds over
+``--seeds`` (the validation splits and probe seeds), both fusions, five look models per fold trained
+with training seeds 100-104, each alone and their representations averaged (3 and 5 of them,
+renormalised) or concatenated (3), under the same MLP probe.
 
     python benchmarks/bench_look.py --ensemble
 
-``--probe-inputs`` asks whether the probe, rather than the representation, holds look back: on validation folds
-over ``--seeds``, both fusions, one look model per fold, the MLP probe on its representations as trained,
-centred (the fold's mean training representation removed, renormalised) or standardised per dimension (by the
-training rows), each with the default probe settings, lr 1e-2, or 200 epochs.
+``--probe-inputs`` asks whether the probe, rather than the representation, holds look back: on
+validation folds over ``--seeds``, both fusions, one look model per fold, the MLP probe on its
+representations as trained, centred (the fold's mean training representation removed, renormalised)
+or standardised per dimension (by the training rows), each with the default probe settings, lr 1e-2,
+or 200 epochs.
 
     python benchmarks/bench_look.py --probe-inputs
 
-``--tokens`` asks whether the baseline's rule (one classifier per context, combined by each context's reliability)
-helps inside a model: on validation folds over ``--seeds``, both fusions, one look model per fold, the MLP probe
-on its fused vector (the default probe input), on each modality's token of it alone, and the tokens' probes
-combined, their probabilities summed with equal weights or weighted by the reliability of the modality's raw
-inputs to the power 4 (``mosaic.tasks.reliability``, the fold's fitted objects only).
+``--tokens`` asks whether the baseline's rule (one classifier per context, combined by each
+context's reliability) helps inside a model: on validation folds over ``--seeds``, both fusions, one
+look model per fold, the MLP probe on its fused vector (the default probe input), on each modality's
+token of it alone, and the tokens' probes combined, their probabilities summed with equal weights or
+weighted by the reliability of the modality's raw inputs to the power 4
+(``mosaic.tasks.reliability``, the fold's fitted objects only).
 
     python benchmarks/bench_look.py --tokens
 
-``--zero-shot`` asks whether the text space itself recognises look's categories where the probe does not: on
-validation folds over ``--seeds``, both fusions, one look model per fold, each trial's unified representation
-matched to its nearest category phrase ("a ball", with the catalog's category synonyms averaged: the category
-unit of the training targets), raw and centred (each category's mean similarity over the fold's training rows
-removed), beside the MLP probe on the fused vector and the two combined (the probe's log-probabilities plus
-``LAMBDA`` times the log-softmax of the centred similarities at scale ``SCALE``).
+``--zero-shot`` asks whether the text space itself recognises look's categories where the probe does
+not: on validation folds over ``--seeds``, both fusions, one look model per fold, each trial's
+unified representation matched to its nearest category phrase ("a ball", with the catalog's category
+synonyms averaged: the category unit of the training targets), raw and centred (each category's mean
+similarity over the fold's training rows removed), beside the MLP probe on the fused vector and the
+two combined (the probe's log-probabilities plus ``LAMBDA`` times the log-softmax of the centred
+similarities at scale ``SCALE``).
 
     python benchmarks/bench_look.py --zero-shot
 
-``--transforms`` chooses look's colour input transform (``dataset.transforms``) on validation folds over
-``--seeds``: for raw counts, ``hellinger`` and ``colour-marginals`` (the joint 8 x 8 x 8 histogram's three
-per-channel marginals, Hellinger-mapped), MOSAIC's MLP probe on the fused vector (the default probe input) and
-on the unified representation, both fusions, beside the same MLP probe on the transformed raw inputs and the
-baseline's rule (one SVM per context, weighted by inner-fold accuracy) on them, and the MLP probe and the
-baseline's SVM on the transformed colour histogram alone.
+``--transforms`` chooses look's colour input transform (``dataset.transforms``) on validation folds
+over ``--seeds``: for raw counts, ``hellinger`` and ``colour-marginals`` (the joint 8 x 8 x 8
+histogram's three per-channel marginals, Hellinger-mapped), MOSAIC's MLP probe on the fused vector
+(the default probe input) and on the unified representation, both fusions, beside the same MLP probe
+on the transformed raw inputs and the baseline's rule (one SVM per context, weighted by inner-fold
+accuracy) on them, and the MLP probe and the baseline's SVM on the transformed colour histogram
+alone.
 
     python benchmarks/bench_look.py --transforms
 """
@@ -118,8 +125,8 @@ def _fold_rows(objects: np.ndarray, catalog) -> tuple[list[np.ndarray], list[np.
 
 
 def _svm_accuracy(xs: list[np.ndarray], ys: list[np.ndarray], train: list, test: list) -> float:
-    """The baseline's SVM (its standardiser, RBF SVM with its C and gamma rule, one-vs-one votes) per fold, as
-    one context with no combination."""
+    """The baseline's SVM (its standardiser, RBF SVM with its C and gamma rule, one-vs-one votes)
+    per fold, as one context with no combination."""
     from mosaic.baselines.sinapov import RBFSVM, SinapovConfig, pair_scores, pair_votes
     from mosaic.data.transforms import Standardizer
 
@@ -132,7 +139,8 @@ def _svm_accuracy(xs: list[np.ndarray], ys: list[np.ndarray], train: list, test:
 
 
 def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
-    """Look accuracy (%, mean over folds) of each classifier on each input: raw modalities and the representation."""
+    """Look accuracy (%, mean over folds) of each classifier on each input: raw modalities and the
+    representation."""
     cfg = RunConfig(out=str(out), dataset=DatasetConfig(root=data), behaviors=["look"])
     run = RunDir(train_run(cfg, progress=False).root)
     catalog = run.catalog()
@@ -160,9 +168,9 @@ def compare_inputs(data: str, out: Path) -> dict[str, dict[str, float]]:
 
 
 def _look_setup(data: str, transforms: dict | None = None) -> tuple:
-    """The default run config on look alone (its input transforms ``transforms``, else the layout's), its
-    catalog, look's rows, their description bank, the rows' category labels and (object, trial) keys: what
-    training look's members and probing them take."""
+    """The default run config on look alone (its input transforms ``transforms``, else the
+    layout's), its catalog, look's rows, their description bank, the rows' category labels and
+    (object, trial) keys: what training look's members and probing them take."""
     from mosaic.data.loading import dataset_catalog
     from mosaic.text.encoders import load_text_encoder
     from mosaic.training.text_targets import description_bank
@@ -184,8 +192,8 @@ SWEEP = {"default": {}, "dropout 0.3": {"train.model.dropout": 0.3}, "weight dec
 
 
 def sweep(data: str, seeds: list[int]) -> dict:
-    """Per fusion and setting: look accuracy (%, MLP probe) on held-out training objects and on the test objects,
-    per seed."""
+    """Per fusion and setting: look accuracy (%, MLP probe) on held-out training objects and on the
+    test objects, per seed."""
     from mosaic.catalog import Fold
     from mosaic.config import with_overrides
     from mosaic.training.trainer import Member, split_holdout, train_members
@@ -218,8 +226,9 @@ def sweep(data: str, seeds: list[int]) -> dict:
 
 
 def contexts(data: str, seeds: list[int], root: Path) -> dict:
-    """Per seed, look accuracy (%, mean over validation folds) of the baseline and of MOSAIC by modality: each row
-    is a "behavior" of the baseline's own fold (``sinapov.run_fold``), whose modalities are its contexts."""
+    """Per seed, look accuracy (%, mean over validation folds) of the baseline and of MOSAIC by
+    modality: each row is a "behavior" of the baseline's own fold (``sinapov.run_fold``), whose
+    modalities are its contexts."""
     from mosaic.baselines.sinapov import SinapovConfig, run_fold
     from mosaic.data.behavior_data import BehaviorData
 
@@ -266,8 +275,8 @@ def contexts(data: str, seeds: list[int], root: Path) -> dict:
 
 
 def _validation_rows(catalog, look, seed: int) -> tuple[list, list[np.ndarray], list[np.ndarray]]:
-    """The validation folds of ``seed`` (one held-out training object per category) and, per fold, look's rows
-    of its fitted and its held-out objects."""
+    """The validation folds of ``seed`` (one held-out training object per category) and, per fold,
+    look's rows of its fitted and its held-out objects."""
     from mosaic.catalog.folds import validation_catalog
 
     split = validation_catalog(catalog, 1, seed)
@@ -278,8 +287,9 @@ def _validation_rows(catalog, look, seed: int) -> tuple[list, list[np.ndarray], 
 
 
 def _validation_models(base, catalog, look, bank, seeds: list[int]):
-    """For each seed and fusion, one look model per validation fold of that seed, trained with that seed:
-    yields ``(seed, folds, train_rows, test_rows, fusion, results)`` (``results``: one ``TrainResult`` a fold)."""
+    """For each seed and fusion, one look model per validation fold of that seed, trained with that
+    seed: yields ``(seed, folds, train_rows, test_rows, fusion, results)`` (``results``: one
+    ``TrainResult`` a fold)."""
     from mosaic.config import with_overrides
     from mosaic.training.trainer import Member, train_members
 
@@ -352,7 +362,8 @@ def _mlp_accuracy(reps: list[np.ndarray], labels: np.ndarray, keys: list, train:
 
 
 def ensemble(data: str, seeds: list[int]) -> dict:
-    """Per fusion and rule: look accuracy (%, MLP probe, mean over validation folds) per validation seed."""
+    """Per fusion and rule: look accuracy (%, MLP probe, mean over validation folds) per validation
+    seed."""
     from mosaic.config import with_overrides
     from mosaic.training.trainer import Member, train_members
 
@@ -387,8 +398,8 @@ PROBE_SETTINGS = {"default": {}, "lr 1e-2": {"lr": 1e-2}, "200 epochs": {"epochs
 
 
 def _probe_input(reps: list[np.ndarray], train: list[np.ndarray], how: str) -> list[np.ndarray]:
-    """Each fold's representations as the probe would see them: as trained, without the mean of the fold's
-    training rows (renormalised), or standardised per dimension by those rows."""
+    """Each fold's representations as the probe would see them: as trained, without the mean of the
+    fold's training rows (renormalised), or standardised per dimension by those rows."""
     if how == "as trained":
         return reps
     out = []
@@ -400,8 +411,8 @@ def _probe_input(reps: list[np.ndarray], train: list[np.ndarray], how: str) -> l
 
 
 def probe_inputs(data: str, seeds: list[int]) -> dict:
-    """Per fusion, probe input and probe setting: look accuracy (%, MLP probe, mean over validation folds) per
-    seed, from one look model per fold and seed."""
+    """Per fusion, probe input and probe setting: look accuracy (%, MLP probe, mean over validation
+    folds) per seed, from one look model per fold and seed."""
     base, catalog, look, bank, y, keys = _look_setup(data)
     out: dict = {}
     for seed, folds, train, test, fusion, results in _validation_models(base, catalog, look, bank, seeds):
@@ -416,7 +427,8 @@ def probe_inputs(data: str, seeds: list[int]) -> dict:
 
 
 def tokens(data: str, seeds: list[int]) -> dict:
-    """Per fusion and probe input: look accuracy (%, MLP probe, mean over validation folds) per seed."""
+    """Per fusion and probe input: look accuracy (%, MLP probe, mean over validation folds) per
+    seed."""
     from mosaic.tasks.reliability import input_reliability, reliability_weight
 
     base, catalog, look, bank, y, keys = _look_setup(data)
@@ -449,8 +461,8 @@ ZERO_SHOT_MIXES = ((0.5, 10.0), (1.0, 10.0), (0.5, 30.0))  # (LAMBDA, SCALE) of 
 
 
 def category_phrases(catalog, encoder) -> np.ndarray:
-    """``(n_categories, dim)``: each category's phrase ("a ball") and its synonyms embedded, averaged, normalised
-    (the category unit of the ``factored`` recipes)."""
+    """``(n_categories, dim)``: each category's phrase ("a ball") and its synonyms embedded,
+    averaged, normalised (the category unit of the ``factored`` recipes)."""
     from mosaic.text.descriptions import article
 
     rows = []

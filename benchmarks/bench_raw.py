@@ -1,18 +1,20 @@
-"""Frozen-feature cache vs re-encoding: ``python benchmarks/bench_raw.py [--objects 5] [--behavior lift_slow]``.
+"""Frozen-feature cache vs re-encoding: ``python benchmarks/bench_raw.py [--objects 5] [--behavior
+lift_slow]``.
 
 On one synthetic CY101 behavior (binary layout) it reports
 
-1. extraction: frozen-encoder forward passes (frames / clips) and wall time, cold cache vs warm cache;
+1. extraction: frozen-encoder forward passes (frames / clips) and wall time, cold cache vs warm
+   cache;
 2. training throughput (samples/s) of a MOSAIC model (``MosaicModel`` + InfoNCE, Adam) on the cached
-   features vs the MOSAIC reference code's way: every step reads the batch's recordings, resamples them and
-   re-runs the frozen encoders before the trainable parts.
+   features vs the MOSAIC reference code's way: every step reads the batch's recordings, resamples
+   them and re-runs the frozen encoders before the trainable parts.
 
-``--encoders fake`` swaps in tiny deterministic encoders (to time the plumbing alone). ``--paper-scale`` is the
-paper's setting: CY101-sized 320x240 frames and durations (``--time-scale 1``), CLIP ViT-B/32 (224x224 inputs)
-and Wav2CLIP with random weights of their true shapes, the paper's model (D = 512, the full-width haptic
-ResNet-18) and batch 10, as the reference code trains. ``--json FILE`` also writes the numbers. Everything runs on
-the CPU with ``--threads`` torch threads.
-"""
+``--encoders fake`` swaps in tiny deterministic encoders (to time the plumbing alone).
+``--paper-scale`` is the paper's setting: CY101-sized 320x240 frames and durations (``--time-scale
+1``), CLIP ViT-B/32 (224x224 inputs) and Wav2CLIP with random weights of their true shapes, the
+paper's model (D = 512, the full-width haptic ResNet-18) and batch 10, as the reference code trains.
+``--json FILE`` also writes the numbers. Everything runs on the CPU with ``--threads`` torch
+threads. """
 
 from __future__ import annotations
 
@@ -97,8 +99,8 @@ def _batches(n: int, batch: int, steps: int, rng: np.random.Generator):
 
 
 def _trainer_throughput(data, model_cfg: ModelConfig, batch: int, epochs: int = 6) -> float:
-    """Samples per second of mosaic's own trainer on the cached features: every fold's model in one vectorised
-    step (``train_members``), the same model and batch size as the single-model loop."""
+    """Samples per second of mosaic's own trainer on the cached features: every fold's model in one
+    vectorised step (``train_members``), the same model and batch size as the single-model loop."""
     from mosaic.catalog import get_fold, load_catalog, n_folds
     from mosaic.training.trainer import Member, train_members
 

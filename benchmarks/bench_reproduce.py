@@ -1,17 +1,19 @@
-"""Wall time of the whole ``mosaic reproduce`` on the real CY101 features (2-core CPU target: < 5 min).
+"""Wall time of the whole ``mosaic reproduce`` on the real CY101 features (2-core CPU target: < 5
+min).
 
-Runs twice in fresh run directories: once with an empty user cache (cold: every description is embedded, the
-baseline's SVMs are fitted) and once with the cache filled by the first run (warm: text embeddings and the
-baseline's folds are read). Prints each phase's seconds, the peak resident memory of the reproduce process,
-and the tables of the last run. Where ``/proc/stat`` exists (Linux), it also samples the machine's CPU use
-while each run goes on and prints, per phase, how busy the cores were and the core-seconds they sat idle: what
-running work side by side could still gain, against what only less work can.
+Runs twice in fresh run directories: once with an empty user cache (cold: every description is
+embedded, the baseline's SVMs are fitted) and once with the cache filled by the first run (warm:
+text embeddings and the baseline's folds are read). Prints each phase's seconds, the peak resident
+memory of the reproduce process, and the tables of the last run. Where ``/proc/stat`` exists
+(Linux), it also samples the machine's CPU use while each run goes on and prints, per phase, how
+busy the cores were and the core-seconds they sat idle: what running work side by side could still
+gain, against what only less work can.
 
-    python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold] [--keep DIR]
+    python benchmarks/bench_reproduce.py [--data ../shared/data/cy101] [--only warm|cold] [--keep
+    DIR]
 
-``--keep DIR`` keeps the run directories (``DIR/run-cold``, ``DIR/run-warm``), e.g. to compare two commits'
-results file by file.
-"""
+``--keep DIR`` keeps the run directories (``DIR/run-cold``, ``DIR/run-warm``), e.g. to compare two
+commits' results file by file. """
 
 from __future__ import annotations
 
@@ -35,7 +37,8 @@ PHASES = ("train", "category", "fetch", "report")
 
 
 def _cpu_times() -> tuple[float, float] | None:
-    """(idle, total) jiffies of all cores since boot, from ``/proc/stat``; None where there is none."""
+    """(idle, total) jiffies of all cores since boot, from ``/proc/stat``; None where there is
+    none."""
     try:
         fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]
     except OSError:
@@ -45,7 +48,8 @@ def _cpu_times() -> tuple[float, float] | None:
 
 
 class CpuSampler:
-    """Samples the machine's CPU use every ``period`` seconds in a thread: ``[(time, idle, total), ...]``."""
+    """Samples the machine's CPU use every ``period`` seconds in a thread: ``[(time, idle, total),
+    ...]``."""
 
     def __init__(self, period: float = 0.25) -> None:
         self.period, self.samples, self._stop = period, [], threading.Event()
@@ -68,7 +72,8 @@ class CpuSampler:
         self._thread.join()
 
     def usage(self, start: float, end: float) -> tuple[float, float] | None:
-        """(busy %, idle core-seconds) between two times, from the samples around them; None without samples."""
+        """(busy %, idle core-seconds) between two times, from the samples around them; None without
+        samples."""
         inside = [s for s in self.samples if start <= s[0] <= end]
         if len(inside) < 2:
             return None
@@ -79,9 +84,9 @@ class CpuSampler:
 
 
 def cpu_by_phase(sampler: CpuSampler, started: float, ended: float, phases: dict) -> dict:
-    """Busy % and idle core-seconds of each phase of one run. ``reproduce`` reports its phases' lengths, in
-    order, the last ending as the run writes its results: they are laid back from ``ended``; what is before the
-    first is the interpreter's start and the data's load."""
+    """Busy % and idle core-seconds of each phase of one run. ``reproduce`` reports its phases'
+    lengths, in order, the last ending as the run writes its results: they are laid back from
+    ``ended``; what is before the first is the interpreter's start and the data's load."""
     out, end = {}, ended
     bounds = []
     for name in reversed([p for p in PHASES if p in phases]):

@@ -1,28 +1,32 @@
-"""The default ``mosaic reproduce``'s headline results over seeds: how much of each number is its seed.
+"""The default ``mosaic reproduce``'s headline results over seeds: how much of each number is its
+seed.
 
-``--seed S`` seeds the training (initialisation, batches, descriptions), the probes and the fetch commands. One
-``mosaic reproduce --seed S --no-baseline`` per seed (the baseline has no seed), then each headline row's value
-per seed and their mean ± std over seeds: category recognition (look, and all interactive behaviors combined;
-both methods, both probes) and fetch (interactive condition, both methods, both wordings; L1-L4 and the L5 types
-whose seed mean is at or above the paper's). A seed's run directory that already holds its results is reused, so
-a stopped benchmark resumes.
+``--seed S`` seeds the training (initialisation, batches, descriptions), the probes and the fetch
+commands. One ``mosaic reproduce --seed S --no-baseline`` per seed (the baseline has no seed), then
+each headline row's value per seed and their mean ± std over seeds: category recognition (look, and
+all interactive behaviors combined; both methods, both probes) and fetch (interactive condition,
+both methods, both wordings; L1-L4 and the L5 types whose seed mean is at or above the paper's). A
+seed's run directory that already holds its results is reused, so a stopped benchmark resumes.
 
-``--validation N`` scores validation folds instead (N held-out training objects per category, never the test
-objects: ``mosaic reproduce --validation N``), the numbers to choose a setting on; any further ``reproduce`` flags
-follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The paper's columns are only comparable without
-``--validation``.
+``--validation N`` scores validation folds instead (N held-out training objects per category, never
+the test objects: ``mosaic reproduce --validation N``), the numbers to choose a setting on; any
+further ``reproduce`` flags follow ``--``, e.g. ``-- --descriptions-recipe factored-cat3``. The
+paper's columns are only comparable without ``--validation``.
 
-``--probe-features`` also scores category recognition with each choice of ``probe.features`` (the fused vector
-before the head, the unified representation) on the same trained models (a copy of each seed's run directory:
-the run's own results stay as they are), and prints each row (MLP probe) per choice and the paired difference
-fused - unified over seeds: ``--probe-set features=unified --probe-set features=fused`` for the MLP probe alone.
+``--probe-features`` also scores category recognition with each choice of ``probe.features`` (the
+fused vector before the head, the unified representation) on the same trained models (a copy of each
+seed's run directory: the run's own results stay as they are), and prints each row (MLP probe) per
+choice and the paired difference fused - unified over seeds: ``--probe-set features=unified
+--probe-set features=fused`` for the MLP probe alone.
 
-``--probe-set KEY=VALUE[,KEY=VALUE...]`` (repeatable) scores category recognition again, on a copy of each seed's
-run, with each of those probe settings (``ProbeConfig`` fields, e.g. ``epochs=50``): each row (both probe kinds,
-every behavior and "all") per setting, the paired difference from the first setting over seeds, and the seconds
-each setting's category phase took: a probe setting is chosen on the same models, without retraining.
+``--probe-set KEY=VALUE[,KEY=VALUE...]`` (repeatable) scores category recognition again, on a copy
+of each seed's run, with each of those probe settings (``ProbeConfig`` fields, e.g. ``epochs=50``):
+each row (both probe kinds, every behavior and "all") per setting, the paired difference from the
+first setting over seeds, and the seconds each setting's category phase took: a probe setting is
+chosen on the same models, without retraining.
 
-    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds] [--probe-features]
+    python benchmarks/bench_seeds.py [--seeds 0,1,2] [--validation N] [--runs runs/bench_seeds]
+    [--probe-features]
                                      [--probe-set epochs=50 --probe-set epochs=25] [-- FLAGS...]
 """
 
@@ -84,8 +88,8 @@ def category_table(runs: dict[int, dict]) -> tuple[str, dict]:
 
 
 def parse_probe_setting(text: str) -> dict:
-    """``"epochs=25,lr=3e-4"`` -> ``{"epochs": 25, "lr": 0.0003}`` (values read as JSON where they parse, else as
-    strings), checked against ``ProbeConfig``'s fields."""
+    """``"epochs=25,lr=3e-4"`` -> ``{"epochs": 25, "lr": 0.0003}`` (values read as JSON where they
+    parse, else as strings), checked against ``ProbeConfig``'s fields."""
     import dataclasses
 
     from mosaic.config import ProbeConfig
@@ -106,9 +110,9 @@ def parse_probe_setting(text: str) -> dict:
 
 def settings_table(run_dirs: dict[int, Path], settings: list[str], probes: list[str] | None = None
                    ) -> tuple[str, dict]:
-    """Category recognition per probe setting on each seed's models (a copy of the run), the paired difference
-    from the first setting over seeds, and each setting's category phase time (s); ``probes``: the probe kinds
-    (default the run's)."""
+    """Category recognition per probe setting on each seed's models (a copy of the run), the paired
+    difference from the first setting over seeds, and each setting's category phase time (s);
+    ``probes``: the probe kinds (default the run's)."""
     import dataclasses
     import time
 

@@ -1,10 +1,11 @@
-"""Benchmark: the full Sinapov 2014 baseline (5 folds x 10 behaviors + all) on the real CY101 features.
+"""Benchmark: the full Sinapov 2014 baseline (5 folds x 10 behaviors + all) on the real CY101
+features.
 
     .venv/bin/python benchmarks/bench_sinapov.py [--data DIR] [--out RUN] [--seed S]
 
-Prints the wall time (target: under 2 minutes on 2 cores) and the per-behavior table beside the paper's
-Sinapov 2014 column. Without ``--out`` it runs into a fresh temporary directory, so nothing is reused.
-"""
+Prints the wall time (target: under 2 minutes on 2 cores) and the per-behavior table beside the
+paper's Sinapov 2014 column. Without ``--out`` it runs into a fresh temporary directory, so nothing
+is reused. """
 
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ TARGET_S = 120.0
 
 
 def default_data() -> str | None:
-    """``$MOSAIC_DATA``, else the shared copy beside the checkout, else the per-user cache (None)."""
+    """``$MOSAIC_DATA``, else the shared copy beside the checkout, else the per-user cache
+    (None)."""
     if os.environ.get("MOSAIC_DATA"):
         return os.environ["MOSAIC_DATA"]
     shared = REPO.parent / "shared" / "data" / "cy101"
@@ -34,7 +36,8 @@ def default_data() -> str | None:
 
 
 def comparison(category: list[dict], n_combined: int, catalog: Catalog) -> str:
-    """Plain-text table: behavior, paper's Sinapov 2014, ours (mean ± std), difference; ``*`` marks > 5 points."""
+    """Plain-text table: behavior, paper's Sinapov 2014, ours (mean ± std), difference; ``*`` marks
+    > 5 points."""
     lines = [f"{'behavior':<14}{'paper':>8}{'ours':>16}{'diff':>8}"]
     for r in category:
         b = r["behavior"]

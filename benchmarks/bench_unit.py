@@ -1,21 +1,22 @@
-"""One training unit as ``mosaic reproduce`` trains it on a CPU (CY101 features: behaviors of equal input shapes x
-5 folds, at most ``CPU_UNIT_MEMBERS`` members vmapped, one fusion, default settings): its wall time, and the
-arithmetic rate that implies, to tell a compute-bound trainer from one losing time to overhead.
+"""One training unit as ``mosaic reproduce`` trains it on a CPU (CY101 features: behaviors of equal
+input shapes x 5 folds, at most ``CPU_UNIT_MEMBERS`` members vmapped, one fusion, default settings):
+its wall time, and the arithmetic rate that implies, to tell a compute-bound trainer from one losing
+time to overhead.
 
-    python benchmarks/bench_unit.py [--data ../shared/data/cy101] [--behaviors tap,push] [--fusion attention]
+    python benchmarks/bench_unit.py [--data ../shared/data/cy101] [--behaviors tap,push] [--fusion
+    attention]
                                     [--threads 1] [--repeats 2] [--compile]
     python benchmarks/bench_unit.py --total
 
-``--total`` counts the training arithmetic of a whole default ``mosaic reproduce`` the same way (both fusions,
-every behavior and fold) and the time it needs at the measured rate and at the rate of the matrix shapes alone:
-a floor under the training phase that no scheduling can go below.
+``--total`` counts the training arithmetic of a whole default ``mosaic reproduce`` the same way
+(both fusions, every behavior and fold) and the time it needs at the measured rate and at the rate
+of the matrix shapes alone: a floor under the training phase that no scheduling can go below.
 
-The rate counts each step as 3 forwards (forward, and a backward of about twice its products) of the model's
-``mosaic.models.flops.sample_flops`` per sample, for every member's batch. ``--compile`` asks what
-``torch.compile`` (inductor) of the vmapped step would give: the benchmark wraps the trainer's ``vmap`` with it
-(mosaic has no such option; this is the experiment that decides whether it should). Its first repeat includes
-the compilation.
-"""
+The rate counts each step as 3 forwards (forward, and a backward of about twice its products) of the
+model's ``mosaic.models.flops.sample_flops`` per sample, for every member's batch. ``--compile``
+asks what ``torch.compile`` (inductor) of the vmapped step would give: the benchmark wraps the
+trainer's ``vmap`` with it (mosaic has no such option; this is the experiment that decides whether
+it should). Its first repeat includes the compilation. """
 
 from __future__ import annotations
 
@@ -34,9 +35,9 @@ from mosaic.config import DatasetConfig, RunConfig, with_overrides
 from mosaic.data.loading import dataset_catalog, load_dataset
 from mosaic.engines import torch_threads
 from mosaic.models.flops import sample_flops
-from mosaic.pipeline import CPU_UNIT_MEMBERS
 from mosaic.text.encoders import load_text_encoder
 from mosaic.training.text_targets import description_bank
+from mosaic.training.units import CPU_UNIT_MEMBERS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -47,14 +48,16 @@ def _compiled_vmap() -> None:
 
 
 def _steps(cfg: RunConfig, fit_rows: list[int]) -> tuple[int, int]:
-    """(steps, batch) of a unit whose members have ``fit_rows`` training rows: the trainer's full batches."""
+    """(steps, batch) of a unit whose members have ``fit_rows`` training rows: the trainer's full
+    batches."""
     batch = min(cfg.train.batch_size, min(fit_rows))
     return cfg.train.epochs * max(1, max(fit_rows) // batch), batch
 
 
 def reproduce_arithmetic(data_root: str, rates: tuple[float, ...]) -> None:
-    """The training arithmetic of a default ``mosaic reproduce`` (both fusions x every behavior x every fold,
-    each member counted as if alone) and the time it needs at each rate in ``rates`` (GFLOP/s, both cores)."""
+    """The training arithmetic of a default ``mosaic reproduce`` (both fusions x every behavior x
+    every fold, each member counted as if alone) and the time it needs at each rate in ``rates``
+    (GFLOP/s, both cores)."""
     cfg = RunConfig(out="unused", dataset=DatasetConfig(root=data_root))
     catalog = dataset_catalog(cfg.dataset)
     data = load_dataset(cfg.dataset, progress=False)

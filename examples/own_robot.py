@@ -1,12 +1,12 @@
-"""Bring your own robot: a small synthetic robot that is not CY101, trained, evaluated, exported, reloaded in a
-new process and asked to fetch.
+"""Bring your own robot: a small synthetic robot that is not CY101, trained, evaluated, exported,
+reloaded in a new process and asked to fetch.
 
     python examples/own_robot.py --out /tmp/own-robot
 
-The robot squeezes and slides objects with a 30 fps camera and a 6-axis force/torque wrist sensor at 100 Hz;
-4 categories x 3 objects; property types Color, Weight and Friction. Its camera frames go through a tiny frozen
-encoder registered below (mean and spread of each colour channel), so the example needs no downloaded weights.
-"""
+The robot squeezes and slides objects with a 30 fps camera and a 6-axis force/torque wrist sensor at
+100 Hz; 4 categories x 3 objects; property types Color, Weight and Friction. Its camera frames go
+through a tiny frozen encoder registered below (mean and spread of each colour channel), so the
+example needs no downloaded weights. """
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ from mosaic.registry import FROZEN_ENCODERS
 
 
 class MeanColour:
-    """A frozen image encoder without weights: per frame, the mean and std of each colour channel."""
+    """A frozen image encoder without weights: per frame, the mean and std of each colour
+    channel."""
 
     id, modality, dim, weights_hash = "example-mean-colour", "vision", 6, "none"
 
@@ -60,7 +61,8 @@ def build_and_train(out: Path) -> Path:
 
 
 def reload_and_fetch(bundle: Path, trials: Path) -> None:
-    """What a user does with a shared model: load it, embed recorded trials, rank them for a command."""
+    """What a user does with a shared model: load it, embed recorded trials, rank them for a
+    command."""
     model = mosaic.load_model(bundle)
     ranking = mosaic.fetch("bring an object that is heavy and slippery", model.embed(trials), model)
     for r in ranking[:3]:

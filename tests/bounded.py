@@ -1,5 +1,5 @@
-"""Run a piece of code in a child Python whose address space is capped: a bound that does not hold fails the test
-with a MemoryError there, instead of taking the machine's memory here."""
+"""Run a piece of code in a child Python whose address space is capped: a bound that does not hold
+fails the test with a MemoryError there, instead of taking the machine's memory here."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ resource = pytest.importorskip("resource")  # POSIX only
 
 
 def run_capped(code: str, memory: int = 1 << 30, timeout: float = 60) -> subprocess.CompletedProcess:
-    """Run ``code`` with at most ``memory`` bytes of address space and ``timeout`` seconds; its result (stdout,
-    stderr text; returncode)."""
+    """Run ``code`` with at most ``memory`` bytes of address space and ``timeout`` seconds; its
+    result (stdout, stderr text; returncode)."""
 
     def cap() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (memory, memory))

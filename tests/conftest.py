@@ -1,5 +1,6 @@
-"""Shared fixtures: the real CY101 data beside the checkout, an isolated cache per test session, the fake frozen
-encoders (registered for the tests that ask for them), and tiny synthetic raw datasets."""
+"""Shared fixtures: the real CY101 data beside the checkout, an isolated cache per test session, the
+fake frozen encoders (registered for the tests that ask for them), and tiny synthetic raw
+datasets."""
 
 from __future__ import annotations
 
@@ -17,8 +18,8 @@ REAL_DATA = Path(os.environ.get("MOSAIC_TEST_DATA", REPO.parent / "shared" / "da
 
 
 def pytest_collection_modifyitems(items) -> None:
-    """Every test that uses the real CY101 files (the ``real_data`` fixture) carries the ``real_data`` marker, so
-    ``pytest -m "not real_data"`` runs the rest without them."""
+    """Every test that uses the real CY101 files (the ``real_data`` fixture) carries the
+    ``real_data`` marker, so ``pytest -m "not real_data"`` runs the rest without them."""
     for item in items:
         if "real_data" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.real_data)
@@ -33,13 +34,15 @@ def real_data() -> Path:
 
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_cache(tmp_path_factory) -> None:
-    # MOSAIC_TEST_CACHE (set by .ci/run) shares one cache across the run; never the user's real cache.
+    # MOSAIC_TEST_CACHE (set by .ci/run) shares one cache across the run; never the user's real
+    # cache.
     os.environ["MOSAIC_CACHE"] = os.environ.get("MOSAIC_TEST_CACHE") or str(tmp_path_factory.mktemp("mosaic-cache"))
 
 
 @pytest.fixture()
 def register():
-    """``register(registry, name, obj)``: an entry for one test, removed after (the registries stay as found)."""
+    """``register(registry, name, obj)``: an entry for one test, removed after (the registries stay
+    as found)."""
     added = []
 
     def _register(registry, name, obj):
@@ -62,7 +65,8 @@ def fake_encoders(register):
 
 @pytest.fixture(scope="session")
 def tiny_binary(tmp_path_factory) -> Path:
-    """A synthetic binary-layout set: one category (5 objects), look / lift_slow / shake, 32x24 frames."""
+    """A synthetic binary-layout set: one category (5 objects), look / lift_slow / shake, 32x24
+    frames."""
     root = tmp_path_factory.mktemp("tiny-binary")
     synthesize(root, "binary", TINY_OBJECTS, TINY_BEHAVIORS, TINY, progress=False)
     return root

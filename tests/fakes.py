@@ -1,6 +1,8 @@
-"""Helpers of the raw-data tests: tiny deterministic fake frozen encoders and the tiny synthetic set's sizes.
+"""Helpers of the raw-data tests: tiny deterministic fake frozen encoders and the tiny synthetic
+set's sizes.
 
-The fakes are registered only while a test uses the ``fake_encoders`` fixture (``tests/conftest.py``)."""
+The fakes are registered only while a test uses the ``fake_encoders`` fixture
+(``tests/conftest.py``)."""
 
 from __future__ import annotations
 
@@ -60,14 +62,16 @@ FAKES = {"vision_encoder": "raw-fake-vision", "audio_encoder": "raw-fake-audio"}
 
 
 def load_fake(layout: str, root, behaviors=None, cache_dir=None, **options):
-    """``load_dataset`` of a recordings layout with the fake encoders (and any other DatasetConfig fields)."""
+    """``load_dataset`` of a recordings layout with the fake encoders (and any other DatasetConfig
+    fields)."""
     cfg = DatasetConfig(layout=layout, root=str(root), cache_dir=None if cache_dir is None else str(cache_dir),
                         **{**FAKES, **options})
     return load_dataset(cfg, behaviors, progress=False)
 
 
 def exit_unless_in(pid: int) -> int:
-    """Ends the process it runs in (as a killed worker) unless that is ``pid``; there it returns ``pid``."""
+    """Ends the process it runs in (as a killed worker) unless that is ``pid``; there it returns
+    ``pid``."""
     import os
 
     if os.getpid() != pid:

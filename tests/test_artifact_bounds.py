@@ -1,7 +1,8 @@
-"""A model folder's sizes are checked against its weights' safetensors header before any model is built: a 41 kB
-``config.json`` saying ``"dim": 20000`` took 9.8 GB before "does not fit", larger sizes 17 GB-563 TB, and
-``timing.avg_frames: 1e12`` tried 7 TiB. Every case here is a one-line ModelFormatError naming the file and field;
-no model is built for real before its sizes are checked (the guard below fails the test where one would be)."""
+"""A model folder's sizes are checked against its weights' safetensors header before any model is
+built: a 41 kB ``config.json`` saying ``"dim": 20000`` took 9.8 GB before "does not fit", larger
+sizes 17 GB-563 TB, and ``timing.avg_frames: 1e12`` tried 7 TiB. Every case here is a one-line
+ModelFormatError naming the file and field; no model is built for real before its sizes are checked
+(the guard below fails the test where one would be)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,8 @@ TIMING = {"avg_frames": 20.0, "avg_audio_samples": None, "audio_rate": 44100, "v
 
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory) -> Path:
-    """A bundle of one unit ``squeeze`` (a feature vector and a time series), written as export writes it."""
+    """A bundle of one unit ``squeeze`` (a feature vector and a time series), written as export
+    writes it."""
     root = tmp_path_factory.mktemp("bundle")
     model = MosaicModel({m: tuple(s) for m, s in SHAPES.items()}, 8, ModelConfig(**MODEL))
     (root / "squeeze").mkdir()
@@ -54,7 +56,8 @@ def _config(**changes) -> dict:
 
 @pytest.fixture
 def no_real_build(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Fail where a MosaicModel would be built outside the meta device (allocating what its config says)."""
+    """Fail where a MosaicModel would be built outside the meta device (allocating what its config
+    says)."""
     init = MosaicModel.__init__
 
     def guarded(self, *args, **kwargs):

@@ -1,4 +1,5 @@
-"""One config module: typed configs from files and flags, and a run's config.json reproducing that run."""
+"""One config module: typed configs from files and flags, and a run's config.json reproducing that
+run."""
 
 from __future__ import annotations
 
@@ -10,7 +11,14 @@ import torch
 import yaml
 
 from mosaic.cli import main
-from mosaic.config import DatasetConfig, ModelConfig, RunConfig, TrainConfig, load_config, with_overrides
+from mosaic.config import (
+    DatasetConfig,
+    ModelConfig,
+    RunConfig,
+    TrainConfig,
+    load_config,
+    with_overrides,
+)
 from mosaic.models.fusion import Fusion
 from mosaic.registry import FUSIONS
 from mosaic.rundir import RunDir, load_run_config
@@ -139,7 +147,8 @@ def test_paper_keeps_its_training_while_the_default_trains_less() -> None:
     paper = run_config_from_args(build_parser().parse_args(["train", "--out", "o", "--paper"]), RunConfig(out="o"))
     assert (paper.probe.epochs, paper.probe.lr, paper.probe.batch_size) == (50, 1e-4, 10)
     assert (paper.train.epochs, paper.train.lr, paper.train.batch_size) == (50, 1e-4, 10)
-    # both chosen on validation folds for issue 11's time budget (docs/experiments.md, "Less training")
+    # both chosen on validation folds for issue 11's time budget (docs/experiments.md, "Less
+    # training")
     default = RunConfig(out="x")
     assert (default.train.epochs, default.train.lr, default.probe.epochs) == (22, 3e-3, 15)
 

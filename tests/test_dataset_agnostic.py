@@ -1,5 +1,6 @@
-"""CY101 is one dataset among others: outside the places that are CY101's own, no module names a CY101 behavior,
-category or condition list, or reaches for CY101's catalog (``load_catalog()``) instead of the one it is given."""
+"""CY101 is one dataset among others: outside the places that are CY101's own, no module names a
+CY101 behavior, category or condition list, or reaches for CY101's catalog (``load_catalog()``)
+instead of the one it is given."""
 
 from __future__ import annotations
 
@@ -12,20 +13,23 @@ from mosaic.catalog.names import BEHAVIOR_DISPLAY, BEHAVIORS
 
 ROOT = Path(mosaic.__file__).parent
 
-#: where CY101's names live: its catalog, its layouts (features, binary, raw), its baselines, its synthetic generator
+#: where CY101's names live: its catalog, its layouts (features, binary, raw), its baselines, its
+#: synthetic generator
 CY101_PLACES = ("catalog/", "data/layouts/features.py", "data/layouts/binary.py", "data/layouts/cy101_raw.py",
                 "baselines/", "data/synthetic/")
-#: load_catalog() and CY101's behavior order where a layout is CY101's by definition: the native layout's version 1
-#: holds CY101's behaviors and modalities
+#: load_catalog() and CY101's behavior order where a layout is CY101's by definition: the native
+#: layout's version 1 holds CY101's behaviors and modalities
 CY101_CATALOG_USERS = ("data/layouts/native.py",)
 #: CY101 constants that only CY101's places may import
 CY101_CONSTANTS = {"BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", "PROPERTY_TYPES", "L5_TYPES",
                    "CATEGORY_PHRASES", "CATEGORY_SYNONYMS", "BEHAVIOR_DISPLAY", "cy101_order"}
-#: string literals that are CY101 names. "look" is left out: it is also the name of fetch's condition of the
-#: behaviors that do not touch the object, and the native spec's documented non-interactive default; "weight" is
-#: left out: it is the key of a behavior's combination weight in result rows.
+#: string literals that are CY101 names. "look" is left out: it is also the name of fetch's
+#: condition of the behaviors that do not touch the object, and the native spec's documented
+#: non-interactive default; "weight" is left out: it is the key of a behavior's combination weight
+#: in result rows.
 CY101_WORDS = (({*BEHAVIORS, *BEHAVIOR_DISPLAY.values()} | set(load_catalog().categories)) - {"look", "weight"})
-#: within a longer text, words that are ordinary English too ("the files hold", "it can") are not taken for names
+#: within a longer text, words that are ordinary English too ("the files hold", "it can") are not
+#: taken for names
 ENGLISH = {"hold", "can", "drop", "lift", "press", "cup", "ball", "egg", "metal", "tin", "cone", "basket", "bottle"}
 
 

@@ -1,4 +1,5 @@
-"""``auto`` picks the GPU when torch sees one; explicit devices are checked; CPU results come back as numpy."""
+"""``auto`` picks the GPU when torch sees one; explicit devices are checked; CPU results come back
+as numpy."""
 
 from __future__ import annotations
 

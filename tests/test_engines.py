@@ -1,5 +1,6 @@
-"""Engines: a Ray run equals the local run bit for bit, done units are not resubmitted, a killed worker's task is
-retried, and a missing Ray says which extra to install. Ray runs locally, started here with 2 CPUs."""
+"""Engines: a Ray run equals the local run bit for bit, done units are not resubmitted, a killed
+worker's task is retried, and a missing Ray says which extra to install. Ray runs locally, started
+here with 2 CPUs."""
 
 from __future__ import annotations
 
@@ -15,7 +16,15 @@ from fakes import exit_unless_in
 
 from mosaic import engines
 from mosaic.config import ComputeConfig, DatasetConfig, ModelConfig, RunConfig, TrainConfig
-from mosaic.engines import LocalEngine, RayEngine, auto_workers, make_engine, require_ray, usable_cores, worker_cap
+from mosaic.engines import (
+    LocalEngine,
+    RayEngine,
+    auto_workers,
+    make_engine,
+    require_ray,
+    usable_cores,
+    worker_cap,
+)
 from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
@@ -31,7 +40,8 @@ def local_ray():
 
 
 def _tiny(out, data, engine: str, text_cache) -> RunConfig:
-    """``--behaviors tap,push --folds 0 --epochs 1 --dim 16 --descriptions 2`` on the real features."""
+    """``--behaviors tap,push --folds 0 --epochs 1 --dim 16 --descriptions 2`` on the real
+    features."""
     return RunConfig(out=str(out), dataset=DatasetConfig(root=str(data)), fusions=["attention"], folds=[0],
                      behaviors=["tap", "push"], text_cache=str(text_cache), probes=["linear"],
                      train=TrainConfig(model=ModelConfig(dim=16), epochs=1, n_descriptions=2),
@@ -95,8 +105,9 @@ def test_local_workers_run_calls_in_other_processes() -> None:
 
 @pytest.mark.parametrize("asked", [3, 60, 1000])
 def test_workers_are_capped_by_cores_and_memory_and_the_cap_is_said_once(monkeypatch, capsys, asked) -> None:
-    """``--workers 60`` on 2 cores started 61 processes (12.7 GB, nothing trained) and 1000 was accepted: at most
-    one per usable core and per ``WORKER_MEMORY`` of available memory, the capped number said on stderr once."""
+    """``--workers 60`` on 2 cores started 61 processes (12.7 GB, nothing trained) and 1000 was
+    accepted: at most one per usable core and per ``WORKER_MEMORY`` of available memory, the capped
+    number said on stderr once."""
     monkeypatch.setattr(engines, "usable_cores", lambda: 2)
     monkeypatch.setattr(engines, "available_memory", lambda: 64 << 30)
     monkeypatch.setattr(engines, "_REPORTED", set())
@@ -114,8 +125,9 @@ def test_workers_are_capped_by_cores_and_memory_and_the_cap_is_said_once(monkeyp
 
 
 def test_workers_started_ahead_serve_every_map_of_the_block() -> None:
-    """``started``: the workers exist before the first map (their start overlaps the caller's work) and the same
-    processes serve every parallel map inside the block; after it, a map starts its own."""
+    """``started``: the workers exist before the first map (their start overlaps the caller's work)
+    and the same processes serve every parallel map inside the block; after it, a map starts its
+    own."""
     import multiprocessing
 
     engine = LocalEngine(workers=2)
@@ -152,7 +164,8 @@ if __name__ == "__main__":
 
 
 def test_workers_end_when_the_run_that_started_them_is_killed(tmp_path) -> None:
-    """A killed run leaves no worker computing on: each watches its parent (before, they kept the cores)."""
+    """A killed run leaves no worker computing on: each watches its parent (before, they kept the
+    cores)."""
     import subprocess
     import time
 
@@ -201,8 +214,9 @@ def loss(*args):
 
 
 def test_workers_still_starting_end_within_two_seconds_of_a_killed_parent(tmp_path) -> None:
-    """The parent watch starts before the heavy imports (torch, the plugins' modules): workers killed while still
-    starting outlived their parent by 4-110 s, the watch then starting only after them."""
+    """The parent watch starts before the heavy imports (torch, the plugins' modules): workers
+    killed while still starting outlived their parent by 4-110 s, the watch then starting only after
+    them."""
     import subprocess
     import time
 
@@ -264,7 +278,8 @@ def test_training_in_local_workers_equals_one_process(real_data, tmp_path) -> No
     one, two = run("one", 1), run("two", 2)
     files = _unit_files(one)
     assert len(files) == 12 and files == _unit_files(two)
-    # the probes too: one process on every core, or the tasks side by side in single-threaded workers
+    # the probes too: one process on every core, or the tasks side by side in single-threaded
+    # workers
     rows = {w: evaluate_category(r.root, probes=["mlp", "linear"], compute=ComputeConfig(device="cpu", workers=w))
             for w, r in ((1, one), (2, two))}
     assert len(rows[1]) == 12 and rows[1] == rows[2]

@@ -1,4 +1,5 @@
-"""The package's import graph, built from its sources, has no cycle (imports inside functions included)."""
+"""The package's import graph, built from its sources, has no cycle (imports inside functions
+included)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ def module_name(path: Path) -> str:
 
 
 def imports_of(path: Path, modules: set[str]) -> set[str]:
-    """The package modules ``path`` imports (``from a import b`` counts ``a.b`` when that is a module)."""
+    """The package modules ``path`` imports (``from a import b`` counts ``a.b`` when that is a
+    module)."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
@@ -31,7 +33,8 @@ def imports_of(path: Path, modules: set[str]) -> set[str]:
 
 def import_graph() -> dict[str, set[str]]:
     files = {module_name(p): p for p in ROOT.rglob("*.py")}
-    # a package's __init__ re-exporting its submodules is no cycle; a submodule importing its package back is
+    # a package's __init__ re-exporting its submodules is no cycle; a submodule importing its
+    # package back is
     return {m: imports_of(p, set(files)) - {m} for m, p in files.items()}
 
 
@@ -70,10 +73,12 @@ def test_the_cycle_finder_finds_cycles() -> None:
 
 
 def test_registry_and_config_import_nothing_heavy() -> None:
-    """Everything may import the registry and the configs: they import no torch, no encoder, no data module."""
+    """Everything may import the registry and the configs: they import no torch, no encoder, no data
+    module."""
     graph = import_graph()
     assert graph["mosaic.registry"] == set()
-    # mosaic.io: the bounded YAML/JSON reader (standard library and yaml only); no catalog: no dataset's defaults
+    # mosaic.io: the bounded YAML/JSON reader (standard library and yaml only); no catalog: no
+    # dataset's defaults
     assert graph["mosaic.config"] <= {"mosaic.fields", "mosaic.registry", "mosaic.io"}
     assert graph["mosaic.fields"] <= {"mosaic.io"}
     assert graph["mosaic.io"] == set()

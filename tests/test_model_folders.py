@@ -1,10 +1,11 @@
-"""A model folder is self-contained and every field of it is checked against its weights and its units when it is
-loaded (issue 37, item 6): no unit, weights or bundle read from outside the folder (a behavior named as a path, a
-folder or file linked out), a bundle whose text encoder is not its units', non-finite or misfit standardisation
-statistics and centring, weights holding NaN, fields keyed by modalities the model lacks. Each is one
-ModelFormatError naming the file and the field; through the command line one line ``mosaic: error:``, exit 2.
-Before these checks the NaN cases loaded and ranked every candidate ``+nan`` with exit 0, a statistics vector of
-length 1 was broadcast over every feature, and a bundle's text encoder was used whatever its units said."""
+"""A model folder is self-contained and every field of it is checked against its weights and its
+units when it is loaded (issue 37, item 6): no unit, weights or bundle read from outside the folder
+(a behavior named as a path, a folder or file linked out), a bundle whose text encoder is not its
+units', non-finite or misfit standardisation statistics and centring, weights holding NaN, fields
+keyed by modalities the model lacks. Each is one ModelFormatError naming the file and the field;
+through the command line one line ``mosaic: error:``, exit 2. Before these checks the NaN cases
+loaded and ranked every candidate ``+nan`` with exit 0, a statistics vector of length 1 was
+broadcast over every feature, and a bundle's text encoder was used whatever its units said."""
 
 from __future__ import annotations
 
@@ -45,8 +46,9 @@ def _bundle_doc() -> dict:
 
 @pytest.fixture(scope="module")
 def made(tmp_path_factory) -> Path:
-    """A bundle of one unit ``squeeze`` (a feature vector and a time series) with a centring, as export writes it
-    (without checksums: what an older mosaic wrote, so each field can be changed alone)."""
+    """A bundle of one unit ``squeeze`` (a feature vector and a time series) with a centring, as
+    export writes it (without checksums: what an older mosaic wrote, so each field can be changed
+    alone)."""
     root = tmp_path_factory.mktemp("made") / "model"
     torch.manual_seed(0)
     model = MosaicModel({m: tuple(s) for m, s in SHAPES.items()}, 8, ModelConfig(**MODEL))
@@ -167,7 +169,8 @@ def test_weights_holding_nan_are_refused_naming_the_tensor(bundle) -> None:
 
 @pytest.mark.parametrize("linked", ["squeeze", "squeeze/model.safetensors", "squeeze/config.json", "bundle.json"])
 def test_a_part_linked_out_of_the_model_folder_is_refused(bundle, tmp_path, linked) -> None:
-    """A behavior folder, a unit's file or the bundle itself linked to a copy outside the folder is not read."""
+    """A behavior folder, a unit's file or the bundle itself linked to a copy outside the folder is
+    not read."""
     outside = tmp_path / "outside" / linked
     outside.parent.mkdir(parents=True, exist_ok=True)
     shutil.move(bundle / linked, outside)
@@ -187,8 +190,9 @@ def test_links_inside_the_model_folder_and_a_linked_model_folder_load(bundle, tm
 
 
 def test_a_text_encoder_of_another_dimension_than_recorded_is_refused(bundle, monkeypatch) -> None:
-    """What the bundle records is what fetch embeds commands with: an encoder that makes other vectors (a path
-    option naming another model, changed in every part of the folder alike) is refused when it is loaded."""
+    """What the bundle records is what fetch embeds commands with: an encoder that makes other
+    vectors (a path option naming another model, changed in every part of the folder alike) is
+    refused when it is loaded."""
     import mosaic.text.encoders as encoders
 
     class Other:
@@ -206,7 +210,8 @@ def test_a_text_encoder_of_another_dimension_than_recorded_is_refused(bundle, mo
     ("squeeze/config.json", "standardisation.feat.mean", [0.5], r"standardisation\.feat\.mean has 1 values"),
     ("bundle.json", "text_encoder.options", {"path": "/elsewhere"}, r"text_encoder minilm .* is not the one"),
     ("bundle.json", "text_encoder.dim", "abc", r"text_encoder\.dim must be an integer > 0"),
-    # item 7's model configs that were tracebacks (checked since the meta-device size checks), through the CLI
+    # item 7's model configs that were tracebacks (checked since the meta-device size checks),
+    # through the CLI
     ("squeeze/config.json", "model.fusion_options", {"heads": 0}, r"model\.fusion_options\.heads must be an "
                                                                   r"integer > 0, got 0"),
     ("squeeze/config.json", "model.dim", "abc", r"model\.dim must be an integer > 0, got 'abc'"),

@@ -1,7 +1,7 @@
-"""Options with no sane upper bound ended in MemoryError/RuntimeError tracebacks (``--descriptions 10^8``,
-``--command-seeds 10^9``, ``--dim 10^8``); ``evaluate fetch --command-seeds 0`` (or -5) scored as 1;
-``--device cuda`` on a CPU-only torch wrote ``config.json`` before failing. Each is now a one-line error naming
-the option or the device, before anything is written."""
+"""Options with no sane upper bound ended in MemoryError/RuntimeError tracebacks (``--descriptions
+10^8``, ``--command-seeds 10^9``, ``--dim 10^8``); ``evaluate fetch --command-seeds 0`` (or -5)
+scored as 1; ``--device cuda`` on a CPU-only torch wrote ``config.json`` before failing. Each is now
+a one-line error naming the option or the device, before anything is written."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""The installed distribution's metadata: its licences (PEP 639: an SPDX expression, and the licence files of what
-it ships, mosaic's own and those of the bundled third-party files, inside the installed metadata)."""
+"""The installed distribution's metadata: its licences (PEP 639: an SPDX expression, and the licence
+files of what it ships, mosaic's own and those of the bundled third-party files, inside the
+installed metadata)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""End to end on a slice of the real CY101 data: train, both evaluations, the run directory, resume, CLI."""
+"""End to end on a slice of the real CY101 data: train, both evaluations, the run directory, resume,
+CLI."""
 
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ from mosaic.training.trainer import embed
 
 BEHAVIORS = ["look", "tap", "push"]
 FOLDS = [0, 1]
-# the paper's texts and loss: with 2 descriptions each target names the category (a factored recipe needs more)
+# the paper's texts and loss: with 2 descriptions each target names the category (a factored recipe
+# needs more)
 TRAIN = TrainConfig(model=ModelConfig(dim=32, fusion_options={"heads": 2}, hidden=64), epochs=10, n_descriptions=2,
                     threads=1, descriptions_recipe="paper", loss="infonce")
 CY101 = load_catalog()
@@ -92,7 +94,8 @@ def _row(rows: list[dict], **match) -> dict:
     return found[0]
 
 
-# --- the learned model ------------------------------------------------------------------------------------
+# --- the learned model
+# ------------------------------------------------------------------------------------
 
 
 def test_category_recognition_beats_chance(category: list[dict]) -> None:
@@ -141,7 +144,8 @@ def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]
     run.write_rows("fetch", fetch)  # the default evaluation's rows back, for the tests that read them
 
 
-# --- the run directory ------------------------------------------------------------------------------------
+# --- the run directory
+# ------------------------------------------------------------------------------------
 
 
 def test_cpu_model_read_from_cpuinfo_else_platform(monkeypatch) -> None:
@@ -168,7 +172,8 @@ def test_run_directory_contents(run: RunDir, cfg: RunConfig, category: list[dict
     assert saved["versions"]["torch"] == torch.__version__
     assert {"python", "numpy", "scikit-learn", "platform"} <= set(saved["versions"])
     assert saved["versions"]["cpus"] == str(os.cpu_count()) and saved["versions"]["cpu"] == cpu_model() != ""
-    # recorded with the layout's default input transforms written out: a later default cannot change its meaning
+    # recorded with the layout's default input transforms written out: a later default cannot change
+    # its meaning
     assert load_run_config(run.root) == dataclasses.replace(
         cfg, dataset=dataclasses.replace(cfg.dataset, transforms={"color": "colour-marginals"}))
     assert run.methods() == ["mosaic"]
@@ -218,7 +223,8 @@ def test_saved_model_reproduces_saved_representations(run: RunDir, cfg: RunConfi
     fit = data.rows_of(get_fold(1, run.catalog()).train)
     x = standardize_modalities(data.modalities, fit)
     np.testing.assert_allclose(embed(model, x), reps, atol=1e-5)
-    # the fused vectors saved beside them are the head's input: the model's fuse, one column per token value
+    # the fused vectors saved beside them are the head's input: the model's fuse, one column per
+    # token value
     _, _, fused = run.load_unit("mosaic", 1, "tap", "fused")
     assert fused.shape == (len(reps), len(shapes) * TRAIN.model.dim)
     with torch.no_grad():
@@ -236,22 +242,22 @@ def test_resume_does_not_retrain(run: RunDir, cfg: RunConfig, monkeypatch: pytes
     def fail(*_a, **_k):
         raise AssertionError("train_members called on a complete run")
 
-    monkeypatch.setattr("mosaic.pipeline.train_members", fail)
+    monkeypatch.setattr("mosaic.training.units.train_members", fail)
     train_run(cfg, progress=False)
     assert {p: p.stat().st_mtime_ns for p in npz} == before
 
 
 def test_resume_trains_only_the_missing_fold(mini: RunConfig, monkeypatch: pytest.MonkeyPatch) -> None:
-    import mosaic.pipeline as pipeline
+    import mosaic.training.units as units
 
     calls = []
-    real = pipeline.train_members
+    real = units.train_members
 
     def spy(members, *a, **k):
         calls.append([(m.data.behavior, m.fold.index) for m in members])
         return real(members, *a, **k)
 
-    monkeypatch.setattr(pipeline, "train_members", spy)
+    monkeypatch.setattr(units, "train_members", spy)
     run = RunDir(mini.out)
     look0 = run.unit("mosaic-w/o-sa", 0, "look").with_suffix(".npz")
     mtime = look0.stat().st_mtime_ns
@@ -263,8 +269,9 @@ def test_resume_trains_only_the_missing_fold(mini: RunConfig, monkeypatch: pytes
 
 
 def test_a_method_saved_without_an_option_is_a_changed_setting(mini: RunConfig) -> None:
-    """A method's ``train_config.json`` is compared with the settings asked for as it is: an option it lacks is
-    named as changed, and nothing trains or is written (a run of this run format holds every option)."""
+    """A method's ``train_config.json`` is compared with the settings asked for as it is: an option
+    it lacks is named as changed, and nothing trains or is written (a run of this run format holds
+    every option)."""
     from mosaic.io import read_json, write_json
 
     run = RunDir(mini.out)
@@ -352,7 +359,8 @@ def test_evaluate_fetch_command_folder(run: RunDir, l1_file: Path, tmp_path: Pat
         evaluate_fetch(run.root, l1_file, condition="smell")
 
 
-# --- the command line, in process -------------------------------------------------------------------------
+# --- the command line, in process
+# -------------------------------------------------------------------------
 
 
 def test_cli_evaluate_category_json(run: RunDir, category: list[dict], capsys: pytest.CaptureFixture) -> None:
@@ -371,9 +379,10 @@ def test_cli_evaluate_category_json(run: RunDir, category: list[dict], capsys: p
 
 def test_all_behaviors_weighs_each_behavior_by_its_reliability(run: RunDir, category: list[dict], tmp_path: Path,
                                                                capsys: pytest.CaptureFixture) -> None:
-    """Each interactive behavior's weight is its inputs' inner cross-validated reliability on the fold's training
-    objects (to the power 4), saved with its predictions and in the per-fold rows; "all" is their weighted sum.
-    ``--combine train-accuracy`` gives the paper's rule (the probes' training accuracies) on a copy of the run."""
+    """Each interactive behavior's weight is its inputs' inner cross-validated reliability on the
+    fold's training objects (to the power 4), saved with its predictions and in the per-fold rows;
+    "all" is their weighted sum. ``--combine train-accuracy`` gives the paper's rule (the probes'
+    training accuracies) on a copy of the run."""
     import shutil
 
     from mosaic.tasks.category import combine_behaviors, load_predictions
@@ -454,8 +463,9 @@ def test_cli_evaluate_fetch_json(run: RunDir, fetch: list[dict], capsys: pytest.
 
 
 def test_ranking_scores_as_the_fetch_evaluation_does(run: RunDir) -> None:
-    """Centred (the run's ``fetch_centre``): each behavior's score is one of the object's trials, without the
-    fold's mean training target, against the command without the generic commands' mean; uncentred: plain."""
+    """Centred (the run's ``fetch_centre``): each behavior's score is one of the object's trials,
+    without the fold's mean training target, against the command without the generic commands' mean;
+    uncentred: plain."""
     from mosaic.tasks.fetch import TargetSide, centre, trained_objects
     from mosaic.text.encoders import load_text_encoder
 
@@ -514,9 +524,9 @@ def test_not_a_run_directory(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
 
 
 def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunConfig, tmp_path: Path) -> None:
-    """The run records the transforms it applied; an exported look model embeds the *raw* feature rows (its
-    colour histogram through its per-channel marginals first) to the run's own representations; a wrong shape is
-    checked where the model sees it, after the transform."""
+    """The run records the transforms it applied; an exported look model embeds the *raw* feature
+    rows (its colour histogram through its per-channel marginals first) to the run's own
+    representations; a wrong shape is checked where the model sees it, after the transform."""
     from mosaic.artifacts import UnitModel, export_model, load_model
     from mosaic.data.layouts.features import load_behavior
 
@@ -539,7 +549,8 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
         unit.embed_inputs({"color": np.ones((2, 729)), "surf": raw.modalities["surf"][:2]})
     with pytest.raises(ValueError, match=r"look: surf of shape \(100,\) per trial, the model takes \(128,\)"):
         unit.embed_inputs({"color": raw.modalities["color"], "surf": raw.modalities["surf"][:, :100]})
-    # and their fused vectors, for a classifier of one's own, to the run's own (what its probes read)
+    # and their fused vectors, for a classifier of one's own, to the run's own (what its probes
+    # read)
     _, _, fused = run.load_unit("mosaic", 0, "look", "fused")
     np.testing.assert_allclose(unit.embed_inputs(raw.modalities, "fused"), fused, atol=1e-5)
     model = load_model(out)
@@ -549,32 +560,32 @@ def test_exported_look_model_applies_the_input_transform(run: RunDir, cfg: RunCo
 
 
 def test_units_are_split_to_at_most_the_cap_largest_first() -> None:
-    """Every member is in exactly one part, no part holds more than the cap, parts keep their members' order,
-    the largest come first; no cap (an accelerator): unchanged."""
-    from mosaic.pipeline import CPU_UNIT_MEMBERS, TrainingUnit, _split_units
+    """Every member is in exactly one part, no part holds more than the cap, parts keep their
+    members' order, the largest come first; no cap (an accelerator): unchanged."""
+    from mosaic.training.units import CPU_UNIT_MEMBERS, TrainingUnit, split_units
 
     units = [TrainingUnit("mosaic", "tc", tuple(("look", k) for k in range(5))),
              TrainingUnit("mosaic", "tc", tuple((b, k) for b in ("tap", "push", "poke", "shake") for k in range(5))),
              TrainingUnit("mosaic-w/o-sa", "tc",
                           tuple((b, k) for b in ("tap", "push", "poke", "shake", "drop") for k in range(5)))]
-    assert _split_units(units, None) == units
-    parts = _split_units(units, 10)
+    assert split_units(units, None) == units
+    parts = split_units(units, 10)
     assert [(p.method, len(p.members)) for p in parts] == [("mosaic", 10), ("mosaic", 10), ("mosaic-w/o-sa", 9),
                                                            ("mosaic-w/o-sa", 8), ("mosaic-w/o-sa", 8), ("mosaic", 5)]
     for method, members in (("mosaic", units[0].members + units[1].members), ("mosaic-w/o-sa", units[2].members)):
         assert sorted(m for p in parts if p.method == method for m in p.members) == sorted(members)
     assert parts[0].members == units[1].members[:10] and parts[1].members == units[1].members[10:]  # order kept
-    assert _split_units(units[:1], 1) == [TrainingUnit("mosaic", "tc", (("look", k),)) for k in range(5)]
+    assert split_units(units[:1], 1) == [TrainingUnit("mosaic", "tc", (("look", k),)) for k in range(5)]
     assert CPU_UNIT_MEMBERS >= 5  # a behavior's five folds still train in one step
 
 
 
-def test_units_are_scheduled_costliest_first() -> None:
-    """By each member's forward FLOPs times its training rows, not by member count: a 5-member attention unit
-    of a wider behavior goes before a 10-member concat unit (as grasp's does on CY101), equal costs keep their
-    order, and every unit is kept."""
+def test_units_are_scheduledcostliest_first() -> None:
+    """By each member's forward FLOPs times its training rows, not by member count: a 5-member
+    attention unit of a wider behavior goes before a 10-member concat unit (as grasp's does on
+    CY101), equal costs keep their order, and every unit is kept."""
     from mosaic.models.flops import sample_flops
-    from mosaic.pipeline import TrainingUnit, _costliest_first
+    from mosaic.training.units import TrainingUnit, costliest_first
 
     objects = np.repeat([f"o{i}" for i in range(4)], 2)
     trials = np.tile([1, 2], 4)
@@ -591,11 +602,12 @@ def test_units_are_scheduled_costliest_first() -> None:
     cost = {name: sample_flops(data[name].input_shapes, 6, tc.model)
             for name, tc in (("narrow", concat), ("wide", attention))}
     assert 5 * cost["wide"] > 10 * cost["narrow"]  # the premise: fewer members, more arithmetic
-    ordered = _costliest_first(units, data, {"narrow": 6, "wide": 6})
+    ordered = costliest_first(units, data, {"narrow": 6, "wide": 6})
     assert [u.method for u in ordered] == ["mosaic", "mosaic-w/o-sa", "mosaic-w/o-sa"]
     assert ordered[1] is units[0] and ordered[2] is units[1]
 
-# --- validation folds ---------------------------------------------------------------------------------------
+# --- validation folds
+# ---------------------------------------------------------------------------------------
 
 
 def test_validation_catalog_holds_out_training_objects_and_drops_the_test_objects() -> None:
@@ -621,7 +633,8 @@ def test_validation_catalog_holds_out_training_objects_and_drops_the_test_object
 
 
 def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_cache: str, tmp_path: Path) -> None:
-    """Trained without the held-out objects, and both evaluations score those, never the fold's test objects."""
+    """Trained without the held-out objects, and both evaluations score those, never the fold's test
+    objects."""
     cfg = RunConfig(out=str(tmp_path / "run"), dataset=DatasetConfig(root=str(real_data)), fusions=["concat"],
                     folds=[0], behaviors=["tap", "push"], train=dataclasses.replace(TRAIN, epochs=2),
                     probe=ProbeConfig(epochs=5), probes=["mlp"], commands_per_fold=3, command_seeds=1,
@@ -649,8 +662,9 @@ def test_a_validation_run_never_touches_the_test_objects(real_data: Path, text_c
 
 def test_a_modality_ablation_trains_on_the_chosen_modalities_only(real_data: Path, text_cache: str,
                                                                  tmp_path: Path) -> None:
-    """``dataset.modalities``: each behavior's models see only the chosen modalities it has, on the same trials;
-    the choice is part of the method's settings (a resume without it is refused) and of the report's caveat."""
+    """``dataset.modalities``: each behavior's models see only the chosen modalities it has, on the
+    same trials; the choice is part of the method's settings (a resume without it is refused) and of
+    the report's caveat."""
     ds = DatasetConfig(root=str(real_data), modalities=["surf", "audio"])
     cfg = RunConfig(out=str(tmp_path / "run"), dataset=ds, fusions=["concat"], folds=[0], behaviors=["look", "tap"],
                     train=dataclasses.replace(TRAIN, epochs=1), probes=["mlp"], text_cache=text_cache)

@@ -1,4 +1,5 @@
-"""The raw-sensor path end to end on a tiny synthetic CY101: it learns, and fetch L1 beats chance."""
+"""The raw-sensor path end to end on a tiny synthetic CY101: it learns, and fetch L1 beats
+chance."""
 
 from __future__ import annotations
 

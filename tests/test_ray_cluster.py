@@ -1,13 +1,14 @@
-"""A real two-node Ray cluster on this machine: ``ray start --head`` and a second ``ray start --address``, each
-node with its own resources, only loopback addresses given. A small training runs through ``--engine ray``;
-the second node's raylet is killed (SIGKILL) while it trains a unit; the run, resumed, holds the same unit files
-byte for byte as an undisturbed run of the local engine.
+"""A real two-node Ray cluster on this machine: ``ray start --head`` and a second ``ray start
+--address``, each node with its own resources, only loopback addresses given. A small training runs
+through ``--engine ray``; the second node's raylet is killed (SIGKILL) while it trains a unit; the
+run, resumed, holds the same unit files byte for byte as an undisturbed run of the local engine.
 
-The kill is deterministic, not timed: both nodes see a test fusion (``gated-a``, ``gated-b``: the concat fusion,
-registered by a ``sitecustomize`` on the nodes' and the commands' ``PYTHONPATH``) that, on the second node,
-reports its raylet's pid and waits to be killed, and on the head waits until the second node holds a unit (so
-one runs there). Every process of the cluster carries a marker in its environment and is killed at the end;
-``ray stop`` is not used: it stops every Ray of this user on the machine, other runs' included."""
+The kill is deterministic, not timed: both nodes see a test fusion (``gated-a``, ``gated-b``: the
+concat fusion, registered by a ``sitecustomize`` on the nodes' and the commands' ``PYTHONPATH``)
+that, on the second node, reports its raylet's pid and waits to be killed, and on the head waits
+until the second node holds a unit (so one runs there). Every process of the cluster carries a
+marker in its environment and is killed at the end; ``ray stop`` is not used: it stops every Ray of
+this user on the machine, other runs' included."""
 
 from __future__ import annotations
 
@@ -73,7 +74,8 @@ def _free_port() -> int:
 
 
 def _marked(marker: str) -> list[int]:
-    """Pids of the processes whose environment holds ``marker`` (every process of the test's cluster)."""
+    """Pids of the processes whose environment holds ``marker`` (every process of the test's
+    cluster)."""
     pids = []
     for d in Path("/proc").iterdir():
         if d.name.isdigit() and int(d.name) != os.getpid():
@@ -87,8 +89,8 @@ def _marked(marker: str) -> list[int]:
 
 @pytest.fixture()
 def cluster(tmp_path):
-    """``(address, env of the commands, gate folder)`` of a head (1 CPU, ``{"head": 1}``) and a second node
-    (1 CPU, ``{"worker2": 1}``); every process of it killed at the end."""
+    """``(address, env of the commands, gate folder)`` of a head (1 CPU, ``{"head": 1}``) and a
+    second node (1 CPU, ``{"worker2": 1}``); every process of it killed at the end."""
     temp = Path(tempfile.mkdtemp(prefix="mr", dir="/tmp"))  # short: Ray's unix socket paths live under it
     gate = tmp_path / "gate"
     gate.mkdir()

@@ -1,5 +1,6 @@
-"""The README stays a short page for users: its test command is the one CI runs, its Python snippet is the API's
-(every call it makes exists and takes those arguments), and every page it links to exists."""
+"""The README stays a short page for users: its test command is the one CI runs, its Python snippet
+is the API's (every call it makes exists and takes those arguments), and every page it links to
+exists."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The one registration mechanism: names, lazy entries, clear errors, and every built-in entry loads."""
+"""The one registration mechanism: names, lazy entries, clear errors, and every built-in entry
+loads."""
 
 from __future__ import annotations
 
@@ -93,7 +94,8 @@ def test_cli_choices_come_from_the_registries(capsys) -> None:
 
 
 def test_snapshot_carries_plugins_to_a_fresh_registry(register) -> None:
-    # what a spawned local worker restores: this process's plugins as objects, builtins as their lazy paths
+    # what a spawned local worker restores: this process's plugins as objects, builtins as their
+    # lazy paths
     import pickle
 
     from mosaic.models.fusion import ConcatFusion

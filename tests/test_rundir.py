@@ -1,4 +1,5 @@
-"""The run directory under faults: locks, data fingerprints, resolved paths, failed commands, diverged units."""
+"""The run directory under faults: locks, data fingerprints, resolved paths, failed commands,
+diverged units."""
 
 from __future__ import annotations
 
@@ -18,7 +19,14 @@ from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
 from mosaic.io import read_json
 from mosaic.pipeline import train_run
-from mosaic.rundir import RUN_FORMAT, RunDir, RunFormatError, RunLockedError, load_run_config, run_lock
+from mosaic.rundir import (
+    RUN_FORMAT,
+    RunDir,
+    RunFormatError,
+    RunLockedError,
+    load_run_config,
+    run_lock,
+)
 
 TINY = TrainConfig(model=ModelConfig(dim=16, fusion_options={"heads": 2}, hidden=32), epochs=1, n_descriptions=2)
 
@@ -52,7 +60,8 @@ def trained(tmp_path_factory, tap_data: Path, text_cache: str) -> RunConfig:
     return cfg
 
 
-# --- 1. a run directory is locked ----------------------------------------------------------------------------
+# --- 1. a run directory is locked
+# ----------------------------------------------------------------------------
 def test_concurrent_run_is_refused_naming_the_holder(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
     cfg = _cfg(tmp_path / "run", str(tap_data), text_cache)
     with run_lock(RunDir(cfg.out)):
@@ -71,8 +80,9 @@ def test_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path: Path) -> None
 
 
 def test_the_run_lock_needs_neither_fcntl_nor_pread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The lock used ``fcntl`` and ``os.pread``, so mosaic could not train on Windows: it is ``filelock``'s
-    portable lock now (as on Windows: no ``fcntl`` module, no ``os.pread``), refusal and release as before."""
+    """The lock used ``fcntl`` and ``os.pread``, so mosaic could not train on Windows: it is
+    ``filelock``'s portable lock now (as on Windows: no ``fcntl`` module, no ``os.pread``), refusal
+    and release as before."""
     import filelock  # noqa: F401  (its platform backend chosen before fcntl goes)
 
     monkeypatch.setitem(sys.modules, "fcntl", None)
@@ -114,7 +124,8 @@ def test_where_file_locks_are_unsupported_a_stale_lock_is_taken_over_and_a_live_
             assert f"pid={os.getpid()}" in run.lock_path.read_text()
 
 
-# --- 2. resuming on changed data -------------------------------------------------------------------------------
+# --- 2. resuming on changed data
+# -------------------------------------------------------------------------------
 def test_resume_after_the_data_changed_is_refused_naming_the_file(trained: RunConfig, tap_data: Path) -> None:
     audio = tap_data / "features" / "tap_audio.txt"
     full = audio.read_bytes()
@@ -129,7 +140,8 @@ def test_resume_after_the_data_changed_is_refused_naming_the_file(trained: RunCo
     assert "features/tap_audio.txt" in read_json(RunDir(trained.out).inputs_path)["files"]
 
 
-# --- 6. resolved paths, the differing setting named, nothing written by a failed command ----------------------
+# --- 6. resolved paths, the differing setting named, nothing written by a failed command
+# ----------------------
 def test_relative_and_environment_data_paths_are_the_same_run(trained: RunConfig, tap_data: Path,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tap_data.parent)
@@ -163,7 +175,8 @@ def test_out_that_is_a_file_is_a_clear_error(tmp_path: Path, text_cache: str, un
         train_run(_cfg(f / "run" if under else f, None, text_cache), progress=False)
 
 
-# --- 4. nothing non-finite is saved or read as finished --------------------------------------------------------
+# --- 4. nothing non-finite is saved or read as finished
+# --------------------------------------------------------
 def test_non_finite_representations_are_never_saved(tmp_path: Path) -> None:
     run = RunDir(tmp_path)
     with pytest.raises(ValueError, match="fold 0 tap: non-finite representations; not saved"):
@@ -203,7 +216,8 @@ def test_unit_file_without_the_vectors_asked_for_is_a_corrupt_file(tmp_path: Pat
         run.load_unit("mosaic", 0, "tap", "tokens")
 
 
-# --- 7. a run of another run format is refused ----------------------------------------------------------------
+# --- 7. a run of another run format is refused
+# ----------------------------------------------------------------
 def test_a_fresh_run_records_the_run_format(trained: RunConfig) -> None:
     doc = read_json(RunDir(trained.out).config_path)
     assert RUN_FORMAT == 1 and doc["run_format"] == 1
@@ -211,7 +225,8 @@ def test_a_fresh_run_records_the_run_format(trained: RunConfig) -> None:
 
 
 def _other_format(trained: RunConfig, tmp_path: Path, version: int | None) -> Path:
-    """A copy of the trained run whose ``config.json`` has no run format (``version`` None) or ``version``."""
+    """A copy of the trained run whose ``config.json`` has no run format (``version`` None) or
+    ``version``."""
     copy = tmp_path / "old"
     shutil.copytree(trained.out, copy)
     doc = read_json(copy / "config.json")
@@ -258,7 +273,8 @@ def test_resuming_a_run_of_another_format_is_refused_before_anything_is_written(
     assert {p.relative_to(copy): p.read_bytes() for p in sorted(copy.rglob("*")) if p.is_file()} == before
 
 
-# --- nothing written outside the run ---------------------------------------------------------------------------
+# --- nothing written outside the run
+# ---------------------------------------------------------------------------
 def _save(run: RunDir, method: str, behavior: str) -> None:
     import torch
 
@@ -305,8 +321,9 @@ def test_a_run_catalog_with_an_unsafe_name_is_refused_naming_the_file(tmp_path: 
 
 
 def test_config_json_records_every_fusion_the_run_holds(tmp_path: Path, tap_data: Path, text_cache: str) -> None:
-    """After ``train --fusion concat`` into a run holding attention models, ``config.json`` recorded only
-    ``[concat]``: it records the union, in the registry's order, whatever order the fusions were trained in."""
+    """After ``train --fusion concat`` into a run holding attention models, ``config.json`` recorded
+    only ``[concat]``: it records the union, in the registry's order, whatever order the fusions
+    were trained in."""
     cfg = _cfg(tmp_path / "run", str(tap_data), text_cache, fusions=["concat"])
     train_run(cfg, progress=False)
     assert load_run_config(cfg.out).fusions == ["concat"]

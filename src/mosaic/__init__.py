@@ -2,11 +2,11 @@
 
 The Python API (``docs/api.md``)::
 
-    import mosaic
-    run = mosaic.train(mosaic.RunConfig(out="runs/robot", dataset=mosaic.DatasetConfig(layout="native", root="DATA")))
-    mosaic.evaluate_category(run.root); mosaic.evaluate_fetch(run.root)
-    model = mosaic.load_model(mosaic.export_model(run.root, "models/robot"))
-    print(mosaic.fetch("bring an object that is heavy", model.embed("NEW_TRIALS"), model)[0])
+    import mosaic run = mosaic.train(mosaic.RunConfig(out="runs/robot",
+    dataset=mosaic.DatasetConfig(layout="native", root="DATA"))) mosaic.evaluate_category(run.root);
+    mosaic.evaluate_fetch(run.root) model = mosaic.load_model(mosaic.export_model(run.root,
+    "models/robot")) print(mosaic.fetch("bring an object that is heavy", model.embed("NEW_TRIALS"),
+    model)[0])
 """
 
 __version__ = "0.1.0"

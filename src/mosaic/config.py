@@ -1,19 +1,21 @@
-"""Every configuration of a run, typed and in one place; saved as ``RUN/config.json`` and loaded back.
+"""Every configuration of a run, typed and in one place; saved as ``RUN/config.json`` and loaded
+back.
 
-``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a ``TrainConfig``
-(with its ``ModelConfig``), a ``ProbeConfig`` and a ``ComputeConfig`` (where it runs: device, engine; never what
-it computes, so a run trained on one machine resumes on another).
+``RunConfig`` holds a ``DatasetConfig`` (what to read and how to turn it into model inputs), a
+``TrainConfig`` (with its ``ModelConfig``), a ``ProbeConfig`` and a ``ComputeConfig`` (where it
+runs: device, engine; never what it computes, so a run trained on one machine resumes on another).
 
-Each option is defined once, by its field: :func:`opt` puts its default, help text, range or choices and command
-line flag in the field's metadata. :meth:`RunConfig.validate` checks every option from that metadata, and
-``mosaic.cli.options`` generates the flags and their help from it. Unknown keys are refused wherever a config
-is read, so a typo or a file from another version is an error, not a silently ignored setting.
+Each option is defined once, by its field: :func:`opt` puts its default, help text, range or choices
+and command line flag in the field's metadata. :meth:`RunConfig.validate` checks every option from
+that metadata, and ``mosaic.cli.options`` generates the flags and their help from it. Unknown keys
+are refused wherever a config is read, so a typo or a file from another version is an error, not a
+silently ignored setting.
 
-A run's settings are applied in this order, each over the one before: the dataclasses' defaults (and the
-command's own, e.g. ``mosaic train`` trains one fusion), then a preset (``--paper``: ``mosaic/presets/paper.yaml``,
-:func:`with_preset`), then a config file (``--config FILE``, YAML or JSON, a bare config or a run's
-``config.json``: :func:`with_file`), then the command line's flags, ``--set PATH=VALUE`` last
-(:func:`with_overrides`, dotted paths such as ``{"train.epochs": 5}``).
+A run's settings are applied in this order, each over the one before: the dataclasses' defaults (and
+the command's own, e.g. ``mosaic train`` trains one fusion), then a preset (``--paper``:
+``mosaic/presets/paper.yaml``, :func:`with_preset`), then a config file (``--config FILE``, YAML or
+JSON, a bare config or a run's ``config.json``: :func:`with_file`), then the command line's flags,
+``--set PATH=VALUE`` last (:func:`with_overrides`, dotted paths such as ``{"train.epochs": 5}``).
 """
 
 from __future__ import annotations
@@ -27,14 +29,23 @@ from pathlib import Path
 from typing import Any
 
 # re-exported: callers find every config name here
-from mosaic.fields import ConfigError, Options, field_default, from_dict, opt, option_fields, option_type  # noqa: F401
+from mosaic.fields import (  # noqa: F401
+    ConfigError,
+    Options,
+    field_default,
+    from_dict,
+    opt,
+    option_fields,
+    option_type,
+)
 
 
 @dataclass
 class ModelConfig(Options):
     """Architecture of one MOSAIC model: per-modality encoders -> fusion -> MLP head."""
 
-    # upper bounds here and below: a typo of a few digits is an error naming the option, not a MemoryError
+    # upper bounds here and below: a typo of a few digits is an error naming the option, not a
+    # MemoryError
     dim: int = opt(128, help="token dimension D of every modality encoder (at most 4096: the paper's is 512)", low=1,
                    high=4096, flag="--dim")
     fusion: str = opt("attention", help="the fusion (each of RunConfig.fusions trains its own)", registry="FUSIONS")
@@ -81,7 +92,7 @@ class TrainConfig(Options):
         "--text-encoder-path": ("path", str, "model folder of the text encoder (any local sentence-transformers "
                                 "model with --text-encoder sentence-transformers)")})
     stack_behaviors: bool = opt(True, help="train behaviors of equal input shapes in one vectorised unit (on a CPU "
-                                "in units of at most mosaic.pipeline.CPU_UNIT_MEMBERS members)")
+                                "in units of at most mosaic.training.units.CPU_UNIT_MEMBERS members)")
     threads: int = opt(0, help="torch threads for training (0: one on a CPU, torch's default on a GPU)", low=0,
                        high=1024, flag="--threads")
 
@@ -102,15 +113,15 @@ class TrainConfig(Options):
 PROBE_KINDS = ("mlp", "linear")
 #: how category recognition's "all" weighs the behaviors it combines (``ProbeConfig.combine``)
 COMBINE_RULES = ("reliability", "train-accuracy")
-#: what a category probe reads of each trial (``ProbeConfig.features``): the fused vector before the model's head
-#: projects it into the text space, or the unified representation itself (the paper's)
+#: what a category probe reads of each trial (``ProbeConfig.features``): the fused vector before the
+#: model's head projects it into the text space, or the unified representation itself (the paper's)
 PROBE_FEATURES = ("fused", "unified")
 
 
 @dataclass
 class ProbeConfig(Options):
-    """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256, classes); Adam),
-    ``linear`` a true linear probe."""
+    """Category-recognition probe. ``mlp`` is the paper's (Linear(d, 256), ReLU, Linear(256,
+    classes); Adam), ``linear`` a true linear probe."""
 
     kind: str = opt("mlp", help="the probe", choices=PROBE_KINDS)
     hidden: int = opt(256, help="hidden width of the mlp probe", low=1)
@@ -136,7 +147,8 @@ class ProbeConfig(Options):
 
 @dataclass
 class DatasetConfig(Options):
-    """What to read and how raw recordings become model inputs (the extraction options enter cache keys)."""
+    """What to read and how raw recordings become model inputs (the extraction options enter cache
+    keys)."""
 
     layout: str = opt("features", help="input layout: features (CY101 hand-crafted), binary (MOSAIC .bin), native, "
                       "raw", registry="LAYOUTS", flag="--dataset")
@@ -169,7 +181,8 @@ DEVICE_PATTERN = re.compile(r"^(auto|cpu|mps|meta|cuda(:\d+)?)$")
 
 
 def check_device(name: str) -> str:
-    """``name`` if it is a device mosaic accepts, else a ``ValueError`` listing the accepted forms."""
+    """``name`` if it is a device mosaic accepts, else a ``ValueError`` listing the accepted
+    forms."""
     if not isinstance(name, str) or not DEVICE_PATTERN.match(name):
         raise ValueError(f"unknown device {name!r}; use auto, cpu, cuda, cuda:N or mps")
     return name
@@ -209,7 +222,8 @@ class RunConfig(Options):
     dataset: DatasetConfig = opt(DatasetConfig, help="the input data")
     fusions: list[str] = opt(["attention", "concat"], help="the fusions, one method each", registry="FUSIONS",
                              flag="--fusion", metavar="FUSION,...")
-    # None, "all", "0,2" or [0, 2]; resolved against the dataset's folds (catalog.resolve_folds) when training
+    # None, "all", "0,2" or [0, 2]; resolved against the dataset's folds (catalog.resolve_folds)
+    # when training
     folds: list[int] | str | None = opt(None, help="object folds to train, e.g. 0,1", flag="--folds", shown=_ALL)
     # None, "all", "interactive", "b1,b2" or a list (catalog.resolve_behaviors)
     behaviors: list[str] | str | None = opt(None, help="one model per (fold, behavior): behaviors of the dataset, "
@@ -235,7 +249,8 @@ class RunConfig(Options):
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:
-        """The paper's training and probe settings, fetch scored without centring (the ``paper`` preset)."""
+        """The paper's training and probe settings, fetch scored without centring (the ``paper``
+        preset)."""
         return with_preset(cls(out=out), "paper")
 
     def to_dict(self) -> dict:
@@ -246,11 +261,13 @@ class RunConfig(Options):
         return from_dict(cls, d, "").validate()
 
     def paper_comparable(self) -> bool:
-        """Whether the paper's CY101 numbers compare with this run's: the real features, on the test folds."""
+        """Whether the paper's CY101 numbers compare with this run's: the real features, on the test
+        folds."""
         return self.not_paper_comparable_because() is None
 
     def not_paper_comparable_because(self) -> str | None:
-        """Why the paper's numbers do not compare with this run's, as "This run ..." ends (None: they do)."""
+        """Why the paper's numbers do not compare with this run's, as "This run ..." ends (None:
+        they do)."""
         if self.validation:
             return (f"is evaluated on validation folds ({self.validation} held-out training object(s) per category "
                     "in each fold), never on the test objects")
@@ -261,11 +278,12 @@ class RunConfig(Options):
         return None
 
     def validate(self, where: str = "") -> RunConfig:
-        """``self`` if every option is of its type and in its range, else ConfigError naming the option.
+        """``self`` if every option is of its type and in its range, else ConfigError naming the
+        option.
 
-        The one place options are checked: every config built from flags or read from a file passes here, and
-        ``train_run`` checks a config built in code. Names from a registry are checked where they are used;
-        behaviors and folds against the dataset's, when training."""
+        The one place options are checked: every config built from flags or read from a file passes
+        here, and ``train_run`` checks a config built in code. Names from a registry are checked
+        where they are used; behaviors and folds against the dataset's, when training."""
         super().validate(where)
         _check_run(self)
         return self
@@ -279,7 +297,8 @@ def _check_names(name: str, value: list) -> None:
 
 
 def _spec_items(spec: str | list) -> list:
-    """The entries of a behaviors or folds option: ``"tap, push"`` -> ``["tap", "push"]``; a list as it is."""
+    """The entries of a behaviors or folds option: ``"tap, push"`` -> ``["tap", "push"]``; a list as
+    it is."""
     return [s.strip() for s in spec.split(",") if s.strip()] if isinstance(spec, str) else spec
 
 
@@ -302,8 +321,9 @@ def _check_run(cfg: RunConfig) -> None:
 
 
 def with_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
-    """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out": "RUN"}``; a path
-    may go on into a mapping option (``train.model.encoders.haptic``), whose other keys stay."""
+    """A copy of ``cfg`` with dotted-path settings applied: ``{"train.model.dim": 64, "out":
+    "RUN"}``; a path may go on into a mapping option (``train.model.encoders.haptic``), whose other
+    keys stay."""
     d = cfg.to_dict()
     for path, value in overrides.items():
         option_type(RunConfig, path)  # an unknown option is an error naming it
@@ -320,7 +340,8 @@ def with_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
 
 
 def _merged(cls: type, base: dict, doc: dict) -> dict:
-    """``base`` (a config as a dict) with the options ``doc`` names replaced, nested configs merged key by key."""
+    """``base`` (a config as a dict) with the options ``doc`` names replaced, nested configs merged
+    key by key."""
     hints = typing.get_type_hints(cls)
     out = dict(base)
     for k, v in doc.items():
@@ -337,7 +358,8 @@ def with_doc(cfg: RunConfig, doc: Any, where: str = "config") -> RunConfig:
 
 
 def read_config_file(path: str | Path) -> dict:
-    """The config document in a YAML or JSON file: a bare config, or a run's ``config.json``'s ``config``."""
+    """The config document in a YAML or JSON file: a bare config, or a run's ``config.json``'s
+    ``config``."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"config file {p} does not exist")
@@ -364,13 +386,14 @@ def with_file(cfg: RunConfig, path: str | Path) -> RunConfig:
 
 
 def load_config(path: str | Path) -> RunConfig:
-    """A ``RunConfig`` from YAML or JSON: a bare config over the defaults, or a run's ``config.json``."""
+    """A ``RunConfig`` from YAML or JSON: a bare config over the defaults, or a run's
+    ``config.json``."""
     return with_file(RunConfig(out=""), path)
 
 
 def preset(name: str) -> dict:
-    """The preset ``name`` shipped in ``mosaic/presets/`` (``paper``: the paper's settings), as a config
-    document."""
+    """The preset ``name`` shipped in ``mosaic/presets/`` (``paper``: the paper's settings), as a
+    config document."""
     from importlib import resources
 
     import yaml
@@ -382,5 +405,6 @@ def preset(name: str) -> dict:
 
 
 def with_preset(cfg: RunConfig, name: str) -> RunConfig:
-    """``cfg`` with the options the preset ``name`` names (``--paper``: ``with_preset(cfg, "paper")``)."""
+    """``cfg`` with the options the preset ``name`` names (``--paper``: ``with_preset(cfg,
+    "paper")``)."""
     return with_doc(cfg, preset(name), f"preset {name}")

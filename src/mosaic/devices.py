@@ -1,9 +1,9 @@
-"""Where tensors live: ``--device auto|cpu|cuda|cuda:N|mps`` -> a ``torch.device``, and copies back to the host.
+"""Where tensors live: ``--device auto|cpu|cuda|cuda:N|mps`` -> a ``torch.device``, and copies back
+to the host.
 
-``auto`` is resolved where the work runs (a Ray worker resolves it on its own machine), so one config can
-drive a CPU laptop and a GPU cluster. Results always come back as CPU numpy arrays / CPU tensors, so run
-directories do not depend on the device that produced them.
-"""
+``auto`` is resolved where the work runs (a Ray worker resolves it on its own machine), so one
+config can drive a CPU laptop and a GPU cluster. Results always come back as CPU numpy arrays / CPU
+tensors, so run directories do not depend on the device that produced them. """
 
 from __future__ import annotations
 
@@ -46,6 +46,7 @@ def uses_half(device: torch.device, half: bool) -> bool:
 
 
 def fused_optimizer(device: torch.device) -> bool:
-    """Whether Adam/AdamW may use their fused kernel on ``device``: one pass over the parameters instead of
-    several (about 9x faster on a CPU for the stacked probes and models); not available on every device."""
+    """Whether Adam/AdamW may use their fused kernel on ``device``: one pass over the parameters
+    instead of several (about 9x faster on a CPU for the stacked probes and models); not available
+    on every device."""
     return device.type in ("cpu", "cuda", "mps")

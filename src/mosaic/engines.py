@@ -1,19 +1,21 @@
 """Where independent pieces of a run execute: in this process (``local``) or as Ray tasks (``ray``).
 
-An engine maps a function over calls and yields ``(index, result)`` as each call finishes; the caller saves
-what comes back (atomically, in the run directory on this machine), so a run is resumable whichever engine
-produced it and the workers need no access to the run directory. The function and its arguments are the
-same for both engines, and every call seeds itself, so results are bit-identical between them.
+An engine maps a function over calls and yields ``(index, result)`` as each call finishes; the
+caller saves what comes back (atomically, in the run directory on this machine), so a run is
+resumable whichever engine produced it and the workers need no access to the run directory. The
+function and its arguments are the same for both engines, and every call seeds itself, so results
+are bit-identical between them.
 
-The local engine runs independent units (training units, frozen extraction per behavior) in ``workers``
-processes side by side (``ComputeConfig.workers``; default one per core on a CPU, one with a GPU), at most one
-per usable core and one per ``WORKER_MEMORY`` of available memory (``worker_cap``): more only shares the cores
-out thinner and holds an interpreter with torch each (about 0.3 GB before any work). A worker exits as soon as
-the process that started it is gone, even while it is still starting (``_start_worker``).
+The local engine runs independent units (training units, frozen extraction per behavior) in
+``workers`` processes side by side (``ComputeConfig.workers``; default one per core on a CPU, one
+with a GPU), at most one per usable core and one per ``WORKER_MEMORY`` of available memory
+(``worker_cap``): more only shares the cores out thinner and holds an interpreter with torch each
+(about 0.3 GB before any work). A worker exits as soon as the process that started it is gone, even
+while it is still starting (``_start_worker``).
 
-Ray is optional (``pip install 'mosaic-multisensory[ray]'``). A Ray task whose worker dies is retried
-(``MAX_RETRIES``); a task asks for one GPU when the cluster has GPUs and the run's device is not ``cpu``.
-"""
+Ray is optional (``pip install 'mosaic-multisensory[ray]'``). A Ray task whose worker dies is
+retried (``MAX_RETRIES``); a task asks for one GPU when the cluster has GPUs and the run's device is
+not ``cpu``. """
 
 from __future__ import annotations
 
@@ -33,19 +35,21 @@ from mosaic.config import ComputeConfig
 
 log = logging.getLogger(__name__)
 
-#: Ray task retries after a worker dies (a node lost, a process killed); application errors are not retried
+#: Ray task retries after a worker dies (a node lost, a process killed); application errors are not
+#: retried
 MAX_RETRIES = 3
-#: available memory a local worker is counted to need: an interpreter with torch and mosaic (about 0.3 GB before
-#: any work) and a training unit's or an extraction's tensors
+#: available memory a local worker is counted to need: an interpreter with torch and mosaic (about
+#: 0.3 GB before any work) and a training unit's or an extraction's tensors
 WORKER_MEMORY = 1 << 30
 #: how often a local worker checks that the process that started it is still there (seconds)
 PARENT_WATCH_EVERY = 0.1
 
 
 class LocalEngine:
-    """Calls run on this machine: one after another in this process, or, with ``workers`` > 1 and ``parallel``
-    maps, side by side in that many spawned processes, the cores shared out as torch threads (small vectorised
-    steps use two single-threaded processes about 1.25x better than one process on two threads)."""
+    """Calls run on this machine: one after another in this process, or, with ``workers`` > 1 and
+    ``parallel`` maps, side by side in that many spawned processes, the cores shared out as torch
+    threads (small vectorised steps use two single-threaded processes about 1.25x better than one
+    process on two threads)."""
 
     name = "local"
 
@@ -55,10 +59,10 @@ class LocalEngine:
 
     @contextmanager
     def started(self, imports: tuple[str, ...] = ()) -> Iterator[LocalEngine]:
-        """The workers start now and serve every parallel map inside the block: their start (a fresh interpreter
-        importing torch, mosaic's registries and the modules named in ``imports``, ~2 s of CPU each) overlaps
-        what the caller does before its first map (e.g. loading the data) instead of delaying it. The workers
-        carry the registries as they are now."""
+        """The workers start now and serve every parallel map inside the block: their start (a fresh
+        interpreter importing torch, mosaic's registries and the modules named in ``imports``, ~2 s
+        of CPU each) overlaps what the caller does before its first map (e.g. loading the data)
+        instead of delaying it. The workers carry the registries as they are now."""
         snap = _picklable_registries() if self.workers > 1 and self._pool is None else None
         if snap is None:
             yield self
@@ -83,10 +87,11 @@ class LocalEngine:
         return obj
 
     def submit(self, fn: Callable, *args: Any) -> Pending:
-        """``fn(*args)`` queued in the started workers (after what is queued there already), while this process
-        goes on; its ``Pending`` result. Without started workers, or once they stopped (a worker killed), it
-        runs here, when its result is first asked for. For work beside this process's own (``reproduce``: the
-        baseline and the first figures while fetch is scored), so its result must not depend on where it runs."""
+        """``fn(*args)`` queued in the started workers (after what is queued there already), while
+        this process goes on; its ``Pending`` result. Without started workers, or once they stopped
+        (a worker killed), it runs here, when its result is first asked for. For work beside this
+        process's own (``reproduce``: the baseline and the first figures while fetch is scored), so
+        its result must not depend on where it runs."""
         here = Pending.lazy(fn, *args)
 
         def stopped(e: BrokenProcessPool) -> Pending:
@@ -149,7 +154,8 @@ def _completed(pool: ProcessPoolExecutor, fn: Callable, calls: Sequence[tuple]) 
 
 
 def _import(modules: tuple[str, ...]) -> None:
-    """Modules a worker would import for its first call anyway, imported while it waits for that call."""
+    """Modules a worker would import for its first call anyway, imported while it waits for that
+    call."""
     import importlib
 
     for name in modules:
@@ -157,19 +163,21 @@ def _import(modules: tuple[str, ...]) -> None:
 
 
 def _spawn_pool(n: int, threads: int, snap: dict) -> ProcessPoolExecutor:
-    """``n`` worker processes, each with ``threads`` torch threads and this process's registries. Spawned: fresh
-    interpreters, not forks of this one with torch's thread pools already started."""
+    """``n`` worker processes, each with ``threads`` torch threads and this process's registries.
+    Spawned: fresh interpreters, not forks of this one with torch's thread pools already started."""
     import multiprocessing
     import pickle
 
-    # the registries travel pickled, unpickled only once the worker watches its parent: unpickling a plugin
-    # imports its module, as heavy as the worker wants, and the process object's arguments are unpickled first
+    # the registries travel pickled, unpickled only once the worker watches its parent: unpickling a
+    # plugin imports its module, as heavy as the worker wants, and the process object's arguments
+    # are unpickled first
     return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
                                initargs=(os.getpid(), threads, pickle.dumps(snap)))
 
 
 class Pending:
-    """A result that may still be on its way: call it to wait for it; ``done()`` says whether it is there."""
+    """A result that may still be on its way: call it to wait for it; ``done()`` says whether it is
+    there."""
 
     def __init__(self, wait: Callable[[], Any], done: Callable[[], bool]) -> None:
         self._wait, self.done = wait, done
@@ -189,7 +197,8 @@ class Pending:
 
 
 def _picklable_registries() -> dict | None:
-    """The registries' snapshot, if it can go to a worker (multiprocessing pickles it), else None."""
+    """The registries' snapshot, if it can go to a worker (multiprocessing pickles it), else
+    None."""
     import pickle
 
     from mosaic.registry import snapshot
@@ -203,10 +212,10 @@ def _picklable_registries() -> dict | None:
 
 
 def _start_worker(parent: int, threads: int, snap: bytes) -> None:
-    """A worker process: first a watch that ends it when the process that started it is gone, then (the heavy
-    part: torch's import is seconds of CPU each on a loaded machine) its torch threads and that process's
-    registries (plugins). Started after them, the watch let a worker killed while starting outlive its parent by
-    4-110 s."""
+    """A worker process: first a watch that ends it when the process that started it is gone, then
+    (the heavy part: torch's import is seconds of CPU each on a loaded machine) its torch threads
+    and that process's registries (plugins). Started after them, the watch let a worker killed while
+    starting outlive its parent by 4-110 s."""
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="mosaic-parent-watch").start()
     import pickle
 
@@ -219,16 +228,17 @@ def _start_worker(parent: int, threads: int, snap: bytes) -> None:
 
 
 def _exit_with_parent(parent: int, every: float = PARENT_WATCH_EVERY) -> None:
-    """Exit as soon as ``parent`` is no longer this process's parent: a run killed with SIGTERM or SIGKILL (not
-    Ctrl-C, which reaches the whole process group) would otherwise leave its workers training on, holding the
-    cores, with nobody to save what they compute."""
+    """Exit as soon as ``parent`` is no longer this process's parent: a run killed with SIGTERM or
+    SIGKILL (not Ctrl-C, which reaches the whole process group) would otherwise leave its workers
+    training on, holding the cores, with nobody to save what they compute."""
     while os.getppid() == parent:
         time.sleep(every)
     os._exit(1)
 
 
 class RayEngine:
-    """Calls run as Ray tasks; large inputs are put in the object store once (``share``) and reused."""
+    """Calls run as Ray tasks; large inputs are put in the object store once (``share``) and
+    reused."""
 
     name = "ray"
 
@@ -257,14 +267,14 @@ class RayEngine:
         return self.ray.put(obj)
 
     def submit(self, fn: Callable, *args: Any) -> Pending:
-        """``fn(*args)`` run here when its result is first asked for: work beside the driver's own writes this
-        machine's run directory, which a cluster's workers may not see."""
+        """``fn(*args)`` run here when its result is first asked for: work beside the driver's own
+        writes this machine's run directory, which a cluster's workers may not see."""
         return Pending.lazy(fn, *args)
 
     def map(self, fn: Callable, calls: Sequence[tuple], gpu: bool = False,
             parallel: bool = True) -> Iterator[tuple[int, Any]]:
-        """Submit every call, then yield ``(index, result)`` in completion order (errors re-raised); every map
-        is parallel on Ray."""
+        """Submit every call, then yield ``(index, result)`` in completion order (errors re-raised);
+        every map is parallel on Ray."""
         if fn not in self._remote:
             self._remote[fn] = self.ray.remote(fn)
         task = self._remote[fn].options(num_gpus=1 if gpu and self.has_gpus() else 0, max_retries=MAX_RETRIES)
@@ -287,18 +297,20 @@ class RayEngine:
 
 
 class WorkerLostError(RuntimeError):
-    """A call whose workers kept dying (Ray's retries exhausted: a node lost, a process killed each time); the
-    message names the call (a training unit: its method, folds and behaviors)."""
+    """A call whose workers kept dying (Ray's retries exhausted: a node lost, a process killed each
+    time); the message names the call (a training unit: its method, folds and behaviors)."""
 
 
 def _lost_worker_errors(ray) -> tuple[type[BaseException], ...]:
-    """Ray's errors of a worker, node or object lost (not the call's own error, which Ray raises as itself)."""
+    """Ray's errors of a worker, node or object lost (not the call's own error, which Ray raises as
+    itself)."""
     names = ("WorkerCrashedError", "NodeDiedError", "ObjectLostError", "LocalRayletDiedError", "OutOfMemoryError")
     return tuple(getattr(ray.exceptions, n) for n in names if hasattr(ray.exceptions, n))
 
 
 def describe_call(fn: Callable, args: tuple, index: int) -> str:
-    """A call in words: its first argument's ``describe()`` (a training unit's), else the function and index."""
+    """A call in words: its first argument's ``describe()`` (a training unit's), else the function
+    and index."""
     describe = getattr(args[0], "describe", None) if args else None
     if callable(describe):
         try:
@@ -331,9 +343,10 @@ _AUTO_WORKERS = False
 
 @contextmanager
 def auto_workers() -> Iterator[None]:
-    """``workers = 0`` (auto) means one per core inside this block (the command line), and one process outside
-    it: a spawned worker re-imports the ``__main__`` module, so a script calling mosaic needs an
-    ``if __name__ == "__main__":`` guard to use workers, and asks for them with ``workers=N``."""
+    """``workers = 0`` (auto) means one per core inside this block (the command line), and one
+    process outside it: a spawned worker re-imports the ``__main__`` module, so a script calling
+    mosaic needs an ``if __name__ == "__main__":`` guard to use workers, and asks for them with
+    ``workers=N``."""
     global _AUTO_WORKERS
     before, _AUTO_WORKERS = _AUTO_WORKERS, True
     try:
@@ -343,9 +356,9 @@ def auto_workers() -> Iterator[None]:
 
 
 def local_workers(compute: ComputeConfig) -> int:
-    """``compute.workers``, or (0) from the command line one per CPU core when the work runs on the CPU, else
-    one (a single GPU, or a script: see ``auto_workers``); at most ``worker_cap()``, a capped number reported on
-    stderr once."""
+    """``compute.workers``, or (0) from the command line one per CPU core when the work runs on the
+    CPU, else one (a single GPU, or a script: see ``auto_workers``); at most ``worker_cap()``, a
+    capped number reported on stderr once."""
     if compute.workers:
         return capped_workers(compute.workers)
     if not _AUTO_WORKERS:
@@ -357,7 +370,8 @@ def local_workers(compute: ComputeConfig) -> int:
 
 
 def usable_cores() -> int:
-    """The cores this process may run on (its CPU affinity: a container's or ``taskset``'s share), else all."""
+    """The cores this process may run on (its CPU affinity: a container's or ``taskset``'s share),
+    else all."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not Linux
@@ -365,8 +379,8 @@ def usable_cores() -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to new processes without swapping (Linux ``MemAvailable``, and within a cgroup
-    v2 memory limit what is left of it), None where unknown."""
+    """Bytes of memory available to new processes without swapping (Linux ``MemAvailable``, and
+    within a cgroup v2 memory limit what is left of it), None where unknown."""
     found = None
     try:
         with open("/proc/meminfo") as f:
@@ -387,8 +401,9 @@ def available_memory() -> int | None:
 
 
 def worker_cap() -> tuple[int, str]:
-    """The most local workers worth starting here, and why: one per usable core (a worker more only shares the
-    cores out thinner) and one per ``WORKER_MEMORY`` of available memory, at least one."""
+    """The most local workers worth starting here, and why: one per usable core (a worker more only
+    shares the cores out thinner) and one per ``WORKER_MEMORY`` of available memory, at least
+    one."""
     cores = usable_cores()
     memory = available_memory()
     by_memory = max(1, memory // WORKER_MEMORY) if memory is not None else cores
@@ -401,7 +416,8 @@ _REPORTED: set[tuple[int, int]] = set()
 
 
 def capped_workers(asked: int, auto: bool = False) -> int:
-    """``asked`` workers, at most ``worker_cap()``; a capped number is reported on stderr, once a process."""
+    """``asked`` workers, at most ``worker_cap()``; a capped number is reported on stderr, once a
+    process."""
     cap, why = worker_cap()
     if asked <= cap:
         return asked
@@ -413,7 +429,8 @@ def capped_workers(asked: int, auto: bool = False) -> int:
 
 
 def wants_gpu(compute: ComputeConfig) -> bool:
-    """Whether tasks should ask the scheduler for a GPU: any device but the CPU (``auto`` included)."""
+    """Whether tasks should ask the scheduler for a GPU: any device but the CPU (``auto``
+    included)."""
     return compute.device not in ("cpu", "meta")
 
 

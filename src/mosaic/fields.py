@@ -1,9 +1,9 @@
-"""Config fields defined once: :func:`opt` gives a dataclass field its default and, in its metadata, its help,
-range or choices and command line flag; :class:`Options` checks a config from that metadata.
+"""Config fields defined once: :func:`opt` gives a dataclass field its default and, in its metadata,
+its help, range or choices and command line flag; :class:`Options` checks a config from that
+metadata.
 
-``mosaic.config`` defines the configs with it, ``mosaic.cli.options`` generates the flags from it. This module
-imports nothing of mosaic.
-"""
+``mosaic.config`` defines the configs with it, ``mosaic.cli.options`` generates the flags from it.
+This module imports nothing of mosaic. """
 
 from __future__ import annotations
 
@@ -18,12 +18,13 @@ from typing import Any
 
 
 def opt(default: Any = MISSING, *, help: str, **meta: Any) -> Any:
-    """A config field defined in one place: its default and, in its metadata, ``help`` and what applies of
-    ``low``/``high`` (inclusive bounds), ``choices`` (a tuple), ``registry`` (the ``mosaic.registry`` name
-    its values come from, resolved when used), ``flag`` (its command line flag), ``keys`` (flags that set a key
-    of a mapping: ``{"--flag": (key path, type, help)}``), ``parse`` (a named flag parser), ``metavar``,
-    ``shown`` (how help shows the default), ``must`` (what a value of another type is told it must do) and
-    ``path`` (a file system path). A dataclass, list or dict default is copied for every instance."""
+    """A config field defined in one place: its default and, in its metadata, ``help`` and what
+    applies of ``low``/``high`` (inclusive bounds), ``choices`` (a tuple), ``registry`` (the
+    ``mosaic.registry`` name its values come from, resolved when used), ``flag`` (its command line
+    flag), ``keys`` (flags that set a key of a mapping: ``{"--flag": (key path, type, help)}``),
+    ``parse`` (a named flag parser), ``metavar``, ``shown`` (how help shows the default), ``must``
+    (what a value of another type is told it must do) and ``path`` (a file system path). A
+    dataclass, list or dict default is copied for every instance."""
     meta = {"help": help, **meta}
     if isinstance(default, type):
         return field(default_factory=default, metadata=meta)
@@ -36,7 +37,8 @@ class Options:
     """What every config class shares: ``validate`` from its fields' metadata."""
 
     def validate(self, where: str = ""):
-        """``self`` if every option is of its type and in its range, else ConfigError naming the option."""
+        """``self`` if every option is of its type and in its range, else ConfigError naming the
+        option."""
         _check_fields(self, where)
         return self
 
@@ -46,7 +48,8 @@ class ConfigError(ValueError):
 
 
 def option_fields(cls: type, where: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
-    """``(dotted path, field, type)`` of every option of ``cls``, nested configs' included, in field order."""
+    """``(dotted path, field, type)`` of every option of ``cls``, nested configs' included, in field
+    order."""
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         if dataclasses.is_dataclass(hints[f.name]):
@@ -56,7 +59,8 @@ def option_fields(cls: type, where: str = "") -> Iterator[tuple[str, dataclasses
 
 
 def option_type(cls: type, path: str) -> Any:
-    """The type of the option of ``cls`` at ``path`` (``Any`` inside a mapping option: ``train.model.encoders.x``)."""
+    """The type of the option of ``cls`` at ``path`` (``Any`` inside a mapping option:
+    ``train.model.encoders.x``)."""
     for p, _f, hint in option_fields(cls):
         if path == p:
             return hint

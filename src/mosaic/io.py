@@ -50,18 +50,19 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
     write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
 
 
-#: the largest YAML/JSON document mosaic reads (configs, splits, dataset specs, run and model JSON are kB to a few
-#: MB; a run's ``inputs.json`` for a large dataset tens of MB)
+#: the largest YAML/JSON document mosaic reads (configs, splits, dataset specs, run and model JSON
+#: are kB to a few MB; a run's ``inputs.json`` for a large dataset tens of MB)
 MAX_DOCUMENT_BYTES = 256 << 20
 #: the largest YAML document: configs, splits and command files are kB
 MAX_YAML_BYTES = 8 << 20
-#: YAML nodes of a document with every alias expanded (an alias bomb is a few hundred bytes expanding to billions)
+#: YAML nodes of a document with every alias expanded (an alias bomb is a few hundred bytes
+#: expanding to billions)
 MAX_YAML_NODES = 1_000_000
 
 
 class DocumentError(ValueError):
-    """A YAML/JSON file mosaic cannot take: unreadable, malformed, too large, an alias bomb, nested too deeply.
-    ``path``: the file; ``reason``: why (the message is one line and names the file)."""
+    """A YAML/JSON file mosaic cannot take: unreadable, malformed, too large, an alias bomb, nested
+    too deeply. ``path``: the file; ``reason``: why (the message is one line and names the file)."""
 
     def __init__(self, path: str | os.PathLike, reason: str, message: str | None = None) -> None:
         super().__init__(message or f"{path}: {reason}")
@@ -69,16 +70,17 @@ class DocumentError(ValueError):
 
 
 class InvalidJSONError(DocumentError):
-    """A file that should hold JSON does not (truncated, overwritten, another format, too large or too deeply
-    nested); json's own error names no file, this one does. ``reason``: what the parser said."""
+    """A file that should hold JSON does not (truncated, overwritten, another format, too large or
+    too deeply nested); json's own error names no file, this one does. ``reason``: what the parser
+    said."""
 
     def __init__(self, path: str | os.PathLike, reason: str) -> None:
         super().__init__(path, reason, f"{path} is not valid JSON ({reason})")
 
 
 def read_bounded_text(path: str | os.PathLike, max_bytes: int, error: type[DocumentError] = DocumentError) -> str:
-    """The UTF-8 text of ``path``, refused (``error``) when it is larger than ``max_bytes`` (never more is read,
-    whatever the file claims: a pipe or a device has no size)."""
+    """The UTF-8 text of ``path``, refused (``error``) when it is larger than ``max_bytes`` (never
+    more is read, whatever the file claims: a pipe or a device has no size)."""
     path = Path(path)
     size = path.stat().st_size
     with open(path, "rb") as f:
@@ -92,8 +94,8 @@ def read_bounded_text(path: str | os.PathLike, max_bytes: int, error: type[Docum
 
 
 def read_json(path: str | os.PathLike, max_bytes: int | None = None, object_pairs_hook=None) -> Any:
-    """The JSON document of ``path``; larger than ``max_bytes`` (default :data:`MAX_DOCUMENT_BYTES`), malformed
-    or too deeply nested is an :class:`InvalidJSONError`."""
+    """The JSON document of ``path``; larger than ``max_bytes`` (default
+    :data:`MAX_DOCUMENT_BYTES`), malformed or too deeply nested is an :class:`InvalidJSONError`."""
     text = read_bounded_text(path, max_bytes or MAX_DOCUMENT_BYTES, InvalidJSONError)
     try:
         return json.loads(text, object_pairs_hook=object_pairs_hook)
@@ -104,10 +106,10 @@ def read_json(path: str | os.PathLike, max_bytes: int | None = None, object_pair
 
 
 def read_yaml(path: str | os.PathLike, max_bytes: int | None = None, max_nodes: int | None = None) -> Any:
-    """The YAML document of ``path`` (safe tags only), refused as a :class:`DocumentError` before any value is
-    constructed when it is larger than ``max_bytes`` (default :data:`MAX_YAML_BYTES`), its node graph with every
-    alias expanded exceeds ``max_nodes`` (default :data:`MAX_YAML_NODES`; an alias inside itself is unbounded), it
-    nests too deeply, or a mapping repeats a key."""
+    """The YAML document of ``path`` (safe tags only), refused as a :class:`DocumentError` before
+    any value is constructed when it is larger than ``max_bytes`` (default :data:`MAX_YAML_BYTES`),
+    its node graph with every alias expanded exceeds ``max_nodes`` (default :data:`MAX_YAML_NODES`;
+    an alias inside itself is unbounded), it nests too deeply, or a mapping repeats a key."""
     import yaml
 
     text = read_bounded_text(path, max_bytes or MAX_YAML_BYTES)
@@ -117,7 +119,8 @@ def read_yaml(path: str | os.PathLike, max_bytes: int | None = None, max_nodes: 
         if root is None:
             return None
         _check_yaml_nodes(path, root, max_nodes)
-        # bounded now: built from the nodes already composed (aliases share their constructed objects)
+        # bounded now: built from the nodes already composed (aliases share their constructed
+        # objects)
         return yaml.constructor.SafeConstructor().construct_document(root)
     except DocumentError:
         raise
@@ -128,8 +131,9 @@ def read_yaml(path: str | os.PathLike, max_bytes: int | None = None, max_nodes: 
 
 
 def _check_yaml_nodes(path, root, max_nodes: int) -> None:
-    """Refuse a node graph larger than ``max_nodes`` once aliases are expanded (a shared node counts once per use;
-    a node that contains itself is unbounded), and a mapping whose scalar keys repeat."""
+    """Refuse a node graph larger than ``max_nodes`` once aliases are expanded (a shared node counts
+    once per use; a node that contains itself is unbounded), and a mapping whose scalar keys
+    repeat."""
     import yaml
 
     sizes: dict[int, int] = {}
@@ -162,7 +166,8 @@ def _unique_keys(path, node) -> None:
 
 
 def read_document(path: str | os.PathLike) -> Any:
-    """A YAML (``.yaml``/``.yml``) or JSON (anything else) file through the bounded readers above."""
+    """A YAML (``.yaml``/``.yml``) or JSON (anything else) file through the bounded readers
+    above."""
     return read_yaml(path) if Path(path).suffix in (".yaml", ".yml") else read_json(path)
 
 

@@ -1,4 +1,5 @@
-"""Where data and caches live: ``--data DIR``, else ``$MOSAIC_DATA``, else a per-user cache directory."""
+"""Where data and caches live: ``--data DIR``, else ``$MOSAIC_DATA``, else a per-user cache
+directory."""
 
 from __future__ import annotations
 

@@ -1,40 +1,59 @@
 """End-to-end runs: train MOSAIC per (fold, behavior), then the tasks, then the tables and figures.
 
-This module only orchestrates: the configs are in ``mosaic.config``, the data in ``mosaic.data``, training in
-``mosaic.training``, the evaluations in ``mosaic.tasks`` and the tables and plots in ``mosaic.report``.
-"""
+This module only orchestrates: the configs are in ``mosaic.config``, the data in ``mosaic.data``,
+training in ``mosaic.training``, the evaluations in ``mosaic.tasks`` and the tables and plots in
+``mosaic.report``. """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from tqdm.auto import tqdm
 
-from mosaic.catalog import Catalog, Fold, get_fold, resolve_behaviors, resolve_folds, validation_catalog
+from mosaic.catalog import (
+    Catalog,
+    Fold,
+    get_fold,
+    resolve_behaviors,
+    resolve_folds,
+    validation_catalog,
+)
 from mosaic.config import RunConfig, TrainConfig
 from mosaic.data.behavior_data import BehaviorData
 from mosaic.data.fingerprint import changed_inputs, fingerprint
 from mosaic.data.loading import dataset_catalog, dataset_transforms, load_dataset
 from mosaic.data.transforms import standardization_stats
-from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, torch_threads, wants_gpu
+from mosaic.engines import LocalEngine, Pending, RayEngine, make_engine, wants_gpu
 from mosaic.io import InvalidJSONError, read_json, write_json
-from mosaic.models.flops import sample_flops
 from mosaic.paths import resolve_data_dir
 from mosaic.records import UnitInfo
 from mosaic.registry import FUSIONS
-from mosaic.rundir import RunDir, check_run_format, load_run_config, method_of_fusion, run_lock, write_run_config
+from mosaic.rundir import (
+    RunDir,
+    check_run_format,
+    load_run_config,
+    method_of_fusion,
+    run_lock,
+    write_run_config,
+)
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
 from mosaic.training.text_targets import description_bank
-from mosaic.training.trainer import Member, TrainResult, train_members
+from mosaic.training.trainer import TrainResult
+from mosaic.training.units import (
+    CPU_UNIT_MEMBERS,
+    MissingUnits,
+    UnitJob,
+    costliest_first,
+    split_units,
+    stacked_units,
+    train_unit,
+)
 
 
 def _log(msg: str) -> None:
@@ -53,8 +72,8 @@ def _first_difference(old, new, where: str = "") -> str | None:
 
 
 def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConfig]]:
-    """Per fusion: its method's ``train_config.json``, the settings it must hold (checked on resume) and its
-    training config."""
+    """Per fusion: its method's ``train_config.json``, the settings it must hold (checked on resume)
+    and its training config."""
     specs = []
     for fusion in cfg.fusions:
         FUSIONS.get(fusion)  # an unknown fusion is an error naming the known ones, before anything is written
@@ -78,7 +97,8 @@ def _unit_specs(cfg: RunConfig, run: RunDir) -> list[tuple[Path, dict, TrainConf
 
 
 def _resolved(cfg: RunConfig) -> RunConfig:
-    """``cfg`` with its data and cache folders absolute (``./DATA``, ``DATA`` and ``$MOSAIC_DATA`` are one)."""
+    """``cfg`` with its data and cache folders absolute (``./DATA``, ``DATA`` and ``$MOSAIC_DATA``
+    are one)."""
     ds = cfg.dataset
     root = str(resolve_data_dir(ds.root).resolve())
     cache = str(Path(ds.cache_dir).resolve()) if ds.cache_dir else None
@@ -87,7 +107,8 @@ def _resolved(cfg: RunConfig) -> RunConfig:
 
 
 def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
-    """The inputs' fingerprint merged into the one recorded; refuses data that changed since training."""
+    """The inputs' fingerprint merged into the one recorded; refuses data that changed since
+    training."""
     now = fingerprint(cfg.dataset, behaviors)
     recorded = read_json(run.inputs_path)["files"] if run.inputs_path.exists() else {}
     why = changed_inputs(recorded, now, behaviors)
@@ -98,10 +119,11 @@ def _check_inputs(cfg: RunConfig, run: RunDir, behaviors: list[str]) -> dict:
 
 
 def _check_recordings_first(cfg: RunConfig, behaviors: list[str]) -> None:
-    """Before any extraction (minutes of frozen encoders), the checks ``mosaic data check`` makes from the
-    recordings' headers (missing files, wrong shapes or dtypes, durations the declared rates disagree with): the
-    defective trials of every behavior named at once, and a behavior without a usable trial an error now rather
-    than after the behaviors before it were extracted. Nothing for the features layout."""
+    """Before any extraction (minutes of frozen encoders), the checks ``mosaic data check`` makes
+    from the recordings' headers (missing files, wrong shapes or dtypes, durations the declared
+    rates disagree with): the defective trials of every behavior named at once, and a behavior
+    without a usable trial an error now rather than after the behaviors before it were extracted.
+    Nothing for the features layout."""
     from mosaic.data.loading import LAYOUTS, open_recordings
 
     if LAYOUTS.get(cfg.dataset.layout).recordings is None:
@@ -124,7 +146,8 @@ def _check_recordings_first(cfg: RunConfig, behaviors: list[str]) -> None:
 
 
 def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
-    """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost silently)."""
+    """One line per behavior: what loading kept, dropped, repaired or found missing (nothing is lost
+    silently)."""
     dropped = report.dropped_rows
     shown = f": {'; '.join(dropped[:3])}{f'; ... (+{len(dropped) - 3})' if len(dropped) > 3 else ''}" if dropped \
         else ""
@@ -146,16 +169,19 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
 
 
 def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None) -> RunDir:
-    """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes here.
+    """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes
+    here.
 
-    The run directory is locked for the whole run; nothing is written to it before the options are valid, the
-    settings agree with what it holds and the data loaded: a failed command leaves it as it was.
+    The run directory is locked for the whole run; nothing is written to it before the options are
+    valid, the settings agree with what it holds and the data loaded: a failed command leaves it as
+    it was.
 
     Args:
-        cfg: the run's configuration; its ``behaviors`` and ``folds`` (None: all) are resolved against the
+        cfg: the run's configuration; its ``behaviors`` and ``folds`` (None: all) are resolved
+        against the
             dataset's catalog and saved so in ``RUN/config.json``.
-        progress: progress bars and per-behavior loading summaries on stderr.
-        engine: one already started, whose workers then go on to other work (``reproduce``); None: the
+        progress: progress bars and per-behavior loading summaries on stderr. engine: one already
+        started, whose workers then go on to other work (``reproduce``); None: the
             ``compute`` settings' own.
 
     Returns:
@@ -180,8 +206,8 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
-    """``cfg`` with its behaviors and folds resolved against the dataset's catalog (None: all of the dataset's;
-    an ``all_objects`` run has the one fold of every object)."""
+    """``cfg`` with its behaviors and folds resolved against the dataset's catalog (None: all of the
+    dataset's; an ``all_objects`` run has the one fold of every object)."""
     folds = [0] if cfg.all_objects else resolve_folds(cfg.folds, catalog)
     return dataclasses.replace(cfg, behaviors=resolve_behaviors(cfg.behaviors, catalog), folds=folds)
 
@@ -217,9 +243,9 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
 
 
 def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list) -> None:
-    """Written only once the options are valid, every method's settings agree with the run and the data loaded;
-    ``config.json`` records every fusion the run holds (a ``--fusion concat`` into a run of attention models
-    keeps both), in the registry's order."""
+    """Written only once the options are valid, every method's settings agree with the run and the
+    data loaded; ``config.json`` records every fusion the run holds (a ``--fusion concat`` into a
+    run of attention models keeps both), in the registry's order."""
     write_run_config(dataclasses.replace(cfg, fusions=_held_fusions(run, cfg.fusions)))
     write_json(run.catalog_path, catalog.to_json())
     write_json(run.inputs_path, {"layout": cfg.dataset.layout, "root": cfg.dataset.root, "files": inputs})
@@ -228,68 +254,13 @@ def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict
 
 
 def _held_fusions(run: RunDir, fusions: list[str]) -> list[str]:
-    """The union of ``fusions`` and those of the run's ``config.json`` (if any), in a stable order: the fusion
-    registry's, then any other in the order first met."""
+    """The union of ``fusions`` and those of the run's ``config.json`` (if any), in a stable order:
+    the fusion registry's, then any other in the order first met."""
     held = list(fusions)
     if run.config_path.exists():
         held = [*load_run_config(run.root).fusions, *held]
     known = [f for f in FUSIONS.names() if f in held]
     return known + [f for f in dict.fromkeys(held) if f not in known]
-
-
-@dataclass(frozen=True)
-class MissingUnits:
-    """A method's behavior whose ``folds`` the run has not trained yet."""
-
-    method: str
-    train: TrainConfig
-    behavior: str
-    folds: tuple[Fold, ...]
-
-
-@dataclass(frozen=True)
-class TrainingUnit:
-    """The members, ``(behavior, fold)`` pairs of one method, trained together in one vectorised step."""
-
-    method: str
-    train: TrainConfig
-    members: tuple[tuple[str, Fold], ...]
-
-    @property
-    def behaviors(self) -> list[str]:
-        return list(dict.fromkeys(b for b, _ in self.members))
-
-
-@dataclass(frozen=True)
-class UnitJob:
-    """Everything :func:`train_unit` takes besides its behaviors' data and description banks, which travel as
-    top-level arguments (so Ray resolves them from its object store): each behavior's data, then each one's bank,
-    in the order of ``behaviors``."""
-
-    behaviors: tuple[str, ...]
-    members: tuple[tuple[str, Fold], ...]
-    bank_objects: tuple[str, ...]
-    train: TrainConfig
-    device: str
-    catalog: Catalog
-
-    def arguments(self, shared: dict[str, tuple]) -> tuple:
-        """``(self, data..., bank...)``: the call's arguments, from ``{behavior: (data, bank)}``."""
-        return (self, *(shared[b][0] for b in self.behaviors), *(shared[b][1] for b in self.behaviors))
-
-    def unpack(self, inputs: tuple) -> dict[str, tuple[BehaviorData, np.ndarray]]:
-        """``{behavior: (data, bank)}`` from the inputs ``arguments`` laid out."""
-        n = len(self.behaviors)
-        if len(inputs) != 2 * n:
-            raise ValueError(f"a training unit of {n} behaviors takes {2 * n} inputs, got {len(inputs)}")
-        return {b: (inputs[i], inputs[n + i]) for i, b in enumerate(self.behaviors)}
-
-    def describe(self) -> str:
-        """The unit in words, for an engine's errors: ``mosaic fold 0 tap, fold 1 tap``."""
-        from mosaic.rundir import method_of_fusion
-
-        return f"{method_of_fusion(self.train.model.fusion)} " + ", ".join(f"fold {f.index} {b}"
-                                                                           for b, f in self.members)
 
 
 def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
@@ -305,9 +276,9 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
                              catalog=catalog, recipe=cfg.train.descriptions_recipe)
     _write_run_files(cfg, run, catalog, inputs, specs)
     shared = {b: (engine.share(data[b]), engine.share(banks[b])) for b in needed}  # sent once per behavior
-    units = _stacked_units(todo, data, cfg.train.stack_behaviors)
-    units = _split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
-    units = _costliest_first(units, data, {b: banks[b].shape[-1] for b in needed})
+    units = stacked_units(todo, data, cfg.train.stack_behaviors)
+    units = split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
+    units = costliest_first(units, data, {b: banks[b].shape[-1] for b in needed})
     calls = [UnitJob(tuple(u.behaviors), u.members, tuple(catalog.names), u.train, cfg.compute.device,
                      catalog).arguments(shared) for u in units]
     bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
@@ -325,7 +296,8 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
 
 
 def _unit_info(result: TrainResult, data: BehaviorData, fold: Fold) -> UnitInfo:
-    """What a trained unit records: its inputs' shapes, transforms and training statistics, and its training."""
+    """What a trained unit records: its inputs' shapes, transforms and training statistics, and its
+    training."""
     fit = [o for o in fold.train if o not in set(result.holdout)]
     stats = standardization_stats(data.modalities, data.rows_of(fit))
     return UnitInfo(modalities=tuple(data.modality_names), input_shapes=dict(data.input_shapes),
@@ -334,94 +306,17 @@ def _unit_info(result: TrainResult, data: BehaviorData, fold: Fold) -> UnitInfo:
                     best_epoch=result.best_epoch, temperature=result.temperature)
 
 
-def _input_signature(data: BehaviorData) -> tuple:
-    return tuple((m, a.shape[1:], a.dtype.str) for m, a in data.modalities.items())
-
-
-def _stacked_units(todo: list[MissingUnits], data: dict[str, BehaviorData], stack: bool) -> list[TrainingUnit]:
-    """The training units: with ``stack``, every behavior of a method whose inputs have the same shapes trains in
-    one unit (one vectorised step for all of them)."""
-    units: dict[tuple, tuple[MissingUnits, list]] = {}
-    for t in todo:
-        key = (t.method, _input_signature(data[t.behavior])) if stack else (t.method, t.behavior)
-        units.setdefault(key, (t, []))[1].extend((t.behavior, f) for f in t.folds)
-    return [TrainingUnit(t.method, t.train, tuple(members)) for t, members in units.values()]
-
-
-#: the most members a training unit holds when it trains on a CPU
-CPU_UNIT_MEMBERS = 10
-
-
-def _split_units(units: list[TrainingUnit], most: int | None) -> list[TrainingUnit]:
-    """Each unit split into near-equal parts of at most ``most`` members (None: whole), the largest first.
-
-    On a CPU a vectorised step costs about the same per member at any stack size, and one large stack would be
-    the critical path while other workers idle, so CPU units are cut to ``CPU_UNIT_MEMBERS``; an accelerator
-    gains from the largest stacks, so its units stay whole (docs/scale.md). The split depends only on that, never
-    on the engine or the number of workers, so every engine trains the same stacks and saves the same bits."""
-    if most is None:
-        return units
-    parts = []
-    for u in units:  # array_split: sizes differ by at most one, the larger first
-        parts += [TrainingUnit(u.method, u.train, tuple(u.members[i] for i in idx))
-                  for idx in np.array_split(np.arange(len(u.members)), math.ceil(len(u.members) / most))]
-    return sorted(parts, key=lambda u: -len(u.members))  # stable: equal sizes keep their order
-
-
-def _costliest_first(units: list[TrainingUnit], data: dict[str, BehaviorData],
-                     text_dims: dict[str, int]) -> list[TrainingUnit]:
-    """The units in order of their arithmetic, largest first (stable), so that the last to start are the
-    shortest and the workers finish together. A unit's arithmetic: each member's ``sample_flops`` times its
-    training rows. The order only schedules: every unit seeds itself, so the models saved do not depend on it."""
-    per_sample: dict[tuple, float] = {}
-
-    def cost(unit: TrainingUnit) -> float:
-        total = 0.0
-        for b, fold in unit.members:
-            key = (repr(unit.train.model), text_dims[b], _input_signature(data[b]))
-            if key not in per_sample:
-                per_sample[key] = sample_flops(data[b].input_shapes, text_dims[b], unit.train.model)
-            total += per_sample[key] * len(data[b].rows_of(fold.train))
-        return total
-
-    costs = [cost(u) for u in units]
-    return [units[i] for i in sorted(range(len(units)), key=lambda i: -costs[i])]
-
-
-def unit_threads(threads: int, device: str) -> int:
-    """The torch threads a unit trains with: ``threads``, or (0) one on a CPU, wherever the unit runs. The
-    float sums of a convolution depend on the thread count, so a count that followed the engine (every core in
-    this process, the cores shared out in ``--workers`` processes, which ``mosaic train`` starts and a script does
-    not) gave the command line and the Python API different models for one seed; on a GPU (0) torch's default."""
-    if threads:
-        return threads
-    from mosaic.devices import resolve_device
-
-    return 1 if resolve_device(device).type == "cpu" else 0
-
-
-def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainResult]:
-    """One training unit, its members ((behavior, fold) pairs) vmapped: what every engine runs, in any process.
-
-    ``inputs``: each of ``job.behaviors``' data, then each one's description bank (``UnitJob.arguments``). The
-    unit sets its own torch threads and every member seeds itself, so it gives the same models in this process
-    and on a Ray worker; ``job.device`` (``auto`` too) is resolved where it runs.
-    """
-    given = job.unpack(inputs)
-    members = [Member(*given[b], f) for b, f in job.members]
-    with torch_threads(unit_threads(job.train.threads, job.device)):
-        return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device)
-
-
 def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> dict:
-    """Both fusions x folds x behaviors, both tasks, all generated levels, the baseline; tables printed."""
+    """Both fusions x folds x behaviors, both tasks, all generated levels, the baseline; tables
+    printed."""
     from mosaic.report.tables import write_tables
 
     t0 = time.time()
     timing: dict[str, float] = {}
     engine = make_engine(cfg.compute)
-    # the same workers train, then probe; then, while fetch is scored here, one runs the baseline's SVMs and the
-    # other draws the figures that need no fetch result (training curves, latent maps, category figures)
+    # the same workers train, then probe; then, while fetch is scored here, one runs the baseline's
+    # SVMs and the other draws the figures that need no fetch result (training curves, latent maps,
+    # category figures)
     with engine.started(imports=(__name__, "mosaic.tasks.category")):
         train_run(cfg, progress, engine)
         timing["train"] = time.time() - t0
@@ -450,9 +345,9 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
 
 
 def _write_report(cfg: RunConfig, pending: list[Callable[[], object]]) -> None:
-    """The fetch figures drawn here while the work in ``pending`` (the baseline, the figures drawn in a worker)
-    finishes elsewhere; then, that done, the HTML report of the finished run (it reuses the figures saved in
-    ``RUN/report``) and its screenshot where a Chromium is installed."""
+    """The fetch figures drawn here while the work in ``pending`` (the baseline, the figures drawn
+    in a worker) finishes elsewhere; then, that done, the HTML report of the finished run (it reuses
+    the figures saved in ``RUN/report``) and its screenshot where a Chromium is installed."""
     try:
         from mosaic.report.figures import draw_fetch_figures
         from mosaic.report.html import build_report
@@ -473,8 +368,9 @@ def _write_report(cfg: RunConfig, pending: list[Callable[[], object]]) -> None:
 
 
 def _figures_before_fetch(out: str) -> dict | None:
-    """The report's figures that need no fetch result (``draw_figures_before_fetch``), drawn and saved in
-    ``RUN/report`` wherever this runs; None without matplotlib (the report is skipped then anyway)."""
+    """The report's figures that need no fetch result (``draw_figures_before_fetch``), drawn and
+    saved in ``RUN/report`` wherever this runs; None without matplotlib (the report is skipped then
+    anyway)."""
     try:
         from mosaic.report.figures import draw_figures_before_fetch
     except ImportError:
@@ -483,7 +379,8 @@ def _figures_before_fetch(out: str) -> dict | None:
 
 
 def _sinapov_rows(cfg: RunConfig) -> list[dict]:
-    """The reproduced Sinapov 2014 baseline's behavior rows (its folds saved in the run and the user cache)."""
+    """The reproduced Sinapov 2014 baseline's behavior rows (its folds saved in the run and the user
+    cache)."""
     from mosaic.baselines.run import run_sinapov2014
 
     _log("running the Sinapov 2014 baseline")

@@ -1,8 +1,9 @@
-"""The records that cross stage boundaries: what a trained unit records, and the result rows of the tasks.
+"""The records that cross stage boundaries: what a trained unit records, and the result rows of the
+tasks.
 
-Each is a frozen dataclass with ``to_json`` (the plain JSON a run folder holds) and, where a run folder is read
-back, ``from_json`` (a missing or mistyped field is a ValueError naming the file and the field).
-"""
+Each is a frozen dataclass with ``to_json`` (the plain JSON a run folder holds) and, where a run
+folder is read back, ``from_json`` (a missing or mistyped field is a ValueError naming the file and
+the field). """
 
 from __future__ import annotations
 
@@ -19,15 +20,14 @@ class UnitInfo:
     ``RUN/methods/<method>/fold<k>/<behavior>.json``.
 
     Attributes:
-        modalities: the model's modalities, in its token order.
-        input_shapes: per modality, the shape of one trial's model input (after the input transforms).
-        input_transforms: per modality, the input transform applied before standardisation.
-        standardisation: per modality, the training rows' statistics.
-        training_objects: the objects the model was fitted on (the fold's training objects less ``holdout``).
-        holdout: training objects held out for early stopping.
-        history: one entry per epoch (``epoch``, ``train_loss``, ``temperature``, ``val_loss`` with a holdout).
-        best_epoch: the epoch whose model was kept (None: the last, without early stopping).
-        temperature: the learned temperature of that model.
+        modalities: the model's modalities, in its token order. input_shapes: per modality, the
+        shape of one trial's model input (after the input transforms). input_transforms: per
+        modality, the input transform applied before standardisation. standardisation: per modality,
+        the training rows' statistics. training_objects: the objects the model was fitted on (the
+        fold's training objects less ``holdout``). holdout: training objects held out for early
+        stopping. history: one entry per epoch (``epoch``, ``train_loss``, ``temperature``,
+        ``val_loss`` with a holdout). best_epoch: the epoch whose model was kept (None: the last,
+        without early stopping). temperature: the learned temperature of that model.
     """
 
     modalities: tuple[str, ...]
@@ -67,8 +67,8 @@ class UnitInfo:
 
 @dataclass(frozen=True)
 class CategoryRow:
-    """One category-recognition result: a method's probe on one behavior (or ``all`` of the interactive
-    behaviors combined), in percent over the folds.
+    """One category-recognition result: a method's probe on one behavior (or ``all`` of the
+    interactive behaviors combined), in percent over the folds.
 
     Attributes:
         combines: for ``all``, the behaviors it combines; ``combine`` the rule that weighed them and
@@ -97,15 +97,14 @@ class CategoryRow:
 
 @dataclass(frozen=True)
 class FetchRow:
-    """One fetch result: a method's target selection rate at one level (a command set) and condition, mean over
-    folds x command seeds, in percent.
+    """One fetch result: a method's target selection rate at one level (a command set) and
+    condition, mean over folds x command seeds, in percent.
 
     Attributes:
-        level: the command set's name (``L1`` .. ``L4``, ``L5/<property type>``, or a command file's).
-        interval95: half-width of the 95% t-interval over ``samples`` (None with one sample).
-        distractors: how often each distractor position was picked.
-        folds: the mean per fold; ``samples`` every (fold, seed) outcome.
-        centred: whether it was scored centred.
+        level: the command set's name (``L1`` .. ``L4``, ``L5/<property type>``, or a command
+        file's). interval95: half-width of the 95% t-interval over ``samples`` (None with one
+        sample). distractors: how often each distractor position was picked. folds: the mean per
+        fold; ``samples`` every (fold, seed) outcome. centred: whether it was scored centred.
     """
 
     method: str

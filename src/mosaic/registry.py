@@ -1,9 +1,11 @@
-"""One registration mechanism for everything pluggable: encoders, fusions, losses, layouts, CLI commands, ...
+"""One registration mechanism for everything pluggable: encoders, fusions, losses, layouts, CLI
+commands, ...
 
-A :class:`Registry` maps names to objects (a class, a factory function, a loss function). Built-in entries
-are declared *lazily* below by module path (``"mosaic.models.fusion:AttentionFusion"``): naming them costs no
-import, and an entry's module is imported the first time the entry is used. A module that fails to import
-raises :class:`RegistryError` naming the entry, with the import error as its cause; it is never swallowed.
+A :class:`Registry` maps names to objects (a class, a factory function, a loss function). Built-in
+entries are declared *lazily* below by module path (``"mosaic.models.fusion:AttentionFusion"``):
+naming them costs no import, and an entry's module is imported the first time the entry is used. A
+module that fails to import raises :class:`RegistryError` naming the entry, with the import error as
+its cause; it is never swallowed.
 
 This module imports nothing of mosaic, so every other module may import it without a cycle::
 
@@ -33,7 +35,8 @@ class Registry:
         self._loaded_from: dict[str, str] = {}  # lazy entries already loaded: their "module:attr"
 
     def register(self, name: str, obj: Any = None, *, lazy: str | None = None, replace: bool = False) -> Any:
-        """Register ``obj`` (or ``lazy="pkg.module:attr"``) as ``name``; without either, a decorator."""
+        """Register ``obj`` (or ``lazy="pkg.module:attr"``) as ``name``; without either, a
+        decorator."""
         if obj is None and lazy is None:
             return lambda o: self.register(name, o, replace=replace)
         if not replace and name in self:
@@ -85,14 +88,16 @@ def _builtin(registry: Registry, entries: dict[str, str]) -> Registry:
     return registry
 
 
-#: trainable per-modality encoders: ``factory(input_shape, dim, **options) -> nn.Module`` ((B, *shape) -> (B, dim))
+#: trainable per-modality encoders: ``factory(input_shape, dim, **options) -> nn.Module`` ((B,
+#: *shape) -> (B, dim))
 MODALITY_ENCODERS: Registry = _builtin(Registry("modality encoder"), {
     "mlp": "mosaic.encoders.trainable.mlp:mlp_encoder",
     "linear": "mosaic.encoders.trainable.mlp:linear_encoder",
     "resnet18": "mosaic.encoders.trainable.resnet:resnet18_encoder",
 })
 
-#: frozen pretrained encoders: ``factory(**options) -> FrozenEncoder`` (see ``mosaic.encoders.frozen.base``)
+#: frozen pretrained encoders: ``factory(**options) -> FrozenEncoder`` (see
+#: ``mosaic.encoders.frozen.base``)
 FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder"), {
     "efficientnet-lite0": "mosaic.encoders.frozen.efficientnet:EfficientNetLite0Encoder",
     "aisfx": "mosaic.encoders.frozen.aisfx:AisfxEncoder",
@@ -116,7 +121,8 @@ DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe"), {
     "factored-full": "mosaic.text.recipes:describe_factored_full",
 })
 
-#: fusions of modality tokens: ``cls(n_tokens, dim, **fusion_options)`` with ``forward((B, M, D)) -> (B, out_dim)``
+#: fusions of modality tokens: ``cls(n_tokens, dim, **fusion_options)`` with ``forward((B, M, D)) ->
+#: (B, out_dim)``
 FUSIONS: Registry = _builtin(Registry("fusion"), {
     "attention": "mosaic.models.fusion:AttentionFusion",
     "concat": "mosaic.models.fusion:ConcatFusion",
@@ -128,14 +134,16 @@ LOSSES: Registry = _builtin(Registry("loss"), {
     "multi-positive": "mosaic.models.losses:multi_positive_info_nce",
 })
 
-#: learning-rate schedules of the trainer: ``factor(progress in [0, 1)) -> multiple of TrainConfig.lr``
+#: learning-rate schedules of the trainer: ``factor(progress in [0, 1)) -> multiple of
+#: TrainConfig.lr``
 LR_SCHEDULES: Registry = _builtin(Registry("lr schedule"), {
     "constant": "mosaic.training.schedules:constant",
     "cosine": "mosaic.training.schedules:cosine",
 })
 
-#: per-row input transforms, applied to a modality before training-fold standardisation (no statistics):
-#: ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it had to repair
+#: per-row input transforms, applied to a modality before training-fold standardisation (no
+#: statistics): ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it
+#: had to repair
 INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
     "hellinger": "mosaic.data.transforms:hellinger",
     "colour-marginals": "mosaic.data.transforms:colour_marginals",
@@ -143,7 +151,8 @@ INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
     "log1p": "mosaic.data.transforms:log1p_counts",
 })
 
-#: dataset layouts: a :class:`mosaic.data.loading.Layout` (``load(config, behaviors, catalog)`` and ``check``)
+#: dataset layouts: a :class:`mosaic.data.loading.Layout` (``load(config, behaviors, catalog)`` and
+#: ``check``)
 LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
     "features": "mosaic.data.loading:FEATURES",
     "binary": "mosaic.data.loading:BINARY",
@@ -171,15 +180,17 @@ Factory = Callable[..., Any]
 
 
 def snapshot() -> dict[str, dict[str, dict[str, Any]]]:
-    """Every registry's entries (objects, and ``module:attr`` paths not loaded yet): what a spawned worker process
-    restores (``restore``) so that plugins registered in this process (a fusion, an encoder) exist there too."""
+    """Every registry's entries (objects, and ``module:attr`` paths not loaded yet): what a spawned
+    worker process restores (``restore``) so that plugins registered in this process (a fusion, an
+    encoder) exist there too."""
     return {name: {"entries": {k: v for k, v in r._entries.items() if k not in r._loaded_from},
                    "lazy": {**r._lazy, **r._loaded_from}}  # a loaded lazy entry travels as its path
             for name, r in globals().items() if isinstance(r, Registry)}
 
 
 def restore(snap: dict[str, dict[str, dict[str, Any]]]) -> None:
-    """Register in this process what ``snapshot`` saw in another (entries there replace the ones here)."""
+    """Register in this process what ``snapshot`` saw in another (entries there replace the ones
+    here)."""
     for name, parts in snap.items():
         registry = globals().get(name)
         if not isinstance(registry, Registry):

@@ -1,4 +1,5 @@
-"""The run directory: config, versions, trained models, representations and results, written atomically.
+"""The run directory: config, versions, trained models, representations and results, written
+atomically.
 
 Layout (run format ``RUN_FORMAT``, recorded in ``RUN/config.json``; a run of another format is refused)::
 
@@ -39,8 +40,8 @@ from mosaic.names import check_name
 from mosaic.records import UnitInfo
 
 METHOD_OF_FUSION = {"attention": "mosaic", "concat": "mosaic-w/o-sa"}
-#: the version of this module's layout, saved as ``config.json``'s "run_format"; raise it when the layout or what
-#: a file holds changes: runs of another version are refused, never read or upgraded
+#: the version of this module's layout, saved as ``config.json``'s "run_format"; raise it when the
+#: layout or what a file holds changes: runs of another version are refused, never read or upgraded
 RUN_FORMAT = 1
 
 
@@ -65,8 +66,8 @@ def versions() -> dict[str, str]:
 
 
 def cpu_model() -> str:
-    """The processor's model name (Linux: ``/proc/cpuinfo``), else what ``platform`` knows, else "unknown";
-    recorded beside the core count in ``config.json``'s versions."""
+    """The processor's model name (Linux: ``/proc/cpuinfo``), else what ``platform`` knows, else
+    "unknown"; recorded beside the core count in ``config.json``'s versions."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
@@ -78,9 +79,10 @@ def cpu_model() -> str:
 
 
 class UnitSaveError(OSError):
-    """A trained unit that could not be written (the disk full, the folder unwritable): one line naming the unit
-    and the file. Nothing half-written is left (each file is written beside and moved into place; the ``.npz``,
-    the unit's mark of completion, last), the units saved before it are kept, and the same command resumes."""
+    """A trained unit that could not be written (the disk full, the folder unwritable): one line
+    naming the unit and the file. Nothing half-written is left (each file is written beside and
+    moved into place; the ``.npz``, the unit's mark of completion, last), the units saved before it
+    are kept, and the same command resumes."""
 
     def __init__(self, cause: Exception, unit: str, path: Path) -> None:
         code = getattr(cause, "errno", None)
@@ -100,7 +102,8 @@ class RunDir:
     def __post_init__(self) -> None:
         object.__setattr__(self, "root", Path(self.root))
 
-    # --- layout -------------------------------------------------------------------------------------------
+    # --- layout
+    # -------------------------------------------------------------------------------------------
     @property
     def config_path(self) -> Path:
         return self.root / "config.json"
@@ -114,7 +117,8 @@ class RunDir:
         return self.inside(self.method_dir(method) / f"fold{int(fold)}" / behavior)
 
     def inside(self, path: Path) -> Path:
-        """``path`` when it resolves (links followed) inside the run directory; else a ValueError naming both."""
+        """``path`` when it resolves (links followed) inside the run directory; else a ValueError
+        naming both."""
         if not path.resolve().is_relative_to(self.root.resolve()):
             raise ValueError(f"{path} resolves to {path.resolve()}, outside the run directory {self.root}; "
                              "refused (nothing is written outside a run)")
@@ -126,11 +130,13 @@ class RunDir:
 
     @property
     def catalog_path(self) -> Path:
-        """``RUN/catalog.json``: the dataset's objects, categories, property types, behaviors and splits."""
+        """``RUN/catalog.json``: the dataset's objects, categories, property types, behaviors and
+        splits."""
         return self.root / "catalog.json"
 
     def catalog(self):
-        """The run's catalog (``RUN/catalog.json``): the dataset's objects, categories, behaviors and folds."""
+        """The run's catalog (``RUN/catalog.json``): the dataset's objects, categories, behaviors
+        and folds."""
         from mosaic.catalog import Catalog
 
         if not self.catalog_path.exists():
@@ -159,7 +165,8 @@ class RunDir:
     def results_dir(self) -> Path:
         return self.root / "results"
 
-    # --- methods ------------------------------------------------------------------------------------------
+    # --- methods
+    # ------------------------------------------------------------------------------------------
     def methods(self) -> list[str]:
         d = self.root / "methods"
         if not d.is_dir():
@@ -177,14 +184,15 @@ class RunDir:
             raise FileNotFoundError(f"{self.root} holds no trained method {method!r} (has: {self.methods()})")
         return read_json(p)
 
-    # --- representations ----------------------------------------------------------------------------------
+    # --- representations
+    # ----------------------------------------------------------------------------------
     def has_unit(self, method: str, fold: int, behavior: str) -> bool:
         return self.unit(method, fold, behavior).with_suffix(".npz").exists()
 
     def save_unit(self, method: str, fold: int, behavior: str, objects: np.ndarray, trials: np.ndarray,
                   reps: np.ndarray, state: dict, info: UnitInfo, fused: np.ndarray | None = None) -> None:
-        """One trained unit: its weights, its info, and (last) every row's representation and, where given, its
-        fused vector (``MosaicModel.fuse``: what category probes read by default)."""
+        """One trained unit: its weights, its info, and (last) every row's representation and, where
+        given, its fused vector (``MosaicModel.fuse``: what category probes read by default)."""
         from safetensors import SafetensorError
         from safetensors.torch import save_file
 
@@ -208,8 +216,9 @@ class RunDir:
 
     def load_unit(self, method: str, fold: int, behavior: str, features: str = "unified"
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(objects, trials, x)`` of one (method, fold, behavior): ``x`` its unified representations
-        (``features`` "unified") or its fused vectors ("fused"; ``MosaicModel.fuse``)."""
+        """``(objects, trials, x)`` of one (method, fold, behavior): ``x`` its unified
+        representations (``features`` "unified") or its fused vectors ("fused";
+        ``MosaicModel.fuse``)."""
         if features not in UNIT_FEATURES:
             raise ValueError(f"unknown unit features {features!r}; known: {', '.join(UNIT_FEATURES)}")
         key = UNIT_FEATURES[features]
@@ -244,7 +253,8 @@ class RunDir:
             out.setdefault(int(p.parent.name[4:]), []).append(p.stem)
         return out
 
-    # --- results ------------------------------------------------------------------------------------------
+    # --- results
+    # ------------------------------------------------------------------------------------------
     def write_rows(self, name: str, rows: list[dict]) -> None:
         write_json(self.results_dir / f"{name}.json", rows)
         write_text(self.results_dir / f"{name}.csv", rows_to_csv(rows))
@@ -254,7 +264,8 @@ class RunDir:
         return read_json(p) if p.exists() else []
 
 
-#: what a unit file holds per row, by name: its array (the unified representation, and the head's input)
+#: what a unit file holds per row, by name: its array (the unified representation, and the head's
+#: input)
 UNIT_FEATURES = {"unified": "reps", "fused": "fused"}
 
 
@@ -311,11 +322,11 @@ def _refuse(run: RunDir, holder: dict) -> None:
 
 @contextmanager
 def run_lock(run: RunDir) -> Iterator[None]:
-    """Hold the run's lock for the whole of a run: a second process writing the same directory is refused, naming
-    the holder. Portable (``filelock``: ``flock`` on POSIX, ``LockFileEx`` on Windows) on ``RUN/.lock.os``; the
-    holder (pid, host, since) is named in ``RUN/.lock``. The OS releases the lock when its process dies; where
-    file locks are unsupported (some network file systems) a ``RUN/.lock`` whose pid no longer runs on this host
-    is taken over as stale."""
+    """Hold the run's lock for the whole of a run: a second process writing the same directory is
+    refused, naming the holder. Portable (``filelock``: ``flock`` on POSIX, ``LockFileEx`` on
+    Windows) on ``RUN/.lock.os``; the holder (pid, host, since) is named in ``RUN/.lock``. The OS
+    releases the lock when its process dies; where file locks are unsupported (some network file
+    systems) a ``RUN/.lock`` whose pid no longer runs on this host is taken over as stale."""
     from filelock import FileLock, Timeout
 
     run.root.mkdir(parents=True, exist_ok=True)
@@ -362,16 +373,18 @@ class IncompleteRunError(ValueError):
 
 
 def untrained_units(run: RunDir, cfg: RunConfig) -> list[str]:
-    """``"<method> fold <k> <behavior>"`` of every unit the run's config plans and the run does not hold."""
+    """``"<method> fold <k> <behavior>"`` of every unit the run's config plans and the run does not
+    hold."""
     return [f"{method_of_fusion(f)} fold {k} {b}" for f in cfg.fusions for k in cfg.folds for b in cfg.behaviors
             if not run.has_unit(method_of_fusion(f), k, b)]
 
 
 @contextmanager
 def evaluating(run_path: str | Path, partial: bool = False) -> Iterator[tuple[RunDir, RunConfig]]:
-    """``(run, config)`` held for an evaluation: the run's lock (a run another process is writing is refused,
-    naming it), and every planned unit trained (else :class:`IncompleteRunError` counting and naming the missing;
-    ``partial``: evaluate what is trained, the rows then say ``"partial": true``)."""
+    """``(run, config)`` held for an evaluation: the run's lock (a run another process is writing is
+    refused, naming it), and every planned unit trained (else :class:`IncompleteRunError` counting
+    and naming the missing; ``partial``: evaluate what is trained, the rows then say ``"partial":
+    true``)."""
     run, cfg = RunDir(run_path), load_run_config(run_path)
     with run_lock(run):
         missing = untrained_units(run, cfg)
@@ -384,22 +397,24 @@ def evaluating(run_path: str | Path, partial: bool = False) -> Iterator[tuple[Ru
 
 
 def write_run_config(cfg: RunConfig) -> None:
-    """``RUN/config.json``: the run format, the configuration, the package versions and when it was written."""
+    """``RUN/config.json``: the run format, the configuration, the package versions and when it was
+    written."""
     write_json(RunDir(cfg.out).config_path, {"run_format": RUN_FORMAT, "config": cfg.to_dict(),
                                              "versions": versions(), "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
 
 
 def check_run_format(run: RunDir) -> None:
-    """Nothing for a folder without ``config.json`` (a new run) or with one of this ``RUN_FORMAT``; otherwise a
-    ``RunFormatError`` (a ``ValueError``) naming the file, or a ``ValueError`` where it is not JSON."""
+    """Nothing for a folder without ``config.json`` (a new run) or with one of this ``RUN_FORMAT``;
+    otherwise a ``RunFormatError`` (a ``ValueError``) naming the file, or a ``ValueError`` where it
+    is not JSON."""
     if run.config_path.exists():
         _read_run_doc(run.config_path)
 
 
 def load_run_config(run: str | Path) -> RunConfig:
-    """The ``RunConfig`` a run directory of this ``RUN_FORMAT`` was made with. Raises ``FileNotFoundError``
-    where it has no ``config.json``, ``RunFormatError`` where that was written by another run format, and
-    ``ValueError`` where it is damaged."""
+    """The ``RunConfig`` a run directory of this ``RUN_FORMAT`` was made with. Raises
+    ``FileNotFoundError`` where it has no ``config.json``, ``RunFormatError`` where that was written
+    by another run format, and ``ValueError`` where it is damaged."""
     p = RunDir(run).config_path
     if not p.exists():
         raise FileNotFoundError(f"{run} is not a run directory (no config.json); create one with mosaic train")
@@ -426,7 +441,8 @@ def _read_run_doc(p: Path) -> dict:
 
 
 def _other_format(p: Path, doc: dict) -> RunFormatError:
-    """The refusal of ``config.json`` ``p`` of another run format: the version found, and the ways on."""
+    """The refusal of ``config.json`` ``p`` of another run format: the version found, and the ways
+    on."""
     found = doc.get("run_format")
     packages = doc.get("versions")
     by = packages.get("mosaic") if isinstance(packages, dict) else None
@@ -437,13 +453,15 @@ def _other_format(p: Path, doc: dict) -> RunFormatError:
 
 
 def eval_text_cache(cfg: RunConfig) -> str | None:
-    """The text cache an evaluation uses: the run's, where that folder exists, else the default one. A
-    ``config.json`` from elsewhere names folders of another machine; evaluating never creates them."""
+    """The text cache an evaluation uses: the run's, where that folder exists, else the default one.
+    A ``config.json`` from elsewhere names folders of another machine; evaluating never creates
+    them."""
     return cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir() else None
 
 
 def method_of_fusion(fusion: str) -> str:
-    """The method name of a fusion: the paper's two, else ``mosaic-<fusion>`` (e.g. a registered fusion)."""
+    """The method name of a fusion: the paper's two, else ``mosaic-<fusion>`` (e.g. a registered
+    fusion)."""
     return METHOD_OF_FUSION.get(fusion, f"mosaic-{fusion}")
 
 

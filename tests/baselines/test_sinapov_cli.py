@@ -20,8 +20,9 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module", autouse=True)
 def _own_empty_cache(tmp_path_factory):
-    """These tests assert "fold k: done": a baseline cache an earlier run left (``.ci/run``'s MOSAIC_TEST_CACHE
-    outlives a run) would serve those folds as "reused", so the module has its own empty cache."""
+    """These tests assert "fold k: done": a baseline cache an earlier run left (``.ci/run``'s
+    MOSAIC_TEST_CACHE outlives a run) would serve those folds as "reused", so the module has its own
+    empty cache."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MOSAIC_CACHE", str(tmp_path_factory.mktemp("sinapov-cache")))
         yield
@@ -122,8 +123,9 @@ def test_bad_selection_is_a_clear_error(real_data, tmp_path, capsys):
 
 def test_a_new_run_directory_reads_finished_folds_from_the_cache_and_a_changed_file_misses_it(
         real_data, tmp_path, monkeypatch, capsys):
-    """Every reproduce has a new run directory: the baseline's folds come from the user cache there, the same
-    rows as computed; a feature file with other content is another key, so the fold is refitted."""
+    """Every reproduce has a new run directory: the baseline's folds come from the user cache there,
+    the same rows as computed; a feature file with other content is another key, so the fold is
+    refitted."""
     import shutil
 
     monkeypatch.setenv("MOSAIC_CACHE", str(tmp_path / "cache"))

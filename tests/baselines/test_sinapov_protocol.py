@@ -1,4 +1,5 @@
-"""The Sinapov 2014 protocol on synthetic data with known answers, and that test folds never reach fitting."""
+"""The Sinapov 2014 protocol on synthetic data with known answers, and that test folds never reach
+fitting."""
 
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ N_TRIALS = 5
 
 
 def _world(n_classes: int, per_class: int = 5) -> tuple[list[str], dict[str, str], list[tuple[list[str], list[str]]]]:
-    """Objects ``c<i>_o<j>``, their labels, and object folds (fold k tests the k-th object of each class)."""
+    """Objects ``c<i>_o<j>``, their labels, and object folds (fold k tests the k-th object of each
+    class)."""
     objects = [f"c{c}_o{j}" for c in range(n_classes) for j in range(per_class)]
     labels = {o: o.split("_")[0] for o in objects}
     folds = []
@@ -42,7 +44,8 @@ Feature = Callable[[str, int], np.ndarray]
 
 
 def _behavior(name: str, objects: list[str], mods: dict[str, Feature], missing: tuple = ()) -> BehaviorData:
-    """Rows for every (object, trial) but ``missing``; ``mods[m](object, trial) -> feature vector``."""
+    """Rows for every (object, trial) but ``missing``; ``mods[m](object, trial) -> feature
+    vector``."""
     keys = [(o, t) for o in objects for t in range(1, N_TRIALS + 1) if (o, t) not in missing]
     arrays = {m: np.stack([f(o, t) for o, t in keys]).astype(np.float32) for m, f in mods.items()}
     return BehaviorData(name, np.array([k[0] for k in keys]), np.array([k[1] for k in keys]), arrays)
@@ -62,7 +65,8 @@ def _class_feature(labels: dict[str, str], dim: int, separation: float, seed: in
 
 
 def _object_feature(dim: int, seed: int):
-    """A per-object mean unrelated to the class, + small trial noise: objects are distinct, classes are not."""
+    """A per-object mean unrelated to the class, + small trial noise: objects are distinct, classes
+    are not."""
     def f(o: str, t: int) -> np.ndarray:
         base = np.random.default_rng([seed, zlib.crc32(o.encode())]).normal(0, 3, dim)
         return base + np.random.default_rng([seed, zlib.crc32(o.encode()), t]).normal(0, 0.3, dim)

@@ -1,4 +1,5 @@
-"""The Tatiya 2019 baseline from the CLI on a small synthetic CY101 (3 categories): above chance, run directory."""
+"""The Tatiya 2019 baseline from the CLI on a small synthetic CY101 (3 categories): above chance,
+run directory."""
 
 from __future__ import annotations
 

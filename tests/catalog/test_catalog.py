@@ -37,7 +37,8 @@ def _shipped_json(name: str) -> dict:
     return json.loads((SHIPPED / name).read_text())
 
 
-# ---- catalog ------------------------------------------------------------------------------------------------
+# ---- catalog
+# ------------------------------------------------------------------------------------------------
 
 
 def test_catalog_has_100_objects_in_20_categories_of_5() -> None:
@@ -54,7 +55,8 @@ def test_category_is_the_prefix_of_the_object_name() -> None:
         info = cat.get(name)
         assert name.startswith(info.category + "_"), name
         assert cat.category_of(name) == info.category
-    # the longest matching category wins: 'smallstuffedanimal' objects are not 'stuffed...' or 'small...'
+    # the longest matching category wins: 'smallstuffedanimal' objects are not 'stuffed...' or
+    # 'small...'
     assert cat.category_of("smallstuffedanimal_otter") == "smallstuffedanimal"
     assert cat.category_of("eggcoloringcup_blue") == "eggcoloringcup"
     assert cat.category_of("egg_cardboard") == "egg"
@@ -174,7 +176,8 @@ def test_load_catalog_from_rejects_unknown_property_types(tmp_path: Path) -> Non
         load_catalog_from(*_write_catalog(tmp_path, props))
 
 
-# ---- names --------------------------------------------------------------------------------------------------
+# ---- names
+# --------------------------------------------------------------------------------------------------
 
 
 def test_ten_behaviors_and_nine_interactive() -> None:
@@ -302,7 +305,8 @@ def test_resolve_behaviors_against_the_catalog() -> None:
         resolve_behaviors("tap", other)
 
 
-# ---- folds --------------------------------------------------------------------------------------------------
+# ---- folds
+# --------------------------------------------------------------------------------------------------
 
 
 def test_make_folds_equals_the_published_splits(real_data: Path) -> None:

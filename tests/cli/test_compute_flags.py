@@ -1,4 +1,5 @@
-"""``--device``, ``--half``, ``--engine``, ``--ray-address`` reach ``RunConfig.compute`` through the one path."""
+"""``--device``, ``--half``, ``--engine``, ``--ray-address`` reach ``RunConfig.compute`` through the
+one path."""
 
 from __future__ import annotations
 

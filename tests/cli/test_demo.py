@@ -1,4 +1,5 @@
-"""``mosaic demo`` end to end on the smallest setting (fake frozen encoders, one fold, one epoch)."""
+"""``mosaic demo`` end to end on the smallest setting (fake frozen encoders, one fold, one
+epoch)."""
 
 from __future__ import annotations
 

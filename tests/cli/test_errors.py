@@ -1,4 +1,5 @@
-"""Bad input on the command line: one line ``mosaic: error: ...``, exit 2, nothing written to the run."""
+"""Bad input on the command line: one line ``mosaic: error: ...``, exit 2, nothing written to the
+run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The foundation subcommands: ``data check``, ``describe``, ``commands generate`` (``data download``: tests/data)."""
+"""The foundation subcommands: ``data check``, ``describe``, ``commands generate`` (``data
+download``: tests/data)."""
 
 from __future__ import annotations
 
@@ -249,7 +250,8 @@ def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, caps
     assert {(r["method"], r["behavior"]) for r in doc["category"]} >= {("mosaic", "look"), ("mosaic-w/o-sa", "all")}
     assert (out / "tables.md").read_text().startswith("## Table I")
     assert (out / "report.html").stat().st_size > 10_000 and (out / "report" / "screenshot.png").exists()
-    # all in one process (no workers: the probes, the baseline and the figures run here): the same run
+    # all in one process (no workers: the probes, the baseline and the figures run here): the same
+    # run
     one = tmp_path / "one" / "run"  # the same folder name: the page shows it
     assert main(["reproduce", "--data", str(real_data), "--out", str(one), "--behaviors", "look,tap", "--folds", "0",
                  "--epochs", "1", "--dim", "16", "--descriptions", "2", "--command-seeds", "1", "--no-baseline",

@@ -1,6 +1,7 @@
-"""Bad inputs that used to end in a traceback (issue 37, item 7) are one line ``mosaic: error: ...`` naming the
-file, field or unit, exit 2: wrong-typed synonyms in a native spec, ``--device mps`` where there is none, the disk
-full while training (the run stays resumable to the same files), Ray's retries exhausted."""
+"""Bad inputs that used to end in a traceback (issue 37, item 7) are one line ``mosaic: error: ...``
+naming the file, field or unit, exit 2: wrong-typed synonyms in a native spec, ``--device mps``
+where there is none, the disk full while training (the run stays resumable to the same files), Ray's
+retries exhausted."""
 
 from __future__ import annotations
 
@@ -76,7 +77,8 @@ def _full_disk_errors():
     from safetensors import SafetensorError
 
     return {"OSError": OSError(errno.ENOSPC, "No space left on device"),  # what a plain write raises
-            # what safetensors raised on a full disk: its own error, not an OSError (it used to be a traceback)
+            # what safetensors raised on a full disk: its own error, not an OSError (it used to be a
+            # traceback)
             "SafetensorError": SafetensorError('Error while serializing: IoError(Os { code: 28, kind: StorageFull, '
                                                'message: "No space left on device" })')}
 
@@ -84,9 +86,10 @@ def _full_disk_errors():
 @pytest.mark.parametrize("error", ["OSError", "SafetensorError"])
 def test_disk_full_while_training_is_one_line_and_the_run_resumes_to_the_same_files(tmp_path, capsys, monkeypatch,
                                                                                     error) -> None:
-    """The disk fills while the second unit's weights are written (``RunDir.save_unit``): one line naming the unit
-    and the file, exit 2; the first unit stays saved, nothing half-written is left, and running the same command
-    again gives unit files byte for byte those of a run the disk never stopped."""
+    """The disk fills while the second unit's weights are written (``RunDir.save_unit``): one line
+    naming the unit and the file, exit 2; the first unit stays saved, nothing half-written is left,
+    and running the same command again gives unit files byte for byte those of a run the disk never
+    stopped."""
     import safetensors.torch
 
     root, _ = _wrench_dataset(tmp_path / "data")
@@ -131,8 +134,9 @@ def _always_dies(*args):
 
 
 def test_ray_retries_exhausted_are_one_line_naming_the_unit(tmp_path, capsys, monkeypatch) -> None:
-    """A training unit whose Ray worker dies on every try: after the retries, one line naming the unit (method,
-    fold, behavior) and the way on, exit 2 (was ray's WorkerCrashedError traceback)."""
+    """A training unit whose Ray worker dies on every try: after the retries, one line naming the
+    unit (method, fold, behavior) and the way on, exit 2 (was ray's WorkerCrashedError
+    traceback)."""
     import sys
 
     ray = pytest.importorskip("ray")
@@ -169,9 +173,9 @@ def test_ray_retries_exhausted_are_one_line_naming_the_unit(tmp_path, capsys, mo
 
 
 def test_a_yaml_alias_bomb_splits_file_is_one_line_from_train(tmp_path) -> None:
-    """A native dataset whose ``splits.file`` is a 456-byte alias bomb (a MemoryError after 36 s, once): ``train``
-    refuses it at once, one line naming the file, in a child whose memory is capped (a bound that does not hold
-    fails there)."""
+    """A native dataset whose ``splits.file`` is a 456-byte alias bomb (a MemoryError after 36 s,
+    once): ``train`` refuses it at once, one line naming the file, in a child whose memory is capped
+    (a bound that does not hold fails there)."""
     from bounded import run_capped
 
     root, spec = _wrench_dataset(tmp_path / "data")

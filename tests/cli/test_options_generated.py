@@ -1,6 +1,6 @@
-"""Every option is defined once, by its config field: the flags and their help are generated from the fields,
-every option is reachable from the command line, ``--paper`` is one preset file, and the settings apply in the
-documented order (defaults, ``--paper``, ``--config``, flags, ``--set``)."""
+"""Every option is defined once, by its config field: the flags and their help are generated from
+the fields, every option is reachable from the command line, ``--paper`` is one preset file, and the
+settings apply in the documented order (defaults, ``--paper``, ``--config``, flags, ``--set``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The winning design is the default; ``--paper`` still selects the paper's recipe, loss and plain fetch."""
+"""The winning design is the default; ``--paper`` still selects the paper's recipe, loss and plain
+fetch."""
 
 from __future__ import annotations
 

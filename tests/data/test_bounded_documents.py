@@ -1,6 +1,6 @@
-"""Every YAML/JSON file mosaic reads goes through one bounded reader (``mosaic.io.read_yaml`` / ``read_json``): alias
-bombs, oversized and deeply nested files are one-line errors naming the file, never a MemoryError or a
-RecursionError."""
+"""Every YAML/JSON file mosaic reads goes through one bounded reader (``mosaic.io.read_yaml`` /
+``read_json``): alias bombs, oversized and deeply nested files are one-line errors naming the file,
+never a MemoryError or a RecursionError."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ def alias_bomb(levels: int = 9) -> str:
 
 
 def _refused_capped(call: str, path: Path, use: str) -> str:
-    """Run ``call`` (a statement reading ``path``, ``use`` with an alias bomb) in a child of 1 GiB; its output."""
+    """Run ``call`` (a statement reading ``path``, ``use`` with an alias bomb) in a child of 1 GiB;
+    its output."""
     path.write_text(use.format(bomb=alias_bomb()) + "\n")
     assert path.stat().st_size < 500
     t0 = time.perf_counter()

@@ -1,4 +1,5 @@
-"""What loading counts is what it did: non-finite values (inf as NaN) counted as repaired, dropped rows named."""
+"""What loading counts is what it did: non-finite values (inf as NaN) counted as repaired, dropped
+rows named."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``mosaic data download`` against a local mirror on 127.0.0.1 that serves the shared CY101 copy."""
+"""``mosaic data download`` against a local mirror on 127.0.0.1 that serves the shared CY101
+copy."""
 
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ class Mirror:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def local(self, remote: str) -> Path:
-        """The remote layout: ``sensorimotor_features/<f>`` is ``features/<f>``; other names are the same."""
+        """The remote layout: ``sensorimotor_features/<f>`` is ``features/<f>``; other names are the
+        same."""
         prefix = "sensorimotor_features/"
         return self.root / "features" / remote[len(prefix):] if remote.startswith(prefix) else self.root / remote
 
@@ -131,7 +133,8 @@ def _dead_url() -> str:
     return f"http://127.0.0.1:{port}"  # nothing listens there any more
 
 
-# ---- the manifest -------------------------------------------------------------------------------------------
+# ---- the manifest
+# -------------------------------------------------------------------------------------------
 
 
 def test_manifest_lists_the_public_cy101_files(real_data: Path) -> None:
@@ -157,7 +160,8 @@ def test_manifest_lists_the_public_cy101_files(real_data: Path) -> None:
     assert dl.default_url_base().startswith("https://")
 
 
-# ---- downloads from the local mirror ------------------------------------------------------------------------
+# ---- downloads from the local mirror
+# ------------------------------------------------------------------------
 
 
 def test_full_download_through_the_cli_matches_the_shared_copy(

@@ -8,8 +8,9 @@ from mosaic.data.synthetic.robot import write_robot_dataset
 
 
 def test_adding_a_behavior_to_a_run_is_no_change(tmp_path) -> None:
-    """"the data changed since ... was trained: squeeze/x/trial_1.npz changed ()" appeared when a behavior was
-    added: its files were recorded owned by no behavior, and only the owner differed."""
+    """"the data changed since ... was trained: squeeze/x/trial_1.npz changed ()" appeared when a
+    behavior was added: its files were recorded owned by no behavior, and only the owner
+    differed."""
     root = write_robot_dataset(tmp_path / "data")
     cfg = DatasetConfig(layout="native", root=str(root))
     recorded = fingerprint(cfg, ["slide"])

@@ -1,5 +1,5 @@
-"""``dataset.modalities``: a modality ablation, on the features and on recordings (where the others are never
-read or encoded)."""
+"""``dataset.modalities``: a modality ablation, on the features and on recordings (where the others
+are never read or encoded)."""
 
 from __future__ import annotations
 

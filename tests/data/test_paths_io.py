@@ -20,7 +20,8 @@ from mosaic.paths import (
     user_cache_dir,
 )
 
-# ---- paths --------------------------------------------------------------------------------------------------
+# ---- paths
+# --------------------------------------------------------------------------------------------------
 
 
 def test_cache_dir_precedence(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -53,7 +54,8 @@ def test_require_features_dir(real_data: Path, tmp_path: Path) -> None:
     assert f"mosaic data download --dest {tmp_path}" in str(e.value)
 
 
-# ---- atomic writes ------------------------------------------------------------------------------------------
+# ---- atomic writes
+# ------------------------------------------------------------------------------------------
 
 
 def test_write_text_and_json_round_trip(tmp_path: Path) -> None:
@@ -80,7 +82,8 @@ def test_a_failed_write_leaves_the_old_file(tmp_path: Path) -> None:
 
 
 def test_new_files_get_the_usual_mode(tmp_path: Path) -> None:
-    """A result written atomically is as readable as one written with ``open`` (mkstemp alone gives 0600)."""
+    """A result written atomically is as readable as one written with ``open`` (mkstemp alone gives
+    0600)."""
     old = os.umask(0o022)
     try:
         write_text(tmp_path / "new.txt", "x")

@@ -1,4 +1,5 @@
-"""Standardisation with training-fold statistics; NaN is repaired with the training mean at use time."""
+"""Standardisation with training-fold statistics; NaN is repaired with the training mean at use
+time."""
 
 from __future__ import annotations
 
@@ -76,7 +77,8 @@ def test_signals_are_standardised_per_channel() -> None:
 
 
 def test_real_hold_vibro_nan_row_is_repaired_with_the_training_mean(tmp_path: Path, real_data: Path) -> None:
-    """The NaN row of hold_vibro, once aligned with a repaired haptics file, becomes the training mean."""
+    """The NaN row of hold_vibro, once aligned with a repaired haptics file, becomes the training
+    mean."""
     feats = tmp_path / "features"
     feats.mkdir()
     for m in ("vibro", "haptics"):
@@ -100,7 +102,8 @@ def test_real_hold_vibro_nan_row_is_repaired_with_the_training_mean(tmp_path: Pa
     np.testing.assert_allclose(out[otter] * st.std + st.mean, mean, rtol=1e-5, atol=1e-6)
 
 
-# --- input transforms (before standardisation, per row) --------------------------------------------------
+# --- input transforms (before standardisation, per row)
+# --------------------------------------------------
 
 def test_hellinger_maps_counts_to_root_proportions_and_counts_repairs() -> None:
     from mosaic.data.transforms import hellinger, l1_normalise
@@ -146,8 +149,8 @@ def test_apply_input_transforms_skips_modalities_the_data_lacks_and_names_one_th
     out, repaired = apply_input_transforms(mods, {"color": "l1", "haptics": "hellinger"})
     np.testing.assert_allclose(out["color"], [[0.25, 0.75]])
     assert out["surf"] is mods["surf"] and repaired == {"color": 0}
-    # a transform that does not fit the data (one's own colour feature, not a k**3 joint histogram) says which
-    # modality and how to choose another
+    # a transform that does not fit the data (one's own colour feature, not a k**3 joint histogram)
+    # says which modality and how to choose another
     with pytest.raises(ValueError, match=r"^color: colour marginals need a joint histogram of k\*\*3 bins, got 2 "
                                          r"per row; another input transform for it: dataset.transforms "
                                          r"\(--transforms color=hellinger, or none\)$"):

@@ -1,4 +1,5 @@
-"""The FLOP count that schedules training units: equal to torch's own counter, by formula where it is simple."""
+"""The FLOP count that schedules training units: equal to torch's own counter, by formula where it
+is simple."""
 
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ CASES = [
 
 @pytest.mark.parametrize(("shapes", "config"), CASES)
 def test_forward_flops_equal_torchs_flop_counter(shapes: dict, config: ModelConfig) -> None:
-    """Matrix products (F.linear, the written-out attention's @) and the haptic ResNet's convolutions: the same
-    total as ``torch.utils.flop_counter``, for a batch of 3."""
+    """Matrix products (F.linear, the written-out attention's @) and the haptic ResNet's
+    convolutions: the same total as ``torch.utils.flop_counter``, for a batch of 3."""
     model = MosaicModel(shapes, 24, config).eval()
     x = {m: torch.randn(3, *s) for m, s in shapes.items()}
     with torch.no_grad(), FlopCounterMode(display=False) as counter:
@@ -32,7 +33,8 @@ def test_forward_flops_equal_torchs_flop_counter(shapes: dict, config: ModelConf
 
 
 def test_sample_flops_by_formula() -> None:
-    """Concat fusion, linear encoders: 2 x (sum of in x D over modalities + M D x hidden + hidden x text)."""
+    """Concat fusion, linear encoders: 2 x (sum of in x D over modalities + M D x hidden + hidden x
+    text)."""
     config = ModelConfig(dim=8, hidden=16, fusion="concat", encoders={"a": "linear", "b": "linear"})
     assert sample_flops({"a": (10,), "b": (5,)}, 6, config) == 2 * (10 * 8 + 5 * 8 + 16 * 16 + 16 * 6)
 
@@ -46,8 +48,8 @@ def test_sample_flops_leaves_the_random_stream_alone() -> None:
 
 
 def test_counting_a_model_logs_nothing(caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The haptic ResNet warns that it starts from random weights where the model is built to train; the copy
-    built only to be counted stays quiet, and the logger's level is restored."""
+    """The haptic ResNet warns that it starts from random weights where the model is built to train;
+    the copy built only to be counted stays quiet, and the logger's level is restored."""
     from mosaic.encoders.trainable import resnet
 
     monkeypatch.setattr(resnet, "_warned_no_pretrained", False)  # said once per process: not yet in this one

@@ -95,8 +95,9 @@ def test_create_fusion_by_name() -> None:
 
 
 def test_written_out_attention_equals_multihead_attention() -> None:
-    # the fusion computes nn.MultiheadAttention's self-attention itself (faster under vmap): same parameters,
-    # same outputs and head-averaged weights as the module's own forward, values and gradients
+    # the fusion computes nn.MultiheadAttention's self-attention itself (faster under vmap): same
+    # parameters, same outputs and head-averaged weights as the module's own forward, values and
+    # gradients
     torch.manual_seed(4)
     f = AttentionFusion(5, 16, heads=4)
     x = _tokens(b=6, m=5, d=16).requires_grad_()

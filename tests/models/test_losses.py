@@ -15,8 +15,8 @@ def _randn(*shape: int, seed: int = 0) -> torch.Tensor:
 
 
 def _reference_multi_positive(x: torch.Tensor, t: torch.Tensor, groups: list[int], scale: float) -> float:
-    """The definition written out: each row's KL divergence from the uniform distribution over its positives
-    (mean of -log p over the positives, less log(#positives)), both directions."""
+    """The definition written out: each row's KL divergence from the uniform distribution over its
+    positives (mean of -log p over the positives, less log(#positives)), both directions."""
     sims = [[scale * float(F.cosine_similarity(x[i], t[j], dim=0)) for j in range(len(t))] for i in range(len(x))]
 
     def one_side(logits: list[list[float]]) -> float:
@@ -66,19 +66,21 @@ def test_multi_positive_hand_computed_3x3() -> None:
     t = torch.eye(3)[[1, 0, 2]]
     groups = torch.tensor([0, 0, 1])
     s = math.log(2)
-    # row 0 logits [0, s, 0] -> softmax [1/4, 1/2, 1/4]; target [1/2, 1/2, 0]:
-    # KL = 1/2 ln(1/2 / 1/4) + 1/2 ln(1/2 / 1/2) = 0.5 ln 2; row 1 likewise; row 2 (alone in its group):
-    # -ln 1/2 = ln 2. The logits are symmetric, so both directions agree.
+    # row 0 logits [0, s, 0] -> softmax [1/4, 1/2, 1/4]; target [1/2, 1/2, 0]: KL = 1/2 ln(1/2 /
+    # 1/4) + 1/2 ln(1/2 / 1/2) = 0.5 ln 2; row 1 likewise; row 2 (alone in its group): -ln 1/2 = ln
+    # 2. The logits are symmetric, so both directions agree.
     expected = (0.5 + 0.5 + 1.0) / 3 * math.log(2)
     got = multi_positive_info_nce(x, t, groups, s)
     torch.testing.assert_close(got, torch.tensor(expected))
-    # plain InfoNCE punishes the same-object pairs as negatives: rows 0, 1 cost -ln 1/4 = 2 ln 2 each
+    # plain InfoNCE punishes the same-object pairs as negatives: rows 0, 1 cost -ln 1/4 = 2 ln 2
+    # each
     torch.testing.assert_close(info_nce(x, t, s), torch.tensor((2 + 2 + 1) / 3 * math.log(2)))
 
 
 def test_multi_positive_has_no_false_negative_penalty() -> None:
-    # three trials of one object and two of another, each exactly on its object's description: InfoNCE cannot
-    # tell the same-object pairs apart and costs log(#duplicates) per row; the multi-positive loss costs 0
+    # three trials of one object and two of another, each exactly on its object's description:
+    # InfoNCE cannot tell the same-object pairs apart and costs log(#duplicates) per row; the
+    # multi-positive loss costs 0
     base = _randn(2, 8, seed=5)
     x = torch.cat([base[0].repeat(3, 1), base[1].repeat(2, 1)])
     groups = torch.tensor([3, 3, 3, 8, 8])

@@ -98,8 +98,8 @@ def test_encoder_options_reach_the_encoder() -> None:
 
 
 def _regularised_and_plain(**regulariser) -> tuple[MosaicModel, MosaicModel, dict[str, torch.Tensor]]:
-    """A model with a training-only regulariser, one with the same weights without it, and inputs: in eval mode
-    the two are the same function."""
+    """A model with a training-only regulariser, one with the same weights without it, and inputs:
+    in eval mode the two are the same function."""
     torch.manual_seed(0)
     model = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=dataclasses.replace(SMALL, **regulariser))
     plain = MosaicModel({"audio": (5,), "haptic": (3,)}, text_dim=6, config=SMALL)
@@ -110,8 +110,8 @@ def _regularised_and_plain(**regulariser) -> tuple[MosaicModel, MosaicModel, dic
 
 
 def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
-    """``modality_dropout``: in training each sample's tokens are zeroed with chance p, never all of a sample's;
-    evaluation sees every modality (the same function as without it)."""
+    """``modality_dropout``: in training each sample's tokens are zeroed with chance p, never all of
+    a sample's; evaluation sees every modality (the same function as without it)."""
     from mosaic.models.mosaic import _kept_modalities
 
     keep = _kept_modalities(torch.zeros(4000, 3, 8), 0.5)
@@ -134,8 +134,9 @@ def test_modality_dropout_zeroes_whole_tokens_in_training_only() -> None:
 
 
 def test_input_noise_perturbs_inputs_in_training_only() -> None:
-    """``input_noise``: in training the standardised inputs get Gaussian noise of that std (the same draw as
-    adding it by hand); evaluation is the same function as without it; a negative std is refused."""
+    """``input_noise``: in training the standardised inputs get Gaussian noise of that std (the same
+    draw as adding it by hand); evaluation is the same function as without it; a negative std is
+    refused."""
     model, plain, x = _regularised_and_plain(input_noise=0.7)
     model.train()
     plain.train()

@@ -1,6 +1,7 @@
-"""The report of a run on a robot that is not CY101 (behaviors squeeze and slide, property types Color, Weight and
-Friction, 4 categories, 3 folds): its own names, levels and chance everywhere, nothing of CY101's; and the report
-is a function of the finished run, reusing the figures a pipeline saved in it."""
+"""The report of a run on a robot that is not CY101 (behaviors squeeze and slide, property types
+Color, Weight and Friction, 4 categories, 3 folds): its own names, levels and chance everywhere,
+nothing of CY101's; and the report is a function of the finished run, reusing the figures a pipeline
+saved in it."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The HTML report of a small real run: every figure embedded, the paper's columns, Chromium renders it cleanly;
-latent maps and behavior selection on it."""
+"""The HTML report of a small real run: every figure embedded, the paper's columns, Chromium renders
+it cleanly; latent maps and behavior selection on it."""
 
 from __future__ import annotations
 
@@ -120,8 +120,9 @@ def test_behavior_selection_adds_by_combination_weight(run: Path) -> None:
 
 
 def test_figures_drawn_in_another_process_before_fetch_give_the_same_page(run: Path, tmp_path: Path) -> None:
-    """reproduce has a worker draw the figures that need no fetch result (category, confusion matrices, curves,
-    latent maps) while fetch runs; the report then reuses them, and the page is the page drawn in one process."""
+    """reproduce has a worker draw the figures that need no fetch result (category, confusion
+    matrices, curves, latent maps) while fetch runs; the report then reuses them, and the page is
+    the page drawn in one process."""
     import shutil
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context

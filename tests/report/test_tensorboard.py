@@ -1,4 +1,5 @@
-"""--tensorboard writes each unit's training history as TensorBoard scalars, exactly as the run recorded it."""
+"""--tensorboard writes each unit's training history as TensorBoard scalars, exactly as the run
+recorded it."""
 
 from __future__ import annotations
 

@@ -1,23 +1,25 @@
-"""A second robot, written from docs/dataset-format.md alone (numpy + json, none of mosaic's writers).
+"""A second robot, written from docs/dataset-format.md alone (numpy + json, none of mosaic's
+writers).
 
     python tests/robot/second_robot.py --out DIR        # DIR/dataset and DIR/new_objects
 
-Nothing here is CY101's or examples/own_robot.py's: the robot *knocks* on an object (a 16 kHz contact
-microphone and a 4-value contact vector), *rolls* it in front of a 10 fps 32x40 camera, and *weighs* it with a
-100 Hz 3-axis force sensor. Property types ``Hue``, ``Mass``, ``Elasticity`` and ``Roughness``; 5 categories x
-3 objects (``loofah_a`` ... ``putty_c``); ``{"rule": "kfold", "k": 3}``; 3 trials per (object, behavior).
+Nothing here is CY101's or examples/own_robot.py's: the robot *knocks* on an object (a 16 kHz
+contact microphone and a 4-value contact vector), *rolls* it in front of a 10 fps 32x40 camera, and
+*weighs* it with a 100 Hz 3-axis force sensor. Property types ``Hue``, ``Mass``, ``Elasticity`` and
+``Roughness``; 5 categories x 3 objects (``loofah_a`` ... ``putty_c``); ``{"rule": "kfold", "k":
+3}``; 3 trials per (object, behavior).
 
-Each property shows in some behaviors only, so a behavior's category accuracy depends on what it can sense:
+Each property shows in some behaviors only, so a behavior's category accuracy depends on what it can
+sense:
 
 * ``Hue``: the colour of the rolling object, in ``roll``'s frames only;
-* ``Roughness``: the speckle on the rolling object (``roll``), a jitter in ``weigh``'s shear force, the
-  scrape value of ``knock``'s contact vector;
+* ``Roughness``: the speckle on the rolling object (``roll``), a jitter in ``weigh``'s shear force,
+  the scrape value of ``knock``'s contact vector;
 * ``Mass``: the force level of ``weigh`` only;
 * ``Elasticity``: the ring of ``knock``'s sound (pitch and decay) and its contact time / rebound.
 
-``write_new_objects`` writes a deployment folder: two objects not in the dataset, one of a category the dataset
-lacks (``anvil``), with a spec of their own and no splits.
-"""
+``write_new_objects`` writes a deployment folder: two objects not in the dataset, one of a category
+the dataset lacks (``anvil``), with a spec of their own and no splits. """
 
 from __future__ import annotations
 
@@ -39,7 +41,8 @@ CATEGORIES = {
     "bell": ("green", "heavy", "springy", "smooth"),
     "putty": ("purple", "heavy", "stiff", "coarse"),
 }
-#: the new objects of the deployment folder: one of a known category, one of a category never trained on
+#: the new objects of the deployment folder: one of a known category, one of a category never
+#: trained on
 NEW_OBJECTS = {"loofah_d": ("loofah", CATEGORIES["loofah"]), "anvil_a": ("anvil", ("grey", "heavy", "stiff", "smooth"))}
 OBJECTS_PER_CATEGORY = 3
 FOLDS = 3
@@ -73,7 +76,8 @@ _BEHAVIOR_MODALITIES = {"knock": ["mic", "contact"], "roll": ["cam"], "weigh": [
 
 def spec_of(objects: dict[str, tuple[str, tuple[str, ...]]], vision_encoder: str, audio_encoder: str,
             name: str, splits: dict | None) -> dict:
-    """A version-2 ``mosaic_dataset.json`` (docs/dataset-format.md) for ``{object: (category, properties)}``."""
+    """A version-2 ``mosaic_dataset.json`` (docs/dataset-format.md) for ``{object: (category,
+    properties)}``."""
     names = sorted(objects)
     spec = {
         "format": "mosaic-native", "version": 2, "name": name,
@@ -90,10 +94,12 @@ def spec_of(objects: dict[str, tuple[str, tuple[str, ...]]], vision_encoder: str
     return spec
 
 
-# --- the signals ---------------------------------------------------------------------------------------------
+# --- the signals
+# ---------------------------------------------------------------------------------------------
 
 def _roll_frames(rng: np.random.Generator, hue: str, roughness: str, tint: np.ndarray) -> np.ndarray:
-    """The object rolls left to right across a grey table: a disc of its hue, speckled when coarse."""
+    """The object rolls left to right across a grey table: a disc of its hue, speckled when
+    coarse."""
     n = int(rng.integers(12, 19))  # 1.2-1.8 s at 10 fps
     yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH]
     colour = np.clip(np.array(_RGB[hue], float) + tint, 0, 255)
@@ -111,7 +117,8 @@ def _roll_frames(rng: np.random.Generator, hue: str, roughness: str, tint: np.nd
 
 
 def _knock_sound(rng: np.random.Generator, elasticity: str) -> np.ndarray:
-    """A knock: a damped ring, higher and longer for springy objects, a dull thud for stiff ones; in [-1, 1]."""
+    """A knock: a damped ring, higher and longer for springy objects, a dull thud for stiff ones; in
+    [-1, 1]."""
     seconds = rng.uniform(0.2, 0.3)
     t = np.arange(int(seconds * MIC_RATE)) / MIC_RATE
     pitch, decay = (2400.0, 0.08) if elasticity == "springy" else (500.0, 0.012)
@@ -122,14 +129,16 @@ def _knock_sound(rng: np.random.Generator, elasticity: str) -> np.ndarray:
 
 
 def _contact(rng: np.random.Generator, elasticity: str, roughness: str) -> np.ndarray:
-    """The 4-value contact vector of a knock: peak force, contact time (ms), rebound ratio, scrape."""
+    """The 4-value contact vector of a knock: peak force, contact time (ms), rebound ratio,
+    scrape."""
     springy, coarse = elasticity == "springy", roughness == "coarse"
     v = np.array([4.0 if springy else 9.0, 12.0 if springy else 3.0, 0.8 if springy else 0.2, 1.0 if coarse else 0.1])
     return (v * rng.normal(1.0, 0.05, CONTACT_DIM)).astype(np.float32)
 
 
 def _weigh_force(rng: np.random.Generator, mass: str, roughness: str) -> np.ndarray:
-    """Lifting onto the scale: fz settles at the weight; the shear fx jitters when the surface is coarse."""
+    """Lifting onto the scale: fz settles at the weight; the shear fx jitters when the surface is
+    coarse."""
     seconds = rng.uniform(1.8, 2.2)
     t = np.arange(int(seconds * FORCE_RATE)) / FORCE_RATE
     load = (12.0 if mass == "heavy" else 2.5) * rng.uniform(0.95, 1.05)
@@ -172,8 +181,9 @@ def write_second_robot(out: str | Path, vision_encoder: str = "efficientnet-lite
 
 def write_new_objects(out: str | Path, vision_encoder: str = "efficientnet-lite0", audio_encoder: str = "aisfx",
                       seed: int = 1) -> Path:
-    """Write the deployment folder: ``loofah_d`` (a known category) and ``anvil_a`` (a category never trained on),
-    recorded like the dataset, with a spec of their own (same modalities and behaviors, no splits)."""
+    """Write the deployment folder: ``loofah_d`` (a known category) and ``anvil_a`` (a category
+    never trained on), recorded like the dataset, with a spec of their own (same modalities and
+    behaviors, no splits)."""
     root = Path(out)
     _write_trials(root, NEW_OBJECTS, np.random.default_rng(seed))
     _write_spec(root, spec_of(NEW_OBJECTS, vision_encoder, audio_encoder, "second-robot-new-objects", None))

@@ -1,5 +1,6 @@
-"""A robot that is not CY101, end to end: its own behaviors, a 6-channel 100 Hz time series, 30 fps frames,
-4 categories x 3 objects, a property type CY101 lacks (Friction); trained with both fusions, evaluated."""
+"""A robot that is not CY101, end to end: its own behaviors, a 6-channel 100 Hz time series, 30 fps
+frames, 4 categories x 3 objects, a property type CY101 lacks (Friction); trained with both fusions,
+evaluated."""
 
 from __future__ import annotations
 
@@ -150,7 +151,8 @@ def test_all_objects_trains_on_every_object_for_deployment(robot_run, tmp_path) 
     bundle = export_model(run, tmp_path / "deployed", method="mosaic-w/o-sa")
     cfg = json.loads((bundle / "squeeze" / "config.json").read_text())
     assert len(cfg["training_objects"]) == 12  # no test fold held out
-    # its fetch centring is the mean training target over every object, not fold 0's training objects'
+    # its fetch centring is the mean training target over every object, not fold 0's training
+    # objects'
     centring = json.loads((bundle / "bundle.json").read_text())["centring"]
     _, fold0 = _run_centring(robot_run, 0, ["squeeze"])
     every = _run_targets(robot_run, ["squeeze"]).reps["squeeze"].mean(0)
@@ -295,7 +297,8 @@ def test_a_damaged_model_folder_is_a_clear_error_naming_the_file(robot_run, tmp_
         unit.write_bytes(saved)
 
 
-# --- model folders: written whole or not at all, never mixed ---------------------------------------------------
+# --- model folders: written whole or not at all, never mixed
+# ---------------------------------------------------
 def _tree(folder) -> dict:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
@@ -437,8 +440,8 @@ def test_a_bundle_whose_behavior_is_a_path_is_refused(robot_run, tmp_path) -> No
 
 
 def test_model_embed_names_the_float_frames_it_leaves_out(robot_run, tmp_path) -> None:
-    """Float frames in [0, 1] were dropped by ``Model.embed`` without a word: the trial is left out (as ``train``
-    and ``data check`` leave it out) with a warning naming the file and the dtype."""
+    """Float frames in [0, 1] were dropped by ``Model.embed`` without a word: the trial is left out
+    (as ``train`` and ``data check`` leave it out) with a warning naming the file and the dtype."""
     import shutil
 
     import numpy as np
@@ -466,7 +469,8 @@ def test_model_embed_names_the_float_frames_it_leaves_out(robot_run, tmp_path) -
     ("behaviors", "squeeze", r"bundle\.json: behaviors must be a non-empty list of names, got 'squeeze'"),
 ])
 def test_a_bundle_field_of_the_wrong_type_names_the_file(robot_run, tmp_path, field, value, message) -> None:
-    """``text_encoder.dim: "abc"`` named no file; a string ``behaviors`` was taken letter by letter."""
+    """``text_encoder.dim: "abc"`` named no file; a string ``behaviors`` was taken letter by
+    letter."""
     from mosaic.artifacts import ModelFormatError, export_model, load_model
 
     bundle = export_model(robot_run.out, tmp_path / "b", method="mosaic", fold=0)
@@ -506,9 +510,10 @@ def test_fetch_with_no_candidates_is_refused(robot_run, tmp_path) -> None:
 ])
 def test_fetch_with_an_exported_folder_changed_in_one_field_is_refused(robot_run, tmp_path, capsys, file, field,
                                                                        value, message) -> None:
-    """A real export with NaN centring or statistics printed an all-``+nan`` ranking with exit 0; a statistics
-    vector of length 1 and a bundle text encoder pointing at another model changed the ranking with exit 0. The
-    units' checksums are dropped from the bundle (as an older mosaic wrote it) so that only the field differs."""
+    """A real export with NaN centring or statistics printed an all-``+nan`` ranking with exit 0; a
+    statistics vector of length 1 and a bundle text encoder pointing at another model changed the
+    ranking with exit 0. The units' checksums are dropped from the bundle (as an older mosaic wrote
+    it) so that only the field differs."""
     import re
 
     from mosaic.cli import main

@@ -1,12 +1,13 @@
-"""Issue 33's end-to-end check: every command, through the CLI, on a dataset the developers wrote themselves.
+"""Issue 33's end-to-end check: every command, through the CLI, on a dataset the developers wrote
+themselves.
 
-The dataset (``second_robot.py``, written from docs/dataset-format.md alone) shares nothing with CY101 or
-examples/own_robot.py: behaviors knock / roll / weigh, a 16 kHz microphone, a 4-value contact vector, a 10 fps
-32x40 camera and a 100 Hz 3-axis force sensor; property types Hue, Mass, Elasticity, Roughness; 5 categories x 3
-objects in 3 folds. Each command runs through ``mosaic.cli.main`` (the ``mosaic`` entry point) with its output
-captured, the ``--help`` texts through ``python -m mosaic``; a run is trained once per module (both fusions).
-The frozen frame and audio encoders are the tests' fakes (no weights), named in the dataset's spec.
-"""
+The dataset (``second_robot.py``, written from docs/dataset-format.md alone) shares nothing with
+CY101 or examples/own_robot.py: behaviors knock / roll / weigh, a 16 kHz microphone, a 4-value
+contact vector, a 10 fps 32x40 camera and a 100 Hz 3-axis force sensor; property types Hue, Mass,
+Elasticity, Roughness; 5 categories x 3 objects in 3 folds. Each command runs through
+``mosaic.cli.main`` (the ``mosaic`` entry point) with its output captured, the ``--help`` texts
+through ``python -m mosaic``; a run is trained once per module (both fusions). The frozen frame and
+audio encoders are the tests' fakes (no weights), named in the dataset's spec. """
 
 from __future__ import annotations
 
@@ -33,10 +34,12 @@ CY101_TYPES = ("Deformability", "Material", "Hardness", "Transparency")
 HEAVY = "bring an object that is heavy"
 
 
-# --- running the CLI ---------------------------------------------------------------------------------------
+# --- running the CLI
+# ---------------------------------------------------------------------------------------
 
 def cli(*argv) -> tuple[int, str, str]:
-    """``mosaic ARGV...`` in this process: (exit code, stdout, stderr); argparse's exits are exit codes."""
+    """``mosaic ARGV...`` in this process: (exit code, stdout, stderr); argparse's exits are exit
+    codes."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -71,7 +74,8 @@ def cy101_words(text: str) -> list[str]:
             + [w for w in CY101_TYPES if re.search(rf"\b{w}\b", text)])
 
 
-# --- the dataset and the run, once per module -----------------------------------------------------------------
+# --- the dataset and the run, once per module
+# -----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def fakes_registered():
@@ -93,7 +97,8 @@ def data(tmp_path_factory, fakes_registered) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def run(data) -> Path:
-    """``mosaic train --dataset native --data D --out RUN --epochs 2``, both fusions from a config file."""
+    """``mosaic train --dataset native --data D --out RUN --epochs 2``, both fusions from a config
+    file."""
     cfg = data["tmp"] / "both-fusions.yaml"
     cfg.write_text(yaml.safe_dump({"fusions": ["attention", "concat"], "command_seeds": 1,
                                    "commands_per_fold": 10}))
@@ -104,13 +109,15 @@ def run(data) -> Path:
 
 @pytest.fixture(scope="module")
 def evaluated(run) -> dict[str, str]:
-    """``mosaic evaluate category`` and ``mosaic evaluate fetch`` on the run (what the report shows)."""
+    """``mosaic evaluate category`` and ``mosaic evaluate fetch`` on the run (what the report
+    shows)."""
     return {"category": ok("evaluate", "category", "--run", run), "fetch": ok("evaluate", "fetch", "--run", run)}
 
 
 @pytest.fixture(scope="module")
 def report(run, evaluated) -> dict:
-    """``mosaic report RUN``, once: its exit code and output (each test asserts on what it needs)."""
+    """``mosaic report RUN``, once: its exit code and output (each test asserts on what it
+    needs)."""
     rc, out, err = cli("report", run)
     return {"rc": rc, "out": out, "err": err, "html": run / "report.html"}
 
@@ -122,7 +129,8 @@ def model(run, data) -> Path:
     return out
 
 
-# --- data and train -------------------------------------------------------------------------------------------
+# --- data and train
+# -------------------------------------------------------------------------------------------
 
 def test_data_check_reads_every_trial(data) -> None:
     out = ok("data", "check", "--dataset", "native", "--data", data["dataset"])
@@ -163,7 +171,8 @@ def test_train_refuses_a_behavior_and_a_fold_the_dataset_lacks(data) -> None:
     assert rc == 2 and "3" in err, err
 
 
-# --- evaluate -------------------------------------------------------------------------------------------------
+# --- evaluate
+# -------------------------------------------------------------------------------------------------
 
 def test_evaluate_category_prints_a_row_per_behavior(evaluated) -> None:
     rows = table_rows(evaluated["category"])
@@ -186,8 +195,8 @@ def test_evaluate_fetch_condition_of_the_dataset(run, tmp_path) -> None:
     out = ok("evaluate", "fetch", "--run", run, "--condition", "interactive")
     rows = table_rows(out)
     assert rows and {r[2] for r in rows} == {"interactive"}, out
-    # this robot has no behavior outside 'interactive': 'look' is no condition of it, and saying so beats an
-    # empty table
+    # this robot has no behavior outside 'interactive': 'look' is no condition of it, and saying so
+    # beats an empty table
     rc, out, err = cli("evaluate", "fetch", "--run", run, "--condition", "look")
     assert rc == 2 and "interactive" in err, (rc, out, err)
 
@@ -197,10 +206,12 @@ def test_evaluate_behaviors(run, evaluated) -> None:
     assert rows and {r[0] for r in rows} >= {"category"}
 
 
-# --- report ---------------------------------------------------------------------------------------------------
+# --- report
+# ---------------------------------------------------------------------------------------------------
 
 def _page(report: dict) -> str:
-    """report.html without its embedded images (base64 could spell anything); asserts the report was written."""
+    """report.html without its embedded images (base64 could spell anything); asserts the report was
+    written."""
     rc, out, err = report["rc"], report["out"], report["err"]
     assert rc == 0, f"mosaic report exited {rc}:\n{err[-4000:]}\n{out[-2000:]}"
     return re.sub(r"data:image/[a-z+]+;base64,[A-Za-z0-9+/=]+", "", report["html"].read_text())
@@ -274,7 +285,8 @@ def test_plot_latent_colours_by_a_dataset_property_type(run, data) -> None:
     assert png.is_file() and "roll" in out
 
 
-# --- describe and commands ------------------------------------------------------------------------------------
+# --- describe and commands
+# ------------------------------------------------------------------------------------
 
 def test_describe_an_object_of_the_dataset(data, run) -> None:
     words = ("loofah", *robot.CATEGORIES["loofah"], "rough", "bouncy", "lightweight")  # its category, values
@@ -301,7 +313,8 @@ def test_commands_generate_for_a_property_type_of_the_dataset(data, run) -> None
     assert rc == 2 and "Mass" in err and "Deformability" not in err, err
 
 
-# --- fetch and export ----------------------------------------------------------------------------------------
+# --- fetch and export
+# ----------------------------------------------------------------------------------------
 
 def test_fetch_with_the_run(run) -> None:
     for cond in ("interactive", "all"):
@@ -328,8 +341,8 @@ def _ranks_the_new_objects(out: str) -> None:
 
 
 def test_fetch_with_the_model_ranks_new_objects_command_last(model, data) -> None:
-    """The documented form: ``mosaic fetch --model DIR --trials PATH... "bring ..."``; one new object is of a
-    category never trained on, and the folder has no splits."""
+    """The documented form: ``mosaic fetch --model DIR --trials PATH... "bring ..."``; one new
+    object is of a category never trained on, and the folder has no splits."""
     _ranks_the_new_objects(ok("fetch", "--model", model, "--trials", data["new"], HEAVY, "--json"))
 
 
@@ -337,7 +350,8 @@ def test_fetch_with_the_model_ranks_new_objects_command_first(model, data) -> No
     _ranks_the_new_objects(ok("fetch", HEAVY, "--model", model, "--trials", data["new"], "--json"))
 
 
-# --- help -----------------------------------------------------------------------------------------------------
+# --- help
+# -----------------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("command", [["train"], ["evaluate", "category"], ["evaluate", "fetch"], ["fetch"],
                                      ["report"], ["describe"], ["commands", "generate"], ["export"]])

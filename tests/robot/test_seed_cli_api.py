@@ -1,6 +1,7 @@
-"""One seed, one model: ``mosaic train`` and ``train_run`` from Python give bit-identical representations on a
-tiny ResNet time-series dataset (they differed by up to 0.17: the command line trains in worker processes whose
-torch threads were the cores shared out, the API in this process on every core)."""
+"""One seed, one model: ``mosaic train`` and ``train_run`` from Python give bit-identical
+representations on a tiny ResNet time-series dataset (they differed by up to 0.17: the command line
+trains in worker processes whose torch threads were the cores shared out, the API in this process on
+every core)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import pytest
 from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, RunConfig, TrainConfig
 from mosaic.data.synthetic.robot import write_robot_dataset
-from mosaic.pipeline import train_run, unit_threads
+from mosaic.pipeline import train_run
 from mosaic.rundir import RunDir
+from mosaic.training.units import unit_threads
 
 pytestmark = pytest.mark.usefixtures("fake_encoders")
 

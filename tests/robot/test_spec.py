@@ -1,4 +1,5 @@
-"""The native version-2 spec: declared rates honoured, any channel count, every bad input named by file and field."""
+"""The native version-2 spec: declared rates honoured, any channel count, every bad input named by
+file and field."""
 
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ def _write(root, spec, frames_per_s=30, hz=100, seconds=2.0, step=1, hz_step=1):
 
 
 def test_declared_rates_are_honoured(tmp_path) -> None:
-    """A 30 fps recording and its 10 fps subsample (and 100 Hz vs 50 Hz) resample to the same lengths."""
+    """A 30 fps recording and its 10 fps subsample (and 100 Hz vs 50 Hz) resample to the same
+    lengths."""
     fast = _write(tmp_path / "fast", robot_spec(OBJECTS, [1, 2], fps=30, hz=100))
     slow = _write(tmp_path / "slow", robot_spec(OBJECTS, [1, 2], fps=10, hz=50), frames_per_s=10, step=3,
                   hz=50, hz_step=2)
@@ -129,7 +131,8 @@ def test_text_files_become_the_objects_descriptions(tmp_path) -> None:
 
 
 def _rename(spec: dict, kind: str, old: str, new: str) -> dict:
-    """``spec`` with the behavior / object / modality ``old`` renamed ``new`` everywhere it is used."""
+    """``spec`` with the behavior / object / modality ``old`` renamed ``new`` everywhere it is
+    used."""
     spec = copy.deepcopy(spec)
     spec[kind] = {new if k == old else k: v for k, v in spec[kind].items()}
     field = {"objects": "objects", "modalities": "modalities"}.get(kind)
@@ -177,8 +180,9 @@ def test_a_v1_spec_with_an_unsafe_behavior_or_object_is_refused(tmp_path) -> Non
 
 @pytest.mark.parametrize("name", ["../../x", "L/" + "../" * 10 + "{victim}/evil", "L/../../victim/evil"])
 def test_train_on_a_behavior_named_as_a_path_writes_nothing_outside(tmp_path, capsys, name) -> None:
-    """A behavior named as a path (through a link ``L`` that stays inside the dataset root) is refused before
-    anything is written: neither the victim's files nor anything beside the dataset or the run."""
+    """A behavior named as a path (through a link ``L`` that stays inside the dataset root) is
+    refused before anything is written: neither the victim's files nor anything beside the dataset
+    or the run."""
     from mosaic.cli import main
 
     name = name.format(victim=str(tmp_path / "victim").lstrip("/"))
@@ -200,8 +204,8 @@ def test_train_on_a_behavior_named_as_a_path_writes_nothing_outside(tmp_path, ca
 
 
 def _zeros_member(path, name: str, shape: tuple[int, ...]) -> None:
-    """Add ``name`` to the zip at ``path``: an ``.npy`` of zeros of ``shape``, streamed (never in memory whole) and
-    compressed to a few hundred kB."""
+    """Add ``name`` to the zip at ``path``: an ``.npy`` of zeros of ``shape``, streamed (never in
+    memory whole) and compressed to a few hundred kB."""
     import zipfile
 
     header = io.BytesIO()
@@ -216,7 +220,8 @@ def _zeros_member(path, name: str, shape: tuple[int, ...]) -> None:
 
 
 def _rebuilt_with_zeros(root, frames: int):
-    """Trial 1 of squeeze/sponge_1 rewritten: its wrench as it was, its camera ``frames`` zero frames (compressed)."""
+    """Trial 1 of squeeze/sponge_1 rewritten: its wrench as it was, its camera ``frames`` zero
+    frames (compressed)."""
     f = trial_file(root, "squeeze", "sponge_1", 1)
     with np.load(f) as z:
         wrench = z["wrench"]
@@ -227,9 +232,9 @@ def _rebuilt_with_zeros(root, frames: int):
 
 
 def test_a_small_trial_whose_frames_decompress_to_far_more_is_refused_unread(tmp_path, monkeypatch) -> None:
-    """A trial of a few hundred kB whose camera member decompresses to 64 MB (a 6 MB file of 6 GB, scaled down):
-    refused from its header, before it is decompressed, naming the file and member; by the duration its rate
-    allows (970.9 s at 30 fps) and by the cap on any member's size."""
+    """A trial of a few hundred kB whose camera member decompresses to 64 MB (a 6 MB file of 6 GB,
+    scaled down): refused from its header, before it is decompressed, naming the file and member; by
+    the duration its rate allows (970.9 s at 30 fps) and by the cap on any member's size."""
     import mosaic.data.layouts.native as native
     from mosaic.data.loading import check_dataset
 
@@ -254,8 +259,8 @@ def test_a_small_trial_whose_frames_decompress_to_far_more_is_refused_unread(tmp
     (120, "brick_1_t1 (trial_1.npz: wrench lasts 2 s but camera 0.5 s at their declared rates (is a rate wrong?))"),
 ])
 def test_a_declared_rate_the_recordings_disagree_with_refuses_their_trials(tmp_path, rate, message) -> None:
-    """``rate: 1e-6`` made train allocate 37-86 GiB: a trial's modalities must last what their rates say, the same
-    time (within 25%) and at most 300 s; each refused trial names the modality."""
+    """``rate: 1e-6`` made train allocate 37-86 GiB: a trial's modalities must last what their rates
+    say, the same time (within 25%) and at most 300 s; each refused trial names the modality."""
     spec = robot_spec(OBJECTS, [1, 2])
     root = _write(tmp_path / "d", spec)
     spec["modalities"]["camera"]["rate"] = rate
@@ -276,7 +281,8 @@ def test_a_rate_beyond_the_documented_maximum_is_refused(tmp_path) -> None:
 
 
 def test_unknown_fields_inside_a_behavior_or_an_object_are_refused(tmp_path) -> None:
-    """``"trails"`` in a behavior and ``"propertys"`` in an object were ignored (the docs say refused)."""
+    """``"trails"`` in a behavior and ``"propertys"`` in an object were ignored (the docs say
+    refused)."""
     def trails(spec):
         spec["behaviors"]["squeeze"]["trails"] = [1, 2]
 
@@ -292,7 +298,8 @@ def test_unknown_fields_inside_a_behavior_or_an_object_are_refused(tmp_path) -> 
     ("squeeze", "interactive: must be a list of behavior names, got 'squeeze'"),
 ])
 def test_a_wrong_interactive_value_is_refused_naming_the_field(tmp_path, value, message) -> None:
-    """A behavior not in the dataset, or a string for the list, silently dropped the "All behaviors" row."""
+    """A behavior not in the dataset, or a string for the list, silently dropped the "All behaviors"
+    row."""
     def f(spec):
         spec["interactive"] = value
 
@@ -330,9 +337,9 @@ def _rewrite(root, behavior: str, obj: str, k: int, **arrays) -> None:
 
 
 def test_a_shape_mismatch_leaves_out_each_bad_trial_naming_every_file(tmp_path) -> None:
-    """A shape mismatch stopped the whole run naming only the first bad file, while the docs say such trials are
-    "defective; left out": they are left out, each named with its file and both shapes, in the loader, in
-    ``data check`` (exit 1) and in ``train``."""
+    """A shape mismatch stopped the whole run naming only the first bad file, while the docs say
+    such trials are "defective; left out": they are left out, each named with its file and both
+    shapes, in the loader, in ``data check`` (exit 1) and in ``train``."""
     from mosaic.data.loading import check_dataset
 
     root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
@@ -359,8 +366,9 @@ def test_a_shape_mismatch_leaves_out_each_bad_trial_naming_every_file(tmp_path) 
 
 
 def test_float_frames_are_refused_naming_the_file_and_dtype_in_the_loader_and_data_check(tmp_path) -> None:
-    """Float frames in [0, 1] passed ``data check`` as usable and were dropped by ``train`` without a name: they
-    are a defective trial everywhere, named with the file and the dtype (from the ``.npy`` header, unread)."""
+    """Float frames in [0, 1] passed ``data check`` as usable and were dropped by ``train`` without
+    a name: they are a defective trial everywhere, named with the file and the dtype (from the
+    ``.npy`` header, unread)."""
     from mosaic.data.loading import check_dataset
 
     root = _write(tmp_path / "d", robot_spec(OBJECTS, [1, 2]))
@@ -384,9 +392,9 @@ def _native_cfg(root, tmp_path):
 
 
 def test_train_runs_the_checks_of_data_check_before_any_extraction(tmp_path, monkeypatch, capsys) -> None:
-    """``data check`` found in 1.5 s what ``train`` reached after 90 s of extraction: train checks the recordings'
-    headers first, naming every defective trial, and a behavior without a usable one is an error before anything
-    is extracted or written."""
+    """``data check`` found in 1.5 s what ``train`` reached after 90 s of extraction: train checks
+    the recordings' headers first, naming every defective trial, and a behavior without a usable one
+    is an error before anything is extracted or written."""
     from mosaic import pipeline
 
     def extraction(*a, **k):
@@ -409,9 +417,10 @@ def test_train_runs_the_checks_of_data_check_before_any_extraction(tmp_path, mon
 
 
 def test_a_time_series_declared_at_a_tenth_of_its_rate(tmp_path, monkeypatch, capsys) -> None:
-    """A wrench declared at 25 Hz (really 250) trained 10x longer inputs with no warning: with a camera in the
-    trial its trials are defective (their durations disagree); alone (no modality to compare with) a warning in
-    ``data check`` and in ``train``, naming the modality, its rate and the duration it gives."""
+    """A wrench declared at 25 Hz (really 250) trained 10x longer inputs with no warning: with a
+    camera in the trial its trials are defective (their durations disagree); alone (no modality to
+    compare with) a warning in ``data check`` and in ``train``, naming the modality, its rate and
+    the duration it gives."""
     from mosaic import pipeline
     from mosaic.data.loading import check_dataset
 

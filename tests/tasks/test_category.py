@@ -89,8 +89,9 @@ def _write_unit(run, fold: int, objects: list[str], trials: list[int], reps: np.
 
 
 def _tap_run(tmp_path: Path, features: str, short_fold: int = 1) -> tuple:
-    """A run of tap on folds 0 and 1 whose unit files hold, in the vectors ``features`` names, each trial's
-    category exactly (one-hot), and noise in the others; fold ``short_fold`` holds half the rows, reversed."""
+    """A run of tap on folds 0 and 1 whose unit files hold, in the vectors ``features`` names, each
+    trial's category exactly (one-hot), and noise in the others; fold ``short_fold`` holds half the
+    rows, reversed."""
     from mosaic.catalog import load_catalog
     from mosaic.config import RunConfig
     from mosaic.io import write_json
@@ -116,8 +117,9 @@ def _tap_run(tmp_path: Path, features: str, short_fold: int = 1) -> tuple:
 
 @pytest.mark.parametrize("short_fold", [0, 1])
 def test_category_aligns_each_folds_rows_by_object_and_trial(tmp_path: Path, short_fold: int) -> None:
-    """Folds whose representation files hold other rows (half of them, another order) are each scored on their
-    own rows and labels: vectors that encode the category exactly give 100% on every fold."""
+    """Folds whose representation files hold other rows (half of them, another order) are each
+    scored on their own rows and labels: vectors that encode the category exactly give 100% on every
+    fold."""
     from mosaic.tasks.category import evaluate_category
 
     _tap_run(tmp_path, "fused", short_fold)
@@ -127,8 +129,9 @@ def test_category_aligns_each_folds_rows_by_object_and_trial(tmp_path: Path, sho
 
 @pytest.mark.parametrize("features", ["fused", "unified"])
 def test_category_probes_read_the_vectors_the_probe_config_names(tmp_path: Path, features: str) -> None:
-    """The category sits in the vectors named by ``probe.features`` only (noise in the others): 100% shows which
-    were read; the rows record it, and the other choice, given on top, scores the noise."""
+    """The category sits in the vectors named by ``probe.features`` only (noise in the others): 100%
+    shows which were read; the rows record it, and the other choice, given on top, scores the
+    noise."""
     import dataclasses
 
     from mosaic.rundir import load_run_config

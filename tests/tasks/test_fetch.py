@@ -101,14 +101,16 @@ def test_evaluate_fold_distractor_positions() -> None:
     q = np.array([[1.0, 0, 0]] * 2)
     out = evaluate_fold(cmds, q, _behaviors(), seed=0)
     assert (out.target, out.distractors) == (0.0, [0.0, 0.0])
-    # tap only: a 1, b 0, c S -> a wins: the first distractor in one command, the second in the other
+    # tap only: a 1, b 0, c S -> a wins: the first distractor in one command, the second in the
+    # other
     out = evaluate_fold(cmds, q, {"tap": _behaviors()["tap"]}, seed=0)
     assert (out.target, out.distractors) == (0.0, [0.5, 0.5])
 
 
 def test_evaluate_fold_is_pick_over_score_commands() -> None:
-    """The rates counted for all commands at once are those of ``pick`` on each command's totals (several trials
-    an object, so the draws matter; 1 to 3 distractors a command; coarse values, so ties occur)."""
+    """The rates counted for all commands at once are those of ``pick`` on each command's totals
+    (several trials an object, so the draws matter; 1 to 3 distractors a command; coarse values, so
+    ties occur)."""
     rng = np.random.default_rng(3)
     names = [f"o{i}" for i in range(8)]
     behaviors = {b: ObjectReps(np.repeat(names, 3), rng.integers(-1, 2, (24, 4)).astype(float)) for b in ("x", "y")}
@@ -190,7 +192,8 @@ def test_empty_fetch_command_is_an_error(tmp_path) -> None:
 
 
 def test_scoring_all_commands_at_once_equals_one_by_one() -> None:
-    # several trials per object (random draws), objects missing from a behavior, commands of 2 and 3 candidates
+    # several trials per object (random draws), objects missing from a behavior, commands of 2 and 3
+    # candidates
     g = np.random.default_rng(7)
     objects = [f"o{i}" for i in range(8)]
 
@@ -212,8 +215,8 @@ def test_scoring_all_commands_at_once_equals_one_by_one() -> None:
 
 
 def test_scoring_with_each_commands_own_behaviors_equals_one_by_one() -> None:
-    """Behavior selection scores each command with its own best behaviors, in its own order: at once, the
-    same totals and the same draws as one command at a time."""
+    """Behavior selection scores each command with its own best behaviors, in its own order: at
+    once, the same totals and the same draws as one command at a time."""
     g = np.random.default_rng(11)
     objects = [f"o{i}" for i in range(6)]
     behaviors = {b: ObjectReps(np.array(names), g.normal(size=(len(names), 4)).astype(np.float32))

@@ -1,5 +1,5 @@
-"""Fetch against the training targets: the ceiling, centring (means never from test objects), command seeds,
-the ``all`` condition."""
+"""Fetch against the training targets: the ceiling, centring (means never from test objects),
+command seeds, the ``all`` condition."""
 
 from __future__ import annotations
 

@@ -79,9 +79,10 @@ def test_unknown_kind_raises() -> None:
 
 
 def test_a_probe_trains_the_same_alone_or_stacked() -> None:
-    # each probe's initial weights and batches come from its own seed, its gradient from its own mean loss:
-    # evaluate_category fits every behavior's folds in one call and gets each behavior's probes unchanged (up to
-    # float rounding: the fused optimizer's vector lanes fall differently on a probe's weights when stacked)
+    # each probe's initial weights and batches come from its own seed, its gradient from its own
+    # mean loss: evaluate_category fits every behavior's folds in one call and gets each behavior's
+    # probes unchanged (up to float rounding: the fused optimizer's vector lanes fall differently on
+    # a probe's weights when stacked)
     xs, ys = zip(*(_separable(10, s) for s in range(3)), strict=True)
     cfg = ProbeConfig(kind="mlp", hidden=6, epochs=4, lr=1e-2, batch_size=8)
     stacked = fit_probes(list(xs), list(ys), 3, cfg, member_seeds=[4, 0, 9])

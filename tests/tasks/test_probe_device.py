@@ -1,4 +1,5 @@
-"""Probes run on their device: on ``meta`` (no values; refuses CPU operands) a fit and a prediction complete."""
+"""Probes run on their device: on ``meta`` (no values; refuses CPU operands) a fit and a prediction
+complete."""
 
 from __future__ import annotations
 

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from sklearn.linear_model import Ridge
 
-from mosaic.tasks.reliability import RIDGE, _ridge_scores, inner_groups, input_reliability, reliability_weight
+from mosaic.tasks.reliability import (
+    RIDGE,
+    _ridge_scores,
+    inner_groups,
+    input_reliability,
+    reliability_weight,
+)
 
 
 def _objects(n_categories: int, per_category: int, trials: int) -> tuple[list[str], np.ndarray]:
@@ -15,7 +21,8 @@ def _objects(n_categories: int, per_category: int, trials: int) -> tuple[list[st
 
 
 def _rows(seed: int, informative: bool, n_categories: int = 5, per_category: int = 4, trials: int = 5):
-    """Rows of ``n_categories`` x ``per_category`` objects: category means far apart (informative) or none."""
+    """Rows of ``n_categories`` x ``per_category`` objects: category means far apart (informative)
+    or none."""
     rng = np.random.default_rng(seed)
     objects, labels = _objects(n_categories, per_category, trials)
     centres = rng.standard_normal((n_categories, 12)) * (4.0 if informative else 0.0)
@@ -45,9 +52,10 @@ def test_informative_inputs_are_reliable_and_noise_is_not() -> None:
 
 
 def test_objects_seen_only_within_their_fold_cannot_be_memorised() -> None:
-    """Every object has its own random code and no category signal: a classifier that saw an object's other
-    trials would be right, one that never saw the object is at chance (0.25). One draw scores only 16 held-out
-    objects (0.625 in about 1 draw of 200), so the mean over 20 draws is what stays near chance."""
+    """Every object has its own random code and no category signal: a classifier that saw an
+    object's other trials would be right, one that never saw the object is at chance (0.25). One
+    draw scores only 16 held-out objects (0.625 in about 1 draw of 200), so the mean over 20 draws
+    is what stays near chance."""
     scores = []
     for seed in range(20):
         rng = np.random.default_rng(seed)
@@ -56,8 +64,8 @@ def test_objects_seen_only_within_their_fold_cannot_be_memorised() -> None:
         x = np.stack([code[o] for o in objects]) + 0.1 * rng.standard_normal((len(objects), 30))
         scores.append(input_reliability(x, labels, objects, 4))
     assert 0.15 < np.mean(scores) < 0.35
-    # the same rows named as if every trial were its own object: the other trials of its object are then in
-    # training, and the codes are memorised
+    # the same rows named as if every trial were its own object: the other trials of its object are
+    # then in training, and the codes are memorised
     assert input_reliability(x, labels, [f"{o}-{i}" for i, o in enumerate(objects)], 4) > 0.9
 
 

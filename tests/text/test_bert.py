@@ -1,6 +1,6 @@
-"""``mosaic.text.bert``: the packaged MiniLM folder run without ``transformers`` gives sentence-transformers'
-embeddings, in the order asked, whatever the batching; folders it does not describe go through
-sentence-transformers."""
+"""``mosaic.text.bert``: the packaged MiniLM folder run without ``transformers`` gives
+sentence-transformers' embeddings, in the order asked, whatever the batching; folders it does not
+describe go through sentence-transformers."""
 
 from __future__ import annotations
 
@@ -93,8 +93,9 @@ def test_a_checkpoint_without_a_layer_is_an_error(tmp_path) -> None:
 
 
 def test_inputs_and_weights_are_on_the_encoder_s_device(monkeypatch) -> None:
-    """Every tensor the encoder creates goes to its device: on ``meta`` (no arithmetic) the forward's output is
-    there too, which it could not be if an input or a weight stayed on the CPU."""
+    """Every tensor the encoder creates goes to its device: on ``meta`` (no arithmetic) the
+    forward's output is there too, which it could not be if an input or a weight stayed on the
+    CPU."""
     enc = BertSentenceEncoder(MODEL, device="meta")
     assert {p.device.type for p in enc.model.parameters()} == {"meta"}
     ids, types, attention, padded = enc._batch(["a ball", "a heavy ball"])

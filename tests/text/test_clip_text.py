@@ -1,4 +1,5 @@
-"""CLIP text encoder: tokenizer files built from the shipped CLIP BPE, true-architecture model with random weights."""
+"""CLIP text encoder: tokenizer files built from the shipped CLIP BPE, true-architecture model with
+random weights."""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ CAT_IDS = [49406, 320, 1125, 539, 320, 2368, 49407]  # CLIP's tokens for "a phot
 
 @pytest.fixture(scope="module")
 def clip_dir(tmp_path_factory) -> Path:
-    """A Hugging Face-format directory: random CLIPTextModelWithProjection (ViT-B/32 text tower) + tokenizer."""
+    """A Hugging Face-format directory: random CLIPTextModelWithProjection (ViT-B/32 text tower) +
+    tokenizer."""
     from transformers import CLIPTextConfig, CLIPTextModelWithProjection
 
     d = tmp_path_factory.mktemp("clip-text")
@@ -108,7 +110,8 @@ def test_missing_directory(tmp_path, monkeypatch) -> None:
 
 
 def test_full_clip_checkpoint_serves_both_towers(tmp_path) -> None:
-    """A hub-style ``CLIPModel`` directory (both towers, as openai/clip-vit-base-patch32) loads for each."""
+    """A hub-style ``CLIPModel`` directory (both towers, as openai/clip-vit-base-patch32) loads for
+    each."""
     from transformers import CLIPConfig, CLIPModel
 
     cfg = CLIPConfig(
@@ -137,7 +140,8 @@ def test_full_clip_checkpoint_serves_both_towers(tmp_path) -> None:
 
 
 def test_weights_missing_the_projection_are_refused(tmp_path) -> None:
-    """A text model without ``text_projection`` must not be loaded with a silently re-initialised projection."""
+    """A text model without ``text_projection`` must not be loaded with a silently re-initialised
+    projection."""
     from transformers import CLIPTextConfig, CLIPTextModel
 
     cfg = CLIPTextConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=1, num_attention_heads=2)

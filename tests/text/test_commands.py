@@ -1,4 +1,5 @@
-"""Fetch commands L1-L5: every rule checked over all 5 folds, and the original MOSAIC file format."""
+"""Fetch commands L1-L5: every rule checked over all 5 folds, and the original MOSAIC file
+format."""
 
 from __future__ import annotations
 
@@ -10,7 +11,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mosaic.catalog import Catalog, SplitError, get_fold, kfold_splits, load_catalog, load_catalog_from
+from mosaic.catalog import (
+    Catalog,
+    SplitError,
+    get_fold,
+    kfold_splits,
+    load_catalog,
+    load_catalog_from,
+)
 from mosaic.catalog import names as cy101_names
 from mosaic.text.commands import (
     COMMANDS_PER_FOLD,
@@ -34,7 +42,8 @@ _TWO = re.compile(rf"^{_VERB} an object that is (?P<w1>.+?) and (?P<w2>.+)$")
 
 
 def _meanings(catalog: Catalog, obj: str, word: str, prop_type: str | None = None) -> set[str]:
-    """The values of ``obj`` (of ``prop_type`` if given) that ``word`` names: the value or one of its synonyms."""
+    """The values of ``obj`` (of ``prop_type`` if given) that ``word`` names: the value or one of
+    its synonyms."""
     info = catalog.get(obj)
     return {v for t, vals in info.properties.items() if prop_type in (None, t)
             for v in vals if word in catalog.synonyms_of(t, v)}
@@ -45,7 +54,8 @@ def _terms(catalog: Catalog, obj: str) -> set[str]:
 
 
 def check_command(cmd: Command, level: int, fold: int, prop_type: str | None, catalog: Catalog = CATALOG) -> None:
-    """Assert every rule of ``level`` on one command (raises AssertionError naming the broken rule)."""
+    """Assert every rule of ``level`` on one command (raises AssertionError naming the broken
+    rule)."""
     test = set(get_fold(fold, catalog).test)
     where = f"L{level}/{prop_type} fold {fold}: {cmd}"
     assert cmd.target in test, f"target not a test object: {where}"
@@ -84,7 +94,8 @@ def check_command(cmd: Command, level: int, fold: int, prop_type: str | None, ca
             assert catalog.get(d).properties.get(prop_type), f"distractor has no {prop_type}: {where}"
             ok = [v for v in meant if v not in catalog.get(d).properties[prop_type]]
         assert ok, f"the distractor has every value '{word}' names: {where}"
-        # and it is not described by the word through another value either ("hard": heavy vs Hardness hard)
+        # and it is not described by the word through another value either ("hard": heavy vs
+        # Hardness hard)
         assert word not in _terms(catalog, d), f"the distractor answers '{word}' too: {where}"
     else:
         m = _TWO.match(cmd.query)
@@ -154,7 +165,8 @@ def test_l1_uses_category_synonyms_sometimes(all_commands: dict) -> None:
 
 
 def test_the_checker_catches_broken_commands() -> None:
-    """The rule checker above is not vacuous: each of these commands breaks one rule and is refused."""
+    """The rule checker above is not vacuous: each of these commands breaks one rule and is
+    refused."""
     test = list(get_fold(0, CATALOG).test)
     tgt = "ball_base"
     info = CATALOG.get(tgt)
@@ -234,7 +246,8 @@ def test_commands_need_the_catalog_and_its_folds(tmp_path: Path) -> None:
         load_commands(path, no_splits)
 
 
-# ---- synonyms shared between values (custom catalogs make the cases certain) -----------------------------------
+# ---- synonyms shared between values (custom catalogs make the cases certain)
+# -----------------------------------
 
 
 def _catalog(tmp_path: Path, per_category: dict[str, dict], synonyms: dict) -> Catalog:
@@ -246,7 +259,8 @@ def _catalog(tmp_path: Path, per_category: dict[str, dict], synonyms: dict) -> C
 
 
 def test_a_word_the_distractor_also_answers_is_never_the_query(tmp_path: Path) -> None:
-    """'hard' names Weight/heavy and the Hardness value hard: never "an object that is hard" vs a hard object."""
+    """'hard' names Weight/heavy and the Hardness value hard: never "an object that is hard" vs a
+    hard object."""
     cat = _catalog(tmp_path, {"aa": {"Weight": ["heavy"]}, "bb": {"Hardness": ["hard"]}, "cc": {"Color": ["red"]}},
                    {"Weight": {"heavy": ["heavy", "hard"]}})
     cmds = generate_commands(2, 0, n=18, catalog=cat)
@@ -271,7 +285,8 @@ def test_two_values_with_one_synonym_never_say_it_twice(tmp_path: Path) -> None:
         generate_commands(3, 0, n=37, catalog=cat)
 
 
-# ---- the original file format -----------------------------------------------------------------------------
+# ---- the original file format
+# -----------------------------------------------------------------------------
 
 
 def test_round_trip_of_the_original_format(tmp_path: Path, all_commands: dict) -> None:

@@ -1,4 +1,5 @@
-"""Object-property descriptions: unique, seeded, and made only of the object's own values and synonyms."""
+"""Object-property descriptions: unique, seeded, and made only of the object's own values and
+synonyms."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ _HEAD = re.compile(r"^Performing (?P<behavior>.+) action on (?P<art>an?) (?P<cat
 
 
 def _readings(catalog: Catalog, obj: str, word: str) -> set[tuple[str, str]]:
-    """The object's (type, value) pairs ``word`` can stand for: a value, a synonym, or either type-prefixed."""
+    """The object's (type, value) pairs ``word`` can stand for: a value, a synonym, or either
+    type-prefixed."""
     out = set()
     for t, vals in catalog.get(obj).properties.items():
         for v in vals:
@@ -28,7 +30,8 @@ def _readings(catalog: Catalog, obj: str, word: str) -> set[tuple[str, str]]:
 
 
 def _assignable(options: list[set[tuple[str, str]]]) -> bool:
-    """Whether every word can stand for a different (type, value) pair (a small bipartite matching)."""
+    """Whether every word can stand for a different (type, value) pair (a small bipartite
+    matching)."""
     def place(i: int, used: frozenset) -> bool:
         return i == len(options) or any(place(i + 1, used | {p}) for p in options[i] - used)
     return place(0, frozenset())

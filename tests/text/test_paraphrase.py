@@ -1,4 +1,5 @@
-"""Paraphrased command wordings and the fixed generic commands (the command side's centring mean)."""
+"""Paraphrased command wordings and the fixed generic commands (the command side's centring
+mean)."""
 
 from __future__ import annotations
 

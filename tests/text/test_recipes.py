@@ -1,4 +1,5 @@
-"""Description recipes: registered, deterministic, and (factored) naming only catalog values, never behaviors."""
+"""Description recipes: registered, deterministic, and (factored) naming only catalog values, never
+behaviors."""
 
 from __future__ import annotations
 
@@ -51,8 +52,8 @@ def test_factored_names_catalog_values_only_and_no_behavior(name: str) -> None:
             for text in r(o, b, 30, 0, catalog=CATALOG):
                 assert not behavior_words & set(text.split()), text
                 assert "action" not in text and "Performing" not in text
-                # every text is a category unit, a value / pair unit or (full) the whole object: its words all
-                # come from the object's own catalog entry
+                # every text is a category unit, a value / pair unit or (full) the whole object: its
+                # words all come from the object's own catalog entry
                 body = re.sub(r"^(an object that is |an? )", "", text).removesuffix(" object")
                 parts = re.split(r", | and | that is ", body)
                 assert all(p in own for p in parts), (text, parts)

@@ -1,4 +1,5 @@
-"""Any local sentence-transformers folder is a text encoder (registered entry ``sentence-transformers``)."""
+"""Any local sentence-transformers folder is a text encoder (registered entry
+``sentence-transformers``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The text-embedding cache: no text is embedded twice, on disk, per encoder id; and the real MiniLM encoder."""
+"""The text-embedding cache: no text is embedded twice, on disk, per encoder id; and the real MiniLM
+encoder."""
 
 from __future__ import annotations
 
@@ -10,7 +11,12 @@ import pytest
 
 import mosaic.text.cache as text_cache
 from mosaic.text.cache import TextEmbeddingCache
-from mosaic.text.encoders import CachedTextEncoder, TextEncoder, create_text_encoder, load_text_encoder
+from mosaic.text.encoders import (
+    CachedTextEncoder,
+    TextEncoder,
+    create_text_encoder,
+    load_text_encoder,
+)
 
 
 class CountingEncoder:
@@ -78,7 +84,8 @@ def test_cache_is_keyed_by_encoder_id(tmp_path: Path) -> None:
 
 
 def test_ids_that_look_alike_on_disk_are_still_apart(tmp_path: Path) -> None:
-    """``minilm:/models/a`` and ``minilm /models/a`` both read ``minilm_models_a`` once made file-name safe."""
+    """``minilm:/models/a`` and ``minilm /models/a`` both read ``minilm_models_a`` once made
+    file-name safe."""
     ids = ["minilm:/models/a", "minilm_/models/a", "minilm /models/a"]
     CachedTextEncoder(CountingEncoder(ids[0]), tmp_path).encode(["t"])
     for other in ids[1:]:
@@ -105,7 +112,8 @@ def test_stored_vectors_of_another_dimension_are_ignored(tmp_path: Path) -> None
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_a_cache_holding_non_finite_embeddings_is_refused_naming_it(tmp_path: Path, bad: float) -> None:
-    """A valid SQLite cache whose vectors are NaN: refused when read (naming the file and the way on), never used."""
+    """A valid SQLite cache whose vectors are NaN: refused when read (naming the file and the way
+    on), never used."""
     import sqlite3
 
     CachedTextEncoder(CountingEncoder(), tmp_path).encode(["a", "b"])

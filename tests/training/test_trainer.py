@@ -1,4 +1,5 @@
-"""Per-fold contrastive training: alignment, no test-fold leakage, vectorised folds, early stopping."""
+"""Per-fold contrastive training: alignment, no test-fold leakage, vectorised folds, early
+stopping."""
 
 from __future__ import annotations
 
@@ -85,7 +86,8 @@ def test_one_result_per_fold_with_aligned_normalised_reps(two_folds: list, data:
         np.testing.assert_allclose(np.linalg.norm(r.reps, axis=1), 1.0, rtol=1e-5)
         assert len(r.history) == CONFIG.epochs and r.best_epoch is None and r.holdout == []
         assert r.temperature == pytest.approx(r.history[-1]["temperature"])
-        # row i of reps is the model's representation of row i of the data (standardised on the fit rows)
+        # row i of reps is the model's representation of row i of the data (standardised on the fit
+        # rows)
         fit = data.rows_of(_fold(r.fold).train)
         x = standardize_modalities(data.modalities, fit)
         np.testing.assert_allclose(r.reps, embed(r.model, x), rtol=1e-5, atol=1e-6)
@@ -143,10 +145,11 @@ def test_vectorised_folds_equal_each_fold_alone(two_folds: list, data: BehaviorD
 
 def test_matrices_are_optimised_transposed_with_the_same_values(two_folds: list, data: BehaviorData,
                                                                 bank: np.ndarray, monkeypatch) -> None:
-    """The vmapped step keeps every stacked matrix as ``(E, in, out)`` (its weight gradient lands in place): square
-    ones included, the model sees its own ``(E, out, in)`` values, and training gives what the layout of
-    ``nn.Linear`` gives, up to the rounding of another matrix-product kernel (the attention's key bias, whose
-    gradient is zero but for rounding, is left out: Adam turns that noise into steps)."""
+    """The vmapped step keeps every stacked matrix as ``(E, in, out)`` (its weight gradient lands in
+    place): square ones included, the model sees its own ``(E, out, in)`` values, and training gives
+    what the layout of ``nn.Linear`` gives, up to the rounding of another matrix-product kernel (the
+    attention's key bias, whose gradient is zero but for rounding, is left out: Adam turns that
+    noise into steps)."""
     from mosaic.training import trainer
 
     stacked = {"w": torch.randn(2, 3, 5), "sq": torch.randn(2, 4, 4), "b": torch.randn(2, 3)}
@@ -184,7 +187,8 @@ def test_holdout_early_stopping(data: BehaviorData, bank: np.ndarray) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         results = train_folds(data, [_fold(0), _fold(3)], bank, OBJECTS, cfg, CATALOG)
-    # the eval-mode holdout loss stays on the vmap-batched attention path (no slow per-model fallback)
+    # the eval-mode holdout loss stays on the vmap-batched attention path (no slow per-model
+    # fallback)
     assert not [w for w in caught if "batching rule" in str(w.message)]
     for r in results:
         f = _fold(r.fold)
@@ -203,7 +207,8 @@ def test_holdout_early_stopping(data: BehaviorData, bank: np.ndarray) -> None:
 
 
 def test_holdout_model_is_the_best_epochs(data: BehaviorData, bank: np.ndarray) -> None:
-    """The returned model is the best holdout epoch's: training only up to that epoch gives it again."""
+    """The returned model is the best holdout epoch's: training only up to that epoch gives it
+    again."""
     cfg = dataclasses.replace(CONFIG, epochs=12, holdout_per_category=1, patience=100, lr=5e-2)
     full = train_behavior(data, _fold(1), bank, OBJECTS, cfg, CATALOG)
     assert full.best_epoch is not None and full.best_epoch < cfg.epochs  # overfits: holdout loss turns up
@@ -245,7 +250,8 @@ def test_infonce_loss_trains(data: BehaviorData, bank: np.ndarray) -> None:
 
 
 def test_signal_modality_with_batchnorm_trains(bank: np.ndarray) -> None:
-    """A (T, C) modality (ResNet-18, BatchNorm under vmap): running statistics are trained and kept."""
+    """A (T, C) modality (ResNet-18, BatchNorm under vmap): running statistics are trained and
+    kept."""
     rng = np.random.default_rng(0)
     objs = np.repeat(OBJECTS, 2)
     d = BehaviorData("tap", objs, np.tile([1, 2], len(OBJECTS)),
@@ -268,7 +274,8 @@ def test_errors(data: BehaviorData, bank: np.ndarray) -> None:
 
 
 def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
-    """A non-finite loss stops the unit with an error naming where; no result comes back to be saved."""
+    """A non-finite loss stops the unit with an error naming where; no result comes back to be
+    saved."""
     from mosaic.registry import LOSSES
     from mosaic.training.trainer import TrainingDivergedError
 
@@ -287,8 +294,8 @@ def test_diverged_training_stops_naming_behavior_fold_and_epoch() -> None:
 
 
 def _torque_data(seed: int = 0) -> BehaviorData:
-    # 40 x 7 torques: layer4's maps keep 2 rows, so batch-norm statistics are not over so few values that they
-    # turn the rounding of two summation orders (vmapped and not) into visible differences
+    # 40 x 7 torques: layer4's maps keep 2 rows, so batch-norm statistics are not over so few values
+    # that they turn the rounding of two summation orders (vmapped and not) into visible differences
     rng = np.random.default_rng(seed)
     objs = np.repeat(OBJECTS, 2)
     return BehaviorData("tap", objs, np.tile([1, 2], len(OBJECTS)),
@@ -301,9 +308,10 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     from mosaic.training import trainer
 
     d = _torque_data()
-    # one epoch (4 steps): enough to carry dropout masks and BatchNorm statistics across steps, while the
-    # rounding of two summation orders (about 1e-6 here) has not yet been amplified by Adam's normalised steps
-    # (after a second epoch it reached 7e-4 on an AVX2 CPU); unshared dropout masks move the outputs by 0.2
+    # one epoch (4 steps): enough to carry dropout masks and BatchNorm statistics across steps,
+    # while the rounding of two summation orders (about 1e-6 here) has not yet been amplified by
+    # Adam's normalised steps (after a second epoch it reached 7e-4 on an AVX2 CPU); unshared
+    # dropout masks move the outputs by 0.2
     cfg = dataclasses.replace(CONFIG, epochs=1, batch_size=8, model=dataclasses.replace(
         CONFIG.model, dropout=0.2, encoder_options={"haptic": {"width": 4}}))
     conv = MosaicModel({"audio": (4,), "haptic": (40, 7)}, TEXT_DIM, cfg.model)
@@ -311,9 +319,10 @@ def test_convolutional_members_step_one_by_one_on_a_cpu_with_vmaps_semantics(ban
     assert not trainer.vectorised(conv, torch.device("cpu")) and trainer.vectorised(conv, torch.device("meta"))
     assert trainer.vectorised(dense, torch.device("cpu"))
     stacked = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg, CATALOG)
-    # one by one, each member computes what it does alone (dropout mask and BatchNorm statistics included), and
-    # what one vmapped step over the members computes, up to rounding (the attention's key bias, whose gradient
-    # is zero but for rounding, is left out of the comparison of parameters: Adam turns that noise into steps)
+    # one by one, each member computes what it does alone (dropout mask and BatchNorm statistics
+    # included), and what one vmapped step over the members computes, up to rounding (the
+    # attention's key bias, whose gradient is zero but for rounding, is left out of the comparison
+    # of parameters: Adam turns that noise into steps)
     alone = train_behavior(d, _fold(1), bank, OBJECTS, cfg, CATALOG)
     monkeypatch.setattr(trainer, "vectorised", lambda model, device: True)
     vmapped = train_folds(d, [_fold(0), _fold(1)], bank, OBJECTS, cfg, CATALOG)
@@ -353,7 +362,8 @@ def test_cosine_schedule_decays_the_lr_of_every_step_from_lr_to_zero(data: Behav
 
 
 def test_training_needs_the_catalog() -> None:
-    """Early-stopping holdouts are drawn per category of the dataset's catalog: it is passed, never assumed."""
+    """Early-stopping holdouts are drawn per category of the dataset's catalog: it is passed, never
+    assumed."""
     with pytest.raises(TypeError):
         train_folds(_data(), [_fold(0)], _bank(), OBJECTS, CONFIG)  # type: ignore[call-arg]
     with pytest.raises(TypeError):

@@ -1,9 +1,10 @@
-"""The trainer honours its device: every tensor of a training step lives there, results come back to the CPU.
+"""The trainer honours its device: every tensor of a training step lives there, results come back to
+the CPU.
 
-The ``meta`` device holds shapes without values, and torch refuses to mix it with CPU tensors in one operation,
-so a run on ``meta`` that completes proves no input, bank row, index, parameter or temperature was left on the
-CPU. Only the copies back to the host (``to_host``, ``_host_model``) are replaced, since meta has no values.
-"""
+The ``meta`` device holds shapes without values, and torch refuses to mix it with CPU tensors in one
+operation, so a run on ``meta`` that completes proves no input, bank row, index, parameter or
+temperature was left on the CPU. Only the copies back to the host (``to_host``, ``_host_model``) are
+replaced, since meta has no values. """
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ from mosaic.training import trainer
 
 @pytest.fixture()
 def meta_host(monkeypatch):
-    """``to_host`` / ``_host_model`` that record the device of what they copy and return zeros / the model."""
+    """``to_host`` / ``_host_model`` that record the device of what they copy and return zeros / the
+    model."""
     seen: list[str] = []
 
     def fake_to_host(t: torch.Tensor) -> np.ndarray:

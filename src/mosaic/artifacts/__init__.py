@@ -1,18 +1,20 @@
-"""Trained models as artifacts: self-describing unit folders, bundles of one method, loading and fetching.
+"""Trained models as artifacts: self-describing unit folders, bundles of one method, loading and
+fetching.
 
 A *unit* folder holds one trained (method, behavior) model::
 
     config.json         format, mosaic version, model config, modality order and input shapes, the modalities'
-                        kinds and frozen encoders (id, weights hash), the preprocessing target lengths, the
-                        text encoder (id, dim, options), the standardisation statistics, the training objects
+                        kinds and frozen encoders (id, weights hash), the preprocessing target
+                        lengths, the text encoder (id, dim, options), the standardisation
+                        statistics, the training objects
     model.safetensors   the weights
     README.md           a model card: data, behavior, training settings, the run's metrics
 
-A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's catalog, and
-the fetch centring of a run scored centred: its fold's mean training target per behavior and the mean
-generic-command embedding) and one unit folder per behavior; :func:`load_model` reads it, :meth:`Model.embed`
-embeds new trials, :func:`fetch` ranks candidates for a command, scored as the run's fetch evaluation scored it.
-"""
+A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's
+catalog, and the fetch centring of a run scored centred: its fold's mean training target per
+behavior and the mean generic-command embedding) and one unit folder per behavior;
+:func:`load_model` reads it, :meth:`Model.embed` embeds new trials, :func:`fetch` ranks candidates
+for a command, scored as the run's fetch evaluation scored it. """
 
 from mosaic.artifacts.checks import FORMAT, UNIT_FILES, VERSION, Centring, ModelFormatError
 from mosaic.artifacts.export import export_model

@@ -1,6 +1,6 @@
-"""A model folder's checks: every field of its configs against its weights, its units and the rules of its
-format (names, links, finite statistics, sizes); a folder that fails one is a :class:`ModelFormatError` naming the
-file and field."""
+"""A model folder's checks: every field of its configs against its weights, its units and the rules
+of its format (names, links, finite statistics, sizes); a folder that fails one is a
+:class:`ModelFormatError` naming the file and field."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from mosaic.names import UnsafeNameError, check_name
 
 FORMAT = "mosaic-model"
 VERSION = 1
-#: the files of a unit folder whose checksums ``bundle.json`` records (its README is only a description)
+#: the files of a unit folder whose checksums ``bundle.json`` records (its README is only a
+#: description)
 UNIT_FILES = ("config.json", "model.safetensors")
 
 
@@ -26,8 +27,8 @@ class ModelFormatError(ValueError):
 
 
 def _check_inside(root: Path, paths, what: str) -> None:
-    """Each of ``paths`` resolves inside ``root`` (a link out of a model folder is refused, naming it): a model
-    folder is self-contained."""
+    """Each of ``paths`` resolves inside ``root`` (a link out of a model folder is refused, naming
+    it): a model folder is self-contained."""
     top = root.resolve()
     for p in paths:
         if os.path.lexists(p) and not Path(os.path.realpath(p)).is_relative_to(top):
@@ -36,9 +37,10 @@ def _check_inside(root: Path, paths, what: str) -> None:
 
 
 def _check_modality_fields(path: Path, cfg: dict, modalities: list) -> None:
-    """The fields keyed by modality name the modalities of the unit, each once: ``modalities`` (safe, distinct
-    names), ``input_shapes`` and ``standardisation`` (exactly those), ``input_transforms`` (registered transforms
-    of some of them), ``frozen_encoders`` and ``modality_kinds`` (of some of them)."""
+    """The fields keyed by modality name the modalities of the unit, each once: ``modalities``
+    (safe, distinct names), ``input_shapes`` and ``standardisation`` (exactly those),
+    ``input_transforms`` (registered transforms of some of them), ``frozen_encoders`` and
+    ``modality_kinds`` (of some of them)."""
     from mosaic.registry import INPUT_TRANSFORMS
 
     if not modalities:
@@ -68,13 +70,14 @@ def _check_modality_fields(path: Path, cfg: dict, modalities: list) -> None:
 
 
 def _stats_length(shape: tuple) -> int:
-    """The length of a modality's standardisation statistics: its features (a vector's size, a series' last axis;
-    ``mosaic.data.transforms.apply_standardization``)."""
+    """The length of a modality's standardisation statistics: its features (a vector's size, a
+    series' last axis; ``mosaic.data.transforms.apply_standardization``)."""
     return int(shape[0]) if len(shape) == 1 else int(shape[-1])
 
 
 def _finite_vector(path: Path, field: str, v, n: int | None = None, why: str = "") -> np.ndarray:
-    """``v`` as a float32 vector: a list of (``n``) numbers, each finite as float32; else a ModelFormatError."""
+    """``v`` as a float32 vector: a list of (``n``) numbers, each finite as float32; else a
+    ModelFormatError."""
     if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
         raise ModelFormatError(f"{path}: {field} must be a list of numbers, got {v!r:.40}")
     if n is not None and len(v) != n:
@@ -96,8 +99,8 @@ def _as_float(x: int | float) -> float:
 
 
 def _standardisation(path: Path, m: str, doc, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Modality ``m``'s training mean and std: ``n`` finite numbers each (the features ``input_shapes`` gives
-    it), every std > 0."""
+    """Modality ``m``'s training mean and std: ``n`` finite numbers each (the features
+    ``input_shapes`` gives it), every std > 0."""
     if not isinstance(doc, dict) or set(doc) != {"mean", "std"}:
         raise ModelFormatError(f"{path}: standardisation.{m} must be {{mean: [...], std: [...]}}, got {doc!r:.40}")
     why = f"input_shapes.{m} makes {n} features"
@@ -110,7 +113,8 @@ def _standardisation(path: Path, m: str, doc, n: int) -> tuple[np.ndarray, np.nd
 
 
 def _text_encoder_doc(path: Path, field: str, doc) -> dict:
-    """A text encoder's record ``{id, dim, options}`` (options {} where absent), checked for its types."""
+    """A text encoder's record ``{id, dim, options}`` (options {} where absent), checked for its
+    types."""
     if not isinstance(doc, dict) or not set(doc) <= {"id", "dim", "options"}:
         raise ModelFormatError(f"{path}: {field} must be {{id, dim, options}}, got {doc!r:.60}")
     if not isinstance(doc.get("id"), str) or not doc["id"]:
@@ -128,10 +132,10 @@ def _positive_int(path: Path, field: str, v) -> None:
 
 
 def _check_sizes(folder: Path, input_shapes: dict, text_dim, model_cfg, timing) -> None:
-    """A unit's sizes (model.dim, model.hidden, fusion heads, input_shapes, text_encoder.dim: integers > 0) and
-    timing (bounded: mosaic.data.layouts.recordings.timing_problem), then the model they make compared, tensor by
-    tensor, with the shapes the weights' safetensors header declares; each a one-line ModelFormatError naming the
-    file and field."""
+    """A unit's sizes (model.dim, model.hidden, fusion heads, input_shapes, text_encoder.dim:
+    integers > 0) and timing (bounded: mosaic.data.layouts.recordings.timing_problem), then the
+    model they make compared, tensor by tensor, with the shapes the weights' safetensors header
+    declares; each a one-line ModelFormatError naming the file and field."""
     path = folder / "config.json"
     _positive_int(path, "model.dim", model_cfg.dim)
     _positive_int(path, "model.hidden", model_cfg.hidden)
@@ -176,7 +180,8 @@ def _weight_shapes(path: Path) -> dict[str, tuple[int, ...]]:
 
 
 def _compare_with_weights(folder: Path, input_shapes: dict, text_dim: int, model_cfg) -> None:
-    """The model the config makes, built on the meta device (shapes, no memory), against the weights' header."""
+    """The model the config makes, built on the meta device (shapes, no memory), against the
+    weights' header."""
     import logging
 
     import torch
@@ -222,8 +227,8 @@ def _check_features(features: str) -> None:
 
 
 def _read_weights(path: Path, remedy: str = "export the model again") -> dict:
-    """The state dict of a safetensors file; a missing, truncated or foreign file is a :class:`ModelFormatError`
-    naming it and saying what to do (``remedy``)."""
+    """The state dict of a safetensors file; a missing, truncated or foreign file is a
+    :class:`ModelFormatError` naming it and saying what to do (``remedy``)."""
     from mosaic.encoders.weights import WeightsFileError, load_weights_file
 
     try:
@@ -257,9 +262,9 @@ def _sha256(path: Path) -> str:
 
 
 def _check_parts(bundle: Path, doc: dict, units: dict) -> None:
-    """Every unit is of the bundle's method and fold and (a bundle with checksums) its files are those exported
-    with it: a folder mixing two exports is refused, naming the file. A bundle of an older mosaic has no checksums
-    and is checked by method and fold only."""
+    """Every unit is of the bundle's method and fold and (a bundle with checksums) its files are
+    those exported with it: a folder mixing two exports is refused, naming the file. A bundle of an
+    older mosaic has no checksums and is checked by method and fold only."""
     for b, unit in units.items():
         want = {"method": doc.get("method"), "behavior": b, "fold": doc.get("fold")}
         for k, v in want.items():
@@ -281,7 +286,8 @@ def _describe_text(t: dict) -> str:
 
 
 def _check_checksums(bundle: Path, entry, fold, unit: Path) -> None:
-    """The unit folder's files against its ``bundle.json`` entry ``{"fold", "sha256": {file: hex}}``."""
+    """The unit folder's files against its ``bundle.json`` entry ``{"fold", "sha256": {file:
+    hex}}``."""
     if _get(entry, "fold") != fold:
         raise ModelFormatError(f"{bundle}: units.{unit.name} records fold {_get(entry, 'fold')!r}, the bundle is of "
                                f"fold {fold!r}; the folder is damaged, export it again")
@@ -298,8 +304,9 @@ def _get(d, key: str):
 
 @dataclass
 class Centring:
-    """What fetch removes before comparing (``RunConfig.fetch_centre``): per behavior the mean training target of
-    the exported fold's training objects, and the mean embedding of ``generic_commands()``."""
+    """What fetch removes before comparing (``RunConfig.fetch_centre``): per behavior the mean
+    training target of the exported fold's training objects, and the mean embedding of
+    ``generic_commands()``."""
 
     command_mean: np.ndarray
     target_means: dict[str, np.ndarray]

@@ -1,4 +1,5 @@
-"""``mosaic export``: a run's models bundled into a model folder, staged and renamed into place under a lock."""
+"""``mosaic export``: a run's models bundled into a model folder, staged and renamed into place
+under a lock."""
 
 from __future__ import annotations
 
@@ -37,21 +38,22 @@ def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
 
 
 def export_model(run_path: str | Path, out: str | Path, method: str | None = None, fold: int | None = None) -> Path:
-    """Bundle one method's models of a run, one per behavior, into ``out``: a folder :func:`load_model` and
-    ``mosaic fetch --model`` read.
+    """Bundle one method's models of a run, one per behavior, into ``out``: a folder
+    :func:`load_model` and ``mosaic fetch --model`` read.
 
     Args:
-        run_path: a trained run.
-        out: the model folder to write (an earlier export there is replaced; any other folder is refused).
-        method: the method to export (default: the run's first).
-        fold: the fold whose models are exported (default: an ``--all-objects`` run's single fold, else 0).
+        run_path: a trained run. out: the model folder to write (an earlier export there is
+        replaced; any other folder is refused). method: the method to export (default: the run's
+        first). fold: the fold whose models are exported (default: an ``--all-objects`` run's single
+        fold, else 0).
 
     Returns:
         ``out``.
 
-    The bundle is written into a staging folder beside ``out`` and renamed into place only once complete (an
-    existing export is moved aside, replaced, then deleted), under a lock: an export that fails or is killed
-    leaves ``out`` as it was, and a second export to the same folder meanwhile is refused."""
+    The bundle is written into a staging folder beside ``out`` and renamed into place only once
+    complete (an existing export is moved aside, replaced, then deleted), under a lock: an export
+    that fails or is killed leaves ``out`` as it was, and a second export to the same folder
+    meanwhile is refused."""
     from mosaic.data.loading import open_recordings
     from mosaic.rundir import RunDir, load_run_config
     from mosaic.text.encoders import load_text_encoder
@@ -92,7 +94,8 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
 
 
 def _export_unit(run, cfg, rs, catalog, method: str, fold: int, b: str, text_info: dict, d: Path) -> dict:
-    """Write behavior ``b``'s unit folder ``d``; its entry in ``bundle.json`` (fold, sha256 of each file)."""
+    """Write behavior ``b``'s unit folder ``d``; its entry in ``bundle.json`` (fold, sha256 of each
+    file)."""
     base = run.unit(method, fold, b)
     info = run.unit_info(method, fold, b).to_json()
     spec = run.method_config(method)
@@ -116,13 +119,15 @@ def _export_unit(run, cfg, rs, catalog, method: str, fold: int, b: str, text_inf
 
 
 def _aside(out: Path, what: str) -> Path:
-    """The hidden folder beside ``out`` an export stages into (``new``) or moves the previous export to (``old``)."""
+    """The hidden folder beside ``out`` an export stages into (``new``) or moves the previous export
+    to (``old``)."""
     return out.parent / f".{out.name}.export-{what}"
 
 
 @contextmanager
 def _export_lock(out: Path) -> Iterator[None]:
-    """Hold ``.<out>.export-lock`` beside ``out`` for the whole export; a second export to ``out`` is refused."""
+    """Hold ``.<out>.export-lock`` beside ``out`` for the whole export; a second export to ``out``
+    is refused."""
     from filelock import FileLock, Timeout
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -140,8 +145,9 @@ def _export_lock(out: Path) -> Iterator[None]:
 
 @contextmanager
 def _staging(out: Path) -> Iterator[Path]:
-    """A fresh staging folder beside ``out`` (removed afterwards, whatever happens). Run under the export lock, it
-    first clears what a killed export left: a previous export moved aside and not replaced goes back to ``out``."""
+    """A fresh staging folder beside ``out`` (removed afterwards, whatever happens). Run under the
+    export lock, it first clears what a killed export left: a previous export moved aside and not
+    replaced goes back to ``out``."""
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out} is a file; export to a folder")
     if out.is_dir() and any(out.iterdir()) and not (out / "bundle.json").is_file():
@@ -160,8 +166,8 @@ def _staging(out: Path) -> Iterator[Path]:
 
 
 def _replace_folder(stage: Path, out: Path) -> None:
-    """Put the complete ``stage`` in place of ``out``: the old export aside, the new one in (one rename each), the
-    old one deleted."""
+    """Put the complete ``stage`` in place of ``out``: the old export aside, the new one in (one
+    rename each), the old one deleted."""
     old = _aside(out, "old")
     if out.exists():
         os.rename(out, old)
@@ -175,8 +181,8 @@ def _replace_folder(stage: Path, out: Path) -> None:
 
 
 def _centring(cfg, run, catalog, encoder, behaviors: list[str], fold: int) -> dict:
-    """The exported fold's fetch centring, the means ``evaluate_fetch`` removes (from training targets and generic
-    commands only)."""
+    """The exported fold's fetch centring, the means ``evaluate_fetch`` removes (from training
+    targets and generic commands only)."""
     from mosaic.tasks.fetch import TargetSide, trained_objects
 
     side = TargetSide(cfg, encoder, trained_objects(run) or catalog.names, behaviors, catalog)

@@ -1,5 +1,5 @@
-"""Loading a model folder and using it: :class:`Model` (a bundle of one method's units), :meth:`Model.embed` for
-new objects' recordings, :func:`fetch` to rank them for a command."""
+"""Loading a model folder and using it: :class:`Model` (a bundle of one method's units),
+:meth:`Model.embed` for new objects' recordings, :func:`fetch` to rank them for a command."""
 
 from __future__ import annotations
 
@@ -32,8 +32,10 @@ class Embedded:
     """One behavior's trials embedded by a model: one row per (object, trial).
 
     Attributes:
-        vectors: ``(n, dim)``: the unified representations (``features`` "unified", what fetch compares with a
-            command) or the fused vectors before the head ("fused": ``Model.embed(..., features="fused")``).
+        vectors: ``(n, dim)``: the unified representations (``features`` "unified", what fetch
+        compares with a
+            command) or the fused vectors before the head ("fused": ``Model.embed(...,
+            features="fused")``).
     """
 
     objects: np.ndarray
@@ -43,11 +45,12 @@ class Embedded:
 
 
 class UnitModel:
-    """One behavior's trained model with its preprocessing: :meth:`embed` maps model inputs to representations."""
+    """One behavior's trained model with its preprocessing: :meth:`embed` maps model inputs to
+    representations."""
 
     def __init__(self, path: str | Path, root: str | Path | None = None) -> None:
-        """``root``: the model folder the unit belongs to (its files may link within it, never out of it;
-        default: the unit folder itself)."""
+        """``root``: the model folder the unit belongs to (its files may link within it, never out
+        of it; default: the unit folder itself)."""
         from mosaic.config import ModelConfig, from_dict
         from mosaic.data.transforms import Standardizer
         from mosaic.models.mosaic import MosaicModel
@@ -70,7 +73,8 @@ class UnitModel:
             model_cfg = from_dict(ModelConfig, model_doc, "model")
         except ValueError as e:  # an unknown or missing option: named with its file
             raise ModelFormatError(f"{where}: {e}") from e
-        # sizes checked against the weights' header before anything is allocated (a "dim": 20000 took 9.8 GB)
+        # sizes checked against the weights' header before anything is allocated (a "dim": 20000
+        # took 9.8 GB)
         _check_sizes(self.path, self.input_shapes, text_dim, model_cfg, cfg.get("timing"))
         _check_modality_fields(where, cfg, self.modalities)
         self.text = _text_encoder_doc(where, "text_encoder", cfg["text_encoder"])
@@ -91,10 +95,10 @@ class UnitModel:
         self.model.eval()
 
     def embed_inputs(self, inputs: dict[str, np.ndarray], features: str = "unified") -> np.ndarray:
-        """``(n, text_dim)`` L2-normalised representations of model inputs ``{modality: (n, *input_shape)}``
-        (feature vectors, preprocessed time series), standardised with the training statistics; ``features``
-        "fused": their fused vectors instead (``(n, fusion.out_dim)``, the head's input: what the run's category
-        probes read by default)."""
+        """``(n, text_dim)`` L2-normalised representations of model inputs ``{modality: (n,
+        *input_shape)}`` (feature vectors, preprocessed time series), standardised with the training
+        statistics; ``features`` "fused": their fused vectors instead (``(n, fusion.out_dim)``, the
+        head's input: what the run's category probes read by default)."""
         from mosaic.data.transforms import apply_input_transforms, apply_standardization
         from mosaic.training.trainer import embed_features
 
@@ -120,7 +124,8 @@ class UnitModel:
 
 
 class Model:
-    """A bundle of one method's models, one per behavior (``mosaic export``); see :func:`load_model`."""
+    """A bundle of one method's models, one per behavior (``mosaic export``); see
+    :func:`load_model`."""
 
     def __init__(self, path: str | Path) -> None:
         from mosaic.catalog import Catalog
@@ -156,14 +161,15 @@ class Model:
 
     def embed(self, trials: str | Path | dict, cache_dir: str | Path | None = None,
               features: str = "unified") -> dict:
-        """Representations of trials, per behavior (``features`` "fused": their fused vectors, for a classifier of
-        your own; fetch takes the unified representations).
+        """Representations of trials, per behavior (``features`` "fused": their fused vectors, for a
+        classifier of your own; fetch takes the unified representations).
 
-        ``trials``: a folder of new objects' recordings (raw frames, audio, time series: the saved preprocessing,
-        frozen encoders and statistics are applied) -> ``{behavior: Embedded}``: a native dataset of its own
-        (``mosaic_dataset.json``; no splits needed, any categories), or ``<behavior>/<object>/trial_<k>.npz``
-        laid out as the trained dataset (its recording spec travels in ``bundle.json``); or model inputs
-        ``{behavior: {modality: array}}`` -> ``{behavior: (n, dim) array}``."""
+        ``trials``: a folder of new objects' recordings (raw frames, audio, time series: the saved
+        preprocessing, frozen encoders and statistics are applied) -> ``{behavior: Embedded}``: a
+        native dataset of its own (``mosaic_dataset.json``; no splits needed, any categories), or
+        ``<behavior>/<object>/trial_<k>.npz`` laid out as the trained dataset (its recording spec
+        travels in ``bundle.json``); or model inputs ``{behavior: {modality: array}}`` ->
+        ``{behavior: (n, dim) array}``."""
         _check_features(features)  # before any recording is read
         if isinstance(trials, dict):
             return {b: self.units[b].embed_inputs(x, features) for b, x in trials.items()}
@@ -200,8 +206,9 @@ class Model:
         return out
 
     def text_encoder(self, cache_dir: str | Path | None = None):
-        """The text encoder the units were trained with (``bundle.json``'s, which every unit's equals); one of
-        another dimension than recorded (a path option naming another model) is refused."""
+        """The text encoder the units were trained with (``bundle.json``'s, which every unit's
+        equals); one of another dimension than recorded (a path option naming another model) is
+        refused."""
         from mosaic.text.encoders import load_text_encoder
 
         enc = load_text_encoder(self.text["id"], cache_dir, **self.text["options"])
@@ -214,9 +221,9 @@ class Model:
 
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):
-    """The recordings of new objects at ``root``. Its own ``mosaic_dataset.json`` (version 2: its objects and
-    categories, no splits needed; version 1: CY101's modalities), else trials laid out as the trained dataset's
-    (``spec``: the bundle's recording spec)."""
+    """The recordings of new objects at ``root``. Its own ``mosaic_dataset.json`` (version 2: its
+    objects and categories, no splits needed; version 1: CY101's modalities), else trials laid out
+    as the trained dataset's (``spec``: the bundle's recording spec)."""
     from mosaic.catalog import Catalog
     from mosaic.catalog.objects import ObjectInfo
     from mosaic.data.layouts.native import (
@@ -247,8 +254,8 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
 
 
 def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarray]]:
-    """``{object: {behavior: (n_trials, dim) representations}}`` of ``Model.embed``'s output: what :func:`fetch`
-    ranks. Fused vectors are not in the text space, so they are refused."""
+    """``{object: {behavior: (n_trials, dim) representations}}`` of ``Model.embed``'s output: what
+    :func:`fetch` ranks. Fused vectors are not in the text space, so they are refused."""
     fused = [b for b, e in embedded.items() if e.features != "unified"]
     if fused:
         raise ValueError(f"fetch compares unified representations with the command; {', '.join(fused)} holds "
@@ -261,26 +268,26 @@ def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarr
 
 
 def load_model(path: str | Path) -> Model:
-    """The bundle written by ``mosaic export`` / :func:`export_model` at ``path``; a folder whose parts disagree
-    (units of another fold or checksum, sizes that do not fit the weights) is a :class:`ModelFormatError`
-    naming the file."""
+    """The bundle written by ``mosaic export`` / :func:`export_model` at ``path``; a folder whose
+    parts disagree (units of another fold or checksum, sizes that do not fit the weights) is a
+    :class:`ModelFormatError` naming the file."""
     return Model(path)
 
 
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,
           text_cache: str | Path | None = None, centre: bool | None = None) -> list[dict]:
-    """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's trials to the
-    command's embedding; the total over behaviors orders them (best first).
+    """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's
+    trials to the command's embedding; the total over behaviors orders them (best first).
 
     Args:
-        command: what to fetch, e.g. "bring an object that is heavy".
-        candidates: ``{object: {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
+        command: what to fetch, e.g. "bring an object that is heavy". candidates: ``{object:
+        {behavior: (n_trials, dim) representations}}``, or ``Model.embed``'s output
             ``{behavior: Embedded}`` (its objects are the candidates).
-        models: the bundle whose text encoder embeds the command.
-        text_cache: the text-embedding cache folder (None: the default one).
-        centre: remove the bundle's mean training target from each behavior's representations and the mean
-            generic-command embedding from the command, as the run's fetch evaluation did (None: whether the
-            bundle carries a centring).
+        models: the bundle whose text encoder embeds the command. text_cache: the text-embedding
+        cache folder (None: the default one). centre: remove the bundle's mean training target from
+        each behavior's representations and the mean
+            generic-command embedding from the command, as the run's fetch evaluation did (None:
+            whether the bundle carries a centring).
 
     Returns:
         ``[{"object", "total", "behaviors": {behavior: score}}]``, best first.
@@ -315,4 +322,5 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
     return sorted(rows, key=lambda r: -r["total"])
 
 
-# --- writing ---------------------------------------------------------------------------------------------------
+# --- writing
+# ---------------------------------------------------------------------------------------------------

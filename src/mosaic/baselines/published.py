@@ -1,8 +1,9 @@
-"""The published numbers of the MOSAIC paper's Table I (category recognition) and Table II (fetch object task).
+"""The published numbers of the MOSAIC paper's Table I (category recognition) and Table II (fetch
+object task).
 
 The numbers live once, as data, in ``published.json`` beside this module; these accessors read them.
-Behaviors are keyed by their file names (``crush``, ``lift_slow``, ``low_drop``) plus ``all``; fetch levels by
-``L1``..``L4`` and ``L5/<PropertyType>``. A value the paper does not report is ``None``.
+Behaviors are keyed by their file names (``crush``, ``lift_slow``, ``low_drop``) plus ``all``; fetch
+levels by ``L1``..``L4`` and ``L5/<PropertyType>``. A value the paper does not report is ``None``.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ def published_source() -> str:
 
 
 def published_category() -> dict[str, dict[str, MeanStd | None]]:
-    """Table I: ``{method: {behavior: (mean, std or None)}}``; ``None`` for a cell the paper leaves empty."""
+    """Table I: ``{method: {behavior: (mean, std or None)}}``; ``None`` for a cell the paper leaves
+    empty."""
     out: dict[str, dict[str, MeanStd | None]] = {}
     for method, cells in _document()["category"]["values"].items():
         out[method] = {
@@ -57,7 +59,8 @@ def published_behaviors() -> list[str]:
 
 
 def published_category_mean(method: str, behavior: str) -> float | None:
-    """One Table I mean (``None`` when not published); unknown method or behavior raises KeyError."""
+    """One Table I mean (``None`` when not published); unknown method or behavior raises
+    KeyError."""
     table = published_category()
     if method not in table:
         raise KeyError(f"unknown method {method!r}; published: {', '.join(table)}")
@@ -68,7 +71,8 @@ def published_category_mean(method: str, behavior: str) -> float | None:
 
 
 def published_fetch() -> dict[tuple[str, str], dict[str, float | None]]:
-    """Table II: ``{(condition, method): {level: percent}}`` with condition ``look`` or ``interactive``."""
+    """Table II: ``{(condition, method): {level: percent}}`` with condition ``look`` or
+    ``interactive``."""
     out: dict[tuple[str, str], dict[str, float | None]] = {}
     for condition, methods in _document()["fetch"]["values"].items():
         for method, levels in methods.items():

@@ -1,14 +1,15 @@
 """Run the Sinapov et al. (2014) baseline into a resumable run directory.
 
-The run directory follows MOSAIC's conventions (``mosaic.rundir``): ``config.json`` (settings and versions),
-``results/{category,contexts}.{json,csv}`` and ``tables.md``, plus ``folds/fold_<k>.json`` (one per finished
-fold, reused when the configuration matches); every file is written atomically.
+The run directory follows MOSAIC's conventions (``mosaic.rundir``): ``config.json`` (settings and
+versions), ``results/{category,contexts}.{json,csv}`` and ``tables.md``, plus
+``folds/fold_<k>.json`` (one per finished fold, reused when the configuration matches); every file
+is written atomically.
 
-A finished fold is also kept in the user cache (``$MOSAIC_CACHE/baselines/sinapov2014/``), keyed by the content
-of the feature files, the fold's objects, the settings and this baseline's own source and library versions: a
-later run on the same data (a new run directory, e.g. every ``reproduce``) reads it instead of refitting its
-1,200 SVMs, and any change to what the result depends on misses the cache.
-"""
+A finished fold is also kept in the user cache (``$MOSAIC_CACHE/baselines/sinapov2014/``), keyed by
+the content of the feature files, the fold's objects, the settings and this baseline's own source
+and library versions: a later run on the same data (a new run directory, e.g. every ``reproduce``)
+reads it instead of refitting its 1,200 SVMs, and any change to what the result depends on misses
+the cache. """
 
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ SCHEMA = 1
 
 
 def _fingerprint(features_dir: Path, behaviors: list[str], config: dict) -> dict:
-    """What a finished fold's result depends on; a fold file with another fingerprint is recomputed."""
+    """What a finished fold's result depends on; a fold file with another fingerprint is
+    recomputed."""
     files = {p.name: p.stat().st_size for b in behaviors for p in sorted(features_dir.glob(f"{b}_*.txt"))
              if "_" not in p.stem[len(b) + 1:]}
     return {"schema": SCHEMA, "method": "sinapov2014", "config": config, "behaviors": behaviors,
@@ -32,8 +34,8 @@ def _fingerprint(features_dir: Path, behaviors: list[str], config: dict) -> dict
 
 
 def _cache_key(features_dir: Path, behaviors: list[str], config: dict) -> dict:
-    """What every fold's cached result depends on, besides its objects: the feature files' content, the
-    settings, this baseline's source and the libraries that fit it."""
+    """What every fold's cached result depends on, besides its objects: the feature files' content,
+    the settings, this baseline's source and the libraries that fit it."""
     import numpy
     import sklearn
 
@@ -48,14 +50,16 @@ def _cache_key(features_dir: Path, behaviors: list[str], config: dict) -> dict:
 
 
 def _cache_path(key: dict, fold, labels: dict[str, str]) -> Path:
-    """Where the user cache keeps one fold's result: named by a hash of the key and the fold's labelled objects."""
+    """Where the user cache keeps one fold's result: named by a hash of the key and the fold's
+    labelled objects."""
     doc = {**key, **{part: {o: labels[o] for o in sorted(getattr(fold, part))} for part in ("train", "test")}}
     digest = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:32]
     return user_cache_dir() / "baselines" / "sinapov2014" / f"{digest}.json"
 
 
 def _load_fold(path: Path, key: dict | None):
-    """A saved fold result, or None where it is missing, unreadable or (``key``) saved for another key."""
+    """A saved fold result, or None where it is missing, unreadable or (``key``) saved for another
+    key."""
     from mosaic.baselines.sinapov import FoldResult
     from mosaic.io import read_json
 
@@ -71,7 +75,8 @@ def _pm(row: dict | None) -> str:
 
 
 def format_tables(category: list[dict], contexts: list[dict], folds: list[int], combined: list[str]) -> str:
-    """Markdown: per-behavior accuracy beside the paper's Sinapov column, then behavior x modality."""
+    """Markdown: per-behavior accuracy beside the paper's Sinapov column, then behavior x
+    modality."""
     from mosaic.baselines.published import published_category_mean
     from mosaic.catalog import behavior_display, load_catalog
 
@@ -108,7 +113,8 @@ def run_sinapov2014(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
-    """Run (or resume) the baseline into ``out``; returns the rows, the Markdown tables and what "all" combines."""
+    """Run (or resume) the baseline into ``out``; returns the rows, the Markdown tables and what
+    "all" combines."""
     from mosaic.baselines.sinapov import SinapovConfig, category_rows, context_rows, run_fold
     from mosaic.catalog import (
         BEHAVIORS,

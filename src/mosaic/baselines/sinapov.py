@@ -1,19 +1,23 @@
-"""Sinapov et al. (2014) baseline: one RBF-kernel SVM per (behavior, modality) context, combined by accuracy.
+"""Sinapov et al. (2014) baseline: one RBF-kernel SVM per (behavior, modality) context, combined by
+accuracy.
 
 Protocol, per outer object fold:
 
-* every context is standardised with its training rows only (:class:`Standardizer`, NaN -> training mean);
-* an inner cross-validation over the *training objects* (grouped by object, one object of each category per
-  inner fold, seeded) gives out-of-fold one-vs-one decision values; on them one Platt sigmoid per class pair
-  is fitted, and pairwise coupling (Wu, Lin & Weng 2004) turns the pairs into class probabilities. This is what
-  ``SVC(probability=True)`` does, but calibrated on unseen objects and without its extra internal 5-fold
-  refits (3.5x faster; that option is also deprecated since scikit-learn 1.9);
-* the context's weight is its inner-CV accuracy: that of the SVMs' own (vote) predictions out of fold, an
-  honest estimate, unlike the calibrated probabilities, which are fitted on those same scores;
+* every context is standardised with its training rows only (:class:`Standardizer`, NaN -> training
+  mean);
+* an inner cross-validation over the *training objects* (grouped by object, one object of each
+  category per inner fold, seeded) gives out-of-fold one-vs-one decision values; on them one Platt
+  sigmoid per class pair is fitted, and pairwise coupling (Wu, Lin & Weng 2004) turns the pairs into
+  class probabilities. This is what ``SVC(probability=True)`` does, but calibrated on unseen objects
+  and without its extra internal 5-fold refits (3.5x faster; that option is also deprecated since
+  scikit-learn 1.9);
+* the context's weight is its inner-CV accuracy: that of the SVMs' own (vote) predictions out of
+  fold, an honest estimate, unlike the calibrated probabilities, which are fitted on those same
+  scores;
 * a behavior predicts ``argmax_c sum_m w_m p_m(c)`` over its modalities;
-* "all" sums ``w p`` over every context of the combined (interactive) behaviors per test trial, aligned by
-  ``(object, trial)``: each test trial present in at least one behavior is scored with whichever behaviors
-  have it (the union of trials, not only the trials every behavior has).
+* "all" sums ``w p`` over every context of the combined (interactive) behaviors per test trial,
+  aligned by ``(object, trial)``: each test trial present in at least one behavior is scored with
+  whichever behaviors have it (the union of trials, not only the trials every behavior has).
 
 Accuracies are percentages over test trials.
 """
@@ -49,7 +53,8 @@ class SinapovConfig:
 
 @dataclass
 class ContextFit:
-    """A trained context: its training-row standardizer, SVM, pairwise calibration and inner-CV weight."""
+    """A trained context: its training-row standardizer, SVM, pairwise calibration and inner-CV
+    weight."""
 
     standardizer: Standardizer
     svm: RBFSVM
@@ -72,7 +77,8 @@ class ContextFit:
 
 @dataclass
 class ContextResult:
-    """One context in one fold: its SVM's test accuracy (%) and inner-CV weight (that accuracy, a fraction)."""
+    """One context in one fold: its SVM's test accuracy (%) and inner-CV weight (that accuracy, a
+    fraction)."""
 
     accuracy: float
     weight: float
@@ -106,7 +112,8 @@ def class_pairs(n_classes: int) -> np.ndarray:
 
 
 def pair_scores(svm: SVC | RBFSVM, x: np.ndarray, n_classes: int) -> np.ndarray:
-    """One-vs-one decision values ``(n, P)`` over all class pairs (positive: the pair's first class).
+    """One-vs-one decision values ``(n, P)`` over all class pairs (positive: the pair's first
+    class).
 
     Pairs the SVM did not train (a class absent from its training rows) are NaN.
     """
@@ -123,17 +130,19 @@ def pair_scores(svm: SVC | RBFSVM, x: np.ndarray, n_classes: int) -> np.ndarray:
 
 @dataclass
 class PairwiseSigmoids:
-    """Platt sigmoids ``P(first class | pair, f) = 1 / (1 + exp(-(a f + b)))``, one per class pair."""
+    """Platt sigmoids ``P(first class | pair, f) = 1 / (1 + exp(-(a f + b)))``, one per class
+    pair."""
 
     a: np.ndarray
     b: np.ndarray
 
     @classmethod
     def fit(cls, scores: np.ndarray, y: np.ndarray, n_classes: int, iterations: int = 50) -> PairwiseSigmoids:
-        """Fit on out-of-fold pair scores with Platt's smoothed targets (Newton steps, all pairs at once).
+        """Fit on out-of-fold pair scores with Platt's smoothed targets (Newton steps, all pairs at
+        once).
 
-        Each pair's sigmoid sees only the rows of its two classes, so the steps run on those rows alone,
-        gathered per pair (padded with weight 0): a tenth of the rows of 20 classes."""
+        Each pair's sigmoid sees only the rows of its two classes, so the steps run on those rows
+        alone, gathered per pair (padded with weight 0): a tenth of the rows of 20 classes."""
         pairs = class_pairs(n_classes)
         by_class = [np.flatnonzero(y == c) for c in range(n_classes)]
         width = max([len(by_class[i]) + len(by_class[j]) for i, j in pairs.tolist()], default=0)
@@ -186,7 +195,8 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
 
 
 def couple_pairwise(r: np.ndarray, n_classes: int) -> np.ndarray:
-    """Class probabilities ``(n, K)`` from pairwise ones (Wu, Lin & Weng 2004, method 2, as in libsvm)."""
+    """Class probabilities ``(n, K)`` from pairwise ones (Wu, Lin & Weng 2004, method 2, as in
+    libsvm)."""
     pairs = class_pairs(n_classes)
     r = np.clip(r, 1e-7, 1 - 1e-7)
     rm = np.zeros((r.shape[0], n_classes, n_classes))  # rm[n, i, j] = P(i | i or j)
@@ -206,7 +216,8 @@ def couple_pairwise(r: np.ndarray, n_classes: int) -> np.ndarray:
 
 
 def inner_fold_of(objects: Sequence[str], label_of: Mapping[str, int], n_folds: int, seed: int) -> dict[str, int]:
-    """Object -> inner fold: the objects of each class, in a seeded order, dealt to the folds in turn."""
+    """Object -> inner fold: the objects of each class, in a seeded order, dealt to the folds in
+    turn."""
     rng = np.random.default_rng(seed)
     by_class: dict[int, list[str]] = {}
     for o in sorted(set(objects)):
@@ -220,9 +231,10 @@ def inner_fold_of(objects: Sequence[str], label_of: Mapping[str, int], n_folds: 
 
 
 class RBFSVM:
-    """scikit-learn's RBF ``SVC`` (same C, same gamma rule, one-vs-one) fed a kernel matrix computed with BLAS:
-    the same classifier as ``SVC(kernel="rbf")`` up to rounding, without libsvm's row-by-row kernel evaluation
-    (the baseline's 1,200 fits took about half as long again that way)."""
+    """scikit-learn's RBF ``SVC`` (same C, same gamma rule, one-vs-one) fed a kernel matrix computed
+    with BLAS: the same classifier as ``SVC(kernel="rbf")`` up to rounding, without libsvm's
+    row-by-row kernel evaluation (the baseline's 1,200 fits took about half as long again that
+    way)."""
 
     def __init__(self, C: float, gamma: str | float) -> None:
         self.svm = SVC(kernel="precomputed", C=C, decision_function_shape="ovo")
@@ -260,7 +272,8 @@ def _svm(config: SinapovConfig) -> RBFSVM:
 def fit_context(
     x: np.ndarray, y: np.ndarray, inner: np.ndarray, n_classes: int, config: SinapovConfig
 ) -> ContextFit:
-    """Train one context on training rows only; its inner CV (groups ``inner``) gives weight and calibration."""
+    """Train one context on training rows only; its inner CV (groups ``inner``) gives weight and
+    calibration."""
     oof = np.full((len(y), len(class_pairs(n_classes))), np.nan)
     for k in np.unique(inner):
         val = inner == k
@@ -290,7 +303,8 @@ def run_fold(
     combine: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
 ) -> FoldResult:
-    """One outer fold: every context of every behavior in ``data``, each behavior, and ``combine``d behaviors.
+    """One outer fold: every context of every behavior in ``data``, each behavior, and ``combine``d
+    behaviors.
 
     ``labels`` maps object -> class name; only ``train`` objects' rows are ever used for fitting.
     """
@@ -338,7 +352,8 @@ def _summary(values: list[float]) -> dict:
 
 
 def category_rows(results: Sequence[FoldResult]) -> list[dict]:
-    """Rows ``{method, behavior, probe, mean, std, folds}`` per behavior, then ``all`` (when combined)."""
+    """Rows ``{method, behavior, probe, mean, std, folds}`` per behavior, then ``all`` (when
+    combined)."""
     rows = [{"method": METHOD, "behavior": b, "probe": PROBE, **_summary([r.behaviors[b] for r in results])}
             for b in results[0].behaviors]
     if results[0].all is not None:
@@ -347,7 +362,8 @@ def category_rows(results: Sequence[FoldResult]) -> list[dict]:
 
 
 def context_rows(results: Sequence[FoldResult]) -> list[dict]:
-    """Rows ``{method, behavior, modality, mean, std, folds}``: each single context's test accuracy."""
+    """Rows ``{method, behavior, modality, mean, std, folds}``: each single context's test
+    accuracy."""
     return [
         {"method": METHOD, "behavior": b, "modality": m,
          **_summary([r.contexts[b][m].accuracy for r in results])}

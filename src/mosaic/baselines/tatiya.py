@@ -1,18 +1,19 @@
-"""The Tatiya & Sinapov (2019) baseline: a deep multisensory network on raw recordings, trained end to end.
+"""The Tatiya & Sinapov (2019) baseline: a deep multisensory network on raw recordings, trained end
+to end.
 
-Followed from the paper (Tatiya & Sinapov, "Deep Multi-Sensory Object Category Recognition Using Interactive
-Behavioral Exploration", ICRA 2019): one network per behavior; a convolutional branch per modality on the raw
-signals (camera frames, the audio spectrogram, the joint-torque time series); the branches' features
-concatenated and classified into the object categories; trained end to end with cross-entropy on the fold's
-training objects only; the behaviors combined by summing class probabilities weighted by each behavior's
-training accuracy (as the other methods here).
+Followed from the paper (Tatiya & Sinapov, "Deep Multi-Sensory Object Category Recognition Using
+Interactive Behavioral Exploration", ICRA 2019): one network per behavior; a convolutional branch
+per modality on the raw signals (camera frames, the audio spectrogram, the joint-torque time
+series); the branches' features concatenated and classified into the object categories; trained end
+to end with cross-entropy on the fold's training objects only; the behaviors combined by summing
+class probabilities weighted by each behavior's training accuracy (as the other methods here).
 
-Chosen here (the paper leaves them open, or CPU cost on 2 cores decides): 8 frames per trial, resized to 32x32
-RGB, a 3-layer 2-D CNN per frame averaged over time; audio resampled to the behavior's mean length, a log-magnitude
-STFT (512 points, hop 256) pooled to 32 frequency bands x 32 time steps, a 3-layer 2-D CNN; torques resampled to
-64 steps, a 3-layer 1-D CNN over time with the joints as channels; inputs standardised with training statistics;
-Adam (lr 1e-3), 30 epochs, batch 32, seeded per (seed, fold).
-"""
+Chosen here (the paper leaves them open, or CPU cost on 2 cores decides): 8 frames per trial,
+resized to 32x32 RGB, a 3-layer 2-D CNN per frame averaged over time; audio resampled to the
+behavior's mean length, a log-magnitude STFT (512 points, hop 256) pooled to 32 frequency bands x 32
+time steps, a 3-layer 2-D CNN; torques resampled to 64 steps, a 3-layer 1-D CNN over time with the
+joints as channels; inputs standardised with training statistics; Adam (lr 1e-3), 30 epochs, batch
+32, seeded per (seed, fold). """
 
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ class TatiyaConfig:
 
 
 def _spectrogram(wave: np.ndarray, size: int) -> np.ndarray:
-    """``(size, size)`` log-magnitude STFT of a mono waveform, pooled over frequency bands and time."""
+    """``(size, size)`` log-magnitude STFT of a mono waveform, pooled over frequency bands and
+    time."""
     from scipy.signal import stft
 
     _, _, z = stft(wave, nperseg=512, noverlap=256)
@@ -57,7 +59,8 @@ def _spectrogram(wave: np.ndarray, size: int) -> np.ndarray:
 
 
 def prepare_behavior(rs: RecordingSet, behavior: str, cfg: TatiyaConfig) -> dict:
-    """Raw inputs of every readable trial: ``{"objects", "modalities": {m: array}, "dropped": [...]}``."""
+    """Raw inputs of every readable trial: ``{"objects", "modalities": {m: array}, "dropped":
+    [...]}``."""
     trials, timing, mods = rs.trials(behavior), rs.timing(behavior), rs.modalities(behavior)
     rows: dict[str, list[np.ndarray]] = {m: [] for m in mods}
     objects, numbers, dropped = [], [], []
@@ -94,7 +97,8 @@ def _conv2d(c_in: int, w: int) -> nn.Sequential:
 
 
 class TatiyaNet(nn.Module):
-    """Per-modality CNN branches (frames, spectrogram, torques), concatenated, then a linear classifier."""
+    """Per-modality CNN branches (frames, spectrogram, torques), concatenated, then a linear
+    classifier."""
 
     def __init__(self, shapes: dict[str, tuple[int, ...]], n_classes: int, width: int = 16) -> None:
         super().__init__()
@@ -125,7 +129,8 @@ class TatiyaNet(nn.Module):
 
 
 def _standardise(arrays: dict[str, np.ndarray], fit: np.ndarray) -> dict[str, torch.Tensor]:
-    """Per-channel standardisation (axis 1 for frames, spectrogram and torques) with the fit rows' statistics."""
+    """Per-channel standardisation (axis 1 for frames, spectrogram and torques) with the fit rows'
+    statistics."""
     out = {}
     for m, a in arrays.items():
         axes = tuple(i for i in range(a.ndim) if i != (2 if m == "vision" else 1))
@@ -162,7 +167,8 @@ def train_fold(data: dict, labels: np.ndarray, train: np.ndarray, test: np.ndarr
 
 def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behaviors: list[str] | None = None,
                    seed: int = 0, epochs: int | None = None, progress: bool = True) -> dict:
-    """Train and evaluate per (behavior, fold) on a recordings layout; rows as the other methods' in ``out``."""
+    """Train and evaluate per (behavior, fold) on a recordings layout; rows as the other methods' in
+    ``out``."""
     from mosaic.catalog import get_fold, resolve_behaviors, resolve_folds
     from mosaic.data.loading import open_recordings
     from mosaic.io import write_json, write_text

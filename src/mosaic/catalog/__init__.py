@@ -1,4 +1,5 @@
-"""A dataset's catalog (objects, categories, properties, synonyms, behaviors, folds); CY101's ships here."""
+"""A dataset's catalog (objects, categories, properties, synonyms, behaviors, folds); CY101's ships
+here."""
 
 from mosaic.catalog.cy101 import load_catalog, load_catalog_from
 from mosaic.catalog.folds import (

@@ -1,4 +1,5 @@
-"""CY101's catalog, shipped inside the package: its 100 objects, 20 categories, 10 behaviors and 5 folds."""
+"""CY101's catalog, shipped inside the package: its 100 objects, 20 categories, 10 behaviors and 5
+folds."""
 
 from __future__ import annotations
 
@@ -22,8 +23,9 @@ from mosaic.catalog.objects import Catalog, _parse
 
 
 def load_catalog_from(properties_json: Path, synonyms_json: Path) -> Catalog:
-    """A CY101-shaped catalog (its behaviors and property types) of other objects, from files of the format of
-    CY101's ``properties.json`` and ``synonyms.json``; without folds (objects to embed need none)."""
+    """A CY101-shaped catalog (its behaviors and property types) of other objects, from files of the
+    format of CY101's ``properties.json`` and ``synonyms.json``; without folds (objects to embed
+    need none)."""
     return _with_cy101_names(_parse(json.loads(Path(properties_json).read_text()),
                                     json.loads(Path(synonyms_json).read_text())), splits=False)
 
@@ -38,7 +40,8 @@ def _with_cy101_names(base: Catalog, splits: bool = True) -> Catalog:
 
 @lru_cache(maxsize=1)
 def load_catalog() -> Catalog:
-    """The CY101 catalog shipped inside the package: 100 objects of 20 categories, its 10 behaviors, 5 folds."""
+    """The CY101 catalog shipped inside the package: 100 objects of 20 categories, its 10 behaviors,
+    5 folds."""
     root = resources.files("mosaic.catalog") / "resources"
     return _with_cy101_names(_parse(
         json.loads((root / "properties.json").read_text()), json.loads((root / "synonyms.json").read_text())

@@ -1,8 +1,8 @@
-"""Object folds: the splits a dataset's catalog carries, made by a rule (:func:`kfold_splits`: k folds by object
-within category, any count >= 2 per category; :func:`leave_one_out_splits`) or read from a splits file
-(:func:`read_splits_file`, the format of CY101's ``objects_splits.yaml``). CY101's are ``kfold`` with k = 5: in
-fold k the k-th object (alphabetical) of each category is the test object.
-"""
+"""Object folds: the splits a dataset's catalog carries, made by a rule (:func:`kfold_splits`: k
+folds by object within category, any count >= 2 per category; :func:`leave_one_out_splits`) or read
+from a splits file (:func:`read_splits_file`, the format of CY101's ``objects_splits.yaml``).
+CY101's are ``kfold`` with k = 5: in fold k the k-th object (alphabetical) of each category is the
+test object. """
 
 from __future__ import annotations
 
@@ -22,14 +22,17 @@ class Fold:
 
 
 class SplitError(ValueError):
-    """A split rule cannot be applied (a category with too few objects) or a splits file is malformed."""
+    """A split rule cannot be applied (a category with too few objects) or a splits file is
+    malformed."""
 
 
 def kfold_splits(catalog: Catalog, k: int | None = None) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
-    """k folds by object within category: fold j tests objects j, j + k, ... (alphabetical) of every category.
+    """k folds by object within category: fold j tests objects j, j + k, ... (alphabetical) of every
+    category.
 
-    ``k`` defaults to the smallest category's object count (every object is tested once, every fold tests one
-    object or more of every category); each category needs ``max(k, 2)`` objects or more."""
+    ``k`` defaults to the smallest category's object count (every object is tested once, every fold
+    tests one object or more of every category); each category needs ``max(k, 2)`` objects or
+    more."""
     counts = {c: len(catalog.objects_of(c)) for c in catalog.categories}
     k = min(counts.values()) if k is None and counts else k
     if k is None or k < 2:
@@ -46,7 +49,8 @@ def kfold_splits(catalog: Catalog, k: int | None = None) -> tuple[tuple[tuple[st
 
 
 def leave_one_out_splits(catalog: Catalog) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
-    """One fold per object (alphabetical): it is tested, every other object trains; its category needs another."""
+    """One fold per object (alphabetical): it is tested, every other object trains; its category
+    needs another."""
     few = [c for c in catalog.categories if len(catalog.objects_of(c)) < 2]
     if few:
         raise SplitError(f"leave-one-object-out needs 2 objects per category; too few: {', '.join(few)}")
@@ -54,8 +58,9 @@ def leave_one_out_splits(catalog: Catalog) -> tuple[tuple[tuple[str, ...], tuple
 
 
 def read_splits_file(path, catalog: Catalog) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
-    """Splits from a YAML/JSON file: ``{fold_<k> | <k>: {train: [objects], test: [objects]}}`` (CY101's
-    ``objects_splits.yaml`` form); unknown objects, overlaps and missing keys are errors naming the file."""
+    """Splits from a YAML/JSON file: ``{fold_<k> | <k>: {train: [objects], test: [objects]}}``
+    (CY101's ``objects_splits.yaml`` form); unknown objects, overlaps and missing keys are errors
+    naming the file."""
     from pathlib import Path
 
     from mosaic.io import DocumentError, read_yaml
@@ -90,15 +95,17 @@ def read_splits_file(path, catalog: Catalog) -> tuple[tuple[tuple[str, ...], tup
 
 
 def make_folds(catalog: Catalog) -> list[Fold]:
-    """The catalog's folds (its splits); a catalog without splits (new objects to embed) has none to train."""
+    """The catalog's folds (its splits); a catalog without splits (new objects to embed) has none to
+    train."""
     if not catalog.splits:
         raise SplitError(f"the {catalog.name} catalog has no folds (its objects come without training splits)")
     return [Fold(index=i, train=tuple(tr), test=tuple(sorted(te))) for i, (tr, te) in enumerate(catalog.splits)]
 
 
 def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog: Catalog) -> tuple[list, list]:
-    """Hold out ``per_category`` training objects of each category (seeded) -> (fit, holdout); a category with no
-    more than ``per_category`` objects holds none out. For early stopping, and for validation folds."""
+    """Hold out ``per_category`` training objects of each category (seeded) -> (fit, holdout); a
+    category with no more than ``per_category`` objects holds none out. For early stopping, and for
+    validation folds."""
     if per_category <= 0:
         return list(train), []
     rng = np.random.default_rng(seed)
@@ -110,15 +117,17 @@ def split_holdout(train: tuple[str, ...], per_category: int, seed: int, catalog:
     return [o for o in train if o not in held], sorted(held)
 
 
-#: added to a fold's index to seed its validation split (apart from the early-stopping split's seeds)
+#: added to a fold's index to seed its validation split (apart from the early-stopping split's
+#: seeds)
 VALIDATION_SEED = 7_000_003
 
 
 def validation_catalog(catalog: Catalog, per_category: int, seed: int = 0) -> Catalog:
-    """``catalog`` with validation folds: fold k trains on its training objects less ``per_category`` of each
-    category, held out (seeded by ``seed`` and k) as the objects it is evaluated on; its test objects are in
-    neither part, so nothing evaluated on this catalog has seen or scored them. For choosing settings on
-    held-out training objects, never on test objects."""
+    """``catalog`` with validation folds: fold k trains on its training objects less
+    ``per_category`` of each category, held out (seeded by ``seed`` and k) as the objects it is
+    evaluated on; its test objects are in neither part, so nothing evaluated on this catalog has
+    seen or scored them. For choosing settings on held-out training objects, never on test
+    objects."""
     splits = []
     for f in make_folds(catalog):
         fit, held = split_holdout(f.train, per_category, seed + VALIDATION_SEED + f.index, catalog)

@@ -1,5 +1,6 @@
-"""CY101's names: its behaviors, property types, category phrases and folds (used by CY101's catalog and layouts
-only; every other module receives a dataset's :class:`~mosaic.catalog.objects.Catalog`)."""
+"""CY101's names: its behaviors, property types, category phrases and folds (used by CY101's catalog
+and layouts only; every other module receives a dataset's
+:class:`~mosaic.catalog.objects.Catalog`)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ PROPERTY_TYPES: tuple[str, ...] = (
     "Color", "Deformability", "Hardness", "Material", "Object_state", "Reflection",
     "Shape", "Size", "Transparency", "Usage", "Weight",
 )
-#: Property types evaluated at fetch level 5 (the paper's list; Reflection is known for too few objects).
+#: Property types evaluated at fetch level 5 (the paper's list; Reflection is known for too few
+#: objects).
 L5_TYPES: tuple[str, ...] = tuple(t for t in PROPERTY_TYPES if t != "Reflection")
 
 #: The names CY101's behaviors go by in text and tables.
@@ -58,17 +60,20 @@ def cy101_order(names) -> list[str]:
 
 
 def behavior_display(behavior: str, catalog) -> str:
-    """The name a behavior goes by in text and tables (``crush`` -> ``press``; a dataset's own phrase)."""
+    """The name a behavior goes by in text and tables (``crush`` -> ``press``; a dataset's own
+    phrase)."""
     return catalog.behavior_display(behavior)
 
 
 def check_behavior(behavior: str, catalog) -> str:
-    """``behavior`` if it is a behavior of the catalog's dataset (display names accepted), else ValueError."""
+    """``behavior`` if it is a behavior of the catalog's dataset (display names accepted), else
+    ValueError."""
     return catalog.check_behavior(behavior)
 
 
 def resolve_behaviors(spec: str | list[str] | None, catalog) -> list[str]:
-    """``"tap,push"``, ``"all"``, ``"interactive"``, a list or None (all) -> the dataset's behavior names."""
+    """``"tap,push"``, ``"all"``, ``"interactive"``, a list or None (all) -> the dataset's behavior
+    names."""
     if spec is None or spec == "all":
         return catalog.behavior_names
     if spec == "interactive":

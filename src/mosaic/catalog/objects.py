@@ -1,9 +1,10 @@
-"""Object catalogs: a dataset's objects, categories, property values, synonyms, behaviors and splits.
+"""Object catalogs: a dataset's objects, categories, property values, synonyms, behaviors and
+splits.
 
-A :class:`Catalog` is the one description of a dataset's names that every stage receives: a native dataset's comes
-from its spec (``mosaic_dataset.json`` version 2), CY101's ships in the package (:func:`load_catalog`, used only by
-the CY101 layouts). It is saved in each run (``RUN/catalog.json``) and in each exported model.
-"""
+A :class:`Catalog` is the one description of a dataset's names that every stage receives: a native
+dataset's comes from its spec (``mosaic_dataset.json`` version 2), CY101's ships in the package
+(:func:`load_catalog`, used only by the CY101 layouts). It is saved in each run
+(``RUN/catalog.json``) and in each exported model. """
 
 from __future__ import annotations
 
@@ -48,7 +49,8 @@ class Catalog:
     fetch_types: tuple[str, ...] | None = None  # property types fetch commands ask for at L5 (None: all)
 
     def to_json(self) -> dict:
-        """Everything a run needs to know about its objects, as plain JSON (``from_json`` reads it back)."""
+        """Everything a run needs to know about its objects, as plain JSON (``from_json`` reads it
+        back)."""
         return {"name": self.name, "property_types": list(self.property_types),
                 "behaviors": dict(self.behaviors),
                 "interactive": None if self.interactive is None else list(self.interactive),
@@ -63,9 +65,9 @@ class Catalog:
 
     @classmethod
     def from_json(cls, d: dict, where: str = "catalog") -> Catalog:
-        """The catalog ``to_json`` wrote; its property types default to those its objects name. Its object,
-        category and behavior names are checked to be safe file names (:func:`mosaic.names.check_name`; ``where``
-        names the file in the error)."""
+        """The catalog ``to_json`` wrote; its property types default to those its objects name. Its
+        object, category and behavior names are checked to be safe file names
+        (:func:`mosaic.names.check_name`; ``where`` names the file in the error)."""
         objects = d["objects"]
         types = tuple(d.get("property_types") or sorted({t for e in objects.values() for t in e["properties"]}))
         base = _parse(objects, d.get("synonyms", {}), types)
@@ -87,7 +89,8 @@ class Catalog:
 
     @property
     def interactive_behaviors(self) -> list[str]:
-        """Behaviors that touch the object (combined in category recognition, the fetch ``interactive`` condition)."""
+        """Behaviors that touch the object (combined in category recognition, the fetch
+        ``interactive`` condition)."""
         if self.interactive is not None:
             return [b for b in self.behavior_names if b in self.interactive]
         return self.behavior_names
@@ -97,7 +100,8 @@ class Catalog:
         return self.behaviors[self.check_behavior(behavior)]
 
     def check_behavior(self, behavior: str) -> str:
-        """``behavior`` (or the behavior a display phrase names) if the dataset has it, else ValueError."""
+        """``behavior`` (or the behavior a display phrase names) if the dataset has it, else
+        ValueError."""
         if behavior in self.behaviors:
             return behavior
         for name, shown in self.behaviors.items():

@@ -1,8 +1,8 @@
 """The ``mosaic`` command line: a thin layer over the library, one module per command group.
 
-Each module exports ``add_parser(subparsers)``; the groups are listed in ``mosaic.registry.COMMANDS`` and the
-parser is built explicitly from them (no registration by import side effect).
-"""
+Each module exports ``add_parser(subparsers)``; the groups are listed in
+``mosaic.registry.COMMANDS`` and the parser is built explicitly from them (no registration by import
+side effect). """
 
 from __future__ import annotations
 
@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _say(line: str) -> None:
-    """``line`` on stderr, on a line of its own: a progress bar the error stopped is closed first (it would
-    otherwise end the line the error begins)."""
+    """``line`` on stderr, on a line of its own: a progress bar the error stopped is closed first
+    (it would otherwise end the line the error begins)."""
     try:
         from tqdm import tqdm
 

@@ -19,8 +19,8 @@ def _sinapov2014(args: argparse.Namespace) -> int:
 
 
 def _names(args) -> tuple[str | None, str | None]:
-    """``--folds`` and ``--behaviors`` as given (None: all), resolved against the dataset's catalog where the
-    baseline reads it (``mosaic.catalog.resolve_folds`` / ``resolve_behaviors``)."""
+    """``--folds`` and ``--behaviors`` as given (None: all), resolved against the dataset's catalog
+    where the baseline reads it (``mosaic.catalog.resolve_folds`` / ``resolve_behaviors``)."""
     return args.folds, args.behaviors
 
 

@@ -1,4 +1,5 @@
-"""``mosaic data download | check | synthesize | convert``: get, check, make and convert datasets."""
+"""``mosaic data download | check | synthesize | convert``: get, check, make and convert
+datasets."""
 
 from __future__ import annotations
 

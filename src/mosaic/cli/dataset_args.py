@@ -1,5 +1,5 @@
-"""``--run RUN`` or ``--data DIR [--dataset LAYOUT]``: where a command that needs only names finds the dataset's
-catalog (``describe``, ``commands generate``)."""
+"""``--run RUN`` or ``--data DIR [--dataset LAYOUT]``: where a command that needs only names finds
+the dataset's catalog (``describe``, ``commands generate``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``mosaic demo``: synthesize a small CY101 and run the raw-sensor pipeline on it (no data, no network)."""
+"""``mosaic demo``: synthesize a small CY101 and run the raw-sensor pipeline on it (no data, no
+network)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from mosaic.cli import emit
 from mosaic.cli.options import add_compute_args, add_flags, run_config_from_args
 from mosaic.data.synthetic import DEMO_BEHAVIORS, DEMO_CATEGORIES
 
-#: where the demo's defaults differ from the dataclasses' (by option path): a small, fast run on synthetic data
+#: where the demo's defaults differ from the dataclasses' (by option path): a small, fast run on
+#: synthetic data
 DEMO_DEFAULTS = {"dataset.layout": "binary", "behaviors": DEMO_BEHAVIORS, "train.epochs": 5, "train.batch_size": 32,
                  "train.threads": 2, "train.n_descriptions": 10, "commands_per_fold": 10}
 #: the run's options the demo takes flags for
@@ -78,7 +80,8 @@ def _log(msg: str) -> None:
 
 
 def demo_config(out: Path, data: Path, cache: Path):
-    """The demo's defaults (``DEMO_DEFAULTS``) on the synthetic binary set; its flags override them."""
+    """The demo's defaults (``DEMO_DEFAULTS``) on the synthetic binary set; its flags override
+    them."""
     from mosaic.config import DatasetConfig, RunConfig, with_overrides
 
     base = RunConfig(out=str(out), dataset=DatasetConfig(root=str(data), cache_dir=str(cache)))

@@ -9,7 +9,8 @@ from mosaic.cli.options import add_compute_args, add_fetch_args, add_probe_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
-    """``"mlp"``, ``"linear"``, ``"mlp,linear"`` or ``"both"`` -> probe kinds; None/empty -> the run's own."""
+    """``"mlp"``, ``"linear"``, ``"mlp,linear"`` or ``"both"`` -> probe kinds; None/empty -> the
+    run's own."""
     from mosaic.tasks.probe import PROBES
 
     if not spec:
@@ -33,8 +34,8 @@ def _category(args) -> int:
 
 
 def _probe(args):
-    """The run's own probe settings with ``--combine`` and ``--probe-features`` on top (None: use the run's as
-    they are)."""
+    """The run's own probe settings with ``--combine`` and ``--probe-features`` on top (None: use
+    the run's as they are)."""
     import dataclasses
 
     from mosaic.rundir import load_run_config
@@ -44,7 +45,8 @@ def _probe(args):
 
 
 def _compute(args):
-    """The run's own compute settings with the flags given on top (None: use the run's as they are)."""
+    """The run's own compute settings with the flags given on top (None: use the run's as they
+    are)."""
     import dataclasses
 
     from mosaic.rundir import load_run_config

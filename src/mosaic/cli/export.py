@@ -1,4 +1,5 @@
-"""``mosaic export``: bundle one method's trained models of a run into a folder to load, share and fetch with."""
+"""``mosaic export``: bundle one method's trained models of a run into a folder to load, share and
+fetch with."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""``mosaic fetch``: rank a few objects for one command with a trained run, or new objects from their recorded
-trials with an exported model (``--model DIR --trials PATH...``)."""
+"""``mosaic fetch``: rank a few objects for one command with a trained run, or new objects from
+their recorded trials with an exported model (``--model DIR --trials PATH...``)."""
 
 from __future__ import annotations
 
@@ -31,8 +31,8 @@ def _fetch_model(args) -> int:
 
 
 def _command_after_trials(args) -> None:
-    """``--trials A B "bring ..."``: the command given after the paths is the last value ``--trials`` took (a
-    command is never an existing path)."""
+    """``--trials A B "bring ..."``: the command given after the paths is the last value
+    ``--trials`` took (a command is never an existing path)."""
     from pathlib import Path
 
     if args.command is None and args.trials and len(args.trials) > 1 and not Path(args.trials[-1]).exists():

@@ -1,10 +1,10 @@
-"""The flags of the commands that make a run, generated from the config's fields, and the one path from them
-to a ``RunConfig``.
+"""The flags of the commands that make a run, generated from the config's fields, and the one path
+from them to a ``RunConfig``.
 
-Each flag, its help, default, choices and type come from the field it sets (``mosaic.config.opt``); every other
-option is set with ``--set PATH=VALUE``. The order the settings apply in is ``mosaic.config``'s (defaults,
-``--paper``, ``--config FILE``, flags, ``--set``); flags default to ``None`` so that only the ones given override.
-"""
+Each flag, its help, default, choices and type come from the field it sets (``mosaic.config.opt``);
+every other option is set with ``--set PATH=VALUE``. The order the settings apply in is
+``mosaic.config``'s (defaults, ``--paper``, ``--config FILE``, flags, ``--set``); flags default to
+``None`` so that only the ones given override. """
 
 from __future__ import annotations
 
@@ -32,7 +32,8 @@ FETCH_OPTIONS = ("fetch_centre", "command_seeds")
 
 @dataclasses.dataclass(frozen=True)
 class Flag:
-    """One command line flag: the options it sets (``--seed``: three), and the field that defines it."""
+    """One command line flag: the options it sets (``--seed``: three), and the field that defines
+    it."""
 
     name: str
     paths: tuple[str, ...]
@@ -47,7 +48,8 @@ class Flag:
 
 
 def run_flags() -> dict[str, Flag]:
-    """Every flag the config's fields name, in field order; a flag named by several fields sets them all."""
+    """Every flag the config's fields name, in field order; a flag named by several fields sets them
+    all."""
     out: dict[str, Flag] = {}
     for path, f, hint in option_fields(RunConfig):
         named = [(f.metadata["flag"], path, hint, f.metadata["help"], False)] if "flag" in f.metadata else []
@@ -61,9 +63,10 @@ def run_flags() -> dict[str, Flag]:
 
 def add_flags(p: argparse.ArgumentParser, keep: Callable[[Flag], bool], defaults: dict | None = None,
               shown: str | None = None, aliases: dict[str, str] | None = None) -> None:
-    """The flags ``keep`` selects; their help shows the dataclasses' defaults, the command's ``defaults`` (by
-    option path) where it has its own, or ``shown`` for every flag (``"the run's"``: a command on a run).
-    ``aliases``: a second name of a flag (``{"--commands-per-fold": "--commands"}``)."""
+    """The flags ``keep`` selects; their help shows the dataclasses' defaults, the command's
+    ``defaults`` (by option path) where it has its own, or ``shown`` for every flag (``"the
+    run's"``: a command on a run). ``aliases``: a second name of a flag (``{"--commands-per-fold":
+    "--commands"}``)."""
     for flag in run_flags().values():
         if keep(flag):
             names = [flag.name, *([aliases[flag.name]] if aliases and flag.name in aliases else [])]
@@ -82,7 +85,8 @@ def _argument(flag: Flag, defaults: dict, shown: str | None) -> dict:
 
 
 def shown_default(flag: Flag, defaults: dict | None = None) -> str:
-    """How a flag's help shows its default: the field's (or the command's), as written on the command line."""
+    """How a flag's help shows its default: the field's (or the command's), as written on the
+    command line."""
     if flag.key:
         return "not set"
     if "shown" in flag.field.metadata:
@@ -96,7 +100,8 @@ def shown_default(flag: Flag, defaults: dict | None = None) -> str:
 
 
 def choices_of(meta: typing.Mapping) -> list | None:
-    """A field's choices: its own, or its registry's names now (entries registered by then included)."""
+    """A field's choices: its own, or its registry's names now (entries registered by then
+    included)."""
     if "registry" in meta:
         import mosaic.registry
 
@@ -111,8 +116,8 @@ def _base(hint: Any) -> Any:
 
 
 def _parser(flag: Flag) -> Callable[[str], Any]:
-    """The flag's value from its text: the field's named parser, a comma list, or its scalar type (a union
-    such as ``--behaviors``' keeps the text, resolved against the dataset later)."""
+    """The flag's value from its text: the field's named parser, a comma list, or its scalar type (a
+    union such as ``--behaviors``' keeps the text, resolved against the dataset later)."""
     hint = _base(flag.hint)
     if "parse" in flag.field.metadata and not flag.key:
         return PARSERS[flag.field.metadata["parse"]]
@@ -133,7 +138,8 @@ def _comma_list(item: type, choices: list | None) -> Callable[[str], list]:
 
 
 def parse_transforms(spec: str) -> dict[str, str]:
-    """``"color=hellinger,surf=l1"`` -> ``{"color": "hellinger", "surf": "l1"}``; ``"none"`` -> ``{}``."""
+    """``"color=hellinger,surf=l1"`` -> ``{"color": "hellinger", "surf": "l1"}``; ``"none"`` ->
+    ``{}``."""
     from mosaic.registry import INPUT_TRANSFORMS
 
     if spec.strip() == "none":
@@ -149,8 +155,9 @@ def parse_transforms(spec: str) -> dict[str, str]:
 
 
 def parse_setting(text: str) -> tuple[str, Any]:
-    """``"train.model.modality_dropout=0.3"`` -> ``("train.model.modality_dropout", 0.3)``: the value as YAML
-    (a scalar, ``[a, b]``, ``{k: v}``), a number given to a text option kept as text; checked by validation."""
+    """``"train.model.modality_dropout=0.3"`` -> ``("train.model.modality_dropout", 0.3)``: the
+    value as YAML (a scalar, ``[a, b]``, ``{k: v}``), a number given to a text option kept as text;
+    checked by validation."""
     import yaml
 
     path, sep, raw = text.partition("=")
@@ -189,8 +196,8 @@ def add_dataset_args(p: argparse.ArgumentParser) -> None:
 
 
 def add_train_args(p: argparse.ArgumentParser, fusion: bool, defaults: dict | None = None) -> None:
-    """``--config``, ``--paper``, ``--set`` and the flags of every option but ``dataset.*`` (``--fusion`` where
-    ``fusion``); help shows the command's ``defaults`` where it has its own."""
+    """``--config``, ``--paper``, ``--set`` and the flags of every option but ``dataset.*``
+    (``--fusion`` where ``fusion``); help shows the command's ``defaults`` where it has its own."""
     p.add_argument("--config", help="a run config (YAML or JSON, e.g. RUN/config.json); flags override it")
     p.add_argument("--paper", action="store_true", help="the paper's settings (the preset mosaic/presets/paper.yaml: "
                    "Adam 1e-4, batch 10, 50 epochs, D=512, InfoNCE, paper descriptions, fetch without centring); "
@@ -230,8 +237,8 @@ def flag_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:
-    """``base`` (the dataclasses' and the command's defaults), then ``--paper``, ``--config FILE``, the flags
-    and ``--set``, each over the one before."""
+    """``base`` (the dataclasses' and the command's defaults), then ``--paper``, ``--config FILE``,
+    the flags and ``--set``, each over the one before."""
     cfg = with_preset(base, "paper") if getattr(args, "paper", False) else base
     if getattr(args, "config", None):
         cfg = with_file(cfg, args.config)

@@ -1,4 +1,5 @@
-"""``mosaic reproduce``: both fusions x folds x behaviors, both tasks, the paper's tables beside ours."""
+"""``mosaic reproduce``: both fusions x folds x behaviors, both tasks, the paper's tables beside
+ours."""
 
 from __future__ import annotations
 

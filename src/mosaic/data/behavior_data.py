@@ -1,4 +1,5 @@
-"""The one in-memory form every input path produces: per behavior, aligned trial rows x modality arrays."""
+"""The one in-memory form every input path produces: per behavior, aligned trial rows x modality
+arrays."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ import numpy as np
 class BehaviorReport:
     """What loading a behavior found and repaired, by name.
 
-    ``nan_values`` counts NaN values in the behavior's files; ``nan_values_kept`` those in the trials kept,
-    which are repaired at use time with the training fold's mean.
-    """
+    ``nan_values`` counts NaN values in the behavior's files; ``nan_values_kept`` those in the
+    trials kept, which are repaired at use time with the training fold's mean. """
 
     modalities: dict[str, list[int]] = field(default_factory=dict)
     trials: int = 0
@@ -44,9 +44,8 @@ class BehaviorReport:
 class BehaviorData:
     """Rows are trials (object, trial number); each modality is an array with one row per trial.
 
-    Arrays may be feature vectors ``(n, d)`` or raw signals ``(n, T, C)``; NaN values are kept here and
-    repaired at use time with training-fold statistics.
-    """
+    Arrays may be feature vectors ``(n, d)`` or raw signals ``(n, T, C)``; NaN values are kept here
+    and repaired at use time with training-fold statistics. """
 
     behavior: str
     objects: np.ndarray
@@ -90,9 +89,10 @@ class BehaviorData:
 
 def assemble(behavior: str, keys: list[tuple[str, int]], rows: dict[str, list[np.ndarray]],
              shapes: dict[str, tuple[int, ...]], report: BehaviorReport) -> BehaviorData:
-    """The one way every layout builds a ``BehaviorData``: per modality, the kept trials' rows (in ``keys``
-    order) stacked as float32 (an empty array of the modality's ``shapes`` when none is kept); the report
-    gets the modality shapes, the trial count and the non-finite values (NaN, inf) left in the kept trials."""
+    """The one way every layout builds a ``BehaviorData``: per modality, the kept trials' rows (in
+    ``keys`` order) stacked as float32 (an empty array of the modality's ``shapes`` when none is
+    kept); the report gets the modality shapes, the trial count and the non-finite values (NaN, inf)
+    left in the kept trials."""
     arrays = {m: np.stack(r).astype(np.float32, copy=False) if r else np.zeros((0, *shapes[m]), np.float32)
               for m, r in rows.items()}
     report.modalities = {m: list(a.shape[1:]) for m, a in arrays.items()}

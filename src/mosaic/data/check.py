@@ -1,10 +1,9 @@
 """``mosaic data check``: what a dataset holds and what is wrong with it, by name.
 
-Features (the CY101 hand-crafted features): modalities, trials kept, NaN values, dropped / missing / excluded
-rows. Recordings (``binary``, ``native``, ``raw``): every file is read; exit codes 0 when every present file is
-usable (missing recordings are reported, not fatal), 1 when a file is unusable (truncated, corrupt, wrong
-shape), 3 when a file was refused as unsafe (a pickle naming code).
-"""
+Features (the CY101 hand-crafted features): modalities, trials kept, NaN values, dropped / missing /
+excluded rows. Recordings (``binary``, ``native``, ``raw``): every file is read; exit codes 0 when
+every present file is usable (missing recordings are reported, not fatal), 1 when a file is unusable
+(truncated, corrupt, wrong shape), 3 when a file was refused as unsafe (a pickle naming code). """
 
 from __future__ import annotations
 
@@ -25,8 +24,9 @@ EXIT_OK, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 3
 
 
 def manifest_issues(root: Path, behavior: str, hashes: dict[str, str] | None = None) -> dict[str, list[str]]:
-    """A behavior's feature files against the CY101 manifest: ``{"modality_files_missing", "checksum_mismatch"}``
-    (file names). ``hashes`` (relative path -> sha256) saves hashing files already hashed."""
+    """A behavior's feature files against the CY101 manifest: ``{"modality_files_missing",
+    "checksum_mismatch"}`` (file names). ``hashes`` (relative path -> sha256) saves hashing files
+    already hashed."""
     from mosaic.data.download import remote_files, sha256_of
 
     missing, mismatch = [], []
@@ -45,9 +45,9 @@ def manifest_issues(root: Path, behavior: str, hashes: dict[str, str] | None = N
 
 def check_features(data: str | Path | None, catalog: Catalog, behaviors: list[str] | None = None
                    ) -> tuple[dict, int]:
-    """``({"behaviors": {behavior: report}}, exit code)`` of the CY101 feature files of ``catalog``'s behaviors, in
-    the JSON schema of ``mosaic data check --json``; the exit code is 1 when a feature file is missing or differs
-    from the manifest's sha256."""
+    """``({"behaviors": {behavior: report}}, exit code)`` of the CY101 feature files of
+    ``catalog``'s behaviors, in the JSON schema of ``mosaic data check --json``; the exit code is 1
+    when a feature file is missing or differs from the manifest's sha256."""
     names = dict.fromkeys(catalog.check_behavior(b) for b in (behaviors or catalog.behavior_names))
     root = resolve_data_dir(data)
     from mosaic.data.layouts.features import DEFAULT_TRANSFORMS
@@ -86,8 +86,9 @@ def format_check(result: dict) -> str:
 
 
 def _validate(modality: str, a: np.ndarray, kind: str | None = None, channels: int = HAPTIC_CHANNELS) -> str | None:
-    """Why an array cannot be that modality (of that kind: frames, audio, timeseries; CY101's by its modality's
-    name), or None: the checks extraction makes, so what ``data check`` calls usable ``train`` uses."""
+    """Why an array cannot be that modality (of that kind: frames, audio, timeseries; CY101's by its
+    modality's name), or None: the checks extraction makes, so what ``data check`` calls usable
+    ``train`` uses."""
     kind = kind or {"vision": "frames", "audio": "audio", "haptic": "timeseries"}.get(modality)
     if kind == "frames":
         if a.ndim != 4 or a.shape[-1] != 3 or a.dtype != np.uint8 or a.shape[0] == 0:
@@ -102,7 +103,8 @@ def _validate(modality: str, a: np.ndarray, kind: str | None = None, channels: i
 
 
 def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progress: bool = True) -> tuple[dict, int]:
-    """Read every recording of ``rs``; ``({"format", "root", "behaviors": {b: report}, "totals"}, exit code)``."""
+    """Read every recording of ``rs``; ``({"format", "root", "behaviors": {b: report}, "totals"},
+    exit code)``."""
     result: dict = {"format": rs.format, "root": str(rs.root), "behaviors": {}}
     totals = {"trials": 0, "usable": 0, "missing": 0, "defective": 0, "refused": 0, "repaired": 0, "excluded": 0}
     for b in rs.select(behaviors):
@@ -155,7 +157,8 @@ def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progr
 
 
 def check_dataset_dir(open_fn: Callable[[Path], RecordingSet], data: str | Path | None, fmt: str) -> tuple[dict, int]:
-    """Open and check a dataset; an unsafe or unreadable metadata file is a report, not a traceback."""
+    """Open and check a dataset; an unsafe or unreadable metadata file is a report, not a
+    traceback."""
     root = resolve_data_dir(data)
     try:
         rs = open_fn(root)

@@ -1,4 +1,5 @@
-"""``mosaic data download``: fetch the public CY101 feature files, verify sha256, write atomically, resume."""
+"""``mosaic data download``: fetch the public CY101 feature files, verify sha256, write atomically,
+resume."""
 
 from __future__ import annotations
 
@@ -49,8 +50,9 @@ def sha256_of(path: Path) -> str:
 
 
 def _fetch(url: str, part: Path, timeout: float, size: int) -> None:
-    """Append the rest of ``url`` to ``part`` (HTTP Range resumes a partial file), never past ``size`` bytes:
-    a server sending more (an endless body) is stopped there and the part discarded."""
+    """Append the rest of ``url`` to ``part`` (HTTP Range resumes a partial file), never past
+    ``size`` bytes: a server sending more (an endless body) is stopped there and the part
+    discarded."""
     have = part.stat().st_size if part.exists() else 0
     req = urllib.request.Request(url, headers={"Range": f"bytes={have}-"} if have else {})
     try:
@@ -89,9 +91,8 @@ def download(
 ) -> dict[str, str]:
     """Fetch every file into ``dest``; returns ``{path: "ok" | "downloaded"}``.
 
-    Files already present with the right checksum are kept; a partial download (``.part``) resumes; a file
-    is moved into place only once its sha256 matches.
-    """
+    Files already present with the right checksum are kept; a partial download (``.part``) resumes;
+    a file is moved into place only once its sha256 matches. """
     dest = Path(dest)
     base = (url_base or os.environ.get("MOSAIC_URL_BASE") or default_url_base()).rstrip("/")
     status: dict[str, str] = {}

@@ -1,8 +1,9 @@
-"""What a run was trained on: every input file of its behaviors, by size and content, to refuse resuming on other data.
+"""What a run was trained on: every input file of its behaviors, by size and content, to refuse
+resuming on other data.
 
-The feature layout's files are small (a few MB) and hashed with sha256; the recordings of the raw layouts can
-be gigabytes, so they are recorded by size and modification time (a change that keeps both is not detected).
-"""
+The feature layout's files are small (a few MB) and hashed with sha256; the recordings of the raw
+layouts can be gigabytes, so they are recorded by size and modification time (a change that keeps
+both is not detected). """
 
 from __future__ import annotations
 
@@ -57,12 +58,14 @@ def fingerprint(config: DatasetConfig, behaviors: list[str]) -> dict[str, dict]:
     return out
 
 
-#: what identifies a file's content in a fingerprint entry (its ``behavior`` is who reads it, not what it holds)
+#: what identifies a file's content in a fingerprint entry (its ``behavior`` is who reads it, not
+#: what it holds)
 CONTENT_KEYS = ("size", "sha256", "mtime_ns")
 
 
 def changed_inputs(recorded: dict[str, dict], now: dict[str, dict], behaviors: list[str]) -> list[str]:
-    """Why the inputs of ``behaviors`` differ from those recorded: one line per changed, gone or new file."""
+    """Why the inputs of ``behaviors`` differ from those recorded: one line per changed, gone or new
+    file."""
     why = []
     for rel, old in sorted(recorded.items()):
         if old.get("behavior") not in behaviors and old.get("behavior"):
@@ -71,7 +74,8 @@ def changed_inputs(recorded: dict[str, dict], now: dict[str, dict], behaviors: l
         if new is None:
             why.append(f"{rel} is gone")
             continue
-        # the content only: a file recorded before its behavior was trained (owned by none) is no change
+        # the content only: a file recorded before its behavior was trained (owned by none) is no
+        # change
         diff = ", ".join(f"{k} {old.get(k)} -> {new.get(k)}" for k in CONTENT_KEYS if old.get(k) != new.get(k))
         if diff:
             why.append(f"{rel} changed ({diff})")

@@ -1,10 +1,9 @@
 """Every dataset layout yields ``{behavior: BehaviorData}`` for the same model and tasks.
 
-A layout (registered in ``mosaic.registry.LAYOUTS``) pairs a loader with a checker: ``features`` (the CY101
-hand-crafted features) reads vectors directly; ``binary``, ``native`` and ``raw`` open a
-:class:`~mosaic.data.layouts.recordings.RecordingSet` whose recordings go through the one raw extraction
-path (resampling, frozen encoders behind the feature cache).
-"""
+A layout (registered in ``mosaic.registry.LAYOUTS``) pairs a loader with a checker: ``features``
+(the CY101 hand-crafted features) reads vectors directly; ``binary``, ``native`` and ``raw`` open a
+:class:`~mosaic.data.layouts.recordings.RecordingSet` whose recordings go through the one raw
+extraction path (resampling, frozen encoders behind the feature cache). """
 
 from __future__ import annotations
 
@@ -30,10 +29,11 @@ class Layout:
 
     Attributes:
         load: ``(config, behaviors, catalog, progress, compute) -> {behavior: BehaviorData}``.
-        check: ``(data folder) -> (report, exit code)``; ``format_check(report)`` its text.
-        catalog: ``(config) -> Catalog``: the dataset's names (objects, categories, behaviors, splits).
-        recordings: ``(root, catalog) -> RecordingSet`` for layouts of raw recordings (None: feature vectors).
-        default_transforms: the input transforms its modalities get when the config names none.
+        check: ``(data folder) -> (report, exit code)``; ``format_check(report)`` its text. catalog:
+        ``(config) -> Catalog``: the dataset's names (objects, categories, behaviors, splits).
+        recordings: ``(root, catalog) -> RecordingSet`` for layouts of raw recordings (None: feature
+        vectors). default_transforms: the input transforms its modalities get when the config names
+        none.
     """
 
     name: str
@@ -46,7 +46,8 @@ class Layout:
 
 
 def dataset_transforms(config: DatasetConfig) -> dict[str, str]:
-    """The input transforms a dataset config applies: its own, or its layout's default when it names none."""
+    """The input transforms a dataset config applies: its own, or its layout's default when it names
+    none."""
     if config.transforms is not None:
         return dict(config.transforms)
     return dict(LAYOUTS.get(config.layout).default_transforms)
@@ -57,17 +58,18 @@ def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, cata
     """``{behavior: BehaviorData}`` of the dataset ``config`` describes.
 
     Args:
-        behaviors: the behaviors to load (None: all of the dataset's).
-        catalog: the dataset's catalog (None: the layout's own, ``dataset_catalog(config)``).
-        compute: device and engine of the frozen encoders of recording layouts (None: this process, CPU).
+        behaviors: the behaviors to load (None: all of the dataset's). catalog: the dataset's
+        catalog (None: the layout's own, ``dataset_catalog(config)``). compute: device and engine of
+        the frozen encoders of recording layouts (None: this process, CPU).
     """
     data = LAYOUTS.get(config.layout).load(config, behaviors, catalog, progress, compute)
     return transform_dataset(select_modalities(data, config.modalities), dataset_transforms(config))
 
 
 def check_modality_choice(available: dict[str, list[str]], modalities: list[str] | None) -> None:
-    """A ``dataset.modalities`` choice against each behavior's modalities: a name no behavior has, or a behavior
-    left with none, is an error naming what there is (an ablation must not silently train on nothing)."""
+    """A ``dataset.modalities`` choice against each behavior's modalities: a name no behavior has,
+    or a behavior left with none, is an error naming what there is (an ablation must not silently
+    train on nothing)."""
     if modalities is None:
         return
     present = {m for mods in available.values() for m in mods}
@@ -82,7 +84,8 @@ def check_modality_choice(available: dict[str, list[str]], modalities: list[str]
 
 
 def select_modalities(data: dict[str, BehaviorData], modalities: list[str] | None) -> dict[str, BehaviorData]:
-    """Each behavior with only the ``modalities`` it has (None: all of them); the rows stay those loaded."""
+    """Each behavior with only the ``modalities`` it has (None: all of them); the rows stay those
+    loaded."""
     check_modality_choice({b: list(d.modalities) for b, d in data.items()}, modalities)
     if modalities is None:
         return data
@@ -95,18 +98,19 @@ def select_modalities(data: dict[str, BehaviorData], modalities: list[str] | Non
 
 
 def dataset_catalog(config: DatasetConfig) -> Catalog:
-    """The catalog of the dataset ``config`` describes, from its layout (a native dataset's own, validated before
-    anything runs; CY101's for the CY101 layouts)."""
+    """The catalog of the dataset ``config`` describes, from its layout (a native dataset's own,
+    validated before anything runs; CY101's for the CY101 layouts)."""
     return LAYOUTS.get(config.layout).catalog(config)
 
 
 def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
-    """Validate a dataset without training anything: ``(report, exit code)``, non-zero where a file is refused
-    or unusable."""
+    """Validate a dataset without training anything: ``(report, exit code)``, non-zero where a file
+    is refused or unusable."""
     return LAYOUTS.get(layout).check(data)
 
 
-# --- features ------------------------------------------------------------------------------------------------
+# --- features
+# ------------------------------------------------------------------------------------------------
 def _load_features(config: DatasetConfig, behaviors, catalog, progress, compute=None) -> dict[str, BehaviorData]:
     from mosaic.data.layouts.features import load_features
 
@@ -135,9 +139,11 @@ FEATURES = Layout("features", _load_features, _check_features, _format_features,
                   default_transforms=FEATURE_TRANSFORMS)
 
 
-# --- recordings (binary, native, raw) ------------------------------------------------------------------------
+# --- recordings (binary, native, raw)
+# ------------------------------------------------------------------------
 def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | None = None) -> RecordingSet:
-    """The recordings at ``data`` (default: ``$MOSAIC_DATA`` / the per-user data folder) in ``layout``."""
+    """The recordings at ``data`` (default: ``$MOSAIC_DATA`` / the per-user data folder) in
+    ``layout``."""
     opener = LAYOUTS.get(layout).recordings
     if opener is None:
         raise ValueError(f"the {layout} layout holds no recordings (recording layouts: "
@@ -152,8 +158,8 @@ def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | Non
 
 def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], RecordingSet],
                       catalog: Callable[[DatasetConfig], Catalog]) -> Layout:
-    """A layout of raw recordings: ``opener(root, catalog)`` indexes them; they go through the one extraction path
-    (resampling, frozen encoders behind the feature cache)."""
+    """A layout of raw recordings: ``opener(root, catalog)`` indexes them; they go through the one
+    extraction path (resampling, frozen encoders behind the feature cache)."""
     def load(config: DatasetConfig, behaviors, catalog, progress,
              compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
         from mosaic.data.raw.extract import ExtractOptions, extract

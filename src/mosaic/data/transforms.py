@@ -1,14 +1,13 @@
-"""Input transforms and standardisation with training-fold statistics; NaN values are repaired with the
-training-fold mean.
+"""Input transforms and standardisation with training-fold statistics; NaN values are repaired with
+the training-fold mean.
 
-Input transforms (``mosaic.registry.INPUT_TRANSFORMS``) act on each row alone, before standardisation, so they
-need no statistics and a saved model applies them to new trials as they were applied in training. They exist
-because standardising is the wrong geometry for some features: a colour histogram's raw bin counts depend on
-the object's size in the frame (CY101's rows sum to 1,300 .. 12,400 pixels) and a few large bins dominate, where
-the Hellinger map (proportions, then square roots) compares histograms by their shape; and a joint colour
-histogram of few pixels over many bins is mostly empty, where its per-channel marginals (``colour_marginals``)
-are not.
-"""
+Input transforms (``mosaic.registry.INPUT_TRANSFORMS``) act on each row alone, before
+standardisation, so they need no statistics and a saved model applies them to new trials as they
+were applied in training. They exist because standardising is the wrong geometry for some features:
+a colour histogram's raw bin counts depend on the object's size in the frame (CY101's rows sum to
+1,300 .. 12,400 pixels) and a few large bins dominate, where the Hellinger map (proportions, then
+square roots) compares histograms by their shape; and a joint colour histogram of few pixels over
+many bins is mostly empty, where its per-channel marginals (``colour_marginals``) are not. """
 
 from __future__ import annotations
 
@@ -19,32 +18,34 @@ import numpy as np
 
 
 def _counts(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """``x`` as float64 counts: negative values (an overflowed or corrupt bin) become 0 and are counted; NaN is
-    kept (standardisation repairs it with the training mean)."""
+    """``x`` as float64 counts: negative values (an overflowed or corrupt bin) become 0 and are
+    counted; NaN is kept (standardisation repairs it with the training mean)."""
     x = np.asarray(x, dtype=np.float64)
     bad = np.isfinite(x) & (x < 0)
     return np.where(bad, 0.0, x), int(bad.sum())
 
 
 def l1_normalise(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """Counts -> proportions along the last axis (rows of zeros stay zero); negative counts repaired to 0."""
+    """Counts -> proportions along the last axis (rows of zeros stay zero); negative counts repaired
+    to 0."""
     c, repaired = _counts(x)
     total = np.nansum(c, axis=-1, keepdims=True)
     return (c / np.where(total > 0, total, 1.0)).astype(np.float32), repaired
 
 
 def hellinger(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """The Hellinger map of a histogram: square roots of its proportions (Euclidean distance between mapped rows
-    is the Hellinger distance between the histograms)."""
+    """The Hellinger map of a histogram: square roots of its proportions (Euclidean distance between
+    mapped rows is the Hellinger distance between the histograms)."""
     p, repaired = l1_normalise(x)
     return np.sqrt(p), repaired
 
 
 def colour_marginals(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """A joint colour histogram of ``k**3`` bins (``k`` per channel, in either channel order) -> its ``3 k``
-    per-channel marginals through the Hellinger map. Why: a few hundred to a few thousand pixels spread over
-    ``k**3`` joint bins leave most of them empty, so a slight change of light moves mass into bins no training
-    trial used; each channel's marginal keeps the colour with every bin filled."""
+    """A joint colour histogram of ``k**3`` bins (``k`` per channel, in either channel order) -> its
+    ``3 k`` per-channel marginals through the Hellinger map. Why: a few hundred to a few thousand
+    pixels spread over ``k**3`` joint bins leave most of them empty, so a slight change of light
+    moves mass into bins no training trial used; each channel's marginal keeps the colour with every
+    bin filled."""
     c, repaired = _counts(x)
     k = round(c.shape[-1] ** (1 / 3))
     if k**3 != c.shape[-1]:
@@ -62,8 +63,9 @@ def log1p_counts(x: np.ndarray) -> tuple[np.ndarray, int]:
 
 def apply_input_transforms(modalities: dict[str, np.ndarray], transforms: dict[str, str]
                            ) -> tuple[dict[str, np.ndarray], dict[str, int]]:
-    """``modalities`` with each named modality transformed (others as they are), and the values repaired per
-    transformed modality. A transform naming a modality the data lacks is skipped (a behavior without it)."""
+    """``modalities`` with each named modality transformed (others as they are), and the values
+    repaired per transformed modality. A transform naming a modality the data lacks is skipped (a
+    behavior without it)."""
     from mosaic.registry import INPUT_TRANSFORMS
 
     out, repaired = dict(modalities), {}
@@ -79,8 +81,8 @@ def apply_input_transforms(modalities: dict[str, np.ndarray], transforms: dict[s
 
 
 def transform_dataset(data: dict, transforms: dict[str, str]) -> dict:
-    """Each behavior's ``BehaviorData`` with its modalities through ``transforms`` (in place, and returned), the
-    values they repaired counted in its report."""
+    """Each behavior's ``BehaviorData`` with its modalities through ``transforms`` (in place, and
+    returned), the values they repaired counted in its report."""
     for bd in data.values():
         bd.modalities, repaired = apply_input_transforms(bd.modalities, transforms)
         bd.report.transformed = {m: transforms[m] for m in repaired}
@@ -90,7 +92,8 @@ def transform_dataset(data: dict, transforms: dict[str, str]) -> dict:
 
 @dataclass
 class Standardizer:
-    """Per-feature mean/std fitted on training rows only; ``transform`` fills NaN with the mean (-> 0)."""
+    """Per-feature mean/std fitted on training rows only; ``transform`` fills NaN with the mean (->
+    0)."""
 
     mean: np.ndarray
     std: np.ndarray
@@ -110,7 +113,8 @@ class Standardizer:
         return cls(mean.astype(np.float32), std.astype(np.float32))
 
     def to_json(self) -> dict:
-        """``{"mean": [...], "std": [...]}``, as a unit's info and an exported model's config hold it."""
+        """``{"mean": [...], "std": [...]}``, as a unit's info and an exported model's config hold
+        it."""
         return {"mean": self.mean.tolist(), "std": self.std.tolist()}
 
     @classmethod
@@ -124,7 +128,8 @@ class Standardizer:
 
 
 def standardization_stats(modalities: dict[str, np.ndarray], train_idx: np.ndarray) -> dict[str, Standardizer]:
-    """Per modality, the statistics of ``train_idx`` rows (feature axis = last axis) that training applies."""
+    """Per modality, the statistics of ``train_idx`` rows (feature axis = last axis) that training
+    applies."""
     out = {}
     for m, a in modalities.items():
         train = a.reshape(a.shape[0], -1)[train_idx] if a.ndim <= 2 else a[train_idx].reshape(-1, a.shape[-1])
@@ -144,5 +149,6 @@ def apply_standardization(modalities: dict[str, np.ndarray], stats: dict[str, St
 def standardize_modalities(
     modalities: dict[str, np.ndarray], train_idx: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """Every modality standardised with statistics of ``train_idx`` rows (feature axis = last axis)."""
+    """Every modality standardised with statistics of ``train_idx`` rows (feature axis = last
+    axis)."""
     return apply_standardization(modalities, standardization_stats(modalities, train_idx))

@@ -1,9 +1,8 @@
-"""Writers of every layout: binary (the MOSAIC reference's pickles), native (``.npz`` + JSON) and raw CY101
-(JPEG, WAV, torque text), and the converter of any recording set into the native layout.
+"""Writers of every layout: binary (the MOSAIC reference's pickles), native (``.npz`` + JSON) and
+raw CY101 (JPEG, WAV, torque text), and the converter of any recording set into the native layout.
 
-Writing pickles is safe (reading them is what the restricted unpickler guards); every file is written
-atomically, so an interrupted writer leaves no half file behind.
-"""
+Writing pickles is safe (reading them is what the restricted unpickler guards); every file is
+written atomically, so an interrupted writer leaves no half file behind. """
 
 from __future__ import annotations
 
@@ -25,7 +24,8 @@ from mosaic.io import atomic_path, write_json
 
 
 def write_binary_trial(root: Path, behavior: str, obj: str, k: int, arrays: dict[str, np.ndarray]) -> None:
-    """Write one trial's pickled arrays (used by the synthesizer and tests; writing pickles is safe)."""
+    """Write one trial's pickled arrays (used by the synthesizer and tests; writing pickles is
+    safe)."""
     d = Path(root) / behavior / obj / trial_folder(k)
     for m, a in arrays.items():
         with atomic_path(d / f"{m}.bin") as tmp, open(tmp, "wb") as f:
@@ -61,8 +61,8 @@ def convert_to_native(
 ) -> dict:
     """Copy every readable trial of ``source`` into the native layout at ``out``; returns a report.
 
-    Missing and defective recordings are skipped and named in the report (per behavior), never fatal.
-    """
+    Missing and defective recordings are skipped and named in the report (per behavior), never
+    fatal. """
     out = Path(out)
     report: dict = {"source": str(source.root), "format": source.format, "out": str(out), "behaviors": {}}
     entries: dict[str, dict] = {}
@@ -113,8 +113,8 @@ def write_wav(path: Path, audio: np.ndarray, rate: int) -> None:
 
 def write_raw_trial(out: Path, behavior: str, obj: str, k: int, rec: dict[str, np.ndarray], audio_rate: int,
                     part: str = VISION_PARTS[0]) -> None:
-    """One trial in the raw CY101 layout: JPEG frames (in the vision folder ``part``), a WAV file and
-    ``ttrq0.txt``."""
+    """One trial in the raw CY101 layout: JPEG frames (in the vision folder ``part``), a WAV file
+    and ``ttrq0.txt``."""
     from PIL import Image
 
     vdir = out / part / obj / TRIAL_DIR / f"exec_{k}" / behavior

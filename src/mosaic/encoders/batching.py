@@ -1,4 +1,5 @@
-"""Batching of frozen-encoder inputs: RGB frames and mono waveforms to tensors, chunked inference."""
+"""Batching of frozen-encoder inputs: RGB frames and mono waveforms to tensors, chunked
+inference."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from mosaic.devices import resolve_device, to_host, uses_half
 
 def run_batched(fn: Callable[[torch.Tensor], torch.Tensor], batch: np.ndarray, batch_size: int,
                 device: str | torch.device = "cpu", half: bool = False) -> np.ndarray:
-    """``fn`` over ``batch`` in chunks of ``batch_size`` on ``device`` (each chunk copied there, in float16 when
-    ``half``), under ``torch.inference_mode``; ``(N, dim)`` float32 on the CPU."""
+    """``fn`` over ``batch`` in chunks of ``batch_size`` on ``device`` (each chunk copied there, in
+    float16 when ``half``), under ``torch.inference_mode``; ``(N, dim)`` float32 on the CPU."""
     x = torch.as_tensor(np.ascontiguousarray(batch, dtype=np.float32))
     outs = []
     with torch.inference_mode():
@@ -27,16 +28,18 @@ def run_batched(fn: Callable[[torch.Tensor], torch.Tensor], batch: np.ndarray, b
 
 
 def chunk_size(requested: int | None, device: torch.device, cpu: int, accelerator: int) -> int:
-    """Rows per inference chunk: ``requested`` when given, else ``cpu`` on a CPU and ``accelerator`` elsewhere.
+    """Rows per inference chunk: ``requested`` when given, else ``cpu`` on a CPU and ``accelerator``
+    elsewhere.
 
-    A convolutional network's activations for a few frames stay in a CPU core's cache, for 64 frames they do not:
-    EfficientNet-Lite0 runs 1.7x faster per frame in chunks of 4 than of 64 on one core (26 against 45 ms),
-    with the same values, while a GPU wants large batches."""
+    A convolutional network's activations for a few frames stay in a CPU core's cache, for 64 frames
+    they do not: EfficientNet-Lite0 runs 1.7x faster per frame in chunks of 4 than of 64 on one core
+    (26 against 45 ms), with the same values, while a GPU wants large batches."""
     return int(requested) if requested else (cpu if device.type == "cpu" else accelerator)
 
 
 def place(model: torch.nn.Module, device: str | torch.device, half: bool) -> tuple[torch.device, bool]:
-    """Move a frozen network to ``device`` (float16 when ``half`` and it is a CUDA GPU) -> (device, half used)."""
+    """Move a frozen network to ``device`` (float16 when ``half`` and it is a CUDA GPU) -> (device,
+    half used)."""
     dev = resolve_device(device)
     use_half = uses_half(dev, half)
     model.to(dev)
@@ -46,7 +49,8 @@ def place(model: torch.nn.Module, device: str | torch.device, half: bool) -> tup
 
 
 def image_batch(x: np.ndarray) -> torch.Tensor:
-    """RGB frames ``(H, W, 3)`` or ``(N, H, W, 3)`` (uint8 0-255, or float 0-1) -> ``(N, 3, H, W)`` float 0-1."""
+    """RGB frames ``(H, W, 3)`` or ``(N, H, W, 3)`` (uint8 0-255, or float 0-1) -> ``(N, 3, H, W)``
+    float 0-1."""
     a = np.asarray(x)
     if a.ndim == 3:
         a = a[None]
@@ -58,7 +62,8 @@ def image_batch(x: np.ndarray) -> torch.Tensor:
 
 
 def resize_center_crop(x: torch.Tensor, size: int, mode: str) -> torch.Tensor:
-    """Resize ``(N, C, H, W)`` so the shorter side is ``size`` (antialiased), then crop the centre square."""
+    """Resize ``(N, C, H, W)`` so the shorter side is ``size`` (antialiased), then crop the centre
+    square."""
     h, w = x.shape[-2:]
     scale = size / min(h, w)
     nh, nw = max(size, int(h * scale)), max(size, int(w * scale))  # floor, as torchvision and CLIP do
@@ -69,7 +74,8 @@ def resize_center_crop(x: torch.Tensor, size: int, mode: str) -> torch.Tensor:
 
 
 def audio_batch(x: np.ndarray, sample_rate: int, target_rate: int) -> np.ndarray:
-    """Mono waveforms ``(S,)`` or ``(N, S)`` at ``sample_rate`` -> ``(N, S')`` float32 at ``target_rate``."""
+    """Mono waveforms ``(S,)`` or ``(N, S)`` at ``sample_rate`` -> ``(N, S')`` float32 at
+    ``target_rate``."""
     a = np.asarray(x, dtype=np.float64)
     if a.ndim == 1:
         a = a[None]

@@ -1,8 +1,8 @@
 """Weights files and content hashes shared by the trainable and frozen encoders.
 
-``load_weights_file`` reads ``.safetensors`` or torch files with ``weights_only=True`` (never a plain unpickle);
-the hashes name the weights actually loaded, so a cache keyed by them is never stale.
-"""
+``load_weights_file`` reads ``.safetensors`` or torch files with ``weights_only=True`` (never a
+plain unpickle); the hashes name the weights actually loaded, so a cache keyed by them is never
+stale. """
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ class WeightsFileError(ValueError):
 
 
 def load_weights_file(path: str | Path) -> dict[str, torch.Tensor]:
-    """A state dict from ``.safetensors`` or a torch file (``weights_only=True``); unwraps ``{"state_dict": ...}``."""
+    """A state dict from ``.safetensors`` or a torch file (``weights_only=True``); unwraps
+    ``{"state_dict": ...}``."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"weights file not found: {path}")

@@ -1,11 +1,12 @@
-"""The arithmetic of a model's forward pass: its matrix products and convolutions, counted as they run.
+"""The arithmetic of a model's forward pass: its matrix products and convolutions, counted as they
+run.
 
-Used to schedule work (largest first) where only the relative cost matters. ``torch.utils.flop_counter`` counts
-more operators, but its first use imports ``torch._dynamo`` (about 2.5 s of a 2-core CPU, measured), as does a
-forward on the meta device (its decompositions do): more than the scheduling they would serve gains. A forward
-of one sample on the CPU costs milliseconds, and the products and convolutions counted here are where a MOSAIC
-model's arithmetic is (for CY101's models the counts equal ``flop_counter``'s).
-"""
+Used to schedule work (largest first) where only the relative cost matters.
+``torch.utils.flop_counter`` counts more operators, but its first use imports ``torch._dynamo``
+(about 2.5 s of a 2-core CPU, measured), as does a forward on the meta device (its decompositions
+do): more than the scheduling they would serve gains. A forward of one sample on the CPU costs
+milliseconds, and the products and convolutions counted here are where a MOSAIC model's arithmetic
+is (for CY101's models the counts equal ``flop_counter``'s). """
 
 from __future__ import annotations
 
@@ -54,7 +55,8 @@ class _Counter(TorchFunctionMode):
 
 
 def forward_flops(model: torch.nn.Module, inputs: dict[str, torch.Tensor]) -> float:
-    """FLOPs (a multiply-add counts 2) of the matrix products and convolutions of ``model(inputs)``."""
+    """FLOPs (a multiply-add counts 2) of the matrix products and convolutions of
+    ``model(inputs)``."""
     with _Counter() as counter:
         model(inputs)
     return counter.flops
@@ -62,8 +64,8 @@ def forward_flops(model: torch.nn.Module, inputs: dict[str, torch.Tensor]) -> fl
 
 @contextmanager
 def _quiet() -> Iterator[None]:
-    """mosaic's warnings held back: a model built only to be counted (e.g. "no pretrained weights") says
-    again what the model trained from the same config says where it is built."""
+    """mosaic's warnings held back: a model built only to be counted (e.g. "no pretrained weights")
+    says again what the model trained from the same config says where it is built."""
     logger = logging.getLogger("mosaic")
     before = logger.level
     logger.setLevel(logging.ERROR)
@@ -74,9 +76,9 @@ def _quiet() -> Iterator[None]:
 
 
 def sample_flops(input_shapes: dict[str, tuple[int, ...]], text_dim: int, config: ModelConfig) -> float:
-    """FLOPs of one sample's forward through the MOSAIC model ``config`` builds for these input shapes (built on
-    the CPU, in eval mode, its initialisation drawn from a generator of its own: the caller's stream is left as
-    it was; its warnings are not logged)."""
+    """FLOPs of one sample's forward through the MOSAIC model ``config`` builds for these input
+    shapes (built on the CPU, in eval mode, its initialisation drawn from a generator of its own:
+    the caller's stream is left as it was; its warnings are not logged)."""
     from mosaic.models.mosaic import MosaicModel
 
     with torch.random.fork_rng(devices=[]), torch.no_grad(), _quiet():

@@ -1,8 +1,8 @@
 """Fusions of modality tokens ``(B, M, D)`` into one vector, behind one interface.
 
-Registered in ``mosaic.registry.FUSIONS``; a fusion is built as ``cls(n_tokens, dim, **ModelConfig.fusion_options)``
-and exposes ``out_dim``. Register your own with ``FUSIONS.register("name", MyFusion)``.
-"""
+Registered in ``mosaic.registry.FUSIONS``; a fusion is built as ``cls(n_tokens, dim,
+**ModelConfig.fusion_options)`` and exposes ``out_dim``. Register your own with
+``FUSIONS.register("name", MyFusion)``. """
 
 from __future__ import annotations
 
@@ -31,7 +31,8 @@ class ConcatFusion(Fusion):
 
 
 class AttentionFusion(Fusion):
-    """Multi-head self-attention over the modality tokens with a residual, then concatenation (MOSAIC)."""
+    """Multi-head self-attention over the modality tokens with a residual, then concatenation
+    (MOSAIC)."""
 
     def __init__(self, n_tokens: int, dim: int, heads: int = 4, dropout: float = 0.0) -> None:
         super().__init__()
@@ -42,10 +43,11 @@ class AttentionFusion(Fusion):
         self.out_dim = n_tokens * dim
 
     def _attend(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``nn.MultiheadAttention``'s self-attention written out (same parameters, same forward values): one
-        packed projection, per-head scaled dot products, softmax, the output projection. Written out because
-        under ``torch.func.vmap`` (the trainer's stacked models) the module's own path is about 1.5x slower
-        (it repacks q, k and v, and averages the weights), and its fused kernel has no batching rule at all."""
+        """``nn.MultiheadAttention``'s self-attention written out (same parameters, same forward
+        values): one packed projection, per-head scaled dot products, softmax, the output
+        projection. Written out because under ``torch.func.vmap`` (the trainer's stacked models) the
+        module's own path is about 1.5x slower (it repacks q, k and v, and averages the weights),
+        and its fused kernel has no batching rule at all."""
         a = self.attn
         b, m, d = tokens.shape
         h = a.num_heads

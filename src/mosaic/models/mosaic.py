@@ -22,7 +22,8 @@ class MosaicModel(nn.Module):
         encoders = {}
         for m, shape in input_shapes.items():
             kind = config.encoders.get(m, default_encoder_for(tuple(shape)))
-            # the head's dropout also regularises the feature-vector MLPs (the one encoder that takes it)
+            # the head's dropout also regularises the feature-vector MLPs (the one encoder that
+            # takes it)
             options = ({"dropout": config.dropout} if kind == "mlp" else {}) | config.encoder_options.get(m, {})
             encoders[m] = MODALITY_ENCODERS.create(kind, tuple(shape), config.dim, **options)
         self.encoders = nn.ModuleDict(encoders)
@@ -39,8 +40,8 @@ class MosaicModel(nn.Module):
         return torch.stack([self.encoders[m](inputs[m]) for m in self.modalities], dim=1)
 
     def fuse(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``(B, fusion.out_dim)``: the fused multi-sensory vector before the head projects it into the text
-        space (what category probes read by default: ``ProbeConfig.features``)."""
+        """``(B, fusion.out_dim)``: the fused multi-sensory vector before the head projects it into
+        the text space (what category probes read by default: ``ProbeConfig.features``)."""
         sigma = self.config.input_noise
         if self.training and sigma > 0:  # inputs are standardised by the trainer: sigma is in units of their std
             inputs = {m: x + sigma * torch.randn_like(x) for m, x in inputs.items()}
@@ -55,7 +56,8 @@ class MosaicModel(nn.Module):
 
 
 def _kept_modalities(tokens: torch.Tensor, p: float) -> torch.Tensor:
-    """``(B, M, 1)`` mask: each token kept with chance ``1 - p``; a sample that would keep none keeps all."""
+    """``(B, M, 1)`` mask: each token kept with chance ``1 - p``; a sample that would keep none
+    keeps all."""
     keep = torch.rand(tokens.shape[:2], device=tokens.device) >= p
     keep = keep | ~keep.any(1, keepdim=True)
     return keep.unsqueeze(-1).to(tokens.dtype)

@@ -1,7 +1,8 @@
-"""The report's figures of a run, drawn from what is saved in it and saved under ``RUN/report/`` (PNG + SVG) with
-an index per group (``figures_before_fetch.json``, ``figures_fetch.json``): what each group drew and from which
-inputs. ``build_report`` reuses a group whose index matches the run's files, else draws it; whoever runs a
-pipeline may draw a group earlier, in any process (``reproduce`` draws the first while fetch is scored)."""
+"""The report's figures of a run, drawn from what is saved in it and saved under ``RUN/report/``
+(PNG + SVG) with an index per group (``figures_before_fetch.json``, ``figures_fetch.json``): what
+each group drew and from which inputs. ``build_report`` reuses a group whose index matches the run's
+files, else draws it; whoever runs a pipeline may draw a group earlier, in any process
+(``reproduce`` draws the first while fetch is scored)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,13 @@ import numpy as np
 from mosaic.baselines.published import LATENT_MAP_BEHAVIOR
 from mosaic.catalog import Catalog, behavior_display
 from mosaic.io import atomic_path, read_json, write_json
-from mosaic.report.latent import latent_colors, latent_map, nearest_centroid_accuracy, plot_latent, save_figure
+from mosaic.report.latent import (
+    latent_colors,
+    latent_map,
+    nearest_centroid_accuracy,
+    plot_latent,
+    save_figure,
+)
 from mosaic.report.plots import fig_category, fig_contributions, fig_fetch, fig_selection, pyplot
 from mosaic.report.tables import probe_label, report_probe
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
@@ -26,7 +33,8 @@ INDEX_VERSION = 1
 
 
 class Figures:
-    """Collects figures: each saved as PNG + SVG under ``folder`` and listed as (section, name, caption)."""
+    """Collects figures: each saved as PNG + SVG under ``folder`` and listed as (section, name,
+    caption)."""
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
@@ -40,7 +48,8 @@ class Figures:
         self.items.append((section, name, caption))
 
     def copy_png(self, name: str, to: Path) -> None:
-        """A saved figure's PNG copied to ``to`` (atomically): the same picture without drawing it again."""
+        """A saved figure's PNG copied to ``to`` (atomically): the same picture without drawing it
+        again."""
         with atomic_path(to) as tmp:
             shutil.copyfile(self.folder / f"{name}.png", tmp)
 
@@ -50,8 +59,9 @@ def _slug(method: str) -> str:
 
 
 def group_inputs(run: RunDir, group: str, latent_behavior: str | None = None) -> str:
-    """A digest of what a group's figures are drawn from: the run's config, catalog, trained units, category
-    results and predictions (and fetch results for ``FETCH``), by path, size and modification time."""
+    """A digest of what a group's figures are drawn from: the run's config, catalog, trained units,
+    category results and predictions (and fetch results for ``FETCH``), by path, size and
+    modification time."""
     results = ["category.json"] + (["fetch.json"] if group == FETCH else [])
     paths = [run.config_path, run.catalog_path, *(run.results_dir / r for r in results)]
     paths += sorted((run.results_dir / "predictions").glob("*")) + sorted((run.root / "methods").rglob("*"))
@@ -70,8 +80,8 @@ def _save_group(run: RunDir, group: str, inputs: str, figs: Figures, notes: list
 
 
 def saved_group(run: RunDir, group: str, latent_behavior: str | None = None) -> dict | None:
-    """A group's index as saved in ``RUN/report`` when it is up to date (its inputs unchanged, every figure's
-    PNG there), else None."""
+    """A group's index as saved in ``RUN/report`` when it is up to date (its inputs unchanged, every
+    figure's PNG there), else None."""
     path = run.root / "report" / f"{group}.json"
     if not path.exists():
         return None
@@ -84,9 +94,9 @@ def saved_group(run: RunDir, group: str, latent_behavior: str | None = None) -> 
 
 
 def latent_behavior_of(run: RunDir, method: str, requested: str | None = None) -> str | None:
-    """The behavior of the latent maps: ``requested``, else the paper's dataset's (``LATENT_MAP_BEHAVIOR``) or the
-    run's first interactive behavior trained in its first fold (else that fold's first); None without trained
-    units."""
+    """The behavior of the latent maps: ``requested``, else the paper's dataset's
+    (``LATENT_MAP_BEHAVIOR``) or the run's first interactive behavior trained in its first fold
+    (else that fold's first); None without trained units."""
     units = run.trained_units(method)
     if not units:
         return None
@@ -101,9 +111,10 @@ def latent_behavior_of(run: RunDir, method: str, requested: str | None = None) -
 
 def draw_figures_before_fetch(run_path: str | Path, latent_behavior: str | None = None) -> dict:
     """The figures that need no fetch result, saved under ``RUN/report/`` with their index: category
-    recognition (also as ``RUN/category.png``) and confusion matrices where the category results are there,
-    training curves and latent maps (of ``latent_behavior``, see ``latent_behavior_of``). Returns the index:
-    ``{"inputs": ..., "figures": [[section, name, caption], ...], "notes": [...]}``."""
+    recognition (also as ``RUN/category.png``) and confusion matrices where the category results are
+    there, training curves and latent maps (of ``latent_behavior``, see ``latent_behavior_of``).
+    Returns the index: ``{"inputs": ..., "figures": [[section, name, caption], ...], "notes":
+    [...]}``."""
     run = RunDir(run_path)
     catalog, methods = run.catalog(), run.methods()
     behavior = latent_behavior_of(run, methods[0], latent_behavior) if methods else None
@@ -140,9 +151,10 @@ def _latent_figures(run: RunDir, figs: Figures, method: str, behavior: str, cata
 
 
 def draw_fetch_figures(run_path: str | Path) -> dict:
-    """The figures of the fetch results, saved under ``RUN/report/`` with their index: fetch per level (also as
-    ``RUN/fetch.png``), per method fetch by each interactive behavior alone, and behavior selection (which needs
-    the category results too; its notes: how many behaviors reach 95% of the all-behaviors accuracy)."""
+    """The figures of the fetch results, saved under ``RUN/report/`` with their index: fetch per
+    level (also as ``RUN/fetch.png``), per method fetch by each interactive behavior alone, and
+    behavior selection (which needs the category results too; its notes: how many behaviors reach
+    95% of the all-behaviors accuracy)."""
     from mosaic.tasks.behaviors import behaviors_needed, evaluate_behaviors
 
     run = RunDir(run_path)
@@ -181,7 +193,8 @@ def report_figures(run_path: str | Path, latent_behavior: str | None = None) -> 
 
 
 def fig_curves(run: RunDir, method: str, catalog: Catalog):
-    """Training loss (and holdout loss) and temperature per epoch, one panel per behavior, a line per fold."""
+    """Training loss (and holdout loss) and temperature per epoch, one panel per behavior, a line
+    per fold."""
     plt = pyplot()
     units = run.trained_units(method)
     behaviors = sorted({b for bs in units.values() for b in bs})
@@ -212,8 +225,8 @@ def fig_curves(run: RunDir, method: str, catalog: Catalog):
 
 
 def fig_confusion(run: RunDir, method: str, catalog: Catalog, probe: str = "mlp"):
-    """Per behavior (and the interactive behaviors combined), the test confusion matrix summed over folds (rows:
-    the catalog's categories, true), row-normalised."""
+    """Per behavior (and the interactive behaviors combined), the test confusion matrix summed over
+    folds (rows: the catalog's categories, true), row-normalised."""
     from mosaic.tasks.category import combine_behaviors, load_predictions
 
     plt = pyplot()
@@ -245,7 +258,8 @@ def fig_confusion(run: RunDir, method: str, catalog: Catalog, probe: str = "mlp"
 
 
 def per_behavior_fetch(run: RunDir, method: str, behaviors: list[str]) -> dict[str, dict[str, float]]:
-    """``{level: {behavior: target %}}`` when each of ``behaviors`` (those trained) alone scores the candidates."""
+    """``{level: {behavior: target %}}`` when each of ``behaviors`` (those trained) alone scores the
+    candidates."""
     from mosaic.tasks.fetch import evaluate_fold, fold_reps, run_commands
     from mosaic.text.encoders import load_text_encoder
 

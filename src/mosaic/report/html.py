@@ -1,12 +1,12 @@
-"""``mosaic report RUN``: one self-contained HTML page of a run (figures embedded, no network, no script).
+"""``mosaic report RUN``: one self-contained HTML page of a run (figures embedded, no network, no
+script).
 
-It holds the run's config and versions; Table I and II with 95% intervals over folds (and the paper's numbers
-beside ours when the run is on the real CY101 features, the only data they are comparable with); training
-curves; confusion matrices; fetch per level with what each behavior alone achieves; latent maps; behavior
-selection curves. Every figure is also written as PNG and SVG under ``RUN/report/``, and the category and
-fetch figures as ``RUN/category.png`` and ``RUN/fetch.png``. Behaviors, categories, property types and
-levels are the run's catalog's (``RUN/catalog.json``).
-"""
+It holds the run's config and versions; Table I and II with 95% intervals over folds (and the
+paper's numbers beside ours when the run is on the real CY101 features, the only data they are
+comparable with); training curves; confusion matrices; fetch per level with what each behavior alone
+achieves; latent maps; behavior selection curves. Every figure is also written as PNG and SVG under
+``RUN/report/``, and the category and fetch figures as ``RUN/category.png`` and ``RUN/fetch.png``.
+Behaviors, categories, property types and levels are the run's catalog's (``RUN/catalog.json``). """
 
 from __future__ import annotations
 
@@ -77,7 +77,8 @@ def table_one_html(category: list[dict], baseline: list[dict], catalog: Catalog,
 
 
 def table_two_html(fetch: list[dict], catalog: Catalog, paper: bool, wording: str = "original") -> str:
-    """Table II: a row per level with results, a column per (condition, method) the catalog tells apart."""
+    """Table II: a row per level with results, a column per (condition, method) the catalog tells
+    apart."""
     shown = shown_conditions(catalog)
     fetch = [r for r in fetch if r.get("wording", "original") == wording and r["condition"] in shown]
     keys = sorted({(r["condition"], r["method"]) for r in fetch})
@@ -117,10 +118,11 @@ img{max-width:100%}pre{background:#f7f7f7;padding:0.5em;font-size:11px;overflow-
 
 
 def build_report(run_path: str | Path, out: str | Path | None = None, latent_behavior: str | None = None) -> Path:
-    """Write the report of a finished run (default ``RUN/report.html``) from what is saved in it: its results,
-    catalog, config, the Sinapov baseline's rows (``RUN/baselines``), and the figures under ``RUN/report`` where
-    their index is up to date (else drawn here, see ``mosaic.report.figures``). ``latent_behavior``: of the
-    latent maps (default the run's first interactive behavior). Returns the page's path."""
+    """Write the report of a finished run (default ``RUN/report.html``) from what is saved in it:
+    its results, catalog, config, the Sinapov baseline's rows (``RUN/baselines``), and the figures
+    under ``RUN/report`` where their index is up to date (else drawn here, see
+    ``mosaic.report.figures``). ``latent_behavior``: of the latent maps (default the run's first
+    interactive behavior). Returns the page's path."""
     run = RunDir(run_path)
     out = Path(out) if out else run.root / "report.html"
     category, fetch = run.read_rows("category"), run.read_rows("fetch")

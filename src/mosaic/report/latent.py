@@ -1,6 +1,6 @@
-"""2-D maps of unified representations (the paper's figure): PCA and a linear autoencoder, fit on the fold's
-training objects only, with the test objects marked; coloured by category or by a property type of the run's
-catalog."""
+"""2-D maps of unified representations (the paper's figure): PCA and a linear autoencoder, fit on
+the fold's training objects only, with the test objects marked; coloured by category or by a
+property type of the run's catalog."""
 
 from __future__ import annotations
 
@@ -62,14 +62,15 @@ def _linear_autoencoder(x: np.ndarray, fit_rows: np.ndarray, seed: int, steps: i
 
 
 def latent_colors(catalog: Catalog) -> tuple[str, ...]:
-    """What the report colours latent maps by: the category, then the paper's property types where the catalog
-    has them all (CY101's), else every property type of the catalog."""
+    """What the report colours latent maps by: the category, then the paper's property types where
+    the catalog has them all (CY101's), else every property type of the catalog."""
     paper = [t for t in LATENT_MAP_TYPES if t in catalog.property_types]
     return ("category", *(paper if len(paper) == len(LATENT_MAP_TYPES) else catalog.property_types))
 
 
 def latent_map(run: RunDir, method: str, behavior: str, fold: int = 0, kind: str = "pca") -> LatentMap:
-    """The 2-D map of a trained unit's representations, fit on the fold's training objects (the run's folds)."""
+    """The 2-D map of a trained unit's representations, fit on the fold's training objects (the
+    run's folds)."""
     objects, _trials, reps = run.load_unit(method, fold, behavior)
     f = get_fold(fold, run.catalog())
     test = np.isin(objects, list(f.test))
@@ -77,8 +78,8 @@ def latent_map(run: RunDir, method: str, behavior: str, fold: int = 0, kind: str
 
 
 def color_values(objects: np.ndarray, color_by: str, catalog: Catalog) -> list[str]:
-    """Each row's category, or its value of one of the catalog's property types (``-`` where unknown, the first
-    of several)."""
+    """Each row's category, or its value of one of the catalog's property types (``-`` where
+    unknown, the first of several)."""
     if color_by.lower() == "category":
         return [catalog.category_of(o) for o in objects]
     if color_by not in catalog.property_types:
@@ -99,7 +100,8 @@ def nearest_centroid_accuracy(m: LatentMap, catalog: Catalog) -> float:
 
 
 def plot_latent(m: LatentMap, color_by: str, catalog: Catalog, ax=None):
-    """Scatter of the map coloured by ``color_by`` (``color_values``); test objects drawn large, black-edged."""
+    """Scatter of the map coloured by ``color_by`` (``color_values``); test objects drawn large,
+    black-edged."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,6 +1,7 @@
-"""Figures of a run's results: category accuracy per behavior and fetch success per level, with 95% intervals
-over folds (fetch: over folds x command seeds) and each level's chance; fetch by each behavior alone; accuracy
-against the behaviors performed. Names, rows and levels come from the run's catalog. The report embeds them."""
+"""Figures of a run's results: category accuracy per behavior and fetch success per level, with 95%
+intervals over folds (fetch: over folds x command seeds) and each level's chance; fetch by each
+behavior alone; accuracy against the behaviors performed. Names, rows and levels come from the run's
+catalog. The report embeds them."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ def chance(row: dict) -> float:
 
 
 def samples(row: dict) -> list[float]:
-    """The values a fetch row's interval is over: every (fold, command seed) outcome, else its folds."""
+    """The values a fetch row's interval is over: every (fold, command seed) outcome, else its
+    folds."""
     return row.get("samples") or row["folds"]
 
 
@@ -54,7 +56,8 @@ def fig_category(category: list[dict], catalog: Catalog, probe: str = "mlp"):
 
 
 def fig_fetch(fetch: list[dict], catalog: Catalog):
-    """Target selected per level, a bar per (condition, method) the catalog tells apart; dashed: chance."""
+    """Target selected per level, a bar per (condition, method) the catalog tells apart; dashed:
+    chance."""
     plt = pyplot()
     shown = shown_conditions(catalog)
     fetch = [r for r in fetch if r.get("wording", "original") == "original" and r["condition"] in shown]
@@ -80,8 +83,8 @@ def fig_fetch(fetch: list[dict], catalog: Catalog):
 
 
 def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], method: str, catalog: Catalog):
-    """Fetch per level with each interactive behavior alone (``contrib``: ``{level: {behavior: %}}``), and with
-    all of them (the ``interactive`` rows)."""
+    """Fetch per level with each interactive behavior alone (``contrib``: ``{level: {behavior:
+    %}}``), and with all of them (the ``interactive`` rows)."""
     plt = pyplot()
     levels = level_order(contrib, catalog)
     inter = catalog.interactive_behaviors
@@ -105,7 +108,8 @@ def fig_contributions(contrib: dict[str, dict[str, float]], fetch: list[dict], m
 
 
 def fig_selection(rows: list[dict]):
-    """Category and fetch (L1-L4) accuracy against the number of behaviors performed (``evaluate_behaviors``)."""
+    """Category and fetch (L1-L4) accuracy against the number of behaviors performed
+    (``evaluate_behaviors``)."""
     plt = pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6))
     for m in sorted({r["method"] for r in rows}):

@@ -1,4 +1,5 @@
-"""Render a report in headless Chromium: a screenshot, and the page's console errors (none expected)."""
+"""Render a report in headless Chromium: a screenshot, and the page's console errors (none
+expected)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ def find_browser() -> str | None:
 
 def screenshot(page: str | Path, png: str | Path, width: int = 1280, height: int = 2400,
                timeout: float = 120.0) -> list[str]:
-    """Render ``page`` into ``png``; returns the console messages the page logged (errors included)."""
+    """Render ``page`` into ``png``; returns the console messages the page logged (errors
+    included)."""
     browser = find_browser()
     if browser is None:
         raise FileNotFoundError("no Chromium found (install Debian's package: apt-get install chromium)")

@@ -1,11 +1,16 @@
-"""The paper's two result tables in Markdown, with the published numbers beside ours; rows, columns and names
-from the run's catalog."""
+"""The paper's two result tables in Markdown, with the published numbers beside ours; rows, columns
+and names from the run's catalog."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from mosaic.baselines.published import FETCH_LEVELS, published_behaviors, published_category, published_fetch
+from mosaic.baselines.published import (
+    FETCH_LEVELS,
+    published_behaviors,
+    published_category,
+    published_fetch,
+)
 from mosaic.catalog import Catalog, behavior_display, n_folds
 from mosaic.io import read_json, write_text
 from mosaic.rundir import RunDir, load_run_config
@@ -13,7 +18,8 @@ from mosaic.tasks.fetch import conditions_of
 
 
 def behavior_rows(catalog: Catalog) -> list[str]:
-    """Table I's rows: the catalog's behaviors (those in the paper's table first, in its order), then ``all``."""
+    """Table I's rows: the catalog's behaviors (those in the paper's table first, in its order),
+    then ``all``."""
     names = catalog.behavior_names
     paper = [b for b in published_behaviors() if b in names]
     return paper + [b for b in names if b not in paper] + ["all"]
@@ -25,7 +31,8 @@ def behavior_name(behavior: str, catalog: Catalog) -> str:
 
 
 def level_order(levels, catalog: Catalog) -> list[str]:
-    """Fetch levels (``L1``..``L4``, ``L5/<type>``) in table order: by level, L5 by the catalog's property types."""
+    """Fetch levels (``L1``..``L4``, ``L5/<type>``) in table order: by level, L5 by the catalog's
+    property types."""
     types = list(catalog.property_types)
 
     def key(level: str) -> tuple:
@@ -36,8 +43,9 @@ def level_order(levels, catalog: Catalog) -> list[str]:
 
 
 def shown_conditions(catalog: Catalog) -> list[str]:
-    """The fetch conditions worth a column (``conditions_of``): those with behaviors, each with other behaviors
-    than every condition before it (no ``all`` column that repeats ``interactive``)."""
+    """The fetch conditions worth a column (``conditions_of``): those with behaviors, each with
+    other behaviors than every condition before it (no ``all`` column that repeats
+    ``interactive``)."""
     out, seen = [], []
     for name, behaviors in conditions_of(catalog).items():
         if behaviors and set(behaviors) not in seen:
@@ -47,7 +55,8 @@ def shown_conditions(catalog: Catalog) -> list[str]:
 
 
 def report_probe(category: list[dict]) -> str:
-    """The probe Table I and the figures show: the paper's ``mlp`` where the run has it, else the first."""
+    """The probe Table I and the figures show: the paper's ``mlp`` where the run has it, else the
+    first."""
     probes = sorted({r["probe"] for r in category if "probe" in r})
     return "mlp" if "mlp" in probes or not probes else probes[0]
 
@@ -64,8 +73,8 @@ def _cell(mean: float | None, std: float | None = None) -> str:
 
 
 def combine_note(category: list[dict]) -> str | None:
-    """How Table I's "All behaviors" row combined the behaviors, as its rows record it (said under the table:
-    it need not be the paper's rule); None without such a row."""
+    """How Table I's "All behaviors" row combined the behaviors, as its rows record it (said under
+    the table: it need not be the paper's rule); None without such a row."""
     row = next((r for r in category if r["behavior"] == "all"), None)
     if row is None:
         return None
@@ -78,7 +87,8 @@ def combine_note(category: list[dict]) -> str | None:
 
 
 def features_note(category: list[dict]) -> str | None:
-    """What the category probes read, as the rows record it (None where they do not say, or disagree)."""
+    """What the category probes read, as the rows record it (None where they do not say, or
+    disagree)."""
     kinds = {r["features"] for r in category if "features" in r}
     if len(kinds) != 1:
         return None
@@ -89,7 +99,8 @@ def features_note(category: list[dict]) -> str | None:
 
 
 def category_notes(category: list[dict]) -> list[str]:
-    """The notes under Table I: what the probes read and how "All behaviors" combined the behaviors."""
+    """The notes under Table I: what the probes read and how "All behaviors" combined the
+    behaviors."""
     return [n for n in (features_note(category), combine_note(category)) if n]
 
 
@@ -105,8 +116,9 @@ def _index(rows: list[dict], probe: str) -> dict[tuple[str, str], dict]:
 
 def table_one(category: list[dict], catalog: Catalog, baseline: list[dict] | None = None, probe: str = "mlp",
               paper: bool = True) -> str:
-    """Table I: category recognition accuracy (%) per behavior; (paper) = published, (ours) = this run.
-    ``paper=False`` (data that is not the real CY101 features) leaves the published columns out."""
+    """Table I: category recognition accuracy (%) per behavior; (paper) = published, (ours) = this
+    run. ``paper=False`` (data that is not the real CY101 features) leaves the published columns
+    out."""
     pub = published_category()
     ours = _index(category, probe)
     base = {r["behavior"]: r for r in (baseline or []) if "modality" not in r}
@@ -123,7 +135,8 @@ def table_one(category: list[dict], catalog: Catalog, baseline: list[dict] | Non
             r = ours.get((method, b))
             row.append(_cell(r["mean"], r["std"]) if r else "-")
         rows.append(row)
-    # off-CY101 (or off the test folds): no published columns; no baseline run: no column of dashes for it
+    # off-CY101 (or off the test folds): no published columns; no baseline run: no column of dashes
+    # for it
     keep = [i for i, h in enumerate(header) if (paper or "(paper)" not in h) and (base or h != "Sinapov 2014 (ours)")]
     header, rows = [header[i] for i in keep], [[r[i] for i in keep] for r in rows]
     return markdown_table(header, rows)
@@ -145,7 +158,8 @@ def table_probes(category: list[dict], catalog: Catalog) -> str:
 
 
 def fetch_cell(row: dict | None) -> str:
-    """A fetch row's mean target rate with its 95% interval over folds x command seeds, when it has one."""
+    """A fetch row's mean target rate with its 95% interval over folds x command seeds, when it has
+    one."""
     if row is None:
         return "-"
     ci = row.get("interval95")
@@ -158,10 +172,11 @@ def _label(condition: str, method: str) -> str:
 
 
 def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", paper: bool = True) -> str:
-    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run (mean ± 95%
-    interval over folds x command seeds); then this run's other columns (the ceiling, the ``all`` condition).
-    ``paper=False`` leaves the published columns out (and the paper's levels this run lacks); a condition
-    ``shown_conditions`` leaves out has no column. ``chance`` is 1 / (1 + the level's distractors)."""
+    """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run
+    (mean ± 95% interval over folds x command seeds); then this run's other columns (the ceiling,
+    the ``all`` condition). ``paper=False`` leaves the published columns out (and the paper's levels
+    this run lacks); a condition ``shown_conditions`` leaves out has no column. ``chance`` is 1 / (1
+    + the level's distractors)."""
     pub = published_fetch()
     rows_w = [r for r in fetch if r.get("wording", "original") == wording]
     ours = {(r["condition"], r["method"], r["level"]): r for r in rows_w}
@@ -191,8 +206,8 @@ def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", pa
 
 
 def scoring_note(fetch: list[dict]) -> str | None:
-    """How the fetch rows were scored (``centred`` rows: the mean training target and generic-command embedding
-    removed), where the rows say."""
+    """How the fetch rows were scored (``centred`` rows: the mean training target and
+    generic-command embedding removed), where the rows say."""
     kinds = {r["centred"] for r in fetch if "centred" in r}
     if len(kinds) != 1:
         return None
@@ -202,8 +217,8 @@ def scoring_note(fetch: list[dict]) -> str | None:
 
 def render_tables(category: list[dict], fetch: list[dict], catalog: Catalog, baseline: list[dict] | None = None,
                   paper: bool = True) -> str:
-    """Both tables of the catalog's dataset; ``paper=False`` for data whose numbers are not comparable with the
-    paper's (not the real CY101 features)."""
+    """Both tables of the catalog's dataset; ``paper=False`` for data whose numbers are not
+    comparable with the paper's (not the real CY101 features)."""
     probe = report_probe(category)
     parts = [f"## Table I: category recognition accuracy (%), mean ± std over {n_folds(catalog)} object folds "
              f"({probe_label(probe)} probe)", "", table_one(category, catalog, baseline, probe, paper), ""]
@@ -219,14 +234,15 @@ def render_tables(category: list[dict], fetch: list[dict], catalog: Catalog, bas
 
 
 def baseline_rows(run: RunDir) -> list[dict]:
-    """The Sinapov 2014 baseline's category rows saved in the run (``RUN/baselines/sinapov2014``); [] without."""
+    """The Sinapov 2014 baseline's category rows saved in the run (``RUN/baselines/sinapov2014``);
+    [] without."""
     path = run.root / "baselines" / "sinapov2014" / "results" / "category.json"
     return read_json(path) if path.exists() else []
 
 
 def write_tables(run_path: str | Path) -> str:
-    """Both tables of a run, from the results, baseline and catalog saved in it, written to ``RUN/tables.md``;
-    returns their text."""
+    """Both tables of a run, from the results, baseline and catalog saved in it, written to
+    ``RUN/tables.md``; returns their text."""
     run = RunDir(run_path)
     paper = load_run_config(run.root).paper_comparable()
     tables = render_tables(run.read_rows("category"), run.read_rows("fetch"), run.catalog(), baseline_rows(run),

@@ -1,4 +1,5 @@
-"""TensorBoard logs of a run's training curves, written from the histories the trainer keeps (optional extra)."""
+"""TensorBoard logs of a run's training curves, written from the histories the trainer keeps
+(optional extra)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from mosaic.rundir import RunDir, method_slug
 
 
 def export_histories(run_path: str | Path, logdir: str | Path) -> int:
-    """One TensorBoard run per (method, behavior, fold): ``loss/train``, ``loss/holdout``, ``temperature`` per
-    epoch. Returns the number of units written."""
+    """One TensorBoard run per (method, behavior, fold): ``loss/train``, ``loss/holdout``,
+    ``temperature`` per epoch. Returns the number of units written."""
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError as e:  # torch's writer needs the tensorboard package

@@ -1,11 +1,10 @@
 """Behavior selection: how accuracy grows with the number of behaviors the robot performs.
 
-Category recognition adds behaviors greedily by their combination weight (each fold orders its behaviors by
-its own weights: their reliability on the training objects, or the probes' training accuracy; test accuracy
-never chooses). Fetch orders, per command, the behaviors by
-how well the command matches that behavior's representations of the fold's *training* objects (the best
-cosine similarity), so the choice is made before the robot touches a candidate.
-"""
+Category recognition adds behaviors greedily by their combination weight (each fold orders its
+behaviors by its own weights: their reliability on the training objects, or the probes' training
+accuracy; test accuracy never chooses). Fetch orders, per command, the behaviors by how well the
+command matches that behavior's representations of the fold's *training* objects (the best cosine
+similarity), so the choice is made before the robot touches a candidate. """
 
 from __future__ import annotations
 
@@ -21,7 +20,8 @@ from mosaic.text.encoders import load_text_encoder
 
 
 def category_curve(run: RunDir, method: str, probe: str = "mlp") -> list[dict]:
-    """Accuracy of the combination of each fold's k best behaviors (by combination weight), k = 1..n."""
+    """Accuracy of the combination of each fold's k best behaviors (by combination weight), k =
+    1..n."""
     preds = load_predictions(run, method, probe)
     behaviors = [b for b in run.catalog().interactive_behaviors if b in preds]
     folds = sorted(set.intersection(*(set(preds[b]) for b in behaviors))) if behaviors else []

@@ -1,5 +1,6 @@
-"""Category recognition with a probe on the frozen models' features of each trial (``ProbeConfig.features``: the
-fused vector before the head, or the unified representation), per behavior and combined."""
+"""Category recognition with a probe on the frozen models' features of each trial
+(``ProbeConfig.features``: the fused vector before the head, or the unified representation), per
+behavior and combined."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from mosaic.tasks.reliability import input_reliability, reliability_weight
 
 @dataclass
 class FoldPrediction:
-    """One behavior's probe on one fold: test probabilities keyed by (object, trial), and accuracies."""
+    """One behavior's probe on one fold: test probabilities keyed by (object, trial), and
+    accuracies."""
 
     keys: list[tuple[str, int]]
     proba: np.ndarray  # (n_test, n_classes)
@@ -43,11 +45,13 @@ def probe_folds(
     train_rows: list[np.ndarray], test_rows: list[np.ndarray], n_classes: int, config: ProbeConfig,
     device: str = "cpu", member_seeds: list[int] | None = None,
 ) -> list[FoldPrediction]:
-    """Fit one probe per fold on its training rows (representations standardised with training statistics).
+    """Fit one probe per fold on its training rows (representations standardised with training
+    statistics).
 
-    ``labels`` and ``keys`` describe the rows of ``reps``: one for all folds, or a list with one per fold (each
-    fold's representation file has its own rows). ``member_seeds``: each probe's seed (default its position;
-    the fold index makes a behavior's probes the same whether fitted alone or beside other behaviors')."""
+    ``labels`` and ``keys`` describe the rows of ``reps``: one for all folds, or a list with one per
+    fold (each fold's representation file has its own rows). ``member_seeds``: each probe's seed
+    (default its position; the fold index makes a behavior's probes the same whether fitted alone or
+    beside other behaviors')."""
     per_fold = isinstance(labels, list)
     labels_of = labels if per_fold else [labels] * len(reps)
     keys_of = keys if per_fold else [keys] * len(reps)
@@ -72,7 +76,8 @@ def probe_folds(
 
 @dataclass(frozen=True)
 class ProbeTask:
-    """One method's probes of one kind: one probe per (behavior, fold), a behavior's folds in turn."""
+    """One method's probes of one kind: one probe per (behavior, fold), a behavior's folds in
+    turn."""
 
     method: str
     kind: str
@@ -82,8 +87,8 @@ class ProbeTask:
 
 @dataclass(frozen=True)
 class ProbeInputs:
-    """``probe_folds``' inputs, one entry per probe: each probe's trial features, labels and (object, trial)
-    keys, its fold's training and test rows, and its seed (its fold)."""
+    """``probe_folds``' inputs, one entry per probe: each probe's trial features, labels and
+    (object, trial) keys, its fold's training and test rows, and its seed (its fold)."""
 
     features: list[np.ndarray]
     labels: list[np.ndarray]
@@ -103,7 +108,8 @@ class ProbeInputs:
 
 @dataclass(frozen=True)
 class ProbeBatch:
-    """Probes of one task and one feature width, fitted in one batched call; ``cost`` orders the calls."""
+    """Probes of one task and one feature width, fitted in one batched call; ``cost`` orders the
+    calls."""
 
     task: int
     probes: list[int]
@@ -112,8 +118,9 @@ class ProbeBatch:
 
 def probe_inputs(run: RunDir, method: str, folds: tuple[int, ...], behaviors: tuple[str, ...], catalog,
                  features: str = "unified") -> ProbeInputs:
-    """The inputs of every (behavior, fold) probe of a method, behaviors in turn, read once for all its probe
-    kinds. Each fold's rows come from its own file: one fold's rows are never indexed by another's positions."""
+    """The inputs of every (behavior, fold) probe of a method, behaviors in turn, read once for all
+    its probe kinds. Each fold's rows come from its own file: one fold's rows are never indexed by
+    another's positions."""
     parts = [_behavior_inputs(run, method, folds, b, catalog, features) for b in behaviors]
     return ProbeInputs(*([x for p in parts for x in getattr(p, name)] for name in
                          ("features", "labels", "keys", "train_rows", "test_rows", "seeds")))
@@ -135,8 +142,8 @@ def _behavior_inputs(run: RunDir, method: str, folds: tuple[int, ...], behavior:
 
 
 def combine_behaviors(preds: dict[str, FoldPrediction]) -> FoldPrediction:
-    """Sum each behavior's class probabilities weighted by its ``combine_weight`` (its reliability, else its
-    probe's training accuracy: ``mosaic.tasks.reliability``), aligned by (object, trial).
+    """Sum each behavior's class probabilities weighted by its ``combine_weight`` (its reliability,
+    else its probe's training accuracy: ``mosaic.tasks.reliability``), aligned by (object, trial).
 
     A test trial counts with whichever behaviors recorded it; labels must agree across behaviors.
     """
@@ -166,18 +173,19 @@ def summary_row(method: str, behavior: str, probe: str, accuracies: list[float])
 def evaluate_category(run_path: str | Path, probes: list[str] | None = None,
                       probe_config: ProbeConfig | None = None, compute: ComputeConfig | None = None,
                       engine: LocalEngine | RayEngine | None = None, partial: bool = False) -> list[dict]:
-    """Category recognition per behavior and "all" (the interactive behaviors combined), mean +- std over the
-    run's folds; written to ``RUN/results/category*.{json,csv}``. The run is locked meanwhile.
+    """Category recognition per behavior and "all" (the interactive behaviors combined), mean +- std
+    over the run's folds; written to ``RUN/results/category*.{json,csv}``. The run is locked
+    meanwhile.
 
     Args:
-        run_path: a trained run.
-        probes: the probe kinds (default: the run's ``probes``).
-        probe_config: the probe settings (default: the run's ``probe``).
-        compute: device and engine of the probes (default: the run's): one task per (method, probe kind),
+        run_path: a trained run. probes: the probe kinds (default: the run's ``probes``).
+        probe_config: the probe settings (default: the run's ``probe``). compute: device and engine
+        of the probes (default: the run's): one task per (method, probe kind),
             every behavior's folds trained together, the tasks side by side.
         engine: one already started (e.g. ``reproduce``'s, whose workers trained the models), else
             ``compute``'s own.
-        partial: evaluate a run whose planned units are not all trained (its rows say ``"partial": true``);
+        partial: evaluate a run whose planned units are not all trained (its rows say ``"partial":
+        true``);
             else such a run is refused (``mosaic.rundir.evaluating``).
 
     Returns:
@@ -231,8 +239,9 @@ def _evaluate_category(run: RunDir, cfg: RunConfig, probes: list[str] | None, pr
 
 def _probe_calls(tasks: list[ProbeTask], inputs: dict[str, ProbeInputs], base: ProbeConfig, n_classes: int,
                  device: str) -> tuple[list[ProbeBatch], list[tuple]]:
-    """One ``probe_folds`` call per (task, feature width): probes of one width are stacked in one batched probe
-    (fused vectors are as wide as their behavior's modalities); each with its batch, whose cost orders them."""
+    """One ``probe_folds`` call per (task, feature width): probes of one width are stacked in one
+    batched probe (fused vectors are as wide as their behavior's modalities); each with its batch,
+    whose cost orders them."""
     batches, calls = [], []
     for t, task in enumerate(tasks):
         x = inputs[task.method]
@@ -248,7 +257,8 @@ def _probe_calls(tasks: list[ProbeTask], inputs: dict[str, ProbeInputs], base: P
 
 def _category_rows(task: ProbeTask, preds: dict[str, list[FoldPrediction]], catalog, base: ProbeConfig,
                    reliability: bool) -> list[CategoryRow]:
-    """A task's rows: one per behavior, and "all" of its interactive behaviors combined (naming them)."""
+    """A task's rows: one per behavior, and "all" of its interactive behaviors combined (naming
+    them)."""
     rows = [CategoryRow(**summary_row(task.method, b, task.kind, [p.accuracy for p in preds[b]]),
                         features=base.features) for b in task.behaviors]
     inter = [b for b in task.behaviors if b in catalog.interactive_behaviors]
@@ -271,9 +281,9 @@ def _fold_rows(task: ProbeTask, preds: dict[str, list[FoldPrediction]]) -> list[
 
 def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[ProbeTask], probe: ProbeConfig
                      ) -> dict[tuple[str, int], float]:
-    """``{(behavior, fold): weight}`` of the interactive behaviors "all" combines, by ``probe.combine``
-    (``mosaic.tasks.reliability``); empty where the probes' training accuracies weigh them (``train-accuracy``,
-    or fewer than two behaviors to combine)."""
+    """``{(behavior, fold): weight}`` of the interactive behaviors "all" combines, by
+    ``probe.combine`` (``mosaic.tasks.reliability``); empty where the probes' training accuracies
+    weigh them (``train-accuracy``, or fewer than two behaviors to combine)."""
     probe.validate("probe")
     wanted = sorted({(b, k) for t in tasks for b in t.behaviors if b in catalog.interactive_behaviors
                      for k in t.folds})
@@ -301,9 +311,9 @@ def _combine_weights(run: RunDir, cfg: RunConfig, catalog, tasks: list[ProbeTask
 
 def save_predictions(run: RunDir, method: str, probe: str, folds: list[int],
                      preds: dict[str, list[FoldPrediction]]) -> None:
-    """Every test trial's class probabilities, per behavior and fold, for reports and behavior selection:
-    ``RUN/results/predictions/<method>_<probe>.npz`` (arrays ``<behavior>/<fold>/{objects,trials,proba,labels,
-    train_accuracy}``)."""
+    """Every test trial's class probabilities, per behavior and fold, for reports and behavior
+    selection: ``RUN/results/predictions/<method>_<probe>.npz`` (arrays
+    ``<behavior>/<fold>/{objects,trials,proba,labels, train_accuracy}``)."""
     arrays = {}
     for b, ps in preds.items():
         for k, p in zip(folds, ps, strict=True):

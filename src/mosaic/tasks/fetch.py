@@ -1,12 +1,12 @@
 """Zero-shot fetch object (the paper's Algorithm 2): sum of cosine similarities over behaviors.
 
-Besides the learned methods, ``evaluate_fetch`` can score the *ceiling* (method ``ceiling``: every representation
-replaced by the normalised mean embedding of its object's training targets, per behavior: what a model that fits
-its targets exactly outputs), both command wordings (``original`` and ``paraphrase``), over several generated
-command sets (``RunConfig.command_seeds``), optionally *centred* (``RunConfig.fetch_centre``: the fold's mean
-training target is removed from the representations and the mean of ``generic_commands()`` from the commands;
-no test object and no test command enters a mean). Commands are never used for training.
-"""
+Besides the learned methods, ``evaluate_fetch`` can score the *ceiling* (method ``ceiling``: every
+representation replaced by the normalised mean embedding of its object's training targets, per
+behavior: what a model that fits its targets exactly outputs), both command wordings (``original``
+and ``paraphrase``), over several generated command sets (``RunConfig.command_seeds``), optionally
+*centred* (``RunConfig.fetch_centre``: the fold's mean training target is removed from the
+representations and the mean of ``generic_commands()`` from the commands; no test object and no test
+command enters a mean). Commands are never used for training. """
 
 from __future__ import annotations
 
@@ -22,7 +22,14 @@ from mosaic.catalog import Catalog, get_fold
 from mosaic.config import RunConfig
 from mosaic.records import FetchRow
 from mosaic.rundir import RunDir, eval_text_cache, evaluating
-from mosaic.text.commands import WORDINGS, Command, generate_for_objects, generic_commands, load_commands, reword
+from mosaic.text.commands import (
+    WORDINGS,
+    Command,
+    generate_for_objects,
+    generic_commands,
+    load_commands,
+    reword,
+)
 from mosaic.text.encoders import CachedTextEncoder, load_text_encoder, normalise
 from mosaic.training.text_targets import description_bank
 
@@ -51,8 +58,8 @@ class ObjectReps:
         return self.reps[ii] if ii is not None else self.reps[:0]
 
     def dense(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
-        """``(object -> index, (n_objects, max_trials, dim) representations padded with zeros, trials per object)``,
-        built once: what scoring many commands at once gathers from."""
+        """``(object -> index, (n_objects, max_trials, dim) representations padded with zeros,
+        trials per object)``, built once: what scoring many commands at once gathers from."""
         if self._dense is None:
             index = self.index()
             names = list(index)
@@ -76,15 +83,16 @@ def centre(x: np.ndarray, mean: np.ndarray | None) -> np.ndarray:
 
 
 def ceiling_reps(bank: np.ndarray) -> np.ndarray:
-    """Perfect-perception representations: a ``(n_objects, n_texts, dim)`` target bank -> ``(n_objects, dim)``,
-    each object's normalised mean target."""
+    """Perfect-perception representations: a ``(n_objects, n_texts, dim)`` target bank ->
+    ``(n_objects, dim)``, each object's normalised mean target."""
     return normalise(np.asarray(bank).mean(axis=1))
 
 
 def score_candidates(
     query: np.ndarray, candidates: list[str], behaviors: dict[str, ObjectReps], rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Total similarity per candidate and the per-behavior similarities ``(n_candidates, n_behaviors)``.
+    """Total similarity per candidate and the per-behavior similarities ``(n_candidates,
+    n_behaviors)``.
 
     For each candidate and behavior one random trial's representation is compared with the command.
     A behavior without a trial of a candidate contributes 0 for it.
@@ -101,10 +109,10 @@ def score_candidates(
 
 def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
                    rng: np.random.Generator, chosen: list[list[str]] | None = None) -> list[np.ndarray]:
-    """``score_candidates``' totals for every command in turn, computed at once: the trials are drawn in the
-    same order (command, behavior, candidate) from ``rng``, so the draws are the same as calling it per command.
-    ``chosen``: per command, the behaviors (keys of ``behaviors``, as many for each) it is scored with, in that
-    order (default: all of them)."""
+    """``score_candidates``' totals for every command in turn, computed at once: the trials are
+    drawn in the same order (command, behavior, candidate) from ``rng``, so the draws are the same
+    as calling it per command. ``chosen``: per command, the behaviors (keys of ``behaviors``, as
+    many for each) it is scored with, in that order (default: all of them)."""
     if not commands:
         return []
     totals, lengths = _score_matrix(queries, commands, behaviors, rng, chosen)
@@ -113,8 +121,8 @@ def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict
 
 def _score_matrix(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
                   rng: np.random.Generator, chosen: list[list[str]] | None) -> tuple[np.ndarray, list[int]]:
-    """``score_commands``' totals as one ``(commands, most candidates)`` matrix, -inf past each command's own
-    candidates, and how many each has."""
+    """``score_commands``' totals as one ``(commands, most candidates)`` matrix, -inf past each
+    command's own candidates, and how many each has."""
     chosen = chosen if chosen is not None else [list(behaviors)] * len(commands)
     n_beh = {len(c) for c in chosen}
     if len(chosen) != len(commands) or len(n_beh) != 1:
@@ -130,7 +138,8 @@ def _score_matrix(queries: np.ndarray, commands: list[Command], behaviors: dict[
     for c, names in enumerate(candidates):
         for j, w in enumerate(which[c]):
             idx[c, j, :len(names)] = [dense[w][0].get(o, -1) for o in names]
-    # trials per (command, behavior, candidate), looked up in every behavior's counts laid end to end
+    # trials per (command, behavior, candidate), looked up in every behavior's counts laid end to
+    # end
     offsets = np.cumsum([0] + [len(n) for _, _, n in dense])[:-1]
     all_counts = np.concatenate([n for _, _, n in dense])
     counts = np.where(idx >= 0, all_counts[np.maximum(offsets[which][:, :, None] + idx, 0)], 0)
@@ -180,7 +189,9 @@ def evaluate_fold(
 
 def interval95(values: list[float]) -> float | None:
     """Half-width of the 95% t-interval of the mean over ``values`` (None for fewer than two)."""
-    from scipy.special import stdtrit  # t.ppf's own function, without importing scipy.stats (about 0.6 s more)
+    from scipy.special import (
+        stdtrit,  # t.ppf's own function, without importing scipy.stats (about 0.6 s more)
+    )
 
     v = np.asarray(values, float)
     if len(v) < 2:
@@ -190,9 +201,10 @@ def interval95(values: list[float]) -> float | None:
 
 def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutcome], folds: list[int] | None = None,
               *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = ()) -> FetchRow:
-    """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each outcome; default:
-    one outcome per fold) groups them: the row's ``folds`` is the mean per fold, ``samples`` every outcome, and
-    ``interval95`` the half-width of the 95% t-interval over the samples."""
+    """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each
+    outcome; default: one outcome per fold) groups them: the row's ``folds`` is the mean per fold,
+    ``samples`` every outcome, and ``interval95`` the half-width of the 95% t-interval over the
+    samples."""
     folds = list(range(len(outcomes))) if folds is None else folds
     samples = [o.target * 100 for o in outcomes]
     n_d = max(len(o.distractors) for o in outcomes)
@@ -213,16 +225,16 @@ PAPER_CONDITIONS = ("look", "interactive")
 
 
 def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
-    """The behaviors of each condition (:data:`CONDITION_NAMES`) for a dataset: ``look`` (those that do not
-    touch the object), ``interactive`` (the catalog's interactive behaviors), ``all``."""
+    """The behaviors of each condition (:data:`CONDITION_NAMES`) for a dataset: ``look`` (those that
+    do not touch the object), ``interactive`` (the catalog's interactive behaviors), ``all``."""
     inter = catalog.interactive_behaviors
     return dict(zip(CONDITION_NAMES, ([b for b in catalog.behavior_names if b not in inter], inter,
                                       catalog.behavior_names), strict=True))
 
 
 def check_condition(condition: str | None, catalog: Catalog) -> list[str]:
-    """The conditions ``condition`` names (None: every one the dataset has behaviors for; "both": the paper's
-    two); a condition of no behavior of the dataset is an error naming the dataset's."""
+    """The conditions ``condition`` names (None: every one the dataset has behaviors for; "both":
+    the paper's two); a condition of no behavior of the dataset is an error naming the dataset's."""
     have = {c: bs for c, bs in conditions_of(catalog).items() if bs}
     if condition is None:
         return list(have)
@@ -243,7 +255,8 @@ def fold_reps(run: RunDir, method: str, fold: int, behaviors: list[str]) -> dict
 
 
 def check_dims(reps: dict[str, ObjectReps], dim: int, where: str) -> None:
-    """Representations must live in the text encoder's space: a wrong dimension is named, not a matmul error."""
+    """Representations must live in the text encoder's space: a wrong dimension is named, not a
+    matmul error."""
     for b, r in reps.items():
         if r.reps.shape[1] != dim:
             raise ValueError(f"{where} {b}: representations of dimension {r.reps.shape[1]}, but the run's text "
@@ -251,7 +264,8 @@ def check_dims(reps: dict[str, ObjectReps], dim: int, where: str) -> None:
 
 
 def _untrained_folds(sets: dict[str, dict[int, list[Command]]], run: RunDir) -> None:
-    """A command file's folds must be trained folds of the run: none trained is an error, some a note."""
+    """A command file's folds must be trained folds of the run: none trained is an error, some a
+    note."""
     trained = {k for m in run.methods() for k in run.trained_units(m)}
     for name, by_fold in sets.items():
         missing = sorted(set(by_fold) - trained)
@@ -271,7 +285,8 @@ def trained_objects(run: RunDir) -> list[str]:
 
 def run_commands(run_path: str | Path, seed: int = 0, n: int = 20,
                  folder: str | Path | None = None) -> dict[str, dict[int, list[Command]]]:
-    """The run's generated L1-L5 commands over its objects, made once into ``folder`` (default ``RUN/commands``)."""
+    """The run's generated L1-L5 commands over its objects, made once into ``folder`` (default
+    ``RUN/commands``)."""
     run = RunDir(run_path)
     catalog = run.catalog()
     objects = trained_objects(run) or catalog.names
@@ -297,7 +312,8 @@ def command_files(commands: str | Path, catalog: Catalog) -> dict[str, dict[int,
 
 
 class TargetSide:
-    """The run's training targets: the ceiling representations and the centring means (never test objects')."""
+    """The run's training targets: the ceiling representations and the centring means (never test
+    objects')."""
 
     def __init__(self, cfg: RunConfig, encoder: CachedTextEncoder, objects: list[str], behaviors: list[str],
                  catalog: Catalog) -> None:
@@ -323,7 +339,8 @@ class TargetSide:
 
 
 def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -> dict[int, dict]:
-    """``{seed: command sets}``: the first seed's in ``RUN/commands``, the others' in ``RUN/commands/seed_<s>``."""
+    """``{seed: command sets}``: the first seed's in ``RUN/commands``, the others' in
+    ``RUN/commands/seed_<s>``."""
     run = RunDir(run_path)
     return {s: run_commands(run_path, s, cfg.commands_per_fold,
                             None if i == 0 else run.commands_dir / f"seed_{s}") for i, s in enumerate(seeds)}
@@ -332,21 +349,23 @@ def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -
 def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
                    command_seeds: int | None = None, partial: bool = False) -> list[dict]:
-    """Target and distractor selection rates per wording, method, condition and level (command set), mean over
-    folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked meanwhile.
+    """Target and distractor selection rates per wording, method, condition and level (command set),
+    mean over folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked
+    meanwhile.
 
     Args:
-        run_path: a trained run.
-        commands: a command file or folder of them (default: the run's generated L1-L5 commands over its
-            objects, ``command_seeds`` sets seeded ``seed``, ``seed + 1``, ...; a given file is the same for
-            every seed, the seed then only draws the trials).
-        condition: one of the dataset's conditions, or "both" (default: every one); the saved rows of the
+        run_path: a trained run. commands: a command file or folder of them (default: the run's
+        generated L1-L5 commands over its
+            objects, ``command_seeds`` sets seeded ``seed``, ``seed + 1``, ...; a given file is the
+            same for every seed, the seed then only draws the trials).
+        condition: one of the dataset's conditions, or "both" (default: every one); the saved rows
+        of the
             others are kept.
-        seed: the first command seed (default: the run's ``fetch_seed``).
-        ceiling: add method ``ceiling`` (each representation replaced by its object's mean training target).
-        centre_scores: score centred (default: the run's ``fetch_centre``).
-        command_seeds: how many generated command sets (default: the run's).
-        partial: evaluate a run whose planned units are not all trained (its rows say ``"partial": true``);
+        seed: the first command seed (default: the run's ``fetch_seed``). ceiling: add method
+        ``ceiling`` (each representation replaced by its object's mean training target).
+        centre_scores: score centred (default: the run's ``fetch_centre``). command_seeds: how many
+        generated command sets (default: the run's). partial: evaluate a run whose planned units are
+        not all trained (its rows say ``"partial": true``);
             else such a run is refused (``mosaic.rundir.evaluating``).
 
     Returns:
@@ -421,8 +440,9 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
 def _score_level(per_seed: dict[int, dict[int, list[Command]]], trained: dict, reps_of, behaviors: list[str],
                  emb: dict[str, np.ndarray], command_mean: np.ndarray | None
                  ) -> tuple[list[FetchOutcome], list[int], tuple[str, ...]]:
-    """One level's outcomes over its folds x command seeds with ``behaviors`` (those of a condition), each
-    outcome's fold, and the behaviors that scored it (every trained one of the condition)."""
+    """One level's outcomes over its folds x command seeds with ``behaviors`` (those of a
+    condition), each outcome's fold, and the behaviors that scored it (every trained one of the
+    condition)."""
     outcomes, folds, used = [], [], set()
     for s, by_fold in per_seed.items():
         for k, cmds in sorted(by_fold.items()):
@@ -439,8 +459,8 @@ def _score_level(per_seed: dict[int, dict[int, list[Command]]], trained: dict, r
 
 
 def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
-    """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s, in place (new ones last):
-    evaluating one condition keeps the others' results and the rows' order."""
+    """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s, in place (new
+    ones last): evaluating one condition keeps the others' results and the rows' order."""
     def key(r: dict) -> tuple:
         return r["wording"], r["method"], r["condition"], r["level"]
 

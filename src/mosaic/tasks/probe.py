@@ -1,8 +1,7 @@
 """Small classifiers on frozen representations, trained for several folds at once (batched weights).
 
-``device``: probes are initialised on the CPU (the same weights everywhere), then trained there; probabilities
-come back as CPU numpy arrays.
-"""
+``device``: probes are initialised on the CPU (the same weights everywhere), then trained there;
+probabilities come back as CPU numpy arrays. """
 
 from __future__ import annotations
 
@@ -25,8 +24,8 @@ class BatchedProbe(nn.Module):
 
     def __init__(self, n_models: int, in_dim: int, n_classes: int, hidden: int | None,
                  seeds: list[int] | None = None) -> None:
-        """``seeds``: one per probe, each drawing its own initial weights (default: one stream for all, drawn in
-        turn), so a probe's weights do not depend on the probes beside it."""
+        """``seeds``: one per probe, each drawing its own initial weights (default: one stream for
+        all, drawn in turn), so a probe's weights do not depend on the probes beside it."""
         super().__init__()
         dims = [in_dim, hidden, n_classes] if hidden else [in_dim, n_classes]
         gens = [torch.Generator().manual_seed(s) for s in seeds] if seeds is not None else None
@@ -38,7 +37,8 @@ class BatchedProbe(nn.Module):
             self.biases.append(nn.Parameter(_uniform((n_models, 1, b), bound, gens)))
 
     def forward(self, x: torch.Tensor, members: slice = slice(None)) -> torch.Tensor:
-        """``x`` (E, B, in_dim) -> logits (E, B, n_classes), for the probes ``members`` (default all)."""
+        """``x`` (E, B, in_dim) -> logits (E, B, n_classes), for the probes ``members`` (default
+        all)."""
         every = members == slice(None)  # indexing a parameter, even by ':', costs a zero-filled gradient copy
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             x = torch.baddbmm(b, x, w) if every else torch.baddbmm(b[members], x, w[members])
@@ -59,10 +59,11 @@ def fit_probes(
 ) -> BatchedProbe:
     """One probe per (x, y) pair, trained together; each sees only its own rows.
 
-    Each probe draws its initial weights and batch order from its own stream, seeded by ``config.seed`` and its
-    ``member_seeds`` entry (default its position), and the loss is the sum of the probes' own mean losses: with
-    the same batch size and steps per epoch (set by the largest and smallest member), a probe trains the same,
-    up to float rounding, whether alone or stacked beside others (e.g. every behavior's folds in one call)."""
+    Each probe draws its initial weights and batch order from its own stream, seeded by
+    ``config.seed`` and its ``member_seeds`` entry (default its position), and the loss is the sum
+    of the probes' own mean losses: with the same batch size and steps per epoch (set by the largest
+    and smallest member), a probe trains the same, up to float rounding, whether alone or stacked
+    beside others (e.g. every behavior's folds in one call)."""
     config.validate()
     e, d = len(xs), xs[0].shape[1]
     seeds = list(range(e)) if member_seeds is None else [int(s) for s in member_seeds]
@@ -77,8 +78,8 @@ def fit_probes(
     n_max = max(len(x) for x in xs)
     bsz = min(config.batch_size, min(len(x) for x in xs))
     steps = max(1, math.ceil(n_max / bsz))
-    # every member's rows padded to n_max and stacked: one gather per step for all members (pad rows are never
-    # drawn: each member's order only holds its own row indices)
+    # every member's rows padded to n_max and stacked: one gather per step for all members (pad rows
+    # are never drawn: each member's order only holds its own row indices)
     xt = torch.zeros(e, n_max, d)
     yt = torch.zeros(e, n_max, dtype=torch.int64)
     for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
@@ -103,7 +104,8 @@ def fit_probes(
 
 @torch.no_grad()
 def predict_proba(probe: BatchedProbe, xs: list[np.ndarray]) -> list[np.ndarray]:
-    """Class probabilities of each probe on its own rows (computed on the probe's device, returned on the CPU)."""
+    """Class probabilities of each probe on its own rows (computed on the probe's device, returned
+    on the CPU)."""
     dev = probe.weights[0].device
     out = []
     for i, x in enumerate(xs):  # rows differ in number per probe: one probe at a time

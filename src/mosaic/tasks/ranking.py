@@ -23,8 +23,9 @@ from mosaic.text.encoders import load_text_encoder
 
 def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: str, method: str | None = None,
                  condition: str = "interactive", seed: int = 0, centre_scores: bool | None = None) -> dict:
-    """Score ``objects`` for one command with the fold's models: totals and per-behavior similarities, scored as
-    ``evaluate_fetch`` scores (centred when the run's ``fetch_centre`` is, unless ``centre_scores`` says)."""
+    """Score ``objects`` for one command with the fold's models: totals and per-behavior
+    similarities, scored as ``evaluate_fetch`` scores (centred when the run's ``fetch_centre`` is,
+    unless ``centre_scores`` says)."""
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
     if not command.strip():

@@ -1,19 +1,20 @@
 """How much to trust each behavior when category recognition combines them ("all behaviors").
 
-Combining behaviors sums each behavior's class probabilities with a weight per (behavior, fold). The paper's
-rule (``train-accuracy``) weighs by the probe's training accuracy, but a probe on these representations fits its
-training rows perfectly (100% for every behavior of every fold on CY101), so the weights come out equal. Nor can
-a cross-validation on the representations of the training objects rank behaviors: those representations were
-fitted on the very objects (their inner accuracy is near 100%; measured on CY101's validation folds, 97.8% on
-average, correlation 0.35 with the behaviors' held-out accuracy).
+Combining behaviors sums each behavior's class probabilities with a weight per (behavior, fold). The
+paper's rule (``train-accuracy``) weighs by the probe's training accuracy, but a probe on these
+representations fits its training rows perfectly (100% for every behavior of every fold on CY101),
+so the weights come out equal. Nor can a cross-validation on the representations of the training
+objects rank behaviors: those representations were fitted on the very objects (their inner accuracy
+is near 100%; measured on CY101's validation folds, 97.8% on average, correlation 0.35 with the
+behaviors' held-out accuracy).
 
-``reliability`` therefore estimates a behavior's weight from its *inputs*, on the fold's training objects only, the
-way Sinapov et al. (2014) weigh their contexts: the accuracy of a ridge classifier on the behavior's standardised
-model inputs in an inner cross-validation by object (each category's objects dealt into groups; a group's objects
-are scored by a classifier fitted on the others), raised to ``ProbeConfig.reliability_power``. On CY101 it ranks
-behaviors the way their held-out accuracy does (correlation 0.62 on validation folds), and the power sharpens the
-weights (4 was chosen on validation folds among 1, 2, 4 and 8). Test objects are never used.
-"""
+``reliability`` therefore estimates a behavior's weight from its *inputs*, on the fold's training
+objects only, the way Sinapov et al. (2014) weigh their contexts: the accuracy of a ridge classifier
+on the behavior's standardised model inputs in an inner cross-validation by object (each category's
+objects dealt into groups; a group's objects are scored by a classifier fitted on the others),
+raised to ``ProbeConfig.reliability_power``. On CY101 it ranks behaviors the way their held-out
+accuracy does (correlation 0.62 on validation folds), and the power sharpens the weights (4 was
+chosen on validation folds among 1, 2, 4 and 8). Test objects are never used. """
 
 from __future__ import annotations
 
@@ -23,15 +24,18 @@ import numpy as np
 
 from mosaic.data.transforms import Standardizer
 
-#: inner cross-validation groups per category (CY101: 4 training objects per category, one per group)
+#: inner cross-validation groups per category (CY101: 4 training objects per category, one per
+#: group)
 INNER_GROUPS = 4
-#: ridge penalty per training row, on standardised inputs (a ranking of behaviors, not a tuned classifier)
+#: ridge penalty per training row, on standardised inputs (a ranking of behaviors, not a tuned
+#: classifier)
 RIDGE = 1.0
 
 
 def inner_groups(objects: Sequence[str], categories: Sequence[int], groups: int, seed: int) -> np.ndarray:
-    """Each row's inner group: every category's objects, shuffled by ``seed``, dealt in turn into ``groups``
-    groups, so all rows of one object share a group and each group holds about one object per category."""
+    """Each row's inner group: every category's objects, shuffled by ``seed``, dealt in turn into
+    ``groups`` groups, so all rows of one object share a group and each group holds about one object
+    per category."""
     objects = np.asarray(objects)
     category_of = dict(zip(objects.tolist(), np.asarray(categories).tolist(), strict=True))
     rng = np.random.default_rng(seed)
@@ -44,8 +48,9 @@ def inner_groups(objects: Sequence[str], categories: Sequence[int], groups: int,
 
 
 def _ridge_scores(train: np.ndarray, y: np.ndarray, test: np.ndarray, n_classes: int) -> np.ndarray:
-    """Class scores of ``test`` from a one-vs-rest ridge fit on ``train`` (both already standardised); solved
-    in the smaller of the primal (features) and dual (rows) forms, which give the same scores."""
+    """Class scores of ``test`` from a one-vs-rest ridge fit on ``train`` (both already
+    standardised); solved in the smaller of the primal (features) and dual (rows) forms, which give
+    the same scores."""
     targets = np.eye(n_classes)[y]
     targets = targets - targets.mean(0)
     lam = RIDGE * len(train)
@@ -58,8 +63,9 @@ def _ridge_scores(train: np.ndarray, y: np.ndarray, test: np.ndarray, n_classes:
 
 def input_reliability(x: np.ndarray, labels: np.ndarray, objects: Sequence[str], n_classes: int,
                       seed: int = 0, groups: int = INNER_GROUPS) -> float:
-    """Inner cross-validated accuracy (0..1) of a ridge classifier on ``x`` (rows of training objects, any
-    shape per row), by object; NaN when no group can be scored (every category has a single object)."""
+    """Inner cross-validated accuracy (0..1) of a ridge classifier on ``x`` (rows of training
+    objects, any shape per row), by object; NaN when no group can be scored (every category has a
+    single object)."""
     x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)
     labels = np.asarray(labels, dtype=int)
     g = inner_groups(objects, labels, groups, seed)

@@ -1,19 +1,19 @@
 """A sentence-transformers BERT folder (e.g. all-MiniLM-L6-v2) run without ``transformers``.
 
-``import transformers`` (which sentence-transformers needs) takes about 6 s of one core before the first text is
-embedded, as long as embedding a thousand CY101 descriptions, on every run whose texts are not all cached yet.
-This module reads the same folder with ``tokenizers`` and ``safetensors`` and runs the same arithmetic:
-embeddings, ``num_hidden_layers`` post-LayerNorm encoder layers (scaled dot-product attention over the unpadded
-tokens), mean pooling over the attention mask, L2 normalisation. Texts are batched as sentence-transformers
-batches them (longest first, ``batch_size`` a batch, padded to the batch's longest), and every embedding comes out
-as sentence-transformers' to within 1e-6 (tested; 3e-8 at most on 3,000 CY101 texts, less than sentence-
-transformers' own embeddings of a text differ between thread counts), so embeddings cached by either serve the
-other.
+``import transformers`` (which sentence-transformers needs) takes about 6 s of one core before the
+first text is embedded, as long as embedding a thousand CY101 descriptions, on every run whose texts
+are not all cached yet. This module reads the same folder with ``tokenizers`` and ``safetensors``
+and runs the same arithmetic: embeddings, ``num_hidden_layers`` post-LayerNorm encoder layers
+(scaled dot-product attention over the unpadded tokens), mean pooling over the attention mask, L2
+normalisation. Texts are batched as sentence-transformers batches them (longest first,
+``batch_size`` a batch, padded to the batch's longest), and every embedding comes out as
+sentence-transformers' to within 1e-6 (tested; 3e-8 at most on 3,000 CY101 texts, less than
+sentence- transformers' own embeddings of a text differ between thread counts), so embeddings cached
+by either serve the other.
 
-Only folders this describes are read here (``BertFolder.supports``): a ``BertModel`` with absolute positions,
-mean pooling, a ``Normalize`` module and no lower-casing by sentence-transformers; any other folder goes through
-sentence-transformers itself.
-"""
+Only folders this describes are read here (``BertFolder.supports``): a ``BertModel`` with absolute
+positions, mean pooling, a ``Normalize`` module and no lower-casing by sentence-transformers; any
+other folder goes through sentence-transformers itself. """
 
 from __future__ import annotations
 
@@ -75,7 +75,8 @@ class _Layer(nn.Module):
 
 
 class BertSentenceModel(nn.Module):
-    """BERT's encoder with mean pooling; parameters named as in ``transformers``' ``BertModel`` (``load``)."""
+    """BERT's encoder with mean pooling; parameters named as in ``transformers``' ``BertModel``
+    (``load``)."""
 
     def __init__(self, config: dict) -> None:
         super().__init__()
@@ -88,11 +89,13 @@ class BertSentenceModel(nn.Module):
                                     for _ in range(config["num_hidden_layers"]))
 
     def forward(self, ids: torch.Tensor, types: torch.Tensor, attention: torch.Tensor, padded: bool) -> torch.Tensor:
-        """``(B, dim)`` mean-pooled token embeddings (not normalised) of ``ids`` ``(B, L)``; ``padded``: whether
-        any row of ``attention`` has a 0 (known on the host when the batch is built: no device-to-host copy)."""
+        """``(B, dim)`` mean-pooled token embeddings (not normalised) of ``ids`` ``(B, L)``;
+        ``padded``: whether any row of ``attention`` has a 0 (known on the host when the batch is
+        built: no device-to-host copy)."""
         n = ids.shape[1]
         x = self.norm(self.word(ids) + self.token_type(types) + self.position.weight[:n])
-        # no padding in the batch: no mask (as transformers drops it); else each query sees the unpadded keys
+        # no padding in the batch: no mask (as transformers drops it); else each query sees the
+        # unpadded keys
         mask = attention.bool()[:, None, None, :].expand(-1, 1, n, n) if padded else None
         for layer in self.layers:
             x = layer(x, mask)
@@ -100,7 +103,8 @@ class BertSentenceModel(nn.Module):
         return (x * m).sum(1) / m.sum(1).clamp(min=1e-9)
 
     def load(self, path: Path) -> BertSentenceModel:
-        """Weights from ``model.safetensors`` (tensors only, no code), mapped from ``BertModel``'s names."""
+        """Weights from ``model.safetensors`` (tensors only, no code), mapped from ``BertModel``'s
+        names."""
         from safetensors.torch import load_file
 
         raw = load_file(str(path))
@@ -124,7 +128,8 @@ class BertSentenceModel(nn.Module):
 
 
 class BertSentenceEncoder:
-    """Embeds texts with a ``BertFolder`` that ``supports()`` it, batched as sentence-transformers batches them."""
+    """Embeds texts with a ``BertFolder`` that ``supports()`` it, batched as sentence-transformers
+    batches them."""
 
     def __init__(self, path: str | Path, batch_size: int = 256, device: str | torch.device = "cpu") -> None:
         from tokenizers import Tokenizer
@@ -142,7 +147,8 @@ class BertSentenceEncoder:
         self.dim = int(folder.config["hidden_size"])
 
     def _batch(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, bool]:
-        """Token ids, token types and attention mask ``(B, longest)`` on the device, and whether any is padded."""
+        """Token ids, token types and attention mask ``(B, longest)`` on the device, and whether any
+        is padded."""
         enc = self.tokenizer.encode_batch(texts)
         lengths = [len(e.ids) for e in enc]
         ids = np.full((len(enc), max(lengths)), self.pad_id, np.int64)
@@ -155,8 +161,8 @@ class BertSentenceEncoder:
     @torch.inference_mode()
     def encode(self, texts: list[str]) -> np.ndarray:
         """``(len(texts), dim)`` float32, L2-normalised, in the order given."""
-        # longest first, so batches pad little: numpy's default sort, as sentence-transformers sorts (equal lengths
-        # then fall into the same batches, with the same padding)
+        # longest first, so batches pad little: numpy's default sort, as sentence-transformers sorts
+        # (equal lengths then fall into the same batches, with the same padding)
         order = np.argsort([-len(t) for t in texts])
         out = np.zeros((len(texts), self.dim), np.float32)
         for i in range(0, len(texts), self.batch_size):

@@ -13,14 +13,16 @@ import numpy as np
 
 
 def cache_file_name(encoder_id: str) -> str:
-    """A file name for an encoder id: readable, and distinct for distinct ids (``a:b`` vs ``a_b``)."""
+    """A file name for an encoder id: readable, and distinct for distinct ids (``a:b`` vs
+    ``a_b``)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", encoder_id)[:80]
     digest = hashlib.sha256(encoder_id.encode()).hexdigest()[:12]
     return f"{safe}-{digest}.sqlite"
 
 
 class TextEmbeddingCache:
-    """One SQLite file per encoder id; every insert is a transaction, so a crash loses nothing written."""
+    """One SQLite file per encoder id; every insert is a transaction, so a crash loses nothing
+    written."""
 
     def __init__(self, root: str | Path, encoder_id: str, dim: int) -> None:
         self.encoder_id = encoder_id
@@ -74,7 +76,8 @@ class TextEmbeddingCache:
         return found
 
     def _finite(self, text: str, vec: np.ndarray) -> np.ndarray:
-        """``vec`` when every value is finite; a poisoned cache is refused, never used (nor saved in results)."""
+        """``vec`` when every value is finite; a poisoned cache is refused, never used (nor saved in
+        results)."""
         if not np.isfinite(vec).all():
             raise ValueError(f"text cache {self.path} holds a non-finite embedding (of {text!r:.60}); it is only a "
                              f"cache: delete {self.path} and run again to rebuild it")
@@ -97,8 +100,8 @@ SCHEMA = {"emb": ["text", "vec"]}
 
 
 def _check_schema(db: sqlite3.Connection) -> None:
-    """A file with other tables, or an ``emb`` of other columns, is not a text cache: a DatabaseError (the cache is
-    moved aside and rebuilt). A new, empty file passes."""
+    """A file with other tables, or an ``emb`` of other columns, is not a text cache: a
+    DatabaseError (the cache is moved aside and rebuilt). A new, empty file passes."""
     tables = sorted(r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
                     if not r[0].startswith("sqlite_"))
     columns = [r[1] for r in db.execute("PRAGMA table_info(emb)")]

@@ -1,11 +1,11 @@
 """CLIP ViT-B/32 text tower (512-d, L2-normalised), the paper's text encoder, from local files only.
 
-Weights are found as for the image tower (``mosaic.encoders.frozen.clip.resolve_clip_dir``: ``path=``,
-``$MOSAIC_CLIP_PATH``, or the Hugging Face cache entry of ``openai/clip-vit-base-patch32``). The tokenizer is
-read from the same directory; when it has no tokenizer files, ``build_clip_tokenizer_files`` makes them from the
-BPE vocabulary shipped inside mosaic (``text/resources/bpe_simple_vocab_16e6.txt.gz``, OpenAI CLIP's file as
-redistributed by open_clip_torch; MIT, notices in ``LICENSE-CLIP-BPE.txt`` beside it).
-"""
+Weights are found as for the image tower (``mosaic.encoders.frozen.clip.resolve_clip_dir``:
+``path=``, ``$MOSAIC_CLIP_PATH``, or the Hugging Face cache entry of
+``openai/clip-vit-base-patch32``). The tokenizer is read from the same directory; when it has no
+tokenizer files, ``build_clip_tokenizer_files`` makes them from the BPE vocabulary shipped inside
+mosaic (``text/resources/bpe_simple_vocab_16e6.txt.gz``, OpenAI CLIP's file as redistributed by
+open_clip_torch; MIT, notices in ``LICENSE-CLIP-BPE.txt`` beside it). """
 
 from __future__ import annotations
 
@@ -45,12 +45,14 @@ def bytes_to_unicode() -> dict[int, str]:
 
 
 def bundled_bpe_path() -> Path:
-    """CLIP's BPE vocabulary shipped with mosaic (1.3 MB; the only file mosaic needed from open_clip_torch)."""
+    """CLIP's BPE vocabulary shipped with mosaic (1.3 MB; the only file mosaic needed from
+    open_clip_torch)."""
     return Path(__file__).parent / "resources" / "bpe_simple_vocab_16e6.txt.gz"
 
 
 def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = None) -> Path:
-    """Write CLIP's ``vocab.json``/``merges.txt`` (+ tokenizer config) into ``dest``, as CLIP's SimpleTokenizer.
+    """Write CLIP's ``vocab.json``/``merges.txt`` (+ tokenizer config) into ``dest``, as CLIP's
+    SimpleTokenizer.
 
     Vocabulary: the 256 byte characters, the same with ``</w>``, the first 48,894 merges, then
     ``<|startoftext|>`` (49406) and ``<|endoftext|>`` (49407): 49,408 tokens.
@@ -75,7 +77,8 @@ def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = N
 
 
 def load_clip_tokenizer(directory: str | Path) -> CLIPTokenizer:
-    """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no tokenizer files."""
+    """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no
+    tokenizer files."""
     from transformers import CLIPTokenizer
 
     directory = Path(directory)

@@ -78,7 +78,8 @@ def _fits(catalog: Catalog, obj: str, words: list[str]) -> bool:
 
 
 def _describe_distractor(catalog: Catalog, d: str, target: str, verb: str, rng: random.Random) -> str:
-    """A query that fits the distractor: one of its values the target lacks (else any of its values)."""
+    """A query that fits the distractor: one of its values the target lacks (else any of its
+    values)."""
     own = sorted(catalog.get(d).values)
     if not own:
         cat = catalog.category_phrase(catalog.category_of(d))
@@ -126,8 +127,9 @@ def _draw(level: int, test: list[str], catalog: Catalog, rng: random.Random, pro
             return None
         ds = rng.sample(pool, n_d)
         words = [_say(catalog, p1, rng), _say(catalog, p2, rng)]
-    # a synonym may name a value of another object too ("hard": Weight/heavy and the Hardness value hard,
-    # "cushy": soft and squishy): a query a distractor also answers, or that says one word twice, is redrawn
+    # a synonym may name a value of another object too ("hard": Weight/heavy and the Hardness value
+    # hard, "cushy": soft and squishy): a query a distractor also answers, or that says one word
+    # twice, is redrawn
     if len(set(words)) < len(words) or any(_fits(catalog, d, words) for d in ds):
         return None
     query = _object_query(verb, words)
@@ -144,8 +146,8 @@ def generate_commands(
     catalog: Catalog,
     max_tries: int = 5000,
 ) -> list[Command]:
-    """``n`` distinct commands of ``level`` over the test objects of the catalog's ``fold`` (L5 needs
-    ``prop_type``, one of the catalog's property types)."""
+    """``n`` distinct commands of ``level`` over the test objects of the catalog's ``fold`` (L5
+    needs ``prop_type``, one of the catalog's property types)."""
     if level not in LEVELS:
         raise CommandError(f"level must be one of {LEVELS}, got {level}")
     if level == 5 and prop_type not in catalog.property_types:
@@ -170,7 +172,8 @@ def generate_commands(
 
 
 def _why_few(level: int, test: list[str], catalog: Catalog, prop_type: str | None) -> str:
-    """Why a fold's test objects allow few distinct commands (each needs a distractor that differs from it)."""
+    """Why a fold's test objects allow few distinct commands (each needs a distractor that differs
+    from it)."""
     cats = len({catalog.category_of(o) for o in test})
     if level == 5:
         values = {v for o in test for v in catalog.get(o).properties.get(prop_type, ())}
@@ -198,14 +201,16 @@ def save_commands(path: str | Path, commands: dict[int, list[Command]]) -> None:
     write_text(path, yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
 
 
-#: a command file of 5 folds x 20 commands x a few fields is a few kB; these bounds leave room for far larger ones
+#: a command file of 5 folds x 20 commands x a few fields is a few kB; these bounds leave room for
+#: far larger ones
 MAX_COMMAND_FILE_BYTES = 8 << 20
 MAX_COMMAND_NODES = 1_000_000
 _TEXT_FIELDS = ("target_object_name", "target_query")
 
 
 def _entry(path: Path, key: str, i: int, entry) -> Command:
-    """One command entry checked against the schema: every name and query a string, distractors a list."""
+    """One command entry checked against the schema: every name and query a string, distractors a
+    list."""
     where = f"{path}: {key}[{i}]"
     if not isinstance(entry, dict):
         raise CommandError(f"{where}: expected a mapping, got {type(entry).__name__}")
@@ -235,9 +240,9 @@ def _entry(path: Path, key: str, i: int, entry) -> Command:
 
 
 def load_commands(path: str | Path, catalog: Catalog) -> dict[int, list[Command]]:
-    """Read an original-format command file over the catalog's objects and folds; unknown objects, malformed
-    entries and files that are not the command schema (too large, alias bombs, non-string fields, duplicate keys)
-    are errors."""
+    """Read an original-format command file over the catalog's objects and folds; unknown objects,
+    malformed entries and files that are not the command schema (too large, alias bombs, non-string
+    fields, duplicate keys) are errors."""
     folds = n_folds(catalog)
     path = Path(path)
     try:  # bounded: refused before any value is constructed (mosaic.io.read_yaml)
@@ -268,12 +273,12 @@ def load_commands(path: str | Path, catalog: Catalog) -> dict[int, list[Command]
 
 def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, n: int = 20, *,
                          catalog: Catalog) -> tuple[dict[str, dict[int, list[Command]]], list[str]]:
-    """L1-L4 and L5 per property type over ``objects``, generated once into ``commands_dir`` (one YAML per
-    level) and read back; ``(command sets by level name, notes)``.
+    """L1-L4 and L5 per property type over ``objects``, generated once into ``commands_dir`` (one
+    YAML per level) and read back; ``(command sets by level name, notes)``.
 
-    With fewer objects than the catalog's (e.g. a synthetic subset), a level that has fewer than ``n`` distinct
-    valid commands per fold gets as many as exist, and one with none is skipped; both are named in the notes.
-    """
+    With fewer objects than the catalog's (e.g. a synthetic subset), a level that has fewer than
+    ``n`` distinct valid commands per fold gets as many as exist, and one with none is skipped; both
+    are named in the notes. """
     full = catalog
     catalog = full if len(objects) == len(full.names) else full.subset(objects)
     out, notes = {}, []
@@ -297,7 +302,8 @@ def generate_for_objects(commands_dir: Path, objects: list[str], seed: int = 0, 
     return out, notes
 
 
-# ---- wordings: the original MOSAIC form and paraphrases of it ---------------------------------------------------
+# ---- wordings: the original MOSAIC form and paraphrases of it
+# ---------------------------------------------------
 #: Command wordings: the original form ("fetch an object that is heavy") and paraphrases of it.
 WORDINGS = ("original", "paraphrase")
 #: Paraphrases of "<verb> an object that is <p>" (<p>: "heavy" or "heavy and soft").
@@ -310,11 +316,11 @@ _OBJECT_HEAD = " an object that is "
 
 
 def paraphrase(cmd: Command, seed: int = 0) -> Command:
-    """The same command (target, distractors) with its query reworded by one of the paraphrase templates.
+    """The same command (target, distractors) with its query reworded by one of the paraphrase
+    templates.
 
-    Queries of another form than the generated ones ("<verb> an object that is ...", "<verb> a <category>")
-    are kept as they are.
-    """
+    Queries of another form than the generated ones ("<verb> an object that is ...", "<verb> a
+    <category>") are kept as they are. """
     rng = random.Random(stable_seed("paraphrase", seed, cmd.target, cmd.query, *cmd.distractors))
     verb, _, rest = cmd.query.partition(" ")
     if cmd.query.startswith(verb + _OBJECT_HEAD):
@@ -337,8 +343,8 @@ def reword(commands: dict[int, list[Command]], wording: str, seed: int = 0) -> d
 
 
 def generic_commands() -> list[str]:
-    """Commands that name no object, category or property, in every wording: their mean embedding is the
-    command side's centring mean (fixed: it depends on no test object and no test command)."""
+    """Commands that name no object, category or property, in every wording: their mean embedding is
+    the command side's centring mean (fixed: it depends on no test object and no test command)."""
     out = [f"{v} an object" for v in VERBS] + [f"{v} an object that is" for v in VERBS] + [f"{v} it" for v in VERBS]
     out += [" ".join(t.format(p="", a="", c="").split()) for t in PARAPHRASE_OBJECT + PARAPHRASE_CATEGORY]
     return out

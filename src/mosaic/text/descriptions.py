@@ -35,10 +35,10 @@ def describe(
 ) -> list[str]:
     """Up to ``n`` unique descriptions of ``obj`` under ``behavior``, the same for the same seed.
 
-    Each is "Performing <behavior> action on a <category> with properties: v1, v2, ..." with a random
-    non-empty subset of the object's values, each possibly replaced by a synonym and sometimes prefixed by
-    its property type ("material plastic"). Objects with few values give fewer than ``n`` unique texts.
-    """
+    Each is "Performing <behavior> action on a <category> with properties: v1, v2, ..." with a
+    random non-empty subset of the object's values, each possibly replaced by a synonym and
+    sometimes prefixed by its property type ("material plastic"). Objects with few values give fewer
+    than ``n`` unique texts. """
     info = catalog.get(obj)
     behavior = catalog.check_behavior(behavior)
     pairs = [(t, v) for t, vals in info.properties.items() for v in vals]

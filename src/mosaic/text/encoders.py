@@ -1,4 +1,5 @@
-"""Frozen text encoders (registered in ``mosaic.registry.TEXT_ENCODERS``), each behind an embedding cache."""
+"""Frozen text encoders (registered in ``mosaic.registry.TEXT_ENCODERS``), each behind an embedding
+cache."""
 
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ class TextEncoder(Protocol):
 
 
 def create_text_encoder(name: str, device: str | None = None, **kwargs) -> TextEncoder:
-    """The registered text encoder ``name`` (see ``mosaic.registry.TEXT_ENCODERS``), without a cache.
+    """The registered text encoder ``name`` (see ``mosaic.registry.TEXT_ENCODERS``), without a
+    cache.
 
     ``device`` reaches the encoders that take one (the built-in ones); others run where they choose.
     """
@@ -47,7 +49,8 @@ def normalise(x: np.ndarray) -> np.ndarray:
 
 
 class MiniLMEncoder:
-    """sentence-transformers all-MiniLM-L6-v2 (384-d), from the offline package or a local directory."""
+    """sentence-transformers all-MiniLM-L6-v2 (384-d), from the offline package or a local
+    directory."""
 
     dim = 384
 
@@ -75,8 +78,9 @@ class MiniLMEncoder:
         return normalise(out)
 
     def _load(self):
-        """The folder through ``mosaic.text.bert`` (no ``transformers`` import: about 6 s less on a CPU, the same
-        embeddings) where it is a plain BERT sentence folder, as the packaged MiniLM is; else sentence-transformers."""
+        """The folder through ``mosaic.text.bert`` (no ``transformers`` import: about 6 s less on a
+        CPU, the same embeddings) where it is a plain BERT sentence folder, as the packaged MiniLM
+        is; else sentence-transformers."""
         from mosaic.devices import resolve_device
 
         device = resolve_device(self.device)
@@ -88,7 +92,8 @@ class MiniLMEncoder:
 
 
 class SentenceTransformerEncoder:
-    """Any local sentence-transformers model folder (``path=``); its dimension is read from the model."""
+    """Any local sentence-transformers model folder (``path=``); its dimension is read from the
+    model."""
 
     def __init__(self, path: str, batch_size: int = 256) -> None:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -139,5 +144,6 @@ class CachedTextEncoder:
 
 def load_text_encoder(name: str = "minilm", cache_dir: str | Path | None = None, device: str | None = None,
                       **kwargs) -> CachedTextEncoder:
-    """A registered text encoder behind its on-disk cache (``device``: where it runs, for those that take one)."""
+    """A registered text encoder behind its on-disk cache (``device``: where it runs, for those that
+    take one)."""
     return CachedTextEncoder(create_text_encoder(name, device, **kwargs), cache_dir)

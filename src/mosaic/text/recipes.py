@@ -1,21 +1,24 @@
-"""Description recipes: the texts an object's training targets are made of (``mosaic.registry.DESCRIPTION_RECIPES``).
+"""Description recipes: the texts an object's training targets are made of
+(``mosaic.registry.DESCRIPTION_RECIPES``).
 
-A recipe is ``recipe(obj, behavior, n, seed, catalog=catalog) -> list[str]``: up to ``n`` texts for one
-(object, behavior), the same for the same seed. Training pairs each sample with one of them at random, so a model
-that fits perfectly outputs (about) the normalised mean of their embeddings: the fetch *ceiling*
-(``mosaic.tasks.fetch``).
-Recipes only ever use the catalog (category, property values, their synonyms), never fetch commands.
+A recipe is ``recipe(obj, behavior, n, seed, catalog=catalog) -> list[str]``: up to ``n`` texts for
+one (object, behavior), the same for the same seed. Training pairs each sample with one of them at
+random, so a model that fits perfectly outputs (about) the normalised mean of their embeddings: the
+fetch *ceiling* (``mosaic.tasks.fetch``). Recipes only ever use the catalog (category, property
+values, their synonyms), never fetch commands.
 
-* ``paper`` (``mosaic.text.descriptions.describe``): "Performing <behavior> action on a <category> with
-  properties: v1, v2, ...". Behavior and category sit in every target, so targets that differ in one property
-  are nearly the same vector, and a command that names only properties is far from all of them.
-* ``factored``: one short text per *unit*, the category ("a ball") or one property value ("an object that is
-  hard", value or a synonym), a quarter of the value units phrased as a pair of the object's values ("an object
-  that is hard and round"). No behavior name. Units are drawn round-robin in shuffled cycles, so each weighs
-  about the same in the object's mean target.
-* ``factored-cat2`` / ``factored-cat3``: the category unit twice / three times per cycle (the default:
-  ``factored-cat2``, the best fetch / category compromise measured).
-* ``factored-full``: ``factored-cat2`` plus a whole-object unit "a ball that is green, hard, round" per cycle.
+* ``paper`` (``mosaic.text.descriptions.describe``): "Performing <behavior> action on a <category>
+  with properties: v1, v2, ...". Behavior and category sit in every target, so targets that differ
+  in one property are nearly the same vector, and a command that names only properties is far from
+  all of them.
+* ``factored``: one short text per *unit*, the category ("a ball") or one property value ("an object
+  that is hard", value or a synonym), a quarter of the value units phrased as a pair of the object's
+  values ("an object that is hard and round"). No behavior name. Units are drawn round-robin in
+  shuffled cycles, so each weighs about the same in the object's mean target.
+* ``factored-cat2`` / ``factored-cat3``: the category unit twice / three times per cycle (the
+  default: ``factored-cat2``, the best fetch / category compromise measured).
+* ``factored-full``: ``factored-cat2`` plus a whole-object unit "a ball that is green, hard, round"
+  per cycle.
 """
 
 from __future__ import annotations
@@ -38,13 +41,14 @@ CATEGORY_TEMPLATES = ("{a} {c}",)
 def describe_factored(obj: str, behavior: str, n: int = 20, seed: int = 0, *, catalog: Catalog,
                       pair_prob: float = 0.25, synonym_prob: float = 0.5, category_weight: int = 1,
                       full_unit: bool = False) -> list[str]:
-    """``n`` texts (repeats allowed), each naming one unit of ``obj``: its category or one property value.
+    """``n`` texts (repeats allowed), each naming one unit of ``obj``: its category or one property
+    value.
 
-    The behavior is not named (what a behavior perceives is the object's properties, and commands never name
-    one); it only seeds the draw. With probability ``pair_prob`` a value unit is phrased together with a second
-    value of the object, counting as the first value's unit. The category unit appears ``category_weight``
-    times per cycle; ``full_unit`` adds one unit naming the category with all values.
-    """
+    The behavior is not named (what a behavior perceives is the object's properties, and commands
+    never name one); it only seeds the draw. With probability ``pair_prob`` a value unit is phrased
+    together with a second value of the object, counting as the first value's unit. The category
+    unit appears ``category_weight`` times per cycle; ``full_unit`` adds one unit naming the
+    category with all values. """
     info = catalog.get(obj)
     rng = random.Random(stable_seed("factored", seed, obj, behavior))
     pairs = [(t, v) for t, vals in info.properties.items() for v in vals]

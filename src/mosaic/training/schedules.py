@@ -1,8 +1,8 @@
 """Learning-rate schedules of the trainer, registered in ``mosaic.registry.LR_SCHEDULES``.
 
-A schedule is ``factor(progress) -> float``: the multiple of ``TrainConfig.lr`` used at a step, where
-``progress`` in [0, 1) is the fraction of all planned steps (``epochs x steps per epoch``) already taken.
-"""
+A schedule is ``factor(progress) -> float``: the multiple of ``TrainConfig.lr`` used at a step,
+where ``progress`` in [0, 1) is the fraction of all planned steps (``epochs x steps per epoch``)
+already taken. """
 
 from __future__ import annotations
 
@@ -15,5 +15,6 @@ def constant(progress: float) -> float:
 
 
 def cosine(progress: float) -> float:
-    """Half a cosine from ``lr`` down to 0 at the last planned step (as CLIP's training, without warm-up)."""
+    """Half a cosine from ``lr`` down to 0 at the last planned step (as CLIP's training, without
+    warm-up)."""
     return 0.5 * (1.0 + math.cos(math.pi * progress))

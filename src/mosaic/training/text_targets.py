@@ -1,4 +1,5 @@
-"""Frozen text targets: description embeddings per (object, behavior), computed once through the cache."""
+"""Frozen text targets: description embeddings per (object, behavior), computed once through the
+cache."""
 
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ def description_bank(
     encoder: CachedTextEncoder, objects: list[str], behaviors: list[str], n: int, seed: int = 0, *,
     catalog: Catalog, recipe: str = "paper",
 ) -> dict[str, np.ndarray]:
-    """``{behavior: (n_objects, n, dim)}`` embeddings of ``recipe``'s texts (``mosaic.registry.DESCRIPTION_RECIPES``),
-    or of an object's own descriptions where the catalog has them (a dataset's ``text.txt``); objects with fewer
-    unique texts repeat them."""
+    """``{behavior: (n_objects, n, dim)}`` embeddings of ``recipe``'s texts
+    (``mosaic.registry.DESCRIPTION_RECIPES``), or of an object's own descriptions where the catalog
+    has them (a dataset's ``text.txt``); objects with fewer unique texts repeat them."""
     describe = get_recipe(recipe)
     texts: dict[tuple[str, str], list[str]] = {}
     for b in behaviors:

@@ -1,19 +1,21 @@
-"""Contrastive distillation of MOSAIC models into the frozen text space, one model per (fold, behavior).
+"""Contrastive distillation of MOSAIC models into the frozen text space, one model per (fold,
+behavior).
 
-A *member* is one (behavior, fold). Members whose inputs have the same shapes (the folds of a behavior, and
-behaviors that record the same modalities) train together: their parameters are stacked and one vectorised
-step (``torch.func.vmap``) updates every member's model on its own batch. Each member still sees only its own
-behavior's rows of its own fold's training objects; the result is the same set of independent ``MosaicModel``s.
-Each member draws its batches and descriptions from its fold's random stream, and the members share one dropout
-mask per step from a stream seeded by the config, so (members of equal size) a model is the same whether it is
-trained alone or beside others: a resumed run trains exactly what an uninterrupted one would. Stacking more
-members per step is what makes training fast: a step costs mostly overhead. Convolutional models on a CPU are
-the exception (``vectorised``): their members step one after the other on their slices of the same stacks.
+A *member* is one (behavior, fold). Members whose inputs have the same shapes (the folds of a
+behavior, and behaviors that record the same modalities) train together: their parameters are
+stacked and one vectorised step (``torch.func.vmap``) updates every member's model on its own batch.
+Each member still sees only its own behavior's rows of its own fold's training objects; the result
+is the same set of independent ``MosaicModel``s. Each member draws its batches and descriptions from
+its fold's random stream, and the members share one dropout mask per step from a stream seeded by
+the config, so (members of equal size) a model is the same whether it is trained alone or beside
+others: a resumed run trains exactly what an uninterrupted one would. Stacking more members per step
+is what makes training fast: a step costs mostly overhead. Convolutional models on a CPU are the
+exception (``vectorised``): their members step one after the other on their slices of the same
+stacks.
 
-``device``: the inputs, the description bank, the stacked models and the temperature live there; models are
-initialised on the CPU (the same initial weights on every device) and come back to the CPU with their
-representations as numpy arrays.
-"""
+``device``: the inputs, the description bank, the stacked models and the temperature live there;
+models are initialised on the CPU (the same initial weights on every device) and come back to the
+CPU with their representations as numpy arrays. """
 
 from __future__ import annotations
 
@@ -38,7 +40,8 @@ from mosaic.registry import LOSSES, LR_SCHEDULES
 
 
 class TrainingDivergedError(ValueError):
-    """The loss of a fold's model became NaN or infinite; nothing of that (behavior, fold) is saved."""
+    """The loss of a fold's model became NaN or infinite; nothing of that (behavior, fold) is
+    saved."""
 
 
 def _check_finite(losses: list[float], members: list[Member], epoch: int, lr: float) -> None:
@@ -53,7 +56,8 @@ def _check_finite(losses: list[float], members: list[Member], epoch: int, lr: fl
 
 @dataclass
 class TrainResult:
-    """A trained model, the unified representations of every row of the behavior, and the loss history."""
+    """A trained model, the unified representations of every row of the behavior, and the loss
+    history."""
 
     fold: int
     model: MosaicModel
@@ -74,8 +78,9 @@ def embed(model: MosaicModel, mods: dict[str, np.ndarray], batch: int = 1024) ->
 @torch.no_grad()
 def embed_features(model: MosaicModel, mods: dict[str, np.ndarray], batch: int = 1024
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Every row's unified representation (L2-normalised, in the text space) and its fused vector (the head's
-    input, ``MosaicModel.fuse``), from one forward in eval mode on the model's device."""
+    """Every row's unified representation (L2-normalised, in the text space) and its fused vector
+    (the head's input, ``MosaicModel.fuse``), from one forward in eval mode on the model's
+    device."""
     model.eval()
     device = next(model.parameters()).device
     n = next(iter(mods.values())).shape[0]
@@ -89,15 +94,16 @@ def embed_features(model: MosaicModel, mods: dict[str, np.ndarray], batch: int =
 
 
 def _host_model(model: MosaicModel) -> MosaicModel:
-    """The trained model on the CPU, so results and saved state dicts do not depend on the device."""
+    """The trained model on the CPU, so results and saved state dicts do not depend on the
+    device."""
     return model.cpu()
 
 
 @contextmanager
 def _no_mha_fastpath() -> Iterator[None]:
-    """Keep ``nn.MultiheadAttention`` in eval mode off its fused inference kernel, which has no vmap batching
-    rule (vmap would fall back to a slow per-model loop); vmapped parameters do not count as requiring grad,
-    so autograd being on does not keep it off."""
+    """Keep ``nn.MultiheadAttention`` in eval mode off its fused inference kernel, which has no vmap
+    batching rule (vmap would fall back to a slow per-model loop); vmapped parameters do not count
+    as requiring grad, so autograd being on does not keep it off."""
     before = torch.backends.mha.get_fastpath_enabled()
     torch.backends.mha.set_fastpath_enabled(False)
     try:
@@ -108,8 +114,8 @@ def _no_mha_fastpath() -> Iterator[None]:
 
 @dataclass(frozen=True)
 class Member:
-    """One model to train: a behavior's data, its description bank ``(n_objects, n_descriptions, text_dim)``
-    (row i: ``bank_objects[i]``) and the fold whose training objects it learns from."""
+    """One model to train: a behavior's data, its description bank ``(n_objects, n_descriptions,
+    text_dim)`` (row i: ``bank_objects[i]``) and the fold whose training objects it learns from."""
 
     data: BehaviorData
     bank: np.ndarray
@@ -122,8 +128,8 @@ class Member:
 
 @dataclass
 class _Prepared:
-    """Everything the members' training shares: standardised inputs stacked per member (rows padded to the
-    longest member; padding is never drawn), rows, description ids."""
+    """Everything the members' training shares: standardised inputs stacked per member (rows padded
+    to the longest member; padding is never drawn), rows, description ids."""
 
     rngs: list[np.random.Generator]  # one stream per member: its batches do not depend on the members beside it
     groups: torch.Tensor  # (E, n_rows) row -> index of its object in the description bank
@@ -182,8 +188,9 @@ def _prepare(members: list[Member], bank_objects: list[str], config: TrainConfig
 
 def _stack_models(prep: _Prepared, members: list[Member], text_dim: int, config: TrainConfig,
                   device: torch.device):
-    """One model per member (seeded by its fold, initialised on the CPU: the same weights whatever the device),
-    moved to ``device``, their parameters stacked for vmap, and a meta-device skeleton."""
+    """One model per member (seeded by its fold, initialised on the CPU: the same weights whatever
+    the device), moved to ``device``, their parameters stacked for vmap, and a meta-device
+    skeleton."""
     models = []
     for mb in members:
         torch.manual_seed(config.seed * 1000 + mb.fold.index)
@@ -193,25 +200,27 @@ def _stack_models(prep: _Prepared, members: list[Member], text_dim: int, config:
 
 
 def _matrices_transposed(stacked: dict[str, torch.Tensor]) -> tuple[dict[str, torch.Tensor], set[str]]:
-    """The optimised leaves of the vmapped step, and the names of those stored transposed: every stacked matrix
-    ``(E, out, in)`` (the weights that ``F.linear`` applies) is kept as its transpose ``(E, in, out)`` and seen by
-    the model through a transposed view (``_model_layout``). Under vmap a linear layer's weight gradient comes
-    out as ``input^T @ grad``, ``(in, out)``: in ``nn.Linear``'s own layout every step copied it into
-    ``(out, in)``, and the forward read the weight transposed. Stored this way the gradient lands in place.
-    Values are the same: only where the numbers lie in memory changes."""
+    """The optimised leaves of the vmapped step, and the names of those stored transposed: every
+    stacked matrix ``(E, out, in)`` (the weights that ``F.linear`` applies) is kept as its transpose
+    ``(E, in, out)`` and seen by the model through a transposed view (``_model_layout``). Under vmap
+    a linear layer's weight gradient comes out as ``input^T @ grad``, ``(in, out)``: in
+    ``nn.Linear``'s own layout every step copied it into ``(out, in)``, and the forward read the
+    weight transposed. Stored this way the gradient lands in place. Values are the same: only where
+    the numbers lie in memory changes."""
     flipped = {k for k, v in stacked.items() if v.dim() == 3}
     return {k: v.detach().transpose(1, 2).contiguous().requires_grad_(v.requires_grad) if k in flipped else v
             for k, v in stacked.items()}, flipped
 
 
 def _model_layout(leaves: dict[str, torch.Tensor], flipped: set[str]) -> dict[str, torch.Tensor]:
-    """The leaves as the stacked model's parameters: transposed views of those stored transposed, so the
-    optimiser's in-place updates are what the model sees."""
+    """The leaves as the stacked model's parameters: transposed views of those stored transposed, so
+    the optimiser's in-place updates are what the model sees."""
     return {k: v.transpose(1, 2) if k in flipped else v for k, v in leaves.items()}
 
 
 class _EarlyStopping:
-    """Per fold: the best holdout loss so far, its epoch and parameters, and epochs since it improved."""
+    """Per fold: the best holdout loss so far, its epoch and parameters, and epochs since it
+    improved."""
 
     def __init__(self, n: int, patience: int) -> None:
         self.best_val = np.full(n, np.inf)
@@ -233,19 +242,21 @@ class _EarlyStopping:
 
 
 def vectorised(model: torch.nn.Module, device: torch.device) -> bool:
-    """Whether members' steps run as one ``vmap`` (else one after the other, on their slices of the stacked
-    parameters). On a CPU a convolution under vmap becomes one grouped convolution, whose backward runs about a
-    quarter slower than the members' own convolutions one by one (the haptic ResNet-18, 5 folds of 100 samples:
-    0.63 against 0.45 s a step); small dense models gain far more from one step than they lose."""
+    """Whether members' steps run as one ``vmap`` (else one after the other, on their slices of the
+    stacked parameters). On a CPU a convolution under vmap becomes one grouped convolution, whose
+    backward runs about a quarter slower than the members' own convolutions one by one (the haptic
+    ResNet-18, 5 folds of 100 samples: 0.63 against 0.45 s a step); small dense models gain far more
+    from one step than they lose."""
     convs = any(isinstance(m, torch.nn.modules.conv._ConvNd) for m in model.modules())
     return device.type != "cpu" or not convs
 
 
 def _member_by_member(member_loss, n: int):
-    """``vmap(member_loss, randomness="same")`` as a loop: member ``e`` computes on slice ``e`` of every stacked
-    argument (views, so gradients and BatchNorm statistics land in the stacks), each from the same generator
-    state, hence the shared dropout mask. Parameters are sliced by ``unbind``, whose backward stacks the members'
-    gradients once; indexing each member would give every member a zero-filled gradient of the whole stack."""
+    """``vmap(member_loss, randomness="same")`` as a loop: member ``e`` computes on slice ``e`` of
+    every stacked argument (views, so gradients and BatchNorm statistics land in the stacks), each
+    from the same generator state, hence the shared dropout mask. Parameters are sliced by
+    ``unbind``, whose backward stacks the members' gradients once; indexing each member would give
+    every member a zero-filled gradient of the whole stack."""
 
     def step(p, b, x, t, g, ls):
         state = torch.get_rng_state()
@@ -269,12 +280,13 @@ def train_folds(
     catalog: Catalog,
     device: str | torch.device = "cpu",
 ) -> list[TrainResult]:
-    """Train one model per fold on that fold's training objects; test objects are embedded, never trained on.
+    """Train one model per fold on that fold's training objects; test objects are embedded, never
+    trained on.
 
-    ``bank`` is ``(n_objects, n_descriptions, text_dim)``, row i holding ``bank_objects[i]``'s descriptions;
-    each step pairs every sample with one of its object's descriptions drawn at random. ``device``: where the
-    training runs (``auto``, ``cpu``, ``cuda[:N]``, ``mps``); results come back on the CPU.
-    """
+    ``bank`` is ``(n_objects, n_descriptions, text_dim)``, row i holding ``bank_objects[i]``'s
+    descriptions; each step pairs every sample with one of its object's descriptions drawn at
+    random. ``device``: where the training runs (``auto``, ``cpu``, ``cuda[:N]``, ``mps``); results
+    come back on the CPU. """
     return train_members([Member(data, bank, f) for f in folds], bank_objects, config, catalog, device)
 
 
@@ -285,8 +297,9 @@ def train_members(
     catalog: Catalog,
     device: str | torch.device = "cpu",
 ) -> list[TrainResult]:
-    """Train every member's model together (see the module's docstring); results in the members' order.
-    ``catalog`` gives the objects' categories (early-stopping holdouts are drawn per category)."""
+    """Train every member's model together (see the module's docstring); results in the members'
+    order. ``catalog`` gives the objects' categories (early-stopping holdouts are drawn per
+    category)."""
     if not members:
         return []
     loss_fn = LOSSES.get(config.loss)
@@ -305,8 +318,8 @@ def train_members(
     def member_loss(p, b, x, t, g, ls):
         return loss_fn(functional_call(base, (p, b), (x,)), t, g, ls.exp().clamp(max=temperature.max_scale))
 
-    # one dropout mask per step, shared by the members, drawn from a stream seeded here: a member's model is then
-    # the same whether it trains alone (a resumed run) or stacked beside any others
+    # one dropout mask per step, shared by the members, drawn from a stream seeded here: a member's
+    # model is then the same whether it trains alone (a resumed run) or stacked beside any others
     torch.manual_seed(config.seed)
     n_members = len(members)
     step_loss = vmap(member_loss, randomness="same") if vmapped else _member_by_member(member_loss, n_members)
@@ -365,8 +378,8 @@ def train_members(
 
 def _assemble(members: list[Member], models: list[MosaicModel], state: dict[str, torch.Tensor],
               stopping: _EarlyStopping, history: list[list[dict]], prep: _Prepared) -> list[TrainResult]:
-    """Each member's model with the best holdout epoch's parameters *and* buffers (e.g. BatchNorm statistics),
-    else the last epoch's, and the representations of every row of its behavior."""
+    """Each member's model with the best holdout epoch's parameters *and* buffers (e.g. BatchNorm
+    statistics), else the last epoch's, and the representations of every row of its behavior."""
     results = []
     for e, (mb, model) in enumerate(zip(members, models, strict=True)):
         model.load_state_dict(stopping.best_state[e] or {k: v[e].detach() for k, v in state.items()})

@@ -1,4 +1,5 @@
-"""The MOSAIC binary layout: loading into BehaviorData, defects reported, ``mosaic data check`` exit codes."""
+"""The MOSAIC binary layout: loading into BehaviorData, defects reported, ``mosaic data check`` exit
+codes."""
 
 from __future__ import annotations
 
@@ -180,7 +181,8 @@ def test_every_trial_is_resampled_to_the_behaviors_average_lengths(tiny_binary, 
     (50, {"avg_frames": 1e12}, "avg_audio_samples 1e\\+12 makes a trial of"),
 ])
 def test_declared_lengths_that_would_size_terabytes_are_refused(tmp_path, vision, audio, message):
-    """``avg_frames`` sizes every resampled trial: bounded (finite, > 0, at most 300 s) when the metadata is read."""
+    """``avg_frames`` sizes every resampled trial: bounded (finite, > 0, at most 300 s) when the
+    metadata is read."""
     mods = {"vision": {"avg_frames": vision}} | ({"audio": audio} if audio else {})
     meta = {"push": {"objects": ["ball_base"], "trials": ["trial-0"], "modalities": mods}}
     (tmp_path / "dataset_metadata.bin").write_bytes(pickle.dumps(meta))

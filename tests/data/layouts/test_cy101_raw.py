@@ -1,4 +1,5 @@
-"""The raw CY101 download layout: JPEG / WAV / ttrq0.txt reading, defects reported by name, conversion."""
+"""The raw CY101 download layout: JPEG / WAV / ttrq0.txt reading, defects reported by name,
+conversion."""
 
 from __future__ import annotations
 

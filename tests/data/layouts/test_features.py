@@ -1,4 +1,5 @@
-"""The CY101 feature loader: the real data with its real defects, and bad inputs on synthetic files."""
+"""The CY101 feature loader: the real data with its real defects, and bad inputs on synthetic
+files."""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ EXPECTED_MODALITIES["grasp"] = {**DIMS, "fingers": 6}
 
 
 def _raw_rows(path: Path) -> dict[str, list[str]]:
-    """A file's lines as ``{row name: value fields}`` (a plain reading, independent of the loader)."""
+    """A file's lines as ``{row name: value fields}`` (a plain reading, independent of the
+    loader)."""
     out = {}
     for line in path.read_text().splitlines():
         if line.strip():
@@ -41,7 +43,8 @@ def real(real_data: Path) -> dict[str, BehaviorData]:
     return load_features(real_data)
 
 
-# ---- the real data ------------------------------------------------------------------------------------------
+# ---- the real data
+# ------------------------------------------------------------------------------------------
 
 
 def test_all_ten_behaviors_load_with_their_modalities(real: dict[str, BehaviorData]) -> None:
@@ -104,7 +107,8 @@ def test_hold_vibro_nan_row_is_counted(real: dict[str, BehaviorData], real_data:
     assert sum(v.strip().lower() == "nan" for vals in raw.values() for v in vals) == 100  # the file itself
     hold = real["hold"]
     assert hold.report.nan_values == 100
-    # the NaN row is the otter's 3rd trial, which the ragged haptics row removes from the aligned data
+    # the NaN row is the otter's 3rd trial, which the ragged haptics row removes from the aligned
+    # data
     assert hold.report.nan_values_kept == 0
     assert not any(np.isnan(a).any() for a in hold.modalities.values())
     for b, bd in real.items():
@@ -150,7 +154,8 @@ def test_data_found_through_environment(monkeypatch: pytest.MonkeyPatch, real_da
     assert len(bd) == 498
 
 
-# ---- bad inputs on synthetic files ---------------------------------------------------------------------------
+# ---- bad inputs on synthetic files
+# ---------------------------------------------------------------------------
 
 
 @pytest.fixture
@@ -341,7 +346,8 @@ def test_modality_files_do_not_mix_behaviors(tmp_path: Path) -> None:
     assert modality_files(feats, "tap") == {}
 
 
-# ---- BehaviorData --------------------------------------------------------------------------------------------
+# ---- BehaviorData
+# --------------------------------------------------------------------------------------------
 
 
 def test_behavior_data_rows_subset_and_shape_checks(real: dict[str, BehaviorData]) -> None:

@@ -1,4 +1,5 @@
-"""Links that resolve outside a dataset's root are refused and reported in every layout, never read or copied."""
+"""Links that resolve outside a dataset's root are refused and reported in every layout, never read
+or copied."""
 
 from __future__ import annotations
 

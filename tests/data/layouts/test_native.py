@@ -1,4 +1,5 @@
-"""The native pickle-free layout: conversion from the binary layout, identical loading, validation."""
+"""The native pickle-free layout: conversion from the binary layout, identical loading,
+validation."""
 
 from __future__ import annotations
 
@@ -133,7 +134,8 @@ def test_nan_samples_are_repaired_and_counted(native_root, copy_of, tmp_path):
 
 
 def test_a_lying_npy_header_marks_only_that_trial_defective(native_root, copy_of, tmp_path):
-    """A header declaring (10^9, 48, 64, 3) frames over 1 kB of data must not set the behavior's resampling length."""
+    """A header declaring (10^9, 48, 64, 3) frames over 1 kB of data must not set the behavior's
+    resampling length."""
     import io
 
     root = copy_of(native_root)

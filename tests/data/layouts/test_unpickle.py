@@ -113,7 +113,8 @@ def test_safe_load_array_refuses_non_arrays_and_object_arrays(tmp_path):
 
 
 def _shared_bomb(levels: int = 9, ways: int = 10):
-    """A list shared ``ways`` ways at each of ``levels`` levels: ways**levels references, a few hundred bytes."""
+    """A list shared ``ways`` ways at each of ``levels`` levels: ways**levels references, a few
+    hundred bytes."""
     node: list = ["lol"]
     for _ in range(levels):
         node = [node] * ways

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mosaic.data.raw.preprocess import BehaviorTiming, fill_nan_time, resample_time, resample_video, to_mono
+from mosaic.data.raw.preprocess import (
+    BehaviorTiming,
+    fill_nan_time,
+    resample_time,
+    resample_video,
+    to_mono,
+)
 
 
 def test_timing_lengths_follow_the_average_frame_count():

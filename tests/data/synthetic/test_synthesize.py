@@ -1,4 +1,5 @@
-"""The synthetic CY101: object choice keeps the fold structure, and signals follow the properties they should."""
+"""The synthetic CY101: object choice keeps the fold structure, and signals follow the properties
+they should."""
 
 from __future__ import annotations
 
@@ -11,7 +12,13 @@ import pytest
 from mosaic.catalog import BEHAVIORS, load_catalog, make_folds
 from mosaic.cli import main
 from mosaic.data.synthetic.signals import object_latent, render_frames, render_torques, stable_rng
-from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, parse_size, synthesize, synthesize_trial
+from mosaic.data.synthetic.synthesize import (
+    SynthConfig,
+    choose_objects,
+    parse_size,
+    synthesize,
+    synthesize_trial,
+)
 
 CFG = SynthConfig(width=32, height=24, time_scale=0.25, audio_rate=16000)
 
@@ -37,7 +44,8 @@ def test_choose_objects_takes_whole_categories():
 
 
 def test_default_set_has_commands_at_every_fetch_level(tmp_path) -> None:
-    # the greedy cover of property values alone left L5/Weight without commands in some folds (and so skipped)
+    # the greedy cover of property values alone left L5/Weight without commands in some folds (and
+    # so skipped)
     from mosaic.data.synthetic.synthesize import fetch_levels_supported
     from mosaic.text.commands import generate_for_objects
 
@@ -114,7 +122,8 @@ def test_weight_and_deformability_are_invisible_but_colour_is_always_visible():
 
 
 def _visible(obj: str, **change) -> float:
-    """Mean absolute difference between frames of the object and of the same scene without it (alpha 0)."""
+    """Mean absolute difference between frames of the object and of the same scene without it (alpha
+    0)."""
     lat = dataclasses.replace(object_latent(load_catalog().get(obj)), **change)
     with_obj = render_frames(lat, "look", 2, 32, 24, stable_rng("v")).astype(float)
     without = render_frames(dataclasses.replace(lat, alpha=0.0), "look", 2, 32, 24, stable_rng("v")).astype(float)

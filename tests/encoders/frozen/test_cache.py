@@ -110,8 +110,9 @@ def test_unknown_dataset_option_is_a_clear_error(tiny_binary):
 
 
 def test_an_entry_of_another_dimension_than_the_encoder_is_recomputed(tmp_path):
-    """Entries of the wrong dimension were used (a 100-d camera model trained without error): given the
-    encoder's dim, such an entry is a miss, recomputed and counted as repaired, naming its shape."""
+    """Entries of the wrong dimension were used (a 100-d camera model trained without error): given
+    the encoder's dim, such an entry is a miss, recomputed and counted as repaired, naming its
+    shape."""
     cache = FeatureCache(tmp_path)
     cache.put(_key(), np.ones((3, 100), np.float32))
     assert cache.get(_key(), dim=16) is None

@@ -1,5 +1,5 @@
-"""Frozen encoders run batched on their device (float16 only on CUDA), return float32 CPU arrays, and a
-half-precision encoder's features get their own cache keys."""
+"""Frozen encoders run batched on their device (float16 only on CUDA), return float32 CPU arrays,
+and a half-precision encoder's features get their own cache keys."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Frozen encoders: real EfficientNet-Lite0 / aiSFX weights, true-shape CLIP / Wav2CLIP with random weights."""
+"""Frozen encoders: real EfficientNet-Lite0 / aiSFX weights, true-shape CLIP / Wav2CLIP with random
+weights."""
 
 from __future__ import annotations
 
@@ -14,7 +15,12 @@ from PIL import Image
 
 import mosaic.encoders.weights  # noqa: F401 - registers the built-in frozen encoders
 from mosaic.encoders.batching import resize_center_crop
-from mosaic.encoders.frozen.aisfx import BLOCK_FRAMES, load_aisfx_checkpoint, mel_filterbank, packaged_checkpoint_path
+from mosaic.encoders.frozen.aisfx import (
+    BLOCK_FRAMES,
+    load_aisfx_checkpoint,
+    mel_filterbank,
+    packaged_checkpoint_path,
+)
 from mosaic.encoders.frozen.clip import CLIP_MEAN, CLIP_STD, MODEL_ID
 from mosaic.encoders.frozen.efficientnet import IMAGENET_MEAN, IMAGENET_STD, packaged_weights_path
 from mosaic.encoders.frozen.wav2clip import WEIGHTS_ENV
@@ -56,7 +62,8 @@ def test_resize_center_crop_shapes() -> None:
     assert torch.allclose(resize_center_crop(flat, 224, "bilinear"), torch.full((1, 3, 224, 224), 0.25), atol=1e-6)
 
 
-# ---------------------------------------------------------------- efficientnet-lite0 (real ImageNet weights)
+# ---------------------------------------------------------------- efficientnet-lite0 (real ImageNet
+# weights)
 
 @pytest.fixture(scope="module")
 def effnet():
@@ -94,7 +101,8 @@ def test_efficientnet_batching_is_consistent(hopper: np.ndarray, blue_pack: np.n
     x = np.concatenate([enc.preprocess(hopper), enc.preprocess(blue_pack)])
     together = FROZEN_ENCODERS.create("efficientnet-lite0", batch_size=8).encode(x)
     assert np.allclose(enc.encode(x), together, atol=1e-4)
-    # the CPU's default chunk (4) is a speed choice only: the features are those of one large batch, bit for bit
+    # the CPU's default chunk (4) is a speed choice only: the features are those of one large batch,
+    # bit for bit
     x = np.concatenate([x] * 5)
     np.testing.assert_array_equal(FROZEN_ENCODERS.create("efficientnet-lite0").encode(x),
                                   FROZEN_ENCODERS.create("efficientnet-lite0", batch_size=64).encode(x))
@@ -187,7 +195,8 @@ def test_aisfx_bad_weights_file(tmp_path) -> None:
         FROZEN_ENCODERS.create("aisfx", weights=cut)
 
 
-# ---------------------------------------------------------------- wav2clip (true architecture, random weights)
+# ---------------------------------------------------------------- wav2clip (true architecture,
+# random weights)
 
 WAV2CLIP_SHAPES = {  # a few entries of the released Wav2CLIP.pt (audio_* part)
     "audio_encoder.spectrogram.window": (512,),
@@ -276,7 +285,8 @@ def test_wav2clip_missing_and_bad_files(wav2clip, tmp_path, monkeypatch: pytest.
         FROZEN_ENCODERS.create("wav2clip", path=wrong)
 
 
-# ---------------------------------------------------------------- clip-vit-b32 image tower (true ViT-B/32, random)
+# ---------------------------------------------------------------- clip-vit-b32 image tower (true
+# ViT-B/32, random)
 
 @pytest.fixture(scope="module")
 def clip_vision():
@@ -311,7 +321,8 @@ def test_clip_vision_preprocess(clip_vision, hopper: np.ndarray) -> None:
 
 
 def test_clip_vision_preprocess_matches_transformers(clip_vision, hopper: np.ndarray) -> None:
-    """Same pixels as CLIP's own image processor (transformers' PIL backend, openai/clip-vit-base-patch32 defaults)."""
+    """Same pixels as CLIP's own image processor (transformers' PIL backend,
+    openai/clip-vit-base-patch32 defaults)."""
     from transformers import CLIPImageProcessorPil
 
     proc = CLIPImageProcessorPil()
@@ -370,8 +381,8 @@ def test_clip_vision_corrupt_weights(clip_vision_dir: Path, tmp_path) -> None:
 
 
 def test_mosaic_aisfx_network_equals_aisfx_own(aisfx) -> None:
-    """mosaic's EmbeddingNet gives aisfx's own network's embeddings exactly (aisfx's code is never imported by
-    mosaic; the test imports it to compare)."""
+    """mosaic's EmbeddingNet gives aisfx's own network's embeddings exactly (aisfx's code is never
+    imported by mosaic; the test imports it to compare)."""
     from aisfx.models.cnn2d import EmbeddingNet
 
     theirs = EmbeddingNet("max", 3, 1, 64)

@@ -1,4 +1,5 @@
-"""Integration: the real offline frozen encoders (efficientnet-lite0, aisfx) on a tiny synthetic set."""
+"""Integration: the real offline frozen encoders (efficientnet-lite0, aisfx) on a tiny synthetic
+set."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The trainable ResNet-18 signal encoder: shapes, torchvision key layout, pretrained loading, errors."""
+"""The trainable ResNet-18 signal encoder: shapes, torchvision key layout, pretrained loading,
+errors."""
 
 from __future__ import annotations
 
@@ -10,7 +11,12 @@ import torch.nn.functional as F
 from safetensors.torch import save_file
 
 from mosaic.encoders.trainable.mlp import default_encoder_for
-from mosaic.encoders.trainable.resnet import NO_PRETRAINED_MESSAGE, SignalConv2d, SignalResNet18, _used_taps
+from mosaic.encoders.trainable.resnet import (
+    NO_PRETRAINED_MESSAGE,
+    SignalConv2d,
+    SignalResNet18,
+    _used_taps,
+)
 from mosaic.encoders.weights import WeightsFileError
 from mosaic.registry import MODALITY_ENCODERS
 
@@ -94,8 +100,8 @@ def test_random_init_warns(caplog: pytest.LogCaptureFixture, monkeypatch: pytest
 
 def test_the_no_pretrained_warning_is_said_once_per_process(caplog: pytest.LogCaptureFixture,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    """The "no pretrained weights" line printed 8 times a run (one ResNet per fold, behavior and fusion); a
-    model built for counting its FLOPs (warnings held back) does not use it up."""
+    """The "no pretrained weights" line printed 8 times a run (one ResNet per fold, behavior and
+    fusion); a model built for counting its FLOPs (warnings held back) does not use it up."""
     from mosaic.config import ModelConfig
     from mosaic.encoders.trainable import resnet
     from mosaic.models.flops import sample_flops
@@ -207,14 +213,16 @@ def test_signal_conv_equals_the_full_convolution(shape: tuple[int, int], stride:
 
 
 def test_taps_of_a_one_column_signal() -> None:
-    # width 1 (a 7-channel signal from layer2 on): only the kernel's middle column meets data, no padding needed
+    # width 1 (a 7-channel signal from layer2 on): only the kernel's middle column meets data, no
+    # padding needed
     assert _used_taps(1, 3, 1, 1) == (1, 1, 0, 0)
     assert _used_taps(2, 3, 2, 1) == (1, 2, 0, 0)  # stride 2 over 2 rows: the first tap only meets padding
     assert _used_taps(8, 3, 1, 1) == (0, 2, 1, 1)  # wide enough: the whole kernel, the usual padding
 
 
 def test_resnet_on_torques_skips_padding_only_work() -> None:
-    # (T, 7) torques: layer4's 3x3 convolutions see a 1x1 map, so their compute is a ninth of the full kernel's
+    # (T, 7) torques: layer4's 3x3 convolutions see a 1x1 map, so their compute is a ninth of the
+    # full kernel's
     model = SignalResNet18(16, width=8).eval()
     seen = []
     hooks = [m.register_forward_hook(lambda mod, inp, out: seen.append(tuple(inp[0].shape[-2:])))
@@ -231,16 +239,18 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
     full = SignalResNet18(16, width=8)
     trimmed = MODALITY_ENCODERS.create("resnet18", (29, 7), 16, width=8)
     trimmed.load_state_dict(full.state_dict())  # a full torchvision-shaped state dict loads into the trimmed one
-    # layer4 sees a 1 x 1 map for 29 x 7 torques: its second 3x3 convolution keeps only its middle tap
+    # layer4 sees a 1 x 1 map for 29 x 7 torques: its second 3x3 convolution keeps only its middle
+    # tap
     assert trimmed.layer4[1].conv2.kernel().shape == (64, 64, 1, 1)
     # one-column kernels are stored tap-major, the matrix _column_conv multiplies by: (O, k, C)
     assert trimmed.layer4[1].conv2.weight.shape == (64, 1, 64)
     assert trimmed.layer3[1].conv1.weight.shape == (32, 3, 32)  # 2 x 1 maps: all three rows of taps are used
-    # 2 columns in, stride 2: the first one of 3 is padding, the 3 x 2 kernel spans the rest (its output: 1 column)
+    # 2 columns in, stride 2: the first one of 3 is padding, the 3 x 2 kernel spans the rest (its
+    # output: 1 column)
     assert trimmed.layer2[0].conv1.kernel().shape == (16, 8, 3, 2)
     assert trimmed.layer2[0].conv1.weight.shape == (16, 3, 8 * 2)
-    # layer1's 3x3 convolutions on 2-wide maps: each of the 2 output columns reads both input columns, with the
-    # kernel's taps 1-2 and 0-1: one matrix product too
+    # layer1's 3x3 convolutions on 2-wide maps: each of the 2 output columns reads both input
+    # columns, with the kernel's taps 1-2 and 0-1: one matrix product too
     assert trimmed.layer1[0].conv1.col_offsets == (1, 0) and trimmed.layer1[0].conv1.weight.shape == (8, 3, 3 * 8)
     # a 1x1 projection of stride 2 on a 2-wide map reads only its first column: a 2-d convolution
     assert trimmed.layer2[0].downsample[0].kernel() is trimmed.layer2[0].downsample[0].weight
@@ -248,8 +258,8 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
     assert n < sum(p.numel() for p in full.parameters()) // 2
     x = torch.randn(4, 29, 7)
     a, b = full(x), trimmed(x)
-    # the same sums, some in another order: ~1e-7 apart per layer, which batch statistics of 4 samples on maps of
-    # a few pixels amplify (both networks are then ~1.5e-5 from a float64 one)
+    # the same sums, some in another order: ~1e-7 apart per layer, which batch statistics of 4
+    # samples on maps of a few pixels amplify (both networks are then ~1.5e-5 from a float64 one)
     torch.testing.assert_close(a, b, rtol=1e-4, atol=5e-5)
     full.eval(), trimmed.eval()  # fixed batch-norm statistics: the gradients compare to float rounding
     a, b = full(x), trimmed(x)
@@ -259,7 +269,8 @@ def test_trimmed_network_keeps_only_the_used_taps_and_computes_the_same() -> Non
     w_full, w_trim = full.layer4[1].conv2.weight.grad, trimmed.layer4[1].conv2.weight.grad.transpose(1, 2)[..., None]
     torch.testing.assert_close(w_full[:, :, 1:2, 1:2], w_trim, rtol=1e-4, atol=1e-6)
     assert w_full.abs().sum() == w_full[:, :, 1, 1].abs().sum()  # the dropped taps' gradient was zero anyway
-    # its state dict is torchvision's shapes, the dropped taps as zeros, and loads back to the same network
+    # its state dict is torchvision's shapes, the dropped taps as zeros, and loads back to the same
+    # network
     sd = trimmed.state_dict()
     assert {k: tuple(v.shape) for k, v in sd.items()} == {k: tuple(v.shape) for k, v in full.state_dict().items()}
     assert sd["layer4.1.conv2.weight"][:, :, 0].abs().sum() == 0
@@ -295,9 +306,10 @@ def test_one_column_convolutions_are_one_matrix_product_with_the_2d_values(rows:
                          [((9, 2), 3, 2, 1), ((14, 1), 1, 2, 0), ((7, 1), 3, 1, 1), ((8, 2), 3, 1, 1)])
 def test_thin_map_convolutions_are_tap_major_matrix_products_with_the_2d_values(
         shape: tuple[int, int], kernel: int, stride: int, pad: int) -> None:
-    # layer2's first 3x3 convolution on a 2-wide map (its 3 x 2 used taps span it), a 1x1 projection and a 3x3
-    # convolution on one-column maps, and layer1's 3x3 convolution on 2-wide maps (two output columns, each reading
-    # both input columns): one matrix product each, the kernel stored tap-major
+    # layer2's first 3x3 convolution on a 2-wide map (its 3 x 2 used taps span it), a 1x1 projection
+    # and a 3x3 convolution on one-column maps, and layer1's 3x3 convolution on 2-wide maps (two
+    # output columns, each reading both input columns): one matrix product each, the kernel stored
+    # tap-major
     torch.manual_seed(0)
     conv = SignalConv2d(8, 16, kernel, stride, pad, bias=False)
     full_weight = conv.weight.detach().clone()

@@ -1,1 +1,2 @@
-"""Readers of each dataset layout: CY101 features, MOSAIC binary pickles (restricted unpickler), native, raw."""
+"""Readers of each dataset layout: CY101 features, MOSAIC binary pickles (restricted unpickler),
+native, raw."""

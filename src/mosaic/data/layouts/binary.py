@@ -12,8 +12,8 @@
     <root>/<behavior>/<object>/<trial>/haptic.bin  (samples, 7) joint torques
     <root>/<behavior>/<object>/text.txt            descriptions, one per line
 
-Every ``.bin`` is read with :mod:`mosaic.data.layouts.unpickle`; ``trial-k`` is trial ``k + 1`` in the rows.
-"""
+Every ``.bin`` is read with :mod:`mosaic.data.layouts.unpickle`; ``trial-k`` is trial ``k + 1`` in
+the rows. """
 
 from __future__ import annotations
 
@@ -35,7 +35,12 @@ from mosaic.data.layouts.recordings import (
     stat_identity,
     timing_problem,
 )
-from mosaic.data.layouts.unpickle import CorruptPickleError, UnsafePickleError, safe_load, safe_load_array
+from mosaic.data.layouts.unpickle import (
+    CorruptPickleError,
+    UnsafePickleError,
+    safe_load,
+    safe_load_array,
+)
 from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, BehaviorTiming
 
 METADATA = "dataset_metadata.bin"
@@ -55,7 +60,8 @@ def trial_folder(k: int) -> str:
 
 
 def read_metadata(root: Path) -> dict:
-    """The metadata dict, validated; UnsafePickleError if it asks for code, ValueError if malformed."""
+    """The metadata dict, validated; UnsafePickleError if it asks for code, ValueError if
+    malformed."""
     path = root / METADATA
     if not path.is_file():
         raise FileNotFoundError(f"not a MOSAIC binary dataset: {path} is missing")
@@ -85,8 +91,8 @@ def _timing(mods: dict) -> BehaviorTiming:
 
 
 def _check_timing(path: Path, behavior: str, mods: dict) -> None:
-    """A behavior's declared lengths bounded (finite, > 0, at most MAX_TRIAL_SECONDS long) before they size
-    anything."""
+    """A behavior's declared lengths bounded (finite, > 0, at most MAX_TRIAL_SECONDS long) before
+    they size anything."""
     if "vision" not in mods:
         return
     try:

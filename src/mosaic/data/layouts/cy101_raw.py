@@ -1,4 +1,5 @@
-"""The raw CY101 download layout (Sinapov et al.): JPEG frames, WAV sound and joint-torque text files.
+"""The raw CY101 download layout (Sinapov et al.): JPEG frames, WAV sound and joint-torque text
+files.
 
 ::
 
@@ -7,11 +8,11 @@
     <root>/rc_data/<object>/trial_1/exec_<k>/<behavior>/hearing/*.wav        44.1 kHz PCM
     <root>/vision_data_part<1..4>/<object>/trial_1/exec_<k>/<behavior>/*.jpg  320x240 frames at 10 fps
 
-``exec_<k>`` is trial ``k`` (1..5). Missing recordings, truncated WAV data, undecodable JPEGs and torque
-files without usable lines are reported by name and the trial left out; a torque file whose last line was
-cut off is repaired (the partial line dropped, counted). Behaviors outside CY101's ten (e.g.
-``pre_tap_look``) are ignored. :func:`mosaic.data.layouts.native.convert_to_native` turns it into the native layout.
-"""
+``exec_<k>`` is trial ``k`` (1..5). Missing recordings, truncated WAV data, undecodable JPEGs and
+torque files without usable lines are reported by name and the trial left out; a torque file whose
+last line was cut off is repaired (the partial line dropped, counted). Behaviors outside CY101's ten
+(e.g. ``pre_tap_look``) are ignored. :func:`mosaic.data.layouts.native.convert_to_native` turns it
+into the native layout. """
 
 from __future__ import annotations
 
@@ -54,7 +55,8 @@ def _files(path: Path, suffix: str) -> list[Path]:
 
 
 def read_wav(path: Path) -> tuple[np.ndarray, int]:
-    """``(samples,)`` or ``(samples, channels)`` float32 in [-1, 1] and the rate; RecordingError if truncated."""
+    """``(samples,)`` or ``(samples, channels)`` float32 in [-1, 1] and the rate; RecordingError if
+    truncated."""
     try:
         with wave.open(str(path), "rb") as w:
             n, ch, width, rate = w.getnframes(), w.getnchannels(), w.getsampwidth(), w.getframerate()
@@ -123,7 +125,8 @@ def read_torques(path: Path) -> tuple[np.ndarray, int]:
 
 
 def read_frames(paths: list[Path]) -> np.ndarray:
-    """``(frames, H, W, 3)`` uint8 from JPEG files; RecordingError naming an undecodable or odd-sized one."""
+    """``(frames, H, W, 3)`` uint8 from JPEG files; RecordingError naming an undecodable or
+    odd-sized one."""
     from PIL import Image
 
     frames = []

@@ -1,4 +1,5 @@
-"""Load the CY101 hand-crafted features (Sinapov et al. 2014): ``features/<behavior>_<modality>.txt``."""
+"""Load the CY101 hand-crafted features (Sinapov et al. 2014):
+``features/<behavior>_<modality>.txt``."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ from mosaic.catalog import BEHAVIORS, N_TRIALS, Catalog, check_behavior, load_ca
 from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
 from mosaic.paths import require_features_dir
 
-#: The input transforms of CY101 features (``DatasetConfig.transforms`` left at None): the colour feature is a
-#: 512-bin (8 x 8 x 8) pixel-count histogram of a few thousand pixels, mostly empty bins, whose total scales with
-#: the object's size in the frame; its three per-channel marginals, Hellinger-mapped, keep the colour in 24 filled
-#: bins. Chosen on validation folds (benchmarks/bench_look.py --transforms). The Sinapov 2014 baseline keeps its
-#: published recipe (raw counts).
+#: The input transforms of CY101 features (``DatasetConfig.transforms`` left at None): the colour
+#: feature is a 512-bin (8 x 8 x 8) pixel-count histogram of a few thousand pixels, mostly empty
+#: bins, whose total scales with the object's size in the frame; its three per-channel marginals,
+#: Hellinger-mapped, keep the colour in 24 filled bins. Chosen on validation folds
+#: (benchmarks/bench_look.py --transforms). The Sinapov 2014 baseline keeps its published recipe
+#: (raw counts).
 DEFAULT_TRANSFORMS: dict[str, str] = {"color": "colour-marginals"}
 
 _ROW_NAME = re.compile(r"^(?P<object>.+)_t(?P<trial>\d+)$")
@@ -44,7 +46,8 @@ def modality_files(features_dir: Path, behavior: str) -> dict[str, Path]:
     found = {}
     for p in sorted(features_dir.glob(f"{behavior}_*.txt")):
         mod = p.stem[len(behavior) + 1:]
-        # ``lift_slow_audio`` must not be taken as ``lift`` + ``slow_audio``; no behavior prefixes another here
+        # ``lift_slow_audio`` must not be taken as ``lift`` + ``slow_audio``; no behavior prefixes
+        # another here
         if "_" in mod:
             continue
         if not p.resolve().is_relative_to(features_dir.resolve()):
@@ -54,7 +57,8 @@ def modality_files(features_dir: Path, behavior: str) -> dict[str, Path]:
 
 
 def parse_feature_file(path: Path, catalog: Catalog) -> ModalityTable:
-    """Parse one file. Ragged rows (wrong field count) are dropped, ``no_object`` and unknown rows excluded."""
+    """Parse one file. Ragged rows (wrong field count) are dropped, ``no_object`` and unknown rows
+    excluded."""
     try:
         text = path.read_text()
     except OSError as e:
@@ -129,7 +133,8 @@ def load_behavior(
 def load_features(
     data: str | Path | None = None, behaviors: list[str] | None = None, catalog: Catalog | None = None
 ) -> dict[str, BehaviorData]:
-    """All (or the named) behaviors of the CY101 feature set, keyed by file name (``press`` -> ``crush``)."""
+    """All (or the named) behaviors of the CY101 feature set, keyed by file name (``press`` ->
+    ``crush``)."""
     catalog = catalog or load_catalog()
     names = [check_behavior(b, catalog) for b in (behaviors or list(BEHAVIORS))]
     return {b: load_behavior(b, data, catalog) for b in dict.fromkeys(names)}

@@ -17,10 +17,9 @@
 
 A behavior lists the modalities it has (``look``: vision only). Files are read with
 ``np.load(allow_pickle=False)``; lengths come from the ``.npy`` headers, cache identities from each
-member's CRC, so re-writing one modality of a trial invalidates only that modality's cached features.
-The full description is ``docs/dataset-format.md``; converters from the binary and raw CY101 layouts are
-:func:`convert_to_native`.
-"""
+member's CRC, so re-writing one modality of a trial invalidates only that modality's cached
+features. The full description is ``docs/dataset-format.md``; converters from the binary and raw
+CY101 layouts are :func:`convert_to_native`. """
 
 from __future__ import annotations
 
@@ -95,7 +94,8 @@ def read_native_metadata(root: Path) -> dict:
 
 
 def _v1_safe_names(path: Path, meta: dict) -> None:
-    """A v1 spec's behavior, object and category names are safe file names (:func:`mosaic.names.name_problem`)."""
+    """A v1 spec's behavior, object and category names are safe file names
+    (:func:`mosaic.names.name_problem`)."""
     for b, entry in meta["behaviors"].items():
         safe_name(path, "behaviors", "behavior", b)
         for o in entry["objects"]:
@@ -109,13 +109,15 @@ def _v1_safe_names(path: Path, meta: dict) -> None:
 
 
 def npy_member_shape(zf: zipfile.ZipFile, member: str) -> tuple[int, ...]:
-    """Shape of an ``.npy`` member read from its header only, checked against the member's size: a header that
-    declares more data than the member holds (a lying header) is a ValueError, before its lengths are used."""
+    """Shape of an ``.npy`` member read from its header only, checked against the member's size: a
+    header that declares more data than the member holds (a lying header) is a ValueError, before
+    its lengths are used."""
     return npy_member_header(zf, member)[0]
 
 
 def npy_member_header(zf: zipfile.ZipFile, member: str) -> tuple[tuple[int, ...], np.dtype]:
-    """Shape and dtype of an ``.npy`` member from its header only (checked as :func:`npy_member_shape`)."""
+    """Shape and dtype of an ``.npy`` member from its header only (checked as
+    :func:`npy_member_shape`)."""
     with zf.open(member) as f:
         major, _ = np.lib.format.read_magic(f)
         read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
@@ -138,8 +140,9 @@ class NativeDataset(RecordingSet):
     format = "native"
 
     def __init__(self, root: str | Path, catalog: Catalog | None = None, metadata: dict | None = None) -> None:
-        """``metadata``: the dataset's spec when it comes from elsewhere than ``root/mosaic_dataset.json`` (a
-        folder of new objects laid out as a trained dataset, :func:`discover_metadata`)."""
+        """``metadata``: the dataset's spec when it comes from elsewhere than
+        ``root/mosaic_dataset.json`` (a folder of new objects laid out as a trained dataset,
+        :func:`discover_metadata`)."""
         self.metadata = read_native_metadata(Path(root)) if metadata is None else metadata
         self.version = self.metadata["version"]
         path = Path(root) / METADATA
@@ -178,9 +181,10 @@ class NativeDataset(RecordingSet):
         return self.specs[modality].encoder if self.version == 2 else None
 
     def _array_problem(self, modality: str, shape: tuple[int, ...], dtype: np.dtype) -> str | None:
-        """Why a trial's member cannot be its modality (from its header): a shape other than the declared one
-        (``modalities.<m>.shape``), frames that are not uint8 (float frames in [0, 1] among them), no numbers;
-        None when it can. Such a trial is defective and left out, named with its file (docs/dataset-format.md)."""
+        """Why a trial's member cannot be its modality (from its header): a shape other than the
+        declared one (``modalities.<m>.shape``), frames that are not uint8 (float frames in [0, 1]
+        among them), no numbers; None when it can. Such a trial is defective and left out, named
+        with its file (docs/dataset-format.md)."""
         if dtype.kind not in "biuf":
             return f"{modality} has dtype {dtype}, expected numbers"
         if self.modality_kind(modality) == "frames" and dtype != np.uint8:
@@ -237,9 +241,10 @@ class NativeDataset(RecordingSet):
         return out
 
     def notes(self, behavior: str) -> list[str]:
-        """A behavior whose only timed modality's declared rate no trial confirms (no behavior records it with
-        another timed modality whose duration agrees: a wrench declared at 25 Hz but recorded at 250 would give
-        10x longer inputs unnoticed): a warning naming the modality, its rate and the duration it gives."""
+        """A behavior whose only timed modality's declared rate no trial confirms (no behavior
+        records it with another timed modality whose duration agrees: a wrench declared at 25 Hz but
+        recorded at 250 would give 10x longer inputs unnoticed): a warning naming the modality, its
+        rate and the duration it gives."""
         if self.version != 2:
             return []
         trials = self.trials(behavior)
@@ -258,8 +263,8 @@ class NativeDataset(RecordingSet):
                 f"on average (check modalities.{m}.rate)"]
 
     def _durations(self, shapes: dict[str, tuple[int, ...]]) -> dict[str, float]:
-        """Seconds of each timed modality of a trial: its length over its declared rate (a version-1 dataset's
-        torques have none honoured: they are resampled by length)."""
+        """Seconds of each timed modality of a trial: its length over its declared rate (a version-1
+        dataset's torques have none honoured: they are resampled by length)."""
         return {m: shp[0] / rate for m, shp in shapes.items() if shp and (rate := self._declared_rate(m)) is not None}
 
     def _declared_rate(self, modality: str) -> float | None:
@@ -306,8 +311,9 @@ class NativeDataset(RecordingSet):
 
 
 def native_catalog(config) -> Catalog:
-    """The catalog of a native dataset: its own (objects, categories, property types, behaviors, splits) for a
-    version-2 dataset, validated before anything runs; CY101's for version 1 (CY101's behaviors and modalities)."""
+    """The catalog of a native dataset: its own (objects, categories, property types, behaviors,
+    splits) for a version-2 dataset, validated before anything runs; CY101's for version 1 (CY101's
+    behaviors and modalities)."""
     from mosaic.paths import resolve_data_dir
 
     root = resolve_data_dir(config.root)
@@ -320,8 +326,8 @@ UNKNOWN_CATEGORY = "unknown"
 
 
 def recording_spec(meta: dict) -> dict:
-    """What a folder of new objects' trials must share with a version-2 dataset to be read as it is: its
-    modalities and each behavior's modalities and display phrase (no objects, no splits)."""
+    """What a folder of new objects' trials must share with a version-2 dataset to be read as it is:
+    its modalities and each behavior's modalities and display phrase (no objects, no splits)."""
     return {"modalities": meta["modalities"],
             "behaviors": {b: {"modalities": list(e["modalities"]), "display": e.get("display", b)}
                           for b, e in meta["behaviors"].items()}}
@@ -329,9 +335,9 @@ def recording_spec(meta: dict) -> dict:
 
 def discover_metadata(root: Path, spec: dict) -> dict:
     """The version-2 metadata of a folder ``<behavior>/<object>/trial_<k>.npz`` of new objects (no
-    ``mosaic_dataset.json``), read as the trained dataset's ``spec`` (:func:`recording_spec`) describes its
-    modalities; objects of category :data:`UNKNOWN_CATEGORY`. A folder holding none of the spec's behaviors is an
-    error naming them."""
+    ``mosaic_dataset.json``), read as the trained dataset's ``spec`` (:func:`recording_spec`)
+    describes its modalities; objects of category :data:`UNKNOWN_CATEGORY`. A folder holding none of
+    the spec's behaviors is an error naming them."""
     root = Path(root)
     behaviors, objects = {}, {}
     for b, e in spec["behaviors"].items():
@@ -349,7 +355,8 @@ def discover_metadata(root: Path, spec: dict) -> dict:
 
 
 def _trials_of(root: Path, behavior: str) -> dict[str, list[int]]:
-    """``{object: trial numbers}`` under ``root/behavior`` (folders that link out of ``root`` are not read)."""
+    """``{object: trial numbers}`` under ``root/behavior`` (folders that link out of ``root`` are
+    not read)."""
     from mosaic.data.layouts.recordings import inside
 
     folder = root / behavior

@@ -1,10 +1,10 @@
-"""What every raw layout offers: the trials of a behavior, where each modality lives, and how to read it.
+"""What every raw layout offers: the trials of a behavior, where each modality lives, and how to
+read it.
 
 A layout (binary, native, raw CY101) is a :class:`RecordingSet`; the one extraction path in
-``mosaic.data.raw.extract`` turns any of them into ``{behavior: BehaviorData}``. Missing recordings are
-named in :class:`LayoutIssues`, defective ones (truncated, corrupt) raise :class:`RecordingError` when read
-and are reported and dropped, never fatal.
-"""
+``mosaic.data.raw.extract`` turns any of them into ``{behavior: BehaviorData}``. Missing recordings
+are named in :class:`LayoutIssues`, defective ones (truncated, corrupt) raise
+:class:`RecordingError` when read and are reported and dropped, never fatal. """
 
 from __future__ import annotations
 
@@ -26,14 +26,16 @@ MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 MODALITY_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
 HAPTIC_CHANNELS = 7
 
-#: the longest trial a dataset may hold or a model may be built for, in seconds (robot interactions last seconds
-#: to a minute); it bounds every length derived from a rate: frames, samples and the preprocessed inputs
+#: the longest trial a dataset may hold or a model may be built for, in seconds (robot interactions
+#: last seconds to a minute); it bounds every length derived from a rate: frames, samples and the
+#: preprocessed inputs
 MAX_TRIAL_SECONDS = 300.0
 #: the highest rate (Hz, fps) a modality may declare: above any microphone, camera or force sensor
 MAX_RATE = 1_000_000.0
 #: the most bytes one recording (an ``.npz`` member) may hold once decompressed, whatever its shape
 MAX_MEMBER_BYTES = 2 << 30
-#: the modalities of one trial must agree on its duration: within this fraction of the longest, or 0.5 s
+#: the modalities of one trial must agree on its duration: within this fraction of the longest, or
+#: 0.5 s
 DURATION_TOLERANCE = 0.25
 
 
@@ -47,7 +49,8 @@ class RecordingError(ValueError):
 
 @dataclass(frozen=True)
 class Source:
-    """Where one modality of one trial lives; ``identity`` names its content for the feature cache."""
+    """Where one modality of one trial lives; ``identity`` names its content for the feature
+    cache."""
 
     path: Path
     identity: str
@@ -70,7 +73,8 @@ class Trial:
 
 @dataclass
 class LayoutIssues:
-    """What a behavior's files lack or had repaired, each item named (``<modality>:<object>_t<k> (why)``)."""
+    """What a behavior's files lack or had repaired, each item named (``<modality>:<object>_t<k>
+    (why)``)."""
 
     missing: list[str] = field(default_factory=list)
     defective: list[str] = field(default_factory=list)
@@ -83,7 +87,8 @@ class LayoutIssues:
 
 
 def inside(path: Path, root: Path) -> bool:
-    """Whether ``path`` (links followed) lies inside ``root``: a link out of the dataset is never read."""
+    """Whether ``path`` (links followed) lies inside ``root``: a link out of the dataset is never
+    read."""
     try:
         return Path(path).resolve().is_relative_to(Path(root).resolve())
     except (OSError, RuntimeError):  # a dangling or looping link is no file of the dataset either
@@ -97,9 +102,9 @@ def refuse_outside(path: Path, root: Path) -> None:
 
 
 def duration_problem(durations: dict[str, float], compare: bool = True) -> str | None:
-    """Why a trial's modalities' durations (seconds: length over declared rate) cannot be used: one longer than
-    :data:`MAX_TRIAL_SECONDS`, or (``compare``) two that disagree beyond :data:`DURATION_TOLERANCE` (a wrong
-    declared rate); None when they are fine."""
+    """Why a trial's modalities' durations (seconds: length over declared rate) cannot be used: one
+    longer than :data:`MAX_TRIAL_SECONDS`, or (``compare``) two that disagree beyond
+    :data:`DURATION_TOLERANCE` (a wrong declared rate); None when they are fine."""
     for m, s in durations.items():
         if s > MAX_TRIAL_SECONDS:
             return f"{m} lasts {s:.4g} s at its declared rate, more than the {MAX_TRIAL_SECONDS:g} s a trial may last"
@@ -111,9 +116,10 @@ def duration_problem(durations: dict[str, float], compare: bool = True) -> str |
 
 
 def timing_problem(t: BehaviorTiming) -> str | None:
-    """Why a behavior's target lengths cannot be used (a model folder's ``timing``): non-finite or non-positive
-    fields, a rate above :data:`MAX_RATE`, a duration above :data:`MAX_TRIAL_SECONDS`, preprocessed lengths above
-    those of the longest trial at mosaic's rates; None when they are fine."""
+    """Why a behavior's target lengths cannot be used (a model folder's ``timing``): non-finite or
+    non-positive fields, a rate above :data:`MAX_RATE`, a duration above :data:`MAX_TRIAL_SECONDS`,
+    preprocessed lengths above those of the longest trial at mosaic's rates; None when they are
+    fine."""
     fields = {k: v for k, v in t.to_json().items() if v is not None}
     bad = next((k for k, v in fields.items() if isinstance(v, bool) or not isinstance(v, (int, float))
                 or not math.isfinite(v) or v <= 0), None)
@@ -139,7 +145,8 @@ def stat_identity(path: Path) -> str:
 
 
 def files_identity(paths: list[Path]) -> str:
-    """One identity for a set of files (e.g. a folder of frames): hash of names, sizes and mtimes."""
+    """One identity for a set of files (e.g. a folder of frames): hash of names, sizes and
+    mtimes."""
     h = hashlib.sha256()
     for p in paths:
         st = os.stat(p)
@@ -161,18 +168,21 @@ class RecordingSet(ABC):
         self._issues: dict[str, LayoutIssues] = {}
         self._trials: dict[str, list[Trial]] = {}
 
-    # --- to implement -------------------------------------------------------------------------------------
+    # --- to implement
+    # -------------------------------------------------------------------------------------
     @abstractmethod
     def behaviors(self) -> list[str]:
         """The behaviors this dataset has, in the dataset's order."""
 
     @abstractmethod
     def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
-        """All trials of ``behavior`` whose every modality file exists; the others named in ``issues``."""
+        """All trials of ``behavior`` whose every modality file exists; the others named in
+        ``issues``."""
 
     @abstractmethod
     def read(self, trial: Trial, modality: str) -> np.ndarray:
-        """The recording as stored: vision ``(F, H, W, 3)`` uint8, audio ``(S,)``/``(S, C)``, haptic ``(N, 7)``."""
+        """The recording as stored: vision ``(F, H, W, 3)`` uint8, audio ``(S,)``/``(S, C)``, haptic
+        ``(N, 7)``."""
 
     @abstractmethod
     def length(self, trial: Trial, modality: str) -> int:
@@ -182,10 +192,12 @@ class RecordingSet(ABC):
         return DEFAULT_AUDIO_RATE
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
-        """The stored descriptions of an object under a behavior (``text.txt``), None where there are none."""
+        """The stored descriptions of an object under a behavior (``text.txt``), None where there
+        are none."""
         return None
 
-    # --- shared -------------------------------------------------------------------------------------------
+    # --- shared
+    # -------------------------------------------------------------------------------------------
     def modalities(self, behavior: str) -> list[str]:
         """The modalities recorded for ``behavior`` (CY101's layouts: its own per behavior)."""
         return cy101_behavior_modalities(behavior)
@@ -195,7 +207,8 @@ class RecordingSet(ABC):
         return MODALITY_KINDS[modality]
 
     def rate(self, modality: str) -> float | None:
-        """Declared frames per second / samples per second of a modality (None: not a time signal)."""
+        """Declared frames per second / samples per second of a modality (None: not a time
+        signal)."""
         return VIDEO_FPS if modality == "vision" else None
 
     def channels(self, modality: str) -> int:
@@ -203,7 +216,8 @@ class RecordingSet(ABC):
         return HAPTIC_CHANNELS
 
     def frozen_encoder(self, modality: str) -> str | None:
-        """The frozen encoder the dataset declares for a modality (None: the run's ``--vision/--audio-encoder``)."""
+        """The frozen encoder the dataset declares for a modality (None: the run's
+        ``--vision/--audio-encoder``)."""
         return None
 
     def trials(self, behavior: str) -> list[Trial]:
@@ -215,8 +229,9 @@ class RecordingSet(ABC):
         return self._trials[behavior]
 
     def _inside_root(self, trial: Trial, issues: LayoutIssues) -> bool:
-        """False (reported as refused) for a trial with a file, a folder or a folder's entry linking out of the
-        dataset root (``ln -s /etc/passwd ...`` must never be read, nor copied by a converter)."""
+        """False (reported as refused) for a trial with a file, a folder or a folder's entry linking
+        out of the dataset root (``ln -s /etc/passwd ...`` must never be read, nor copied by a
+        converter)."""
         for m, src in trial.sources.items():
             bad = None if inside(src.path, self.root) else src.path
             if bad is None and src.path.is_dir():
@@ -228,8 +243,8 @@ class RecordingSet(ABC):
         return True
 
     def read_lines(self, behavior: str, path: Path) -> list[str] | None:
-        """The non-empty lines of a text file of the dataset (None where there is none); a file linking out of
-        the root is refused and reported in the behavior's issues."""
+        """The non-empty lines of a text file of the dataset (None where there is none); a file
+        linking out of the root is refused and reported in the behavior's issues."""
         if not path.is_file():
             return None
         if not inside(path, self.root):
@@ -238,7 +253,8 @@ class RecordingSet(ABC):
         return [ln.rstrip() for ln in path.read_text().splitlines() if ln.strip()]
 
     def notes(self, behavior: str) -> list[str]:
-        """Warnings about a behavior's trials that leave them usable (e.g. a declared rate nothing can confirm)."""
+        """Warnings about a behavior's trials that leave them usable (e.g. a declared rate nothing
+        can confirm)."""
         return []
 
     def issues(self, behavior: str) -> LayoutIssues:

@@ -1,22 +1,26 @@
-"""``mosaic_dataset.json`` version 2: a dataset that describes itself (behaviors, modalities, objects, splits).
+"""``mosaic_dataset.json`` version 2: a dataset that describes itself (behaviors, modalities,
+objects, splits).
 
 ::
 
     {"format": "mosaic-native", "version": 2, "name": "my-robot",
      "modalities": {"camera": {"kind": "frames", "rate": 30, "shape": [null, 24, 32, 3],
                                "encoder": "efficientnet-lite0"},
-                    "wrench": {"kind": "timeseries", "rate": 100, "channels": ["fx", "fy", "fz", "tx", "ty", "tz"],
+                    "wrench": {"kind": "timeseries", "rate": 100, "channels": ["fx", "fy", "fz",
+                    "tx", "ty", "tz"],
                                "encoder": "resnet18"},
-                    "mic": {"kind": "audio", "rate": 16000}, "feat": {"kind": "vector", "shape": [12]}},
+                    "mic": {"kind": "audio", "rate": 16000}, "feat": {"kind": "vector", "shape":
+                    [12]}},
      "behaviors": {"squeeze": {"display": "squeezing", "modalities": ["camera", "wrench"],
                                "objects": ["sponge_1", ...], "trials": [1, 2, 3]}},
      "property_types": ["Color", "Friction"],
      "objects": {"sponge_1": {"category": "sponge", "properties": {"Friction": ["grippy"]}}},
      "synonyms": {"Friction": {"grippy": ["sticky"]}},                       (optional)
-     "splits": {"rule": "kfold", "k": 3} | {"rule": "leave-one-object-out"} | {"file": "splits.yaml"}}
+     "splits": {"rule": "kfold", "k": 3} | {"rule": "leave-one-object-out"} | {"file":
+     "splits.yaml"}}
 
-Every error names the file and the field; :func:`validate_spec` runs before anything is trained or written.
-"""
+Every error names the file and the field; :func:`validate_spec` runs before anything is trained or
+written. """
 
 from __future__ import annotations
 
@@ -79,8 +83,8 @@ def _err(path: Path, where: str, msg: str) -> SpecError:
 
 
 def safe_name(path: Path, where: str, kind: str, name) -> str:
-    """``name`` when it is safe to become a file name (:func:`mosaic.names.check_name`), else a spec error naming
-    the file, the field, the kind and the name."""
+    """``name`` when it is safe to become a file name (:func:`mosaic.names.check_name`), else a spec
+    error naming the file, the field, the kind and the name."""
     try:
         return check_name(kind, name, f"{path}: {where}")
     except UnsafeNameError as e:
@@ -244,7 +248,8 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
 
 
 def _splits_path(path: Path, file) -> Path:
-    """A ``splits.file``: a path (relative to the spec's folder) that resolves inside the dataset root."""
+    """A ``splits.file``: a path (relative to the spec's folder) that resolves inside the dataset
+    root."""
     from mosaic.data.layouts.recordings import inside
 
     if not isinstance(file, str) or not file:
@@ -257,8 +262,8 @@ def _splits_path(path: Path, file) -> Path:
 
 
 def _check_synonyms(path: Path, syns) -> None:
-    """``synonyms``: ``{property type: {value: [other words]}}`` (a string where a list belongs would be read as
-    its characters)."""
+    """``synonyms``: ``{property type: {value: [other words]}}`` (a string where a list belongs
+    would be read as its characters)."""
     if syns is None:
         return
     if not isinstance(syns, dict):
@@ -272,8 +277,8 @@ def _check_synonyms(path: Path, syns) -> None:
 
 
 def _safe_names(path: Path, meta: dict) -> None:
-    """Every modality, object, category and behavior name of a checked v2 spec is a safe file name (the objects
-    and modalities a behavior lists are among these)."""
+    """Every modality, object, category and behavior name of a checked v2 spec is a safe file name
+    (the objects and modalities a behavior lists are among these)."""
     for m in meta["modalities"]:
         safe_name(path, "modalities", "modality", m)
     for o, e in meta["objects"].items():
@@ -284,8 +289,8 @@ def _safe_names(path: Path, meta: dict) -> None:
 
 
 def spec_catalog(path: Path, meta: dict, splits: bool = True) -> Catalog:
-    """The dataset's catalog (objects, categories, property types, synonyms, descriptions, behaviors and, with
-    ``splits``, its folds; new objects to embed need none)."""
+    """The dataset's catalog (objects, categories, property types, synonyms, descriptions, behaviors
+    and, with ``splits``, its folds; new objects to embed need none)."""
     objects = meta["objects"]
     types = tuple(meta.get("property_types") or sorted({t for e in objects.values() for t in e.get("properties", {})}))
     infos = {o: ObjectInfo(o, e["category"], {t: tuple(v) for t, v in e.get("properties", {}).items() if v})
@@ -315,7 +320,8 @@ def spec_catalog(path: Path, meta: dict, splits: bool = True) -> Catalog:
 
 
 def _text_files(root: Path, meta: dict) -> dict[str, tuple[str, ...]]:
-    """Per object, the lines of its ``<behavior>/<object>/text.txt`` files (links out of the root ignored)."""
+    """Per object, the lines of its ``<behavior>/<object>/text.txt`` files (links out of the root
+    ignored)."""
     from mosaic.data.layouts.recordings import inside
 
     out: dict[str, list[str]] = {}

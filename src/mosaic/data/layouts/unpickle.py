@@ -1,9 +1,9 @@
-"""A restricted unpickler for the MOSAIC binary layout: numpy arrays and plain containers only, no code.
+"""A restricted unpickler for the MOSAIC binary layout: numpy arrays and plain containers only, no
+code.
 
-``pickle.load`` runs whatever a file names; here every global a pickle asks for is checked against an
-allow-list (numpy array / dtype / scalar reconstruction, and ``_codecs.encode`` for latin-1 bytes of
-protocol-2 files) and anything else is refused before it is imported or called.
-"""
+``pickle.load`` runs whatever a file names; here every global a pickle asks for is checked against
+an allow-list (numpy array / dtype / scalar reconstruction, and ``_codecs.encode`` for latin-1 bytes
+of protocol-2 files) and anything else is refused before it is imported or called. """
 
 from __future__ import annotations
 
@@ -36,17 +36,19 @@ class UnsafePickleError(pickle.UnpicklingError):
         self.refused = refused
 
 
-#: objects a pickle may hold once every shared reference is followed: a dataset's metadata holds ~10^4 (behaviors x
-#: objects x trials), an array is one; a pickle of a few hundred bytes can share one list 10^9 ways
+#: objects a pickle may hold once every shared reference is followed: a dataset's metadata holds
+#: ~10^4 (behaviors x objects x trials), an array is one; a pickle of a few hundred bytes can share
+#: one list 10^9 ways
 MAX_PICKLE_OBJECTS = 1_000_000
 #: the most a pickled constructor call may allocate beyond the file's own bytes (``bytearray(n)``,
-#: ``numpy.ndarray(shape)``): arrays' data are in the file, so legitimate pickles allocate nothing here
+#: ``numpy.ndarray(shape)``): arrays' data are in the file, so legitimate pickles allocate nothing
+#: here
 MAX_CONSTRUCTED_BYTES = 1 << 20
 
 
 class PickleBombError(UnsafePickleError):
-    """A pickle that would expand past :data:`MAX_PICKLE_OBJECTS` or allocate past :data:`MAX_CONSTRUCTED_BYTES`;
-    refused (nothing from it was used)."""
+    """A pickle that would expand past :data:`MAX_PICKLE_OBJECTS` or allocate past
+    :data:`MAX_CONSTRUCTED_BYTES`; refused (nothing from it was used)."""
 
     def __init__(self, path: str, what: str) -> None:
         pickle.UnpicklingError.__init__(self, f"{path}: refused: {what} (a memory bomb, not a dataset file)")
@@ -156,9 +158,9 @@ def _children(obj: Any) -> list:
 
 
 def _check_expansion(root: Any, name: str) -> None:
-    """Refuse an object graph of more than :data:`MAX_PICKLE_OBJECTS` once every shared reference is followed
-    (each use of a shared object counts its whole size; an object inside itself is unbounded), before any caller
-    walks, formats or copies it."""
+    """Refuse an object graph of more than :data:`MAX_PICKLE_OBJECTS` once every shared reference is
+    followed (each use of a shared object counts its whole size; an object inside itself is
+    unbounded), before any caller walks, formats or copies it."""
     cap = MAX_PICKLE_OBJECTS
     sizes: dict[int, int] = {}
     stack = [(root, False)]

@@ -1,10 +1,11 @@
-"""One extraction path for every raw layout: preprocess, run the frozen encoders once, assemble BehaviorData.
+"""One extraction path for every raw layout: preprocess, run the frozen encoders once, assemble
+BehaviorData.
 
 Per behavior: video resampled to the average frame count and encoded frame by frame (the per-frame
-embeddings are cached, their time average is the ``vision`` row), audio resampled to the average sample
-count and encoded as one clip (``audio``), torques resampled to 50 Hz over the duration (``haptic``,
-``(T, 7)`` float32, cached too). A warm cache reads no recording at all: only file metadata is touched.
-"""
+embeddings are cached, their time average is the ``vision`` row), audio resampled to the average
+sample count and encoded as one clip (``audio``), torques resampled to 50 Hz over the duration
+(``haptic``, ``(T, 7)`` float32, cached too). A warm cache reads no recording at all: only file
+metadata is touched. """
 
 from __future__ import annotations
 
@@ -19,7 +20,13 @@ from tqdm import tqdm
 
 from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
 from mosaic.data.layouts.recordings import RecordingError, RecordingSet, Trial
-from mosaic.data.raw.preprocess import BehaviorTiming, fill_nan_time, resample_time, resample_video, to_mono
+from mosaic.data.raw.preprocess import (
+    BehaviorTiming,
+    fill_nan_time,
+    resample_time,
+    resample_video,
+    to_mono,
+)
 from mosaic.encoders.frozen.base import FrozenEncoder, load_frozen_encoder
 from mosaic.encoders.frozen.cache import CacheKey, FeatureCache
 
@@ -29,7 +36,8 @@ HAPTIC_VERSION = "1"
 
 @dataclass
 class ExtractOptions:
-    """Preprocessing choices that enter the cache keys (``*_params`` go to ``encoder.preprocess``)."""
+    """Preprocessing choices that enter the cache keys (``*_params`` go to
+    ``encoder.preprocess``)."""
 
     vision_params: dict[str, Any] = field(default_factory=dict)
     audio_params: dict[str, Any] = field(default_factory=dict)
@@ -42,7 +50,8 @@ class ExtractOptions:
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
-    """``enc.preprocess(x, **params)``, adding ``auto`` arguments (e.g. ``sample_rate``) the encoder takes."""
+    """``enc.preprocess(x, **params)``, adding ``auto`` arguments (e.g. ``sample_rate``) the encoder
+    takes."""
     sig = inspect.signature(enc.preprocess)
     takes_any = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
     extra = {k: v for k, v in auto.items() if k not in params and (takes_any or k in sig.parameters)}
@@ -50,7 +59,8 @@ def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **aut
 
 
 class _Batcher:
-    """Collects preprocessed items of several recordings and encodes them in batches of ``size`` rows."""
+    """Collects preprocessed items of several recordings and encodes them in batches of ``size``
+    rows."""
 
     def __init__(self, enc: FrozenEncoder, size: int) -> None:
         self.enc, self.size = enc, size
@@ -79,8 +89,8 @@ class _Batcher:
 
 
 def _precision(enc: FrozenEncoder) -> dict[str, str]:
-    """``{"precision": "float16"}`` for an encoder running in half precision: its features differ, so do its keys
-    (float32 keys stay as they were)."""
+    """``{"precision": "float16"}`` for an encoder running in half precision: its features differ,
+    so do its keys (float32 keys stay as they were)."""
     return {"precision": "float16"} if getattr(enc, "half", False) else {}
 
 
@@ -138,8 +148,8 @@ def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: Extrac
         raise RecordingError(str(e), "corrupt") from e
 
 
-#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size, the unit its
-#: progress counts, and the automatic ``preprocess`` arguments
+#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size,
+#: the unit its progress counts, and the automatic ``preprocess`` arguments
 _FROZEN = {
     "frames": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
     "audio": (_read_audio, audio_key, lambda n: max(1, n // 4), "clip",
@@ -149,8 +159,8 @@ _FROZEN = {
 
 def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: FrozenEncoder, cache: FeatureCache,
                     timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
-    """Frozen embeddings of one modality for ``trials``: from the cache, else read, preprocess and encode in
-    batches (then cached)."""
+    """Frozen embeddings of one modality for ``trials``: from the cache, else read, preprocess and
+    encode in batches (then cached)."""
     kind = rs.modality_kind(modality)
     read, key_of, batch_of, unit, auto = _FROZEN[kind]
     params = opts.vision_params if kind == "frames" else opts.audio_params
@@ -189,7 +199,8 @@ def _drain(rs: RecordingSet, batcher: _Batcher, cache: FeatureCache, modality: s
 
 def _extract_haptic(rs: RecordingSet, trials: list[Trial], cache: FeatureCache, timing: BehaviorTiming,
                     opts: ExtractOptions, acc: _Acc, modality: str = "haptic") -> None:
-    """A multichannel time series (CY101's joint torques), resampled to 50 Hz over the behavior's duration."""
+    """A multichannel time series (CY101's joint torques), resampled to 50 Hz over the behavior's
+    duration."""
     channels = rs.channels(modality)
     for t in trials:
         key = haptic_key(t, timing, opts, modality)
@@ -228,9 +239,11 @@ def _chosen(rs: RecordingSet, behavior: str, opts: ExtractOptions) -> list[str]:
 
 def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, FrozenEncoder], cache: FeatureCache,
                      opts: ExtractOptions | None = None, timing: BehaviorTiming | None = None) -> BehaviorData:
-    """``BehaviorData`` of one behavior: trials with every modality readable, in (object, trial) order.
+    """``BehaviorData`` of one behavior: trials with every modality readable, in (object, trial)
+    order.
 
-    ``timing``: the target lengths (default: this dataset's averages); a trained model's, for new trials."""
+    ``timing``: the target lengths (default: this dataset's averages); a trained model's, for new
+    trials."""
     opts = opts or ExtractOptions()
     trials = rs.trials(behavior)
     issues = rs.issues(behavior)
@@ -279,7 +292,8 @@ def extract_behavior(rs: RecordingSet, behavior: str, encoders: dict[str, Frozen
 def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | FrozenEncoder,
               audio_encoder: str | FrozenEncoder, opts: ExtractOptions, vision_options: dict | None,
               audio_options: dict | None) -> dict[str, FrozenEncoder]:
-    """The frozen encoders ``behaviors`` need, built on ``opts.device`` (instances are used as given)."""
+    """The frozen encoders ``behaviors`` need, built on ``opts.device`` (instances are used as
+    given)."""
     needs = list(dict.fromkeys(m for b in behaviors for m in _chosen(rs, b, opts)))
     chosen = {"frames": (vision_encoder, vision_options), "audio": (audio_encoder, audio_options)}
     kind_of = {"frames": "vision", "audio": "audio"}
@@ -300,7 +314,8 @@ def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | Froz
 def extract_one(rs: RecordingSet, behavior: str, vision_encoder: str, audio_encoder: str,
                 cache_dir: str | Path | None, opts: ExtractOptions, vision_options: dict | None,
                 audio_options: dict | None) -> BehaviorData:
-    """One behavior with its own encoders and cache handle: what a Ray task runs (on the worker's device)."""
+    """One behavior with its own encoders and cache handle: what a Ray task runs (on the worker's
+    device)."""
     encoders = _encoders(rs, [behavior], vision_encoder, audio_encoder, opts, vision_options, audio_options)
     return extract_behavior(rs, behavior, encoders, FeatureCache(cache_dir), opts)
 
@@ -309,11 +324,12 @@ def extract(rs: RecordingSet, behaviors: list[str] | None = None, vision_encoder
             "efficientnet-lite0", audio_encoder: str | FrozenEncoder = "aisfx", cache_dir: str | Path | None = None,
             opts: ExtractOptions | None = None, vision_options: dict | None = None,
             audio_options: dict | None = None, engine: Any = None) -> dict[str, BehaviorData]:
-    """``{behavior: BehaviorData}`` of a dataset in any raw layout, frozen features from (and into) the cache.
+    """``{behavior: BehaviorData}`` of a dataset in any raw layout, frozen features from (and into)
+    the cache.
 
-    ``engine`` (Ray, or the local one with several workers): one task per behavior, each building its encoders
-    where it runs; the cache folder must then be one every worker can reach (a shared file system for Ray).
-    """
+    ``engine`` (Ray, or the local one with several workers): one task per behavior, each building
+    its encoders where it runs; the cache folder must then be one every worker can reach (a shared
+    file system for Ray). """
     opts = opts or ExtractOptions()
     chosen = rs.select(behaviors)
     spread = engine is not None and (engine.name != "local" or getattr(engine, "workers", 1) > 1)

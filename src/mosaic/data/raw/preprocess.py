@@ -1,11 +1,12 @@
-"""The paper's temporal preprocessing: every trial of a behavior is brought to the behavior's average length.
+"""The paper's temporal preprocessing: every trial of a behavior is brought to the behavior's
+average length.
 
-Per behavior the duration is ``avg_frames / fps`` s (the camera's declared rate, CY101's 10 fps); each trial's
-video is resampled in time to 10 fps over that duration (``avg_frames`` frames for CY101), its time series (joint
-torques) to 50 Hz over that duration (``T = int(50 * duration)`` x channels) and its audio to the behavior's
-average sample count. Resampling is linear interpolation at sample centres with a Gaussian anti-alias filter
-when shortening, as ``skimage.transform.resize`` does in the reference code.
-"""
+Per behavior the duration is ``avg_frames / fps`` s (the camera's declared rate, CY101's 10 fps);
+each trial's video is resampled in time to 10 fps over that duration (``avg_frames`` frames for
+CY101), its time series (joint torques) to 50 Hz over that duration (``T = int(50 * duration)`` x
+channels) and its audio to the behavior's average sample count. Resampling is linear interpolation
+at sample centres with a Gaussian anti-alias filter when shortening, as ``skimage.transform.resize``
+does in the reference code. """
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ DEFAULT_AUDIO_RATE = 44100
 
 @dataclass(frozen=True)
 class BehaviorTiming:
-    """Target lengths of one behavior: video frames, haptic samples, audio samples (and the audio rate)."""
+    """Target lengths of one behavior: video frames, haptic samples, audio samples (and the audio
+    rate)."""
 
     avg_frames: float
     avg_audio_samples: float | None = None
@@ -61,10 +63,9 @@ def _count(x: float) -> int:
 def resample_time(x: np.ndarray, length: int, antialias: bool = True) -> np.ndarray:
     """Resample ``x`` along axis 0 to ``length`` samples (float32; other axes untouched).
 
-    Sample ``i`` of the output is taken at input position ``(i + 0.5) * n / length - 0.5`` (centres aligned,
-    ends clamped), linearly interpolated; when shortening by a factor ``s > 1`` the input is first smoothed
-    with a Gaussian of sigma ``(s - 1) / 2`` (skimage's anti-aliasing).
-    """
+    Sample ``i`` of the output is taken at input position ``(i + 0.5) * n / length - 0.5`` (centres
+    aligned, ends clamped), linearly interpolated; when shortening by a factor ``s > 1`` the input
+    is first smoothed with a Gaussian of sigma ``(s - 1) / 2`` (skimage's anti-aliasing). """
     x = np.asarray(x)
     if x.ndim == 0 or x.shape[0] == 0:
         raise ValueError(f"cannot resample an empty signal of shape {x.shape}")
@@ -95,8 +96,8 @@ def resample_video(frames: np.ndarray, length: int, antialias: bool = True) -> n
 def fill_nan_time(x: np.ndarray) -> tuple[np.ndarray, int]:
     """Linearly interpolate NaN/inf samples along axis 0 per channel; ``(repaired, n_repaired)``.
 
-    A channel that is non-finite throughout is left NaN (repaired later with the training-fold mean).
-    """
+    A channel that is non-finite throughout is left NaN (repaired later with the training-fold
+    mean). """
     x = np.array(x, dtype=np.float32)
     bad = ~np.isfinite(x)
     n_bad = int(bad.sum())

@@ -1,10 +1,11 @@
-"""A small synthetic robot that is not CY101: its own behaviors, sensors, rates, objects and property types.
+"""A small synthetic robot that is not CY101: its own behaviors, sensors, rates, objects and
+property types.
 
-``write_robot_dataset(out)`` writes a native version-2 dataset: behaviors ``squeeze`` (camera at 30 fps and a
-6-axis force/torque wrist sensor at 100 Hz) and ``slide`` (the wrist sensor only); 4 categories x 3 objects;
-property types ``Color``, ``Weight`` and ``Friction`` (one CY101 lacks). Colour shows in the frames, weight in
-the force level, friction in the sliding force's stick-slip. Used by the end-to-end tests and ``examples/``.
-"""
+``write_robot_dataset(out)`` writes a native version-2 dataset: behaviors ``squeeze`` (camera at 30
+fps and a 6-axis force/torque wrist sensor at 100 Hz) and ``slide`` (the wrist sensor only); 4
+categories x 3 objects; property types ``Color``, ``Weight`` and ``Friction`` (one CY101 lacks).
+Colour shows in the frames, weight in the force level, friction in the sliding force's stick-slip.
+Used by the end-to-end tests and ``examples/``. """
 
 from __future__ import annotations
 

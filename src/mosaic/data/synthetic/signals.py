@@ -1,15 +1,19 @@
-"""Signals of the synthetic CY101: camera frames, sound and joint torques that follow an object's properties.
+"""Signals of the synthetic CY101: camera frames, sound and joint torques that follow an object's
+properties.
 
 What each sense can tell (so that the paper's qualitative findings can be checked):
 
-* frames (every behavior, ``look`` included): colour, size, shape, transparency, shininess. The arm's and
-  the object's motion is the same for every object, so weight, hardness and deformability are NOT visible;
-* torques: weight loads the shoulder/elbow while the object is lifted (``lift_slow``, ``hold``, ``shake``,
-  ``low_drop`` before the release) and resists ``push``; stiffness (hardness, deformability) sets the force
-  profile of ``crush`` (press), ``poke``, ``tap`` and the squeeze of ``grasp``; brittle objects break;
-* sound: impacts (``tap``, ``low_drop``, ``poke``, and the contact of ``crush``) ring with the material's
-  modes (metal high and long, foam low and short), damped and darkened by softness; ``push`` scrapes with the
-  material's band; ``shake`` rattles when the object is ``full``. A robot motor hum and noise are always there.
+* frames (every behavior, ``look`` included): colour, size, shape, transparency, shininess. The
+  arm's and the object's motion is the same for every object, so weight, hardness and deformability
+  are NOT visible;
+* torques: weight loads the shoulder/elbow while the object is lifted (``lift_slow``, ``hold``,
+  ``shake``, ``low_drop`` before the release) and resists ``push``; stiffness (hardness,
+  deformability) sets the force profile of ``crush`` (press), ``poke``, ``tap`` and the squeeze of
+  ``grasp``; brittle objects break;
+* sound: impacts (``tap``, ``low_drop``, ``poke``, and the contact of ``crush``) ring with the
+  material's modes (metal high and long, foam low and short), damped and darkened by softness;
+  ``push`` scrapes with the material's band; ``shake`` rattles when the object is ``full``. A robot
+  motor hum and noise are always there.
 
 Each trial varies: its length (about +-12%), position, lighting, noise, and the object's readings.
 """
@@ -32,7 +36,8 @@ COLORS = {
     "brown": (120, 75, 35), "pink": (240, 120, 170), "white": (240, 240, 235), "purple": (120, 45, 150),
     "orange": (240, 130, 25), "multicolored": (0, 0, 0),
 }
-#: material -> (base frequency Hz, decay s, noisiness 0..1); modes at ratios ``_RATIOS`` of the base.
+#: material -> (base frequency Hz, decay s, noisiness 0..1); modes at ratios ``_RATIOS`` of the
+#: base.
 MATERIALS = {
     "metal": (2300.0, 0.30, 0.05), "aluminum": (1700.0, 0.18, 0.10), "plastic": (850.0, 0.07, 0.25),
     "wood": (480.0, 0.05, 0.30), "paper": (2600.0, 0.025, 0.90), "cardboard": (380.0, 0.035, 0.70),
@@ -118,7 +123,8 @@ def trial_frames(behavior: str, time_scale: float, rng: np.random.Generator) -> 
 
 
 def _motion(behavior: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Object offset (dx, dy as frame fractions, up negative) and arm reach 0..1 over normalised time ``u``."""
+    """Object offset (dx, dy as frame fractions, up negative) and arm reach 0..1 over normalised
+    time ``u``."""
     zero = np.zeros_like(u)
     reach = np.clip(np.sin(np.pi * np.clip(u, 0, 1)) * 1.6, 0, 1)
     if behavior == "look":

@@ -1,15 +1,17 @@
-"""A synthetic CY101 for machines without the data: the real catalog's objects, signals that follow their properties.
+"""A synthetic CY101 for machines without the data: the real catalog's objects, signals that follow
+their properties.
 
-``mosaic data synthesize --out DIR [--format binary|raw] [--objects N] [--behaviors ...] [--size WxH] [--seed S]``
-writes the MOSAIC binary layout (default) or the raw CY101 download layout.
+``mosaic data synthesize --out DIR [--format binary|raw] [--objects N] [--behaviors ...] [--size
+WxH] [--seed S]`` writes the MOSAIC binary layout (default) or the raw CY101 download layout.
 
-Objects: the 5-fold by-object protocol tests, in fold k, the k-th object of every category, so it needs five
-objects per category. ``--objects N`` therefore takes whole categories: ``N // 5`` categories (all five of
-their objects), chosen greedily so that together they cover as many property values as possible, then (10
-objects or more) with single categories swapped while that gives more folds commands at every L5 property type
-(the default 25 objects support every fetch level in every fold); the same choice for every seed. ``N < 5``
-takes the first N objects of the most varied category (no folds possible);
-``--categories a,b`` names them instead. All 100 objects: ``--objects 100``.
+Objects: the 5-fold by-object protocol tests, in fold k, the k-th object of every category, so it
+needs five objects per category. ``--objects N`` therefore takes whole categories: ``N // 5``
+categories (all five of their objects), chosen greedily so that together they cover as many property
+values as possible, then (10 objects or more) with single categories swapped while that gives more
+folds commands at every L5 property type (the default 25 objects support every fetch level in every
+fold); the same choice for every seed. ``N < 5`` takes the first N objects of the most varied
+category (no folds possible); ``--categories a,b`` names them instead. All 100 objects: ``--objects
+100``.
 
 What the signals encode, and what they do not, is in :mod:`mosaic.data.synthetic.signals`. Sizes are
 small by default (64x48 frames, a quarter of CY101's durations, see ``time_scale``) so that a whole
@@ -25,7 +27,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from mosaic.catalog import BEHAVIORS, N_TRIALS, Catalog, check_behavior, get_fold, load_catalog, n_folds
+from mosaic.catalog import (
+    BEHAVIORS,
+    N_TRIALS,
+    Catalog,
+    check_behavior,
+    get_fold,
+    load_catalog,
+    n_folds,
+)
 from mosaic.catalog.names import cy101_behavior_modalities
 from mosaic.data.layouts.cy101_raw import VISION_PARTS
 from mosaic.data.raw.preprocess import VIDEO_FPS
@@ -100,8 +110,9 @@ def choose_objects(n: int, catalog: Catalog | None = None, categories: list[str]
 
 
 def fetch_levels_supported(categories: list[str], catalog: Catalog) -> int:
-    """How many (fold, L5 property type) pairs have a command over these categories' objects: a test object
-    with a value of the type and a test object of another category with another known value of it."""
+    """How many (fold, L5 property type) pairs have a command over these categories' objects: a test
+    object with a value of the type and a test object of another category with another known value
+    of it."""
     sub = catalog.subset([o for c in categories for o in catalog.objects_of(c)])
     types = [t for t in sub.property_types if t != "Reflection"]  # the L5 types (commands.L5_TYPES)
     n = 0
@@ -114,9 +125,10 @@ def fetch_levels_supported(categories: list[str], catalog: Catalog) -> int:
 
 
 def _with_every_fetch_level(chosen: list[str], left: list[str], catalog: Catalog) -> list[str]:
-    """``chosen`` with single categories swapped for unused ones while that lets more (fold, L5 type) pairs
-    have commands (first improving swap in a fixed order, until none improves): the greedy cover of values
-    alone can leave a level without commands in some fold (L5/Weight on the default 25 objects)."""
+    """``chosen`` with single categories swapped for unused ones while that lets more (fold, L5
+    type) pairs have commands (first improving swap in a fixed order, until none improves): the
+    greedy cover of values alone can leave a level without commands in some fold (L5/Weight on the
+    default 25 objects)."""
     chosen, left = list(chosen), sorted(left)
     score = fetch_levels_supported(chosen, catalog)
     improved = True
@@ -137,7 +149,8 @@ def _with_every_fetch_level(chosen: list[str], left: list[str], catalog: Catalog
 
 def synthesize_trial(obj: str, behavior: str, trial: int, cfg: SynthConfig,
                      catalog: Catalog | None = None) -> dict[str, np.ndarray]:
-    """One trial: ``vision`` (F, H, W, 3) uint8, ``audio`` (S,) float32, ``torques`` (N, 8) with timestamps."""
+    """One trial: ``vision`` (F, H, W, 3) uint8, ``audio`` (S,) float32, ``torques`` (N, 8) with
+    timestamps."""
     catalog = catalog or load_catalog()
     lat = object_latent(catalog.get(obj), cfg.seed)
     rng = stable_rng("trial", cfg.seed, obj, behavior, trial)
@@ -153,7 +166,8 @@ def synthesize_trial(obj: str, behavior: str, trial: int, cfg: SynthConfig,
 def synthesize(out: str | Path, fmt: str = "binary", objects: list[str] | int = 25,
                behaviors: list[str] | None = None, cfg: SynthConfig | None = None,
                catalog: Catalog | None = None, progress: bool = True) -> dict:
-    """Write a synthetic CY101 at ``out`` in layout ``fmt``; returns a summary (also ``synthetic.json``)."""
+    """Write a synthetic CY101 at ``out`` in layout ``fmt``; returns a summary (also
+    ``synthetic.json``)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; choose {' or '.join(FORMATS)}")
     cfg = cfg or SynthConfig()

@@ -1,1 +1,2 @@
-"""Frozen pretrained encoders (run once, ahead of training, behind the feature cache); see ``mosaic.registry``."""
+"""Frozen pretrained encoders (run once, ahead of training, behind the feature cache); see
+``mosaic.registry``."""

@@ -1,23 +1,23 @@
 """aiSFX sound-effects embeddings (Ma et al., ISMIR 2022; 512-d): the default offline audio encoder.
 
-The network is aisfx's ``EmbeddingNet('max', 3, 1, 64)`` (itself the DCASE cross-task baseline CNN), written
-here with the same parameter names and operations (aisfx is CC BY 4.0, (c) 2022 A. B. Ma and A. Lerch; notice
-in ``LICENSE-aisfx.txt`` beside this file), so aisfx's code is never imported. The weights, its best
-"X-Sequential-CE" checkpoint (19 MB), are read from ``weights=FILE``, else ``$MOSAIC_AISFX_WEIGHTS``, else the
-installed ``aisfx`` package's ``models/checkpoint.pth``. aisfx pins numpy==1.23 / librosa==0.9.2, which no
-current environment can satisfy beside mosaic, so it is installed without its requirements:
-``pip install --no-deps aisfx==0.1.2`` (install.sh does it).
+The network is aisfx's ``EmbeddingNet('max', 3, 1, 64)`` (itself the DCASE cross-task baseline CNN),
+written here with the same parameter names and operations (aisfx is CC BY 4.0, (c) 2022 A. B. Ma and
+A. Lerch; notice in ``LICENSE-aisfx.txt`` beside this file), so aisfx's code is never imported. The
+weights, its best "X-Sequential-CE" checkpoint (19 MB), are read from ``weights=FILE``, else
+``$MOSAIC_AISFX_WEIGHTS``, else the installed ``aisfx`` package's ``models/checkpoint.pth``. aisfx
+pins numpy==1.23 / librosa==0.9.2, which no current environment can satisfy beside mosaic, so it is
+installed without its requirements: ``pip install --no-deps aisfx==0.1.2`` (install.sh does it).
 
-The front end re-implements aisfx's librosa spectrogram in numpy: audio at
-44.1 kHz, peak-normalised, STFT 2048/1024 (Hann, centred, zero padding), power, 96 HTK mel bands (0-22050 Hz,
-each filter summing to 1), ``log10(1e4 * mel + 1)``, divided by the paper's maximum 9.4578 ("original" norm).
+The front end re-implements aisfx's librosa spectrogram in numpy: audio at 44.1 kHz,
+peak-normalised, STFT 2048/1024 (Hann, centred, zero padding), power, 96 HTK mel bands (0-22050 Hz,
+each filter summing to 1), ``log10(1e4 * mel + 1)``, divided by the paper's maximum 9.4578
+("original" norm).
 
-Layout: librosa returns ``(mels, frames)`` but the network reads ``(frames, mels)`` (Essentia's layout, which
-the model was trained on; aisfx's own librosa path would block the mel axis). ``preprocess`` returns
-``(N, frames, 96)``. A clip shorter than aisfx's 100-frame (~2.3 s) block is zero-padded to one block, as aisfx
-does. The network max-pools over time, so one whole-clip embedding equals the max over aisfx's blocks up to
-edge effects.
-"""
+Layout: librosa returns ``(mels, frames)`` but the network reads ``(frames, mels)`` (Essentia's
+layout, which the model was trained on; aisfx's own librosa path would block the mel axis).
+``preprocess`` returns ``(N, frames, 96)``. A clip shorter than aisfx's 100-frame (~2.3 s) block is
+zero-padded to one block, as aisfx does. The network max-pools over time, so one whole-clip
+embedding equals the max over aisfx's blocks up to edge effects. """
 
 from __future__ import annotations
 
@@ -59,7 +59,8 @@ def default_checkpoint_path() -> Path:
 
 
 class ConvBlock(nn.Module):
-    """Two 3x3 convolutions (no bias) with batch norm and ReLU, then max pooling (aisfx ``ConvBlock``)."""
+    """Two 3x3 convolutions (no bias) with batch norm and ReLU, then max pooling (aisfx
+    ``ConvBlock``)."""
 
     def __init__(self, in_channels: int, out_channels: int) -> None:
         super().__init__()
@@ -75,8 +76,8 @@ class ConvBlock(nn.Module):
 
 
 class EmbeddingNet(nn.Module):
-    """aisfx ``EmbeddingNet('max', 3, 1, 64)``: ``(N, frames, mels)`` -> ``(N, 512)``, mean over mels then max
-    over time of the last block."""
+    """aisfx ``EmbeddingNet('max', 3, 1, 64)``: ``(N, frames, mels)`` -> ``(N, 512)``, mean over
+    mels then max over time of the last block."""
 
     def __init__(self, width: int = 64) -> None:
         super().__init__()
@@ -95,11 +96,12 @@ class EmbeddingNet(nn.Module):
 
 
 def load_aisfx_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
-    """``EmbeddingNet`` weights from an aisfx checkpoint ``(state_dict, datasets)`` or a plain state dict.
+    """``EmbeddingNet`` weights from an aisfx checkpoint ``(state_dict, datasets)`` or a plain state
+    dict.
 
-    aisfx pickles its dataset table with numpy integers, which ``weights_only=True`` refuses by default; only
-    numpy's scalar and dtype constructors are allowed here, so nothing else in the file can run code.
-    """
+    aisfx pickles its dataset table with numpy integers, which ``weights_only=True`` refuses by
+    default; only numpy's scalar and dtype constructors are allowed here, so nothing else in the
+    file can run code. """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"aisfx weights file not found: {path}")
@@ -133,7 +135,8 @@ def _mel_to_hz(m: np.ndarray) -> np.ndarray:
 
 def mel_filterbank(sr: float = SAMPLE_RATE, n_fft: int = N_FFT, n_mels: int = N_MELS,
                    fmin: float = F_MIN, fmax: float = F_MAX) -> np.ndarray:
-    """``(n_mels, 1 + n_fft // 2)`` triangular HTK mel filters, each summing to 1 (librosa ``htk=True, norm=1``)."""
+    """``(n_mels, 1 + n_fft // 2)`` triangular HTK mel filters, each summing to 1 (librosa
+    ``htk=True, norm=1``)."""
     fft_freqs = np.linspace(0.0, sr / 2.0, 1 + n_fft // 2)
     mel_f = _mel_to_hz(np.linspace(_hz_to_mel(np.float64(fmin)), _hz_to_mel(np.float64(fmax)), n_mels + 2))
     fdiff = np.diff(mel_f)
@@ -146,7 +149,8 @@ def mel_filterbank(sr: float = SAMPLE_RATE, n_fft: int = N_FFT, n_mels: int = N_
 
 
 def power_spectrogram(y: np.ndarray, n_fft: int = N_FFT, hop: int = HOP) -> np.ndarray:
-    """``(N, S)`` -> ``(N, 1 + S // hop, 1 + n_fft // 2)`` power STFT, centred frames, zero padding, Hann."""
+    """``(N, S)`` -> ``(N, 1 + S // hop, 1 + n_fft // 2)`` power STFT, centred frames, zero padding,
+    Hann."""
     padded = np.pad(y, ((0, 0), (n_fft // 2, n_fft // 2)))
     frames = np.lib.stride_tricks.sliding_window_view(padded, n_fft, axis=-1)[:, ::hop]
     window = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n_fft) / n_fft)  # periodic Hann
@@ -154,7 +158,8 @@ def power_spectrogram(y: np.ndarray, n_fft: int = N_FFT, hop: int = HOP) -> np.n
 
 
 def aisfx_spectrogram(y: np.ndarray) -> np.ndarray:
-    """``(N, S)`` mono 44.1 kHz -> ``(N, frames, 96)`` normalised log-mel, time-major, >= 100 frames."""
+    """``(N, S)`` mono 44.1 kHz -> ``(N, frames, 96)`` normalised log-mel, time-major, >= 100
+    frames."""
     peak = np.abs(y).max(axis=-1, keepdims=True)
     y = y / np.where(peak > 0, peak, 1.0)
     mel = power_spectrogram(y) @ mel_filterbank().T
@@ -165,7 +170,8 @@ def aisfx_spectrogram(y: np.ndarray) -> np.ndarray:
 
 
 class AisfxEncoder:
-    """Frozen aiSFX embedding network: waveform -> 512-d (mean over mel, max over time of the last conv block)."""
+    """Frozen aiSFX embedding network: waveform -> 512-d (mean over mel, max over time of the last
+    conv block)."""
 
     id = "aisfx"
     modality = "audio"
@@ -186,7 +192,8 @@ class AisfxEncoder:
         self.batch_size = chunk_size(batch_size, self.device, cpu=4, accelerator=16)  # clips per forward
 
     def preprocess(self, x: np.ndarray, *, sample_rate: int) -> np.ndarray:
-        """Mono ``(S,)``/``(N, S)`` waveforms at ``sample_rate`` Hz -> ``(N, frames, 96)`` float32."""
+        """Mono ``(S,)``/``(N, S)`` waveforms at ``sample_rate`` Hz -> ``(N, frames, 96)``
+        float32."""
         return aisfx_spectrogram(audio_batch(x, sample_rate, SAMPLE_RATE).astype(np.float64))
 
     def encode(self, batch: np.ndarray) -> np.ndarray:

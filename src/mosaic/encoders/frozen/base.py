@@ -1,8 +1,9 @@
-"""The protocol of frozen pretrained encoders (image, audio); they are registered in ``mosaic.registry``.
+"""The protocol of frozen pretrained encoders (image, audio); they are registered in
+``mosaic.registry``.
 
-A frozen encoder runs once per frame / clip, ahead of training; its outputs are cached on disk keyed by
-``id``, ``weights_hash`` and the preprocessing parameters, so an epoch costs only the trainable parts.
-"""
+A frozen encoder runs once per frame / clip, ahead of training; its outputs are cached on disk keyed
+by ``id``, ``weights_hash`` and the preprocessing parameters, so an epoch costs only the trainable
+parts. """
 
 from __future__ import annotations
 
@@ -29,9 +30,8 @@ def load_frozen_encoder(name: str, modality: str, device: str = "cpu", half: boo
                         **options) -> FrozenEncoder:
     """The registered frozen encoder ``name``, checked to encode ``modality`` ("vision" or "audio").
 
-    ``device`` / ``half`` reach the encoders that take them (every built-in one); an encoder registered without
-    them runs where it chooses.
-    """
+    ``device`` / ``half`` reach the encoders that take them (every built-in one); an encoder
+    registered without them runs where it chooses. """
     from mosaic.registry import FROZEN_ENCODERS
 
     cls = FROZEN_ENCODERS.get(name)

@@ -1,11 +1,11 @@
-"""On-disk cache of frozen-encoder outputs: each encoder runs once per frame / clip, ahead of training.
+"""On-disk cache of frozen-encoder outputs: each encoder runs once per frame / clip, ahead of
+training.
 
 An entry is keyed by the encoder's ``id`` and ``weights_hash``, the preprocessing parameters and the
-identity of the source recording (path + size + mtime, or an archive member's CRC). Changing any of them
-changes the key, so exactly the entries it affects are recomputed: new audio parameters leave every
-vision entry valid. Entries are ``.npz`` files (``value`` + the ``key`` text, no pickle) written
-atomically under ``<root>/<encoder id>/<weights hash>/<key[:2]>/<key>.npz``.
-"""
+identity of the source recording (path + size + mtime, or an archive member's CRC). Changing any of
+them changes the key, so exactly the entries it affects are recomputed: new audio parameters leave
+every vision entry valid. Entries are ``.npz`` files (``value`` + the ``key`` text, no pickle)
+written atomically under ``<root>/<encoder id>/<weights hash>/<key[:2]>/<key>.npz``. """
 
 from __future__ import annotations
 
@@ -78,8 +78,9 @@ class FeatureCache:
         return self.root / _safe(key.encoder_id) / _safe(key.weights_hash[:16]) / d[:2] / f"{d}.npz"
 
     def get(self, key: CacheKey, dim: int | None = None) -> np.ndarray | None:
-        """The stored array, or None (missing, unreadable, for another key, or, given the encoder's ``dim``, of
-        another dimension or not finite: counted as a miss, repaired by recomputing it)."""
+        """The stored array, or None (missing, unreadable, for another key, or, given the encoder's
+        ``dim``, of another dimension or not finite: counted as a miss, repaired by recomputing
+        it)."""
         path = self.path_of(key)
         if not path.exists():
             self.stats.misses += 1

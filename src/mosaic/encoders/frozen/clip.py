@@ -1,10 +1,12 @@
-"""CLIP ViT-B/32 image tower (512-d projected embedding) through transformers, from local files only.
+"""CLIP ViT-B/32 image tower (512-d projected embedding) through transformers, from local files
+only.
 
-Weights: a Hugging Face-format directory (``config.json`` + ``model.safetensors``/``pytorch_model.bin``; a full
-``CLIPModel`` checkpoint such as ``openai/clip-vit-base-patch32`` or a vision-only one), given as ``path=``, or
-``$MOSAIC_CLIP_PATH``, else the Hugging Face cache entry of ``model_id`` — always with ``local_files_only``.
-Preprocessing is CLIP's: shorter side to 224 (bicubic, antialiased), centre crop 224, CLIP mean/std.
-"""
+Weights: a Hugging Face-format directory (``config.json`` +
+``model.safetensors``/``pytorch_model.bin``; a full ``CLIPModel`` checkpoint such as
+``openai/clip-vit-base-patch32`` or a vision-only one), given as ``path=``, or
+``$MOSAIC_CLIP_PATH``, else the Hugging Face cache entry of ``model_id`` — always with
+``local_files_only``. Preprocessing is CLIP's: shorter side to 224 (bicubic, antialiased), centre
+crop 224, CLIP mean/std. """
 
 from __future__ import annotations
 
@@ -31,7 +33,8 @@ CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
 
 def resolve_clip_dir(path: str | Path | None = None, model_id: str = MODEL_ID,
                      cache_dir: str | Path | None = None) -> Path:
-    """The local CLIP directory: ``path``, else ``$MOSAIC_CLIP_PATH``, else ``model_id`` in the HF cache."""
+    """The local CLIP directory: ``path``, else ``$MOSAIC_CLIP_PATH``, else ``model_id`` in the HF
+    cache."""
     path = path or os.environ.get(PATH_ENV)
     if path:
         p = Path(path)
@@ -56,7 +59,8 @@ def resolve_clip_dir(path: str | Path | None = None, model_id: str = MODEL_ID,
 
 
 def weight_files(directory: Path) -> list[Path]:
-    """The weight files transformers loads from ``directory`` (safetensors preferred over ``.bin``)."""
+    """The weight files transformers loads from ``directory`` (safetensors preferred over
+    ``.bin``)."""
     files = sorted(directory.glob("*.safetensors")) or sorted(directory.glob("pytorch_model*.bin"))
     if not files:
         raise FileNotFoundError(f"no model.safetensors or pytorch_model.bin in {directory}")
@@ -65,7 +69,8 @@ def weight_files(directory: Path) -> list[Path]:
 
 @contextmanager
 def _quiet_transformers() -> Iterator[None]:
-    """Silence transformers' load report and progress bar (the other tower's keys are expected extras)."""
+    """Silence transformers' load report and progress bar (the other tower's keys are expected
+    extras)."""
     from transformers.utils import logging as hf_logging
 
     level, bar = hf_logging.get_verbosity(), hf_logging.is_progress_bar_enabled()
@@ -80,11 +85,12 @@ def _quiet_transformers() -> Iterator[None]:
 
 
 def load_pretrained(cls: type[M], directory: Path) -> M:
-    """``cls.from_pretrained(directory, local_files_only=True)``, refusing missing or mismatched weights.
+    """``cls.from_pretrained(directory, local_files_only=True)``, refusing missing or mismatched
+    weights.
 
-    A full ``CLIPModel`` directory keeps ``projection_dim`` at its top level; it is copied into the tower's
-    config, since transformers would otherwise re-initialise the projection at its default size.
-    """
+    A full ``CLIPModel`` directory keeps ``projection_dim`` at its top level; it is copied into the
+    tower's config, since transformers would otherwise re-initialise the projection at its default
+    size. """
     weight_files(directory)
     try:
         with _quiet_transformers():
@@ -103,7 +109,8 @@ def load_pretrained(cls: type[M], directory: Path) -> M:
 
 
 class ClipVisionEncoder:
-    """Frozen CLIP image tower: RGB frames -> projected image embeddings ``(N, 512)`` (not normalised)."""
+    """Frozen CLIP image tower: RGB frames -> projected image embeddings ``(N, 512)`` (not
+    normalised)."""
 
     id = "clip-vit-b32"
     modality = "vision"
@@ -133,7 +140,8 @@ class ClipVisionEncoder:
         self._std = torch.tensor(CLIP_STD).view(1, 3, 1, 1)
 
     def preprocess(self, x: np.ndarray) -> np.ndarray:
-        """RGB frames ``(H, W, 3)``/``(N, H, W, 3)`` (uint8, or float 0-1) -> ``(N, 3, 224, 224)`` float32."""
+        """RGB frames ``(H, W, 3)``/``(N, H, W, 3)`` (uint8, or float 0-1) -> ``(N, 3, 224, 224)``
+        float32."""
         t = resize_center_crop(image_batch(x), IMAGE_SIZE, "bicubic")
         return ((t - self._mean) / self._std).numpy().astype(np.float32)
 

@@ -1,15 +1,16 @@
-"""Wav2CLIP (Wu et al., ICASSP 2022): audio -> 512-d CLIP-aligned embedding, as in the ``wav2clip`` package.
+"""Wav2CLIP (Wu et al., ICASSP 2022): audio -> 512-d CLIP-aligned embedding, as in the ``wav2clip``
+package.
 
-Architecture of ``wav2clip.model.encoder.ResNetExtractor`` (frozen, ``transform=True``): a power spectrogram
-(torchaudio ``Spectrogram(n_fft=512, hop_length=353)``: Hann, centred, reflect padding) of 16 kHz audio,
-``log(x + 1e-7)``, standardisation, a 1-channel ResNet-18 (BasicBlock [2, 2, 2, 2], global average pool, 512)
-and an MLP ``Linear(512, 512), ReLU, Dropout, Linear(512, 512)``. Parameter names match the released checkpoint
-``Wav2CLIP.pt`` (``audio_encoder.*``, ``audio_transform.sequential.*``), which is read from a local file only.
+Architecture of ``wav2clip.model.encoder.ResNetExtractor`` (frozen, ``transform=True``): a power
+spectrogram (torchaudio ``Spectrogram(n_fft=512, hop_length=353)``: Hann, centred, reflect padding)
+of 16 kHz audio, ``log(x + 1e-7)``, standardisation, a 1-channel ResNet-18 (BasicBlock [2, 2, 2, 2],
+global average pool, 512) and an MLP ``Linear(512, 512), ReLU, Dropout, Linear(512, 512)``.
+Parameter names match the released checkpoint ``Wav2CLIP.pt`` (``audio_encoder.*``,
+``audio_transform.sequential.*``), which is read from a local file only.
 
-One deliberate difference: wav2clip standardises with the mean/std of the whole batch; here each clip is
-standardised on its own, so an embedding does not depend on what it was batched with (identical for a batch of
-one, which is how ``wav2clip.embed_audio`` is usually called).
-"""
+One deliberate difference: wav2clip standardises with the mean/std of the whole batch; here each
+clip is standardised on its own, so an embedding does not depend on what it was batched with
+(identical for a batch of one, which is how ``wav2clip.embed_audio`` is usually called). """
 
 from __future__ import annotations
 
@@ -31,12 +32,14 @@ WEIGHTS_ENV = "MOSAIC_WAV2CLIP_WEIGHTS"
 
 
 def default_weights_path() -> Path:
-    """Where the Wav2CLIP checkpoint is looked for: ``$MOSAIC_WAV2CLIP_WEIGHTS``, else the mosaic cache."""
+    """Where the Wav2CLIP checkpoint is looked for: ``$MOSAIC_WAV2CLIP_WEIGHTS``, else the mosaic
+    cache."""
     return Path(os.environ.get(WEIGHTS_ENV) or user_cache_dir() / "weights" / "Wav2CLIP.pt")
 
 
 class Wav2ClipSpectrogram(nn.Module):
-    """torchaudio ``Spectrogram(n_fft=512, hop_length=353)``: ``(B, S)`` -> ``(B, 1, 257, frames)`` power."""
+    """torchaudio ``Spectrogram(n_fft=512, hop_length=353)``: ``(B, S)`` -> ``(B, 1, 257, frames)``
+    power."""
 
     def __init__(self, n_fft: int = N_FFT, hop_length: int = HOP) -> None:
         super().__init__()
@@ -50,7 +53,8 @@ class Wav2ClipSpectrogram(nn.Module):
 
 
 class Wav2ClipAudioEncoder(ResNet18Trunk):
-    """Spectrogram front end + 1-channel ResNet-18 trunk: ``(B, S)`` 16 kHz audio -> ``(B, 512)``."""
+    """Spectrogram front end + 1-channel ResNet-18 trunk: ``(B, S)`` 16 kHz audio -> ``(B,
+    512)``."""
 
     def __init__(self) -> None:
         super().__init__(in_channels=1, width=64)
@@ -92,7 +96,8 @@ class Wav2Clip(nn.Module):
 
 
 def load_wav2clip_weights(model: Wav2Clip, path: str | Path) -> None:
-    """Load ``audio_encoder.*``/``audio_transform.*`` from a Wav2CLIP checkpoint (other entries are ignored)."""
+    """Load ``audio_encoder.*``/``audio_transform.*`` from a Wav2CLIP checkpoint (other entries are
+    ignored)."""
     state = load_weights_file(path)
     state = {k: v for k, v in state.items() if k.startswith(("audio_encoder.", "audio_transform."))}
     state.setdefault("audio_encoder.spectrogram.window", model.audio_encoder.spectrogram.window.clone())
@@ -138,7 +143,8 @@ class Wav2ClipEncoder:
         self.batch_size = batch_size
 
     def preprocess(self, x: np.ndarray, *, sample_rate: int) -> np.ndarray:
-        """Mono ``(S,)``/``(N, S)`` waveforms at ``sample_rate`` Hz -> ``(N, S')`` float32 at 16 kHz (>= 512)."""
+        """Mono ``(S,)``/``(N, S)`` waveforms at ``sample_rate`` Hz -> ``(N, S')`` float32 at 16 kHz
+        (>= 512)."""
         a = audio_batch(x, sample_rate, SAMPLE_RATE)
         if a.shape[1] < N_FFT:
             a = np.pad(a, ((0, 0), (0, N_FFT - a.shape[1])))

@@ -1,1 +1,2 @@
-"""Trainable modality encoders (feature-vector MLPs, the signal ResNet-18); see ``mosaic.registry``."""
+"""Trainable modality encoders (feature-vector MLPs, the signal ResNet-18); see
+``mosaic.registry``."""

@@ -1,8 +1,7 @@
 """Trainable encoders of feature vectors: each maps ``(B, d)`` to a ``(B, dim)`` modality token.
 
-Registered in :data:`mosaic.registry.MODALITY_ENCODERS` as ``mlp`` and ``linear``; every factory there has
-the signature ``factory(input_shape, dim, **options) -> nn.Module``.
-"""
+Registered in :data:`mosaic.registry.MODALITY_ENCODERS` as ``mlp`` and ``linear``; every factory
+there has the signature ``factory(input_shape, dim, **options) -> nn.Module``. """
 
 from __future__ import annotations
 

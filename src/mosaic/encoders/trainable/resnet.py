@@ -1,9 +1,9 @@
 """ResNet-18 (BasicBlock [2, 2, 2, 2]) for time x channel signals, e.g. (T, 7) joint torques.
 
-The signal is read as a 1-channel image ``(B, 1, T, C)``. Parameter names follow torchvision's ``resnet18``
-(``conv1``, ``bn1``, ``layer1.0.conv1``, ..., ``fc``), so an ImageNet state dict in torchvision format loads
-directly: conv1's RGB filters are averaged into one channel and ``fc`` (1000 classes) is skipped.
-"""
+The signal is read as a 1-channel image ``(B, 1, T, C)``. Parameter names follow torchvision's
+``resnet18`` (``conv1``, ``bn1``, ``layer1.0.conv1``, ..., ``fc``), so an ImageNet state dict in
+torchvision format loads directly: conv1's RGB filters are averaged into one channel and ``fc``
+(1000 classes) is skipped. """
 
 from __future__ import annotations
 
@@ -26,8 +26,9 @@ def _out_size(n: int, k: int, stride: int, pad: int) -> int:
 
 
 def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int, int]:
-    """Along one axis: the kernel taps ``lo..hi`` that meet the input (not only padding) for some output, and
-    the zero padding (before, after) the trimmed kernel then needs for the same outputs."""
+    """Along one axis: the kernel taps ``lo..hi`` that meet the input (not only padding) for some
+    output, and the zero padding (before, after) the trimmed kernel then needs for the same
+    outputs."""
     n_out = _out_size(n_in, k, stride, pad)
     used = [j for j in range(k) if any(0 <= o * stride - pad + j < n_in for o in range(n_out))]
     lo, hi = used[0], used[-1]
@@ -38,14 +39,15 @@ def _used_taps(n_in: int, k: int, stride: int, pad: int) -> tuple[int, int, int,
 
 def _column_conv(x: torch.Tensor, matrix: torch.Tensor, bias: torch.Tensor | None, k: int, stride: int, top: int,
                  bottom: int, n_cols: int = 1) -> torch.Tensor:
-    """The convolution of thin maps ``(B, C, H, W)`` whose every output column reads all ``W`` input columns, as one
-    matrix product: the ``k`` shifted views of the rows side by side (each row's ``W x C`` values), times
-    ``matrix`` ``(n_cols * O, k * W * C)``, each output column's kernel taps in tap-major order (``_matrix``), over
-    every (sample, output row) at once. The output ``(B, O, H', n_cols)`` is channels-last, from which the next such
-    convolution reads its rows without a copy. oneDNN's convolutions of such thin maps run well below a core's
-    matrix-product speed, and compute the taps that meet padding (``benchmarks/bench_haptic.py`` compares a
-    training step with plain and with sliced-tap 2-d convolutions). The same sums, rounded in another order
-    (about 1e-7 apart)."""
+    """The convolution of thin maps ``(B, C, H, W)`` whose every output column reads all ``W`` input
+    columns, as one matrix product: the ``k`` shifted views of the rows side by side (each row's ``W
+    x C`` values), times ``matrix`` ``(n_cols * O, k * W * C)``, each output column's kernel taps in
+    tap-major order (``_matrix``), over every (sample, output row) at once. The output ``(B, O, H',
+    n_cols)`` is channels-last, from which the next such convolution reads its rows without a copy.
+    oneDNN's convolutions of such thin maps run well below a core's matrix-product speed, and
+    compute the taps that meet padding (``benchmarks/bench_haptic.py`` compares a training step with
+    plain and with sliced-tap 2-d convolutions). The same sums, rounded in another order (about 1e-7
+    apart)."""
     rows = x.permute(0, 2, 3, 1).flatten(2)  # (B, H, W * C)
     if top or bottom:
         rows = F.pad(rows, (0, 0, top, bottom))
@@ -58,25 +60,27 @@ def _column_conv(x: torch.Tensor, matrix: torch.Tensor, bias: torch.Tensor | Non
 
 
 def _tap_major(kernel: torch.Tensor) -> torch.Tensor:
-    """``(O, C, k, W)`` -> ``(O, k, W * C)``, the order in which ``_column_conv`` lays out a row's taps."""
+    """``(O, C, k, W)`` -> ``(O, k, W * C)``, the order in which ``_column_conv`` lays out a row's
+    taps."""
     return kernel.permute(0, 2, 3, 1).flatten(2)
 
 
 class SignalConv2d(nn.Conv2d):
-    """``nn.Conv2d`` that skips the kernel taps which only ever meet zero padding: a signal of 7 channels is 1
-    column wide from ``layer2`` on, where a 3x3 convolution is really 3x1 (and 1x1 at ``layer4``). The sums
-    left out are exactly zero, so the output is the full convolution's; the compute drops about 3x for (T, 7)
-    torques. Same parameters as ``nn.Conv2d``.
+    """``nn.Conv2d`` that skips the kernel taps which only ever meet zero padding: a signal of 7
+    channels is 1 column wide from ``layer2`` on, where a 3x3 convolution is really 3x1 (and 1x1 at
+    ``layer4``). The sums left out are exactly zero, so the output is the full convolution's; the
+    compute drops about 3x for (T, 7) torques. Same parameters as ``nn.Conv2d``.
 
-    ``trim(h, w)``, for a network whose input size is fixed (a behavior's torques always are), keeps only the used
-    taps as the ``weight`` parameter: slicing them out of a full weight at every step gives a full-size gradient
-    of zeros that the backward fills, copies and adds, and that the optimizer then steps through (a fifth of a
-    vectorised training step for 29 x 7 torques). Its state dict still holds the full torchvision-shaped kernel
-    (zeros where the taps were dropped), and a full kernel loads into it. A kernel that ``_column_conv`` applies
-    (every convolution from ``layer1`` on, for 7 channels, but ``layer2``'s strided projection) is kept
-    tap-major, ``(O, k, kw * C)``, the layout of the matrix it multiplies by: permuting ``(O, C, k, 1)`` into it at
-    every step, and the gradient back, took a sixth of a paper-scale step (512 x 512 x 3 kernels, batch 10).
-    ``kernel()`` is the weight in ``nn.Conv2d``'s layout either way."""
+    ``trim(h, w)``, for a network whose input size is fixed (a behavior's torques always are), keeps
+    only the used taps as the ``weight`` parameter: slicing them out of a full weight at every step
+    gives a full-size gradient of zeros that the backward fills, copies and adds, and that the
+    optimizer then steps through (a fifth of a vectorised training step for 29 x 7 torques). Its
+    state dict still holds the full torchvision-shaped kernel (zeros where the taps were dropped),
+    and a full kernel loads into it. A kernel that ``_column_conv`` applies (every convolution from
+    ``layer1`` on, for 7 channels, but ``layer2``'s strided projection) is kept tap-major, ``(O, k,
+    kw * C)``, the layout of the matrix it multiplies by: permuting ``(O, C, k, 1)`` into it at
+    every step, and the gradient back, took a sixth of a paper-scale step (512 x 512 x 3 kernels,
+    batch 10). ``kernel()`` is the weight in ``nn.Conv2d``'s layout either way."""
 
     taps: tuple[int, int, int, int, int, int, int, int] | None = None  # h0, h1, w0, w1, pads (l, r, t, b)
     col_offsets: tuple[int, ...] | None = None  # trimmed for ``_column_conv``: per output column, the tap meeting
@@ -108,9 +112,9 @@ class SignalConv2d(nn.Conv2d):
         return out
 
     def _column_offsets(self, w: int, kernel_w: int, left: int, right: int) -> tuple[int, ...] | None:
-        """For ``w``-wide inputs and a (trimmed) kernel ``kernel_w`` wide with that padding: per output column, the
-        kernel tap that meets input column 0, if every output column reads all ``w`` columns (``_column_conv``
-        then applies), else None."""
+        """For ``w``-wide inputs and a (trimmed) kernel ``kernel_w`` wide with that padding: per
+        output column, the kernel tap that meets input column 0, if every output column reads all
+        ``w`` columns (``_column_conv`` then applies), else None."""
         if self.groups != 1:
             return None
         n_cols = _out_size(w + left + right, kernel_w, self.stride[1], 0)
@@ -123,7 +127,8 @@ class SignalConv2d(nn.Conv2d):
         return self.col_offsets is not None
 
     def _stored(self, kernel: torch.Tensor) -> torch.Tensor:
-        """A trimmed kernel ``(O, C, k, kw)`` as the ``weight`` parameter holds it (tap-major or as it is)."""
+        """A trimmed kernel ``(O, C, k, kw)`` as the ``weight`` parameter holds it (tap-major or as
+        it is)."""
         return _tap_major(kernel).contiguous() if self.tap_major else kernel
 
     def kernel(self) -> torch.Tensor:
@@ -134,9 +139,10 @@ class SignalConv2d(nn.Conv2d):
         return self.weight.view(o, k, -1, self.in_channels).permute(0, 3, 1, 2)
 
     def _matrix(self, kernel: torch.Tensor, w: int, offsets: tuple[int, ...]) -> torch.Tensor:
-        """``_column_conv``'s matrix: each output column's ``w`` taps of ``kernel`` (``(O, C, k, kw)``, or the
-        tap-major parameter), tap-major, the columns' kernels one above the other. A view of a tap-major kernel
-        whose output is one column (no copy at each step; the gradient lands in place)."""
+        """``_column_conv``'s matrix: each output column's ``w`` taps of ``kernel`` (``(O, C, k,
+        kw)``, or the tap-major parameter), tap-major, the columns' kernels one above the other. A
+        view of a tap-major kernel whose output is one column (no copy at each step; the gradient
+        lands in place)."""
         tap_major = kernel.dim() == 3
         if tap_major and offsets == (0,) and kernel.shape[-1] == w * self.in_channels:
             return kernel.flatten(1)
@@ -220,7 +226,8 @@ class BasicBlock(nn.Module):
 
 
 class ResNet18Trunk(nn.Module):
-    """Stem and the four stages of ResNet-18; ``features`` maps ``(B, in_channels, H, W)`` to ``(B, 8 * width)``."""
+    """Stem and the four stages of ResNet-18; ``features`` maps ``(B, in_channels, H, W)`` to ``(B,
+    8 * width)``."""
 
     def __init__(self, in_channels: int = 1, width: int = 64) -> None:
         super().__init__()
@@ -244,7 +251,8 @@ class ResNet18Trunk(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def trim(self, h: int, w: int) -> None:
-        """Trim every block's convolutions for ``(B, C, h, w)`` inputs (see ``SignalConv2d.trim``)."""
+        """Trim every block's convolutions for ``(B, C, h, w)`` inputs (see
+        ``SignalConv2d.trim``)."""
         c, p = self.conv1, self.maxpool
         h, w = (_out_size(n, k, st, pd) for n, k, st, pd in zip((h, w), c.kernel_size, c.stride, c.padding,
                                                                 strict=True))
@@ -260,7 +268,8 @@ class ResNet18Trunk(nn.Module):
 
 
 class SignalResNet18(ResNet18Trunk):
-    """``(B, T, C)`` signal -> 1-channel image -> ResNet-18 -> global average pool -> ``fc`` -> ``(B, dim)``."""
+    """``(B, T, C)`` signal -> 1-channel image -> ResNet-18 -> global average pool -> ``fc`` ->
+    ``(B, dim)``."""
 
     def __init__(self, dim: int, width: int = 64) -> None:
         super().__init__(in_channels=1, width=width)
@@ -273,11 +282,12 @@ class SignalResNet18(ResNet18Trunk):
 
 
 def load_torchvision_resnet18(model: ResNet18Trunk, path: str | Path) -> None:
-    """Load a torchvision-format ResNet-18 state dict (``.pth``/``.pt`` or ``.safetensors``) into ``model``.
+    """Load a torchvision-format ResNet-18 state dict (``.pth``/``.pt`` or ``.safetensors``) into
+    ``model``.
 
-    RGB ``conv1`` filters are averaged to the model's input channels (1); ``fc.*`` is skipped. Raises
-    ``ValueError`` naming the file when keys or shapes do not match (e.g. another ``width`` or architecture).
-    """
+    RGB ``conv1`` filters are averaged to the model's input channels (1); ``fc.*`` is skipped.
+    Raises ``ValueError`` naming the file when keys or shapes do not match (e.g. another ``width``
+    or architecture). """
     state = load_weights_file(path)
     state = {k: v for k, v in state.items() if not k.startswith("fc.")}
     conv1 = state.get("conv1.weight")
@@ -304,8 +314,9 @@ _warned_no_pretrained = False
 
 
 def _warn_no_pretrained() -> None:
-    """:data:`NO_PRETRAINED_MESSAGE` once per process (a run builds one ResNet per fold, behavior and fusion: it
-    printed 8 times); a model built while mosaic's warnings are held back (counted for FLOPs) does not use it up."""
+    """:data:`NO_PRETRAINED_MESSAGE` once per process (a run builds one ResNet per fold, behavior
+    and fusion: it printed 8 times); a model built while mosaic's warnings are held back (counted
+    for FLOPs) does not use it up."""
     global _warned_no_pretrained
     if not _warned_no_pretrained and log.isEnabledFor(logging.WARNING):
         log.warning(NO_PRETRAINED_MESSAGE)
@@ -314,7 +325,8 @@ def _warn_no_pretrained() -> None:
 
 def resnet18_encoder(input_shape: tuple[int, ...], dim: int, pretrained: str | Path | None = None,
               width: int = 64) -> nn.Module:
-    """Trainable ResNet-18 for ``(T, C)`` inputs; ``pretrained`` = local torchvision ImageNet weights file."""
+    """Trainable ResNet-18 for ``(T, C)`` inputs; ``pretrained`` = local torchvision ImageNet
+    weights file."""
     if len(input_shape) != 2:
         raise ValueError(f"resnet18 encoder takes (time, channel) signals, got input shape {input_shape}")
     model = SignalResNet18(dim, width=width)
