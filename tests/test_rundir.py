@@ -332,3 +332,13 @@ def test_config_json_records_every_fusion_the_run_holds(tmp_path: Path, tap_data
     train_run(dataclasses.replace(cfg, fusions=["concat"]), progress=False)  # nothing to train: still both
     assert load_run_config(cfg.out).fusions == ["attention", "concat"]
     assert set(RunDir(cfg.out).methods()) == {"mosaic", "mosaic-w/o-sa"}
+
+
+def test_plotting_a_run_of_another_format_is_refused(trained: RunConfig, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    import mosaic
+
+    copy = _other_format(trained, tmp_path, None)
+    assert main(["plot", "latent", str(copy), "--behavior", trained.behaviors[0]]) == 2
+    assert re.fullmatch(_refusal(copy, None), capsys.readouterr().err.strip().removeprefix("mosaic: error: "))
+    assert mosaic.RunFormatError is RunFormatError  # the public API names it

@@ -422,3 +422,14 @@ def test_command_file_outside_the_schema_is_refused(tmp_path: Path, text: str, m
     path.write_text(text)
     with pytest.raises(CommandError, match=match):
         load_commands(path, CATALOG)
+
+
+def test_a_command_file_for_a_dataset_without_folds_says_so(tmp_path: Path) -> None:
+    import dataclasses
+
+    from mosaic.text.commands import CommandError
+
+    f = tmp_path / "L1.yaml"
+    save_commands(f, generate_command_set(1, n=2, folds=[0], catalog=load_catalog()))
+    with pytest.raises(CommandError, match=r"L1\.yaml: the toys dataset has no folds to read commands for"):
+        load_commands(f, dataclasses.replace(load_catalog(), splits=(), name="toys"))

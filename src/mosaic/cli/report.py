@@ -25,8 +25,9 @@ def _report(args) -> int:
 
 def _latent(args) -> int:
     from mosaic.report.latent import latent_map, nearest_centroid_accuracy, plot_latent, save_figure
-    from mosaic.rundir import RunDir
+    from mosaic.rundir import RunDir, load_run_config
 
+    load_run_config(args.run)  # a run of another format is refused before anything is read
     run = RunDir(args.run)
     method = args.method or (run.methods() or [None])[0]
     if method is None:

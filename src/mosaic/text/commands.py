@@ -245,6 +245,8 @@ def load_commands(path: str | Path, catalog: Catalog) -> dict[int, list[Command]
     fields, duplicate keys) are errors."""
     folds = n_folds(catalog)
     path = Path(path)
+    if not folds:
+        raise CommandError(f"{path}: the {catalog.name} dataset has no folds to read commands for")
     try:  # bounded: refused before any value is constructed (mosaic.io.read_yaml)
         doc = read_yaml(path, MAX_COMMAND_FILE_BYTES, MAX_COMMAND_NODES)
     except OSError as e:
