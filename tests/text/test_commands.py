@@ -242,7 +242,7 @@ def test_commands_need_the_catalog_and_its_folds(tmp_path: Path) -> None:
         f"{c}_{i}": {"category": c, "properties": {"Color": [c]}} for c in ("aa", "bb") for i in range(2)}})
     with pytest.raises(SplitError, match="the toys catalog has no folds"):
         generate_commands(1, 0, n=1, catalog=no_splits)
-    with pytest.raises(CommandError, match="fold_0: there are only folds"):
+    with pytest.raises(CommandError, match="the toys dataset has no folds to read commands for"):
         load_commands(path, no_splits)
 
 
@@ -422,14 +422,3 @@ def test_command_file_outside_the_schema_is_refused(tmp_path: Path, text: str, m
     path.write_text(text)
     with pytest.raises(CommandError, match=match):
         load_commands(path, CATALOG)
-
-
-def test_a_command_file_for_a_dataset_without_folds_says_so(tmp_path: Path) -> None:
-    import dataclasses
-
-    from mosaic.text.commands import CommandError
-
-    f = tmp_path / "L1.yaml"
-    save_commands(f, generate_command_set(1, n=2, folds=[0], catalog=load_catalog()))
-    with pytest.raises(CommandError, match=r"L1\.yaml: the toys dataset has no folds to read commands for"):
-        load_commands(f, dataclasses.replace(load_catalog(), splits=(), name="toys"))
