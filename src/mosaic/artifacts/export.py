@@ -82,10 +82,9 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                "behaviors": behaviors, "text_encoder": text_info, "catalog": catalog.to_json(),
                "units": {b: _export_unit(run, cfg, rs, catalog, method, fold, b, text_info, stage / b)
                          for b in behaviors}}
-        if getattr(rs, "version", None) == 2:  # a native dataset's own: new objects' trials are read by its spec
-            from mosaic.data.layouts.native import recording_spec
-
-            doc["recordings"] = recording_spec(rs.metadata)
+        spec = rs.recording_spec() if rs is not None else None
+        if spec is not None:  # a native dataset's own: new objects' trials are read by its spec
+            doc["recordings"] = spec
         if cfg.fetch_centre:
             doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
         write_json(stage / "bundle.json", doc)

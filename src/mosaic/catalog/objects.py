@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 from mosaic.catalog.names import PROPERTY_TYPES
 from mosaic.names import check_name
 
+#: fetch's conditions: the behaviors that do not touch the object, those that do, every behavior
+CONDITION_NAMES: tuple[str, ...] = ("look", "interactive", "all")
+
 
 @dataclass(frozen=True)
 class ObjectInfo:

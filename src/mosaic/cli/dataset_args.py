@@ -23,5 +23,5 @@ def catalog_from_args(args: argparse.Namespace):
     from mosaic.config import DatasetConfig
     from mosaic.data.loading import dataset_catalog
 
-    layout = args.dataset or DatasetConfig.__dataclass_fields__["layout"].default
-    return dataset_catalog(DatasetConfig(layout=layout, root=args.data))
+    given = {"layout": args.dataset} if args.dataset else {}
+    return dataset_catalog(DatasetConfig(root=args.data, **given))

@@ -11,7 +11,7 @@ from mosaic.cli.dataset_args import add_catalog_args, catalog_from_args
 def _describe(args) -> int:
     from mosaic.config import TrainConfig
     from mosaic.rundir import load_run_config
-    from mosaic.text.recipes import get_recipe
+    from mosaic.text.recipes import get_recipe, object_texts
 
     catalog = catalog_from_args(args)
     catalog.get(args.object)
@@ -19,8 +19,7 @@ def _describe(args) -> int:
                              else TrainConfig().descriptions_recipe)
     describe = get_recipe(recipe)
     behaviors = [catalog.check_behavior(args.behavior)] if args.behavior else catalog.behavior_names
-    out = {b: list(dict.fromkeys(catalog.descriptions.get(args.object, ())
-                                 or describe(args.object, b, args.n, args.seed, catalog=catalog)))
+    out = {b: list(dict.fromkeys(object_texts(args.object, b, args.n, args.seed, catalog, describe)))
            for b in behaviors}
     emit(out, args.json, "\n".join(t for ts in out.values() for t in ts))
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
 from mosaic.cli.options import add_compute_args, add_fetch_args, add_probe_args
 
@@ -100,7 +101,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--run", required=True)
     f.add_argument("--commands", help="a command file (original MOSAIC format) or a folder of them; "
                                       "default: the run's generated L1-L5 commands")
-    f.add_argument("--condition", choices=["look", "interactive", "all", "both"],
+    f.add_argument("--condition", choices=[*CONDITION_NAMES, "both"],
                    help="look, interactive (the behaviors that touch the object), all or both (the paper's two); "
                         "default every one")
     f.add_argument("--ceiling", action="store_true",

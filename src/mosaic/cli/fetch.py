@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
 
 
@@ -75,7 +76,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="folders of new objects' recordings (with --model): a native dataset of their own, or "
                         "<behavior>/<object>/trial_<k>.npz laid out as the trained dataset's")
     q.add_argument("--method", help="a method of the run, e.g. mosaic or mosaic-w/o-sa (default: the first trained)")
-    q.add_argument("--condition", choices=["look", "interactive", "all"], default="interactive")
+    q.add_argument("--condition", choices=CONDITION_NAMES, default="interactive")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,
                    help="score as the run's fetch evaluation does, without the mean training target and "

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.catalog import Catalog, get_fold
+from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.config import RunConfig
 from mosaic.records import FetchRow
 from mosaic.rundir import RunDir, eval_text_cache, evaluating
@@ -218,8 +219,6 @@ def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutco
                     samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors))
 
 
-#: fetch's conditions: the behaviors that do not touch the object, those that do, every behavior
-CONDITION_NAMES = ("look", "interactive", "all")
 #: the conditions the paper reports ("both")
 PAPER_CONDITIONS = ("look", "interactive")
 

@@ -96,3 +96,9 @@ def get_recipe(name: str) -> Recipe:
     from mosaic.registry import DESCRIPTION_RECIPES
 
     return DESCRIPTION_RECIPES.get(name)
+
+
+def object_texts(obj: str, behavior: str, n: int, seed: int, catalog: Catalog, recipe: Recipe) -> list[str]:
+    """An object's training texts under ``behavior``: its own descriptions where the catalog has them (a
+    dataset's ``text.txt``), else ``recipe``'s (up to ``n``)."""
+    return list(catalog.descriptions.get(obj, ())) or recipe(obj, behavior, n, seed, catalog=catalog)

@@ -7,7 +7,7 @@ import numpy as np
 
 from mosaic.catalog import Catalog
 from mosaic.text.encoders import CachedTextEncoder
-from mosaic.text.recipes import get_recipe
+from mosaic.text.recipes import get_recipe, object_texts
 
 
 def description_bank(
@@ -21,7 +21,7 @@ def description_bank(
     texts: dict[tuple[str, str], list[str]] = {}
     for b in behaviors:
         for o in objects:
-            ts = list(catalog.descriptions.get(o, ())) or describe(o, b, n, seed, catalog=catalog)
+            ts = object_texts(o, b, n, seed, catalog, describe)
             texts[(b, o)] = [ts[i % len(ts)] for i in range(n)]
     flat = [t for ts in texts.values() for t in ts]
     emb = encoder.encode(flat).reshape(len(behaviors), len(objects), n, -1)

@@ -177,6 +177,9 @@ class NativeDataset(RecordingSet):
     def channels(self, modality: str) -> int:
         return self.specs[modality].shape[1] if self.version == 2 else super().channels(modality)
 
+    def recording_spec(self) -> dict | None:
+        return recording_spec(self.metadata) if self.version == 2 else None
+
     def frozen_encoder(self, modality: str) -> str | None:
         return self.specs[modality].encoder if self.version == 2 else None
 

@@ -215,6 +215,11 @@ class RecordingSet(ABC):
         """Channels of a time series (CY101's joint torques: 7)."""
         return HAPTIC_CHANNELS
 
+    def recording_spec(self) -> dict | None:
+        """What a folder of new objects' trials needs to be read as this dataset's (None: such folders are read
+        in the native layout's version 1)."""
+        return None
+
     def frozen_encoder(self, modality: str) -> str | None:
         """The frozen encoder the dataset declares for a modality (None: the run's
         ``--vision/--audio-encoder``)."""
