@@ -246,6 +246,10 @@ class RunConfig(Options):
     validation: int = opt(0, help="validation folds: each fold trains without N of its training objects per "
                           "category and is evaluated on them, never on its test objects (to choose settings; no "
                           "baseline, no paper columns)", low=0, flag="--validation", metavar="N")
+    log: list[str] = opt([], help="live trackers of the training and results, each KIND[:WHERE]: tensorboard[:DIR], "
+                         "wandb[:DIR] (offline), mlflow[:URI] (default under RUN/logs; pip install "
+                         "'mosaic-multisensory[tracking]'); repeatable", flag="--log", metavar="KIND[:WHERE]",
+                         repeat=True)
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:

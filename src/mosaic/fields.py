@@ -23,7 +23,8 @@ def opt(default: Any = MISSING, *, help: str, **meta: Any) -> Any:
     ``mosaic.registry`` name its values come from, resolved when used), ``flag`` (its command line
     flag), ``keys`` (flags that set a key of a mapping: ``{"--flag": (key path, type, help)}``),
     ``parse`` (a named flag parser), ``metavar``, ``shown`` (how help shows the default), ``must``
-    (what a value of another type is told it must do) and ``path`` (a file system path). A
+    (what a value of another type is told it must do), ``path`` (a file system path) and ``repeat``
+    (a list option whose flag may be given once per item). A
     dataclass, list or dict default is copied for every instance."""
     meta = {"help": help, **meta}
     if isinstance(default, type):

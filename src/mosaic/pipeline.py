@@ -9,7 +9,8 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from tqdm.auto import tqdm
@@ -43,6 +44,7 @@ from mosaic.rundir import (
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.text.encoders import load_text_encoder
+from mosaic.tracking import LiveTracking, check_log, live_tracking
 from mosaic.training.text_targets import description_bank
 from mosaic.training.trainer import TrainResult
 from mosaic.training.units import (
@@ -168,7 +170,8 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     return f"{behavior}: " + "; ".join(parts)
 
 
-def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None) -> RunDir:
+def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None,
+              tracking: LiveTracking | None = None) -> RunDir:
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes
     here.
 
@@ -178,16 +181,18 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
 
     Args:
         cfg: the run's configuration; its ``behaviors`` and ``folds`` (None: all) are resolved
-        against the
-            dataset's catalog and saved so in ``RUN/config.json``.
-        progress: progress bars and per-behavior loading summaries on stderr. engine: one already
-        started, whose workers then go on to other work (``reproduce``); None: the
-            ``compute`` settings' own.
+            against the dataset's catalog and saved so in ``RUN/config.json``.
+        progress: progress bars and per-behavior loading summaries on stderr.
+        engine: one already started, whose workers then go on to other work (``reproduce``);
+            None: the ``compute`` settings' own.
+        tracking: trackers already open, fed by ``engine``'s channel (``reproduce``: one tracked run
+            for training and tasks); None: those ``cfg.log`` names, open while the units train.
 
     Returns:
         The run directory.
     """
     cfg = _resolved(cfg.validate())
+    check_log(cfg.log)  # a tracker unknown or not installed is an error before anything is written
     if cfg.compute.engine == "local" and not isinstance(engine, RayEngine):
         from mosaic.devices import resolve_device
 
@@ -202,7 +207,7 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     except OSError as e:
         raise ValueError(f"--out {run.root}: cannot create the run directory ({e.strerror})") from e
     with run_lock(run):
-        return _train_locked(cfg, run, progress, engine)
+        return _train_locked(cfg, run, progress, engine, tracking)
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
@@ -219,7 +224,8 @@ def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
     return [get_fold(k, catalog) for k in cfg.folds]
 
 
-def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None) -> RunDir:
+def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None,
+                  tracking: LiveTracking | None) -> RunDir:
     catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
     if cfg.validation:  # saved with the run, so every evaluation of it scores the held-out objects
         catalog = validation_catalog(catalog, cfg.validation, cfg.train.seed)
@@ -238,8 +244,20 @@ def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngi
         _write_run_files(cfg, run, catalog, inputs, specs)
         return run
     engine = engine or make_engine(cfg.compute)
-    with engine.started(imports=(__name__,)):  # local workers start now (if not yet), beside the loading
-        return _train_todo(cfg, run, catalog, inputs, specs, todo, engine, progress)
+    with engine.started(imports=(__name__,)), _tracking(cfg, engine, tracking) as live:  # workers start now
+        return _train_todo(cfg, run, catalog, inputs, specs, todo, engine, progress, live)
+
+
+@contextmanager
+def _tracking(cfg: RunConfig, engine: LocalEngine | RayEngine, given: LiveTracking | None
+              ) -> Iterator[LiveTracking]:
+    """``given``, else the trackers ``cfg.log`` names fed from ``engine``'s units, open for the
+    block."""
+    if given is not None:
+        yield given
+        return
+    with live_tracking(cfg.log, cfg.out, cfg.to_dict(), engine) as live:
+        yield live
 
 
 def _write_run_files(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list) -> None:
@@ -264,7 +282,8 @@ def _held_fusions(run: RunDir, fusions: list[str]) -> list[str]:
 
 
 def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, specs: list,
-                todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool) -> RunDir:
+                todo: list[MissingUnits], engine: LocalEngine | RayEngine, progress: bool,
+                live: LiveTracking) -> RunDir:
     needed = sorted({t.behavior for t in todo})
     _check_recordings_first(cfg, needed)
     data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
@@ -280,10 +299,11 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
     units = split_units(units, None if engine.accelerated(cfg.compute) else CPU_UNIT_MEMBERS)
     units = costliest_first(units, data, {b: banks[b].shape[-1] for b in needed})
     calls = [UnitJob(tuple(u.behaviors), u.members, tuple(catalog.names), u.train, cfg.compute.device,
-                     catalog).arguments(shared) for u in units]
+                     catalog, events=live.sink).arguments(shared) for u in units]
     bar = tqdm(total=len(units), desc="training", unit="model set", disable=not progress, file=sys.stderr)
     for i, results in engine.map(train_unit, calls, gpu=wants_gpu(cfg.compute), parallel=True):
         unit = units[i]  # saved as each unit finishes: a stopped run keeps what is done
+        live.pump()  # its epochs reach the trackers before it is saved
         bar.set_postfix_str(f"{unit.method} {', '.join(unit.behaviors)}")
         fold_of = {(b, f.index): f for b, f in unit.members}
         for r in results:
@@ -313,16 +333,19 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
 
     t0 = time.time()
     timing: dict[str, float] = {}
+    check_log(cfg.log)
     engine = make_engine(cfg.compute)
     # the same workers train, then probe; then, while fetch is scored here, one runs the baseline's
     # SVMs and the other draws the figures that need no fetch result (training curves, latent maps,
     # category figures)
-    with engine.started(imports=(__name__, "mosaic.tasks.category")):
-        train_run(cfg, progress, engine)
+    with engine.started(imports=(__name__, "mosaic.tasks.category")), \
+            live_tracking(cfg.log, cfg.out, cfg.to_dict(), engine) as live:
+        train_run(cfg, progress, engine, live)
         timing["train"] = time.time() - t0
         _log(f"trained in {timing['train']:.1f}s; evaluating category recognition")
         t = time.time()
         category = evaluate_category(cfg.out, engine=engine)
+        live.log_results("category", category)
         timing["category"] = time.time() - t
         baseline_rows = (engine.submit(_sinapov_rows, cfg) if sinapov and cfg.paper_comparable()
                          else Pending.ready([]))
@@ -330,6 +353,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         _log("evaluating fetch")
         t = time.time()
         fetch = evaluate_fetch(cfg.out, ceiling=True)
+        live.log_results("fetch", fetch)
         timing["fetch"] = time.time() - t
         t = time.time()
         _write_report(cfg, [baseline_rows, first_figures])

@@ -160,6 +160,14 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
     "raw": "mosaic.data.loading:RAW",
 })
 
+#: live trackers of a run (``RunConfig.log``, ``--log KIND[:WHERE]``): ``cls(where, run)`` with
+#: ``log_epoch``, ``log_results``, ``flush``, ``close`` (see ``mosaic.tracking.writers``)
+TRACKERS: Registry = _builtin(Registry("tracker"), {
+    "tensorboard": "mosaic.tracking.writers:TensorBoardTracker",
+    "wandb": "mosaic.tracking.writers:WandbTracker",
+    "mlflow": "mosaic.tracking.writers:MlflowTracker",
+})
+
 #: CLI command groups: ``add_parser(subparsers)`` adds one top-level command (see ``mosaic.cli``)
 COMMANDS: Registry = _builtin(Registry("command"), {
     "data": "mosaic.cli.data:add_parser",

@@ -20,11 +20,13 @@ from mosaic.config import RunConfig, TrainConfig, field_default, option_fields
 #: options whose value the generic rule below cannot pick (a list of names, a device, a folder)
 SPECIAL: dict[str, Any] = {"folds": [1], "behaviors": ["tap"], "fusions": ["concat"], "probes": ["linear"],
                            "compute.device": "cpu", "dataset.transforms": {"color": "l1"},
-                           "dataset.modalities": ["surf"], "train.model.encoder_options": {"haptic": {"width": 8}}}
+                           "dataset.modalities": ["surf"], "train.model.encoder_options": {"haptic": {"width": 8}},
+                           "log": ["tensorboard:tb"]}
 #: flags whose text is not the value written out
 FLAG_TEXT: dict[str, tuple[str, Any]] = {"--transforms": ("color=l1", {"color": "l1"}), "--folds": ("0,2", "0,2"),
                                          "--behaviors": ("tap,push", "tap,push"), "--fusion": ("concat", ["concat"]),
-                                         "--modalities": ("surf,audio", ["surf", "audio"])}
+                                         "--modalities": ("surf,audio", ["surf", "audio"]),
+                                         "--log": ("tensorboard:tb,wandb", ["tensorboard:tb", "wandb"])}
 
 
 def _parse(*argv: str, command: str = "train") -> RunConfig:

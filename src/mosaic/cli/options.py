@@ -79,6 +79,8 @@ def _argument(flag: Flag, defaults: dict, shown: str | None) -> dict:
     if _base(flag.hint) is bool:
         return {"action": argparse.BooleanOptionalAction, "default": None, "help": text}
     kw: dict[str, Any] = {"help": text, "type": _parser(flag), "metavar": meta.get("metavar")}
+    if meta.get("repeat"):  # a list option given once per item (or comma-separated)
+        kw["action"] = "append"
     if typing.get_origin(_base(flag.hint)) is not list and not flag.key:
         kw["choices"] = choices_of(meta)
     return kw
@@ -228,12 +230,19 @@ def flag_overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for flag in run_flags().values():
         value = getattr(args, flag.dest, None)
+        if value is not None and flag.field.metadata.get("repeat"):
+            value = [item for given in value for item in given]
         if value is not None:
             out.update({path: value for path in flag.paths})
     out.update(dict(getattr(args, "set", None) or []))
     if getattr(args, "out", None):
         out["out"] = str(args.out)
     return out
+
+
+def with_tensorboard(cfg: RunConfig, logdir: str | None) -> RunConfig:
+    """``--tensorboard DIR``: ``cfg`` with ``tensorboard:DIR`` added to its ``log`` (None: ``cfg``)."""
+    return cfg if not logdir else dataclasses.replace(cfg, log=[*cfg.log, f"tensorboard:{logdir}"])
 
 
 def run_config_from_args(args: argparse.Namespace, base: RunConfig) -> RunConfig:

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mosaic.cli.options import add_dataset_args, add_train_args, run_config_from_args
+from mosaic.cli.options import (
+    add_dataset_args,
+    add_train_args,
+    run_config_from_args,
+    with_tensorboard,
+)
 
 #: where ``mosaic train``'s defaults differ from the dataclasses' (by option path): one fusion
 TRAIN_DEFAULTS = {"fusions": ["attention"]}
@@ -20,13 +25,9 @@ def _train(args) -> int:
     cfg = run_config_from_args(args, RunConfig(out=args.out, **TRAIN_DEFAULTS))
     if args.all_objects:
         cfg = dataclasses.replace(cfg, all_objects=True)
+    cfg = with_tensorboard(cfg, args.tensorboard)
     run = train_run(cfg)
     print(f"trained models and representations are in {run.root}", file=sys.stderr)
-    if args.tensorboard:
-        from mosaic.report.tensorboard import export_histories
-
-        print(f"TensorBoard: {export_histories(run.root, args.tensorboard)} units in {args.tensorboard}",
-              file=sys.stderr)
     return 0
 
 
@@ -37,5 +38,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_train_args(t, fusion=True, defaults=TRAIN_DEFAULTS)
     t.add_argument("--all-objects", action="store_true",
                    help="train on every object (one fold, no test objects): a model to export and deploy")
-    t.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
+    t.add_argument("--tensorboard", metavar="DIR", help="the same as --log tensorboard:DIR: the training curves as "
+                   "TensorBoard logs, written as the models train")
     t.set_defaults(func=_train)

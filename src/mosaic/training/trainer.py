@@ -20,7 +20,7 @@ CPU with their representations as numpy arrays. """
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -296,10 +296,15 @@ def train_members(
     config: TrainConfig,
     catalog: Catalog,
     device: str | torch.device = "cpu",
+    on_epoch: Callable[[list[dict]], None] | None = None,
 ) -> list[TrainResult]:
     """Train every member's model together (see the module's docstring); results in the members'
     order. ``catalog`` gives the objects' categories (early-stopping holdouts are drawn per
-    category)."""
+    category).
+
+    ``on_epoch``: called after every epoch with each member's history row of it (members' order:
+    ``epoch``, ``train_loss``, ``temperature``, ``val_loss`` with a holdout), values already on the
+    host; what it does never changes the training (live tracking, ``mosaic.tracking``)."""
     if not members:
         return []
     loss_fn = LOSSES.get(config.loss)
@@ -371,6 +376,8 @@ def train_members(
             stopping.update(epoch + 1, val, {**_model_layout(params, flipped), **buffers})
         for e, r in enumerate(rows):
             history[e].append(r)
+        if on_epoch is not None:
+            on_epoch([dict(r) for r in rows])
         if has_val and stopping.done():
             break
     return _assemble(members, models, {**_model_layout(params, flipped), **buffers}, stopping, history, prep)

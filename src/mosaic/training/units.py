@@ -5,7 +5,9 @@ runs."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +55,9 @@ class UnitJob:
     train: TrainConfig
     device: str
     catalog: Catalog
+    #: where the unit's epochs go as it trains (live tracking): anything with ``put(item)`` that reaches
+    #: the parent from the process the unit runs in (``mosaic.engines``' ``channel().sink``); None: nowhere
+    events: Any = None
 
     def arguments(self, shared: dict[str, tuple]) -> tuple:
         """``(self, data..., bank...)``: the call's arguments, from ``{behavior: (data, bank)}``."""
@@ -154,4 +159,22 @@ def train_unit(job: UnitJob, *inputs: BehaviorData | np.ndarray) -> list[TrainRe
     given = job.unpack(inputs)
     members = [Member(*given[b], f) for b, f in job.members]
     with torch_threads(unit_threads(job.train.threads, job.device)):
-        return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device)
+        return train_members(members, list(job.bank_objects), job.train, job.catalog, device=job.device,
+                             on_epoch=epoch_events(job))
+
+
+def epoch_events(job: UnitJob) -> Callable[[list[dict]], None] | None:
+    """The trainer's ``on_epoch`` that sends each epoch of ``job``'s members to ``job.events``: one
+    ``put`` per epoch, a list of ``{"kind": "epoch", "method", "behavior", "fold", **row}`` (None
+    without ``events``)."""
+    if job.events is None:
+        return None
+    from mosaic.rundir import method_of_fusion
+
+    method = method_of_fusion(job.train.model.fusion)
+
+    def send(rows: list[dict]) -> None:
+        job.events.put([{"kind": "epoch", "method": method, "behavior": b, "fold": f.index, **r}
+                        for (b, f), r in zip(job.members, rows, strict=True)])
+
+    return send
