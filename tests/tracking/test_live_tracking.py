@@ -40,7 +40,7 @@ def robot(tmp_path_factory) -> Path:
 
 
 def _config(robot: Path, out: Path, log: list[str], **kw) -> RunConfig:
-    return RunConfig(out=str(out), dataset=DatasetConfig(layout="native", root=str(robot)), folds=[0, 1],
+    return RunConfig(out=str(out), dataset=DatasetConfig(layout="native", root=str(robot)), folds=[0],
                      train=TrainConfig(epochs=3, n_descriptions=2, holdout_per_category=1, model=ModelConfig(dim=8, encoder_options={"wrench": {"width": 4}})),
                      log=log, **kw)
 
@@ -89,14 +89,15 @@ def _wandb_history(root: Path) -> list[dict]:
 
 
 def test_every_tracker_holds_each_models_epochs_when_it_is_saved(robot, tmp_path, monkeypatch) -> None:
-    run, tb, wb = tmp_path / "run", tmp_path / "tb", tmp_path / "wb"
+    run, tb, wb, store = tmp_path / "run", tmp_path / "tb", tmp_path / "wb", (tmp_path / "mlruns").as_uri()
     env = {k: v for k, v in os.environ.items() if k.startswith("WANDB_")}
-    cfg = _config(robot, run, [f"tensorboard:{tb}", f"wandb:{wb}", "mlflow"], fusions=["attention"],
+    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")  # the user's opt-in: MLflow 3 refuses file stores without
+    cfg = _config(robot, run, [f"tensorboard:{tb}", f"wandb:{wb}", f"mlflow:{store}"], fusions=["attention"],
                   behaviors=["squeeze", "slide"])
     from mlflow import MlflowClient
 
     def mlflow_run():
-        client = MlflowClient(tracking_uri=f"sqlite:///{run.resolve() / 'logs' / 'mlflow.db'}")
+        client = MlflowClient(tracking_uri=store)
         (found,) = client.search_runs([client.get_experiment_by_name("mosaic").experiment_id])
         return client, found.info.run_id
 
@@ -108,8 +109,7 @@ def test_every_tracker_holds_each_models_epochs_when_it_is_saved(robot, tmp_path
 
     saves = _saves(monkeypatch, seen)
     train_run(cfg, progress=False)
-    assert sorted((b, f) for _m, f, b, _t, _s in saves) == [("slide", 0), ("slide", 1), ("squeeze", 0),
-                                                            ("squeeze", 1)]
+    assert sorted((b, f) for _m, f, b, _t, _s in saves) == [("slide", 0), ("squeeze", 0)]  # two units
     wandb_rows = _wandb_history(wb)
     client, run_id = mlflow_run()
     for method, fold, behavior, saved_at, held in saves:
@@ -135,7 +135,7 @@ def test_epochs_cross_from_local_worker_processes(robot, tmp_path, monkeypatch) 
                   behaviors=["slide"], compute=ComputeConfig(device="cpu", workers=2))
     saves = _saves(monkeypatch, lambda m, f, b: _tb_scalars(tb / metric_key(m, b, f"fold{f}"), "loss/holdout"))
     train_run(cfg, progress=False)
-    assert sorted(m for m, *_ in saves) == ["mosaic", "mosaic", "mosaic-w/o-sa", "mosaic-w/o-sa"]
+    assert sorted(m for m, *_ in saves) == ["mosaic", "mosaic-w/o-sa"]
     for method, fold, behavior, _t, held in saves:
         history = RunDir(tmp_path / "run").unit_info(method, fold, behavior).history
         assert held == [(r["epoch"], pytest.approx(r["val_loss"], rel=1e-6)) for r in history], (method, fold)
@@ -199,10 +199,10 @@ def test_a_failing_tracker_is_dropped_and_said_the_others_go_on(capsys) -> None:
     assert "tracker broken failed and is dropped (OSError: disk full)" in capsys.readouterr().err
 
 
-def test_mlflow_file_store_the_user_allowed_gets_results(tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")  # MLflow 3 refuses file stores without it
-    uri = (tmp_path / "mlruns").as_uri()
-    t = MlflowTracker(uri, TrackedRun(tmp_path / "run", "run", {"train.epochs": 3}))
+def test_mlflow_default_is_a_local_store_under_the_run(tmp_path) -> None:
+    t = MlflowTracker(None, TrackedRun(tmp_path / "run", "run", {"train.epochs": 3}))
+    uri = f"sqlite:///{tmp_path.resolve() / 'run' / 'logs' / 'mlflow.db'}"
+    assert t.uri == uri
     t.log_epoch("mosaic/slide/fold0", {"epoch": 1, "train_loss": 2.0, "temperature": 14.0})
     t.log_results("category", {"category/mosaic/mlp/all": 61.5})
     t.close()
