@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 _API = {
     "load_model": "mosaic.artifacts", "export_model": "mosaic.artifacts", "fetch": "mosaic.artifacts",
     "Model": "mosaic.artifacts", "Embedded": "mosaic.artifacts", "ModelFormatError": "mosaic.artifacts",
-    "RunFormatError": "mosaic.rundir",
+    "RunFormatError": "mosaic.rundir", "push": "mosaic.artifacts",
     "train": "mosaic.pipeline:train_run", "train_run": "mosaic.pipeline",
     "evaluate_category": "mosaic.tasks.category", "evaluate_fetch": "mosaic.tasks.fetch",
     "RunConfig": "mosaic.config", "DatasetConfig": "mosaic.config", "TrainConfig": "mosaic.config",

@@ -178,6 +178,7 @@ COMMANDS: Registry = _builtin(Registry("command"), {
     "reproduce": "mosaic.cli.reproduce:add_parser",
     "fetch": "mosaic.cli.fetch:add_parser",
     "export": "mosaic.cli.export:add_parser",
+    "push": "mosaic.cli.push:add_parser",
     "baseline": "mosaic.cli.baseline:add_parser",
     "demo": "mosaic.cli.demo:add_parser",
     "report": "mosaic.cli.report:add_parser",

@@ -10,15 +10,18 @@ A *unit* folder holds one trained (method, behavior) model::
     model.safetensors   the weights
     README.md           a model card: data, behavior, training settings, the run's metrics
 
-A *bundle* (``mosaic export``) is a folder with ``bundle.json`` (method, behaviors, the dataset's
+A *bundle* (``mosaic export``, :meth:`Model.save_pretrained`) is a folder with its model card
+``README.md`` (the Hub's YAML metadata, ``artifacts/card.py``), ``bundle.json`` (method, behaviors, the dataset's
 catalog, and the fetch centring of a run scored centred: its fold's mean training target per
 behavior and the mean generic-command embedding) and one unit folder per behavior;
 :func:`load_model` reads it, :meth:`Model.embed` embeds new trials, :func:`fetch` ranks candidates
-for a command, scored as the run's fetch evaluation scored it. """
+for a command, scored as the run's fetch evaluation scored it. A bundle goes to and comes from the
+Hugging Face Hub as a model repository (``artifacts/hub.py``: :func:`push`, ``load_model("user/repo")``). """
 
 from mosaic.artifacts.checks import FORMAT, UNIT_FILES, VERSION, Centring, ModelFormatError
 from mosaic.artifacts.export import export_model
+from mosaic.artifacts.hub import push
 from mosaic.artifacts.model import Embedded, Model, UnitModel, candidates_of, fetch, load_model
 
 __all__ = ["FORMAT", "UNIT_FILES", "VERSION", "Centring", "Embedded", "Model", "ModelFormatError", "UnitModel",
-           "candidates_of", "export_model", "fetch", "load_model"]
+           "candidates_of", "export_model", "fetch", "load_model", "push"]

@@ -10,6 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from mosaic import __version__
+from mosaic.artifacts.card import bundle_card
 from mosaic.artifacts.checks import (
     FORMAT,
     UNIT_FILES,
@@ -17,7 +18,7 @@ from mosaic.artifacts.checks import (
     _read_weights,
     _sha256,
 )
-from mosaic.io import write_json, write_text
+from mosaic.io import read_json, write_json, write_text
 
 
 def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
@@ -88,6 +89,8 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
         if cfg.fetch_centre:
             doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
         write_json(stage / "bundle.json", doc)
+        write_text(stage / "README.md", bundle_card(doc, {b: read_json(stage / b / "config.json") for b in behaviors},
+                                                    _metrics(run, method)))
         _replace_folder(stage, target)
     return out
 

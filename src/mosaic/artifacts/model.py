@@ -159,6 +159,14 @@ class Model:
     def behaviors(self) -> list[str]:
         return list(self.units)
 
+    def save_pretrained(self, out: str | Path) -> Path:
+        """This bundle written to the folder ``out``, its files only, with its model card
+        (``mosaic.artifacts.hub.save_pretrained``); ``out``, which ``load_model`` reads and
+        ``mosaic push`` uploads."""
+        from mosaic.artifacts.hub import save_pretrained
+
+        return save_pretrained(self, out)
+
     def embed(self, trials: str | Path | dict, cache_dir: str | Path | None = None,
               features: str = "unified") -> dict:
         """Representations of trials, per behavior (``features`` "fused": their fused vectors, for a
@@ -267,11 +275,16 @@ def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarr
     return out
 
 
-def load_model(path: str | Path) -> Model:
-    """The bundle written by ``mosaic export`` / :func:`export_model` at ``path``; a folder whose
-    parts disagree (units of another fold or checksum, sizes that do not fit the weights) is a
-    :class:`ModelFormatError` naming the file."""
-    return Model(path)
+def load_model(path: str | Path, revision: str | None = None, cache_dir: str | Path | None = None,
+               local_files_only: bool = False, token: str | bool | None = None) -> Model:
+    """The bundle written by ``mosaic export`` / :func:`export_model` / :meth:`Model.save_pretrained`
+    at ``path``, a folder or a Hub repository ``user/repo`` (its ``revision``, through the Hub cache
+    ``cache_dir``; ``local_files_only``: the cache only, offline); a folder whose parts disagree (units
+    of another fold or checksum, sizes that do not fit the weights) is a :class:`ModelFormatError`
+    naming the file. See ``mosaic.artifacts.hub.resolve_bundle``."""
+    from mosaic.artifacts.hub import resolve_bundle
+
+    return Model(resolve_bundle(path, revision, cache_dir, local_files_only, token))
 
 
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,
