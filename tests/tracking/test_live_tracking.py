@@ -41,7 +41,8 @@ def robot(tmp_path_factory) -> Path:
 
 def _config(robot: Path, out: Path, log: list[str], **kw) -> RunConfig:
     return RunConfig(out=str(out), dataset=DatasetConfig(layout="native", root=str(robot)), folds=[0],
-                     train=TrainConfig(epochs=3, n_descriptions=2, holdout_per_category=1, model=ModelConfig(dim=8, encoder_options={"wrench": {"width": 4}})),
+                     train=TrainConfig(epochs=3, n_descriptions=2, holdout_per_category=1,
+                                       model=ModelConfig(dim=8, encoder_options={"wrench": {"width": 4}})),
                      log=log, **kw)
 
 
