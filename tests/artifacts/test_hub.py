@@ -169,6 +169,7 @@ def test_push_of_a_run_exports_it_first_and_the_cli_names_the_repo(robot_run, tm
     assert "is neither a model folder (bundle.json) nor a run directory (config.json)" in capsys.readouterr().err
     assert main(["push", str(robot_run), "lab/cli", "--commit-message", "from the CLI"]) == 0
     assert "lab/cli" in capsys.readouterr().err and _files(tmp_path / "hub" / "lab" / "cli") == EXPECTED
+    assert 'mosaic.load_model("lab/cli")' in ModelCard.load(tmp_path / "hub" / "lab" / "cli" / "README.md").text
 
 
 def test_the_model_card_has_the_hub_metadata_with_the_runs_numbers(bundle, robot_run) -> None:

@@ -146,6 +146,9 @@ def push(source: str | Path, repo_id: str, *, api: Any = None, revision: str | N
         else:
             raise FileNotFoundError(f"{src} is neither a model folder (bundle.json) nor a run directory (config.json)")
         staged = Model(save_pretrained(model, Path(tmp) / "bundle"))
+        card = staged.path / "README.md"  # the card's example loads this repository
+        text = card.read_text(encoding="utf-8")
+        write_text(card, text.replace('load_model("USER/REPO")', f'load_model("{repo_id}")'))
         if api is None:
             from huggingface_hub import HfApi
 
