@@ -70,6 +70,21 @@ def test_ray_run_is_bit_identical_to_local_and_resumes(local_ray, real_data, tmp
     assert evaluate_category(remote.root, compute=compute) == evaluate_category(local.root)
 
 
+def test_ray_tasks_send_their_epochs_to_the_trackers_here(local_ray, real_data, tmp_path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tiny = _tiny(tmp_path / "ray", real_data, "ray", tmp_path / "text")
+    cfg = dataclasses.replace(tiny, train=dataclasses.replace(tiny.train, epochs=2),
+                              log=[f"tensorboard:{tmp_path / 'tb'}"])
+    run = train_run(cfg, progress=False)
+    for b in ("tap", "push"):  # the trackers are in this process: what they hold came through Ray's queue
+        acc = EventAccumulator(str(tmp_path / "tb" / "mosaic" / b / "fold0"))
+        acc.Reload()
+        history = run.unit_info("mosaic", 0, b).history
+        assert [(e.step, e.value) for e in acc.Scalars("temperature")] == [
+            (r["epoch"], pytest.approx(r["temperature"], rel=1e-6)) for r in history] and len(history) == 2
+
+
 def _dies_once(marker: str, x: int) -> tuple[int, int]:
     """Kills its worker process the first time it runs (a lost node, an OOM kill), then works."""
     if not os.path.exists(marker):

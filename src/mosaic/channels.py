@@ -45,7 +45,7 @@ def event_channel(engine: Any) -> Iterator[Channel]:
     if getattr(engine, "name", "local") == "ray":
         from ray.util.queue import Queue
 
-        q = Queue()
+        q = Queue(actor_options={"num_cpus": 0})  # holds events, needs no core
         try:
             yield Channel(q)
         finally:

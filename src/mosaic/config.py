@@ -249,7 +249,7 @@ class RunConfig(Options):
     log: list[str] = opt([], help="live trackers of the training and results, each KIND[:WHERE]: tensorboard[:DIR], "
                          "wandb[:DIR] (offline), mlflow[:URI] (default under RUN/logs; pip install "
                          "'mosaic-multisensory[tracking]'); repeatable", flag="--log", metavar="KIND[:WHERE]",
-                         repeat=True)
+                         repeat=True, shown="none")
 
     @classmethod
     def paper(cls, out: str) -> RunConfig:

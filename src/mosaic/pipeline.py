@@ -333,7 +333,7 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
 
     t0 = time.time()
     timing: dict[str, float] = {}
-    check_log(cfg.log)
+    check_log(cfg.validate().log)  # before the trackers write anything (their default places are in the run)
     engine = make_engine(cfg.compute)
     # the same workers train, then probe; then, while fetch is scored here, one runs the baseline's
     # SVMs and the other draws the figures that need no fetch result (training curves, latent maps,

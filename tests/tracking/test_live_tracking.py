@@ -25,6 +25,7 @@ from mosaic.config import (
 )
 from mosaic.data.synthetic.robot import write_robot_dataset
 from mosaic.pipeline import train_run
+from mosaic.records import CategoryRow, FetchRow
 from mosaic.rundir import RunDir
 from mosaic.tracking import LiveTracking, check_log, parse_log
 from mosaic.tracking.writers import MlflowTracker, TrackedRun, metric_key
@@ -213,3 +214,29 @@ def test_mlflow_default_is_a_local_store_under_the_run(tmp_path) -> None:
     assert run.data.metrics == {"mosaic/slide/fold0/loss/train": 2.0, "mosaic/slide/fold0/temperature": 14.0,
                                 "category/mosaic/mlp/all": 61.5}
     assert run.data.params == {"train.epochs": "3"} and run.info.status == "FINISHED"
+
+
+class _Results:
+    kind = "results"
+
+    def __init__(self):
+        self.got = []
+
+    def log_results(self, task, values):
+        self.got.append((task, values))
+
+    def flush(self):
+        pass
+
+
+def test_task_rows_reach_the_trackers_as_named_numbers() -> None:
+    category = CategoryRow("mosaic-w/o-sa", "all", "mlp", 61.25, 2.0, (60.0, 62.5), "fused", "reliability", 4.0,
+                           ("squeeze", "slide")).to_json()
+    fetch = [FetchRow("mosaic", "both", "L5/Weight", w, t, None, (), (t,), (t,), True).to_json()
+             for w, t in (("original", 40.0), ("paraphrased", 35.0))]
+    t = _Results()
+    live = LiveTracking([t])
+    live.log_results("category", [category])
+    live.log_results("fetch", fetch)
+    assert t.got == [("category", {"category/mosaic-w_o-sa/mlp/all": 61.25}),
+                     ("fetch", {"fetch/mosaic/both/L5_Weight": 40.0, "fetch/mosaic/both/L5_Weight/paraphrased": 35.0})]

@@ -124,7 +124,11 @@ class LiveTracking:
         (``mosaic.tracking.writers.result_values``)."""
         if not self.trackers:
             return
-        values = result_values(task, rows)
+        try:
+            values = result_values(task, rows)
+        except (KeyError, TypeError, ValueError) as e:  # never worth stopping a run for
+            print(f"mosaic: {task} results not tracked ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
+            return
         with self._lock:
             self._each("log_results", task, values)
             self._each("flush")

@@ -48,12 +48,15 @@ def epoch_scalars(row: dict) -> dict[str, float]:
 
 
 def result_values(task: str, rows: list[dict]) -> dict[str, float]:
-    """A task's result rows as named numbers (percent): category ``category/METHOD/PROBE/BEHAVIOR``
-    (mean over folds), fetch ``fetch/METHOD/CONDITION/LEVEL`` (target selection rate)."""
+    """A task's result rows (``CategoryRow``/``FetchRow`` JSON) as named numbers (percent): category
+    ``category/METHOD/PROBE/BEHAVIOR`` (mean over folds), fetch ``fetch/METHOD/CONDITION/LEVEL`` (target
+    selection rate; ``/WORDING`` appended for wordings other than the generated one)."""
     if task == "category":
         return {metric_key("category", r["method"], r["probe"], r["behavior"]): float(r["mean"]) for r in rows}
     if task == "fetch":
-        return {metric_key("fetch", r["method"], r["condition"], r["level"]): float(r["target"]) for r in rows}
+        return {metric_key("fetch", r["method"], r["condition"], r["level"],
+                           *([r["wording"]] if r.get("wording", "original") != "original" else [])): float(r["target"])
+                for r in rows}
     raise ValueError(f"unknown task {task!r}; use category or fetch")
 
 
