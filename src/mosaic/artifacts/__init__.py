@@ -16,12 +16,13 @@ catalog, and the fetch centring of a run scored centred: its fold's mean trainin
 behavior and the mean generic-command embedding) and one unit folder per behavior;
 :func:`load_model` reads it, :meth:`Model.embed` embeds new trials, :func:`fetch` ranks candidates
 for a command, scored as the run's fetch evaluation scored it. A bundle goes to and comes from the
-Hugging Face Hub as a model repository (``artifacts/hub.py``: :func:`push`, ``load_model("user/repo")``). """
+Hugging Face Hub as a model repository (``artifacts/hub.py``: ``load_model("user/repo")``;
+``artifacts/publish.py``: :func:`push`). """
 
 from mosaic.artifacts.checks import FORMAT, UNIT_FILES, VERSION, Centring, ModelFormatError
 from mosaic.artifacts.export import export_model
-from mosaic.artifacts.hub import push
 from mosaic.artifacts.model import Embedded, Model, UnitModel, candidates_of, fetch, load_model
+from mosaic.artifacts.publish import push
 
 __all__ = ["FORMAT", "UNIT_FILES", "VERSION", "Centring", "Embedded", "Model", "ModelFormatError", "UnitModel",
            "candidates_of", "export_model", "fetch", "load_model", "push"]

@@ -8,7 +8,7 @@ import sys
 
 
 def _push(args) -> int:
-    from mosaic.artifacts.hub import push
+    from mosaic.artifacts.publish import push
 
     info = push(args.source, args.repo, revision=args.revision, private=args.private,
                 commit_message=args.commit_message, method=args.method, fold=args.fold)
