@@ -28,6 +28,9 @@ CY101_CONSTANTS = {"BEHAVIORS", "INTERACTIVE_BEHAVIORS", "N_FOLDS", "N_TRIALS", 
 #: non-interactive default; "weight" is left out: it is the key of a behavior's combination weight
 #: in result rows.
 CY101_WORDS = (({*BEHAVIORS, *BEHAVIOR_DISPLAY.values()} | set(load_catalog().categories)) - {"look", "weight"})
+#: string literals that are a CY101 name and a name of mosaic's own: "push" is also the ``mosaic push``
+#: command (a bundle to the Hub) and ``mosaic.push`` (within a longer text it is still flagged)
+OWN_NAMES = {"push"}
 #: within a longer text, words that are ordinary English too ("the files hold", "it can") are not
 #: taken for names
 ENGLISH = {"hold", "can", "drop", "lift", "press", "cup", "ball", "egg", "metal", "tin", "cone", "basket", "bottle"}
@@ -58,6 +61,8 @@ def cy101_names_in(rel: str, tree: ast.Module) -> list[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
             words = {w for w in node.value.replace(",", " ").split() if w in CY101_WORDS - ENGLISH}
+            if node.value in OWN_NAMES:
+                continue
             if node.value in CY101_WORDS or words:
                 found.append(f"{rel}:{node.lineno}: the CY101 name(s) {sorted(words or {node.value})}")
         elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mosaic.catalog"):

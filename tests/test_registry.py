@@ -15,6 +15,7 @@ from mosaic.registry import (
     LOSSES,
     MODALITY_ENCODERS,
     TEXT_ENCODERS,
+    TRACKERS,
     Registry,
     RegistryError,
 )
@@ -77,7 +78,8 @@ def test_the_builtin_names() -> None:
     assert LOSSES.names() == ["infonce", "multi-positive"]
     assert LAYOUTS.names() == ["binary", "features", "native", "raw"]
     assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "export", "fetch",
-                                     "plot", "report", "reproduce", "train"}
+                                     "plot", "push", "report", "reproduce", "train"}
+    assert TRACKERS.names() == ["mlflow", "tensorboard", "wandb"]
 
 
 def test_cli_choices_come_from_the_registries(capsys) -> None:
