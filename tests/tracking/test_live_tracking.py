@@ -24,6 +24,7 @@ from mosaic.config import (
     TrainConfig,
 )
 from mosaic.data.synthetic.robot import write_robot_dataset
+from mosaic.engines import _picklable_registries
 from mosaic.pipeline import train_run
 from mosaic.records import CategoryRow, FetchRow
 from mosaic.rundir import RunDir
@@ -136,6 +137,7 @@ def test_epochs_cross_from_local_worker_processes(robot, tmp_path, monkeypatch) 
     cfg = _config(robot, tmp_path / "run", [f"tensorboard:{tb}"], fusions=["attention", "concat"],
                   behaviors=["slide"], compute=ComputeConfig(device="cpu", workers=2))
     saves = _saves(monkeypatch, lambda m, f, b: _tb_scalars(tb / metric_key(m, b, f"fold{f}"), "loss/holdout"))
+    assert _picklable_registries() is not None  # the units go to the two worker processes, not this one
     train_run(cfg, progress=False)
     assert sorted(m for m, *_ in saves) == ["mosaic", "mosaic-w/o-sa"]
     for method, fold, behavior, _t, held in saves:
