@@ -24,11 +24,11 @@ from mosaic.config import (
     TrainConfig,
 )
 from mosaic.data.synthetic.robot import write_robot_dataset
-from mosaic.engines import _picklable_registries
+from mosaic.engines import LocalEngine, _picklable_registries
 from mosaic.pipeline import train_run
 from mosaic.records import CategoryRow, FetchRow
 from mosaic.rundir import RunDir
-from mosaic.tracking import LiveTracking, check_log, parse_log
+from mosaic.tracking import LiveTracking, check_log, live_tracking, parse_log
 from mosaic.tracking.writers import MlflowTracker, TrackedRun, metric_key
 
 pytestmark = pytest.mark.usefixtures("fake_encoders")
@@ -242,3 +242,21 @@ def test_task_rows_reach_the_trackers_as_named_numbers() -> None:
     live.log_results("fetch", fetch)
     assert t.got == [("category", {"category/mosaic-w_o-sa/mlp/all": 61.25}),
                      ("fetch", {"fetch/mosaic/both/L5_Weight": 40.0, "fetch/mosaic/both/L5_Weight/paraphrased": 35.0})]
+
+
+def test_a_run_stopped_by_an_error_is_marked_failed_and_keeps_its_epochs(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
+    uri = (tmp_path / "mlruns").as_uri()
+    event = {"kind": "epoch", "method": "mosaic", "behavior": "slide", "fold": 0, "epoch": 1, "train_loss": 0.5,
+             "temperature": 14.0}
+    with pytest.raises(RuntimeError, match="diverged"):
+        with live_tracking([f"mlflow:{uri}", f"tensorboard:{tmp_path / 'tb'}"], tmp_path / "run", {},
+                           LocalEngine(1)) as live:
+            live.sink.put([event])  # what a unit sends, then the run stops
+            raise RuntimeError("diverged")
+    from mlflow import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    (run,) = client.search_runs([client.get_experiment_by_name("mosaic").experiment_id])
+    assert run.info.status == "FAILED" and run.data.metrics["mosaic/slide/fold0/loss/train"] == 0.5
+    assert _tb_scalars(tmp_path / "tb" / "mosaic" / "slide" / "fold0", "loss/train") == [(1, 0.5)]

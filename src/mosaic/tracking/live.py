@@ -142,15 +142,17 @@ class LiveTracking:
                 print(f"mosaic: tracker {getattr(t, 'kind', type(t).__name__)} failed and is dropped "
                       f"({type(e).__name__}: {' '.join(str(e).split())[:200]})", file=sys.stderr, flush=True)
 
-    def close(self) -> None:
-        """Stop the thread, forward what is left, close every tracker."""
+    def close(self, failed: bool = False) -> None:
+        """Stop the thread, forward what is left, close every tracker (``failed``: the run stopped on
+        an error; trackers are closed with ``close(failed=True)``, W&B and MLflow then mark their run
+        failed)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
             self._thread = None
         self.pump()
         with self._lock:
-            self._each("close")
+            self._each("close", *((True,) if failed else ()))
 
 
 def open_trackers(specs: list[str], run_root: str | Path, config: dict) -> list:
@@ -190,5 +192,7 @@ def live_tracking(specs: list[str], run_root: str | Path, config: dict, engine: 
         live = LiveTracking(trackers, channel).start()
         try:
             yield live
-        finally:
-            live.close()
+        except BaseException:
+            live.close(failed=True)
+            raise
+        live.close()

@@ -4,7 +4,8 @@
 A tracker is built as ``cls(where, run)`` (``where``: the text after ``kind:`` in ``--log``, None
 without; ``run``: a :class:`TrackedRun`) and has ``log_epoch(unit, row)`` (one epoch of one trained
 model: ``unit`` is ``method/behavior/foldN``, ``row`` its history row), ``log_results(task, values)``
-(a task's numbers by name, :func:`result_values`), ``flush()`` and ``close()``. Its class method
+(a task's numbers by name, :func:`result_values`), ``flush()`` and ``close()`` (``close(failed=True)``
+when the run stopped on an error). Its class method
 ``require()`` raises ImportError naming the extra when its library is missing. Every call comes
 from one thread at a time (``mosaic.tracking.live``). """
 
@@ -104,7 +105,7 @@ class TensorBoardTracker:
         for w in self._writers.values():
             w.flush()
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
         for w in self._writers.values():
             w.close()
         self._writers.clear()
@@ -151,10 +152,10 @@ class WandbTracker:
     def flush(self) -> None:
         """W&B writes in its own service process as it goes."""
 
-    def close(self) -> None:
-        """Finish the run; the variables wandb added to the process environment (``WANDB_SERVICE``,
-        the address of its service) are removed again."""
-        self.run.finish()
+    def close(self, failed: bool = False) -> None:
+        """Finish the run (exit code 1 if ``failed``); the variables wandb added to the process
+        environment (``WANDB_SERVICE``, the address of its service) are removed again."""
+        self.run.finish(exit_code=1 if failed else 0)
         for name in set(os.environ) - self._env_before:
             if name.startswith("WANDB_"):
                 del os.environ[name]
@@ -213,6 +214,6 @@ class MlflowTracker:
             self.client.log_batch(self.run_id, metrics=self._pending[i:i + 1000])
         self._pending = []
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
         self.flush()
-        self.client.set_terminated(self.run_id)
+        self.client.set_terminated(self.run_id, status="FAILED" if failed else "FINISHED")
