@@ -20,6 +20,8 @@ _API = {
     "evaluate_category": "mosaic.tasks.category", "evaluate_fetch": "mosaic.tasks.fetch",
     "RunConfig": "mosaic.config", "DatasetConfig": "mosaic.config", "TrainConfig": "mosaic.config",
     "ModelConfig": "mosaic.config",
+    "Layout": "mosaic.data.loading", "recordings_layout": "mosaic.data.loading",
+    "RecordingSet": "mosaic.data.layouts.recordings",
 }
 __all__ = ["__version__", *_API]
 

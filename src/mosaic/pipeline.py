@@ -124,9 +124,9 @@ def _check_recordings_first(cfg: RunConfig, behaviors: list[str]) -> None:
     rates disagree with): the defective trials of every behavior named at once, and a behavior
     without a usable trial an error now rather than after the behaviors before it were extracted.
     Nothing for the features layout."""
-    from mosaic.data.loading import LAYOUTS, open_recordings
+    from mosaic.data.loading import get_layout, open_recordings
 
-    if LAYOUTS.get(cfg.dataset.layout).recordings is None:
+    if get_layout(cfg.dataset.layout).recordings is None:
         return
     rs = open_recordings(cfg.dataset.layout, cfg.dataset.root)
     empty = []

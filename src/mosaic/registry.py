@@ -7,6 +7,13 @@ naming them costs no import, and an entry's module is imported the first time th
 module that fails to import raises :class:`RegistryError` naming the entry, with the import error as
 its cause; it is never swallowed.
 
+Plugins from outside the package: each registry has an entry-point group (``mosaic.layouts``,
+``mosaic.fusions``, ...: :data:`GROUPS`); an installed distribution's entry points in it are
+registered lazily the first time the registry is consulted (``get``, ``names``, ``in``), so a lab's
+package declaring ``[project.entry-points."mosaic.layouts"] lab = "lab_pkg.layout:LAYOUT"`` adds
+``--dataset lab``. An entry point that fails to load raises :class:`RegistryError` naming the
+distribution and the entry point.
+
 This module imports nothing of mosaic, so every other module may import it without a cycle::
 
     from mosaic.registry import FUSIONS
@@ -16,8 +23,11 @@ This module imports nothing of mosaic, so every other module may import it witho
 
 from __future__ import annotations
 
+import functools
 import importlib
+import warnings
 from collections.abc import Callable
+from importlib import metadata
 from typing import Any
 
 
@@ -28,22 +38,49 @@ class RegistryError(ValueError):
 class Registry:
     """Named entries of one kind; ``get`` returns the entry, ``create`` calls it."""
 
-    def __init__(self, kind: str) -> None:
+    def __init__(self, kind: str, group: str | None = None) -> None:
+        """``group``: the entry-point group whose entry points are this registry's plugins (None:
+        none)."""
         self.kind = kind
+        self.group = group
         self._entries: dict[str, Any] = {}
         self._lazy: dict[str, str] = {}
         self._loaded_from: dict[str, str] = {}  # lazy entries already loaded: their "module:attr"
+        self._origin: dict[str, str] = {}  # plugins: "entry point NAME = VALUE of distribution D"
+        self._plugins_found = group is None
+
+    def _find_plugins(self) -> None:
+        """Register, lazily, the entry points of this registry's group (once). A plugin naming an
+        entry that exists already is left out with a warning naming its distribution."""
+        if self._plugins_found:
+            return
+        self._plugins_found = True
+        for ep in metadata.entry_points(group=self.group):
+            dist = getattr(ep.dist, "name", None) or "an unknown distribution"
+            origin = f"entry point {ep.name!r} = {ep.value!r} (group {self.group}) of distribution {dist!r}"
+            path = f"{ep.module}:{ep.attr}" if ep.attr else None
+            if path is None:
+                warnings.warn(f"{origin}: not 'module:attribute'; left out", stacklevel=3)
+            elif ep.name in self:
+                if self._lazy.get(ep.name, self._loaded_from.get(ep.name)) != path:
+                    warnings.warn(f"{origin}: a {self.kind} {ep.name!r} exists already; the plugin is left out",
+                                  stacklevel=3)
+            else:
+                self._lazy[ep.name] = path
+                self._origin[ep.name] = origin
 
     def register(self, name: str, obj: Any = None, *, lazy: str | None = None, replace: bool = False) -> Any:
         """Register ``obj`` (or ``lazy="pkg.module:attr"``) as ``name``; without either, a
         decorator."""
         if obj is None and lazy is None:
             return lambda o: self.register(name, o, replace=replace)
+        self._find_plugins()
         if not replace and name in self:
             raise RegistryError(f"{self.kind} {name!r} is already registered (pass replace=True to override)")
         self._entries.pop(name, None)
         self._lazy.pop(name, None)
         self._loaded_from.pop(name, None)
+        self._origin.pop(name, None)
         if lazy is not None:
             if ":" not in lazy:
                 raise RegistryError(f"lazy {self.kind} {name!r}: expected 'module:attribute', got {lazy!r}")
@@ -58,12 +95,21 @@ class Registry:
         self._loaded_from.pop(name, None)
 
     def __contains__(self, name: object) -> bool:
+        self._find_plugins()
         return name in self._entries or name in self._lazy
 
     def names(self) -> list[str]:
+        self._find_plugins()
         return sorted({*self._entries, *self._lazy})
 
+    def origin(self, name: str) -> str:
+        """Where an entry comes from: ``mosaic`` (built in or registered in code) or the plugin's
+        entry point and distribution."""
+        self._find_plugins()
+        return self._origin.get(name, "mosaic")
+
     def get(self, name: str) -> Any:
+        self._find_plugins()
         if name in self._entries:
             return self._entries[name]
         if name not in self._lazy:
@@ -71,9 +117,10 @@ class Registry:
             raise RegistryError(f"unknown {self.kind} {name!r}; known: {known}")
         module, attr = self._lazy[name].split(":")
         try:
-            obj = getattr(importlib.import_module(module), attr)
-        except (ImportError, AttributeError) as e:
-            raise RegistryError(f"{self.kind} {name!r} cannot be loaded from {self._lazy[name]}: {e}") from e
+            obj = functools.reduce(getattr, attr.split("."), importlib.import_module(module))
+        except Exception as e:  # a plugin's module may raise anything while importing
+            where = self._origin.get(name, self._lazy[name])
+            raise RegistryError(f"{self.kind} {name!r} cannot be loaded from {where}: {type(e).__name__}: {e}") from e
         self._entries[name] = obj
         self._loaded_from[name] = self._lazy.pop(name)
         return obj
@@ -83,14 +130,16 @@ class Registry:
 
 
 def _builtin(registry: Registry, entries: dict[str, str]) -> Registry:
+    registry._plugins_found, found = True, registry._plugins_found  # built-ins first, plugins on first use
     for name, path in entries.items():
         registry.register(name, lazy=path)
+    registry._plugins_found = found
     return registry
 
 
 #: trainable per-modality encoders: ``factory(input_shape, dim, **options) -> nn.Module`` ((B,
 #: *shape) -> (B, dim))
-MODALITY_ENCODERS: Registry = _builtin(Registry("modality encoder"), {
+MODALITY_ENCODERS: Registry = _builtin(Registry("modality encoder", "mosaic.modality_encoders"), {
     "mlp": "mosaic.encoders.trainable.mlp:mlp_encoder",
     "linear": "mosaic.encoders.trainable.mlp:linear_encoder",
     "resnet18": "mosaic.encoders.trainable.resnet:resnet18_encoder",
@@ -98,7 +147,7 @@ MODALITY_ENCODERS: Registry = _builtin(Registry("modality encoder"), {
 
 #: frozen pretrained encoders: ``factory(**options) -> FrozenEncoder`` (see
 #: ``mosaic.encoders.frozen.base``)
-FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder"), {
+FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder", "mosaic.frozen_encoders"), {
     "efficientnet-lite0": "mosaic.encoders.frozen.efficientnet:EfficientNetLite0Encoder",
     "aisfx": "mosaic.encoders.frozen.aisfx:AisfxEncoder",
     "clip-vit-b32": "mosaic.encoders.frozen.clip:ClipVisionEncoder",
@@ -106,14 +155,14 @@ FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder"), {
 })
 
 #: frozen text encoders: ``factory(**options) -> TextEncoder`` (see ``mosaic.text.encoders``)
-TEXT_ENCODERS: Registry = _builtin(Registry("text encoder"), {
+TEXT_ENCODERS: Registry = _builtin(Registry("text encoder", "mosaic.text_encoders"), {
     "minilm": "mosaic.text.encoders:MiniLMEncoder",
     "clip-vit-b32": "mosaic.text.clip:ClipTextEncoder",
     "sentence-transformers": "mosaic.text.encoders:SentenceTransformerEncoder",  # any local folder: path=
 })
 
 #: description recipes (training targets): ``recipe(obj, behavior, n, seed, catalog) -> list[str]``
-DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe"), {
+DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe", "mosaic.recipes"), {
     "paper": "mosaic.text.descriptions:describe",
     "factored": "mosaic.text.recipes:describe_factored",
     "factored-cat2": "mosaic.text.recipes:describe_factored_cat2",
@@ -123,20 +172,20 @@ DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe"), {
 
 #: fusions of modality tokens: ``cls(n_tokens, dim, **fusion_options)`` with ``forward((B, M, D)) ->
 #: (B, out_dim)``
-FUSIONS: Registry = _builtin(Registry("fusion"), {
+FUSIONS: Registry = _builtin(Registry("fusion", "mosaic.fusions"), {
     "attention": "mosaic.models.fusion:AttentionFusion",
     "concat": "mosaic.models.fusion:ConcatFusion",
 })
 
 #: contrastive losses: ``loss(reps (B, d), targets (B, d), groups (B,), scale) -> scalar``
-LOSSES: Registry = _builtin(Registry("loss"), {
+LOSSES: Registry = _builtin(Registry("loss", "mosaic.losses"), {
     "infonce": "mosaic.models.losses:info_nce_loss",
     "multi-positive": "mosaic.models.losses:multi_positive_info_nce",
 })
 
 #: learning-rate schedules of the trainer: ``factor(progress in [0, 1)) -> multiple of
 #: TrainConfig.lr``
-LR_SCHEDULES: Registry = _builtin(Registry("lr schedule"), {
+LR_SCHEDULES: Registry = _builtin(Registry("lr schedule", "mosaic.lr_schedules"), {
     "constant": "mosaic.training.schedules:constant",
     "cosine": "mosaic.training.schedules:cosine",
 })
@@ -144,7 +193,7 @@ LR_SCHEDULES: Registry = _builtin(Registry("lr schedule"), {
 #: per-row input transforms, applied to a modality before training-fold standardisation (no
 #: statistics): ``transform(x (n, *shape)) -> (x', n_repaired)``; ``n_repaired`` counts values it
 #: had to repair
-INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
+INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform", "mosaic.input_transforms"), {
     "hellinger": "mosaic.data.transforms:hellinger",
     "colour-marginals": "mosaic.data.transforms:colour_marginals",
     "l1": "mosaic.data.transforms:l1_normalise",
@@ -153,7 +202,7 @@ INPUT_TRANSFORMS: Registry = _builtin(Registry("input transform"), {
 
 #: dataset layouts: a :class:`mosaic.data.loading.Layout` (``load(config, behaviors, catalog)`` and
 #: ``check``)
-LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
+LAYOUTS: Registry = _builtin(Registry("dataset layout", "mosaic.layouts"), {
     "features": "mosaic.data.loading:FEATURES",
     "binary": "mosaic.data.loading:BINARY",
     "native": "mosaic.data.loading:NATIVE",
@@ -161,7 +210,7 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
 })
 
 #: CLI command groups: ``add_parser(subparsers)`` adds one top-level command (see ``mosaic.cli``)
-COMMANDS: Registry = _builtin(Registry("command"), {
+COMMANDS: Registry = _builtin(Registry("command", "mosaic.commands"), {
     "data": "mosaic.cli.data:add_parser",
     "describe": "mosaic.cli.describe:add_parser",
     "commands": "mosaic.cli.commands:add_parser",
@@ -177,6 +226,9 @@ COMMANDS: Registry = _builtin(Registry("command"), {
 })
 
 Factory = Callable[..., Any]
+
+#: each registry's entry-point group: where an installed distribution declares its plugins
+GROUPS: dict[str, str] = {name: r.group for name, r in globals().items() if isinstance(r, Registry) and r.group}
 
 
 def snapshot() -> dict[str, dict[str, dict[str, Any]]]:

@@ -54,7 +54,7 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     complete (an existing export is moved aside, replaced, then deleted), under a lock: an export
     that fails or is killed leaves ``out`` as it was, and a second export to the same folder
     meanwhile is refused."""
-    from mosaic.data.loading import open_recordings
+    from mosaic.data.loading import get_layout, open_recordings
     from mosaic.rundir import RunDir, load_run_config
     from mosaic.text.encoders import load_text_encoder
 
@@ -68,9 +68,8 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     if fold not in units:
         raise ValueError(f"{run_path}: {method} has no fold {fold} (trained: {sorted(units)})")
     catalog = run.catalog()
-    from mosaic.registry import LAYOUTS
-
-    rs = open_recordings(cfg.dataset.layout, cfg.dataset.root) if LAYOUTS.get(cfg.dataset.layout).recordings else None
+    layout = get_layout(cfg.dataset.layout)
+    rs = open_recordings(layout.name, cfg.dataset.root) if layout.recordings else None
     text = load_text_encoder(cfg.train.text_encoder, cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir()
                              else None, **cfg.train.text_encoder_options)
     text_info = {"id": cfg.train.text_encoder, "dim": int(text.dim), "options": dict(cfg.train.text_encoder_options)}
@@ -83,8 +82,9 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
                "units": {b: _export_unit(run, cfg, rs, catalog, method, fold, b, text_info, stage / b)
                          for b in behaviors}}
         spec = rs.recording_spec() if rs is not None else None
-        if spec is not None:  # a native dataset's own: new objects' trials are read by its spec
-            doc["recordings"] = spec
+        if spec is not None or (rs is not None and layout.new_objects is not None):
+            # new objects' trials are read by it: the layout's new_objects (Model.embed)
+            doc["recordings"] = {**(spec or {}), "layout": cfg.dataset.layout}
         if cfg.fetch_centre:
             doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
         write_json(stage / "bundle.json", doc)

@@ -222,8 +222,9 @@ class Model:
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):
     """The recordings of new objects at ``root``. Its own ``mosaic_dataset.json`` (version 2: its
-    objects and categories, no splits needed; version 1: CY101's modalities), else trials laid out
-    as the trained dataset's (``spec``: the bundle's recording spec)."""
+    objects and categories, no splits needed; version 1: CY101's modalities), else trials read as
+    the trained dataset's (``spec``: the bundle's recording spec; its ``layout``'s ``new_objects``
+    reads them, the native layout's where it names none)."""
     from mosaic.catalog import Catalog
     from mosaic.catalog.objects import ObjectInfo
     from mosaic.data.layouts.native import (
@@ -249,6 +250,20 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
         raise FileNotFoundError(f"{root} has no {METADATA}, and {bundle} carries no recording spec to read its "
                                 "trials by (it was exported from a run of another layout); describe the folder in a "
                                 f"{METADATA} (docs/dataset-format.md)")
+    layout = spec.get("layout", "native")
+    if layout != "native":
+        from mosaic.data.loading import get_layout
+        from mosaic.registry import LAYOUTS
+
+        if layout not in LAYOUTS:
+            raise ModelFormatError(f"{bundle}: the model was trained on the {layout!r} layout, which this mosaic does "
+                                   f"not have (is the plugin that adds it installed?); layouts: "
+                                   f"{', '.join(LAYOUTS.names())}")
+        reader = get_layout(layout).new_objects
+        if reader is None:
+            raise ModelFormatError(f"{bundle}: the {layout} layout reads no folder of new objects; describe the "
+                                   f"folder in a {METADATA} (docs/dataset-format.md)")
+        return reader(root, spec)
     meta = discover_metadata(root, spec)
     return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
 

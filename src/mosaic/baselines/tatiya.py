@@ -170,14 +170,15 @@ def run_tatiya2019(layout: str, data, out, folds: list[int] | None = None, behav
     """Train and evaluate per (behavior, fold) on a recordings layout; rows as the other methods' in
     ``out``."""
     from mosaic.catalog import get_fold, resolve_behaviors, resolve_folds
-    from mosaic.data.loading import open_recordings
+    from mosaic.data.loading import open_recordings, recording_layouts
     from mosaic.io import write_json, write_text
     from mosaic.report.tables import markdown_table
     from mosaic.rundir import RunDir, versions
     from mosaic.tasks.category import FoldPrediction, combine_behaviors, summary_row
 
-    if layout not in ("binary", "native", "raw"):
-        raise ValueError(f"the Tatiya 2019 baseline reads raw recordings (binary, native, raw), not {layout!r}")
+    if layout not in recording_layouts():
+        raise ValueError(f"the Tatiya 2019 baseline reads raw recordings ({', '.join(recording_layouts())}), not "
+                         f"{layout!r}")
     cfg = TatiyaConfig(seed=seed, **({"epochs": epochs} if epochs else {}))
     rs = open_recordings(layout, data)
     names = rs.select(None if behaviors is None else resolve_behaviors(behaviors, rs.catalog))

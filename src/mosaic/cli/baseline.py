@@ -53,7 +53,8 @@ def _tatiya2019(args: argparse.Namespace) -> int:
 def add_tatiya_parser(bs: argparse._SubParsersAction) -> None:
     t = bs.add_parser("tatiya2019", help="deep multisensory network on raw recordings, end to end per behavior "
                       "(Tatiya & Sinapov 2019)")
-    t.add_argument("--dataset", required=True, choices=["binary", "native", "raw"], help="recordings layout")
+    t.add_argument("--dataset", required=True, help="recordings layout (binary, native, raw, hdf5, rosbag or a "
+                   "plugin's)")
     t.add_argument("--data", help="data directory (default: $MOSAIC_DATA or the per-user cache)")
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--folds", help="object folds, e.g. 0,1 (default: every fold of the dataset)")

@@ -22,7 +22,9 @@ def _download(args) -> int:
 
 
 def _check(args) -> int:
-    layout = LAYOUTS.get(args.dataset)
+    from mosaic.data.loading import get_layout
+
+    layout = get_layout(args.dataset)
     result, rc = layout.check(args.data)
     emit(result, args.json, layout.format_check(result))
     return rc

@@ -33,7 +33,10 @@ class Layout:
         ``(config) -> Catalog``: the dataset's names (objects, categories, behaviors, splits).
         recordings: ``(root, catalog) -> RecordingSet`` for layouts of raw recordings (None: feature
         vectors). default_transforms: the input transforms its modalities get when the config names
-        none.
+        none. new_objects: ``(folder, recording spec) -> RecordingSet``: a folder of new objects'
+        recordings read as the trained dataset's (``Model.embed``; the spec is the one its
+        ``RecordingSet.recording_spec`` gave the bundle); None: only folders with a native
+        ``mosaic_dataset.json``.
     """
 
     name: str
@@ -43,6 +46,19 @@ class Layout:
     catalog: Callable[[DatasetConfig], Catalog]
     recordings: Callable[[Path, Catalog | None], RecordingSet] | None = None
     default_transforms: dict[str, str] = field(default_factory=dict)
+    new_objects: Callable[[Path, dict], RecordingSet] | None = None
+
+
+def get_layout(name: str) -> Layout:
+    """The layout registered as ``name`` (built in, registered in code, or a plugin's entry point);
+    an entry that is no :class:`Layout` is a RegistryError naming where it comes from."""
+    from mosaic.registry import RegistryError
+
+    layout = LAYOUTS.get(name)
+    if not isinstance(layout, Layout):
+        raise RegistryError(f"dataset layout {name!r} from {LAYOUTS.origin(name)} is a {type(layout).__name__}, not "
+                            "a mosaic.Layout (make one with mosaic.recordings_layout)")
+    return layout
 
 
 def dataset_transforms(config: DatasetConfig) -> dict[str, str]:
@@ -50,7 +66,7 @@ def dataset_transforms(config: DatasetConfig) -> dict[str, str]:
     none."""
     if config.transforms is not None:
         return dict(config.transforms)
-    return dict(LAYOUTS.get(config.layout).default_transforms)
+    return dict(get_layout(config.layout).default_transforms)
 
 
 def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, catalog: Catalog | None = None,
@@ -62,7 +78,7 @@ def load_dataset(config: DatasetConfig, behaviors: list[str] | None = None, cata
         catalog (None: the layout's own, ``dataset_catalog(config)``). compute: device and engine of
         the frozen encoders of recording layouts (None: this process, CPU).
     """
-    data = LAYOUTS.get(config.layout).load(config, behaviors, catalog, progress, compute)
+    data = get_layout(config.layout).load(config, behaviors, catalog, progress, compute)
     return transform_dataset(select_modalities(data, config.modalities), dataset_transforms(config))
 
 
@@ -100,13 +116,13 @@ def select_modalities(data: dict[str, BehaviorData], modalities: list[str] | Non
 def dataset_catalog(config: DatasetConfig) -> Catalog:
     """The catalog of the dataset ``config`` describes, from its layout (a native dataset's own,
     validated before anything runs; CY101's for the CY101 layouts)."""
-    return LAYOUTS.get(config.layout).catalog(config)
+    return get_layout(config.layout).catalog(config)
 
 
 def check_dataset(layout: str, data: str | Path | None = None) -> tuple[dict, int]:
     """Validate a dataset without training anything: ``(report, exit code)``, non-zero where a file
     is refused or unusable."""
-    return LAYOUTS.get(layout).check(data)
+    return get_layout(layout).check(data)
 
 
 # --- features
@@ -144,22 +160,29 @@ FEATURES = Layout("features", _load_features, _check_features, _format_features,
 def open_recordings(layout: str, data: str | Path | None, catalog: Catalog | None = None) -> RecordingSet:
     """The recordings at ``data`` (default: ``$MOSAIC_DATA`` / the per-user data folder) in
     ``layout``."""
-    opener = LAYOUTS.get(layout).recordings
+    opener = get_layout(layout).recordings
     if opener is None:
         raise ValueError(f"the {layout} layout holds no recordings (recording layouts: "
-                         f"{', '.join(n for n in LAYOUTS.names() if LAYOUTS.get(n).recordings)})")
+                         f"{', '.join(recording_layouts())})")
     root = resolve_data_dir(data)
     if not root.is_dir():
-        raise DataMissingError(f"{layout} dataset not found: {root} does not exist.\n"
-                               f"Make a synthetic one with:  mosaic data synthesize --out {root} --format "
-                               f"{'binary' if layout != 'raw' else 'raw'}")
+        hint = (f"\nMake a synthetic one with:  mosaic data synthesize --out {root} --format "
+                f"{'binary' if layout != 'raw' else 'raw'}") if layout in ("binary", "native", "raw") else ""
+        raise DataMissingError(f"{layout} dataset not found: {root} does not exist.{hint}")
     return opener(root, catalog)
 
 
+def recording_layouts() -> list[str]:
+    """The names of the layouts of raw recordings (plugins' among them)."""
+    return [n for n in LAYOUTS.names() if get_layout(n).recordings is not None]
+
+
 def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], RecordingSet],
-                      catalog: Callable[[DatasetConfig], Catalog]) -> Layout:
+                      catalog: Callable[[DatasetConfig], Catalog],
+                      new_objects: Callable[[Path, dict], RecordingSet] | None = None) -> Layout:
     """A layout of raw recordings: ``opener(root, catalog)`` indexes them; they go through the one
-    extraction path (resampling, frozen encoders behind the feature cache)."""
+    extraction path (resampling, frozen encoders behind the feature cache). ``new_objects``: see
+    :class:`Layout` (what lets ``Model.embed`` read a folder of new objects in this layout)."""
     def load(config: DatasetConfig, behaviors, catalog, progress,
              compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
         from mosaic.data.raw.extract import ExtractOptions, extract
@@ -186,7 +209,7 @@ def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], Record
 
         return format_raw_check(result)
 
-    return Layout(name, load, check, format_check, catalog, opener)
+    return Layout(name, load, check, format_check, catalog, opener, new_objects=new_objects)
 
 
 def _binary(root: Path, catalog: Catalog | None) -> RecordingSet:
