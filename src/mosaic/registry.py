@@ -207,6 +207,8 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout", "mosaic.layouts"), {
     "binary": "mosaic.data.loading:BINARY",
     "native": "mosaic.data.loading:NATIVE",
     "raw": "mosaic.data.loading:RAW",
+    "hdf5": "mosaic.data.loading:HDF5",
+    "rosbag": "mosaic.data.loading:ROSBAG",
 })
 
 #: CLI command groups: ``add_parser(subparsers)`` adds one top-level command (see ``mosaic.cli``)

@@ -231,10 +231,11 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
         METADATA,
         UNKNOWN_CATEGORY,
         NativeDataset,
-        discover_metadata,
         read_native_metadata,
     )
     from mosaic.data.layouts.spec import spec_catalog
+    from mosaic.data.loading import get_layout
+    from mosaic.registry import LAYOUTS
 
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a folder of recordings")
@@ -250,22 +251,17 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
         raise FileNotFoundError(f"{root} has no {METADATA}, and {bundle} carries no recording spec to read its "
                                 "trials by (it was exported from a run of another layout); describe the folder in a "
                                 f"{METADATA} (docs/dataset-format.md)")
-    layout = spec.get("layout", "native")
-    if layout != "native":
-        from mosaic.data.loading import get_layout
-        from mosaic.registry import LAYOUTS
-
-        if layout not in LAYOUTS:
-            raise ModelFormatError(f"{bundle}: the model was trained on the {layout!r} layout, which this mosaic does "
-                                   f"not have (is the plugin that adds it installed?); layouts: "
-                                   f"{', '.join(LAYOUTS.names())}")
-        reader = get_layout(layout).new_objects
-        if reader is None:
-            raise ModelFormatError(f"{bundle}: the {layout} layout reads no folder of new objects; describe the "
-                                   f"folder in a {METADATA} (docs/dataset-format.md)")
-        return reader(root, spec)
-    meta = discover_metadata(root, spec)
-    return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
+    layout = spec.get("layout", "native") if isinstance(spec, dict) else None  # no layout: the native one's spec
+    if not isinstance(layout, str):
+        raise ModelFormatError(f"{bundle}: recordings must be a mapping naming its layout, got {spec!r:.60}")
+    if layout not in LAYOUTS:
+        raise ModelFormatError(f"{bundle}: the model was trained on the {layout!r} layout, which this mosaic does not "
+                               f"have (is the plugin that adds it installed?); layouts: {', '.join(LAYOUTS.names())}")
+    reader = get_layout(layout).new_objects
+    if reader is None:
+        raise ModelFormatError(f"{bundle}: the {layout} layout reads no folder of new objects; describe the folder "
+                               f"in a {METADATA} (docs/dataset-format.md)")
+    return reader(root, spec)
 
 
 def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarray]]:

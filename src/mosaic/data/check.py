@@ -144,6 +144,7 @@ def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progr
             "objects_with_text": len(texts),
             **issues.to_json(),
             "notes": rs.notes(b),
+            "streams": rs.streams(b),
         }
         result["behaviors"][b] = entry
         totals["trials"] += len(trials)
@@ -186,6 +187,9 @@ def format_raw_check(result: dict) -> str:
             items = r[key]
             shown = "; ".join(items[:5]) + (f"; ... (+{len(items) - 5})" if len(items) > 5 else "")
             lines.append(f"  {key}: {len(items)}" + (f": {shown}" if items else ""))
+        lines += [f"  {m}: declared {v['declared_rate']:g} Hz, found "
+                  + (f"{v['found_rate']:.4g} Hz" if v["found_rate"] is not None else "- (no timestamps)")
+                  + f", {v['dropped']} dropped" for m, v in r.get("streams", {}).items()]
         lines += [f"  warning: {n}" for n in r.get("notes", [])]
     t = result["totals"]
     lines.append(f"totals: {t['usable']} of {t['trials']} trials usable, {t['missing']} missing, "

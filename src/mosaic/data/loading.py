@@ -230,6 +230,45 @@ def _raw(root: Path, catalog: Catalog | None) -> RecordingSet:
     return RawCY101Dataset(root, catalog)
 
 
+def _hdf5(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.hdf5 import Hdf5Dataset
+
+    return Hdf5Dataset(root, catalog)
+
+
+def _rosbag(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.rosbag import RosbagDataset
+
+    return RosbagDataset(root, catalog)
+
+
+def _mapped(module: str, cls: str) -> tuple[Callable, Callable]:
+    """The catalog and new-objects reader of a mapped adapter (``mosaic.data.layouts.mapping``)."""
+    def dataset_class():
+        import importlib
+
+        return getattr(importlib.import_module(module), cls)
+
+    def catalog(config: DatasetConfig) -> Catalog:
+        from mosaic.data.layouts.mapping import mapped_catalog
+
+        return mapped_catalog(dataset_class(), config)
+
+    def new_objects(root: Path, spec: dict) -> RecordingSet:
+        from mosaic.data.layouts.mapping import new_objects as read_new
+
+        return read_new(dataset_class(), root, spec)
+    return catalog, new_objects
+
+
+def _native_new_objects(root: Path, spec: dict) -> RecordingSet:
+    from mosaic.data.layouts.native import METADATA, NativeDataset, discover_metadata
+    from mosaic.data.layouts.spec import spec_catalog
+
+    meta = discover_metadata(root, spec)
+    return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
+
+
 def _catalog_of(module: str, function: str) -> Callable[[DatasetConfig], Catalog]:
     def catalog(config: DatasetConfig) -> Catalog:
         import importlib
@@ -241,6 +280,11 @@ def _catalog_of(module: str, function: str) -> Callable[[DatasetConfig], Catalog
 # the MOSAIC binary layout (dataset_metadata.bin + pickles, read safely)
 BINARY = recordings_layout("binary", _binary, _catalog_of("mosaic.data.layouts.binary", "binary_catalog"))
 # mosaic_dataset.json + one .npz per trial
-NATIVE = recordings_layout("native", _native, _catalog_of("mosaic.data.layouts.native", "native_catalog"))
+NATIVE = recordings_layout("native", _native, _catalog_of("mosaic.data.layouts.native", "native_catalog"),
+                           _native_new_objects)
 # the raw CY101 download (JPEG frames, WAV, torque text files)
 RAW = recordings_layout("raw", _raw, _catalog_of("mosaic.data.layouts.cy101_raw", "raw_catalog"))
+# robomimic / ALOHA HDF5 files by a mapping file (mosaic_hdf5.yaml)
+HDF5 = recordings_layout("hdf5", _hdf5, *_mapped("mosaic.data.layouts.hdf5", "Hdf5Dataset"))
+# ROS 2 bags (sqlite3, mcap) and MCAP files by a mapping file (mosaic_rosbag.yaml)
+ROSBAG = recordings_layout("rosbag", _rosbag, *_mapped("mosaic.data.layouts.rosbag", "RosbagDataset"))

@@ -262,6 +262,12 @@ class RecordingSet(ABC):
         can confirm)."""
         return []
 
+    def streams(self, behavior: str) -> dict[str, dict]:
+        """Per timed modality of a behavior's usable trials, what the recordings' timestamps say:
+        ``{"declared_rate", "found_rate" (None: no timestamps), "dropped"}``; empty for layouts
+        without timestamps."""
+        return {}
+
     def issues(self, behavior: str) -> LayoutIssues:
         self.trials(behavior)
         return self._issues[behavior]

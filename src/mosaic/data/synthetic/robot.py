@@ -66,6 +66,20 @@ def _wrench(rng: np.random.Generator, seconds: float, hz: float, weight: str, fr
     return out + rng.normal(0, 0.05, out.shape).astype(np.float32)
 
 
+def robot_trial(rng: np.random.Generator, category: str, tint: np.ndarray, fps: float = 30.0,
+                hz: float = 100.0) -> dict[str, np.ndarray]:
+    """One trial's signals of an object of ``category`` (``tint``: the object's own colour offset):
+    ``camera`` ``(n, 24, 32, 3)`` uint8 frames at ``fps`` and the wrenches ``squeeze`` and ``slide``
+    ``(samples, 6)`` at ``hz``, 1.6-2.4 s long."""
+    colour, weight, friction = ROBOT_CATEGORIES[category]
+    seconds = float(rng.uniform(1.6, 2.4))
+    n = int(round(seconds * fps))
+    base = np.clip(np.array(_RGB[colour]) + tint + rng.normal(0, 8, 3), 0, 255)
+    frames = np.clip(base[None, None, None] + rng.normal(0, 12, (n, 24, 32, 3)), 0, 255).astype(np.uint8)
+    return {"camera": frames, "squeeze": _wrench(rng, seconds, hz, weight, friction, False),
+            "slide": _wrench(rng, seconds, hz, weight, friction, True)}
+
+
 def write_robot_dataset(out: str | Path, objects_per_category: int = 3, trials: int = 4, seed: int = 0,
                         vision_encoder: str = "efficientnet-lite0", fps: float = 30.0, hz: float = 100.0) -> Path:
     """Write the synthetic robot's dataset to ``out``; the dataset's root."""
@@ -74,16 +88,10 @@ def write_robot_dataset(out: str | Path, objects_per_category: int = 3, trials: 
     objects = {f"{c}_{i + 1}": c for c in ROBOT_CATEGORIES for i in range(objects_per_category)}
     spec = robot_spec(objects, list(range(1, trials + 1)), vision_encoder, fps, hz)
     for o, c in sorted(objects.items()):
-        colour, weight, friction = ROBOT_CATEGORIES[c]
         tint = rng.normal(0, 10, 3)
         for k in range(1, trials + 1):
-            seconds = float(rng.uniform(1.6, 2.4))
-            n = int(round(seconds * fps))
-            base = np.clip(np.array(_RGB[colour]) + tint + rng.normal(0, 8, 3), 0, 255)
-            frames = np.clip(base[None, None, None] + rng.normal(0, 12, (n, 24, 32, 3)), 0, 255).astype(np.uint8)
-            write_native_trial(trial_file(out, "squeeze", o, k),
-                               {"camera": frames, "wrench": _wrench(rng, seconds, hz, weight, friction, False)})
-            write_native_trial(trial_file(out, "slide", o, k),
-                               {"wrench": _wrench(rng, seconds, hz, weight, friction, True)})
+            t = robot_trial(rng, c, tint, fps, hz)
+            write_native_trial(trial_file(out, "squeeze", o, k), {"camera": t["camera"], "wrench": t["squeeze"]})
+            write_native_trial(trial_file(out, "slide", o, k), {"wrench": t["slide"]})
     write_json(out / METADATA, spec)
     return out
