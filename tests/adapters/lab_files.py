@@ -102,3 +102,111 @@ def write_aloha(out: Path, vision_encoder: str, names: dict[str, str] | None = N
                "behaviors": BEHAVIORS, "episodes": episodes, **(catalog_part(names) if catalog else {})}
     (out / "mosaic_hdf5.yaml").write_text(yaml.safe_dump(mapping, sort_keys=False))
     return out
+
+
+# --- ROS 2 bags
+# --------------------------------------------------------------------------------------------
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _header(ts, t: float):
+    T = ts.types
+    return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(t % 1 * 1e9)),
+                                    frame_id="cam")
+
+
+def _image_msg(ts, t: float, frame: np.ndarray, compressed: bool):
+    T = ts.types
+    if compressed:
+        from io import BytesIO
+
+        from PIL import Image
+
+        buf = BytesIO()
+        Image.fromarray(frame).save(buf, format="PNG")
+        return T["sensor_msgs/msg/CompressedImage"](header=_header(ts, t), format="png",
+                                                    data=np.frombuffer(buf.getvalue(), np.uint8))
+    bgr = np.ascontiguousarray(frame[..., ::-1])
+    return T["sensor_msgs/msg/Image"](header=_header(ts, t), height=frame.shape[0], width=frame.shape[1],
+                                      encoding="bgr8", is_bigendian=0, step=frame.shape[1] * 3,
+                                      data=bgr.reshape(-1))
+
+
+def _wrench_msg(ts, t: float, row: np.ndarray):
+    T = ts.types
+    v = T["geometry_msgs/msg/Vector3"]
+    return T["geometry_msgs/msg/WrenchStamped"](header=_header(ts, t), wrench=T["geometry_msgs/msg/Wrench"](
+        force=v(x=float(row[0]), y=float(row[1]), z=float(row[2])),
+        torque=v(x=float(row[3]), y=float(row[4]), z=float(row[5]))))
+
+
+def write_bag(path: Path, trials: list[tuple[str, str, int, dict]], storage: str = "sqlite3",
+              compressed: bool = False, markers: bool = False, gap: float = 0.5) -> list[dict]:
+    """One ROS 2 bag (``storage`` sqlite3 or mcap) recording ``trials`` one after another
+    (``(object, behavior, trial, signals)``): ``/camera`` (Image bgr8, or CompressedImage PNG) at
+    FPS, ``/wrench`` (WrenchStamped) at HZ, and, with ``markers``, ``/mosaic/trial`` String
+    markers; the episode entries of its trials (windows in seconds from the bag's start)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = _typestore()
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    episodes, t = [], 1000.0
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        cam = w.add_connection("/camera", "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image",
+                               typestore=ts)
+        wr = w.add_connection("/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        mk = w.add_connection("/mosaic/trial", "std_msgs/msg/String", typestore=ts) if markers else None
+        first = t
+        for o, b, k, sig in trials:
+            start = t
+            msgs = []
+            if mk is not None:
+                msgs.append((t, mk, ts.types["std_msgs/msg/String"](data=f"start {o} {b} {k}")))
+            if b == "squeeze":
+                msgs += [(t + 0.001 + i / FPS, cam, _image_msg(ts, t + 0.001 + i / FPS, f, compressed))
+                         for i, f in enumerate(sig["camera"])]
+            wrench = sig[b]
+            msgs += [(t + 0.001 + i / HZ, wr, _wrench_msg(ts, t + 0.001 + i / HZ, row)) for i, row in enumerate(wrench)]
+            end = t + 0.002 + len(wrench) / HZ
+            if mk is not None:
+                msgs.append((end, mk, ts.types["std_msgs/msg/String"](data="end")))
+            for at, conn, msg in sorted(msgs, key=lambda x: x[0]):
+                w.write(conn, int(at * 1e9), ts.serialize_cdr(msg, conn.msgtype))
+            episodes.append({"bag": path.name, "start": round(start - first, 6), "end": round(end - first, 6),
+                             "object": o, "behavior": b, "trial": k})
+            t = end + gap
+    return episodes
+
+
+def write_rosbags(out: Path, vision_encoder: str, storage: str = "sqlite3", names: dict[str, str] | None = None,
+                  catalog: bool = True, markers: bool = False, compressed: bool = False, plain_mcap: bool = False,
+                  seed: int = 0) -> Path:
+    """Two bags per dataset (one per behavior), trials as time windows in ``mosaic_rosbag.yaml``
+    (or, with ``markers``, marked in the bags); ``plain_mcap``: the bags' ``.mcap`` files alone,
+    without their rosbag2 folders."""
+    import shutil
+
+    names = names or objects()
+    out.mkdir(parents=True, exist_ok=True)
+    rows = list(trials_of(names, seed))
+    episodes = []
+    for b in ("squeeze", "slide"):
+        episodes += write_bag(out / f"{b}_bag", [(o, b, k, sig) for o, k, sig in rows], storage, compressed, markers)
+    bags = [f"{b}_bag" for b in ("squeeze", "slide")]
+    if plain_mcap:
+        for bag in bags:
+            (f,) = (out / bag).glob("*.mcap")
+            shutil.move(f, out / f"{bag}.mcap")
+            shutil.rmtree(out / bag)
+        bags = [f"{bag}.mcap" for bag in bags]
+        for e in episodes:
+            e["bag"] += ".mcap"
+    mapping = {"format": "mosaic-rosbag",
+               "modalities": _modalities(vision_encoder, {"topic": "/camera"}, {"topic": "/wrench"}),
+               "behaviors": BEHAVIORS, **(catalog_part(names) if catalog else {})}
+    mapping.update({"markers": {"topic": "/mosaic/trial", "bags": bags}} if markers else {"episodes": episodes})
+    (out / "mosaic_rosbag.yaml").write_text(yaml.safe_dump(mapping, sort_keys=False))
+    return out

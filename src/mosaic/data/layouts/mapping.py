@@ -113,9 +113,19 @@ def read_mapping(path: Path, fmt: str) -> dict:
     return doc
 
 
-def split_modalities(path: Path, doc: dict, source_fields: frozenset[str]) -> tuple[dict, dict]:
+#: a mapping's top-level fields (an adapter may add its own: ``top_fields``)
+TOP_FIELDS = frozenset({"format", "name", "modalities", "behaviors", "property_types", "objects", "synonyms",
+                        "splits", "interactive", "episodes"})
+
+
+def split_modalities(path: Path, doc: dict, source_fields: frozenset[str],
+                     top_fields: frozenset[str] = frozenset()) -> tuple[dict, dict]:
     """``(v2 modality entries, {modality: its source fields})``; a field neither the spec's nor the
-    adapter's is an error naming it."""
+    adapter's (top level, modality) is an error naming it."""
+    unknown = sorted(set(doc) - TOP_FIELDS - top_fields)
+    if unknown:
+        raise SpecError(f"{path}: (top level): unknown fields {', '.join(map(str, unknown))} (known: "
+                        f"{', '.join(sorted(TOP_FIELDS | top_fields))})")
     mods = doc.get("modalities")
     if not isinstance(mods, dict) or not mods:
         raise SpecError(f"{path}: modalities: must map modality names to {{kind, rate, channels, "
@@ -203,6 +213,7 @@ class MappedDataset(RecordingSet):
     format = ""
     source_fields: frozenset[str] = frozenset()  # an episode's
     modality_fields: frozenset[str] = frozenset()  # a modality's
+    top_fields: frozenset[str] = frozenset()  # the mapping's own, beside TOP_FIELDS
 
     def __init__(self, root: str | Path, catalog: Catalog | None = None, mapping: dict | None = None,
                  path: Path | None = None, splits: bool = True) -> None:
@@ -213,9 +224,10 @@ class MappedDataset(RecordingSet):
             raise FileNotFoundError(f"{self.format} dataset not found: {root} is not a directory")
         self.path = path or mapping_file(root, self.format)
         doc = mapping if mapping is not None else read_mapping(self.path, self.format)
-        spec_mods, self.sources = split_modalities(self.path, doc, self.modality_fields)
+        spec_mods, self.sources = split_modalities(self.path, doc, self.modality_fields, self.top_fields)
         self.doc = doc
-        self.episodes = episodes_of(self.path, self._episode_entries(root, doc), self.source_fields, self._describe)
+        self.episodes = episodes_of(self.path, self._episode_entries(self.path.parent, doc), self.source_fields,
+                                    self._describe)
         self.meta = build_meta(self.path, doc, spec_mods, self.episodes)
         self.specs = modality_specs(self.path, self.meta)
         super().__init__(root, catalog if catalog is not None else spec_catalog(self.path, self.meta, splits=splits))
@@ -368,7 +380,7 @@ def new_objects(cls: type[MappedDataset], root: Path, spec: dict) -> MappedDatas
     root = Path(root)
     path = mapping_file(root, cls.format)
     doc = read_mapping(path, cls.format)
-    episodes = doc.get("episodes")
+    episodes = cls._episode_entries(root, doc)
     named = {e.get("object") for e in episodes if isinstance(e, dict)} if isinstance(episodes, list) else set()
     objects = dict(doc.get("objects") or {})
     objects.update({o: {"category": UNKNOWN_CATEGORY} for o in sorted(n for n in named if isinstance(n, str))
@@ -388,6 +400,6 @@ def mapped_catalog(cls: type[MappedDataset], config) -> Catalog:
     root = resolve_data_dir(config.root)
     path = mapping_file(root, cls.format)
     doc = read_mapping(path, cls.format)
-    spec_mods, _ = split_modalities(path, doc, cls.modality_fields)
+    spec_mods, _ = split_modalities(path, doc, cls.modality_fields, cls.top_fields)
     episodes = episodes_of(path, cls._episode_entries(root, doc), cls.source_fields, cls._describe)
     return spec_catalog(path, build_meta(path, doc, spec_mods, episodes))
