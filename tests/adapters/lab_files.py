@@ -144,11 +144,13 @@ def _wrench_msg(ts, t: float, row: np.ndarray):
 
 
 def write_bag(path: Path, trials: list[tuple[str, str, int, dict]], storage: str = "sqlite3",
-              compressed: bool = False, markers: bool = False, gap: float = 0.5) -> list[dict]:
+              compressed: bool = False, markers: bool = False, gap: float = 0.5, drop: frozenset = frozenset()
+              ) -> list[dict]:
     """One ROS 2 bag (``storage`` sqlite3 or mcap) recording ``trials`` one after another
     (``(object, behavior, trial, signals)``): ``/camera`` (Image bgr8, or CompressedImage PNG) at
     FPS, ``/wrench`` (WrenchStamped) at HZ, and, with ``markers``, ``/mosaic/trial`` String
-    markers; the episode entries of its trials (windows in seconds from the bag's start)."""
+    markers; ``drop``: the wrench messages (their index in a trial) left out, as a lossy link
+    would; the episode entries of its trials (windows in seconds from the bag's start)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     ts = _typestore()
@@ -169,7 +171,8 @@ def write_bag(path: Path, trials: list[tuple[str, str, int, dict]], storage: str
                 msgs += [(t + 0.001 + i / FPS, cam, _image_msg(ts, t + 0.001 + i / FPS, f, compressed))
                          for i, f in enumerate(sig["camera"])]
             wrench = sig[b]
-            msgs += [(t + 0.001 + i / HZ, wr, _wrench_msg(ts, t + 0.001 + i / HZ, row)) for i, row in enumerate(wrench)]
+            msgs += [(t + 0.001 + i / HZ, wr, _wrench_msg(ts, t + 0.001 + i / HZ, row)) for i, row in enumerate(wrench)
+                     if i not in drop]
             end = t + 0.002 + len(wrench) / HZ
             if mk is not None:
                 msgs.append((end, mk, ts.types["std_msgs/msg/String"](data="end")))

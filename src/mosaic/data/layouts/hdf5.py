@@ -93,7 +93,8 @@ class Hdf5Dataset(MappedDataset):
                     defects += self._check_episode(h, ep)
             except OSError as e:
                 defects.append(f"{ep.where}: {path} is not a readable HDF5 file ({e})")
-        self._find_unmapped()
+        if not defects:
+            self._find_unmapped()
         return defects
 
     def _check_episode(self, h, ep: Episode) -> list[str]:
