@@ -42,7 +42,7 @@ def trials_of(names: dict[str, str], seed: int = 0):
 
 def _modalities(vision_encoder: str, cam: dict, wrench: dict) -> dict:
     return {"cam": {"kind": "frames", "rate": FPS, "encoder": vision_encoder, **cam},
-            "wrench": {"kind": "timeseries", "rate": HZ, "channels": CHANNELS, "encoder": "mlp", **wrench}}
+            "wrench": {"kind": "timeseries", "rate": HZ, "channels": CHANNELS, **wrench}}
 
 
 BEHAVIORS = {"squeeze": {"display": "squeezing", "modalities": ["cam", "wrench"]},

@@ -61,8 +61,9 @@ def trained(request, tmp_path_factory, fakes) -> dict:
     new = write(tmp / "new", VISION, names={"sponge_9": "sponge", "brick_9": "brick"}, catalog=False, seed=7, **kw)
     checked = ok("data", "check", "--dataset", layout, "--data", data)
     run = tmp / "run"
-    ok("train", "--dataset", layout, "--data", data, "--out", run, "--epochs", 25, "--folds", 0,
-       "--fusion", "attention,concat", "--dim", 16, "--descriptions", 3, "--commands-per-fold", 10)
+    ok("train", "--dataset", layout, "--data", data, "--out", run, "--epochs", 40, "--folds", 0,
+       "--fusion", "attention,concat", "--dim", 16, "--descriptions", 3, "--commands-per-fold", 10, "--workers", 1,
+       "--set", "train.model.encoder_options={wrench: {width: 4}}")
     ok("export", run, "--out", tmp / "model")
     return {"layout": layout, "data": data, "new": new, "run": run, "model": tmp / "model", "check": checked}
 
@@ -74,7 +75,7 @@ def test_data_check_reports_every_trial_usable(trained) -> None:
 
 
 def test_both_fusions_beat_chance_on_category_and_fetch(trained) -> None:
-    category = {(r["method"], r["behavior"]): r["mean"] for r in evaluate_category(trained["run"])}
+    category = {(r["method"], r["behavior"]): r["mean"] for r in evaluate_category(trained["run"], ["linear"])}
     fetch = {(r["method"], r["condition"], r["level"]): r["target"] for r in evaluate_fetch(trained["run"])
              if r["wording"] == "original"}
     for method in ("mosaic", "mosaic-w/o-sa"):

@@ -99,7 +99,8 @@ def test_a_plugin_layout_trains_exports_checks_and_embeds_through_the_cli(lab) -
     r = mosaic(lab, "data", "check", "--dataset", "lab", "--data", lab["data"])
     assert r.returncode == 0 and "totals: 48 of 48 trials usable" in r.stdout, r.stderr[-2000:]
     r = mosaic(lab, "train", "--dataset", "lab", "--data", lab["data"], "--out", run, "--epochs", 2, "--folds", 0,
-               "--fusion", "lab-concat", "--dim", 16, "--descriptions", 2, "--commands-per-fold", 5)
+               "--fusion", "lab-concat", "--dim", 16, "--descriptions", 2, "--commands-per-fold", 5, "--workers", 1,
+               "--set", "train.model.encoder_options={wrench: {width: 4}}")
     assert r.returncode == 0, r.stderr[-3000:]
     r = mosaic(lab, "export", run, "--out", model)
     assert r.returncode == 0, r.stderr[-3000:]
