@@ -151,7 +151,7 @@ class DatasetConfig(Options):
     keys)."""
 
     layout: str = opt("features", help="input layout: features (CY101 hand-crafted), binary (MOSAIC .bin), native, "
-                      "raw", registry="LAYOUTS", flag="--dataset")
+                      "raw, hdf5, rosbag, or a plugin's", registry="LAYOUTS", flag="--dataset")
     root: str | None = opt(None, help="data directory", path=True, flag="--data",
                            shown="$MOSAIC_DATA, else the per-user data folder")
     vision_encoder: str = opt("efficientnet-lite0", help="frozen image encoder of raw layouts",

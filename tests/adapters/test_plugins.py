@@ -140,3 +140,27 @@ def test_entry_points_load_lazily_on_first_use(monkeypatch) -> None:
     assert "attention" in FUSIONS and FUSIONS.origin("attention") == "mosaic"
     with pytest.raises(RegistryError, match="unknown fusion"):
         r.get("nope")
+
+
+def test_a_bundle_of_a_layout_this_mosaic_lacks_names_it(tmp_path) -> None:
+    from mosaic.artifacts import ModelFormatError
+    from mosaic.artifacts.model import _new_objects
+
+    with pytest.raises(ModelFormatError, match=r"bundle.json: the model was trained on the 'lab' layout, which this "
+                                               r"mosaic does not have \(is the plugin that adds it installed\?\)"):
+        _new_objects(tmp_path, {"layout": "lab", "modalities": {}}, tmp_path / "bundle.json")
+    with pytest.raises(ModelFormatError, match="the features layout reads no folder of new objects"):
+        _new_objects(tmp_path, {"layout": "features"}, tmp_path / "bundle.json")
+    with pytest.raises(ModelFormatError, match="recordings must be a mapping naming its layout"):
+        _new_objects(tmp_path, {"layout": ["x"]}, tmp_path / "bundle.json")
+
+
+def test_a_layout_entry_that_is_no_layout_names_where_it_comes_from(register) -> None:
+    from mosaic.data.loading import get_layout, open_recordings
+    from mosaic.registry import LAYOUTS
+
+    register(LAYOUTS, "not-a-layout", object())
+    with pytest.raises(RegistryError, match="dataset layout 'not-a-layout' from mosaic is a object, not a "
+                                            "mosaic.Layout"):
+        open_recordings("not-a-layout", "/anywhere")
+    assert get_layout("hdf5").new_objects is not None and get_layout("features").recordings is None
