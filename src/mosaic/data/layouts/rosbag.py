@@ -120,6 +120,27 @@ class RosbagDataset(MappedDataset):
     def _bag(self, ep: Episode) -> Path:
         return self.root / ep.source["bag"]
 
+    def _reader(self, path: Path):
+        """The bag at ``path``, opened once per dataset (opening parses its metadata and message
+        definitions: most of the cost of reading one trial's window)."""
+        readers = self.__dict__.setdefault("_readers", {})
+        if path not in readers:
+            r = _open(path)
+            r.open()
+            readers[path] = r
+        return readers[path]
+
+    def close(self) -> None:
+        """Close the bags this dataset opened (they are reopened when read again)."""
+        for r in self.__dict__.pop("_readers", {}).values():
+            r.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+    def __getstate__(self) -> dict:  # open bags stay in the process that opened them
+        return {k: v for k, v in self.__dict__.items() if k != "_readers"}
+
     def _check_sources(self) -> list[str]:
         defects = []
         for m, src in self.sources.items():
@@ -176,12 +197,12 @@ class RosbagDataset(MappedDataset):
     def _messages(self, ep: Episode, modality: str) -> list[tuple[float, object, str]]:
         """``(time in seconds, message, type)`` of the modality's topic in the episode's window."""
         topic = self.sources[modality]["topic"]
-        with _open(self._bag(ep)) as r:
-            conns = [c for c in r.connections if c.topic == topic]
-            t0 = r.start_time + int(round(ep.source["start"] * 1e9))
-            t1 = r.start_time + int(round(ep.source["end"] * 1e9))
-            return [(_stamp(msg, ns), msg, c.msgtype) for c, ns, raw in r.messages(conns, start=t0, stop=t1)
-                    for msg in (r.deserialize(raw, c.msgtype),)]
+        r = self._reader(self._bag(ep))
+        conns = [c for c in r.connections if c.topic == topic]
+        t0 = r.start_time + int(round(ep.source["start"] * 1e9))
+        t1 = r.start_time + int(round(ep.source["end"] * 1e9))
+        return [(_stamp(msg, ns), msg, c.msgtype) for c, ns, raw in r.messages(conns, start=t0, stop=t1)
+                for msg in (r.deserialize(raw, c.msgtype),)]
 
     def _probe(self, ep: Episode, modality: str) -> Probe:
         kind = self.specs[modality].kind
