@@ -94,4 +94,5 @@ def test_each_message_type_reads_back_as_written(bag) -> None:
     streams = rs.streams("look")
     assert streams["rgb"]["found_rate"] == pytest.approx(10, rel=1e-3)
     assert streams["mic"]["found_rate"] == pytest.approx(AUDIO_RATE, rel=1e-3)
-    assert streams["joints"] == {"declared_rate": 50.0, "found_rate": pytest.approx(50, rel=1e-3), "dropped": 0}
+    assert streams["joints"] == {"declared_rate": 50.0, "found_rate": pytest.approx(50, rel=1e-3), "dropped": 0,
+                                 "mean_seconds": 1.0}

@@ -189,7 +189,9 @@ def format_raw_check(result: dict) -> str:
             lines.append(f"  {key}: {len(items)}" + (f": {shown}" if items else ""))
         lines += [f"  {m}: declared {v['declared_rate']:g} Hz, found "
                   + (f"{v['found_rate']:.4g} Hz" if v["found_rate"] is not None else "- (no timestamps)")
-                  + f", {v['dropped']} dropped" for m, v in r.get("streams", {}).items()]
+                  + f", {v['dropped']} dropped"
+                  + (f", trials of {v['mean_seconds']:.3g} s on average" if v.get("mean_seconds") else "")
+                  for m, v in r.get("streams", {}).items()]
         lines += [f"  warning: {n}" for n in r.get("notes", [])]
     t = result["totals"]
     lines.append(f"totals: {t['usable']} of {t['trials']} trials usable, {t['missing']} missing, "

@@ -343,15 +343,18 @@ class MappedDataset(RecordingSet):
 
     def streams(self, behavior: str) -> dict[str, dict]:
         """Per timed modality of the behavior's usable trials: the declared rate, the rate its
-        timestamps give (median over trials; None: none stored) and the messages lost in gaps."""
-        self.trials(behavior)
+        timestamps give (median over trials; None: none stored), the messages lost in gaps and the
+        mean duration (seconds at the declared rate)."""
+        trials = self.trials(behavior)
         out = {}
         for m in self.modalities(behavior):
             if self.rate(m) is None or self.specs[m].kind == "vector":
                 continue
             found = self._measured.get(m)
+            lengths = [self.length(t, m) for t in trials]
             out[m] = {"declared_rate": self.rate(m), "found_rate": float(np.median(found)) if found else None,
-                      "dropped": self._dropped.get(m, 0)}
+                      "dropped": self._dropped.get(m, 0),
+                      "mean_seconds": float(np.mean(lengths)) / self.rate(m) if lengths else None}
         return out
 
     def notes(self, behavior: str) -> list[str]:
