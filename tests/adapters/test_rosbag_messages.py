@@ -5,6 +5,7 @@ JointState's chosen field and WrenchStamped's six channels, from one bag written
 from __future__ import annotations
 
 import io
+import json
 
 import numpy as np
 import pytest
@@ -96,3 +97,26 @@ def test_each_message_type_reads_back_as_written(bag) -> None:
     assert streams["mic"]["found_rate"] == pytest.approx(AUDIO_RATE, rel=1e-3)
     assert streams["joints"] == {"declared_rate": 50.0, "found_rate": pytest.approx(50, rel=1e-3), "dropped": 0,
                                  "mean_seconds": 1.0}
+
+
+def test_audio_common_msgs_audio_data_reads_as_16_bit_pcm(tmp_path) -> None:
+    from rosbags.typesys import get_types_from_msg
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts.register(get_types_from_msg("uint8[] data", "audio_common_msgs/msg/AudioData"))
+    pcm = np.random.default_rng(1).integers(-2000, 2000, 50 * CHUNK).astype("<i2")
+    with Writer(tmp_path / "a", version=9) as w:
+        c = w.add_connection("/audio", "audio_common_msgs/msg/AudioData", typestore=ts)
+        for i in range(50):
+            chunk = np.frombuffer(pcm[i * CHUNK:(i + 1) * CHUNK].tobytes(), np.uint8)
+            w.write(c, int((1 + i * CHUNK / AUDIO_RATE) * 1e9),
+                    ts.serialize_cdr(ts.types["audio_common_msgs/msg/AudioData"](data=chunk), c.msgtype))
+    mapping = {"modalities": {"mic": {"kind": "audio", "rate": AUDIO_RATE, "topic": "/audio",
+                                      "encoder": "raw-fake-audio"}},
+               "behaviors": {"knock": {"modalities": ["mic"]}}, "objects": {"cup": {"category": "cup"}},
+               "episodes": [{"bag": "a", "start": 0, "end": 1, "object": "cup", "behavior": "knock", "trial": 1}]}
+    (tmp_path / "mosaic_rosbag.json").write_text(json.dumps(mapping))  # a JSON mapping reads as the YAML one
+    rs = RosbagDataset(tmp_path, splits=False)  # the bag's own message definition (no ROS install)
+    (t,) = rs.trials("knock")
+    assert np.allclose(rs.read(t, "mic"), pcm / 32768.0) and rs.length(t, "mic") == 50 * CHUNK
+    assert rs.streams("knock")["mic"]["found_rate"] == pytest.approx(AUDIO_RATE, rel=1e-3)
