@@ -93,6 +93,7 @@ class Registry:
         self._entries.pop(name, None)
         self._lazy.pop(name, None)
         self._loaded_from.pop(name, None)
+        self._origin.pop(name, None)
 
     def __contains__(self, name: object) -> bool:
         self._find_plugins()
