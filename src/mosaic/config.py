@@ -204,6 +204,11 @@ class ComputeConfig(Options):
                        "stderr", low=0, high=1024, flag="--workers")
     ray_address: str | None = opt(None, help="Ray cluster for --engine ray", flag="--ray-address",
                                   shown="$RAY_ADDRESS, else a local Ray started here")
+    allow_download: bool = opt(False, help="let encoders named by Hub id (hf:org/name) download weights the "
+                               "Hugging Face cache lacks (weights are identified by their hash either way)",
+                               flag="--allow-download")
+    hub_cache: str | None = opt(None, help="the Hugging Face cache the hf: encoders read (and download into)",
+                                path=True, flag="--hub-cache", shown="huggingface_hub's default")
 
     def __post_init__(self) -> None:  # checked when built: a ComputeConfig travels to workers on its own
         check_device(self.device)

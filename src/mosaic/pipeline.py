@@ -42,7 +42,7 @@ from mosaic.rundir import (
 )
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
-from mosaic.text.encoders import load_text_encoder
+from mosaic.text.encoders import run_text_encoder
 from mosaic.training.text_targets import description_bank
 from mosaic.training.trainer import TrainResult
 from mosaic.training.units import (
@@ -270,8 +270,7 @@ def _train_todo(cfg: RunConfig, run: RunDir, catalog: Catalog, inputs: dict, spe
     data = load_dataset(cfg.dataset, needed, progress=progress, compute=cfg.compute)
     for b in needed:
         _log(_load_summary(cfg, b, data[b].report, inputs))
-    encoder = load_text_encoder(cfg.train.text_encoder, cache_dir=cfg.text_cache, device=cfg.compute.device,
-                                **cfg.train.text_encoder_options)
+    encoder = run_text_encoder(cfg, cfg.text_cache, cfg.compute.device)
     banks = description_bank(encoder, catalog.names, needed, cfg.train.n_descriptions, cfg.train.seed,
                              catalog=catalog, recipe=cfg.train.descriptions_recipe)
     _write_run_files(cfg, run, catalog, inputs, specs)

@@ -16,6 +16,7 @@ This module imports nothing of mosaic, so every other module may import it witho
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable
 from typing import Any
@@ -33,6 +34,7 @@ class Registry:
         self._entries: dict[str, Any] = {}
         self._lazy: dict[str, str] = {}
         self._loaded_from: dict[str, str] = {}  # lazy entries already loaded: their "module:attr"
+        self._families: dict[str, Any] = {}  # prefix -> factory(rest, **options), or its "module:attr"
 
     def register(self, name: str, obj: Any = None, *, lazy: str | None = None, replace: bool = False) -> Any:
         """Register ``obj`` (or ``lazy="pkg.module:attr"``) as ``name``; without either, a
@@ -57,8 +59,49 @@ class Registry:
         self._lazy.pop(name, None)
         self._loaded_from.pop(name, None)
 
+    def register_family(self, prefix: str, factory: Any = None, *, lazy: str | None = None,
+                        replace: bool = False) -> None:
+        """Register a family of names: every ``"<prefix>:<rest>"`` not registered itself resolves to
+        ``factory(rest, **options)`` (``lazy="pkg.module:attr"``: imported on first use), e.g.
+        ``hf:openai/clip-vit-base-patch32``.
+
+        Args:
+            prefix: the family's name, without the colon. factory / lazy: what builds an entry from
+                the rest of its name. replace: allow replacing a family of the same prefix."""
+        if not prefix or ":" in prefix:
+            raise RegistryError(f"{self.kind} family {prefix!r}: a prefix is a non-empty name without ':'")
+        if (factory is None) == (lazy is None):
+            raise RegistryError(f"{self.kind} family {prefix!r}: give a factory or lazy='module:attribute'")
+        if not replace and prefix in self._families:
+            raise RegistryError(f"{self.kind} family {prefix!r} is already registered (pass replace=True)")
+        if lazy is not None and ":" not in lazy:
+            raise RegistryError(f"lazy {self.kind} family {prefix!r}: expected 'module:attribute', got {lazy!r}")
+        self._families[prefix] = lazy if lazy is not None else factory
+
+    def families(self) -> list[str]:
+        """The registered family prefixes (``hf``, ...)."""
+        return sorted(self._families)
+
+    def family_of(self, name: str) -> tuple[str, str] | None:
+        """``(prefix, rest)`` when ``name`` is a member of a registered family (and not an entry of
+        its own), else None."""
+        if not isinstance(name, str) or name in self._entries or name in self._lazy or ":" not in name:
+            return None
+        prefix, rest = name.split(":", 1)
+        return (prefix, rest) if prefix in self._families and rest else None
+
+    def _family_factory(self, prefix: str) -> Any:
+        factory = self._families[prefix]
+        if isinstance(factory, str):
+            module, attr = factory.split(":")
+            try:
+                factory = getattr(importlib.import_module(module), attr)
+            except (ImportError, AttributeError) as e:
+                raise RegistryError(f"{self.kind} family {prefix!r} cannot be loaded from {factory}: {e}") from e
+        return factory
+
     def __contains__(self, name: object) -> bool:
-        return name in self._entries or name in self._lazy
+        return name in self._entries or name in self._lazy or self.family_of(name) is not None  # type: ignore[arg-type]
 
     def names(self) -> list[str]:
         return sorted({*self._entries, *self._lazy})
@@ -66,8 +109,11 @@ class Registry:
     def get(self, name: str) -> Any:
         if name in self._entries:
             return self._entries[name]
+        family = self.family_of(name)
+        if family is not None:  # a callable taking the entry's options, as a registered class does
+            return functools.partial(self._family_factory(family[0]), family[1])
         if name not in self._lazy:
-            known = ", ".join(self.names()) or "none"
+            known = ", ".join(self.names() + [f"{p}:..." for p in self.families()]) or "none"
             raise RegistryError(f"unknown {self.kind} {name!r}; known: {known}")
         module, attr = self._lazy[name].split(":")
         try:
@@ -104,6 +150,8 @@ FROZEN_ENCODERS: Registry = _builtin(Registry("frozen encoder"), {
     "clip-vit-b32": "mosaic.encoders.frozen.clip:ClipVisionEncoder",
     "wav2clip": "mosaic.encoders.frozen.wav2clip:Wav2ClipEncoder",
 })
+#: ``hf:<repo id or folder>``: a transformers image or audio model (CLIP, CLAP, AST, wav2vec2, ...)
+FROZEN_ENCODERS.register_family("hf", lazy="mosaic.encoders.frozen.hf:hf_frozen_encoder")
 
 #: frozen text encoders: ``factory(**options) -> TextEncoder`` (see ``mosaic.text.encoders``)
 TEXT_ENCODERS: Registry = _builtin(Registry("text encoder"), {
@@ -111,6 +159,8 @@ TEXT_ENCODERS: Registry = _builtin(Registry("text encoder"), {
     "clip-vit-b32": "mosaic.text.clip:ClipTextEncoder",
     "sentence-transformers": "mosaic.text.encoders:SentenceTransformerEncoder",  # any local folder: path=
 })
+#: ``hf:<repo id or folder>``: a transformers text tower (CLIP, CLAP) or a BERT-style model, mean-pooled
+TEXT_ENCODERS.register_family("hf", lazy="mosaic.text.hf:hf_text_encoder")
 
 #: description recipes (training targets): ``recipe(obj, behavior, n, seed, catalog) -> list[str]``
 DESCRIPTION_RECIPES: Registry = _builtin(Registry("description recipe"), {
@@ -184,7 +234,8 @@ def snapshot() -> dict[str, dict[str, dict[str, Any]]]:
     worker process restores (``restore``) so that plugins registered in this process (a fusion, an
     encoder) exist there too."""
     return {name: {"entries": {k: v for k, v in r._entries.items() if k not in r._loaded_from},
-                   "lazy": {**r._lazy, **r._loaded_from}}  # a loaded lazy entry travels as its path
+                   "lazy": {**r._lazy, **r._loaded_from},  # a loaded lazy entry travels as its path
+                   "families": dict(r._families)}
             for name, r in globals().items() if isinstance(r, Registry)}
 
 
@@ -200,3 +251,5 @@ def restore(snap: dict[str, dict[str, dict[str, Any]]]) -> None:
                 registry.register(key, lazy=path)
         for key, obj in parts["entries"].items():
             registry.register(key, obj, replace=True)
+        for prefix, factory in parts.get("families", {}).items():
+            registry._families[prefix] = factory

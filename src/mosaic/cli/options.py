@@ -105,8 +105,20 @@ def choices_of(meta: typing.Mapping) -> list | None:
     if "registry" in meta:
         import mosaic.registry
 
-        return getattr(mosaic.registry, meta["registry"]).names()
+        return RegistryChoices(getattr(mosaic.registry, meta["registry"]))
     return list(meta["choices"]) if "choices" in meta else None
+
+
+class RegistryChoices(list):
+    """A registry's names, listed as ``names()`` then ``<family>:ID`` for each family; a name is in
+    it when the registry resolves it (a family member such as ``hf:org/model`` included)."""
+
+    def __init__(self, registry) -> None:
+        super().__init__([*registry.names(), *(f"{p}:ID" for p in registry.families())])
+        self.registry = registry
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.registry
 
 
 def _base(hint: Any) -> Any:

@@ -163,13 +163,14 @@ def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], Record
     def load(config: DatasetConfig, behaviors, catalog, progress,
              compute: ComputeConfig | None = None) -> dict[str, BehaviorData]:
         from mosaic.data.raw.extract import ExtractOptions, extract
+        from mosaic.encoders.hub import hub_options
         from mosaic.engines import make_engine
 
         compute = compute or ComputeConfig(device="cpu")
         rs = open_recordings(name, config.root, catalog)
         opts = ExtractOptions(vision_params=dict(config.vision_params), audio_params=dict(config.audio_params),
                               antialias=config.antialias, batch_size=config.batch_size, progress=progress,
-                              device=compute.device, half=compute.half,
+                              device=compute.device, half=compute.half, hub=hub_options(compute),
                               modalities=None if config.modalities is None else tuple(config.modalities))
         if config.modalities is not None:  # checked before anything is extracted
             check_modality_choice({b: rs.modalities(b) for b in rs.select(behaviors)}, config.modalities)

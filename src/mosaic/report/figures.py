@@ -261,11 +261,11 @@ def per_behavior_fetch(run: RunDir, method: str, behaviors: list[str]) -> dict[s
     """``{level: {behavior: target %}}`` when each of ``behaviors`` (those trained) alone scores the
     candidates."""
     from mosaic.tasks.fetch import evaluate_fold, fold_reps, run_commands
-    from mosaic.text.encoders import load_text_encoder
+    from mosaic.text.encoders import run_text_encoder
 
     cfg = load_run_config(run.root)
     sets = run_commands(run.root, cfg.fetch_seed, cfg.commands_per_fold)
-    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
+    encoder = run_text_encoder(cfg, eval_text_cache(cfg))
     units = run.trained_units(method)
     out: dict[str, dict[str, float]] = {}
     loaded: dict[int, dict] = {}  # fold -> its representations, read once for every level

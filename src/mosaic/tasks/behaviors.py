@@ -16,7 +16,7 @@ from mosaic.catalog import get_fold
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 from mosaic.tasks.category import combine_behaviors, load_predictions
 from mosaic.tasks.fetch import fold_reps, pick, run_commands, score_commands
-from mosaic.text.encoders import load_text_encoder
+from mosaic.text.encoders import run_text_encoder
 
 
 def category_curve(run: RunDir, method: str, probe: str = "mlp") -> list[dict]:
@@ -49,7 +49,7 @@ def fetch_curve(run: RunDir, method: str, levels: list[str] | None = None, seed:
     cfg = load_run_config(run.root)
     sets = run_commands(run.root, cfg.fetch_seed, cfg.commands_per_fold)
     levels = levels or list(sets)
-    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
+    encoder = run_text_encoder(cfg, eval_text_cache(cfg))
     units = run.trained_units(method)
     catalog = run.catalog()
     rows = []

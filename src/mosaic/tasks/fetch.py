@@ -31,7 +31,7 @@ from mosaic.text.commands import (
     load_commands,
     reword,
 )
-from mosaic.text.encoders import CachedTextEncoder, load_text_encoder, normalise
+from mosaic.text.encoders import CachedTextEncoder, normalise, run_text_encoder
 from mosaic.training.text_targets import description_bank
 
 
@@ -395,7 +395,7 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
     conds = check_condition(condition, catalog)
     if commands:
         _untrained_folds(sets_by_seed[seeds[0]], run)
-    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
+    encoder = run_text_encoder(cfg, eval_text_cache(cfg))
     worded = {(w, s): {name: reword(by_fold, w, s) for name, by_fold in sets_by_seed[s].items()}
               for w in WORDINGS for s in seeds}
     queries = sorted({c.query for sets in worded.values() for by_fold in sets.values() for cmds in by_fold.values()

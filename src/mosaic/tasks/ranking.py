@@ -18,7 +18,7 @@ from mosaic.tasks.fetch import (
     score_candidates,
     trained_objects,
 )
-from mosaic.text.encoders import load_text_encoder
+from mosaic.text.encoders import run_text_encoder
 
 
 def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: str, method: str | None = None,
@@ -44,7 +44,7 @@ def rank_objects(run_path: str | Path, fold: int, objects: list[str], command: s
     if not reps:
         raise FileNotFoundError(f"{run_path}: no trained {condition} behaviors for {method} fold {fold}")
     behaviors = list(reps)
-    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
+    encoder = run_text_encoder(cfg, eval_text_cache(cfg))
     q = encoder.encode([command])[0]
     check_dims(reps, len(q), f"{run_path} {method} fold {fold}")
     centred = cfg.fetch_centre if centre_scores is None else centre_scores

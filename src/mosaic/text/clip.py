@@ -79,8 +79,9 @@ def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = N
 def load_clip_tokenizer(directory: str | Path) -> CLIPTokenizer:
     """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no
     tokenizer files."""
-    from transformers import CLIPTokenizer
+    from mosaic.encoders.hub import require
 
+    CLIPTokenizer = require("transformers", "CLIPTokenizer")  # noqa: N806
     directory = Path(directory)
     if not any((directory / f).is_file() for f in TOKENIZER_FILES):
         directory = user_cache_dir() / "clip-tokenizer"
@@ -94,8 +95,9 @@ class ClipTextEncoder:
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  batch_size: int = 256, device: str = "cpu") -> None:
-        from transformers import CLIPTextModelWithProjection
+        from mosaic.encoders.hub import require
 
+        CLIPTextModelWithProjection = require("transformers", "CLIPTextModelWithProjection")  # noqa: N806
         from mosaic.devices import resolve_device
 
         directory = resolve_clip_dir(path, model_id, cache_dir)

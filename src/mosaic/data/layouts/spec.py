@@ -147,7 +147,7 @@ def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         enc = e.get("encoder")
         if enc is not None:
             registry = FROZEN_ENCODERS if kind in FROZEN_KIND else MODALITY_ENCODERS
-            if enc not in registry.names():
+            if enc not in registry:
                 raise _err(path, f"{where}.encoder", f"unknown {'frozen' if kind in FROZEN_KIND else 'trainable'} "
                            f"encoder {enc!r:.40}; known: {', '.join(registry.names())}")
         out[m] = ModalitySpec(m, kind, None if rate is None else float(rate), shape, channels, enc)

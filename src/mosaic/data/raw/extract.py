@@ -47,6 +47,7 @@ class ExtractOptions:
     device: str = "cpu"  # where the frozen encoders run (not in the keys: float32 results agree across devices)
     half: bool = False  # float16 on a CUDA GPU (in the keys, as "precision", when it is used)
     modalities: tuple[str, ...] | None = None  # only these are read and encoded (None: all; not in the keys)
+    hub: dict[str, Any] = field(default_factory=dict)  # where Hub weights come from (not in the keys: hashed)
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -307,7 +308,7 @@ def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | Froz
         if declared is not None and declared != (enc if isinstance(enc, str) else getattr(enc, "id", None)):
             enc, o = declared, None  # the dataset's own choice for this modality
         out[m] = enc if not isinstance(enc, str) else load_frozen_encoder(enc, kind_of[kind], opts.device, opts.half,
-                                                                          **(o or {}))
+                                                                          hub=opts.hub, **(o or {}))
     return out
 
 

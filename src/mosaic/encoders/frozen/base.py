@@ -27,11 +27,14 @@ class FrozenEncoder(Protocol):
 
 
 def load_frozen_encoder(name: str, modality: str, device: str = "cpu", half: bool = False,
-                        **options) -> FrozenEncoder:
-    """The registered frozen encoder ``name``, checked to encode ``modality`` ("vision" or "audio").
+                        hub: dict | None = None, **options) -> FrozenEncoder:
+    """The registered frozen encoder ``name`` (a family member such as ``hf:org/name`` included),
+    checked to encode ``modality`` ("vision" or "audio").
 
     ``device`` / ``half`` reach the encoders that take them (every built-in one); an encoder
-    registered without them runs where it chooses. """
+    registered without them runs where it chooses. ``hub`` (``mosaic.encoders.hub.hub_options``:
+    ``allow_download``, the Hub ``cache_dir``) likewise, below ``options``. """
+    from mosaic.encoders.hub import with_hub_options
     from mosaic.registry import FROZEN_ENCODERS
 
     cls = FROZEN_ENCODERS.get(name)
@@ -40,7 +43,7 @@ def load_frozen_encoder(name: str, modality: str, device: str = "cpu", half: boo
     except (TypeError, ValueError):  # a builtin or C callable: no signature to read
         params = {}
     placement = {k: v for k, v in (("device", device), ("half", half)) if k in params}
-    enc = FROZEN_ENCODERS.create(name, **placement, **options)
+    enc = FROZEN_ENCODERS.create(name, **placement, **with_hub_options(cls, options, hub))
     if enc.modality != modality:
         raise ValueError(f"frozen encoder {name!r} encodes {enc.modality}, not {modality}")
     return enc

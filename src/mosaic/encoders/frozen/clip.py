@@ -10,10 +10,7 @@ crop 224, CLIP mean/std. """
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
 
@@ -44,8 +41,9 @@ def resolve_clip_dir(path: str | Path | None = None, model_id: str = MODEL_ID,
                 "model.safetensors (or pytorch_model.bin), e.g. a copy of openai/clip-vit-base-patch32"
             )
         return p
-    from huggingface_hub import snapshot_download
+    from mosaic.encoders.hub import require
 
+    snapshot_download = require("huggingface_hub", "snapshot_download")
     try:
         return Path(snapshot_download(model_id, cache_dir=cache_dir, local_files_only=True))
     except Exception as e:  # LocalEntryNotFoundError and friends: the model is not in the local cache
@@ -67,45 +65,13 @@ def weight_files(directory: Path) -> list[Path]:
     return files
 
 
-@contextmanager
-def _quiet_transformers() -> Iterator[None]:
-    """Silence transformers' load report and progress bar (the other tower's keys are expected
-    extras)."""
-    from transformers.utils import logging as hf_logging
-
-    level, bar = hf_logging.get_verbosity(), hf_logging.is_progress_bar_enabled()
-    hf_logging.set_verbosity_error()
-    hf_logging.disable_progress_bar()
-    try:
-        yield
-    finally:
-        hf_logging.set_verbosity(level)
-        if bar:
-            hf_logging.enable_progress_bar()
-
-
 def load_pretrained(cls: type[M], directory: Path) -> M:
     """``cls.from_pretrained(directory, local_files_only=True)``, refusing missing or mismatched
-    weights.
+    weights (``mosaic.encoders.hub.load_tower``: a full ``CLIPModel`` folder's top-level
+    ``projection_dim`` is copied into the tower's config)."""
+    from mosaic.encoders.hub import load_tower
 
-    A full ``CLIPModel`` directory keeps ``projection_dim`` at its top level; it is copied into the
-    tower's config, since transformers would otherwise re-initialise the projection at its default
-    size. """
-    weight_files(directory)
-    try:
-        with _quiet_transformers():
-            config = cls.config_class.from_pretrained(str(directory), local_files_only=True)
-            top = json.loads((directory / "config.json").read_text(encoding="utf-8"))
-            if top.get("model_type") == "clip" and "projection_dim" in top:
-                config.projection_dim = top["projection_dim"]
-            model, info = cls.from_pretrained(str(directory), config=config, local_files_only=True,
-                                              output_loading_info=True)
-    except Exception as e:
-        raise ValueError(f"cannot load {cls.__name__} from {directory} (corrupt or incompatible files?): {e}") from e
-    bad = [str(k) for k in info.get("missing_keys", [])] + [str(k) for k in info.get("mismatched_keys", [])]
-    if bad:
-        raise ValueError(f"{directory}: weights do not fit {cls.__name__} (missing or mismatched: {bad[:5]})")
-    return model
+    return load_tower(cls, directory)
 
 
 class ClipVisionEncoder:
@@ -118,8 +84,11 @@ class ClipVisionEncoder:
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  random_init: bool = False, seed: int = 0, batch_size: int = 32,
                  device: str = "cpu", half: bool = False) -> None:
-        from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
+        from mosaic.encoders.hub import require
 
+        transformers = require("transformers")
+        CLIPVisionConfig, CLIPVisionModelWithProjection = (transformers.CLIPVisionConfig,  # noqa: N806
+                                                           transformers.CLIPVisionModelWithProjection)
         if random_init:  # tests and demos: the true ViT-B/32 architecture (config defaults), seeded random weights
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
