@@ -167,7 +167,8 @@ def load_tower(cls: type[M], directory: Path) -> M:
     model_weight_files(directory)
     try:
         with quiet_transformers():
-            config = cls.config_class.from_pretrained(str(directory), local_files_only=True)
+            config_class = getattr(cls, "config_class", None) or require("transformers", "AutoConfig")
+            config = config_class.from_pretrained(str(directory), local_files_only=True)
             top = json.loads((directory / "config.json").read_text(encoding="utf-8"))
             if top.get("model_type") != config.model_type and "projection_dim" in top \
                     and hasattr(config, "projection_dim"):
