@@ -11,6 +11,7 @@ import torch
 
 TOWER = {"hidden_size": 32, "intermediate_size": 37, "num_hidden_layers": 2, "num_attention_heads": 2}
 VOCAB = 300
+COMMIT = "0123456789abcdef0123456789abcdef01234567"
 CORPUS = ["a heavy red ball", "a light soft object that is blue", "bring me the round plastic bottle",
           "the metal can is hard and cold", "an empty cup made of paper", "pick up the green toy"] * 4
 
@@ -99,7 +100,7 @@ def tiny_bert(dest: Path, seed: int = 0) -> Path:
     return dest
 
 
-def hub_cache(cache: Path, repo: str, folder: Path, commit: str = "0123456789abcdef0123456789abcdef01234567") -> Path:
+def hub_cache(cache: Path, repo: str, folder: Path, commit: str = COMMIT) -> Path:
     """Lay ``folder`` out in ``cache`` as the Hub cache holds ``repo`` at ``commit`` (blobs linked
     from the snapshot, ``refs/main``); the snapshot folder."""
     root = cache / f"models--{repo.replace('/', '--')}"

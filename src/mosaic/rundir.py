@@ -55,13 +55,15 @@ def method_slug(method: str) -> str:
 
 
 def versions() -> dict[str, str]:
-    import sklearn
+    from importlib.metadata import version
+
     import torch
 
     import mosaic
 
+    # scikit-learn's version from its metadata: importing it sets KMP_* environment variables
     return {"mosaic": mosaic.__version__, "python": platform.python_version(), "torch": torch.__version__,
-            "numpy": np.__version__, "scikit-learn": sklearn.__version__, "platform": platform.platform(),
+            "numpy": np.__version__, "scikit-learn": version("scikit-learn"), "platform": platform.platform(),
             "cpu": cpu_model(), "cpus": str(os.cpu_count())}
 
 

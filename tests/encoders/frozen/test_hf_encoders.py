@@ -9,7 +9,7 @@ import hashlib
 import numpy as np
 import pytest
 import torch
-from hf_models import hub_cache, tiny_ast, tiny_bert, tiny_clap, tiny_clip, tiny_wav2vec2
+from hf_models import COMMIT
 
 from mosaic.cli.options import choices_of
 from mosaic.config import DatasetConfig
@@ -18,21 +18,6 @@ from mosaic.encoders import weights
 from mosaic.encoders.frozen.base import load_frozen_encoder
 from mosaic.registry import FROZEN_ENCODERS, TEXT_ENCODERS, Registry, RegistryError
 from mosaic.text.encoders import create_text_encoder
-
-COMMIT = "0123456789abcdef0123456789abcdef01234567"
-
-
-@pytest.fixture(scope="session")
-def hf_dirs(tmp_path_factory) -> dict:
-    """Tiny CLIP, CLAP, AST, wav2vec2 and BERT folders; CLAP and CLIP also in a Hub cache
-    layout."""
-    root = tmp_path_factory.mktemp("hf-models")
-    dirs = {name: build(root / name) for name, build in
-            {"clip": tiny_clip, "clap": tiny_clap, "ast": tiny_ast, "wav2vec2": tiny_wav2vec2, "bert": tiny_bert}.items()}
-    dirs["hub"] = root / "hf-home" / "hub"
-    hub_cache(dirs["hub"], "org/tiny-clap", dirs["clap"], COMMIT)
-    hub_cache(dirs["hub"], "org/tiny-clip", dirs["clip"], COMMIT)
-    return dirs
 
 
 def sha16(path) -> str:
@@ -104,7 +89,8 @@ def test_audio_models_run_at_their_extractors_rate_with_transformers_values(hf_d
 
 
 def test_text_towers_and_mean_pooling_match_transformers_and_sentence_transformers(hf_dirs) -> None:
-    from sentence_transformers import SentenceTransformer, models
+    from sentence_transformers import SentenceTransformer
+    from sentence_transformers.sentence_transformer.modules import Normalize, Pooling, Transformer
     from transformers import AutoTokenizer, CLIPModel
 
     texts = ["a heavy red ball", "bring me something soft and blue", "cup"]
@@ -115,8 +101,8 @@ def test_text_towers_and_mean_pooling_match_transformers_and_sentence_transforme
     want = getattr(out, "pooler_output", out).numpy()
     np.testing.assert_allclose(clip.encode(texts), want / np.linalg.norm(want, axis=1, keepdims=True), atol=1e-6)
     bert = create_text_encoder(f"hf:{hf_dirs['bert']}")
-    st = SentenceTransformer(modules=[models.Transformer(str(hf_dirs["bert"])), models.Pooling(32, "mean"),
-                                      models.Normalize()], device="cpu")
+    st = SentenceTransformer(modules=[Transformer(str(hf_dirs["bert"])), Pooling(32, "mean"), Normalize()],
+                             device="cpu")
     np.testing.assert_allclose(bert.encode(texts), st.encode(texts, convert_to_numpy=True), atol=1e-6)
     clap = create_text_encoder("hf:org/tiny-clap", hub={"cache_dir": str(hf_dirs["hub"])})
     assert clap.encode(texts).shape == (3, 16) and clap.revision == COMMIT and bert.dim == 32
