@@ -113,17 +113,21 @@ def _standardisation(path: Path, m: str, doc, n: int) -> tuple[np.ndarray, np.nd
 
 
 def _text_encoder_doc(path: Path, field: str, doc) -> dict:
-    """A text encoder's record ``{id, dim, options}`` (options {} where absent), checked for its
-    types."""
-    if not isinstance(doc, dict) or not set(doc) <= {"id", "dim", "options"}:
+    """A text encoder's record ``{id, dim, options}`` (options {} where absent; ``weights_hash`` and
+    ``revision`` where recorded), checked for its types."""
+    if not isinstance(doc, dict) or not set(doc) <= {"id", "dim", "options", "weights_hash", "revision"}:
         raise ModelFormatError(f"{path}: {field} must be {{id, dim, options}}, got {doc!r:.60}")
+    for key in ("weights_hash", "revision"):
+        if key in doc and not (isinstance(doc[key], str) and doc[key]):
+            raise ModelFormatError(f"{path}: {field}.{key} must be a non-empty string, got {doc[key]!r:.40}")
     if not isinstance(doc.get("id"), str) or not doc["id"]:
         raise ModelFormatError(f"{path}: {field}.id must name a text encoder, got {doc.get('id')!r:.40}")
     _positive_int(path, f"{field}.dim", doc.get("dim"))
     options = doc.get("options", {})
     if not isinstance(options, dict):
         raise ModelFormatError(f"{path}: {field}.options must be a mapping, got {options!r:.40}")
-    return {"id": doc["id"], "dim": doc["dim"], "options": options}
+    return {"id": doc["id"], "dim": doc["dim"], "options": options,
+            **{k: doc[k] for k in ("weights_hash", "revision") if k in doc}}
 
 
 def _positive_int(path: Path, field: str, v) -> None:

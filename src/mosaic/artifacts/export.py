@@ -22,9 +22,11 @@ from mosaic.io import write_json, write_text
 
 def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
     from mosaic.data.raw.extract import ExtractOptions, _encoders
+    from mosaic.encoders.hub import hub_options
 
     out = {}
-    encs = _encoders(rs, [behavior], cfg.dataset.vision_encoder, cfg.dataset.audio_encoder, ExtractOptions(),
+    opts = ExtractOptions(hub=hub_options(cfg.compute))
+    encs = _encoders(rs, [behavior], cfg.dataset.vision_encoder, cfg.dataset.audio_encoder, opts,
                      cfg.dataset.vision_options, cfg.dataset.audio_options)
     for m, enc in encs.items():
         declared = rs.frozen_encoder(m)
@@ -32,9 +34,28 @@ def _frozen_encoders(cfg, rs, behavior: str) -> dict[str, dict]:
                                           else cfg.dataset.audio_encoder)
         options = {} if declared else dict(cfg.dataset.vision_options if rs.modality_kind(m) == "frames"
                                            else cfg.dataset.audio_options)
-        out[m] = {"id": name, "modality": "vision" if rs.modality_kind(m) == "frames" else "audio",
-                  "weights_hash": enc.weights_hash, "dim": enc.dim, "options": options}
+        out[m] = {**portable_encoder(name, enc, options), "modality": "vision" if rs.modality_kind(m) == "frames"
+                  else "audio", "dim": enc.dim}
     return out
+
+
+#: encoder options that say where weights lie on this machine: never in a bundle (given at load time)
+LOCAL_OPTIONS = ("path", "cache_dir", "allow_download")
+
+
+def portable_encoder(name: str, enc, options: dict) -> dict:
+    """What a bundle records of an encoder: its portable id (``enc.id`` for a family member such as
+    ``hf:org/name``, else the registered name), revision and weights hash, and its options without
+    the machine-local ones (``LOCAL_OPTIONS``): never an absolute path."""
+    from mosaic.registry import FROZEN_ENCODERS, TEXT_ENCODERS
+
+    family = FROZEN_ENCODERS.family_of(name) or TEXT_ENCODERS.family_of(name)
+    doc = {"id": enc.id if family else name, "options": {k: v for k, v in options.items() if k not in LOCAL_OPTIONS}}
+    if getattr(enc, "weights_hash", None):
+        doc["weights_hash"] = enc.weights_hash
+    if getattr(enc, "revision", None):
+        doc["revision"] = enc.revision
+    return doc
 
 
 def export_model(run_path: str | Path, out: str | Path, method: str | None = None, fold: int | None = None) -> Path:
@@ -56,7 +77,7 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     meanwhile is refused."""
     from mosaic.data.loading import open_recordings
     from mosaic.rundir import RunDir, load_run_config
-    from mosaic.text.encoders import load_text_encoder
+    from mosaic.text.encoders import run_text_encoder
 
     run = RunDir(run_path)
     cfg = load_run_config(run_path)
@@ -71,9 +92,9 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
     from mosaic.registry import LAYOUTS
 
     rs = open_recordings(cfg.dataset.layout, cfg.dataset.root) if LAYOUTS.get(cfg.dataset.layout).recordings else None
-    text = load_text_encoder(cfg.train.text_encoder, cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir()
-                             else None, **cfg.train.text_encoder_options)
-    text_info = {"id": cfg.train.text_encoder, "dim": int(text.dim), "options": dict(cfg.train.text_encoder_options)}
+    text = run_text_encoder(cfg, cfg.text_cache if cfg.text_cache and Path(cfg.text_cache).is_dir() else None)
+    text_info = {**portable_encoder(cfg.train.text_encoder, text.encoder, dict(cfg.train.text_encoder_options)),
+                 "dim": int(text.dim)}
     out = Path(out)
     behaviors = [b for b in catalog.behavior_names if b in units[fold]]
     target = Path(os.path.abspath(out))  # its parent holds the staging folder, whatever the working directory

@@ -127,9 +127,15 @@ class Model:
     """A bundle of one method's models, one per behavior (``mosaic export``); see
     :func:`load_model`."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, encoder_paths: dict[str, str | Path] | None = None,
+                 hub_cache: str | Path | None = None, allow_download: bool = False) -> None:
+        """``encoder_paths``: local copies of the bundle's encoders, by the portable id it records
+        (``{"hf:org/name": DIR, "sentence-transformers": DIR}``); the others are found by id (the
+        Hub cache ``hub_cache``, downloaded only when ``allow_download``). Every encoder's weights
+        hash is checked against the one recorded."""
         from mosaic.catalog import Catalog
 
+        self.sources = EncoderSources(dict(encoder_paths or {}), hub_cache, allow_download)
         self.path = Path(path)
         top = self.path / "bundle.json"
         _check_inside(self.path, [top], "model folder")
@@ -190,10 +196,9 @@ class Model:
             frozen = unit.config["frozen_encoders"]
             encoders = {}
             for m, e in frozen.items():
-                enc = load_frozen_encoder(e["id"], e["modality"], **e.get("options", {}))
-                if enc.weights_hash != e["weights_hash"]:
-                    raise ModelFormatError(f"{unit.path}: frozen encoder {e['id']} has weights {enc.weights_hash}, "
-                                           f"the model was trained with {e['weights_hash']}")
+                enc = self.sources.found(e, lambda e=e: load_frozen_encoder(
+                    e["id"], e["modality"], hub=self.sources.hub(e), **self.sources.options(e)))
+                check_weights(unit.path / "config.json", "frozen encoder", e, enc.weights_hash)
                 encoders[m] = enc
             data = extract_behavior(ds, b, encoders, FeatureCache(cache_dir), ExtractOptions(progress=False),
                                     BehaviorTiming(**unit.config["timing"]))
@@ -211,13 +216,55 @@ class Model:
         refused."""
         from mosaic.text.encoders import load_text_encoder
 
-        enc = load_text_encoder(self.text["id"], cache_dir, **self.text["options"])
+        enc = self.sources.found(self.text, lambda: load_text_encoder(
+            self.text["id"], cache_dir, hub=self.sources.hub(self.text), **self.sources.options(self.text)))
+        check_weights(self.path / "bundle.json", "text_encoder", self.text, enc.weights_hash)
         if int(enc.dim) != self.text["dim"]:
             given = f" (options {json.dumps(self.text['options'], sort_keys=True):.120})" if self.text["options"] \
                 else ""
             raise ModelFormatError(f"{self.path / 'bundle.json'}: text_encoder {self.text['id']}{given} makes "
                                    f"{enc.dim}-d embeddings, the model was trained with {self.text['dim']}-d ones")
         return enc
+
+
+@dataclass
+class EncoderSources:
+    """Where a loaded bundle's encoders come from on this machine: local copies by portable id, the
+    Hub cache, whether downloads are allowed."""
+
+    paths: dict[str, str | Path]
+    hub_cache: str | Path | None = None
+    allow_download: bool = False
+
+    def options(self, doc: dict) -> dict:
+        """The recorded options, and the local copy given for the encoder as ``path``."""
+        given = self.paths.get(doc["id"])
+        return {**doc.get("options", {}), **({"path": str(given)} if given is not None else {})}
+
+    def hub(self, doc: dict) -> dict:
+        """Where Hub weights come from (given to the encoders that take them): the Hub cache,
+        whether to download, the recorded revision."""
+        return {"cache_dir": None if self.hub_cache is None else str(self.hub_cache),
+                "allow_download": self.allow_download, "revision": doc.get("revision")}
+
+    def found(self, doc: dict, load):
+        """``load()``, a missing encoder told as: which id, and how to give its local copy."""
+        try:
+            return load()
+        except FileNotFoundError as e:
+            raise FileNotFoundError(f"encoder {doc['id']} of the model is not found on this machine ({e}); give its "
+                                    f"local copy: load_model(..., encoder_paths={{{doc['id']!r}: DIR}}) or mosaic "
+                                    f"fetch --encoder-path {doc['id']}=DIR") from e
+
+
+def check_weights(where: Path, kind: str, doc: dict, got: str | None) -> None:
+    """A ModelFormatError naming both hashes when an encoder's weights are not the recorded ones
+    (a bundle of no recorded hash is not checked)."""
+    want = doc.get("weights_hash")
+    if want and got != want:
+        raise ModelFormatError(f"{where}: {kind} {doc['id']} found here has weights {got}, the model was trained "
+                               f"with weights {want}: another copy or version of the encoder; give the one it was "
+                               "trained with")
 
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):
@@ -267,11 +314,14 @@ def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarr
     return out
 
 
-def load_model(path: str | Path) -> Model:
+def load_model(path: str | Path, encoder_paths: dict[str, str | Path] | None = None,
+               hub_cache: str | Path | None = None, allow_download: bool = False) -> Model:
     """The bundle written by ``mosaic export`` / :func:`export_model` at ``path``; a folder whose
     parts disagree (units of another fold or checksum, sizes that do not fit the weights) is a
-    :class:`ModelFormatError` naming the file."""
-    return Model(path)
+    :class:`ModelFormatError` naming the file. ``encoder_paths`` / ``hub_cache`` /
+    ``allow_download``: where its encoders are found (see :class:`Model`); one whose weights hash
+    differs from the recorded one is refused when used, naming both hashes."""
+    return Model(path, encoder_paths, hub_cache, allow_download)
 
 
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,

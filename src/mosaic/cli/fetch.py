@@ -7,6 +7,18 @@ import argparse
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
+from mosaic.cli.options import add_flags
+
+
+def _encoder_paths(items: list[str] | None) -> dict[str, str]:
+    """``--encoder-path ID=DIR`` (repeated) -> ``{ID: DIR}``."""
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            raise ValueError(f"--encoder-path {item!r}: expected ID=DIR, e.g. hf:org/model=/models/model")
+        out[key] = value
+    return out
 
 
 def _fetch_model(args) -> int:
@@ -16,7 +28,8 @@ def _fetch_model(args) -> int:
         raise ValueError("--model needs --trials PATH... (folders of recordings in the native layout)")
     from mosaic.artifacts import candidates_of
 
-    model = mosaic.load_model(args.model)
+    model = mosaic.load_model(args.model, _encoder_paths(args.encoder_path), args.hub_cache,
+                              bool(args.allow_download))
     candidates: dict = {}
     for path in args.trials:  # the objects of every folder: a folder's object named again replaces it
         candidates.update(candidates_of(model.embed(path)))
@@ -75,6 +88,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--trials", nargs="+", metavar="PATH",
                    help="folders of new objects' recordings (with --model): a native dataset of their own, or "
                         "<behavior>/<object>/trial_<k>.npz laid out as the trained dataset's")
+    q.add_argument("--encoder-path", action="append", metavar="ID=DIR",
+                   help="with --model: a local copy of one of its encoders, by the id the model records (repeat "
+                        "for several); its weights must hash as recorded")
+    add_flags(q, lambda f: f.paths[0] in ("compute.hub_cache", "compute.allow_download"))
     q.add_argument("--method", help="a method of the run, e.g. mosaic or mosaic-w/o-sa (default: the first trained)")
     q.add_argument("--condition", choices=CONDITION_NAMES, default="interactive")
     q.add_argument("--seed", type=int, default=0)

@@ -162,7 +162,7 @@ def load_text_encoder(name: str = "minilm", cache_dir: str | Path | None = None,
                       hub: dict | None = None, **kwargs) -> CachedTextEncoder:
     """A registered text encoder behind its on-disk cache (``device``: where it runs, for those that
     take one; ``hub``: where Hub weights come from, ``mosaic.encoders.hub.hub_options``)."""
-    return CachedTextEncoder(create_text_encoder(name, device, hub, **kwargs), cache_dir)
+    return CachedTextEncoder(create_text_encoder(name, device, hub=hub, **kwargs), cache_dir)
 
 
 def run_text_encoder(cfg, cache_dir: str | Path | None = None, device: str | None = None) -> CachedTextEncoder:
