@@ -61,6 +61,46 @@ def image_batch(x: np.ndarray) -> torch.Tensor:
     return t.float() / 255.0 if a.dtype == np.uint8 else t.float()
 
 
+def image_frames(x: np.ndarray) -> np.ndarray:
+    """RGB frames ``(H, W, 3)`` or ``(N, H, W, 3)`` (uint8, or float 0-1, rounded to 8 bits) ->
+    ``(N, H, W, 3)`` uint8."""
+    a = np.asarray(x)
+    if a.ndim == 3:
+        a = a[None]
+    if a.ndim != 4 or a.shape[-1] != 3:
+        raise ValueError(f"expected RGB frames (H, W, 3) or (N, H, W, 3), got shape {a.shape}")
+    if a.dtype != np.uint8:
+        a = np.clip(np.round(a.astype(np.float64) * 255.0), 0, 255).astype(np.uint8)
+    return a
+
+
+#: PIL's filters by name
+PIL_FILTERS = ("bilinear", "bicubic")
+
+
+def pil_resize_center_crop(x: np.ndarray, size: int, resample: str, crop: str) -> torch.Tensor:
+    """RGB frames -> ``(N, 3, size, size)`` float 0-1, as the reference image pipelines make them:
+    the shorter side resized to ``size`` by PIL (``resample`` "bilinear" or "bicubic"; the longer
+    side floored), 8-bit, then the centre square cut at offsets rounded as torchvision's
+    ``CenterCrop`` rounds (``crop`` "round") or as transformers' ``center_crop`` floors them
+    ("floor")."""
+    from PIL import Image
+
+    frames = image_frames(x)
+    n, h, w = frames.shape[:3]
+    nh, nw = (int(size * h / w), size) if w <= h else (size, int(size * w / h))
+    offset = (lambda d: int(round(d / 2.0))) if crop == "round" else (lambda d: d // 2)
+    top, left = offset(nh - size), offset(nw - size)
+    filt = {"bilinear": Image.Resampling.BILINEAR, "bicubic": Image.Resampling.BICUBIC}[resample]
+    out = np.empty((n, size, size, 3), np.uint8)
+    for i, f in enumerate(frames):
+        im = Image.fromarray(f)
+        if (nw, nh) != (w, h):
+            im = im.resize((nw, nh), filt)
+        out[i] = np.asarray(im)[top:top + size, left:left + size]
+    return torch.from_numpy(out).permute(0, 3, 1, 2).float() / 255.0
+
+
 def resize_center_crop(x: torch.Tensor, size: int, mode: str) -> torch.Tensor:
     """Resize ``(N, C, H, W)`` so the shorter side is ``size`` (antialiased), then crop the centre
     square."""

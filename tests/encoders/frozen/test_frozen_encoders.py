@@ -80,11 +80,33 @@ def test_efficientnet_preprocess(effnet, hopper: np.ndarray) -> None:
     x = effnet.preprocess(hopper)
     assert x.shape == (1, 3, 224, 224) and x.dtype == np.float32
     gray = effnet.preprocess(np.full((2, 50, 80, 3), 0.5, np.float32))
-    want = (0.5 - np.array(IMAGENET_MEAN)) / np.array(IMAGENET_STD)
+    want = (128 / 255 - np.array(IMAGENET_MEAN)) / np.array(IMAGENET_STD)  # floats read as 8-bit, as PIL reads them
     assert gray.shape == (2, 3, 224, 224)
     assert np.allclose(gray[:, :, 100, 100], want, atol=1e-5)
     assert np.allclose(effnet.preprocess(np.full((40, 40, 3), 128, np.uint8))[0, :, 0, 0],
                        (128 / 255 - np.array(IMAGENET_MEAN)) / np.array(IMAGENET_STD), atol=1e-5)
+
+
+def torchvision_imagenet_pipeline(img: np.ndarray, size: int = 224) -> np.ndarray:
+    """efficientnet-lite-pytorch's documented preprocessing (``Resize(224)``, ``CenterCrop(224)``,
+    ``ToTensor``, ImageNet ``Normalize``) as torchvision runs it on a PIL image: ``Resize`` is PIL's
+    bilinear resize of the shorter side (the longer floored), ``CenterCrop`` cuts at
+    ``int(round((h - size) / 2))``; written out here since torchvision cannot be installed beside
+    CPU torch 2.13."""
+    im = Image.fromarray(img)
+    w, h = im.size
+    nw, nh = (size, int(size * h / w)) if w <= h else (int(size * w / h), size)
+    im = im.resize((nw, nh), Image.Resampling.BILINEAR)
+    top, left = int(round((nh - size) / 2.0)), int(round((nw - size) / 2.0))
+    a = np.asarray(im.crop((left, top, left + size, top + size)), np.float32) / 255.0
+    return ((a - np.array(IMAGENET_MEAN, np.float32)) / np.array(IMAGENET_STD, np.float32)).transpose(2, 0, 1)
+
+
+def test_efficientnet_preprocess_is_the_packages_documented_pipeline(effnet, hopper: np.ndarray) -> None:
+    for img in (hopper, hopper[:300], hopper[:, :201], hopper[:299], hopper[:299, :457]):
+        img = np.ascontiguousarray(img)
+        np.testing.assert_allclose(effnet.preprocess(img)[0], torchvision_imagenet_pipeline(img), atol=1e-6,
+                                   err_msg=str(img.shape))
 
 
 def test_efficientnet_real_weights_classify(effnet, hopper: np.ndarray, blue_pack: np.ndarray) -> None:
@@ -331,7 +353,10 @@ def test_clip_vision_preprocess_matches_transformers(clip_vision, hopper: np.nda
     ref = proc(images=frames, return_tensors="np")["pixel_values"]
     mine = np.concatenate([clip_vision.preprocess(f) for f in frames])
     assert mine.shape == ref.shape == (3, 3, 224, 224)
-    assert np.abs(mine - ref).mean() < 0.01 and np.abs(mine - ref).max() < 0.2
+    np.testing.assert_allclose(mine, ref, atol=1e-6)  # pixel for pixel: PIL bicubic, floored crop offsets
+    odd = np.ascontiguousarray(hopper[:299, :457])  # margins of odd size: the crop offsets' rounding shows
+    np.testing.assert_allclose(clip_vision.preprocess(odd), proc(images=[odd], return_tensors="np")["pixel_values"],
+                               atol=1e-6)
 
 
 def test_clip_vision_encode(clip_vision, hopper: np.ndarray, blue_pack: np.ndarray) -> None:

@@ -91,8 +91,11 @@ class _Batcher:
 
 def _precision(enc: FrozenEncoder) -> dict[str, str]:
     """``{"precision": "float16"}`` for an encoder running in half precision: its features differ,
-    so do its keys (float32 keys stay as they were)."""
-    return {"precision": "float16"} if getattr(enc, "half", False) else {}
+    so do its keys (float32 keys stay as they were); and the encoder's ``front_end`` where it names
+    one (a changed preprocessing is not served features of the old one)."""
+    out = {"precision": "float16"} if getattr(enc, "half", False) else {}
+    front_end = getattr(enc, "front_end", None)
+    return {**out, "front_end": front_end} if isinstance(front_end, str) else out
 
 
 def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,

@@ -5,8 +5,9 @@ Weights: a Hugging Face-format directory (``config.json`` +
 ``model.safetensors``/``pytorch_model.bin``; a full ``CLIPModel`` checkpoint such as
 ``openai/clip-vit-base-patch32`` or a vision-only one), given as ``path=``, or
 ``$MOSAIC_CLIP_PATH``, else the Hugging Face cache entry of ``model_id`` — always with
-``local_files_only``. Preprocessing is CLIP's: shorter side to 224 (bicubic, antialiased), centre
-crop 224, CLIP mean/std. """
+``local_files_only``. Preprocessing is transformers' ``CLIPImageProcessor`` (PIL backend, the
+checkpoint's defaults), pixel for pixel: shorter side to 224 (PIL bicubic), the centre 224 square
+(floored offsets), CLIP mean/std. """
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from typing import TypeVar
 import numpy as np
 import torch
 
-from mosaic.encoders.batching import image_batch, place, resize_center_crop, run_batched
+from mosaic.encoders.batching import pil_resize_center_crop, place, run_batched
 from mosaic.encoders.weights import sha256_of_files, sha256_of_state_dict
 
 MODEL_ID = "openai/clip-vit-base-patch32"
@@ -80,6 +81,7 @@ class ClipVisionEncoder:
 
     id = "clip-vit-b32"
     modality = "vision"
+    front_end = "pil-bicubic-floor-crop"  # in the feature cache keys: features of another front end are not reused
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  random_init: bool = False, seed: int = 0, batch_size: int = 32,
@@ -111,7 +113,7 @@ class ClipVisionEncoder:
     def preprocess(self, x: np.ndarray) -> np.ndarray:
         """RGB frames ``(H, W, 3)``/``(N, H, W, 3)`` (uint8, or float 0-1) -> ``(N, 3, 224, 224)``
         float32."""
-        t = resize_center_crop(image_batch(x), IMAGE_SIZE, "bicubic")
+        t = pil_resize_center_crop(x, IMAGE_SIZE, "bicubic", crop="floor")
         return ((t - self._mean) / self._std).numpy().astype(np.float32)
 
     def _embed(self, x: torch.Tensor) -> torch.Tensor:
