@@ -19,7 +19,8 @@ import torch
 
 from mosaic.devices import to_host
 from mosaic.encoders.frozen.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
-from mosaic.encoders.weights import sha256_of_files
+from mosaic.encoders.hub import snapshot_of
+from mosaic.encoders.weights import weights_hash
 from mosaic.paths import user_cache_dir
 from mosaic.text.encoders import normalise
 
@@ -101,7 +102,8 @@ class ClipTextEncoder:
         from mosaic.devices import resolve_device
 
         directory = resolve_clip_dir(path, model_id, cache_dir)
-        self.weights_hash = sha256_of_files(weight_files(directory))
+        self.weights_hash = weights_hash(weight_files(directory))
+        self.revision = snapshot_of(directory)[1]  # the commit, when read from the Hub cache
         self.model = load_pretrained(CLIPTextModelWithProjection, directory).eval().requires_grad_(False)
         self.tokenizer = load_clip_tokenizer(directory)
         self.dim = int(self.model.config.projection_dim)

@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mosaic.encoders.batching import audio_batch, chunk_size, place, run_batched
-from mosaic.encoders.weights import WeightsFileError, sha256_of_files
+from mosaic.encoders.weights import WeightsFileError, weights_hash
 
 SAMPLE_RATE = 44100
 N_FFT, HOP = 2048, 1024
@@ -188,7 +188,7 @@ class AisfxEncoder:
         self.model.eval().requires_grad_(False)
         self.device, self.half = place(self.model, device, half)
         self.weights_path = path
-        self.weights_hash = sha256_of_files([path])
+        self.weights_hash = weights_hash([path])
         self.batch_size = chunk_size(batch_size, self.device, cpu=4, accelerator=16)  # clips per forward
 
     def preprocess(self, x: np.ndarray, *, sample_rate: int) -> np.ndarray:

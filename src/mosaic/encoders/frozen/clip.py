@@ -19,7 +19,8 @@ import numpy as np
 import torch
 
 from mosaic.encoders.batching import pil_resize_center_crop, place, run_batched
-from mosaic.encoders.weights import sha256_of_files, sha256_of_state_dict
+from mosaic.encoders.hub import snapshot_of
+from mosaic.encoders.weights import sha256_of_state_dict, weights_hash
 
 MODEL_ID = "openai/clip-vit-base-patch32"
 PATH_ENV = "MOSAIC_CLIP_PATH"
@@ -96,13 +97,15 @@ class ClipVisionEncoder:
                 torch.manual_seed(seed)
                 self.model = CLIPVisionModelWithProjection(CLIPVisionConfig())
             self.weights_path = None
+            self.revision = None
             self.weights_hash = sha256_of_state_dict(self.model.state_dict())
         else:
             directory = resolve_clip_dir(path, model_id, cache_dir)
             files = weight_files(directory)
             self.model = load_pretrained(CLIPVisionModelWithProjection, directory)
             self.weights_path = directory
-            self.weights_hash = sha256_of_files(files)
+            self.revision = snapshot_of(directory)[1]  # the commit, when read from the Hub cache
+            self.weights_hash = weights_hash(files)
         self.model.eval().requires_grad_(False)
         self.device, self.half = place(self.model, device, half)
         self.dim = int(self.model.config.projection_dim)

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from mosaic.encoders.batching import chunk_size, pil_resize_center_crop, place, run_batched
-from mosaic.encoders.weights import load_weights_file, sha256_of_files
+from mosaic.encoders.weights import load_weights_file, weights_hash
 
 IMAGE_SIZE = 224
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -59,7 +59,7 @@ class EfficientNetLite0Encoder:
         # same values
         self.model.to(memory_format=torch.channels_last)
         self.weights_path = path
-        self.weights_hash = sha256_of_files([path])
+        self.weights_hash = weights_hash([path])
         self.batch_size = chunk_size(batch_size, self.device, cpu=4, accelerator=64)  # frames per forward
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)

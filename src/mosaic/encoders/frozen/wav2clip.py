@@ -23,7 +23,7 @@ from torch import nn
 
 from mosaic.encoders.batching import audio_batch, place, run_batched
 from mosaic.encoders.trainable.resnet import ResNet18Trunk
-from mosaic.encoders.weights import load_weights_file, sha256_of_files, sha256_of_state_dict
+from mosaic.encoders.weights import load_weights_file, sha256_of_state_dict, weights_hash
 from mosaic.paths import user_cache_dir
 
 SAMPLE_RATE = 16000
@@ -134,7 +134,7 @@ class Wav2ClipEncoder:
             self.model = Wav2Clip()
             load_wav2clip_weights(self.model, p)
             self.weights_path = p
-            self.weights_hash = sha256_of_files([p])
+            self.weights_hash = weights_hash([p])
         self.model.use_transform = transform
         if not transform:
             self.id = "wav2clip-encoder"
