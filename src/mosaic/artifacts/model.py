@@ -264,7 +264,7 @@ def check_weights(where: Path, kind: str, doc: dict, got: str | None) -> None:
     if want and got != want:
         raise ModelFormatError(f"{where}: {kind} {doc['id']} found here has weights {got}, the model was trained "
                                f"with weights {want}: another copy or version of the encoder; give the one it was "
-                               "trained with")
+                               f"trained with (load_model(..., encoder_paths={{{doc['id']!r}: DIR}}))")
 
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):

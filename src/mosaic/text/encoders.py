@@ -108,9 +108,12 @@ class SentenceTransformerEncoder:
     """Any local sentence-transformers model folder (``path=``); its dimension is read from the
     model."""
 
-    def __init__(self, path: str, batch_size: int = 256) -> None:
+    def __init__(self, path: str | None = None, batch_size: int = 256) -> None:
         from mosaic.encoders.hub import require
 
+        if path is None:
+            raise FileNotFoundError("the sentence-transformers text encoder reads a local model folder: give it "
+                                    "(--text-encoder-path DIR, path=DIR)")
         SentenceTransformer = require("sentence_transformers", "SentenceTransformer")
         p = Path(path).expanduser().resolve()
         if not p.is_dir():

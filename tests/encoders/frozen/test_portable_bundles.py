@@ -84,3 +84,17 @@ def test_other_weights_under_the_same_id_are_refused_naming_both_hashes(exported
         model.embed(exported["data"], cache_dir=tmp_path / "f")
     with pytest.raises(FileNotFoundError, match=r"encoder hf:org/tiny-clip of the model is not found.*encoder_paths"):
         load_model(exported["bundle"], hub_cache=tmp_path / "empty").text_encoder(tmp_path / "t2")
+
+
+def test_a_local_folder_option_never_enters_the_bundle_and_is_given_back_at_load_time(tmp_path) -> None:
+    from mosaic.artifacts.export import portable_encoder
+    from mosaic.artifacts.model import EncoderSources
+
+    class Local:
+        id, weights_hash = "sentence-transformers", "abcdef0123456789"
+
+    doc = portable_encoder("sentence-transformers", Local(), {"path": str(tmp_path / "st-model"), "batch_size": 8})
+    assert doc == {"id": "sentence-transformers", "options": {"batch_size": 8}, "weights_hash": "abcdef0123456789"}
+    sources = EncoderSources({"sentence-transformers": tmp_path / "copy"})
+    assert sources.options(doc) == {"batch_size": 8, "path": str(tmp_path / "copy")}
+    assert EncoderSources({}).options(doc) == {"batch_size": 8}
