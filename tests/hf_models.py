@@ -90,6 +90,16 @@ def tiny_wav2vec2(dest: Path, seed: int = 0) -> Path:
     return dest
 
 
+def tiny_vit(dest: Path, seed: int = 0) -> Path:
+    """A ``ViTModel`` (any AutoModel image backbone with a pooled output) with its image processor."""
+    from transformers import ViTConfig, ViTImageProcessor, ViTModel
+
+    config = ViTConfig(**TOWER, image_size=32, patch_size=8)
+    _seeded(lambda: ViTModel(config), seed).save_pretrained(str(dest))
+    ViTImageProcessor(size={"height": 32, "width": 32}).save_pretrained(str(dest))
+    return dest
+
+
 def tiny_bert(dest: Path, seed: int = 0) -> Path:
     """A ``BertModel`` with a tokenizer: a sentence-style text encoder (mean pooling)."""
     from transformers import BertConfig, BertModel

@@ -59,6 +59,22 @@ def test_clip_image_tower_gives_transformers_values_with_its_own_processor(hf_di
         load_frozen_encoder(f"hf:{hf_dirs['clip']}", "audio")
 
 
+def test_any_image_backbone_gives_its_pooled_output(tmp_path) -> None:
+    from hf_models import tiny_vit
+    from transformers import ViTImageProcessor, ViTModel
+
+    folder = tiny_vit(tmp_path / "vit")
+    enc = load_frozen_encoder(f"hf:{folder}", "vision")
+    frames = np.random.default_rng(2).integers(0, 256, (2, 20, 30, 3), dtype=np.uint8)
+    x = enc.preprocess(frames)
+    want_x = ViTImageProcessor.from_pretrained(str(folder))(images=list(frames), return_tensors="np")["pixel_values"]
+    np.testing.assert_array_equal(x, want_x)
+    with torch.inference_mode():
+        want = ViTModel.from_pretrained(str(folder)).eval()(pixel_values=torch.from_numpy(x)).pooler_output
+    np.testing.assert_allclose(enc.encode(x), want.numpy(), atol=1e-5)
+    assert (enc.id, enc.dim) == ("hf:vit", 32)
+
+
 def test_audio_models_run_at_their_extractors_rate_with_transformers_values(hf_dirs) -> None:
     from transformers import ASTModel, ClapModel, Wav2Vec2Model
 
