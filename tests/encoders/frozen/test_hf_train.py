@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import os
 
+import torch
+
 from mosaic.cli import main
 from mosaic.data.synthetic.synthesize import SynthConfig, choose_objects, synthesize
 from mosaic.rundir import RunDir
@@ -18,6 +20,7 @@ SMALL = SynthConfig(width=32, height=24, time_scale=0.05, audio_rate=8000, hapti
 def test_train_and_fetch_with_encoders_named_by_hub_id(hf_dirs, tmp_path) -> None:
     data, run = tmp_path / "data", tmp_path / "run"
     synthesize(data, "binary", choose_objects(10), ["look", "shake"], SMALL, progress=False)
+    torch.optim.SGD([torch.zeros(1, requires_grad=True)])  # torch's first optimizer sets TORCHINDUCTOR_CACHE_DIR
     before = dict(os.environ)
     rc = main(["train", "--dataset", "binary", "--data", str(data), "--out", str(run),
                "--vision-encoder", f"hf:{hf_dirs['clip']}", "--audio-encoder", "hf:org/tiny-clap",
