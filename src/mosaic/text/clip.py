@@ -19,7 +19,8 @@ import torch
 
 from mosaic.devices import to_host
 from mosaic.encoders.frozen.clip import MODEL_ID, load_pretrained, resolve_clip_dir, weight_files
-from mosaic.encoders.weights import sha256_of_files
+from mosaic.encoders.hub import snapshot_of
+from mosaic.encoders.weights import weights_hash
 from mosaic.paths import user_cache_dir
 from mosaic.text.encoders import normalise
 
@@ -79,8 +80,9 @@ def build_clip_tokenizer_files(dest: str | Path, bpe_path: str | Path | None = N
 def load_clip_tokenizer(directory: str | Path) -> CLIPTokenizer:
     """CLIP's tokenizer from ``directory``, or built from the shipped BPE file when it has no
     tokenizer files."""
-    from transformers import CLIPTokenizer
+    from mosaic.encoders.hub import require
 
+    CLIPTokenizer = require("transformers", "CLIPTokenizer")  # noqa: N806
     directory = Path(directory)
     if not any((directory / f).is_file() for f in TOKENIZER_FILES):
         directory = user_cache_dir() / "clip-tokenizer"
@@ -94,12 +96,14 @@ class ClipTextEncoder:
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  batch_size: int = 256, device: str = "cpu") -> None:
-        from transformers import CLIPTextModelWithProjection
+        from mosaic.encoders.hub import require
 
+        CLIPTextModelWithProjection = require("transformers", "CLIPTextModelWithProjection")  # noqa: N806
         from mosaic.devices import resolve_device
 
         directory = resolve_clip_dir(path, model_id, cache_dir)
-        self.weights_hash = sha256_of_files(weight_files(directory))
+        self.weights_hash = weights_hash(weight_files(directory))
+        self.revision = snapshot_of(directory)[1]  # the commit, when read from the Hub cache
         self.model = load_pretrained(CLIPTextModelWithProjection, directory).eval().requires_grad_(False)
         self.tokenizer = load_clip_tokenizer(directory)
         self.dim = int(self.model.config.projection_dim)

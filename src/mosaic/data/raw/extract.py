@@ -47,6 +47,7 @@ class ExtractOptions:
     device: str = "cpu"  # where the frozen encoders run (not in the keys: float32 results agree across devices)
     half: bool = False  # float16 on a CUDA GPU (in the keys, as "precision", when it is used)
     modalities: tuple[str, ...] | None = None  # only these are read and encoded (None: all; not in the keys)
+    hub: dict[str, Any] = field(default_factory=dict)  # where Hub weights come from (not in the keys: hashed)
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -90,8 +91,11 @@ class _Batcher:
 
 def _precision(enc: FrozenEncoder) -> dict[str, str]:
     """``{"precision": "float16"}`` for an encoder running in half precision: its features differ,
-    so do its keys (float32 keys stay as they were)."""
-    return {"precision": "float16"} if getattr(enc, "half", False) else {}
+    so do its keys (float32 keys stay as they were); and the encoder's ``front_end`` where it names
+    one (a changed preprocessing is not served features of the old one)."""
+    out = {"precision": "float16"} if getattr(enc, "half", False) else {}
+    front_end = getattr(enc, "front_end", None)
+    return {**out, "front_end": front_end} if isinstance(front_end, str) else out
 
 
 def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,
@@ -307,7 +311,7 @@ def _encoders(rs: RecordingSet, behaviors: list[str], vision_encoder: str | Froz
         if declared is not None and declared != (enc if isinstance(enc, str) else getattr(enc, "id", None)):
             enc, o = declared, None  # the dataset's own choice for this modality
         out[m] = enc if not isinstance(enc, str) else load_frozen_encoder(enc, kind_of[kind], opts.device, opts.half,
-                                                                          **(o or {}))
+                                                                          hub=opts.hub, **(o or {}))
     return out
 
 

@@ -5,23 +5,22 @@ Weights: a Hugging Face-format directory (``config.json`` +
 ``model.safetensors``/``pytorch_model.bin``; a full ``CLIPModel`` checkpoint such as
 ``openai/clip-vit-base-patch32`` or a vision-only one), given as ``path=``, or
 ``$MOSAIC_CLIP_PATH``, else the Hugging Face cache entry of ``model_id`` — always with
-``local_files_only``. Preprocessing is CLIP's: shorter side to 224 (bicubic, antialiased), centre
-crop 224, CLIP mean/std. """
+``local_files_only``. Preprocessing is transformers' ``CLIPImageProcessor`` (PIL backend, the
+checkpoint's defaults), pixel for pixel: shorter side to 224 (PIL bicubic), the centre 224 square
+(floored offsets), CLIP mean/std. """
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
 import torch
 
-from mosaic.encoders.batching import image_batch, place, resize_center_crop, run_batched
-from mosaic.encoders.weights import sha256_of_files, sha256_of_state_dict
+from mosaic.encoders.batching import pil_resize_center_crop, place, run_batched
+from mosaic.encoders.hub import snapshot_of
+from mosaic.encoders.weights import sha256_of_state_dict, weights_hash
 
 MODEL_ID = "openai/clip-vit-base-patch32"
 PATH_ENV = "MOSAIC_CLIP_PATH"
@@ -44,8 +43,9 @@ def resolve_clip_dir(path: str | Path | None = None, model_id: str = MODEL_ID,
                 "model.safetensors (or pytorch_model.bin), e.g. a copy of openai/clip-vit-base-patch32"
             )
         return p
-    from huggingface_hub import snapshot_download
+    from mosaic.encoders.hub import require
 
+    snapshot_download = require("huggingface_hub", "snapshot_download")
     try:
         return Path(snapshot_download(model_id, cache_dir=cache_dir, local_files_only=True))
     except Exception as e:  # LocalEntryNotFoundError and friends: the model is not in the local cache
@@ -67,45 +67,13 @@ def weight_files(directory: Path) -> list[Path]:
     return files
 
 
-@contextmanager
-def _quiet_transformers() -> Iterator[None]:
-    """Silence transformers' load report and progress bar (the other tower's keys are expected
-    extras)."""
-    from transformers.utils import logging as hf_logging
-
-    level, bar = hf_logging.get_verbosity(), hf_logging.is_progress_bar_enabled()
-    hf_logging.set_verbosity_error()
-    hf_logging.disable_progress_bar()
-    try:
-        yield
-    finally:
-        hf_logging.set_verbosity(level)
-        if bar:
-            hf_logging.enable_progress_bar()
-
-
 def load_pretrained(cls: type[M], directory: Path) -> M:
     """``cls.from_pretrained(directory, local_files_only=True)``, refusing missing or mismatched
-    weights.
+    weights (``mosaic.encoders.hub.load_tower``: a full ``CLIPModel`` folder's top-level
+    ``projection_dim`` is copied into the tower's config)."""
+    from mosaic.encoders.hub import load_tower
 
-    A full ``CLIPModel`` directory keeps ``projection_dim`` at its top level; it is copied into the
-    tower's config, since transformers would otherwise re-initialise the projection at its default
-    size. """
-    weight_files(directory)
-    try:
-        with _quiet_transformers():
-            config = cls.config_class.from_pretrained(str(directory), local_files_only=True)
-            top = json.loads((directory / "config.json").read_text(encoding="utf-8"))
-            if top.get("model_type") == "clip" and "projection_dim" in top:
-                config.projection_dim = top["projection_dim"]
-            model, info = cls.from_pretrained(str(directory), config=config, local_files_only=True,
-                                              output_loading_info=True)
-    except Exception as e:
-        raise ValueError(f"cannot load {cls.__name__} from {directory} (corrupt or incompatible files?): {e}") from e
-    bad = [str(k) for k in info.get("missing_keys", [])] + [str(k) for k in info.get("mismatched_keys", [])]
-    if bad:
-        raise ValueError(f"{directory}: weights do not fit {cls.__name__} (missing or mismatched: {bad[:5]})")
-    return model
+    return load_tower(cls, directory)
 
 
 class ClipVisionEncoder:
@@ -114,24 +82,30 @@ class ClipVisionEncoder:
 
     id = "clip-vit-b32"
     modality = "vision"
+    front_end = "pil-bicubic-floor-crop"  # in the feature cache keys: features of another front end are not reused
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  random_init: bool = False, seed: int = 0, batch_size: int = 32,
                  device: str = "cpu", half: bool = False) -> None:
-        from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
+        from mosaic.encoders.hub import require
 
+        transformers = require("transformers")
+        CLIPVisionConfig, CLIPVisionModelWithProjection = (transformers.CLIPVisionConfig,  # noqa: N806
+                                                           transformers.CLIPVisionModelWithProjection)
         if random_init:  # tests and demos: the true ViT-B/32 architecture (config defaults), seeded random weights
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
                 self.model = CLIPVisionModelWithProjection(CLIPVisionConfig())
             self.weights_path = None
+            self.revision = None
             self.weights_hash = sha256_of_state_dict(self.model.state_dict())
         else:
             directory = resolve_clip_dir(path, model_id, cache_dir)
             files = weight_files(directory)
             self.model = load_pretrained(CLIPVisionModelWithProjection, directory)
             self.weights_path = directory
-            self.weights_hash = sha256_of_files(files)
+            self.revision = snapshot_of(directory)[1]  # the commit, when read from the Hub cache
+            self.weights_hash = weights_hash(files)
         self.model.eval().requires_grad_(False)
         self.device, self.half = place(self.model, device, half)
         self.dim = int(self.model.config.projection_dim)
@@ -142,7 +116,7 @@ class ClipVisionEncoder:
     def preprocess(self, x: np.ndarray) -> np.ndarray:
         """RGB frames ``(H, W, 3)``/``(N, H, W, 3)`` (uint8, or float 0-1) -> ``(N, 3, 224, 224)``
         float32."""
-        t = resize_center_crop(image_batch(x), IMAGE_SIZE, "bicubic")
+        t = pil_resize_center_crop(x, IMAGE_SIZE, "bicubic", crop="floor")
         return ((t - self._mean) / self._std).numpy().astype(np.float32)
 
     def _embed(self, x: torch.Tensor) -> torch.Tensor:
