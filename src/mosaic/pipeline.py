@@ -168,7 +168,8 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
     return f"{behavior}: " + "; ".join(parts)
 
 
-def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None) -> RunDir:
+def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None,
+              catalog: Catalog | None = None) -> RunDir:
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes
     here.
 
@@ -183,6 +184,8 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
         progress: progress bars and per-behavior loading summaries on stderr. engine: one already
         started, whose workers then go on to other work (``reproduce``); None: the
             ``compute`` settings' own.
+        catalog: the folds to train in place of the dataset's (``train_calibration``'s cross-fitting
+            folds); None: the dataset's.
 
     Returns:
         The run directory.
@@ -202,7 +205,28 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     except OSError as e:
         raise ValueError(f"--out {run.root}: cannot create the run directory ({e.strerror})") from e
     with run_lock(run):
-        return _train_locked(cfg, run, progress, engine)
+        return _train_locked(cfg, run, progress, engine, catalog)
+
+
+def train_calibration(run_path: str | Path, progress: bool = True,
+                      engine: LocalEngine | RayEngine | None = None) -> RunDir:
+    """The run's calibration models (``RUN/calibration``, a run folder of its own), trained once: per
+    fold, the same settings trained without one training object per category
+    (``mosaic.tasks.scoring.calibration_catalog``), so their representations of those objects are
+    of objects they never saw. The calibrated fetch scorer is fitted on them; nothing of a fold's test
+    objects enters them.
+
+    Returns:
+        The calibration run folder.
+    """
+    from mosaic.rundir import load_run_config
+    from mosaic.tasks.scoring import calibration_catalog, calibration_dir
+
+    run = RunDir(run_path)
+    cfg = load_run_config(run.root)
+    out = calibration_dir(run.root)
+    sub = dataclasses.replace(cfg, out=str(out), validation=0, all_objects=False, folds=list(cfg.folds))
+    return train_run(sub, progress, engine, catalog=calibration_catalog(run.catalog(), cfg.train.seed))
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
@@ -219,8 +243,11 @@ def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
     return [get_fold(k, catalog) for k in cfg.folds]
 
 
-def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None) -> RunDir:
+def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None,
+                  folds_of: Catalog | None = None) -> RunDir:
     catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
+    if folds_of is not None:  # cross-fitting folds (train_calibration)
+        catalog = dataclasses.replace(catalog, splits=folds_of.splits)
     if cfg.validation:  # saved with the run, so every evaluation of it scores the held-out objects
         catalog = validation_catalog(catalog, cfg.validation, cfg.train.seed)
     cfg = for_dataset(cfg, catalog)
