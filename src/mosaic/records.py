@@ -105,6 +105,9 @@ class FetchRow:
         file's). interval95: half-width of the 95% t-interval over ``samples`` (None with one
         sample). distractors: how often each distractor position was picked. folds: the mean per
         fold; ``samples`` every (fold, seed) outcome. centred: whether it was scored centred.
+        scorer, policy: set for the calibrated scorer (``calibrated``; ``all`` or ``active``), with
+        ``interactions`` the mean interactions per command and the active stopping rule (``budget``,
+        ``confidence``); None for Algorithm 2's sum.
     """
 
     method: str
@@ -118,9 +121,18 @@ class FetchRow:
     samples: tuple[float, ...]
     centred: bool
     behaviors: tuple[str, ...] = field(default=())
+    scorer: str | None = None
+    policy: str | None = None
+    interactions: float | None = None
+    budget: int | None = None
+    confidence: float | None = None
 
     def to_json(self) -> dict:
-        return {"method": self.method, "condition": self.condition, "level": self.level, "wording": self.wording,
-                "target": self.target, "interval95": self.interval95, "distractors": list(self.distractors),
-                "folds": list(self.folds), "samples": list(self.samples), "centred": self.centred,
-                "behaviors": list(self.behaviors)}
+        out = {"method": self.method, "condition": self.condition, "level": self.level, "wording": self.wording,
+               "target": self.target, "interval95": self.interval95, "distractors": list(self.distractors),
+               "folds": list(self.folds), "samples": list(self.samples), "centred": self.centred,
+               "behaviors": list(self.behaviors)}
+        if self.scorer is not None:  # Algorithm 2's rows stay as they were
+            out.update({"scorer": self.scorer, "policy": self.policy, "interactions": self.interactions,
+                        "budget": self.budget, "confidence": self.confidence})
+        return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
@@ -56,17 +57,41 @@ def _compute(args):
     return dataclasses.replace(load_run_config(args.run).compute, **given) if given else None
 
 
+def _calibration_models(run: str) -> None:
+    """The run's calibration models, trained once (``mosaic.pipeline.train_calibration``)."""
+    from mosaic.pipeline import train_calibration
+    from mosaic.tasks.scoring import calibration_dir
+
+    if not (calibration_dir(run) / "config.json").exists():
+        print(f"training the calibration models of {run} (once, into {calibration_dir(run)})", file=sys.stderr,
+              flush=True)
+    train_calibration(run)
+
+
 def _fetch(args) -> int:
     from mosaic.report.tables import fetch_cell, markdown_table
+    from mosaic.rundir import load_run_config
     from mosaic.tasks.fetch import evaluate_fetch
 
+    scorer = args.scorer or ("calibrated" if args.policy == "active" else None)
+    if scorer == "calibrated" or (scorer is None and load_run_config(args.run).fetch_scorer == "calibrated"):
+        _calibration_models(args.run)
     rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
-                          command_seeds=args.command_seeds, partial=args.partial)
-    text = markdown_table(["wording", "method", "condition", "level", "target % (95% interval)", "distractors %"],
-                          [[r["wording"], r["method"], r["condition"], r["level"], fetch_cell(r),
+                          command_seeds=args.command_seeds, partial=args.partial, scorer=scorer, policy=args.policy,
+                          budget=args.budget, confidence=args.confidence)
+    text = markdown_table(["wording", "method", "scorer", "condition", "level", "target % (95% interval)",
+                           "interactions", "distractors %"],
+                          [[r["wording"], r["method"], _scoring(r), r["condition"], r["level"], fetch_cell(r),
+                            f"{r['interactions']:.1f}" if r.get("interactions") is not None else "-",
                             ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
     emit(rows, args.json, text)
     return 0
+
+
+def _scoring(row: dict) -> str:
+    """``sum``, ``calibrated`` or ``calibrated/active``."""
+    scorer = row.get("scorer") or "sum"
+    return scorer + ("/active" if row.get("policy") == "active" else "")
 
 
 def _behaviors(args) -> int:
@@ -104,8 +129,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--condition", choices=[*CONDITION_NAMES, "both"],
                    help="look, interactive (the behaviors that touch the object), all or both (the paper's two); "
                         "default every one")
-    f.add_argument("--ceiling", action="store_true",
-                   help="add method 'ceiling' (representations = each object's mean training target)")
+    f.add_argument("--text-reference", "--ceiling", dest="ceiling", action="store_true",
+                   help="add method 'text-reference' (every representation replaced by its object's mean training "
+                        "target; a reference, not an upper bound)")
     add_fetch_args(f, shown="the run's")
     _add_partial(f)
     f.add_argument("--json", action="store_true")

@@ -21,5 +21,7 @@ probe:
   combine: train-accuracy
   features: unified
 fetch_centre: false
+fetch_scorer: sum
+fetch_policy: all
 dataset:
   transforms: {}

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -23,7 +22,9 @@ from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.config import RunConfig
 from mosaic.records import FetchRow
 from mosaic.rundir import RunDir, eval_text_cache, evaluating
+from mosaic.tasks.fetch_calibrated import TEXT_REFERENCE, Scoring, score_level_calibrated
 from mosaic.tasks.trials import (  # noqa: F401  (re-exported: the fetch API)
+    FetchOutcome,
     ObjectReps,
     _score_matrix,
     centre,
@@ -47,13 +48,6 @@ def ceiling_reps(bank: np.ndarray) -> np.ndarray:
     """Perfect-perception representations: a ``(n_objects, n_texts, dim)`` target bank ->
     ``(n_objects, dim)``, each object's normalised mean target."""
     return normalise(np.asarray(bank).mean(axis=1))
-
-
-@dataclass
-class FetchOutcome:
-    target: float  # fraction of commands where the target was picked
-    distractors: list[float]  # per distractor position, fraction picked
-    n: int
 
 
 def evaluate_fold(
@@ -84,7 +78,8 @@ def interval95(values: list[float]) -> float | None:
 
 
 def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutcome], folds: list[int] | None = None,
-              *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = ()) -> FetchRow:
+              *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = (),
+              scoring=None) -> FetchRow:
     """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each
     outcome; default: one outcome per fold) groups them: the row's ``folds`` is the mean per fold,
     ``samples`` every outcome, and ``interval95`` the half-width of the 95% t-interval over the
@@ -99,7 +94,8 @@ def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutco
                     target=round(float(np.mean(samples)), 2), interval95=None if ci is None else round(ci, 2),
                     distractors=tuple(round(float(x), 2) for x in d),
                     folds=tuple(round(float(np.mean(v)), 2) for v in per_fold.values()),
-                    samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors))
+                    samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors),
+                    **({} if scoring is None else scoring.row_fields(outcomes)))
 
 
 #: the conditions the paper reports ("both")
@@ -230,7 +226,9 @@ def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -
 
 def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
-                   command_seeds: int | None = None, partial: bool = False) -> list[dict]:
+                   command_seeds: int | None = None, partial: bool = False, *, scorer: str | None = None,
+                   policy: str | None = None, budget: int | None = None,
+                   confidence: float | None = None) -> list[dict]:
     """Target and distractor selection rates per wording, method, condition and level (command set),
     mean over folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked
     meanwhile.
@@ -244,17 +242,23 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
         of the
             others are kept.
         seed: the first command seed (default: the run's ``fetch_seed``). ceiling: add method
-        ``ceiling`` (each representation replaced by its object's mean training target).
+        ``text-reference`` (each representation replaced by its object's mean training target; a
+        reference, not an upper bound).
         centre_scores: score centred (default: the run's ``fetch_centre``). command_seeds: how many
         generated command sets (default: the run's). partial: evaluate a run whose planned units are
         not all trained (its rows say ``"partial": true``);
             else such a run is refused (``mosaic.rundir.evaluating``).
+        scorer, policy, budget, confidence: ``sum`` or ``calibrated``; ``all`` or ``active`` (the
+            calibrated scorer's interactions by expected information gain until ``confidence`` or
+            ``budget``); default: the run's ``fetch_*``. The calibrated scorer needs the run's
+            calibration models (``mosaic.pipeline.train_calibration``).
 
     Returns:
         The rows (``mosaic.records.FetchRow.to_json``), as saved.
     """
     with evaluating(run_path, partial) as (run, cfg):
-        rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds)
+        how = Scoring.of(cfg, scorer, policy, budget, confidence)
+        rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds, how)
         if partial:
             rows = [{**r, "partial": True} for r in rows]
         name = "fetch" if not commands else "fetch_" + Path(commands).stem
@@ -264,7 +268,7 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
 
 def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, condition: str | None,
                     seed: int | None, ceiling: bool, centre_scores: bool | None,
-                    command_seeds: int | None) -> list[dict]:
+                    command_seeds: int | None, how: Scoring | None = None) -> list[dict]:
     run_path = run.root
     catalog = run.catalog()
     conditions = conditions_of(catalog)
@@ -286,17 +290,18 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
     emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
     units = {m: run.trained_units(m) for m in run.methods()}
     targets = None
-    if ceiling or centred:
+    how = how or Scoring()
+    if ceiling or centred or how.scorer == "calibrated":
         objects = trained_objects(run) or catalog.names
         behaviors = sorted({b for u in units.values() for bs in u.values() for b in bs} | set(cfg.behaviors))
         targets = TargetSide(cfg, encoder, objects, behaviors, catalog)
     if ceiling:
-        units["ceiling"] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
+        units[TEXT_REFERENCE] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
     cache: dict[tuple[str, int], dict[str, ObjectReps]] = {}
 
     def reps_of(method: str, k: int) -> dict[str, ObjectReps]:
         if (method, k) not in cache:
-            reps = (targets.ceiling(units[method][k]) if method == "ceiling"
+            reps = (targets.ceiling(units[method][k]) if method == TEXT_REFERENCE
                     else fold_reps(run, method, k, units[method][k]))
             check_dims(reps, encoder.dim, f"{run.root} {method} fold {k}")
             if centred:
@@ -305,17 +310,24 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
         return cache[(method, k)]
 
     names = list(dict.fromkeys(n for sets in sets_by_seed.values() for n in sets))
+    calibrated = how.calibrated_run(run, cfg, encoder, targets) if how.scorer == "calibrated" else None
     rows = []
     for wording in WORDINGS:
         for method, method_units in units.items():
             for cond in conds:
                 for name in names:
                     per_seed = {s: worded[(wording, s)].get(name, {}) for s in seeds}
-                    scored = _score_level(per_seed, method_units, partial(reps_of, method), conditions[cond],
-                                          emb, targets.command_mean if centred else None)
+                    if calibrated is not None and method != TEXT_REFERENCE:
+                        scored = score_level_calibrated(per_seed, method_units, method, calibrated, conditions[cond],
+                                                        emb, how)
+                    else:
+                        scored = _score_level(per_seed, method_units, partial(reps_of, method), conditions[cond],
+                                              emb, targets.command_mean if centred else None)
                     if scored[0]:  # "centred": how it was scored, for whoever reads the results later
-                        rows.append(fetch_row(method, cond, name, *scored[:2], wording=wording, centred=centred,
-                                              behaviors=scored[2]).to_json())
+                        cal = calibrated is not None and method != TEXT_REFERENCE
+                        rows.append(fetch_row(method, cond, name, *scored[:2], wording=wording,
+                                              centred=centred and not cal, behaviors=scored[2],
+                                              scoring=how if cal else None).to_json())
     return rows
 
 
@@ -344,7 +356,7 @@ def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
     """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s, in place (new
     ones last): evaluating one condition keeps the others' results and the rows' order."""
     def key(r: dict) -> tuple:
-        return r["wording"], r["method"], r["condition"], r["level"]
+        return r["wording"], r["method"], r["condition"], r["level"], r.get("scorer"), r.get("policy")
 
     scored, fresh = {r["condition"] for r in new}, {key(r): r for r in new}
     out = [fresh.pop(key(r), None) if r["condition"] in scored else r for r in saved]

@@ -38,6 +38,8 @@ CALIBRATION_SEED = 9_000_011
 MIN_COMMANDS = 12
 #: standard errors the separation is shrunk by
 SHRINK = 2.0
+#: the unshrunk separation's share of a weight (breaks ties where no behavior separates)
+TIE_BREAK = 1e-3
 
 
 def calibration_dir(run_root: str | Path) -> Path:
@@ -102,10 +104,13 @@ class BehaviorFit:
     separation: float
     spread: float
     commands: int
+    raw_separation: float = 0.0
 
     @property
     def weight(self) -> float:
-        return self.separation / self.spread ** 2
+        """The log ratio's slope: the shrunk separation's, plus a thousandth of the unshrunk one's
+        (only a tie-break where nothing separates)."""
+        return (self.separation + TIE_BREAK * max(self.raw_separation, 0.0)) / self.spread ** 2
 
     def log_ratio(self, z: np.ndarray) -> np.ndarray:
         """log p(z | target) - log p(z | not the target)."""
@@ -117,7 +122,7 @@ class BehaviorFit:
 
     def to_json(self) -> dict:
         return {"variant": self.variant, "centre": self.centre, "separation": self.separation,
-                "spread": self.spread, "commands": self.commands}
+                "spread": self.spread, "commands": self.commands, "raw_separation": self.raw_separation}
 
 
 @dataclass
@@ -141,7 +146,7 @@ def _fit_one(z: np.ndarray, target: np.ndarray, command: np.ndarray, variant: st
     # them
     se = spread * np.sqrt(2.0 / max(n_cmd, 1))
     sep = max(0.0, d - SHRINK * se)
-    return BehaviorFit(variant, float((z1.mean() + z0.mean()) / 2), sep, spread, n_cmd)
+    return BehaviorFit(variant, float((z1.mean() + z0.mean()) / 2), sep, spread, n_cmd, d)
 
 
 def fit_behavior(obs: Observations) -> dict[tuple[str, ...], BehaviorFit]:

@@ -170,3 +170,11 @@ def pick(totals: np.ndarray) -> int | None:
     best = totals.max()
     winners = np.flatnonzero(totals == best)
     return int(winners[0]) if len(winners) == 1 else None
+
+
+@dataclass
+class FetchOutcome:
+    target: float  # fraction of commands where the target was picked
+    distractors: list[float]  # per distractor position, fraction picked
+    n: int
+    interactions: float | None = None  # mean interactions performed per command (calibrated scorer)

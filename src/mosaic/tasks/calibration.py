@@ -1,0 +1,217 @@
+"""The calibrated scorer's data: a fold's representations in both similarity variants with their
+standardisation reference (``FoldSide``), the calibration commands (generated from the catalog over
+the calibration objects only), the score model fitted on them (``fit_fold``), and the log ratios of
+a fold's commands' drawn trials (``command_log_ratios``).
+
+Which objects enter what: the score model of fold k is fitted on the cross-fitted calibration model
+of fold k (``RUN/calibration``): its representations of the objects it held out (fold k's training
+objects it never saw) are the observations, its representations of the objects it trained on the
+standardisation reference; a command is generated over the held-out objects. Applying it to fold k's
+test commands standardises with fold k's own model's training rows. """
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mosaic.catalog import Catalog, get_fold
+from mosaic.tasks.scoring import (
+    VARIANTS,
+    Observations,
+    ScoreModel,
+    _vocabulary,
+    asked_types,
+    fit_score_model,
+)
+from mosaic.tasks.trials import ObjectReps, TrialPlan, centre
+from mosaic.text.commands import LEVELS, WORDINGS, Command, CommandError, generate_commands, reword
+from mosaic.text.encoders import normalise
+
+#: calibration commands per fold and level (both wordings)
+CALIBRATION_COMMANDS = 40
+#: seeds the calibration commands (apart from the evaluation's command seeds)
+CALIBRATION_COMMAND_SEED = 1_000_003
+
+
+@dataclass
+class FoldSide:
+    """One model's representations of a fold per behavior, raw and centred (``centred``: without
+    the mean training target of the model's training objects), and the rows of its training objects
+    (the standardisation reference) in both variants."""
+
+    raw: dict[str, ObjectReps]
+    centred: dict[str, ObjectReps]
+    reference: dict[str, tuple[np.ndarray, np.ndarray]]
+
+    def stats(self, behavior: str, q_raw: np.ndarray, q_centred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean, std)``, each ``(commands, len(VARIANTS))``: each command's similarity to the
+        reference rows of ``behavior``."""
+        ms, sds = [], []
+        for q, ref in zip((q_raw, q_centred), self.reference[behavior], strict=True):
+            s = np.asarray(q, np.float64) @ ref.astype(np.float64).T
+            ms.append(s.mean(1))
+            sds.append(np.maximum(s.std(1), 1e-6))
+        return np.stack(ms, 1), np.stack(sds, 1)
+
+
+def fold_side(reps: dict[str, ObjectReps], train_objects: list[str], target_mean: Callable[[str], np.ndarray]
+              ) -> FoldSide:
+    """``FoldSide`` of uncentred ``reps``; ``train_objects`` the model's training objects,
+    ``target_mean(behavior)`` their mean training target."""
+    centred, reference = {}, {}
+    for b, r in reps.items():
+        centred[b] = ObjectReps(r.objects, centre(r.reps, target_mean(b)))
+        sel = np.isin(np.asarray(r.objects), list(train_objects))
+        if not sel.any():
+            raise ValueError(f"{b}: no representation of a training object to standardise against")
+        reference[b] = (r.reps[sel], centred[b].reps[sel])
+    return FoldSide(reps, centred, reference)
+
+
+def calibration_commands(catalog: Catalog, fold: int, seed: int = CALIBRATION_COMMAND_SEED,
+                         n: int = CALIBRATION_COMMANDS) -> list[Command]:
+    """L1-L4 and L5 per property type over the *test* objects of ``catalog``'s ``fold`` (for a
+    calibration catalog: the held-out training objects), as many as exist up to ``n`` per level, in
+    every wording."""
+    out: list[Command] = []
+    for level, ptype in [(lv, None) for lv in LEVELS if lv != 5] + [(5, t) for t in catalog.l5_types]:
+        k = n
+        while k >= 1:
+            try:
+                cmds = generate_commands(level, fold, k, seed, ptype, catalog=catalog)
+                break
+            except CommandError:
+                k //= 2
+        else:
+            continue
+        for w in WORDINGS:
+            out += reword({fold: cmds}, w, seed)[fold]
+    return out
+
+
+def _observations(side: FoldSide, b: str, commands: list[Command], q_raw: np.ndarray, q_centred: np.ndarray,
+                  keys: list[tuple[str, ...]]) -> tuple[Observations, np.ndarray]:
+    """Every trial of every candidate of ``commands`` under behavior ``b``, standardised."""
+    m, sd = side.stats(b, q_raw, q_centred)
+    index = side.raw[b].index()
+    cmd, cand, key, tgt, zs = [], [], [], [], []
+    for c, command in enumerate(commands):
+        for i, o in enumerate(command.candidates):
+            rows = index.get(o)
+            if rows is None:
+                continue
+            z = np.stack([(side.raw[b].reps[rows].astype(np.float64) @ q_raw[c] - m[c, 0]) / sd[c, 0],
+                          (side.centred[b].reps[rows].astype(np.float64) @ q_centred[c] - m[c, 1]) / sd[c, 1]], 1)
+            zs.append(z)
+            cmd += [c] * len(rows)
+            cand += [i] * len(rows)
+            key += [keys[c]] * len(rows)
+            tgt += [i == 0] * len(rows)
+    z_all = np.concatenate(zs) if zs else np.zeros((0, len(VARIANTS)))
+    return Observations(np.asarray(cmd, np.int64), key, np.asarray(tgt, bool), z_all), np.asarray(cand, np.int64)
+
+
+def encode_commands(encode: Callable[[list[str]], np.ndarray], commands: list[Command],
+                    command_mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The commands' embeddings, raw and centred (without ``command_mean``), normalised."""
+    q = normalise(encode([c.query for c in commands])) if commands else np.zeros((0, len(command_mean)))
+    return q.astype(np.float64), np.asarray(centre(q, command_mean), np.float64)
+
+
+def fit_fold(side: FoldSide, catalog: Catalog, fold: int, encode: Callable[[list[str]], np.ndarray],
+             command_mean: np.ndarray) -> ScoreModel:
+    """The score model of ``fold`` from a calibration model's ``side``; ``catalog`` is the
+    calibration catalog (its fold's test objects: the held-out training objects the commands are
+    generated over)."""
+    commands = calibration_commands(catalog, fold)
+    if not commands:
+        raise ValueError(f"fold {fold}: no calibration command can be generated over its held-out training objects")
+    vocab = _vocabulary(catalog)
+    keys = [asked_types(c.query, catalog, vocab) for c in commands]
+    q_raw, q_centred = encode_commands(encode, commands, command_mean)
+    observations, candidates = {}, {}
+    for b in side.raw:
+        observations[b], candidates[b] = _observations(side, b, commands, q_raw, q_centred, keys)
+    return fit_score_model(observations, len(commands), max(len(c.candidates) for c in commands), candidates)
+
+
+def command_log_ratios(model: ScoreModel, side: FoldSide, plan: TrialPlan, commands: list[Command],
+                       q_raw: np.ndarray, q_centred: np.ndarray, catalog: Catalog
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (command, candidate, behavior of the plan) the drawn trial's log ratio (0 where there is
+    no trial), and per (command, behavior) the fit's separation and spread in log-ratio units (what
+    an active policy predicts from).
+
+    Returns:
+        ``(log_ratios, separation, spread)``: ``(commands, candidates, behaviors)``, ``(commands,
+        behaviors)`` twice.
+    """
+    behaviors = list(plan.position)
+    sims = (plan.similarities(q_raw, side.raw), plan.similarities(q_centred, side.centred))
+    vocab = _vocabulary(catalog)
+    keys = [asked_types(c.query, catalog, vocab) for c in commands]
+    n_cmd, n_cand, n_b = sims[0].shape
+    llr, sep, spread = np.zeros((n_cmd, n_cand, n_b)), np.zeros((n_cmd, n_b)), np.ones((n_cmd, n_b))
+    for j, b in enumerate(behaviors):
+        m, sd = side.stats(b, q_raw, q_centred)
+        for c in range(n_cmd):
+            f = model.fit_for(b, keys[c])
+            if f is None:
+                continue
+            v = VARIANTS.index(f.variant)
+            z = (sims[v][c, :, j] - m[c, v]) / sd[c, v]
+            llr[c, :, j] = np.where(plan.has[c, j], f.log_ratio(z), 0.0)
+            sep[c, j], spread[c, j] = f.weight * f.separation, max(f.weight * f.spread, 1e-12)
+    return llr, sep, spread
+
+
+def fold_train_objects(catalog: Catalog, fold: int, all_objects: bool = False) -> list[str]:
+    """The training objects of a run's ``fold`` (every object for a run trained on all)."""
+    return list(catalog.names) if all_objects else list(get_fold(fold, catalog).train)
+
+
+def unit_reps(run, method: str, fold: int, behaviors: list[str]) -> dict[str, ObjectReps]:
+    """A run's (``mosaic.rundir.RunDir``) representations of ``fold`` for each trained behavior
+    among ``behaviors``."""
+    return {b: ObjectReps(o, r) for b in behaviors if run.has_unit(method, fold, b)
+            for o, _t, r in [run.load_unit(method, fold, b)]}
+
+
+class CalibratedRun:
+    """A run's calibrated scoring, made once per (method, fold): the score model from the run's
+    calibration models and the fold side of its own models.
+
+    Args:
+        run, calibration: the run and its calibration run (``mosaic.rundir.RunDir``).
+        encode: texts -> embeddings (the run's text encoder). command_mean: the centring mean of the
+            commands. target_mean: ``(objects, behavior) -> their mean training target``.
+        all_objects: the run trained one fold on every object.
+    """
+
+    def __init__(self, run, calibration, encode: Callable[[list[str]], np.ndarray], command_mean: np.ndarray,
+                 target_mean: Callable[[list[str], str], np.ndarray], all_objects: bool = False) -> None:
+        self.run, self.calibration, self.encode = run, calibration, encode
+        self.command_mean, self.target_mean, self.all_objects = command_mean, target_mean, all_objects
+        self.catalog, self.calibration_catalog = run.catalog(), calibration.catalog()
+        self._models: dict = {}
+        self._sides: dict = {}
+
+    def _side(self, run, catalog: Catalog, method: str, fold: int, behaviors: list[str],
+              all_objects: bool) -> FoldSide:
+        train = fold_train_objects(catalog, fold, all_objects)
+        return fold_side(unit_reps(run, method, fold, behaviors), train, lambda b: self.target_mean(train, b))
+
+    def side(self, method: str, fold: int, behaviors: list[str]) -> FoldSide:
+        if (method, fold) not in self._sides:
+            self._sides[(method, fold)] = self._side(self.run, self.catalog, method, fold, behaviors,
+                                                     self.all_objects)
+        return self._sides[(method, fold)]
+
+    def model(self, method: str, fold: int, behaviors: list[str]) -> ScoreModel:
+        if (method, fold) not in self._models:
+            side = self._side(self.calibration, self.calibration_catalog, method, fold, behaviors, False)
+            self._models[(method, fold)] = fit_fold(side, self.calibration_catalog, fold, self.encode,
+                                                    self.command_mean)
+        return self._models[(method, fold)]
