@@ -19,56 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from mosaic.pipeline import train_calibration
-from mosaic.rundir import RunDir, eval_text_cache, load_run_config
-from mosaic.tasks.fetch import (
-    TargetSide,
-    conditions_of,
-    evaluate_fetch,
-    generated_commands,
-    trained_objects,
-)
-from mosaic.tasks.fetch_calibrated import Scoring, calibrated_outcome
-from mosaic.text.commands import WORDINGS, reword
-from mosaic.text.encoders import load_text_encoder
-
-
-def curves(run_path: Path, condition: str = "interactive") -> list[dict]:
-    """Accuracy after n interactions per level, order (active, random) and wording."""
-    run, cfg = RunDir(run_path), load_run_config(run_path)
-    how = Scoring.of(cfg, "calibrated", "all")
-    catalog = run.catalog()
-    encoder = load_text_encoder(cfg.train.text_encoder, eval_text_cache(cfg), **cfg.train.text_encoder_options)
-    seeds = [cfg.fetch_seed + i for i in range(cfg.command_seeds)]
-    sets = generated_commands(run_path, cfg, seeds)
-    units = run.trained_units(run.methods()[0])
-    behaviors = sorted({b for bs in units.values() for b in bs})
-    targets = TargetSide(cfg, encoder, trained_objects(run) or catalog.names, behaviors, catalog)
-    calibrated = how.calibrated_run(run, cfg, encoder, targets)
-    method, cond = run.methods()[0], conditions_of(catalog)[condition]
-    out = []
-    for wording in WORDINGS:
-        for level in sets[seeds[0]]:
-            hits: dict[str, list[np.ndarray]] = {"active": [], "random": []}
-            for s in seeds:
-                for k, cmds in sorted(reword(sets[s][level], wording, s).items()):
-                    if k not in units or not cmds:
-                        continue
-                    emb = dict(zip([c.query for c in cmds], encoder.encode([c.query for c in cmds]), strict=True))
-                    model, side = calibrated.model(method, k, units[k]), calibrated.side(method, k, units[k])
-                    reps = {b: r for b, r in side.raw.items() if b in cond}
-                    _, res = calibrated_outcome(cmds, emb, calibrated, model, side, reps, s + k, how,
-                                                curves=("active", "random"))
-                    for o in hits:
-                        hits[o].append(res.curves[o])
-            for o, hs in hits.items():
-                width = max(h.shape[1] for h in hs)
-                acc = np.concatenate([np.pad(h, ((0, 0), (0, width - h.shape[1])), mode="edge") for h in hs]).mean(0)
-                out += [{"wording": wording, "level": level, "order": o, "interactions": n,
-                         "target": round(float(a * 100), 2)} for n, a in enumerate(acc)]
-    return out
+from mosaic.tasks.fetch import evaluate_fetch
+from mosaic.tasks.fetch_curves import interaction_curves
 
 
 def main() -> None:
@@ -91,7 +44,7 @@ def main() -> None:
         rows += [{"setting": name, **r} for r in evaluate_fetch(work, **kw)]
         timing[f"{name}_s"] = round(time.time() - t, 1)
     doc = {"run": str(args.run), "rows": rows, "seconds": timing,
-           "curves": [] if args.no_curves else curves(work)}
+           "curves": [] if args.no_curves else interaction_curves(work)}
     Path(args.out + ".json").write_text(json.dumps(doc, indent=1))
     with open(args.out + ".csv", "w", newline="") as f:
         w = csv.writer(f)

@@ -131,12 +131,12 @@ def test_fetch_beats_chance(run: RunDir, l1_file: Path) -> None:
 def test_fetch_ceiling_command_seeds_and_wordings(run: RunDir, fetch: list[dict]) -> None:
     rows = evaluate_fetch(run.root, condition="interactive", ceiling=True, command_seeds=2)
     assert {(r["method"], r["wording"]) for r in rows} == {
-        (m, w) for m in ("mosaic", "ceiling") for w in ("original", "paraphrase")}
+        (m, w) for m in ("mosaic", "text-reference") for w in ("original", "paraphrase")}
     for r in rows:
         assert len(r["folds"]) == 2 and len(r["samples"]) == 4
         assert r["target"] == pytest.approx(np.mean(r["samples"]), abs=0.01)
     assert (run.root / "commands" / "seed_1" / "L1.yaml").exists()  # the second command set, kept beside the first
-    ceil = _row(rows, method="ceiling", wording="original", level="L1")
+    ceil = _row(rows, method="text-reference", wording="original", level="L1")
     assert ceil["target"] > 75  # perfect perception: L1 names the category, which every target carries
     plain = evaluate_fetch(run.root, condition="interactive", centre_scores=False, command_seeds=1)
     assert {r["method"] for r in plain} == {"mosaic"} and all(len(r["samples"]) == 2 for r in plain)

@@ -242,13 +242,14 @@ class RunConfig(Options):
     fetch_scorer: str = opt("sum", help="how fetch scores a candidate: sum (Algorithm 2: the sum of every behavior's "
                             "cosine) or calibrated (a posterior from per-behavior likelihoods fitted on cross-fitted "
                             "training objects, RUN/calibration)", choices=("sum", "calibrated"), flag="--scorer")
-    fetch_policy: str = opt("all", help="which interactions fetch performs: all (every behavior on every candidate) or "
-                            "active (the largest expected information gain next, until --confidence or --budget; "
-                            "calibrated scorer)", choices=("all", "active"), flag="--policy")
-    fetch_budget: int = opt(0, help="active fetch: most interactions per command (0: every interaction)", low=0,
-                            high=100000, flag="--budget")
-    fetch_confidence: float = opt(0.9, help="active fetch: stop once the target posterior reaches it", low=0.0,
-                                  high=1.0, flag="--confidence")
+    policy: str = opt("all", help="which interactions fetch and category recognition perform: all (every behavior "
+                      "on every candidate / object) or active (the largest expected information gain next, until "
+                      "--confidence or --budget; fetch: the calibrated scorer)", choices=("all", "active"),
+                      flag="--policy")
+    budget: int = opt(0, help="active fetch: most interactions per command (0: every interaction)", low=0,
+                      high=100000, flag="--budget")
+    confidence: float = opt(0.9, help="active policy: stop once the top posterior reaches it", low=0.0, high=1.0,
+                            flag="--confidence")
     text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")
     compute: ComputeConfig = opt(ComputeConfig, help="device and engine (not part of the results)")
     all_objects: bool = opt(False, help="train on every object (one fold, no test objects): a model to deploy")

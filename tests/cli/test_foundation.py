@@ -246,7 +246,7 @@ def test_reproduce_writes_tables_report_and_screenshot(real_data, tmp_path, caps
                "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
-    assert {r["method"] for r in doc["fetch"]} == {"mosaic", "mosaic-w/o-sa", "ceiling"}
+    assert {r["method"] for r in doc["fetch"]} == {"mosaic", "mosaic-w/o-sa", "text-reference"}
     assert {(r["method"], r["behavior"]) for r in doc["category"]} >= {("mosaic", "look"), ("mosaic-w/o-sa", "all")}
     assert (out / "tables.md").read_text().startswith("## Table I")
     assert (out / "report.html").stat().st_size > 10_000 and (out / "report" / "screenshot.png").exists()

@@ -7,7 +7,7 @@ import sys
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
-from mosaic.cli.options import add_compute_args, add_fetch_args, add_probe_args
+from mosaic.cli.options import add_compute_args, add_fetch_args, add_flags, add_probe_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -29,9 +29,31 @@ def _category(args) -> int:
     from mosaic.rundir import RunDir
     from mosaic.tasks.category import evaluate_category
 
+    if args.policy == "active":
+        return _active_category(args)
     rows = evaluate_category(args.run, probes=parse_probes(args.probe), probe_config=_probe(args),
                              compute=_compute(args), partial=args.partial)
     emit(rows, args.json, table_probes(rows, RunDir(args.run).catalog()))
+    return 0
+
+
+def _active_category(args) -> int:
+    """``--policy active``: from the run's saved predictions (made first if missing)."""
+    from mosaic.report.tables import markdown_table
+    from mosaic.rundir import RunDir
+    from mosaic.tasks.active_category import evaluate_active_category
+    from mosaic.tasks.category import evaluate_category
+
+    probe = (parse_probes(args.probe) or ["mlp"])[0]
+    run = RunDir(args.run)
+    if not any((run.root / "results" / "predictions" / f"{m}_{probe}.npz").exists() for m in run.methods()):
+        evaluate_category(args.run, probes=[probe], probe_config=_probe(args), compute=_compute(args),
+                          partial=args.partial)
+    rows = evaluate_active_category(args.run, probe, args.confidence)
+    text = markdown_table(["method", "order", "behaviors", "accuracy %", ""],
+                          [[r["method"], r["order"], str(r["behaviors"]), f"{r['mean']:.1f}" if r["mean"] is not None
+                            else "-", "stopped" if r.get("stopped") else ""] for r in rows])
+    emit(rows, args.json, text)
     return 0
 
 
@@ -118,6 +140,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
     add_probe_args(c, shown="the run's")
+    add_flags(c, lambda f: f.paths[0] in ("policy", "confidence"), shown="the run's")
     _add_partial(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c, shown="the run's")

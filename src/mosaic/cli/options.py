@@ -27,8 +27,8 @@ from mosaic.config import (
 )
 
 #: the options of ``mosaic evaluate fetch``'s flags
-FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", "fetch_policy", "fetch_budget",
-                 "fetch_confidence")
+FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", "policy", "budget",
+                 "confidence")
 
 
 @dataclasses.dataclass(frozen=True)

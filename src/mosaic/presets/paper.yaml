@@ -22,6 +22,6 @@ probe:
   features: unified
 fetch_centre: false
 fetch_scorer: sum
-fetch_policy: all
+policy: all
 dataset:
   transforms: {}

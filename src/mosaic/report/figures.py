@@ -23,7 +23,14 @@ from mosaic.report.latent import (
     plot_latent,
     save_figure,
 )
-from mosaic.report.plots import fig_category, fig_contributions, fig_fetch, fig_selection, pyplot
+from mosaic.report.plots import (
+    fig_category,
+    fig_contributions,
+    fig_fetch,
+    fig_interactions,
+    fig_selection,
+    pyplot,
+)
 from mosaic.report.tables import probe_label, report_probe
 from mosaic.rundir import RunDir, eval_text_cache, load_run_config
 
@@ -62,7 +69,7 @@ def group_inputs(run: RunDir, group: str, latent_behavior: str | None = None) ->
     """A digest of what a group's figures are drawn from: the run's config, catalog, trained units,
     category results and predictions (and fetch results for ``FETCH``), by path, size and
     modification time."""
-    results = ["category.json"] + (["fetch.json"] if group == FETCH else [])
+    results = ["category.json"] + (["fetch.json", "fetch_curve.json"] if group == FETCH else [])
     paths = [run.config_path, run.catalog_path, *(run.results_dir / r for r in results)]
     paths += sorted((run.results_dir / "predictions").glob("*")) + sorted((run.root / "methods").rglob("*"))
     h = hashlib.sha256(json.dumps([INDEX_VERSION, group, latent_behavior]).encode())
@@ -171,6 +178,11 @@ def draw_fetch_figures(run_path: str | Path) -> dict:
             contrib = per_behavior_fetch(run, m, catalog.interactive_behaviors)
             figs.add("fetch", f"fetch_behaviors_{_slug(m)}", f"Per-behavior fetch, {m}",
                      fig_contributions(contrib, fetch, m, catalog))
+    curve = run.read_rows("fetch_curve")
+    if curve:
+        figs.add("fetch", "fetch_interactions", "Fetch accuracy vs interactions performed (calibrated scorer, "
+                 "interactive behaviors): the active order, a random order, each command's best fixed behavior subset",
+                 fig_interactions(curve))
     if category and fetch:
         selection = evaluate_behaviors(run.root, report_probe(category))
         figs.add("selection", "behavior_selection", "Accuracy vs behaviors performed", fig_selection(selection))

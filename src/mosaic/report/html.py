@@ -149,8 +149,9 @@ def _page(run: RunDir, category: list[dict], fetch: list[dict], figures: list, l
         "<p>" + ("The paper's columns are the published CY101 numbers (Tatiya et al.), comparable with this run."
                  if paper else f"This run {html.escape(incomparable)}: the paper's numbers are not shown, since they "
                  "are not comparable.")
-        + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'ceiling': every "
-        "representation replaced by its object's mean training target.</p>",
+        + " Intervals: 95% t-intervals over folds (fetch: over folds x command seeds). Method 'text-reference' "
+        "(older runs: 'ceiling'): every representation replaced by its object's mean training target; a reference, "
+        "not an upper bound (learned models beat it on some levels).</p>",
         "<h2>Table I: category recognition (%)</h2>",
         table_one_html(category, baseline_rows(run), catalog, paper, report_probe(category)) if category else "",
         "".join(f"<p>{html.escape(n)}</p>" for n in category_notes(category)),  # what the probes read, how

@@ -128,3 +128,30 @@ def fig_selection(rows: list[dict]):
         ax.legend(fontsize=6, frameon=False)
     fig.tight_layout()
     return fig
+
+
+def fig_interactions(rows: list[dict], wording: str = "original"):
+    """Fetch accuracy against the interactions performed, per level (L1-L4, and the L5 mean): the
+    active order, a random order and each command's best fixed behavior subset
+    (``mosaic.tasks.fetch_curves``)."""
+    plt = pyplot()
+    levels = [lv for lv in ("L1", "L2", "L3", "L4") if any(r["level"] == lv for r in rows)]
+    fig, axes = plt.subplots(1, len(levels) + 1, figsize=(3.0 * (len(levels) + 1), 3.2), sharey=True)
+    styles = {"active": "-", "random": ":", "fixed-subset": "o--"}
+    for ax, lv in zip(axes, [*levels, "L5"], strict=True):
+        for order, style in styles.items():
+            sel = [r for r in rows if r["order"] == order and r["wording"] == wording
+                   and (r["level"] == lv or (lv == "L5" and r["level"].startswith("L5/")))]
+            by_n: dict[int, list[float]] = {}
+            for r in sel:
+                by_n.setdefault(r["interactions"], []).append(r["target"])
+            if by_n:
+                xs = sorted(by_n)
+                ax.plot(xs, [np.mean(by_n[x]) for x in xs], style, ms=3, label=order)
+        ax.set_title(lv if lv != "L5" else "L5 (mean over types)", fontsize=9)
+        ax.set_xlabel("interactions")
+        ax.set_ylim(0, 100)
+    axes[0].set_ylabel("target selected (%)")
+    axes[0].legend(fontsize=6, frameon=False)
+    fig.tight_layout()
+    return fig

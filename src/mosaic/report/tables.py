@@ -167,13 +167,15 @@ def fetch_cell(row: dict | None) -> str:
 
 
 def _label(condition: str, method: str) -> str:
-    names = {"mosaic-w/o-sa": "w/o-SA", "mosaic": "MOSAIC", "ceiling": "ceiling"}
+    # "ceiling": what older runs called the text reference
+    names = {"mosaic-w/o-sa": "w/o-SA", "mosaic": "MOSAIC", "ceiling": "text reference",
+             "text-reference": "text reference"}
     return f"{condition.capitalize()} {names.get(method, method)}"
 
 
 def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", paper: bool = True) -> str:
     """Table II: fetch-object target selection (%) per level; (paper) = published, (ours) = this run
-    (mean ± 95% interval over folds x command seeds); then this run's other columns (the ceiling,
+    (mean ± 95% interval over folds x command seeds); then this run's other columns (the text reference,
     the ``all`` condition). ``paper=False`` leaves the published columns out (and the paper's levels
     this run lacks); a condition ``shown_conditions`` leaves out has no column. ``chance`` is 1 / (1
     + the level's distractors)."""
@@ -184,7 +186,7 @@ def table_two(fetch: list[dict], catalog: Catalog, wording: str = "original", pa
     cols = [(c, m) for c, m in pub if c in shown]  # the paper's columns, those the catalog tells apart
     order = {c: i for i, c in enumerate(conditions_of(catalog))}
     extra = sorted({(r["condition"], r["method"]) for r in rows_w if r["condition"] in shown} - set(cols),
-                   key=lambda cm: (cm[1] == "ceiling", order.get(cm[0], 3), cm))
+                   key=lambda cm: (cm[1] in ("ceiling", "text-reference"), order.get(cm[0], 3), cm))
     header = ["Level", "chance"]
     for c, m in cols:
         header += [f"{_label(c, m)} (paper)", f"{_label(c, m)} (ours)"]

@@ -1,12 +1,16 @@
 """Zero-shot fetch object (the paper's Algorithm 2): sum of cosine similarities over behaviors.
 
-Besides the learned methods, ``evaluate_fetch`` can score the *ceiling* (method ``ceiling``: every
-representation replaced by the normalised mean embedding of its object's training targets, per
-behavior: what a model that fits its targets exactly outputs), both command wordings (``original``
+Besides the learned methods, ``evaluate_fetch`` can score the *text reference* (method
+``text-reference``, called ``ceiling`` by older runs: every representation replaced by the normalised
+mean embedding of its object's training targets, per behavior: what a model that fits its targets
+exactly outputs; a reference, not an upper bound: learned models beat it on some levels), both
+command wordings (``original``
 and ``paraphrase``), over several generated command sets (``RunConfig.command_seeds``), optionally
 *centred* (``RunConfig.fetch_centre``: the fold's mean training target is removed from the
 representations and the mean of ``generic_commands()`` from the commands; no test object and no test
-command enters a mean). Commands are never used for training. """
+command enters a mean), with Algorithm 2's sum or the calibrated scorer (``RunConfig.fetch_scorer``,
+``mosaic.tasks.fetch_calibrated``; it fits its own centring per behavior and property type) and
+every or the active policy's interactions. Commands are never used for training. """
 
 from __future__ import annotations
 

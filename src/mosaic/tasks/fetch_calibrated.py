@@ -43,15 +43,15 @@ class Scoring:
             ValueError: an unknown scorer or policy, or the active policy with the sum scorer named.
         """
         scorer = scorer or getattr(cfg, "fetch_scorer", "sum")
-        policy = policy or getattr(cfg, "fetch_policy", "all")
+        policy = policy or getattr(cfg, "policy", "all")
         if scorer not in SCORERS:
             raise ValueError(f"unknown scorer {scorer!r}; known: {', '.join(SCORERS)}")
         if policy not in POLICIES:
             raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
         if policy == "active" and scorer == "sum":
             raise ValueError("the active policy chooses by the calibrated likelihoods: use --scorer calibrated")
-        budget = (getattr(cfg, "fetch_budget", 0) if budget is None else budget) or None  # 0: every interaction
-        confidence = getattr(cfg, "fetch_confidence", 0.9) if confidence is None else confidence
+        budget = (getattr(cfg, "budget", 0) if budget is None else budget) or None  # 0: every interaction
+        confidence = getattr(cfg, "confidence", 0.9) if confidence is None else confidence
         if not 0.0 <= confidence <= 1.0:
             raise ValueError(f"confidence must lie in [0, 1], got {confidence}")
         if budget is not None and budget < 0:

@@ -4,7 +4,7 @@
 A recipe is ``recipe(obj, behavior, n, seed, catalog=catalog) -> list[str]``: up to ``n`` texts for
 one (object, behavior), the same for the same seed. Training pairs each sample with one of them at
 random, so a model that fits perfectly outputs (about) the normalised mean of their embeddings: the
-fetch *ceiling* (``mosaic.tasks.fetch``). Recipes only ever use the catalog (category, property
+fetch *text reference* (``mosaic.tasks.fetch``). Recipes only ever use the catalog (category, property
 values, their synonyms), never fetch commands.
 
 * ``paper`` (``mosaic.text.descriptions.describe``): "Performing <behavior> action on a <category>
