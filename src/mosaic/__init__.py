@@ -20,6 +20,8 @@ _API = {
     "evaluate_category": "mosaic.tasks.category", "evaluate_fetch": "mosaic.tasks.fetch",
     "RunConfig": "mosaic.config", "DatasetConfig": "mosaic.config", "TrainConfig": "mosaic.config",
     "ModelConfig": "mosaic.config",
+    "train_calibration": "mosaic.pipeline", "evaluate_active_category": "mosaic.tasks.active_category",
+    "interaction_curves": "mosaic.tasks.fetch_curves",
 }
 __all__ = ["__version__", *_API]
 

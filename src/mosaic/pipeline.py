@@ -225,8 +225,11 @@ def train_calibration(run_path: str | Path, progress: bool = True,
     run = RunDir(run_path)
     cfg = load_run_config(run.root)
     out = calibration_dir(run.root)
+    catalog = run.catalog()
+    if cfg.all_objects:  # its one fold trained on every object: held out of all of them
+        catalog = dataclasses.replace(catalog, splits=())
     sub = dataclasses.replace(cfg, out=str(out), validation=0, all_objects=False, folds=list(cfg.folds))
-    return train_run(sub, progress, engine, catalog=calibration_catalog(run.catalog(), cfg.train.seed))
+    return train_run(sub, progress, engine, catalog=calibration_catalog(catalog, cfg.train.seed))
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:

@@ -87,6 +87,11 @@ def export_model(run_path: str | Path, out: str | Path, method: str | None = Non
             doc["recordings"] = spec
         if cfg.fetch_centre:
             doc["centring"] = _centring(cfg, run, catalog, text, behaviors, fold)
+        from mosaic.artifacts.scoring import export_scoring
+
+        scoring = export_scoring(run, cfg, method, fold, text, catalog, behaviors, stage)
+        if scoring is not None:  # the calibrated scorer and active fetch (mosaic train --calibration)
+            doc["scoring"] = scoring
         write_json(stage / "bundle.json", doc)
         _replace_folder(stage, target)
     return out

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,6 +155,9 @@ class Model:
         self.units = {b: UnitModel(self.path / b, self.path) for b in behaviors}
         _check_parts(top, doc, self.units)
         self.centring = _read_centring(top, doc, self.text["dim"])
+        from mosaic.artifacts.scoring import read_scoring
+
+        self.scoring = read_scoring(self.path, doc, self.text["dim"])  # None: exported without calibration models
 
     @property
     def behaviors(self) -> list[str]:
@@ -274,8 +278,10 @@ def load_model(path: str | Path) -> Model:
     return Model(path)
 
 
-def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded], models: Model,
-          text_cache: str | Path | None = None, centre: bool | None = None) -> list[dict]:
+def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded] | list[str],
+          models: Model, text_cache: str | Path | None = None, centre: bool | None = None, *, policy: str = "all",
+          perform: Callable[[str, str], np.ndarray | dict | None] | None = None, budget: int | None = None,
+          confidence: float = 0.9) -> list[dict]:
     """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's
     trials to the command's embedding; the total over behaviors orders them (best first).
 
@@ -289,13 +295,30 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
             generic-command embedding from the command, as the run's fetch evaluation did (None:
             whether the bundle carries a centring).
 
+        policy: ``all`` (every behavior's trials, Algorithm 2) or ``active``: the bundle's
+            calibrated score model (exported from a run with calibration models) chooses one
+            (candidate, behavior) interaction at a time by expected information gain until the
+            target's posterior reaches ``confidence`` or ``budget`` interactions were made.
+        perform: active only: ``(candidate, behavior) -> trial`` performs an interaction (a robot):
+            the trial's unified representation ``(dim,)``, or its model inputs ``{modality:
+            array}`` (one trial, embedded by the behavior's unit), or None (it cannot be done).
+            Without it the candidates' recorded trials are read, one per interaction; with it
+            ``candidates`` may be just the candidates' names.
+
     Returns:
-        ``[{"object", "total", "behaviors": {behavior: score}}]``, best first.
+        ``[{"object", "total", "behaviors": {behavior: score}}]``, best first; active: also each
+        row's ``posterior``, its ``behaviors`` the interactions performed on it (their log ratios).
     """
     from mosaic.tasks.fetch import centre as remove_mean
 
     if not command.strip():
         raise ValueError("the command is empty; say what to fetch, e.g. \"bring an object that is heavy\"")
+    if policy not in ("all", "active"):
+        raise ValueError(f"unknown policy {policy!r}; known: all, active")
+    if policy == "active":
+        return _active(command, candidates, models, text_cache, perform, budget, confidence)
+    if perform is not None:
+        raise ValueError("perform is the active policy's: fetch with policy='active'")
     centring = models.centring if centre is None or centre else None
     if centre and centring is None:
         raise ValueError(f"{models.path} carries no fetch centring (exported from a run scored uncentred, or by an "
@@ -320,6 +343,39 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
                   for b, r in per_b.items()}
         rows.append({"object": o, "total": round(sum(scores.values()), 6), "behaviors": scores})
     return sorted(rows, key=lambda r: -r["total"])
+
+
+def _active(command: str, candidates, models: Model, text_cache, perform, budget: int | None,
+            confidence: float) -> list[dict]:
+    """``fetch``'s active policy (``mosaic.artifacts.scoring.active_fetch``)."""
+    from mosaic.artifacts.scoring import active_fetch
+
+    if models.scoring is None:
+        raise ValueError(f"{models.path} carries no calibrated score model: train the run's calibration models "
+                         "(mosaic.train_calibration(RUN), or mosaic train --calibration with the run's settings) and "
+                         "export it again")
+    if isinstance(candidates, dict) and candidates and all(isinstance(v, Embedded) for v in candidates.values()):
+        candidates = candidates_of(candidates)
+    names = list(candidates)
+    if len(names) < 2:
+        raise ValueError("active fetch needs at least two candidates")
+    read = {o: {b: 0 for b in models.behaviors} for o in names}
+
+    def trial(o: str, b: str):
+        if perform is not None:
+            got = perform(o, b)
+            if isinstance(got, dict):  # one trial's model inputs
+                got = models.units[b].embed_inputs({m: np.asarray(x)[None] for m, x in got.items()})[0]
+            return None if got is None else np.asarray(got, np.float64)
+        rows = candidates[o].get(b) if isinstance(candidates, dict) else None
+        if rows is None or read[o][b] >= len(rows):
+            return None
+        read[o][b] += 1
+        return np.asarray(rows[read[o][b] - 1], np.float64)
+
+    q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float64)
+    return active_fetch(command, q, names, models.behaviors, models.scoring, models.catalog, trial, budget,
+                        confidence)
 
 
 # --- writing

@@ -7,6 +7,7 @@ import argparse
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
+from mosaic.cli.options import add_flags
 
 
 def _fetch_model(args) -> int:
@@ -20,14 +21,20 @@ def _fetch_model(args) -> int:
     candidates: dict = {}
     for path in args.trials:  # the objects of every folder: a folder's object named again replaces it
         candidates.update(candidates_of(model.embed(path)))
-    ranking = mosaic.fetch(args.command, candidates, model, centre=args.centre)
+    policy = args.policy or "all"
+    active = {} if policy == "all" else {"policy": "active", "budget": args.budget or None,
+                                         "confidence": 0.9 if args.confidence is None else args.confidence}
+    ranking = mosaic.fetch(args.command, candidates, model, centre=args.centre, **active)
     centred = model.centring is not None if args.centre is None else args.centre
-    lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates{', centred' if centred else ''})"]
+    how = f"active, {sum(len(r['behaviors']) for r in ranking)} interactions" if active else (
+        "centred" if centred else "")
+    lines = [f"{args.command!r} ({model.method}, {len(candidates)} candidates{', ' + how if how else ''})"]
     for i, r in enumerate(ranking, 1):
         per = ", ".join(f"{b} {s:+.3f}" for b, s in r["behaviors"].items())
-        lines.append(f"{i}. {r['object']}: total {r['total']:+.3f}\n     {per}")
-    emit({"command": args.command, "method": model.method, "centred": centred, "ranking": ranking}, args.json,
-         "\n".join(lines))
+        post = f", posterior {r['posterior']:.3f}" if "posterior" in r else ""
+        lines.append(f"{i}. {r['object']}: total {r['total']:+.3f}{post}\n     {per}")
+    emit({"command": args.command, "method": model.method, "centred": centred, "policy": policy,
+          "ranking": ranking}, args.json, "\n".join(lines))
     return 0
 
 
@@ -48,6 +55,8 @@ def _fetch(args) -> int:
     _command_after_trials(args)
     if args.model:
         return _fetch_model(args)
+    if args.policy == "active":
+        raise ValueError("--policy active ranks a bundle's candidates: use --model DIR --trials PATH...")
     if not args.run or not args.objects:
         raise ValueError("mosaic fetch needs --run RUN --objects A,B, or --model DIR --trials PATH...")
     objects = [o.strip() for o in args.objects.split(",") if o.strip()]
@@ -81,5 +90,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--centre", action=argparse.BooleanOptionalAction, default=None,
                    help="score as the run's fetch evaluation does, without the mean training target and "
                         "generic-command embedding (default: as the run, or the exported model, was evaluated)")
+    # --policy active: with --model, a bundle exported with calibration models
+    add_flags(q, lambda f: f.paths[0] in ("policy", "budget", "confidence"))
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_fetch)

@@ -22,6 +22,11 @@ def _train(args) -> int:
         cfg = dataclasses.replace(cfg, all_objects=True)
     run = train_run(cfg)
     print(f"trained models and representations are in {run.root}", file=sys.stderr)
+    if args.calibration:
+        from mosaic.pipeline import train_calibration
+
+        print(f"calibration models (the calibrated fetch scorer's) are in {train_calibration(run.root).root}",
+              file=sys.stderr)
     if args.tensorboard:
         from mosaic.report.tensorboard import export_histories
 
@@ -38,4 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--all-objects", action="store_true",
                    help="train on every object (one fold, no test objects): a model to export and deploy")
     t.add_argument("--tensorboard", metavar="DIR", help="also write the training curves as TensorBoard logs")
+    t.add_argument("--calibration", action="store_true",
+                   help="also train the calibration models (RUN/calibration: each fold without one training object "
+                        "per category) that the calibrated fetch scorer and active fetch are fitted on")
     t.set_defaults(func=_train)

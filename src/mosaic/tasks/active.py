@@ -84,7 +84,7 @@ def _pick(logits: np.ndarray) -> int | None:
 def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, sep: np.ndarray, spread: np.ndarray,
                 order: str = "active", budget: int | None = None, confidence: float = 1.0,
                 rng: np.random.Generator | None = None, available: np.ndarray | None = None,
-                temperature: float = 1.0) -> Episode:
+                temperature: float = 1.0, stop: bool = False) -> Episode:
     """Interactions on one command's candidates until the budget is spent (the whole curve is
     kept) and where the confidence stopped it.
 
@@ -96,7 +96,8 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
         order: ``active`` (largest expected information gain) or ``random``. budget: most
             interactions (default: every one). confidence: stop once the top posterior reaches it.
         available: ``(candidates, behaviors)`` the interactions that exist (default: all).
-        temperature: the score model's factor on summed log ratios.
+        temperature: the score model's factor on summed log ratios. stop: end at the confidence
+            (else go on to the budget, keeping the whole curve).
 
     Returns:
         The ``Episode``: ``picks[n]`` the pick after ``n`` interactions.
@@ -110,6 +111,8 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
     while len(actions) < budget:
         if stopped is None and _posterior(logits).max() >= confidence:
             stopped = len(actions)
+            if stop:
+                break
         cand, beh = np.nonzero(avail)
         if not len(cand):
             break
@@ -176,7 +179,7 @@ def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.nda
             used[c] = avail.sum()
         else:
             ep = run_episode(observe, n, sep[c], spread[c], "active", budget, confidence, available=avail,
-                             temperature=temperature)
+                             temperature=temperature, stop=True)
             p, used[c] = ep.pick, ep.stopped
         won[c] = -1 if p is None else p
         for o in curves:

@@ -43,17 +43,38 @@ class FoldSide:
 
     raw: dict[str, ObjectReps]
     centred: dict[str, ObjectReps]
-    reference: dict[str, tuple[np.ndarray, np.ndarray]]
+    reference: dict[str, list[Moments]]
 
     def stats(self, behavior: str, q_raw: np.ndarray, q_centred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(mean, std)``, each ``(commands, len(VARIANTS))``: each command's similarity to the
         reference rows of ``behavior``."""
-        ms, sds = [], []
-        for q, ref in zip((q_raw, q_centred), self.reference[behavior], strict=True):
-            s = np.asarray(q, np.float64) @ ref.astype(np.float64).T
-            ms.append(s.mean(1))
-            sds.append(np.maximum(s.std(1), 1e-6))
-        return np.stack(ms, 1), np.stack(sds, 1)
+        return reference_stats(self.reference[behavior], q_raw, q_centred)
+
+
+@dataclass
+class Moments:
+    """The mean and (population) covariance of a behavior's reference rows in one variant: a
+    command's similarity to them has mean ``q . mean`` and variance ``q' cov q``."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+
+    @classmethod
+    def of(cls, rows: np.ndarray) -> Moments:
+        x = np.asarray(rows, np.float64)
+        mu = x.mean(0)
+        return cls(mu, (x - mu).T @ (x - mu) / len(x))
+
+
+def reference_stats(moments: list[Moments], q_raw: np.ndarray, q_centred: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean, std)`` per command and variant of its similarity to the reference rows."""
+    ms, sds = [], []
+    for q, mo in zip((q_raw, q_centred), moments, strict=True):
+        q = np.atleast_2d(np.asarray(q, np.float64))
+        ms.append(q @ mo.mean)
+        sds.append(np.sqrt(np.maximum(np.einsum("cd,de,ce->c", q, mo.cov, q), 1e-12)))
+    return np.stack(ms, 1), np.stack(sds, 1)
 
 
 def fold_side(reps: dict[str, ObjectReps], train_objects: list[str], target_mean: Callable[[str], np.ndarray]
@@ -66,7 +87,7 @@ def fold_side(reps: dict[str, ObjectReps], train_objects: list[str], target_mean
         sel = np.isin(np.asarray(r.objects), list(train_objects))
         if not sel.any():
             raise ValueError(f"{b}: no representation of a training object to standardise against")
-        reference[b] = (r.reps[sel], centred[b].reps[sel])
+        reference[b] = [Moments.of(r.reps[sel]), Moments.of(centred[b].reps[sel])]
     return FoldSide(reps, centred, reference)
 
 

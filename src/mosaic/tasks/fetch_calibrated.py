@@ -70,8 +70,9 @@ class Scoring:
         """The run's ``CalibratedRun`` (its calibration models must be trained)."""
         calib = RunDir(calibration_dir(run.root))
         if not calib.config_path.exists() or not calib.methods():
-            raise FileNotFoundError(f"{run.root} has no calibration models ({calib.root}); train them: "
-                                    f"mosaic train --calibration --out {run.root}")
+            raise FileNotFoundError(f"{run.root} has no calibration models ({calib.root}); train them with "
+                                    f"mosaic.train_calibration({str(run.root)!r}), or mosaic evaluate fetch --scorer "
+                                    "calibrated (trains them once)")
         objects = targets.objects.tolist()
 
         def target_mean(train: list[str], behavior: str) -> np.ndarray:
