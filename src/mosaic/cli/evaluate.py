@@ -42,13 +42,18 @@ def _active_category(args) -> int:
     from mosaic.report.tables import markdown_table
     from mosaic.rundir import RunDir
     from mosaic.tasks.active_category import evaluate_active_category
-    from mosaic.tasks.category import evaluate_category
+    from mosaic.tasks.category import evaluate_category, load_predictions
+    from mosaic.tasks.scoring import calibration_dir
 
     probe = (parse_probes(args.probe) or ["mlp"])[0]
-    run = RunDir(args.run)
-    if not any((run.root / "results" / "predictions" / f"{m}_{probe}.npz").exists() for m in run.methods()):
-        evaluate_category(args.run, probes=[probe], probe_config=_probe(args), compute=_compute(args),
-                          partial=args.partial)
+    for root in (args.run, calibration_dir(args.run)):  # the run's predictions, and its calibration models'
+        if root != args.run and not (calibration_dir(args.run) / "config.json").exists():
+            continue
+        try:
+            [load_predictions(RunDir(root), m, probe) for m in RunDir(root).methods()]
+        except FileNotFoundError:
+            evaluate_category(root, probes=[probe], probe_config=_probe(args), compute=_compute(args),
+                              partial=args.partial)
     rows = evaluate_active_category(args.run, probe, args.confidence)
     text = markdown_table(["method", "order", "behaviors", "accuracy %", ""],
                           [[r["method"], r["order"], str(r["behaviors"]), f"{r['mean']:.1f}" if r["mean"] is not None

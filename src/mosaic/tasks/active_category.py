@@ -2,93 +2,129 @@
 whose outcome is expected to reduce the entropy of the class posterior most, and stops at a
 confidence (or when every behavior was performed).
 
-A behavior's outcome is its probe's predicted class; its calibrated likelihood is a symmetric
-confusion of accuracy ``a_b`` (the behavior's reliability on the fold's training objects,
-``FoldPrediction.weight`` to the power ``1 / reliability_power``: test objects never enter it). The
-class posterior after some behaviors is the product of their likelihoods (uniform prior); the answer
-is what the "all" row would answer with those behaviors (``combine_behaviors``: their probabilities
-summed by weight). The fixed greedy order (``mosaic.tasks.behaviors.category_curve``) is the
-baseline. """
+The class posterior after some behaviors is what the "all" row computes from them
+(``combine_behaviors``: their class probabilities summed by weight, normalised), each behavior's
+probabilities first *calibrated*: raised to a temperature fitted, per (fold, behavior), on the run's
+calibration models' predictions of the objects they held out (``RUN/calibration``: training objects
+only; test objects never enter it). The expected gain of a behavior not yet performed averages the
+posterior's entropy after it over those calibration outputs, each class weighted by the current
+posterior. Without calibration predictions the temperature is 1 and the outcomes are modelled by a
+symmetric confusion of the behavior's reliability. The fixed greedy order
+(``mosaic.tasks.behaviors.category_curve``) is the baseline. """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mosaic.tasks.active import entropy
 from mosaic.tasks.category import FoldPrediction
 
-#: the accuracy assumed of a behavior without a reliability (a probe's training accuracy: 1 on
-#: fitted representations, no information)
-FLOOR, CEIL = 0.05, 0.98
+#: the temperatures a behavior's calibration chooses from
+TEMPERATURES = np.geomspace(0.05, 3.0, 48)
 
 
-def behavior_accuracy(pred: FoldPrediction, power: float, n_classes: int) -> float:
-    """The calibrated accuracy of a behavior's predicted class, in ``(1 / n_classes, CEIL]``."""
-    w = pred.combine_weight
-    a = float(w) ** (1.0 / power) if pred.weight is not None and power > 0 else float(w)
-    return float(np.clip(a, 1.0 / n_classes + 1e-3, CEIL))
+def calibrated(proba: np.ndarray, temperature: float) -> np.ndarray:
+    """Class probabilities raised to ``temperature``, normalised (last axis)."""
+    logp = temperature * np.log(np.clip(np.asarray(proba, float), 1e-12, 1.0))
+    logp -= logp.max(-1, keepdims=True)
+    e = np.exp(logp)
+    return e / e.sum(-1, keepdims=True)
 
 
-def _log_likelihood(predicted: int, accuracy: float, n_classes: int) -> np.ndarray:
-    out = np.full(n_classes, np.log((1 - accuracy) / (n_classes - 1)))
-    out[predicted] = np.log(accuracy)
-    return out
+@dataclass
+class BehaviorCalibration:
+    """One behavior's temperature and its calibrated outputs on held-out training objects by class
+    (``samples[c]``: ``(n, classes)``; empty without calibration predictions)."""
+
+    temperature: float = 1.0
+    samples: dict[int, np.ndarray] = field(default_factory=dict)
 
 
-def _gain(log_post: np.ndarray, accuracy: float) -> float:
-    """Expected entropy reduction of the posterior from one behavior of ``accuracy``."""
-    c = len(log_post)
-    p = np.exp(log_post - log_post.max())
-    p /= p.sum()
-    conf = np.full((c, c), (1 - accuracy) / (c - 1))  # conf[true, predicted]
-    np.fill_diagonal(conf, accuracy)
-    p_y = p @ conf  # (predicted,)
-    post = p[:, None] * conf  # (true, predicted)
-    post /= post.sum(0, keepdims=True)
-    return float(entropy(p) - (p_y * entropy(post.T)).sum())
+def fit_calibration(pred: FoldPrediction) -> BehaviorCalibration:
+    """The temperature maximising the held-out trials' likelihood of their class, and their
+    calibrated outputs."""
+    p, y = np.clip(pred.proba, 1e-12, 1.0), np.asarray(pred.labels, int)
+    ll = [np.log(calibrated(p, t)[np.arange(len(y)), y]).sum() for t in TEMPERATURES]
+    t = float(TEMPERATURES[int(np.argmax(ll))])
+    out = calibrated(p, t)
+    return BehaviorCalibration(t, {int(c): out[y == c] for c in np.unique(y)})
 
 
-def active_episode(probas: dict[str, np.ndarray], accuracy: dict[str, float], weights: dict[str, float],
-                   confidence: float = 1.0) -> tuple[list[str], list[int], int]:
-    """One test trial: the behaviors in the order performed, the combined answer after each
+def _confusion_samples(accuracy: float, n_classes: int) -> dict[int, np.ndarray]:
+    eye = np.eye(n_classes)
+    return {c: (accuracy * eye[c] + (1 - accuracy) * (1 - eye[c]) / (n_classes - 1))[None] for c in range(n_classes)}
+
+
+def _belief(total: np.ndarray, weight: float) -> np.ndarray:
+    return total / weight if weight > 0 else np.full(len(total), 1.0 / len(total))
+
+
+def _gain(total: np.ndarray, weight: float, w_b: float, samples: dict[int, np.ndarray]) -> float:
+    """Expected entropy reduction of the belief from a behavior of weight ``w_b`` whose outputs for
+    class ``c`` are ``samples[c]``."""
+    q = _belief(total, weight)
+    pooled = np.concatenate(list(samples.values()))
+    expected = 0.0
+    for c, qc in enumerate(q):
+        if qc <= 0:
+            continue
+        outs = samples.get(c, pooled)
+        after = (total[None] + w_b * outs) / (weight + w_b)
+        expected += qc * float(entropy(after).mean())
+    return float(entropy(q)) - expected
+
+
+def active_episode(probas: dict[str, np.ndarray], weights: dict[str, float],
+                   calibration: dict[str, BehaviorCalibration], confidence: float = 1.0
+                   ) -> tuple[list[str], list[int], int]:
+    """One test trial: the behaviors in the order performed, the answer after each
     (``answers[n]`` after ``n + 1`` behaviors), and how many the confidence stopped at.
 
     Args:
-        probas: per behavior, its probe's class probabilities of this trial. accuracy: each one's
-            calibrated accuracy. weights: its weight in the "all" combination. confidence: stop
-            once the posterior's top class reaches it.
+        probas: per behavior, its probe's class probabilities of this trial. weights: its weight in
+            the "all" combination. calibration: its ``BehaviorCalibration``. confidence: stop once
+            the posterior's top class reaches it.
     """
     n_classes = len(next(iter(probas.values())))
-    log_post, todo, order, answers, stopped = np.zeros(n_classes), list(probas), [], [], None
-    total = np.zeros(n_classes)
+    total, weight = np.zeros(n_classes), 0.0
+    todo, order, answers, stopped = list(probas), [], [], None
     while todo:
-        b = max(todo, key=lambda x: (_gain(log_post, accuracy[x]), -list(probas).index(x)))
+        b = max(todo, key=lambda x: (_gain(total, weight, weights[x], calibration[x].samples), -todo.index(x)))
         todo.remove(b)
         order.append(b)
-        log_post = log_post + _log_likelihood(int(np.argmax(probas[b])), accuracy[b], n_classes)
-        total = total + weights[b] * probas[b]
-        answers.append(int(np.argmax(total)))
-        p = np.exp(log_post - log_post.max())
-        if stopped is None and (p / p.sum()).max() >= confidence:
+        total = total + weights[b] * calibrated(probas[b], calibration[b].temperature)
+        weight += weights[b]
+        q = _belief(total, weight)
+        answers.append(int(np.argmax(q)))
+        if stopped is None and q.max() >= confidence:
             stopped = len(order)
     return order, answers, len(order) if stopped is None else stopped
 
 
-def active_category_fold(preds: dict[str, FoldPrediction], power: float, confidence: float = 1.0
-                         ) -> tuple[np.ndarray, float, float]:
+def active_category_fold(preds: dict[str, FoldPrediction], calibration_preds: dict[str, FoldPrediction] | None,
+                         power: float, confidence: float = 1.0) -> tuple[np.ndarray, float, float]:
     """One fold: accuracy after n behaviors (n = 1..), the accuracy where the confidence stopped and
-    the mean behaviors performed there."""
+    the mean behaviors performed there. ``calibration_preds``: the calibration models' predictions
+    of their held-out objects for this fold (None: uncalibrated, a symmetric confusion of each
+    behavior's reliability ``weight ** (1 / power)``)."""
     behaviors = list(preds)
     n_classes = preds[behaviors[0]].proba.shape[1]
-    accuracy = {b: behavior_accuracy(p, power, n_classes) for b, p in preds.items()}
     weights = {b: p.combine_weight for b, p in preds.items()}
+    if calibration_preds:
+        calib = {b: fit_calibration(calibration_preds[b]) for b in behaviors}
+    else:
+        acc = {b: float(np.clip(weights[b] ** (1 / power) if power > 0 else weights[b], 1 / n_classes + 1e-3, 0.98))
+               for b in behaviors}
+        calib = {b: BehaviorCalibration(1.0, _confusion_samples(acc[b], n_classes)) for b in behaviors}
     rows = {b: dict(zip(p.keys, range(len(p.keys)), strict=True)) for b, p in preds.items()}
     label = {k: int(y) for p in preds.values() for k, y in zip(p.keys, p.labels, strict=True)}
     keys = sorted(set.intersection(*(set(r) for r in rows.values())))
     hits, stop_hits, used = np.zeros((len(keys), len(behaviors))), [], []
     for i, k in enumerate(keys):
         probas = {b: preds[b].proba[rows[b][k]] for b in behaviors}
-        _order, answers, stopped = active_episode(probas, accuracy, weights, confidence)
+        _order, answers, stopped = active_episode(probas, weights, calib, confidence)
         hits[i] = [a == label[k] for a in answers]
         stop_hits.append(answers[stopped - 1] == label[k])
         used.append(stopped)
@@ -123,15 +159,18 @@ def evaluate_active_category(run_path, probe: str = "mlp", confidence: float | N
         folds = sorted(set.intersection(*(set(preds[b]) for b in behaviors))) if behaviors else []
         if not folds:
             continue
-        per_fold = [active_category_fold({b: preds[b][k] for b in behaviors}, cfg.probe.reliability_power,
-                                         confidence) for k in folds]
+        calib = _calibration_predictions(run, method, probe, behaviors)
+        per_fold = [active_category_fold({b: preds[b][k] for b in behaviors},
+                                         {b: calib[b][k] for b in behaviors} if calib and all(k in calib[b] for b in
+                                                                                                behaviors) else None,
+                                         cfg.probe.reliability_power, confidence) for k in folds]
         curve = np.mean([c for c, _, _ in per_fold], 0) * 100
         base = {"task": "category", "method": method, "probe": probe}
         rows += [{**base, "order": "active", "behaviors": n + 1, "mean": round(float(a), 2)}
                  for n, a in enumerate(curve)]
         greedy = category_curve(run, method, probe)
         rows += [{**base, "order": "greedy", "behaviors": r["behaviors"], "mean": r["mean"]} for r in greedy]
-        rows.append({**base, "order": "active", "stopped": True, "confidence": confidence,
+        rows.append({**base, "order": "active", "stopped": True, "confidence": confidence, "calibrated": bool(calib),
                      "mean": round(float(np.mean([s for _, s, _ in per_fold]) * 100), 2),
                      "behaviors": round(float(np.mean([u for _, _, u in per_fold])), 2)})
         rows.append({**base, "order": "greedy", "stopped": True, "fraction": 0.95,
@@ -140,3 +179,18 @@ def evaluate_active_category(run_path, probe: str = "mlp", confidence: float | N
                                   None)})
     run.write_rows("category_active", rows)
     return rows
+
+
+def _calibration_predictions(run, method: str, probe: str, behaviors: list[str]) -> dict | None:
+    """The calibration models' saved predictions of their held-out objects (``mosaic evaluate
+    category --run RUN/calibration``), None where there are none."""
+    from mosaic.rundir import RunDir
+    from mosaic.tasks.category import load_predictions
+    from mosaic.tasks.scoring import calibration_dir
+
+    try:
+        preds = load_predictions(RunDir(calibration_dir(run.root)), method, probe)
+    except FileNotFoundError:
+        return None
+    return preds if all(b in preds for b in behaviors) else None
+

@@ -116,11 +116,14 @@ def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
 
 def check_condition(condition: str | None, catalog: Catalog) -> list[str]:
     """The conditions ``condition`` names (None: every one the dataset has behaviors for; "both":
-    the paper's two); a condition of no behavior of the dataset is an error naming the dataset's."""
+    the paper's two; a behavior of the dataset: that behavior alone); a condition of no behavior of
+    the dataset is an error naming the dataset's."""
     have = {c: bs for c, bs in conditions_of(catalog).items() if bs}
     if condition is None:
         return list(have)
     conds = list(PAPER_CONDITIONS) if condition == "both" else [condition]
+    if condition not in CONDITION_NAMES and condition in catalog.behavior_names:
+        return conds  # one behavior alone (the Python API's; rows name it as their condition)
     for c in conds:
         if c not in CONDITION_NAMES:
             raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITION_NAMES)}, both")
@@ -242,9 +245,8 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
         generated L1-L5 commands over its
             objects, ``command_seeds`` sets seeded ``seed``, ``seed + 1``, ...; a given file is the
             same for every seed, the seed then only draws the trials).
-        condition: one of the dataset's conditions, or "both" (default: every one); the saved rows
-        of the
-            others are kept.
+        condition: one of the dataset's conditions, "both", or one of its behaviors (that
+            behavior alone) (default: every condition); the saved rows of the others are kept.
         seed: the first command seed (default: the run's ``fetch_seed``). ceiling: add method
         ``text-reference`` (each representation replaced by its object's mean training target; a
         reference, not an upper bound).
@@ -275,7 +277,7 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
                     command_seeds: int | None, how: Scoring | None = None) -> list[dict]:
     run_path = run.root
     catalog = run.catalog()
-    conditions = conditions_of(catalog)
+    conditions = {**{b: [b] for b in catalog.behavior_names}, **conditions_of(catalog)}
     seed = cfg.fetch_seed if seed is None else seed
     n_seeds = cfg.command_seeds if command_seeds is None else command_seeds
     dataclasses.replace(cfg, command_seeds=n_seeds).validate()  # 0 or -5 refused naming it (was used as 1)
