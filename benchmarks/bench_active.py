@@ -19,9 +19,35 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from mosaic.pipeline import train_calibration
 from mosaic.tasks.fetch import evaluate_fetch
 from mosaic.tasks.fetch_curves import interaction_curves
+
+
+def seed_means(row: dict, seeds: int) -> np.ndarray:
+    """A row's mean per command seed (its samples are seed-major: every fold of a seed in turn)."""
+    x = np.asarray(row["samples"], float)
+    return x.reshape(seeds, -1).mean(1)
+
+
+def choose_scorer(rows: list[dict], seeds: int, conditions=("interactive", "all")) -> dict:
+    """The rule that picks the default scorer: per wording, the calibrated scorer's mean gain over
+    the sum's across levels and ``conditions`` and the spread (std) of that gain over the command
+    seeds; it wins a wording when the gain exceeds the spread, and is the default when it wins both."""
+    by = {(r["setting"], r["wording"], r["condition"], r["level"]): r for r in rows if r["method"] != "text-reference"}
+    out = {}
+    for w in ("original", "paraphrase"):
+        diffs = [seed_means(by[("calibrated", w, c, lv)], seeds) - seed_means(r, seeds)
+                 for (st, ww, c, lv), r in by.items() if st == "sum" and ww == w and c in conditions
+                 and ("calibrated", w, c, lv) in by]
+        per_seed = np.mean(diffs, 0)
+        out[w] = {"gain": round(float(per_seed.mean()), 2), "seed_spread": round(float(per_seed.std(ddof=1)), 2),
+                  "per_seed": [round(float(x), 2) for x in per_seed], "rows": len(diffs)}
+        out[w]["calibrated_wins"] = out[w]["gain"] > out[w]["seed_spread"]
+    out["default"] = "calibrated" if all(out[w]["calibrated_wins"] for w in ("original", "paraphrase")) else "sum"
+    return out
 
 
 def main() -> None:
@@ -43,7 +69,8 @@ def main() -> None:
         t = time.time()
         rows += [{"setting": name, **r} for r in evaluate_fetch(work, **kw)]
         timing[f"{name}_s"] = round(time.time() - t, 1)
-    doc = {"run": str(args.run), "rows": rows, "seconds": timing,
+    seeds = len(rows[0]["samples"]) // len(rows[0]["folds"])
+    doc = {"run": str(args.run), "rows": rows, "seconds": timing, "choice": choose_scorer(rows, seeds),
            "curves": [] if args.no_curves else interaction_curves(work)}
     Path(args.out + ".json").write_text(json.dumps(doc, indent=1))
     with open(args.out + ".csv", "w", newline="") as f:

@@ -145,7 +145,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
     add_probe_args(c, shown="the run's")
-    add_flags(c, lambda f: f.paths[0] in ("policy", "confidence"), shown="the run's")
+    add_flags(c, lambda f: f.paths[0] in ("policy", "confidence"),
+              shown="all; active: 0.7, chosen on validation folds (mosaic.tasks.active_category.CONFIDENCE)")
     _add_partial(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c, shown="the run's")
