@@ -1,13 +1,14 @@
 """Fetch by a property that one behavior alone perceives: with all behaviors against that behavior
 alone, Algorithm 2's sum against the calibrated scorer (issue 36, done-when (a)).
 
-Trains two small robots that are not CY101 (one fusion each, a few minutes on 2 cores): the example
-robot (``mosaic.data.synthetic.robot``: only ``squeeze`` has a camera, so only it sees Color) and the
-second robot (``tests/robot/second_robot.py``: only ``roll`` sees Hue, only ``weigh`` Mass), their
-calibration models, then scores every L5 level with all behaviors and with each behavior alone;
-writes ``OUT.json`` and ``OUT.csv``.
+Trains small robots that are not CY101 (one fusion each, a few minutes on 2 cores): the example
+robot (``mosaic.data.synthetic.robot``: only ``squeeze`` has a camera, so only it sees Color), the
+second robot (``tests/robot/second_robot.py``: only ``roll`` sees Hue, only ``weigh`` Mass; both
+also follow from the category there) and this script's colour robot (colours vary within a
+category, so only ``squeeze``'s camera can tell them); then their calibration models, and scores
+every L5 level with all behaviors and with each behavior alone; writes ``OUT.json`` and ``OUT.csv``.
 
-    python benchmarks/bench_perceive.py --out /tmp/bench_perceive [--work DIR]
+    python benchmarks/bench_perceive.py --out /tmp/bench_perceive [--work DIR] [--robots A,B]
 """
 
 from __future__ import annotations
@@ -63,14 +64,50 @@ def _register() -> None:
             FROZEN_ENCODERS.register(cls.id, cls)
 
 
-def datasets(work: Path) -> dict[str, Path]:
+#: the colour of object i of category k in the colour robot: every category holds every colour, so
+#: nothing but the camera tells colours apart
+PALETTE = ("yellow", "red", "blue", "green")
+
+
+def write_colour_robot(out: Path, trials: int = 4, seed: int = 0) -> Path:
+    """The example robot's sensors and categories with 4 objects per category whose colours vary
+    *within* a category: Color is seen by ``squeeze``'s camera alone (weight and friction stay a
+    category's, seen by the wrist sensor of both behaviors)."""
+    from mosaic.data.layouts.native import METADATA, trial_file
+    from mosaic.data.synthetic.robot import _RGB, ROBOT_CATEGORIES, _wrench, robot_spec
+    from mosaic.data.writers import write_native_trial
+    from mosaic.io import write_json
+
+    rng = np.random.default_rng(seed)
+    objects = {f"{c}_{i + 1}": c for c in ROBOT_CATEGORIES for i in range(4)}
+    colour = {f"{c}_{i + 1}": PALETTE[(k + i) % 4] for k, c in enumerate(ROBOT_CATEGORIES) for i in range(4)}
+    spec = robot_spec(objects, list(range(1, trials + 1)), MeanColour.id)
+    spec["name"] = "colour-robot"
+    for o, c in objects.items():
+        _, weight, friction = ROBOT_CATEGORIES[c]
+        spec["objects"][o]["properties"]["Color"] = [colour[o]]
+        for k in range(1, trials + 1):
+            seconds = float(rng.uniform(1.6, 2.4))
+            base = np.clip(np.array(_RGB[colour[o]]) + rng.normal(0, 8, 3), 0, 255)
+            frames = np.clip(base[None, None, None] + rng.normal(0, 12, (int(seconds * 30), 24, 32, 3)), 0, 255)
+            write_native_trial(trial_file(out, "squeeze", o, k), {
+                "camera": frames.astype(np.uint8), "wrench": _wrench(rng, seconds, 100.0, weight, friction, False)})
+            write_native_trial(trial_file(out, "slide", o, k),
+                               {"wrench": _wrench(rng, seconds, 100.0, weight, friction, True)})
+    write_json(out / METADATA, spec)
+    return out
+
+
+def datasets(work: Path, names: list[str]) -> dict[str, Path]:
     from mosaic.data.synthetic.robot import write_robot_dataset
 
     sys.path.insert(0, str(ROOT / "tests" / "robot"))
     import second_robot
 
-    return {"example-robot": write_robot_dataset(work / "example" / "data", vision_encoder=MeanColour.id),
-            "second-robot": second_robot.write_second_robot(work / "second" / "data", MeanColour.id, Bands.id)}
+    makers = {"example-robot": lambda d: write_robot_dataset(d, vision_encoder=MeanColour.id),
+              "second-robot": lambda d: second_robot.write_second_robot(d, MeanColour.id, Bands.id),
+              "colour-robot": write_colour_robot}
+    return {n: makers[n](work / n / "data") for n in names}
 
 
 def train(name: str, data: Path, work: Path) -> str:
@@ -90,11 +127,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--work", help="where the robots are written and trained (default: a temporary folder)")
+    ap.add_argument("--robots", default="example-robot,second-robot,colour-robot")
     args = ap.parse_args()
     _register()
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_perceive_"))
     rows = []
-    for name, data in datasets(work).items():
+    for name, data in datasets(work, args.robots.split(",")).items():
         run = train(name, data, work)
         from mosaic.rundir import RunDir
 
