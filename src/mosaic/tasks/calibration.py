@@ -73,7 +73,7 @@ def reference_stats(moments: list[Moments], q_raw: np.ndarray, q_centred: np.nda
     for q, mo in zip((q_raw, q_centred), moments, strict=True):
         q = np.atleast_2d(np.asarray(q, np.float64))
         ms.append(q @ mo.mean)
-        sds.append(np.sqrt(np.maximum(np.einsum("cd,de,ce->c", q, mo.cov, q), 1e-12)))
+        sds.append(np.sqrt(np.maximum(((q @ mo.cov) * q).sum(1), 1e-12)))
     return np.stack(ms, 1), np.stack(sds, 1)
 
 
