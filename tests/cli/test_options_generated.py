@@ -135,7 +135,7 @@ def test_paper_is_the_preset_file() -> None:
                   "stack_behaviors": False},
         "probe": {"kind": "mlp", "hidden": 256, "epochs": 50, "lr": 1e-4, "batch_size": 10,
                   "combine": "train-accuracy", "features": "unified"},
-        "fetch_centre": False, "dataset": {"transforms": {}}}
+        "fetch_centre": False, "fetch_scorer": "sum", "policy": "all", "dataset": {"transforms": {}}}
     paper = _parse("--paper")
     for path, value in _leaves(doc):
         assert _get(paper, path) == value, path
