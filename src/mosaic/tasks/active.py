@@ -174,7 +174,7 @@ def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.nda
         def observe(i: int, b: int, c: int = c) -> float:
             return float(llr[c, i, b])
 
-        if policy == "all":
+        if policy == "all" or sep[c].max() <= 0:  # nothing to choose by: every interaction
             p = _pick(llr[c, :n].sum(1))
             used[c] = avail.sum()
         else:

@@ -18,6 +18,7 @@ import numpy as np
 
 from mosaic.catalog import Catalog, get_fold
 from mosaic.tasks.scoring import (
+    TIE_BREAK,
     VARIANTS,
     Observations,
     ScoreModel,
@@ -165,6 +166,9 @@ def command_log_ratios(model: ScoreModel, side: FoldSide, plan: TrialPlan, comma
     no trial), and per (command, behavior) the fit's separation and spread in log-ratio units (what
     an active policy predicts from).
 
+    A command whose asked properties no behavior separates (every separation 0) is scored by the
+    plain standardised similarity sum, scaled by ``TIE_BREAK``.
+
     Returns:
         ``(log_ratios, separation, spread)``: ``(commands, candidates, behaviors)``, ``(commands,
         behaviors)`` twice.
@@ -175,8 +179,10 @@ def command_log_ratios(model: ScoreModel, side: FoldSide, plan: TrialPlan, comma
     keys = [asked_types(c.query, catalog, vocab) for c in commands]
     n_cmd, n_cand, n_b = sims[0].shape
     llr, sep, spread = np.zeros((n_cmd, n_cand, n_b)), np.zeros((n_cmd, n_b)), np.ones((n_cmd, n_b))
+    plain = np.zeros((n_cmd, n_cand, n_b))  # the standardised raw similarity: what decides where nothing separates
     for j, b in enumerate(behaviors):
         m, sd = side.stats(b, q_raw, q_centred)
+        plain[:, :, j] = np.where(plan.has[:, j], (sims[0][:, :, j] - m[:, :1]) / sd[:, :1], 0.0)
         for c in range(n_cmd):
             f = model.fit_for(b, keys[c])
             if f is None:
@@ -185,6 +191,10 @@ def command_log_ratios(model: ScoreModel, side: FoldSide, plan: TrialPlan, comma
             z = (sims[v][c, :, j] - m[c, v]) / sd[c, v]
             llr[c, :, j] = np.where(plan.has[c, j], f.log_ratio(z), 0.0)
             sep[c, j], spread[c, j] = f.weight * f.separation, max(f.weight * f.spread, 1e-12)
+    # a command whose asked properties no behavior separates on the calibration objects: the plain
+    # standardised sum decides (a thousandth, so it is only ever a fallback)
+    blind = sep.max(1) <= 0
+    llr[blind] = TIE_BREAK * plain[blind]
     return llr, sep, spread
 
 
