@@ -242,6 +242,9 @@ class RunConfig(Options):
     fetch_scorer: str = opt("sum", help="how fetch scores a candidate: sum (Algorithm 2: the sum of every behavior's "
                             "cosine) or calibrated (a posterior from per-behavior likelihoods fitted on cross-fitted "
                             "training objects, RUN/calibration)", choices=("sum", "calibrated"), flag="--scorer")
+    calibration_repeats: int = opt(1, help="calibration models per fold for the calibrated scorer, each holding out "
+                                   "another training object per category (more calibration objects for a small "
+                                   "dataset)", low=1, high=10, flag="--calibration-repeats")
     policy: str = opt("all", help="which interactions fetch and category recognition perform: all (every behavior "
                       "on every candidate / object) or active (the largest expected information gain next, until "
                       "--confidence or --budget; fetch: the calibrated scorer)", choices=("all", "active"),

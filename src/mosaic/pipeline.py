@@ -209,27 +209,33 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
 
 
 def train_calibration(run_path: str | Path, progress: bool = True,
-                      engine: LocalEngine | RayEngine | None = None) -> RunDir:
+                      engine: LocalEngine | RayEngine | None = None, repeats: int | None = None) -> RunDir:
     """The run's calibration models (``RUN/calibration``, a run folder of its own), trained once: per
     fold, the same settings trained without one training object per category
     (``mosaic.tasks.scoring.calibration_catalog``), so their representations of those objects are
     of objects they never saw. The calibrated fetch scorer is fitted on them; nothing of a fold's test
     objects enters them.
 
+    ``repeats`` (default: the run's ``calibration_repeats``): that many such models per fold, each
+    holding out other objects (``RUN/calibration``, ``RUN/calibration_1``, ...): more calibration
+    objects for a small dataset.
+
     Returns:
-        The calibration run folder.
+        The (first) calibration run folder.
     """
     from mosaic.rundir import load_run_config
     from mosaic.tasks.scoring import calibration_catalog, calibration_dir
 
     run = RunDir(run_path)
     cfg = load_run_config(run.root)
-    out = calibration_dir(run.root)
     catalog = run.catalog()
     if cfg.all_objects:  # its one fold trained on every object: held out of all of them
         catalog = dataclasses.replace(catalog, splits=())
-    sub = dataclasses.replace(cfg, out=str(out), validation=0, all_objects=False, folds=list(cfg.folds))
-    return train_run(sub, progress, engine, catalog=calibration_catalog(catalog, cfg.train.seed))
+    for r in range(cfg.calibration_repeats if repeats is None else repeats):
+        sub = dataclasses.replace(cfg, out=str(calibration_dir(run.root, r)), validation=0, all_objects=False,
+                                  folds=list(cfg.folds))
+        train_run(sub, progress, engine, catalog=calibration_catalog(catalog, cfg.train.seed, r))
+    return RunDir(calibration_dir(run.root))
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:

@@ -142,21 +142,35 @@ def encode_commands(encode: Callable[[list[str]], np.ndarray], commands: list[Co
     return q.astype(np.float64), np.asarray(centre(q, command_mean), np.float64)
 
 
-def fit_fold(side: FoldSide, catalog: Catalog, fold: int, encode: Callable[[list[str]], np.ndarray],
-             command_mean: np.ndarray) -> ScoreModel:
-    """The score model of ``fold`` from a calibration model's ``side``; ``catalog`` is the
-    calibration catalog (its fold's test objects: the held-out training objects the commands are
-    generated over)."""
-    commands = calibration_commands(catalog, fold)
-    if not commands:
+def fit_fold(side: FoldSide | list[FoldSide], catalog: Catalog | list[Catalog], fold: int,
+             encode: Callable[[list[str]], np.ndarray], command_mean: np.ndarray) -> ScoreModel:
+    """The score model of ``fold`` from a calibration model's ``side`` (or several: one per
+    calibration repeat, their observations pooled); ``catalog`` is the calibration catalog (its
+    fold's test objects: the held-out training objects the commands are generated over)."""
+    sides = side if isinstance(side, list) else [side]
+    catalogs = catalog if isinstance(catalog, list) else [catalog]
+    parts, n_commands, n_cand = [], 0, 1
+    for sd, cat in zip(sides, catalogs, strict=True):
+        commands = calibration_commands(cat, fold)
+        if not commands:
+            continue
+        vocab = _vocabulary(cat)
+        keys = [asked_types(c.query, cat, vocab) for c in commands]
+        q_raw, q_centred = encode_commands(encode, commands, command_mean)
+        parts.append({b: (*_observations(sd, b, commands, q_raw, q_centred, keys), n_commands) for b in sd.raw})
+        n_commands += len(commands)
+        n_cand = max(n_cand, max(len(c.candidates) for c in commands))
+    if not parts:
         raise ValueError(f"fold {fold}: no calibration command can be generated over its held-out training objects")
-    vocab = _vocabulary(catalog)
-    keys = [asked_types(c.query, catalog, vocab) for c in commands]
-    q_raw, q_centred = encode_commands(encode, commands, command_mean)
     observations, candidates = {}, {}
-    for b in side.raw:
-        observations[b], candidates[b] = _observations(side, b, commands, q_raw, q_centred, keys)
-    return fit_score_model(observations, len(commands), max(len(c.candidates) for c in commands), candidates)
+    for b in parts[0]:
+        obs = [p[b] for p in parts if b in p]
+        observations[b] = Observations(np.concatenate([o.command + off for o, _, off in obs]),
+                                       [k for o, _, _ in obs for k in o.key],
+                                       np.concatenate([o.target for o, _, _ in obs]),
+                                       np.concatenate([o.z for o, _, _ in obs]))
+        candidates[b] = np.concatenate([c for _, c, _ in obs])
+    return fit_score_model(observations, n_commands, n_cand, candidates)
 
 
 def command_log_ratios(model: ScoreModel, side: FoldSide, plan: TrialPlan, commands: list[Command],
@@ -215,7 +229,8 @@ class CalibratedRun:
     calibration models and the fold side of its own models.
 
     Args:
-        run, calibration: the run and its calibration run (``mosaic.rundir.RunDir``).
+        run, calibration: the run and its calibration run, or a list of them (one per repeat)
+            (``mosaic.rundir.RunDir``).
         encode: texts -> embeddings (the run's text encoder). command_mean: the centring mean of the
             commands. target_mean: ``(objects, behavior) -> their mean training target``.
         all_objects: the run trained one fold on every object.
@@ -223,9 +238,11 @@ class CalibratedRun:
 
     def __init__(self, run, calibration, encode: Callable[[list[str]], np.ndarray], command_mean: np.ndarray,
                  target_mean: Callable[[list[str], str], np.ndarray], all_objects: bool = False) -> None:
-        self.run, self.calibration, self.encode = run, calibration, encode
+        self.run, self.encode = run, encode
+        self.calibrations = calibration if isinstance(calibration, list) else [calibration]
         self.command_mean, self.target_mean, self.all_objects = command_mean, target_mean, all_objects
-        self.catalog, self.calibration_catalog = run.catalog(), calibration.catalog()
+        self.catalog = run.catalog()
+        self.calibration_catalogs = [c.catalog() for c in self.calibrations]
         self._models: dict = {}
         self._sides: dict = {}
 
@@ -242,7 +259,8 @@ class CalibratedRun:
 
     def model(self, method: str, fold: int, behaviors: list[str]) -> ScoreModel:
         if (method, fold) not in self._models:
-            side = self._side(self.calibration, self.calibration_catalog, method, fold, behaviors, False)
-            self._models[(method, fold)] = fit_fold(side, self.calibration_catalog, fold, self.encode,
+            sides = [self._side(c, cat, method, fold, behaviors, False)
+                     for c, cat in zip(self.calibrations, self.calibration_catalogs, strict=True)]
+            self._models[(method, fold)] = fit_fold(sides, self.calibration_catalogs, fold, self.encode,
                                                     self.command_mean)
         return self._models[(method, fold)]

@@ -11,7 +11,7 @@ import numpy as np
 from mosaic.rundir import RunDir
 from mosaic.tasks.active import POLICIES, score_fold
 from mosaic.tasks.calibration import CalibratedRun, encode_commands
-from mosaic.tasks.scoring import calibration_dir
+from mosaic.tasks.scoring import calibration_dir, calibration_dirs
 from mosaic.tasks.trials import FetchOutcome, draw_trials
 from mosaic.text.commands import Command
 
@@ -69,7 +69,8 @@ class Scoring:
     def calibrated_run(self, run: RunDir, cfg, encoder, targets) -> CalibratedRun:
         """The run's ``CalibratedRun`` (its calibration models must be trained)."""
         calib = RunDir(calibration_dir(run.root))
-        if not calib.config_path.exists() or not calib.methods():
+        repeats = [RunDir(d) for d in calibration_dirs(run.root)]
+        if not repeats or not calib.methods():
             raise FileNotFoundError(f"{run.root} has no calibration models ({calib.root}); train them with "
                                     f"mosaic.train_calibration({str(run.root)!r}), or mosaic evaluate fetch --scorer "
                                     "calibrated (trains them once)")
@@ -78,7 +79,7 @@ class Scoring:
         def target_mean(train: list[str], behavior: str) -> np.ndarray:
             return targets.reps[behavior][np.isin(objects, list(train))].mean(0)
 
-        return CalibratedRun(run, calib, encoder.encode, targets.command_mean, target_mean, cfg.all_objects)
+        return CalibratedRun(run, repeats, encoder.encode, targets.command_mean, target_mean, cfg.all_objects)
 
 
 def score_level_calibrated(per_seed: dict[int, dict[int, list[Command]]], trained: dict, method: str,

@@ -42,15 +42,25 @@ SHRINK = 2.0
 TIE_BREAK = 1e-3
 
 
-def calibration_dir(run_root: str | Path) -> Path:
-    """``RUN/calibration``: the run's cross-fitted calibration models (a run folder of its own)."""
-    return Path(run_root) / "calibration"
+def calibration_dir(run_root: str | Path, repeat: int = 0) -> Path:
+    """``RUN/calibration`` (``RUN/calibration_<r>`` for repeat r > 0): the run's cross-fitted
+    calibration models (a run folder of its own)."""
+    return Path(run_root) / ("calibration" if repeat == 0 else f"calibration_{repeat}")
 
 
-def calibration_catalog(catalog: Catalog, seed: int = 0) -> Catalog:
+def calibration_dirs(run_root: str | Path) -> list[Path]:
+    """The run's calibration model folders that hold a run, in repeat order."""
+    out, r = [], 0
+    while (calibration_dir(run_root, r) / "config.json").exists():
+        out.append(calibration_dir(run_root, r))
+        r += 1
+    return out
+
+
+def calibration_catalog(catalog: Catalog, seed: int = 0, repeat: int = 0) -> Catalog:
     """``catalog`` with cross-fitting folds: fold k trains on its training objects less one of each
-    category (seeded by ``seed`` and k), which it then represents without having seen them. A
-    catalog without splits (one fold of every object) is split from all its objects.
+    category (seeded by ``seed``, ``repeat`` and k), which it then represents without having seen
+    them. A catalog without splits (one fold of every object) is split from all its objects.
 
     Raises:
         ValueError: a fold whose categories have one training object each (none can be held out).
@@ -59,7 +69,7 @@ def calibration_catalog(catalog: Catalog, seed: int = 0) -> Catalog:
     bases = [(f.index, f.train) for f in folds] or [(0, tuple(catalog.names))]
     splits = []
     for k, train in bases:
-        fit, held = split_holdout(tuple(train), 1, seed + CALIBRATION_SEED + k, catalog)
+        fit, held = split_holdout(tuple(train), 1, seed + CALIBRATION_SEED + 1000 * repeat + k, catalog)
         if not held:
             raise ValueError(f"fold {k}: no category has two training objects; the calibrated scorer needs one "
                              "held out per category")
