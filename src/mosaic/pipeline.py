@@ -365,6 +365,8 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         first_figures = engine.submit(_figures_before_fetch, cfg.out)
         _log("evaluating fetch")
         t = time.time()
+        if cfg.fetch_scorer == "calibrated" or cfg.policy == "active":  # its score model's calibration models
+            train_calibration(cfg.out, progress, engine)
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         timing["fetch"] = time.time() - t
         t = time.time()
