@@ -56,6 +56,9 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--confidence", default="0.9")
     ap.add_argument("--no-curves", action="store_true")
+    ap.add_argument("--active-condition", default="interactive",
+                    help="the condition active fetch is scored for (sum and calibrated: every condition)")
+    ap.add_argument("--curve-wordings", default="original")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_active_")) / "run"
     shutil.copytree(args.run, work, ignore=shutil.ignore_patterns("results"))
@@ -64,14 +67,15 @@ def main() -> None:
     timing = {"calibration_training_s": round(time.time() - t0, 1)}
     rows = []
     for name, kw in [("sum", {"scorer": "sum"}), ("calibrated", {"scorer": "calibrated", "policy": "all"})] + [
-            (f"active@{c}", {"scorer": "calibrated", "policy": "active", "confidence": float(c)})
+            (f"active@{c}", {"scorer": "calibrated", "policy": "active", "confidence": float(c),
+                             "condition": args.active_condition})
             for c in args.confidence.split(",")]:
         t = time.time()
         rows += [{"setting": name, **r} for r in evaluate_fetch(work, **kw)]
         timing[f"{name}_s"] = round(time.time() - t, 1)
     seeds = len(rows[0]["samples"]) // len(rows[0]["folds"])
     doc = {"run": str(args.run), "rows": rows, "seconds": timing, "choice": choose_scorer(rows, seeds),
-           "curves": [] if args.no_curves else interaction_curves(work)}
+           "curves": [] if args.no_curves else interaction_curves(work, wordings=args.curve_wordings.split(","))}
     Path(args.out + ".json").write_text(json.dumps(doc, indent=1))
     with open(args.out + ".csv", "w", newline="") as f:
         w = csv.writer(f)

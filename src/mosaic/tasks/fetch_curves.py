@@ -15,9 +15,11 @@ from mosaic.text.commands import WORDINGS, reword
 from mosaic.text.encoders import load_text_encoder
 
 
-def interaction_curves(run_path: str | Path, condition: str = "interactive") -> list[dict]:
+def interaction_curves(run_path: str | Path, condition: str = "interactive",
+                       wordings: list[str] | None = None) -> list[dict]:
     """Accuracy (percent) after n interactions per wording, level and order (``active``,
-    ``random``) under the calibrated scorer, with ``condition``'s behaviors; written to
+    ``random``) under the calibrated scorer, with ``condition``'s behaviors, in ``wordings``
+    (default: every one); written to
     ``RUN/results/fetch_curve``. Needs the run's calibration models.
 
     Returns:
@@ -35,7 +37,7 @@ def interaction_curves(run_path: str | Path, condition: str = "interactive") -> 
     calibrated = how.calibrated_run(run, cfg, encoder, targets)
     method, cond = run.methods()[0], conditions_of(catalog)[condition]
     out = []
-    for wording in WORDINGS:
+    for wording in wordings or WORDINGS:
         for level in sets[seeds[0]]:
             hits: dict[str, list[np.ndarray]] = {"active": [], "random": []}
             for s in seeds:
