@@ -126,6 +126,7 @@ class FetchRow:
     interactions: float | None = None
     budget: int | None = None
     confidence: float | None = None
+    min_gain: float | None = None
 
     def to_json(self) -> dict:
         out = {"method": self.method, "condition": self.condition, "level": self.level, "wording": self.wording,
@@ -135,4 +136,6 @@ class FetchRow:
         if self.scorer is not None:  # Algorithm 2's rows stay as they were
             out.update({"scorer": self.scorer, "policy": self.policy, "interactions": self.interactions,
                         "budget": self.budget, "confidence": self.confidence})
+            if self.min_gain is not None:
+                out["min_gain"] = self.min_gain
         return out

@@ -28,7 +28,7 @@ from mosaic.config import (
 
 #: the options of ``mosaic evaluate fetch``'s flags
 FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", "policy", "budget",
-                 "confidence")
+                 "confidence", "min_gain")
 
 
 @dataclasses.dataclass(frozen=True)

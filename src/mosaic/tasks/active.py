@@ -37,6 +37,12 @@ def _posterior(logits: np.ndarray) -> np.ndarray:
 
 
 def information_gain(logits: np.ndarray, candidate: np.ndarray, sep: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    """Expected entropy reduction of the target posterior for each action (``gains``' first)."""
+    return gains(logits, candidate, sep, spread)[0]
+
+
+def gains(logits: np.ndarray, candidate: np.ndarray, sep: np.ndarray, spread: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
     """Expected entropy reduction of the target posterior for each action.
 
     Args:
@@ -45,7 +51,9 @@ def information_gain(logits: np.ndarray, candidate: np.ndarray, sep: np.ndarray,
             and spread in log-ratio units.
 
     Returns:
-        ``(a,)`` the expected information gain (nats), 0 for an action of no separation.
+        ``(a,)`` twice: the expected information gain (nats), and the expected rise of the top
+        posterior probability (how much the action is expected to improve the pick: its value for
+        the decision); both 0 for an action of no separation.
     """
     p = _posterior(logits)
     h = entropy(p)
@@ -55,11 +63,17 @@ def information_gain(logits: np.ndarray, candidate: np.ndarray, sep: np.ndarray,
     outcome = means + np.sqrt(2.0) * spread[:, None, None] * _X[None, None, :]
     updated = np.broadcast_to(logits, (a, 2, NODES, len(logits))).copy()
     updated[np.arange(a), :, :, candidate] += outcome
-    h_after = entropy(_posterior(updated))  # (a, 2, NODES)
-    expected = (h_after * _W).sum(-1) / np.sqrt(np.pi)  # (a, 2)
+    post = _posterior(updated)
     pi = p[candidate]
-    gain = h - (pi * expected[:, 0] + (1 - pi) * expected[:, 1])
-    return np.where(sep > 0, np.maximum(gain, 0.0), 0.0)
+
+    def expect(x: np.ndarray) -> np.ndarray:  # (a, 2, NODES) -> (a,): over the nodes, then the hypotheses
+        e = (x * _W).sum(-1) / np.sqrt(np.pi)
+        return pi * e[:, 0] + (1 - pi) * e[:, 1]
+
+    gain = h - expect(entropy(post))
+    decision = expect(post.max(-1)) - p.max()
+    informative = sep > 0
+    return np.where(informative, np.maximum(gain, 0.0), 0.0), np.where(informative, np.maximum(decision, 0.0), 0.0)
 
 
 @dataclass
@@ -84,7 +98,7 @@ def _pick(logits: np.ndarray) -> int | None:
 def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, sep: np.ndarray, spread: np.ndarray,
                 order: str = "active", budget: int | None = None, confidence: float = 1.0,
                 rng: np.random.Generator | None = None, available: np.ndarray | None = None,
-                temperature: float = 1.0, stop: bool = False) -> Episode:
+                temperature: float = 1.0, stop: bool = False, min_gain: float = 0.0) -> Episode:
     """Interactions on one command's candidates until the budget is spent (the whole curve is
     kept) and where the confidence stopped it.
 
@@ -97,7 +111,8 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
             interactions (default: every one). confidence: stop once the top posterior reaches it.
         available: ``(candidates, behaviors)`` the interactions that exist (default: all).
         temperature: the score model's factor on summed log ratios. stop: end at the confidence
-            (else go on to the budget, keeping the whole curve).
+            (else go on to the budget, keeping the whole curve). min_gain: also stop (``active``)
+            once no interaction is expected to raise the top posterior by more than it.
 
     Returns:
         The ``Episode``: ``picks[n]`` the pick after ``n`` interactions.
@@ -117,9 +132,13 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
         if not len(cand):
             break
         if order == "active":
-            gain = information_gain(logits, cand, temperature * sep[beh], temperature * spread[beh])
+            gain, decision = gains(logits, cand, temperature * sep[beh], temperature * spread[beh])
             if gain.max() <= 0:
                 break
+            if stopped is None and decision.max() < min_gain:
+                stopped = len(actions)
+                if stop:
+                    break
             a = int(np.argmax(gain))
         else:
             a = int(rng.integers(len(cand)))
@@ -147,15 +166,15 @@ class FoldScores:
 
 def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.ndarray, spread: np.ndarray,
                temperature: float, policy: str = "all", budget: int | None = None, confidence: float = 1.0,
-               curves: tuple[str, ...] = (), seed: int = 0) -> FoldScores:
+               curves: tuple[str, ...] = (), seed: int = 0, min_gain: float = 0.0) -> FoldScores:
     """The calibrated picks of a fold's commands.
 
     Args:
         llr: ``(commands, candidates, behaviors)`` each drawn trial's log ratio; has: ``(commands,
             behaviors, candidates)`` whether there is one (``mosaic.tasks.trials.TrialPlan.has``).
         lengths: candidates per command. sep, spread: ``(commands, behaviors)`` the outcome model.
-        policy: ``all`` (every interaction) or ``active``. budget, confidence: the active stopping
-            rule. curves: orders (``ORDERS``) whose accuracy after every number of interactions is
+        policy: ``all`` (every interaction) or ``active``. budget, confidence, min_gain: the active
+            stopping rule. curves: orders (``ORDERS``) whose accuracy after every number of interactions is
             kept (no stopping). seed: the random order's.
 
     Returns:
@@ -179,7 +198,7 @@ def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.nda
             used[c] = avail.sum()
         else:
             ep = run_episode(observe, n, sep[c], spread[c], "active", budget, confidence, available=avail,
-                             temperature=temperature, stop=True)
+                             temperature=temperature, stop=True, min_gain=min_gain)
             p, used[c] = ep.pick, ep.stopped
         won[c] = -1 if p is None else p
         for o in curves:

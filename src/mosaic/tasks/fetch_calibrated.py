@@ -32,10 +32,11 @@ class Scoring:
     policy: str = "all"
     budget: int | None = None
     confidence: float = 0.9
+    min_gain: float = 0.0
 
     @classmethod
     def of(cls, cfg, scorer: str | None = None, policy: str | None = None, budget: int | None = None,
-           confidence: float | None = None) -> Scoring:
+           confidence: float | None = None, min_gain: float | None = None) -> Scoring:
         """The run config's ``fetch_*`` settings with the arguments given on top; an active policy
         implies the calibrated scorer.
 
@@ -56,7 +57,8 @@ class Scoring:
             raise ValueError(f"confidence must lie in [0, 1], got {confidence}")
         if budget is not None and budget < 0:
             raise ValueError(f"budget must be at least 0 (every interaction), got {budget}")
-        return cls(scorer, policy, budget, confidence)
+        min_gain = getattr(cfg, "min_gain", 0.0) if min_gain is None else min_gain
+        return cls(scorer, policy, budget, confidence, float(min_gain))
 
     def row_fields(self, outcomes: list[FetchOutcome]) -> dict:
         """The result row's scorer, policy and mean interactions (``mosaic.records.FetchRow``)."""
@@ -64,7 +66,8 @@ class Scoring:
         active = self.policy == "active"
         return {"scorer": self.scorer, "policy": self.policy,
                 "interactions": round(float(np.mean(used)), 2) if used else None,
-                "budget": self.budget if active else None, "confidence": self.confidence if active else None}
+                "budget": self.budget if active else None, "confidence": self.confidence if active else None,
+                **({"min_gain": self.min_gain} if active else {})}
 
     def calibrated_run(self, run: RunDir, cfg, encoder, targets) -> CalibratedRun:
         """The run's ``CalibratedRun`` (its calibration models must be trained)."""
@@ -113,7 +116,7 @@ def calibrated_outcome(cmds: list[Command], emb: dict[str, np.ndarray], calibrat
     q_raw, q_centred = encode_commands(lambda qs: np.stack([emb[q] for q in qs]), cmds, calibrated.command_mean)
     llr, sep, spread = command_log_ratios(model, side, plan, cmds, q_raw, q_centred, calibrated.catalog)
     res = score_fold(llr, plan.has, plan.lengths, sep, spread, model.temperature(list(reps)), how.policy,
-                     how.budget, how.confidence, curves, seed)
+                     how.budget, how.confidence, curves, seed, how.min_gain)
     n, n_d = len(cmds), max(len(c.distractors) for c in cmds)
     picked = [float((res.won == d + 1).sum()) / n for d in range(n_d)]
     out = FetchOutcome(float((res.won == 0).sum()) / n, picked, n, float(res.interactions.mean()))
