@@ -253,7 +253,8 @@ class RunConfig(Options):
                       high=100000, flag="--budget")
     confidence: float = opt(0.9, help="active policy: stop once the top posterior reaches it", low=0.0, high=1.0,
                             flag="--confidence")
-    min_gain: float = opt(0.0, help="active fetch: also stop once no interaction is expected to raise the top "
+    # chosen on CY101's validation folds (--validation 1) among confidence 0.8-0.95 x min_gain 0.0025-0.04
+    min_gain: float = opt(0.01, help="active fetch: also stop once no interaction is expected to raise the top "
                           "posterior by more than this", low=0.0, high=1.0, flag="--min-gain")
     text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")
     compute: ComputeConfig = opt(ComputeConfig, help="device and engine (not part of the results)")

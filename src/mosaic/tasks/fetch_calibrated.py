@@ -32,7 +32,7 @@ class Scoring:
     policy: str = "all"
     budget: int | None = None
     confidence: float = 0.9
-    min_gain: float = 0.0
+    min_gain: float = 0.01
 
     @classmethod
     def of(cls, cfg, scorer: str | None = None, policy: str | None = None, budget: int | None = None,
@@ -57,7 +57,7 @@ class Scoring:
             raise ValueError(f"confidence must lie in [0, 1], got {confidence}")
         if budget is not None and budget < 0:
             raise ValueError(f"budget must be at least 0 (every interaction), got {budget}")
-        min_gain = getattr(cfg, "min_gain", 0.0) if min_gain is None else min_gain
+        min_gain = getattr(cfg, "min_gain", 0.01) if min_gain is None else min_gain
         return cls(scorer, policy, budget, confidence, float(min_gain))
 
     def row_fields(self, outcomes: list[FetchOutcome]) -> dict:
