@@ -281,7 +281,7 @@ def load_model(path: str | Path) -> Model:
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded] | list[str],
           models: Model, text_cache: str | Path | None = None, centre: bool | None = None, *, policy: str = "all",
           perform: Callable[[str, str], np.ndarray | dict | None] | None = None, budget: int | None = None,
-          confidence: float = 0.9) -> list[dict]:
+          confidence: float = 0.9, min_gain: float = 0.01) -> list[dict]:
     """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's
     trials to the command's embedding; the total over behaviors orders them (best first).
 
@@ -298,7 +298,8 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
         policy: ``all`` (every behavior's trials, Algorithm 2) or ``active``: the bundle's
             calibrated score model (exported from a run with calibration models) chooses one
             (candidate, behavior) interaction at a time by expected information gain until the
-            target's posterior reaches ``confidence`` or ``budget`` interactions were made.
+            target's posterior reaches ``confidence``, ``budget`` interactions were made, or no
+            interaction is expected to raise the top posterior by ``min_gain``.
         perform: active only: ``(candidate, behavior) -> trial`` performs an interaction (a robot):
             the trial's unified representation ``(dim,)``, or its model inputs ``{modality:
             array}`` (one trial, embedded by the behavior's unit), or None (it cannot be done).
@@ -316,7 +317,7 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
     if policy not in ("all", "active"):
         raise ValueError(f"unknown policy {policy!r}; known: all, active")
     if policy == "active":
-        return _active(command, candidates, models, text_cache, perform, budget, confidence)
+        return _active(command, candidates, models, text_cache, perform, budget, confidence, min_gain)
     if perform is not None:
         raise ValueError("perform is the active policy's: fetch with policy='active'")
     centring = models.centring if centre is None or centre else None
@@ -346,7 +347,7 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
 
 
 def _active(command: str, candidates, models: Model, text_cache, perform, budget: int | None,
-            confidence: float) -> list[dict]:
+            confidence: float, min_gain: float) -> list[dict]:
     """``fetch``'s active policy (``mosaic.artifacts.scoring.active_fetch``)."""
     from mosaic.artifacts.scoring import active_fetch
 
@@ -375,7 +376,7 @@ def _active(command: str, candidates, models: Model, text_cache, perform, budget
 
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float64)
     return active_fetch(command, q, names, models.behaviors, models.scoring, models.catalog, trial, budget,
-                        confidence)
+                        confidence, min_gain)
 
 
 # --- writing

@@ -104,7 +104,7 @@ def _unit(x: np.ndarray) -> np.ndarray:
 
 def active_fetch(command: str, q: np.ndarray, names: list[str], behaviors: list[str], scoring: BundleScoring,
                  catalog, trial: Callable[[str, str], np.ndarray | None], budget: int | None = None,
-                 confidence: float = 0.9) -> list[dict]:
+                 confidence: float = 0.9, min_gain: float = 0.01) -> list[dict]:
     """Active fetch over ``names``: each chosen (candidate, behavior) is asked of ``trial`` (a
     unified representation, or None: it cannot be performed).
 
@@ -138,7 +138,7 @@ def active_fetch(command: str, q: np.ndarray, names: list[str], behaviors: list[
         return value
 
     run_episode(observe, len(names), sep, spread, "active", budget, confidence, temperature=scoring.temperature,
-                stop=True)
+                stop=True, min_gain=min_gain)
     totals = np.array([scoring.temperature * sum(performed[o].values()) for o in names])
     post = np.exp(totals - totals.max())
     post /= post.sum()
