@@ -43,8 +43,8 @@ class Scoring:
         Raises:
             ValueError: an unknown scorer or policy, or the active policy with the sum scorer named.
         """
-        scorer = scorer or getattr(cfg, "fetch_scorer", "sum")
         policy = policy or getattr(cfg, "policy", "all")
+        scorer = scorer or ("calibrated" if policy == "active" else getattr(cfg, "fetch_scorer", "sum"))
         if scorer not in SCORERS:
             raise ValueError(f"unknown scorer {scorer!r}; known: {', '.join(SCORERS)}")
         if policy not in POLICIES:
