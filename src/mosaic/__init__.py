@@ -22,6 +22,8 @@ _API = {
     "ModelConfig": "mosaic.config",
     "Layout": "mosaic.data.loading", "recordings_layout": "mosaic.data.loading",
     "RecordingSet": "mosaic.data.layouts.recordings",
+    "train_calibration": "mosaic.pipeline", "evaluate_active_category": "mosaic.tasks.active_category",
+    "interaction_curves": "mosaic.tasks.fetch_curves",
 }
 __all__ = ["__version__", *_API]
 

@@ -244,6 +244,23 @@ class RunConfig(Options):
                              "intervals over folds x seeds (1..100)", low=1, high=100, flag="--command-seeds")
     fetch_centre: bool = opt(True, help="score fetch after removing the mean training target and generic-command "
                              "embedding", flag="--centre")
+    fetch_scorer: str = opt("sum", help="how fetch scores a candidate: sum (Algorithm 2: the sum of every behavior's "
+                            "cosine) or calibrated (a posterior from per-behavior likelihoods fitted on cross-fitted "
+                            "training objects, RUN/calibration)", choices=("sum", "calibrated"), flag="--scorer")
+    calibration_repeats: int = opt(1, help="calibration models per fold for the calibrated scorer, each holding out "
+                                   "another training object per category (more calibration objects for a small "
+                                   "dataset)", low=1, high=10, flag="--calibration-repeats")
+    policy: str = opt("all", help="which interactions fetch and category recognition perform: all (every behavior "
+                      "on every candidate / object) or active (the largest expected information gain next, until "
+                      "--confidence or --budget; fetch: the calibrated scorer)", choices=("all", "active"),
+                      flag="--policy")
+    budget: int = opt(0, help="active fetch: most interactions per command (0: every interaction)", low=0,
+                      high=100000, flag="--budget")
+    confidence: float = opt(0.9, help="active policy: stop once the top posterior reaches it", low=0.0, high=1.0,
+                            flag="--confidence")
+    # chosen on CY101's validation folds (--validation 1) among confidence 0.8-0.95 x min_gain 0.0025-0.04
+    min_gain: float = opt(0.01, help="active fetch: also stop once no interaction is expected to raise the top "
+                          "posterior by more than this", low=0.0, high=1.0, flag="--min-gain")
     text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")
     compute: ComputeConfig = opt(ComputeConfig, help="device and engine (not part of the results)")
     all_objects: bool = opt(False, help="train on every object (one fold, no test objects): a model to deploy")

@@ -171,7 +171,7 @@ def _load_summary(cfg: RunConfig, behavior: str, report, inputs: dict) -> str:
 
 
 def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEngine | None = None,
-              tracking: LiveTracking | None = None) -> RunDir:
+              tracking: LiveTracking | None = None, catalog: Catalog | None = None) -> RunDir:
     """Train every (fusion, fold, behavior) not yet in the run directory; a stopped run resumes
     here.
 
@@ -187,6 +187,8 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
             None: the ``compute`` settings' own.
         tracking: trackers already open, fed by ``engine``'s channel (``reproduce``: one tracked run
             for training and tasks); None: those ``cfg.log`` names, open while the units train.
+        catalog: the folds to train in place of the dataset's (``train_calibration``'s
+            cross-fitting folds); None: the dataset's.
 
     Returns:
         The run directory.
@@ -207,7 +209,37 @@ def train_run(cfg: RunConfig, progress: bool = True, engine: LocalEngine | RayEn
     except OSError as e:
         raise ValueError(f"--out {run.root}: cannot create the run directory ({e.strerror})") from e
     with run_lock(run):
-        return _train_locked(cfg, run, progress, engine, tracking)
+        return _train_locked(cfg, run, progress, engine, tracking, catalog)
+
+
+def train_calibration(run_path: str | Path, progress: bool = True,
+                      engine: LocalEngine | RayEngine | None = None, repeats: int | None = None) -> RunDir:
+    """The run's calibration models (``RUN/calibration``, a run folder of its own), trained once: per
+    fold, the same settings trained without one training object per category
+    (``mosaic.tasks.scoring.calibration_catalog``), so their representations of those objects are
+    of objects they never saw. The calibrated fetch scorer is fitted on them; nothing of a fold's test
+    objects enters them.
+
+    ``repeats`` (default: the run's ``calibration_repeats``): that many such models per fold, each
+    holding out other objects (``RUN/calibration``, ``RUN/calibration_1``, ...): more calibration
+    objects for a small dataset.
+
+    Returns:
+        The (first) calibration run folder.
+    """
+    from mosaic.rundir import load_run_config
+    from mosaic.tasks.scoring import calibration_catalog, calibration_dir
+
+    run = RunDir(run_path)
+    cfg = load_run_config(run.root)
+    catalog = run.catalog()
+    if cfg.all_objects:  # its one fold trained on every object: held out of all of them
+        catalog = dataclasses.replace(catalog, splits=())
+    for r in range(cfg.calibration_repeats if repeats is None else repeats):
+        sub = dataclasses.replace(cfg, out=str(calibration_dir(run.root, r)), validation=0, all_objects=False,
+                                  folds=list(cfg.folds), log=[])  # the run's trackers log the run
+        train_run(sub, progress, engine, catalog=calibration_catalog(catalog, cfg.train.seed, r))
+    return RunDir(calibration_dir(run.root))
 
 
 def for_dataset(cfg: RunConfig, catalog: Catalog) -> RunConfig:
@@ -225,8 +257,10 @@ def run_folds(cfg: RunConfig, catalog: Catalog) -> list[Fold]:
 
 
 def _train_locked(cfg: RunConfig, run: RunDir, progress: bool, engine: LocalEngine | RayEngine | None,
-                  tracking: LiveTracking | None) -> RunDir:
+                  tracking: LiveTracking | None, folds_of: Catalog | None = None) -> RunDir:
     catalog = dataset_catalog(cfg.dataset)  # the dataset's own (validated here), CY101's for CY101 layouts
+    if folds_of is not None:  # cross-fitting folds (train_calibration)
+        catalog = dataclasses.replace(catalog, splits=folds_of.splits)
     if cfg.validation:  # saved with the run, so every evaluation of it scores the held-out objects
         catalog = validation_catalog(catalog, cfg.validation, cfg.train.seed)
     cfg = for_dataset(cfg, catalog)
@@ -351,6 +385,8 @@ def reproduce(cfg: RunConfig, progress: bool = True, sinapov: bool = True) -> di
         first_figures = engine.submit(_figures_before_fetch, cfg.out)
         _log("evaluating fetch")
         t = time.time()
+        if cfg.fetch_scorer == "calibrated" or cfg.policy == "active":  # its score model's calibration models
+            train_calibration(cfg.out, progress, engine)
         fetch = evaluate_fetch(cfg.out, ceiling=True)
         live.log_results("fetch", fetch)
         timing["fetch"] = time.time() - t

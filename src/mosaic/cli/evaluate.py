@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
-from mosaic.cli.options import add_compute_args, add_fetch_args, add_probe_args
+from mosaic.cli.options import add_compute_args, add_fetch_args, add_flags, add_probe_args
 
 
 def parse_probes(spec: str | None) -> list[str] | None:
@@ -28,9 +29,36 @@ def _category(args) -> int:
     from mosaic.rundir import RunDir
     from mosaic.tasks.category import evaluate_category
 
+    if args.policy == "active":
+        return _active_category(args)
     rows = evaluate_category(args.run, probes=parse_probes(args.probe), probe_config=_probe(args),
                              compute=_compute(args), partial=args.partial)
     emit(rows, args.json, table_probes(rows, RunDir(args.run).catalog()))
+    return 0
+
+
+def _active_category(args) -> int:
+    """``--policy active``: from the run's saved predictions (made first if missing)."""
+    from mosaic.report.tables import markdown_table
+    from mosaic.rundir import RunDir
+    from mosaic.tasks.active_category import evaluate_active_category
+    from mosaic.tasks.category import evaluate_category, load_predictions
+    from mosaic.tasks.scoring import calibration_dir
+
+    probe = (parse_probes(args.probe) or ["mlp"])[0]
+    for root in (args.run, calibration_dir(args.run)):  # the run's predictions, and its calibration models'
+        if root != args.run and not (calibration_dir(args.run) / "config.json").exists():
+            continue
+        try:
+            [load_predictions(RunDir(root), m, probe) for m in RunDir(root).methods()]
+        except FileNotFoundError:
+            evaluate_category(root, probes=[probe], probe_config=_probe(args), compute=_compute(args),
+                              partial=args.partial)
+    rows = evaluate_active_category(args.run, probe, args.confidence)
+    text = markdown_table(["method", "order", "behaviors", "accuracy %", ""],
+                          [[r["method"], r["order"], str(r["behaviors"]), f"{r['mean']:.1f}" if r["mean"] is not None
+                            else "-", "stopped" if r.get("stopped") else ""] for r in rows])
+    emit(rows, args.json, text)
     return 0
 
 
@@ -56,17 +84,41 @@ def _compute(args):
     return dataclasses.replace(load_run_config(args.run).compute, **given) if given else None
 
 
+def _calibration_models(run: str) -> None:
+    """The run's calibration models, trained once (``mosaic.pipeline.train_calibration``)."""
+    from mosaic.pipeline import train_calibration
+    from mosaic.tasks.scoring import calibration_dir
+
+    if not (calibration_dir(run) / "config.json").exists():
+        print(f"training the calibration models of {run} (once, into {calibration_dir(run)})", file=sys.stderr,
+              flush=True)
+    train_calibration(run)
+
+
 def _fetch(args) -> int:
     from mosaic.report.tables import fetch_cell, markdown_table
+    from mosaic.rundir import load_run_config
     from mosaic.tasks.fetch import evaluate_fetch
 
+    scorer = args.scorer or ("calibrated" if args.policy == "active" else None)
+    if scorer == "calibrated" or (scorer is None and load_run_config(args.run).fetch_scorer == "calibrated"):
+        _calibration_models(args.run)
     rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
-                          command_seeds=args.command_seeds, partial=args.partial)
-    text = markdown_table(["wording", "method", "condition", "level", "target % (95% interval)", "distractors %"],
-                          [[r["wording"], r["method"], r["condition"], r["level"], fetch_cell(r),
+                          command_seeds=args.command_seeds, partial=args.partial, scorer=scorer, policy=args.policy,
+                          budget=args.budget, confidence=args.confidence, min_gain=args.min_gain)
+    text = markdown_table(["wording", "method", "scorer", "condition", "level", "target % (95% interval)",
+                           "interactions", "distractors %"],
+                          [[r["wording"], r["method"], _scoring(r), r["condition"], r["level"], fetch_cell(r),
+                            f"{r['interactions']:.1f}" if r.get("interactions") is not None else "-",
                             ", ".join(f"{d:.1f}" for d in r["distractors"])] for r in rows])
     emit(rows, args.json, text)
     return 0
+
+
+def _scoring(row: dict) -> str:
+    """``sum``, ``calibrated`` or ``calibrated/active``."""
+    scorer = row.get("scorer") or "sum"
+    return scorer + ("/active" if row.get("policy") == "active" else "")
 
 
 def _behaviors(args) -> int:
@@ -93,6 +145,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--run", required=True)
     c.add_argument("--probe", help="mlp, linear or both (default: the run's)")
     add_probe_args(c, shown="the run's")
+    add_flags(c, lambda f: f.paths[0] in ("policy", "confidence"),
+              shown="all; active: 0.7, chosen on validation folds (mosaic.tasks.active_category.CONFIDENCE)")
     _add_partial(c)
     c.add_argument("--json", action="store_true")
     add_compute_args(c, shown="the run's")
@@ -104,8 +158,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--condition", choices=[*CONDITION_NAMES, "both"],
                    help="look, interactive (the behaviors that touch the object), all or both (the paper's two); "
                         "default every one")
-    f.add_argument("--ceiling", action="store_true",
-                   help="add method 'ceiling' (representations = each object's mean training target)")
+    f.add_argument("--text-reference", "--ceiling", dest="ceiling", action="store_true",
+                   help="add method 'text-reference' (every representation replaced by its object's mean training "
+                        "target; a reference, not an upper bound)")
     add_fetch_args(f, shown="the run's")
     _add_partial(f)
     f.add_argument("--json", action="store_true")

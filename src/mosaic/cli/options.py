@@ -27,7 +27,8 @@ from mosaic.config import (
 )
 
 #: the options of ``mosaic evaluate fetch``'s flags
-FETCH_OPTIONS = ("fetch_centre", "command_seeds")
+FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", "policy", "budget",
+                 "confidence", "min_gain")
 
 
 @dataclasses.dataclass(frozen=True)

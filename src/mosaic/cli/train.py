@@ -28,6 +28,11 @@ def _train(args) -> int:
     cfg = with_tensorboard(cfg, args.tensorboard)
     run = train_run(cfg)
     print(f"trained models and representations are in {run.root}", file=sys.stderr)
+    if args.calibration:
+        from mosaic.pipeline import train_calibration
+
+        print(f"calibration models (the calibrated fetch scorer's) are in {train_calibration(run.root).root}",
+              file=sys.stderr)
     return 0
 
 
@@ -40,4 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="train on every object (one fold, no test objects): a model to export and deploy")
     t.add_argument("--tensorboard", metavar="DIR", help="the same as --log tensorboard:DIR: the training curves as "
                    "TensorBoard logs, written as the models train")
+    t.add_argument("--calibration", action="store_true",
+                   help="also train the calibration models (RUN/calibration: each fold without one training object "
+                        "per category) that the calibrated fetch scorer and active fetch are fitted on")
     t.set_defaults(func=_train)

@@ -1,18 +1,21 @@
 """Zero-shot fetch object (the paper's Algorithm 2): sum of cosine similarities over behaviors.
 
-Besides the learned methods, ``evaluate_fetch`` can score the *ceiling* (method ``ceiling``: every
-representation replaced by the normalised mean embedding of its object's training targets, per
-behavior: what a model that fits its targets exactly outputs), both command wordings (``original``
+Besides the learned methods, ``evaluate_fetch`` can score the *text reference* (method
+``text-reference``, called ``ceiling`` by older runs: every representation replaced by the normalised
+mean embedding of its object's training targets, per behavior: what a model that fits its targets
+exactly outputs; a reference, not an upper bound: learned models beat it on some levels), both
+command wordings (``original``
 and ``paraphrase``), over several generated command sets (``RunConfig.command_seeds``), optionally
 *centred* (``RunConfig.fetch_centre``: the fold's mean training target is removed from the
 representations and the mean of ``generic_commands()`` from the commands; no test object and no test
-command enters a mean). Commands are never used for training. """
+command enters a mean), with Algorithm 2's sum or the calibrated scorer (``RunConfig.fetch_scorer``,
+``mosaic.tasks.fetch_calibrated``; it fits its own centring per behavior and property type) and
+every or the active policy's interactions. Commands are never used for training. """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
@@ -23,6 +26,16 @@ from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.config import RunConfig
 from mosaic.records import FetchRow
 from mosaic.rundir import RunDir, eval_text_cache, evaluating
+from mosaic.tasks.fetch_calibrated import TEXT_REFERENCE, Scoring, score_level_calibrated
+from mosaic.tasks.trials import (  # noqa: F401  (re-exported: the fetch API)
+    FetchOutcome,
+    ObjectReps,
+    _score_matrix,
+    centre,
+    pick,
+    score_candidates,
+    score_commands,
+)
 from mosaic.text.commands import (
     WORDINGS,
     Command,
@@ -35,142 +48,10 @@ from mosaic.text.encoders import CachedTextEncoder, normalise, run_text_encoder
 from mosaic.training.text_targets import description_bank
 
 
-@dataclass
-class ObjectReps:
-    """One fold's unified representations of one behavior: rows with their objects."""
-
-    objects: np.ndarray  # (n,)
-    reps: np.ndarray  # (n, dim), L2-normalised
-    _index: dict | None = field(default=None, init=False, repr=False, compare=False)
-    _dense: tuple | None = field(default=None, init=False, repr=False, compare=False)
-
-    def index(self) -> dict[str, np.ndarray]:
-        """Object -> its rows, built once."""
-        if self._index is None:
-            idx: dict[str, list[int]] = {}
-            for i, o in enumerate(np.asarray(self.objects).tolist()):
-                idx.setdefault(o, []).append(i)
-            self._index = {o: np.asarray(v) for o, v in idx.items()}
-        return self._index
-
-    def rows(self, obj: str) -> np.ndarray:
-        """The representations of ``obj`` (none: an empty array)."""
-        ii = self.index().get(obj)
-        return self.reps[ii] if ii is not None else self.reps[:0]
-
-    def dense(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
-        """``(object -> index, (n_objects, max_trials, dim) representations padded with zeros,
-        trials per object)``, built once: what scoring many commands at once gathers from."""
-        if self._dense is None:
-            index = self.index()
-            names = list(index)
-            counts = np.array([len(index[o]) for o in names], dtype=np.int64)
-            padded = np.zeros((len(names), int(counts.max(initial=1)), self.reps.shape[1]), self.reps.dtype)
-            for i, o in enumerate(names):
-                padded[i, :counts[i]] = self.reps[index[o]]
-            self._dense = ({o: i for i, o in enumerate(names)}, padded, counts)
-        return self._dense
-
-    def of(self, obj: str) -> np.ndarray:
-        rows = self.rows(obj)
-        if len(rows) == 0:
-            raise KeyError(f"no representation of {obj}")
-        return rows
-
-
-def centre(x: np.ndarray, mean: np.ndarray | None) -> np.ndarray:
-    """``x`` without the direction ``mean``, renormalised (``None``: ``x`` as it is)."""
-    return x if mean is None else normalise(x - mean)
-
-
 def ceiling_reps(bank: np.ndarray) -> np.ndarray:
     """Perfect-perception representations: a ``(n_objects, n_texts, dim)`` target bank ->
     ``(n_objects, dim)``, each object's normalised mean target."""
     return normalise(np.asarray(bank).mean(axis=1))
-
-
-def score_candidates(
-    query: np.ndarray, candidates: list[str], behaviors: dict[str, ObjectReps], rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """Total similarity per candidate and the per-behavior similarities ``(n_candidates,
-    n_behaviors)``.
-
-    For each candidate and behavior one random trial's representation is compared with the command.
-    A behavior without a trial of a candidate contributes 0 for it.
-    """
-    q = query / max(float(np.linalg.norm(query)), 1e-12)
-    sims = np.zeros((len(candidates), len(behaviors)))
-    for j, reps in enumerate(behaviors.values()):
-        for i, c in enumerate(candidates):
-            rows = reps.rows(c)
-            if len(rows):
-                sims[i, j] = float(rows[rng.integers(len(rows))] @ q)
-    return sims.sum(1), sims
-
-
-def score_commands(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
-                   rng: np.random.Generator, chosen: list[list[str]] | None = None) -> list[np.ndarray]:
-    """``score_candidates``' totals for every command in turn, computed at once: the trials are
-    drawn in the same order (command, behavior, candidate) from ``rng``, so the draws are the same
-    as calling it per command. ``chosen``: per command, the behaviors (keys of ``behaviors``, as
-    many for each) it is scored with, in that order (default: all of them)."""
-    if not commands:
-        return []
-    totals, lengths = _score_matrix(queries, commands, behaviors, rng, chosen)
-    return [totals[c, :n] for c, n in enumerate(lengths)]
-
-
-def _score_matrix(queries: np.ndarray, commands: list[Command], behaviors: dict[str, ObjectReps],
-                  rng: np.random.Generator, chosen: list[list[str]] | None) -> tuple[np.ndarray, list[int]]:
-    """``score_commands``' totals as one ``(commands, most candidates)`` matrix, -inf past each
-    command's own candidates, and how many each has."""
-    chosen = chosen if chosen is not None else [list(behaviors)] * len(commands)
-    n_beh = {len(c) for c in chosen}
-    if len(chosen) != len(commands) or len(n_beh) != 1:
-        raise ValueError("chosen must give every command the same number of behaviors")
-    candidates = [c.candidates for c in commands]
-    n_cmd, n_b, n_cand = len(commands), n_beh.pop(), max(len(c) for c in candidates)
-    q = np.asarray(queries, np.float64)
-    q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
-    position = {b: i for i, b in enumerate(dict.fromkeys(b for c in chosen for b in c))}
-    dense = [behaviors[b].dense() for b in position]
-    which = np.array([[position[b] for b in c] for c in chosen], dtype=np.int64).reshape(n_cmd, n_b)
-    idx = np.full((n_cmd, n_b, n_cand), -1, dtype=np.int64)  # -1: no such candidate, or no trial of it
-    for c, names in enumerate(candidates):
-        for j, w in enumerate(which[c]):
-            idx[c, j, :len(names)] = [dense[w][0].get(o, -1) for o in names]
-    # trials per (command, behavior, candidate), looked up in every behavior's counts laid end to
-    # end
-    offsets = np.cumsum([0] + [len(n) for _, _, n in dense])[:-1]
-    all_counts = np.concatenate([n for _, _, n in dense])
-    counts = np.where(idx >= 0, all_counts[np.maximum(offsets[which][:, :, None] + idx, 0)], 0)
-    draws = np.zeros(idx.shape, dtype=np.int64)
-    has = counts > 0
-    if has.any():
-        draws[has] = rng.integers(0, counts[has])  # C order: command, behavior, candidate
-    sims = np.zeros((n_cmd, n_cand, n_b))
-    for w, (_, padded, _) in enumerate(dense):
-        cs, js = np.nonzero(which == w)  # the (command, position) pairs scored with this behavior
-        picked = padded[np.maximum(idx[cs, js], 0), draws[cs, js]]  # (pairs, n_cand, dim)
-        sims[cs, :, js] = np.where(has[cs, js], np.einsum("pnd,pd->pn", picked.astype(np.float64), q[cs]), 0.0)
-    lengths = [len(names) for names in candidates]
-    totals = sims.sum(2)  # each candidate's total over its behaviors, in their order (as summed one by one)
-    totals[np.arange(n_cand)[None, :] >= np.array(lengths)[:, None]] = -np.inf
-    return totals, lengths
-
-
-def pick(totals: np.ndarray) -> int | None:
-    """Index of the highest total, or None on a tie for the top (ties count as failures)."""
-    best = totals.max()
-    winners = np.flatnonzero(totals == best)
-    return int(winners[0]) if len(winners) == 1 else None
-
-
-@dataclass
-class FetchOutcome:
-    target: float  # fraction of commands where the target was picked
-    distractors: list[float]  # per distractor position, fraction picked
-    n: int
 
 
 def evaluate_fold(
@@ -201,7 +82,8 @@ def interval95(values: list[float]) -> float | None:
 
 
 def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutcome], folds: list[int] | None = None,
-              *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = ()) -> FetchRow:
+              *, wording: str = "original", centred: bool = False, behaviors: tuple[str, ...] = (),
+              scoring=None) -> FetchRow:
     """Mean over every (fold, command seed) outcome, in percent. ``folds`` (the fold of each
     outcome; default: one outcome per fold) groups them: the row's ``folds`` is the mean per fold,
     ``samples`` every outcome, and ``interval95`` the half-width of the 95% t-interval over the
@@ -216,7 +98,8 @@ def fetch_row(method: str, condition: str, level: str, outcomes: list[FetchOutco
                     target=round(float(np.mean(samples)), 2), interval95=None if ci is None else round(ci, 2),
                     distractors=tuple(round(float(x), 2) for x in d),
                     folds=tuple(round(float(np.mean(v)), 2) for v in per_fold.values()),
-                    samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors))
+                    samples=tuple(round(x, 2) for x in samples), centred=centred, behaviors=tuple(behaviors),
+                    **({} if scoring is None else scoring.row_fields(outcomes)))
 
 
 #: the conditions the paper reports ("both")
@@ -233,11 +116,14 @@ def conditions_of(catalog: Catalog) -> dict[str, list[str]]:
 
 def check_condition(condition: str | None, catalog: Catalog) -> list[str]:
     """The conditions ``condition`` names (None: every one the dataset has behaviors for; "both":
-    the paper's two); a condition of no behavior of the dataset is an error naming the dataset's."""
+    the paper's two; a behavior of the dataset: that behavior alone); a condition of no behavior of
+    the dataset is an error naming the dataset's."""
     have = {c: bs for c, bs in conditions_of(catalog).items() if bs}
     if condition is None:
         return list(have)
     conds = list(PAPER_CONDITIONS) if condition == "both" else [condition]
+    if condition not in CONDITION_NAMES and condition in catalog.behavior_names:
+        return conds  # one behavior alone (the Python API's; rows name it as their condition)
     for c in conds:
         if c not in CONDITION_NAMES:
             raise ValueError(f"unknown condition {c!r}; known: {', '.join(CONDITION_NAMES)}, both")
@@ -347,7 +233,9 @@ def generated_commands(run_path: str | Path, cfg: RunConfig, seeds: list[int]) -
 
 def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, condition: str | None = None,
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
-                   command_seeds: int | None = None, partial: bool = False) -> list[dict]:
+                   command_seeds: int | None = None, partial: bool = False, *, scorer: str | None = None,
+                   policy: str | None = None, budget: int | None = None,
+                   confidence: float | None = None, min_gain: float | None = None) -> list[dict]:
     """Target and distractor selection rates per wording, method, condition and level (command set),
     mean over folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked
     meanwhile.
@@ -357,21 +245,27 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
         generated L1-L5 commands over its
             objects, ``command_seeds`` sets seeded ``seed``, ``seed + 1``, ...; a given file is the
             same for every seed, the seed then only draws the trials).
-        condition: one of the dataset's conditions, or "both" (default: every one); the saved rows
-        of the
-            others are kept.
+        condition: one of the dataset's conditions, "both", or one of its behaviors (that
+            behavior alone) (default: every condition); the saved rows of the others are kept.
         seed: the first command seed (default: the run's ``fetch_seed``). ceiling: add method
-        ``ceiling`` (each representation replaced by its object's mean training target).
+        ``text-reference`` (each representation replaced by its object's mean training target; a
+        reference, not an upper bound).
         centre_scores: score centred (default: the run's ``fetch_centre``). command_seeds: how many
         generated command sets (default: the run's). partial: evaluate a run whose planned units are
         not all trained (its rows say ``"partial": true``);
             else such a run is refused (``mosaic.rundir.evaluating``).
+        scorer, policy, budget, confidence, min_gain: ``sum`` or ``calibrated``; ``all`` or
+            ``active`` (the calibrated scorer's interactions by expected information gain until
+            ``confidence``, ``budget``, or no interaction is expected to raise the top posterior by
+            ``min_gain``); default: the run's. The calibrated scorer needs the run's
+            calibration models (``mosaic.pipeline.train_calibration``).
 
     Returns:
         The rows (``mosaic.records.FetchRow.to_json``), as saved.
     """
     with evaluating(run_path, partial) as (run, cfg):
-        rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds)
+        how = Scoring.of(cfg, scorer, policy, budget, confidence, min_gain)
+        rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds, how)
         if partial:
             rows = [{**r, "partial": True} for r in rows]
         name = "fetch" if not commands else "fetch_" + Path(commands).stem
@@ -381,10 +275,10 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
 
 def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, condition: str | None,
                     seed: int | None, ceiling: bool, centre_scores: bool | None,
-                    command_seeds: int | None) -> list[dict]:
+                    command_seeds: int | None, how: Scoring | None = None) -> list[dict]:
     run_path = run.root
     catalog = run.catalog()
-    conditions = conditions_of(catalog)
+    conditions = {**{b: [b] for b in catalog.behavior_names}, **conditions_of(catalog)}
     seed = cfg.fetch_seed if seed is None else seed
     n_seeds = cfg.command_seeds if command_seeds is None else command_seeds
     dataclasses.replace(cfg, command_seeds=n_seeds).validate()  # 0 or -5 refused naming it (was used as 1)
@@ -403,17 +297,18 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
     emb = dict(zip(queries, encoder.encode(queries), strict=True)) if queries else {}
     units = {m: run.trained_units(m) for m in run.methods()}
     targets = None
-    if ceiling or centred:
+    how = how or Scoring()
+    if ceiling or centred or how.scorer == "calibrated":
         objects = trained_objects(run) or catalog.names
         behaviors = sorted({b for u in units.values() for bs in u.values() for b in bs} | set(cfg.behaviors))
         targets = TargetSide(cfg, encoder, objects, behaviors, catalog)
     if ceiling:
-        units["ceiling"] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
+        units[TEXT_REFERENCE] = {k: [b for b in cfg.behaviors if b in targets.reps] for k in cfg.folds}
     cache: dict[tuple[str, int], dict[str, ObjectReps]] = {}
 
     def reps_of(method: str, k: int) -> dict[str, ObjectReps]:
         if (method, k) not in cache:
-            reps = (targets.ceiling(units[method][k]) if method == "ceiling"
+            reps = (targets.ceiling(units[method][k]) if method == TEXT_REFERENCE
                     else fold_reps(run, method, k, units[method][k]))
             check_dims(reps, encoder.dim, f"{run.root} {method} fold {k}")
             if centred:
@@ -422,17 +317,24 @@ def _evaluate_fetch(run: RunDir, cfg: RunConfig, commands: str | Path | None, co
         return cache[(method, k)]
 
     names = list(dict.fromkeys(n for sets in sets_by_seed.values() for n in sets))
+    calibrated = how.calibrated_run(run, cfg, encoder, targets) if how.scorer == "calibrated" else None
     rows = []
     for wording in WORDINGS:
         for method, method_units in units.items():
             for cond in conds:
                 for name in names:
                     per_seed = {s: worded[(wording, s)].get(name, {}) for s in seeds}
-                    scored = _score_level(per_seed, method_units, partial(reps_of, method), conditions[cond],
-                                          emb, targets.command_mean if centred else None)
+                    if calibrated is not None and method != TEXT_REFERENCE:
+                        scored = score_level_calibrated(per_seed, method_units, method, calibrated, conditions[cond],
+                                                        emb, how)
+                    else:
+                        scored = _score_level(per_seed, method_units, partial(reps_of, method), conditions[cond],
+                                              emb, targets.command_mean if centred else None)
                     if scored[0]:  # "centred": how it was scored, for whoever reads the results later
-                        rows.append(fetch_row(method, cond, name, *scored[:2], wording=wording, centred=centred,
-                                              behaviors=scored[2]).to_json())
+                        cal = calibrated is not None and method != TEXT_REFERENCE
+                        rows.append(fetch_row(method, cond, name, *scored[:2], wording=wording,
+                                              centred=centred and not cal, behaviors=scored[2],
+                                              scoring=how if cal else None).to_json())
     return rows
 
 
@@ -461,7 +363,7 @@ def _kept_rows(saved: list[dict], new: list[dict]) -> list[dict]:
     """``saved`` with the rows of the conditions ``new`` scored replaced by ``new``'s, in place (new
     ones last): evaluating one condition keeps the others' results and the rows' order."""
     def key(r: dict) -> tuple:
-        return r["wording"], r["method"], r["condition"], r["level"]
+        return r["wording"], r["method"], r["condition"], r["level"], r.get("scorer"), r.get("policy")
 
     scored, fresh = {r["condition"] for r in new}, {key(r): r for r in new}
     out = [fresh.pop(key(r), None) if r["condition"] in scored else r for r in saved]
