@@ -30,6 +30,17 @@ import numpy as np
 
 from mosaic.catalog import Catalog, load_catalog
 from mosaic.catalog.names import cy101_behavior_modalities, cy101_order
+from mosaic.data.decode import DecodeError
+from mosaic.data.layouts.files import (
+    FileRecording,
+    check_stats,
+    identity,
+    index_trial,
+    is_file_trial,
+    stream_frames,
+    trial_folder,
+)
+from mosaic.data.layouts.files import read as read_file
 from mosaic.data.layouts.recordings import (
     MAX_MEMBER_BYTES,
     MAX_RATE,
@@ -152,6 +163,7 @@ class NativeDataset(RecordingSet):
         super().__init__(root, catalog)
         self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
         self._rate_confirmed: set[str] = set()  # timed modalities a trial's other modality agreed with
+        self._files: dict[str, FileRecording] = {}  # file trials' recordings, by their sources' identity
 
     def behaviors(self) -> list[str]:
         if self.version == 2:
@@ -208,8 +220,16 @@ class NativeDataset(RecordingSet):
         for obj in sorted(map(str, entry["objects"])):
             if not self.keep_object(obj, issues, obj):
                 continue
-            for k in sorted(self._trial_numbers(behavior, entry)):
+            ks = self._trial_numbers(behavior, entry)
+            windows = dict(zip(ks, (entry.get("windows") or {}).get(obj, []), strict=False))
+            for k in sorted(ks):
                 path = trial_file(self.root, behavior, obj, k)
+                if not path.is_file() and self.version == 2 and (
+                        k in windows or is_file_trial(self.root, self.specs, behavior, obj, k, mods)):
+                    trial = self._index_files(behavior, obj, k, mods, windows.get(k), issues)
+                    if trial is not None:
+                        out.append(trial)
+                    continue
                 if not path.is_file():
                     issues.missing.append(f"{obj}_t{k} ({path.name} missing)")
                     continue
@@ -242,6 +262,60 @@ class NativeDataset(RecordingSet):
                         for m in mods}
                 out.append(Trial(behavior, obj, k, srcs))
         return out
+
+    def _index_files(self, behavior: str, obj: str, k: int, mods: list[str], window, issues: LayoutIssues
+                     ) -> Trial | None:
+        """A file trial (one file per modality, ``mosaic.data.layouts.files``), checked from its
+        headers as an ``.npz`` trial is; None (named in ``issues``) when it cannot be used."""
+        recs, missing, bad = index_trial(self.root, self.specs, behavior, obj, k, mods,
+                                         None if window is None else tuple(window))
+        name = f"{obj}_t{k}"
+        if missing:
+            where = trial_folder(self.root, behavior, obj, k).relative_to(self.root)
+            issues.missing.append(f"{name} ({', '.join(missing)} missing in {where})")
+            return None
+        shapes = {m: r.shape for m, r in recs.items()}
+        bad += [f"{recs[m].path}: {why}" for m, shp in shapes.items()
+                if (why := self._array_problem(m, shp, np.dtype(np.uint8 if recs[m].kind == "frames"
+                                                                else np.float32)))]
+        why = None if bad else duration_problem(self._durations(shapes))
+        if bad or why:
+            issues.defective.append(f"{name} ({'; '.join(bad) or why})")
+            return None
+        srcs = {}
+        for m, r in recs.items():
+            src = Source(r.path, identity(r), m)
+            self._files[src.identity] = r
+            srcs[m] = src
+        self._shapes[trial_folder(self.root, behavior, obj, k)] = shapes
+        if len(self._durations(shapes)) > 1:
+            self._rate_confirmed.update(self._durations(shapes))
+        return Trial(behavior, obj, k, srcs)
+
+    def read_frames(self, trial: Trial, modality: str, n_frames: int, size: int | None = None,
+                    antialias: bool = True):
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is None:
+            yield from super().read_frames(trial, modality, n_frames, size, antialias)
+            return
+        try:
+            yield from stream_frames(rec, self.specs[modality], n_frames, size, antialias)
+        except DecodeError as e:
+            raise RecordingError(str(e), "corrupt") from e
+
+    def decode_params(self, trial: Trial, modality: str, size: int | None) -> dict:
+        if trial.sources[modality].identity not in self._files:
+            return {}
+        return {"stream": "pyav-bilinear-1", "size": size}
+
+    def recording_stats(self, trial: Trial, modality: str) -> dict | None:
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is None:
+            return None
+        try:
+            return check_stats(rec, self.specs[modality])
+        except DecodeError as e:
+            raise RecordingError(str(e), "corrupt") from e
 
     def notes(self, behavior: str) -> list[str]:
         """A behavior whose only timed modality's declared rate no trial confirms (no behavior
@@ -287,6 +361,12 @@ class NativeDataset(RecordingSet):
 
     def read(self, trial: Trial, modality: str) -> np.ndarray:
         src = trial.sources[modality]
+        rec = self._files.get(src.identity)
+        if rec is not None:
+            try:
+                return read_file(rec, self.specs[modality])
+            except DecodeError as e:
+                raise RecordingError(str(e), "corrupt") from e
         try:
             with zipfile.ZipFile(src.path) as zf:  # its header bounded again: the file may have changed since
                 npy_member_shape(zf, f"{modality}.npy")
@@ -300,6 +380,9 @@ class NativeDataset(RecordingSet):
         return a
 
     def length(self, trial: Trial, modality: str) -> int:
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is not None:
+            return rec.length
         shape = self._shapes[trial.sources[modality].path][modality]
         return int(shape[0]) if shape else 0
 
@@ -350,6 +433,7 @@ def discover_metadata(root: Path, spec: dict) -> dict:
             objects.update({o: {"category": UNKNOWN_CATEGORY, "properties": {}} for o in found})
     if not behaviors:
         raise FileNotFoundError(f"{root}: no {METADATA} and no trials laid out as <behavior>/<object>/trial_<k>.npz "
+                                f"(or trial_<k>/ folders of files) "
                                 f"for the behaviors {', '.join(spec['behaviors'])}")
     meta = {"format": FORMAT, "version": 2, "name": root.name, "modalities": spec["modalities"],
             "behaviors": behaviors, "objects": objects}
@@ -367,7 +451,8 @@ def _trials_of(root: Path, behavior: str) -> dict[str, list[int]]:
         return {}
     out = {}
     for d in sorted(p for p in folder.iterdir() if p.is_dir() and inside(p, root)):
-        ks = sorted(int(f.stem[6:]) for f in d.glob("trial_*.npz") if f.stem[6:].isdigit())
+        ks = sorted({int(f.stem[6:]) for f in d.glob("trial_*") if f.stem[6:].isdigit()
+                     and ((f.suffix == ".npz" and f.is_file()) or (f.is_dir() and not f.suffix))})
         if ks:
             out[d.name] = ks
     return out

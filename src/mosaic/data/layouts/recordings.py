@@ -12,6 +12,7 @@ import hashlib
 import math
 import os
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from mosaic.catalog import Catalog
 from mosaic.catalog.names import cy101_behavior_modalities
-from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, HAPTIC_HZ, VIDEO_FPS, BehaviorTiming
+from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, HAPTIC_HZ, VIDEO_FPS, BehaviorTiming, resample_video
 
 MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 #: the kinds of CY101's modalities (a dataset of its own declares each modality's kind)
@@ -190,6 +191,31 @@ class RecordingSet(ABC):
 
     def audio_rate(self, trial: Trial) -> int:
         return DEFAULT_AUDIO_RATE
+
+    def read_frames(self, trial: Trial, modality: str, n_frames: int, size: int | None = None,
+                    antialias: bool = True) -> Iterator[np.ndarray]:
+        """A frames modality resampled in time to ``n_frames``: chunks of ``(f, H, W, 3)`` uint8
+        frames, in order, ``n_frames`` in all.
+
+        The default reads the recording whole and resamples it (``resample_video``), ignoring
+        ``size`` (the encoder resizes); layouts of video files override it to decode frame by frame,
+        resized to a shorter side of ``size`` as they are decoded (:meth:`decode_params` then says
+        so in the cache keys). """
+        frames = self.read(trial, modality)
+        if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+            raise RecordingError(f"{modality} must be (frames, H, W, 3) uint8, got {frames.shape} {frames.dtype}",
+                                 "corrupt")
+        yield resample_video(frames, n_frames, antialias)
+
+    def decode_params(self, trial: Trial, modality: str, size: int | None) -> dict:
+        """What :meth:`read_frames` does beyond the default read-and-resample (it enters the
+        feature cache's keys; empty for the default)."""
+        return {}
+
+    def recording_stats(self, trial: Trial, modality: str) -> dict | None:
+        """What ``data check`` reports of a recording beyond its shape (rate found against
+        declared, dropped frames, clipped samples); None where the layout knows nothing more."""
+        return None
 
     def texts(self, behavior: str, obj: str) -> list[str] | None:
         """The stored descriptions of an object under a behavior (``text.txt``), None where there

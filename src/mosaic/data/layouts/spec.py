@@ -40,7 +40,9 @@ FROZEN_KIND = {"frames": "vision", "audio": "audio"}
 V1_KINDS = {"vision": "frames", "audio": "audio", "haptic": "timeseries"}
 SPLIT_RULES = ("kfold", "leave-one-object-out")
 #: the fields of a v2 spec's behavior and object entries (any other is refused)
-BEHAVIOR_FIELDS = frozenset({"display", "modalities", "objects", "trials"})
+BEHAVIOR_FIELDS = frozenset({"display", "modalities", "objects", "trials", "windows"})
+#: the placeholders a modality's ``file`` pattern may hold
+FILE_FIELDS = ("behavior", "object", "trial", "modality")
 OBJECT_FIELDS = frozenset({"category", "properties", "descriptions"})
 
 
@@ -56,6 +58,7 @@ class ModalitySpec:
     shape: tuple[int | None, ...] | None  # per trial, None entries any length
     channels: tuple[str, ...] | None  # time series: names of the channels
     encoder: str | None  # frozen encoder (frames, audio) or trainable encoder (timeseries, vector); None: default
+    file: str | None = None  # file trials: where the recording lives (a pattern, relative to the root)
 
 
 def _no_duplicates(path: Path):
@@ -112,7 +115,7 @@ def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         where = f"modalities.{m}"
         if not isinstance(e, dict):
             raise _err(path, where, "must be a mapping")
-        unknown = sorted(set(e) - {"kind", "rate", "shape", "channels", "encoder", "unit"})
+        unknown = sorted(set(e) - {"kind", "rate", "shape", "channels", "encoder", "unit", "file"})
         if unknown:
             raise _err(path, where, f"unknown fields {', '.join(unknown)}")
         kind = e.get("kind")
@@ -150,7 +153,8 @@ def modality_specs(path: Path, meta: dict) -> dict[str, ModalitySpec]:
             if enc not in registry.names():
                 raise _err(path, f"{where}.encoder", f"unknown {'frozen' if kind in FROZEN_KIND else 'trainable'} "
                            f"encoder {enc!r:.40}; known: {', '.join(registry.names())}")
-        out[m] = ModalitySpec(m, kind, None if rate is None else float(rate), shape, channels, enc)
+        out[m] = ModalitySpec(m, kind, None if rate is None else float(rate), shape, channels, enc,
+                              _file_pattern(path, f"{where}.file", e.get("file")))
     return out
 
 
@@ -206,15 +210,12 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
         for m in _names(path, f"{where}.modalities", e.get("modalities")):
             if m not in mods:
                 raise _err(path, f"{where}.modalities", f"modality {m!r} is not in 'modalities'")
-        kinds = [mods[m].kind for m in e["modalities"]]
-        for k in ("frames", "audio"):
-            if kinds.count(k) > 1:
-                raise _err(path, f"{where}.modalities", f"at most one {k} modality per behavior")
         trials = e.get("trials", [1, 2, 3, 4, 5])
         if (not isinstance(trials, list) or not trials
                 or not all(isinstance(t, int) and not isinstance(t, bool) for t in trials)
                 or len(set(trials)) != len(trials)):
             raise _err(path, f"{where}.trials", f"must be a list of distinct trial numbers, got {trials!r:.60}")
+        _check_windows(path, f"{where}.windows", e.get("windows"), e["objects"], trials)
         display = e.get("display", b)
         if not isinstance(display, str) or not display:
             raise _err(path, f"{where}.display", "must be a phrase (a non-empty string)")
@@ -245,6 +246,45 @@ def validate_spec(path: Path, meta: dict) -> dict[str, ModalitySpec]:
     _check_synonyms(path, meta.get("synonyms"))
     _safe_names(path, meta)
     return mods
+
+
+def _file_pattern(path: Path, where: str, pattern) -> str | None:
+    """A modality's ``file`` pattern: a relative path inside the root, with placeholders among
+    :data:`FILE_FIELDS` only."""
+    import string
+
+    if pattern is None:
+        return None
+    if not isinstance(pattern, str) or not pattern or Path(pattern).is_absolute() or ".." in Path(pattern).parts:
+        raise _err(path, where, f"must be a relative path inside the dataset root, got {pattern!r:.80}")
+    try:
+        fields = {f for _, f, _, _ in string.Formatter().parse(pattern) if f is not None}
+    except ValueError as e:
+        raise _err(path, where, f"not a pattern ({e}): {pattern!r:.80}") from None
+    unknown = sorted(fields - set(FILE_FIELDS))
+    if unknown:
+        raise _err(path, where, f"unknown placeholders {', '.join(unknown)} (known: {', '.join(FILE_FIELDS)})")
+    return pattern
+
+
+def _check_windows(path: Path, where: str, windows, objects: list, trials: list) -> None:
+    """A behavior's ``windows``: ``{object: [[t0, t1], ...]}``, one window (seconds, ``0 <= t0 <
+    t1``) per trial of its ``trials``."""
+    if windows is None:
+        return
+    if not isinstance(windows, dict):
+        raise _err(path, where, "must map objects to one [t0, t1] window (seconds) per trial")
+    for o, ws in windows.items():
+        if o not in objects:
+            raise _err(path, f"{where}.{o}", "not one of the behavior's objects")
+        if not isinstance(ws, list) or len(ws) != len(trials):
+            raise _err(path, f"{where}.{o}", f"must hold one [t0, t1] window per trial ({len(trials)}), got "
+                       f"{ws!r:.60}")
+        for w in ws:
+            ok = isinstance(w, list) and len(w) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
+            if not ok or not 0 <= w[0] < w[1]:
+                raise _err(path, f"{where}.{o}", f"a window is [t0, t1] seconds with 0 <= t0 < t1, got {w!r:.40}")
 
 
 def _splits_path(path: Path, file) -> Path:

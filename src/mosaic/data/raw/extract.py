@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import inspect
 import sys
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,11 @@ from tqdm import tqdm
 
 from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
 from mosaic.data.layouts.recordings import RecordingError, RecordingSet, Trial
+from mosaic.data.raw.prefetch import prefetch
 from mosaic.data.raw.preprocess import (
     BehaviorTiming,
     fill_nan_time,
     resample_time,
-    resample_video,
     to_mono,
 )
 from mosaic.encoders.frozen.base import FrozenEncoder, load_frozen_encoder
@@ -60,13 +61,14 @@ def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **aut
 
 class _Batcher:
     """Collects preprocessed items of several recordings and encodes them in batches of ``size``
-    rows."""
+    rows; ``done`` holds ``(tag, embeddings)`` in the order the items came (an :meth:`end` marker
+    as ``(tag, None)``, in its place)."""
 
     def __init__(self, enc: FrozenEncoder, size: int) -> None:
         self.enc, self.size = enc, size
-        self.items: list[tuple[Any, np.ndarray]] = []
+        self.items: list[tuple[Any, np.ndarray | None]] = []
         self.rows = 0
-        self.done: list[tuple[Any, np.ndarray]] = []
+        self.done: list[tuple[Any, np.ndarray | None]] = []
 
     def add(self, tag: Any, x: np.ndarray) -> None:
         self.items.append((tag, x))
@@ -74,15 +76,26 @@ class _Batcher:
         if self.rows >= self.size:
             self.flush()
 
+    def end(self, tag: Any) -> None:
+        """A marker (a recording's last chunk was added) that leaves with the items before it."""
+        if self.items:
+            self.items.append((tag, None))
+        else:
+            self.done.append((tag, None))
+
     def flush(self) -> None:
         if not self.items:
             return
-        out = np.asarray(self.enc.encode(np.concatenate([x for _, x in self.items])), dtype=np.float32)
-        if out.shape != (self.rows, self.enc.dim):
+        xs = [x for _, x in self.items if x is not None]
+        out = np.asarray(self.enc.encode(np.concatenate(xs)), dtype=np.float32) if xs else None
+        if xs and out.shape != (self.rows, self.enc.dim):
             raise ValueError(f"frozen encoder {self.enc.id} returned shape {out.shape} for {self.rows} inputs, "
                              f"expected ({self.rows}, {self.enc.dim})")
         i = 0
         for tag, x in self.items:
+            if x is None:
+                self.done.append((tag, None))
+                continue
             self.done.append((tag, out[i:i + len(x)]))
             i += len(x)
         self.items, self.rows = [], 0
@@ -95,14 +108,16 @@ def _precision(enc: FrozenEncoder) -> dict[str, str]:
 
 
 def vision_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,
-               modality: str = "vision") -> CacheKey:
+               modality: str = "vision", decode: dict | None = None) -> CacheKey:
+    """``decode``: what the layout's streamed decoding does (``RecordingSet.decode_params``; none
+    for the default read-and-resample, whose keys stay as they were)."""
     params = {"frames": timing.video_frames, "antialias": opts.antialias, "resample": "linear-centre",
-              "preprocess": opts.vision_params, **_precision(enc)}
+              "preprocess": opts.vision_params, **_precision(enc), **({"decode": decode} if decode else {})}
     return CacheKey(enc.id, enc.weights_hash, params, trial.sources[modality].identity)
 
 
 def audio_key(enc: FrozenEncoder, trial: Trial, timing: BehaviorTiming, opts: ExtractOptions,
-              modality: str = "audio") -> CacheKey:
+              modality: str = "audio", decode: dict | None = None) -> CacheKey:
     params = {"samples": timing.audio_samples, "sample_rate": timing.audio_rate, "antialias": opts.antialias,
               "resample": "linear-centre", "mono": "mean", "preprocess": opts.audio_params, **_precision(enc)}
     return CacheKey(enc.id, enc.weights_hash, params, trial.sources[modality].identity)
@@ -127,29 +142,43 @@ class _Acc:
 
 
 def _read_vision(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc,
-                 modality: str = "vision") -> np.ndarray:
-    frames = rs.read(t, modality)
-    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
-        raise RecordingError(f"vision must be (frames, H, W, 3) uint8, got {frames.shape} {frames.dtype}", "corrupt")
-    return resample_video(frames, timing.video_frames, opts.antialias)
+                 modality: str, size: int | None) -> Iterator[np.ndarray]:
+    """Chunks of the trial's frames resampled in time (streamed by layouts of video files)."""
+    try:
+        yield from rs.read_frames(t, modality, timing.video_frames, size, opts.antialias)
+    except RecordingError:
+        raise
+    except ValueError as e:  # a decoder's error names the file
+        raise RecordingError(str(e), "corrupt") from e
 
 
 def _read_audio(rs: RecordingSet, t: Trial, timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc,
-                modality: str = "audio") -> np.ndarray:
+                modality: str, size: int | None) -> Iterator[np.ndarray]:
     try:
         wave = to_mono(rs.read(t, modality))
         if not np.isfinite(wave).all():  # repaired by interpolation (silence if none is finite), counted
             acc.nan_values += int((~np.isfinite(wave)).sum())
             wave = np.nan_to_num(fill_nan_time(wave)[0])
-        return resample_time(wave, timing.audio_samples, opts.antialias)
+        out = resample_time(wave, timing.audio_samples, opts.antialias)
     except RecordingError:
         raise
     except ValueError as e:  # e.g. a waveform too short to resample: that recording is unusable
         raise RecordingError(str(e), "corrupt") from e
+    yield out
 
 
-#: per frozen modality kind (frames, audio): how to read a recording, its cache key, its batch size,
-#: the unit its progress counts, and the automatic ``preprocess`` arguments
+def _audio_timing(rs: RecordingSet, modality: str, timing: BehaviorTiming) -> BehaviorTiming:
+    """The behavior's timing for one of its audio modalities: a second microphone at another rate
+    than the first gets the same duration in its own samples (the first's timing unchanged)."""
+    rate = rs.rate(modality)
+    if rate is None or timing.avg_audio_samples is None or int(rate) == int(timing.audio_rate):
+        return timing
+    return replace(timing, avg_audio_samples=timing.avg_audio_samples * float(rate) / timing.audio_rate,
+                   audio_rate=int(rate))
+
+
+#: per frozen modality kind (frames, audio): how to read a recording (chunks), its cache key, its
+#: batch size, the unit its progress counts, and the automatic ``preprocess`` arguments
 _FROZEN = {
     "frames": (_read_vision, vision_key, lambda n: n, "trial", lambda timing: {}),
     "audio": (_read_audio, audio_key, lambda n: max(1, n // 4), "clip",
@@ -159,41 +188,71 @@ _FROZEN = {
 
 def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: FrozenEncoder, cache: FeatureCache,
                     timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
-    """Frozen embeddings of one modality for ``trials``: from the cache, else read, preprocess and
-    encode in batches (then cached)."""
+    """Frozen embeddings of one modality for ``trials``: from the cache, else read (a video
+    streamed in chunks, resized to the encoder's ``input_size`` where the layout decodes), preprocess
+    and encode in batches (then cached). Reading and preprocessing run a few chunks ahead of the
+    encoder, in a thread."""
     kind = rs.modality_kind(modality)
     read, key_of, batch_of, unit, auto = _FROZEN[kind]
+    if kind == "audio":
+        timing = _audio_timing(rs, modality, timing)
     params = opts.vision_params if kind == "frames" else opts.audio_params
+    size = getattr(enc, "input_size", None) if kind == "frames" else None
+    keys = {t.name: key_of(enc, t, timing, opts, modality, rs.decode_params(t, modality, size)) for t in trials}
     todo = []
     for t in trials:
-        v = cache.get(key_of(enc, t, timing, opts, modality), dim=enc.dim)
+        v = cache.get(keys[t.name], dim=enc.dim)
         if v is None:
             todo.append(t)
         else:
             acc.values.setdefault(t.name, {})[modality] = v
     if not todo:
         return
+
+    def chunks():  # (trial, preprocessed chunk | None at its end | the trial's RecordingError)
+        for t in todo:
+            try:
+                for x in read(rs, t, timing, opts, acc, modality, size):
+                    yield t, _preprocess(enc, x, params, **auto(timing))
+            except RecordingError as e:
+                yield t, e
+                continue
+            yield t, None
+
     batcher = _Batcher(enc, batch_of(opts.batch_size))
-    bar = tqdm(todo, desc=f"{todo[0].behavior}: {enc.id}", unit=unit, file=sys.stderr,
+    parts: dict[str, list[np.ndarray]] = {}
+    bar = tqdm(total=len(todo), desc=f"{todo[0].behavior}: {enc.id}", unit=unit, file=sys.stderr,
                disable=not opts.progress, leave=False)
-    for t in bar:
-        try:
-            x = read(rs, t, timing, opts, acc, modality)
-        except RecordingError as e:
-            acc.fail(t, modality, e)
-            continue
-        batcher.add(t, _preprocess(enc, x, params, **auto(timing)))
-        _drain(rs, batcher, cache, modality, enc, timing, opts, acc)
+    for t, x in prefetch(chunks()):
+        if isinstance(x, RecordingError):
+            acc.fail(t, modality, x)
+            bar.update()
+        elif x is None:
+            batcher.end((t, True))
+            bar.update()
+        else:
+            batcher.add((t, False), x)
+        _drain(batcher, cache, modality, keys, acc, parts)
     batcher.flush()
-    _drain(rs, batcher, cache, modality, enc, timing, opts, acc)
+    _drain(batcher, cache, modality, keys, acc, parts)
+    bar.close()
 
 
-def _drain(rs: RecordingSet, batcher: _Batcher, cache: FeatureCache, modality: str, enc: FrozenEncoder,
-           timing: BehaviorTiming, opts: ExtractOptions, acc: _Acc) -> None:
-    key_of = _FROZEN[rs.modality_kind(modality)][1]
-    for t, emb in batcher.done:
-        cache.put(key_of(enc, t, timing, opts, modality), emb)
-        acc.values.setdefault(t.name, {})[modality] = emb
+def _drain(batcher: _Batcher, cache: FeatureCache, modality: str, keys: dict[str, CacheKey], acc: _Acc,
+           parts: dict[str, list[np.ndarray]]) -> None:
+    """The trials whose every chunk is encoded: their embeddings cached and kept (a trial that
+    failed part way is dropped with its chunks)."""
+    for (t, _), emb in batcher.done:
+        if t.name in acc.dropped:
+            parts.pop(t.name, None)
+            continue
+        if emb is not None:
+            parts.setdefault(t.name, []).append(emb)
+            continue
+        got = parts.pop(t.name, [])
+        v = got[0] if len(got) == 1 else np.concatenate(got)
+        cache.put(keys[t.name], v)
+        acc.values.setdefault(t.name, {})[modality] = v
     batcher.done.clear()
 
 

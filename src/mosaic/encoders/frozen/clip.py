@@ -114,6 +114,7 @@ class ClipVisionEncoder:
 
     id = "clip-vit-b32"
     modality = "vision"
+    input_size = IMAGE_SIZE  # frames are decoded to this shorter side (the resize preprocess makes)
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  random_init: bool = False, seed: int = 0, batch_size: int = 32,

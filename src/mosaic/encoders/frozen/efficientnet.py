@@ -36,6 +36,7 @@ class EfficientNetLite0Encoder:
     classifier)."""
 
     id = "efficientnet-lite0"
+    input_size = IMAGE_SIZE  # frames are decoded to this shorter side (the resize preprocess makes)
     modality = "vision"
     dim = 1280
 
