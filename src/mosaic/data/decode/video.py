@@ -80,7 +80,7 @@ def _open(path: Path):
         raise DecodeError(f"{path}: not a readable video file ({type(e).__name__}: {e})") from e
     if not container.streams.video:
         container.close()
-        raise DecodeError(f"{path}: holds no video stream")
+        raise DecodeError(f"{path}: holds no video stream (not a video file, or truncated)")
     return container
 
 
@@ -191,9 +191,10 @@ def iter_images(info: StreamInfo, rate: float, size: int | None = None) -> Itera
 
 
 def write_video(path: Path, frames, rate: float, codec: str = "libx264", bitrate: int | None = None,
-                crf: int | None = None) -> Path:
+                crf: int | None = None, preset: str | None = None) -> Path:
     """Write ``(H, W, 3)`` uint8 frames (an iterable) as a video file (H.264 in MP4 by default):
-    what the tests, examples and benchmarks record with."""
+    what the tests, examples and benchmarks record with (``crf``, ``preset``: libx264's
+    options)."""
     import fractions
 
     import av
@@ -210,8 +211,11 @@ def write_video(path: Path, frames, rate: float, codec: str = "libx264", bitrate
                 stream.pix_fmt = "yuv420p"
                 if bitrate:
                     stream.bit_rate = bitrate
-                if crf is not None:
-                    stream.options = {"crf": str(crf)}
+                opts = {"crf": str(crf)} if crf is not None else {}
+                if preset:
+                    opts["preset"] = preset
+                if opts:
+                    stream.options = opts
             frame = av.VideoFrame.from_ndarray(f[:stream.height, :stream.width], format="rgb24")
             out.mux(stream.encode(frame))
         if stream is not None:

@@ -20,7 +20,13 @@ import numpy as np
 
 from mosaic.catalog import Catalog
 from mosaic.catalog.names import cy101_behavior_modalities
-from mosaic.data.raw.preprocess import DEFAULT_AUDIO_RATE, HAPTIC_HZ, VIDEO_FPS, BehaviorTiming, resample_video
+from mosaic.data.raw.preprocess import (
+    DEFAULT_AUDIO_RATE,
+    HAPTIC_HZ,
+    VIDEO_FPS,
+    BehaviorTiming,
+    resample_video,
+)
 
 MODALITIES: tuple[str, ...] = ("vision", "audio", "haptic")
 #: the kinds of CY101's modalities (a dataset of its own declares each modality's kind)
