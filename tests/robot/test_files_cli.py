@@ -1,0 +1,105 @@
+"""Issue 34: the same small robot dataset written as ``.npz`` trials and as file trials (H.264 MP4
+camera, 16-bit WAV microphone, CSV wrench) trains to category and fetch results within a few points
+of each other through the CLI (compression is the only difference), and an exported model embeds a
+new folder of file trials.
+
+The frozen frame and audio encoders are the tests' fakes (no weights), named in the spec. """
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from fakes import FAKE_ENCODERS
+
+import mosaic
+from mosaic.cli import main
+from mosaic.data.layouts.native import METADATA
+from mosaic.data.synthetic.robot import write_robot_dataset
+from mosaic.registry import FROZEN_ENCODERS
+
+KW = {"objects_per_category": 3, "trials": 4, "vision_encoder": "raw-fake-vision", "mic": True,
+      "audio_encoder": "raw-fake-audio"}
+
+
+def ok(*argv) -> str:
+    """Run ``mosaic ARGV...`` in this process, assert it exits 0 (else show what it printed); its
+    stdout."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main([str(a) for a in argv])
+        except SystemExit as e:
+            rc = e.code if isinstance(e.code, int) else 1
+    assert rc == 0, f"mosaic {' '.join(map(str, argv))} exited {rc}:\n{err.getvalue()[-4000:]}"
+    return out.getvalue()
+
+
+@pytest.fixture(scope="module")
+def fakes_registered():
+    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS.names()]
+    for name in added:
+        FROZEN_ENCODERS.register(name, FAKE_ENCODERS[name])
+    yield
+    for name in added:
+        FROZEN_ENCODERS.unregister(name)
+
+
+def _train(tmp: Path, name: str, data: Path) -> tuple[Path, dict]:
+    cfg = tmp / "cfg.yaml"
+    cfg.write_text(yaml.safe_dump({"command_seeds": 1, "commands_per_fold": 10, "probes": ["linear"],
+                                   "dataset": {"cache_dir": str(tmp / "frozen")},
+                                   "train": {"model": {"dim": 32, "hidden": 64,
+                                                       "encoder_options": {"wrench": {"width": 8}}}}}))
+    run = tmp / f"run-{name}"
+    ok("train", "--dataset", "native", "--data", data, "--out", run, "--epochs", 15, "--config", cfg, "--workers", 1)
+    ok("evaluate", "category", "--run", run)
+    ok("evaluate", "fetch", "--run", run)
+    category = {(r["method"], r["behavior"]): r["mean"]
+                for r in json.loads((run / "results" / "category.json").read_text())}
+    fetch = {(r["method"], r["condition"], r["level"]): r["target"]
+             for r in json.loads((run / "results" / "fetch.json").read_text()) if r["wording"] == "original"}
+    return run, {"category": category, "fetch": fetch}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, fakes_registered) -> dict:
+    tmp = tmp_path_factory.mktemp("files-cli")
+    npz = write_robot_dataset(tmp / "npz", **KW)
+    files = write_robot_dataset(tmp / "files", files=True, **KW)
+    assert not list(files.rglob("*.npz")) and len(list(files.rglob("camera.mp4"))) == 48
+    out = {"tmp": tmp}
+    for name, data in (("npz", npz), ("files", files)):
+        out[name] = _train(tmp, name, data)
+    return out
+
+
+def test_npz_and_file_trials_give_the_same_results_within_a_few_points(runs) -> None:
+    (_, a), (_, b) = runs["npz"], runs["files"]
+    print("npz", a, "\nfiles", b)
+    assert a["category"].keys() == b["category"].keys() and a["fetch"].keys() == b["fetch"].keys()
+    for k, v in a["category"].items():
+        assert abs(v - b["category"][k]) <= 8.0, (k, v, b["category"][k])
+    for k, v in a["fetch"].items():
+        assert abs(v - b["fetch"][k]) <= 8.0, (k, v, b["fetch"][k])
+    assert b["category"][("mosaic", "all")] > 50.0  # chance 25 %
+
+
+def test_an_exported_model_embeds_a_new_folder_of_file_trials(runs) -> None:
+    tmp = runs["tmp"]
+    model_dir = tmp / "model"
+    ok("export", runs["files"][0], "--out", model_dir)
+    new = write_robot_dataset(tmp / "new", objects_per_category=1, trials=2, seed=7, files=True, **{
+        k: v for k, v in KW.items() if k not in ("objects_per_category", "trials")})
+    (new / METADATA).unlink()  # read by the trained dataset's recording spec
+    model = mosaic.load_model(model_dir)
+    emb = model.embed(new, cache_dir=tmp / "frozen-new")
+    assert set(emb) == {"squeeze", "slide"}
+    assert sorted(set(emb["squeeze"].objects.tolist())) == ["brick_1", "marble_1", "mug_1", "sponge_1"]
+    assert emb["squeeze"].vectors.shape[0] == 8 and emb["squeeze"].vectors.shape[1] == model.text["dim"]
+    ranking = mosaic.fetch("bring an object that is heavy", emb, model, text_cache=tmp / "text")
+    assert {r["object"] for r in ranking} == {"brick_1", "marble_1", "mug_1", "sponge_1"}
