@@ -158,6 +158,7 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout"), {
     "binary": "mosaic.data.loading:BINARY",
     "native": "mosaic.data.loading:NATIVE",
     "raw": "mosaic.data.loading:RAW",
+    "lerobot": "mosaic.data.loading:LEROBOT",
 })
 
 #: CLI command groups: ``add_parser(subparsers)`` adds one top-level command (see ``mosaic.cli``)

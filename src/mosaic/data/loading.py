@@ -207,6 +207,12 @@ def _raw(root: Path, catalog: Catalog | None) -> RecordingSet:
     return RawCY101Dataset(root, catalog)
 
 
+def _lerobot(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.lerobot import LeRobotDataset
+
+    return LeRobotDataset(root, catalog)
+
+
 def _catalog_of(module: str, function: str) -> Callable[[DatasetConfig], Catalog]:
     def catalog(config: DatasetConfig) -> Catalog:
         import importlib
@@ -221,3 +227,5 @@ BINARY = recordings_layout("binary", _binary, _catalog_of("mosaic.data.layouts.b
 NATIVE = recordings_layout("native", _native, _catalog_of("mosaic.data.layouts.native", "native_catalog"))
 # the raw CY101 download (JPEG frames, WAV, torque text files)
 RAW = recordings_layout("raw", _raw, _catalog_of("mosaic.data.layouts.cy101_raw", "raw_catalog"))
+# a LeRobot dataset folder (v2.1, v3.0) + mosaic_lerobot.json mapping its episodes and keys
+LEROBOT = recordings_layout("lerobot", _lerobot, _catalog_of("mosaic.data.layouts.lerobot", "lerobot_catalog"))

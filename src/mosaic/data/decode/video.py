@@ -3,8 +3,9 @@ demuxed, not decoded; files counted), decoded one frame at a time, resized while
 
 A stream's frames carry their own times: a video file's presentation timestamps, an image folder's
 ``k / rate``. A trial ``window`` ``(t0, t1)`` (seconds on the file's own clock) keeps the frames
-that start in it. ``size`` resizes every frame so its shorter side is ``size`` pixels (the frozen
-encoder's input size), in the decoder (swscale) or Pillow, before a frame leaves it. """
+that start in it (within half a frame: ``k / fps`` as a float rounds either way). ``size``
+resizes every frame so its shorter side is ``size`` pixels (the frozen encoder's input size), in the
+decoder (swscale) or Pillow, before a frame leaves it. """
 
 from __future__ import annotations
 
@@ -64,7 +65,8 @@ def _window(times: np.ndarray, window: tuple[float, float] | None, rate: float, 
         step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / rate
         return times, float(times[0]), float(times[-1] - times[0] + step)
     t0, t1 = window
-    kept = times[(times >= t0) & (times < t1)]
+    half = 0.5 * (float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / rate)  # a frame starts near t0
+    kept = times[(times >= t0 - half) & (times < t1 - half)]
     if len(kept) == 0:
         raise DecodeError(f"{path}: no frame in the window [{t0:g}, {t1:g}) s (the stream spans "
                           f"{times[0]:.3f} to {times[-1]:.3f} s)")
