@@ -167,8 +167,9 @@ class Model:
         ``trials``: a folder of new objects' recordings (raw frames, audio, time series: the saved
         preprocessing, frozen encoders and statistics are applied) -> ``{behavior: Embedded}``: a
         native dataset of its own (``mosaic_dataset.json``; no splits needed, any categories), or
-        ``<behavior>/<object>/trial_<k>.npz`` laid out as the trained dataset (its recording spec
-        travels in ``bundle.json``); or model inputs ``{behavior: {modality: array}}`` ->
+        ``<behavior>/<object>/trial_<k>.npz`` (or ``trial_<k>/`` folders of files) laid out as the
+        trained dataset (its recording spec travels in ``bundle.json``); a LeRobot dataset with its
+        ``mosaic_lerobot.json``; or model inputs ``{behavior: {modality: array}}`` ->
         ``{behavior: (n, dim) array}``."""
         _check_features(features)  # before any recording is read
         if isinstance(trials, dict):
@@ -221,7 +222,8 @@ class Model:
 
 
 def _new_objects(root: Path, spec: dict | None, bundle: Path):
-    """The recordings of new objects at ``root``. Its own ``mosaic_dataset.json`` (version 2: its
+    """The recordings of new objects at ``root``. A LeRobot dataset (``meta/info.json``) by its
+    own mapping file; its own ``mosaic_dataset.json`` (version 2: its
     objects and categories, no splits needed; version 1: CY101's modalities), else trials laid out
     as the trained dataset's (``spec``: the bundle's recording spec)."""
     from mosaic.catalog import Catalog
@@ -237,6 +239,10 @@ def _new_objects(root: Path, spec: dict | None, bundle: Path):
 
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a folder of recordings")
+    from mosaic.data.layouts.lerobot import LeRobotDataset, is_lerobot
+
+    if is_lerobot(root):  # a LeRobot dataset of new episodes, with its own mapping file
+        return LeRobotDataset(root, splits=False)
     if (root / METADATA).is_file():
         meta = read_native_metadata(root)
         if meta["version"] == 2:

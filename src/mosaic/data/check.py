@@ -102,9 +102,53 @@ def _validate(modality: str, a: np.ndarray, kind: str | None = None, channels: i
     return None
 
 
+def _read_checked(rs: RecordingSet, t, m: str) -> tuple[tuple[int, ...], np.dtype, dict]:
+    """``(shape, dtype, stats)`` of one recording, read as extraction reads it: a streamed video
+    decoded to its end frame by frame (small, bounded memory), anything else read whole. ``stats``:
+    the layout's ``recording_stats`` (rates, dropped frames) and, for audio, the clipped samples.
+
+    Raises:
+        RecordingError: the recording cannot be used, naming its file and why.
+    """
+    from mosaic.data.decode.audio import clipped_samples
+
+    kind = rs.modality_kind(m)
+    stats = dict(rs.recording_stats(t, m) or {})
+    if stats and kind == "frames":
+        for _ in rs.read_frames(t, m, 4, 16):  # every frame decoded, a few kept
+            pass
+        return tuple(stats.pop("shape")), np.dtype(np.uint8), stats
+    a = np.asarray(rs.read(t, m))
+    why = _validate(m, a, kind, rs.channels(m) if kind == "timeseries" else HAPTIC_CHANNELS)
+    if why:
+        raise RecordingError(why)
+    stats.pop("shape", None)
+    if kind == "audio" and "clipped_samples" not in stats:
+        stats["clipped_samples"] = clipped_samples(a) if a.dtype.kind == "f" else 0
+    if a.dtype.kind == "f":
+        stats["nan_values"] = int((~np.isfinite(a)).sum())
+    return a.shape, a.dtype, stats
+
+
+def _modality_summary(rs: RecordingSet, m: str, lengths: list[int], shapes: set, stats: list[dict]) -> dict:
+    """What ``data check`` reports of one modality over a behavior's usable recordings."""
+    rate = rs.rate(m)
+    found = [s["found_rate"] for s in stats if s.get("found_rate")]
+    out = {"mean_length": float(np.mean(lengths)) if lengths else None, "min_length": min(lengths) if lengths
+           else None, "max_length": max(lengths) if lengths else None, "shapes": sorted(list(s) for s in shapes),
+           "declared_rate": rate,
+           "mean_seconds": float(np.mean(lengths)) / rate if lengths and rate else None,
+           "found_rates": [round(min(found), 3), round(max(found), 3)] if found else None}
+    for k in ("dropped_frames", "clipped_samples"):
+        if any(k in s for s in stats):
+            out[k] = int(sum(s.get(k, 0) for s in stats))
+    return out
+
+
 def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progress: bool = True) -> tuple[dict, int]:
     """Read every recording of ``rs``; ``({"format", "root", "behaviors": {b: report}, "totals"},
-    exit code)``."""
+    exit code)``. Per modality: lengths, shapes, the declared rate and the seconds it gives, the
+    rates found (file recordings' timestamps), dropped frames and clipped audio samples."""
     result: dict = {"format": rs.format, "root": str(rs.root), "behaviors": {}}
     totals = {"trials": 0, "usable": 0, "missing": 0, "defective": 0, "refused": 0, "repaired": 0, "excluded": 0}
     for b in rs.select(behaviors):
@@ -113,33 +157,26 @@ def check_recordings(rs: RecordingSet, behaviors: list[str] | None = None, progr
         mods = rs.modalities(b)
         lengths: dict[str, list[int]] = {m: [] for m in mods}
         shapes: dict[str, set] = {m: set() for m in mods}
+        stats: dict[str, list[dict]] = {m: [] for m in mods}
         nan_values = 0
         usable = 0
         for t in tqdm(trials, desc=f"check {b}", file=sys.stderr, disable=not progress, leave=False):
             ok = True
             for m in mods:
                 try:
-                    a = np.asarray(rs.read(t, m))
+                    shape, _, st = _read_checked(rs, t, m)
                 except RecordingError as e:
                     (issues.refused if e.kind == "refused" else issues.defective).append(f"{m}:{t.name} ({e})")
                     ok = False
                     continue
-                kind = rs.modality_kind(m)
-                why = _validate(m, a, kind, rs.channels(m) if kind == "timeseries" else HAPTIC_CHANNELS)
-                if why:
-                    issues.defective.append(f"{m}:{t.name} ({why})")
-                    ok = False
-                    continue
-                lengths[m].append(int(a.shape[0]))
-                shapes[m].add(tuple(int(s) for s in a.shape[1:]))
-                if a.dtype.kind == "f":
-                    nan_values += int((~np.isfinite(a)).sum())
+                nan_values += st.pop("nan_values", 0)
+                lengths[m].append(int(shape[0]))
+                shapes[m].add(tuple(int(s) for s in shape[1:]))
+                stats[m].append(st)
             usable += ok
         texts = {o for o in {t.object for t in trials} if rs.texts(b, o) is not None}
         entry = {
-            "modalities": {m: {"mean_length": float(np.mean(v)) if v else None,
-                               "min_length": min(v) if v else None, "max_length": max(v) if v else None,
-                               "shapes": sorted(list(s) for s in shapes[m])} for m, v in lengths.items()},
+            "modalities": {m: _modality_summary(rs, m, v, shapes[m], stats[m]) for m, v in lengths.items()},
             "trials": len(trials), "usable_trials": usable, "nan_values": nan_values,
             "objects_with_text": len(texts),
             **issues.to_json(),
@@ -173,14 +210,30 @@ def check_dataset_dir(open_fn: Callable[[Path], RecordingSet], data: str | Path 
     return check_recordings(rs)
 
 
+def _modality_text(m: str, v: dict) -> str:
+    """``camera (mean length 60.0, 2.00 s at 30 fps declared, 29.97 found, 0 dropped frames)``."""
+    if v["mean_length"] is None:
+        return f"{m} (-)"
+    parts = [f"mean length {v['mean_length']:.1f}"]
+    if v.get("mean_seconds") is not None:
+        parts.append(f"{v['mean_seconds']:.2f} s at {v['declared_rate']:g}/s declared")
+    if v.get("found_rates"):
+        lo, hi = v["found_rates"]
+        parts.append(f"{lo:g}/s found" if lo == hi else f"{lo:g}-{hi:g}/s found")
+    if "dropped_frames" in v:
+        parts.append(f"{v['dropped_frames']} dropped frames")
+    if "clipped_samples" in v:
+        parts.append(f"{v['clipped_samples']} clipped samples")
+    return f"{m} ({', '.join(parts)})"
+
+
 def format_raw_check(result: dict) -> str:
     """Human text of a ``check_recordings`` / ``check_dataset_dir`` result."""
     if "behaviors" not in result:
         return f"{result['format']} dataset {result['root']}: {result.get('error', 'unusable')}"
     lines = [f"{result['format']} dataset {result['root']}"]
     for b, r in result["behaviors"].items():
-        mods = ", ".join(f"{m} (mean length {v['mean_length']:.1f})" if v["mean_length"] is not None else f"{m} (-)"
-                         for m, v in r["modalities"].items())
+        mods = ", ".join(_modality_text(m, v) for m, v in r["modalities"].items())
         lines.append(f"{b}: {r['usable_trials']} of {r['trials']} trials usable; {mods}")
         for key in ("missing", "defective", "refused", "repaired", "excluded"):
             items = r[key]

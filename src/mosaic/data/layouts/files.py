@@ -163,7 +163,7 @@ def check_stats(rec: FileRecording, spec: ModalitySpec) -> dict:
     """What ``data check`` reports of a file recording: rate found against declared, dropped
     frames, clipped samples (audio is read for these; video is probed, not decoded)."""
     out = {"file": str(rec.path), "declared_rate": spec.rate, "found_rate": rec.found_rate,
-           "seconds": rec.length / spec.rate if spec.rate else None}
+           "seconds": rec.length / spec.rate if spec.rate else None, "shape": list(rec.shape)}
     if rec.kind == "frames":
         out["dropped_frames"] = rec.dropped
     if rec.kind == "audio":

@@ -18,7 +18,13 @@ from mosaic.catalog import Catalog
 from mosaic.data.decode import DecodeError
 from mosaic.data.layouts.files import FileRecording, check_stats, identity, probe, stream_frames
 from mosaic.data.layouts.files import read as read_file
-from mosaic.data.layouts.lerobot_meta import MAPPING, native_meta, read_episodes, read_info, read_mapping
+from mosaic.data.layouts.lerobot_meta import (
+    MAPPING,
+    native_meta,
+    read_episodes,
+    read_info,
+    read_mapping,
+)
 from mosaic.data.layouts.recordings import (
     LayoutIssues,
     RecordingError,
@@ -155,8 +161,9 @@ class LeRobotDataset(RecordingSet):
     def recording_stats(self, trial: Trial, modality: str) -> dict | None:
         rec = self._videos.get(trial.sources[modality].identity)
         if rec is None:
+            rows = self._rows[trial.sources[modality].identity]
             return {"file": str(trial.sources[modality].path), "declared_rate": self.rate(modality),
-                    "found_rate": None, "seconds": self.length(trial, modality) / self.rate(modality)}
+                    "found_rate": None, "seconds": len(rows) / self.rate(modality), "shape": list(rows.shape)}
         return check_stats(rec, self.specs[modality])
 
 
