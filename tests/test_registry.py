@@ -75,7 +75,7 @@ def test_the_builtin_names() -> None:
     assert TEXT_ENCODERS.names() == ["clip-vit-b32", "minilm", "sentence-transformers"]
     assert DESCRIPTION_RECIPES.names() == ["factored", "factored-cat2", "factored-cat3", "factored-full", "paper"]
     assert LOSSES.names() == ["infonce", "multi-positive"]
-    assert LAYOUTS.names() == ["binary", "features", "native", "raw"]
+    assert LAYOUTS.names() == ["binary", "features", "lerobot", "native", "raw"]
     assert set(COMMANDS.names()) == {"baseline", "commands", "data", "demo", "describe", "evaluate", "export", "fetch",
                                      "plot", "report", "reproduce", "train"}
 

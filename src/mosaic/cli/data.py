@@ -1,5 +1,5 @@
-"""``mosaic data download | check | synthesize | convert``: get, check, make and convert
-datasets."""
+"""``mosaic data download | check | preview | synthesize | convert``: get, check, look at, make and
+convert datasets."""
 
 from __future__ import annotations
 
@@ -62,6 +62,17 @@ def _convert(args) -> int:
     return 3 if refused else 0
 
 
+def _preview(args) -> int:
+    from mosaic.data.loading import open_recordings
+    from mosaic.report.preview import find_trial, write_preview
+
+    rs = open_recordings(args.dataset, args.dir)
+    trial = find_trial(rs, args.trial, args.behavior)
+    out = args.out or f"preview_{trial.behavior}_{trial.name}.png"
+    print(f"wrote {write_preview(rs, trial, out, args.frames)}")
+    return 0
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     data = sub.add_parser("data", help="get, check, synthesize and convert data").add_subparsers(
         dest="data_command", required=True)
@@ -75,6 +86,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--dataset", default="features", choices=LAYOUTS.names(), help="dataset layout")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=_check)
+
+    p = data.add_parser("preview", help="a contact sheet of one trial as a PNG: frames, audio spectrogram, "
+                        "time series")
+    p.add_argument("dir", help="the dataset folder")
+    p.add_argument("--trial", required=True, help="the trial, <object>_t<k> (as data check names them)")
+    p.add_argument("--behavior", help="its behavior (default: the first that has the trial)")
+    p.add_argument("--dataset", default="native", choices=[n for n in LAYOUTS.names() if n != "features"],
+                   help="the folder's layout (default: native)")
+    p.add_argument("--frames", type=int, default=8, help="frames shown per camera (default 8)")
+    p.add_argument("--out", help="PNG to write (default: preview_<behavior>_<trial>.png here)")
+    p.set_defaults(func=_preview)
 
     s = data.add_parser("synthesize", help="write a synthetic CY101 (binary or raw layout) whose signals follow "
                         "the objects' properties")

@@ -235,3 +235,23 @@ def test_a_long_video_streams_in_bounded_memory(tmp_path) -> None:
     short, long = (int(x.split()[0]) * 1024 for x in done.stdout.split("PEAK")[1:])  # ru_maxrss: KiB on Linux
     print("peak bytes", json.dumps({"6 s": short, "60 s": long}))
     assert long - short < 500e6
+
+
+def test_data_preview_writes_a_contact_sheet_of_one_trial(both, fake_encoders, tmp_path) -> None:
+    import contextlib
+    import io
+
+    from PIL import Image
+
+    from mosaic.cli import main
+
+    out = tmp_path / "sheet.png"
+    with contextlib.redirect_stdout(io.StringIO()) as said:
+        assert main(["data", "preview", str(both["files"]), "--trial", "mug_1_t2", "--out", str(out)]) == 0
+    assert f"wrote {out}" in said.getvalue()
+    with Image.open(out) as im:
+        assert im.format == "PNG" and im.size[0] >= 800 and im.size[1] >= 400  # frames, spectrogram, wrench
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(["data", "preview", str(both["files"]), "--trial", "anvil_t1", "--out", str(out)])
+    assert rc != 0 and "no usable trial 'anvil_t1'" in err.getvalue() and "brick_1_t1" in err.getvalue()

@@ -1,0 +1,137 @@
+"""Decoding at the encoder's own speed: ``python benchmarks/bench_decode.py [--trials 100]``.
+
+Generates a realistic recording in a temporary folder -- per trial a 10 s, 640x480, 30 fps H.264
+camera (moving shapes over noise), a 44.1 kHz 16-bit WAV and a 6-channel 500 Hz CSV, as file trials
+of the native layout -- then, in one run:
+
+1. end to end: the camera extracted through the real extractor (``mosaic.data.raw.extract``: probe,
+   PyAV decoding streamed, resampled to 10 fps and resized to the encoder's input while decoded,
+   preprocessing, the frozen encoder, the feature cache), cold cache: frames decoded and encoded per
+   second;
+2. bare: the frozen encoder's batched forward (``encode``) alone on the same frames, decoded and
+   preprocessed beforehand and held in memory: frames per second;
+3. the process's peak memory (``ru_maxrss``) after the extraction.
+
+The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
+frozen vision encoder), ``--threads`` torch threads, ``--json FILE`` also writes the numbers. Run it
+niced on a shared machine: ``nice -n 10 python benchmarks/bench_decode.py --trials 10``. """
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mosaic.data.decode.audio import write_audio
+from mosaic.data.decode.tables import write_csv
+from mosaic.data.decode.video import write_video
+from mosaic.data.layouts.native import METADATA, NativeDataset
+from mosaic.data.raw.extract import ExtractOptions, extract
+from mosaic.encoders.frozen.base import load_frozen_encoder
+from mosaic.io import write_json
+
+CHANNELS = ["fx", "fy", "fz", "tx", "ty", "tz"]
+
+
+def _frames(n: int, w: int, h: int, seed: int):
+    """Moving shapes over a noisy, slowly changing background (what an H.264 camera compresses like a
+    lab scene, not like a flat colour)."""
+    rng = np.random.default_rng(seed)
+    noise = rng.integers(0, 40, (h, w, 3), dtype=np.uint8)
+    yy, xx = np.mgrid[0:h, 0:w]
+    for i in range(n):
+        f = (noise + np.uint8(60 + 40 * np.sin(i / 30))).astype(np.uint8)
+        cx, cy = int(w / 2 + w / 3 * np.sin(i / 20)), int(h / 2 + h / 4 * np.cos(i / 25))
+        f[(xx - cx) ** 2 + (yy - cy) ** 2 < (h // 6) ** 2] = (200, 60 + i % 100, 40)
+        yield f
+
+
+def write_recordings(root: Path, trials: int, seconds: float, fps: float, size: tuple[int, int]) -> Path:
+    """``trials`` file trials of one behavior (3 distinct recordings, the others copies of them)."""
+    w, h = size
+    objects = [f"thing_{i + 1}" for i in range(trials)]
+    for i, o in enumerate(objects):
+        d = root / "squeeze" / o / "trial_1"
+        if i < 3:
+            write_video(d / "camera.mp4", _frames(int(seconds * fps), w, h, i), fps, crf=23, preset="veryfast")
+            t = np.arange(int(seconds * 44100)) / 44100
+            write_audio(d / "mic.wav", 0.3 * np.sin(2 * np.pi * 440 * t) + 0.01 * np.random.default_rng(i).normal(
+                size=len(t)), 44100)
+            write_csv(d / "wrench.csv", np.random.default_rng(i).normal(size=(int(seconds * 500), 6)), CHANNELS)
+        else:
+            shutil.copytree(root / "squeeze" / objects[i % 3] / "trial_1", d)
+    write_json(root / METADATA, {
+        "format": "mosaic-native", "version": 2, "name": "bench-decode",
+        "modalities": {"camera": {"kind": "frames", "rate": fps}, "mic": {"kind": "audio", "rate": 44100},
+                       "wrench": {"kind": "timeseries", "rate": 500, "channels": CHANNELS}},
+        "behaviors": {"squeeze": {"modalities": ["camera", "mic", "wrench"], "objects": objects, "trials": [1]}},
+        "objects": {o: {"category": "thing"} for o in objects}})
+    return root
+
+
+def bare_rate(rs: NativeDataset, enc, batch: int, n_trials: int) -> tuple[float, int]:
+    """Frames per second of ``enc.encode`` alone, in batches of ``batch``, on frames decoded and
+    preprocessed beforehand (the first ``n_trials`` trials)."""
+    timing = rs.timing("squeeze")
+    size = getattr(enc, "input_size", None)
+    pre = [enc.preprocess(c) for t in rs.trials("squeeze")[:n_trials]
+           for c in rs.read_frames(t, "camera", timing.video_frames, size)]
+    x = np.concatenate(pre)
+    enc.encode(x[:batch])  # warm-up
+    start = time.perf_counter()
+    for i in range(0, len(x), batch):
+        enc.encode(x[i:i + batch])
+    return len(x) / (time.perf_counter() - start), len(x)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--trials", type=int, default=100)
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--size", default="640x480", help="WxH of the camera")
+    p.add_argument("--encoder", default="efficientnet-lite0")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.add_argument("--bare-trials", type=int, default=5, help="trials whose frames the bare forward encodes")
+    p.add_argument("--json", help="also write the numbers here")
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    size = tuple(int(v) for v in args.size.split("x"))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        root = write_recordings(Path(tmp) / "data", args.trials, args.seconds, args.fps, size)
+        generated = time.perf_counter() - t0
+        enc = load_frozen_encoder(args.encoder, "vision")
+        opts = ExtractOptions(progress=False, modalities=("camera",))
+        rs = NativeDataset(root)
+        start = time.perf_counter()
+        out = extract(rs, vision_encoder=enc, cache_dir=Path(tmp) / "cache", opts=opts)
+        wall = time.perf_counter() - start
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        frames = int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
+        decoded = sum(rs.length(t, "camera") for t in rs.trials("squeeze"))
+        bare, bare_frames = bare_rate(NativeDataset(root), enc, ExtractOptions().batch_size, args.bare_trials)
+    e2e = frames / wall
+    result = {"trials": args.trials, "camera": f"{args.size} {args.fps:g} fps {args.seconds:g} s H.264",
+              "encoder": enc.id, "torch_threads": torch.get_num_threads(), "generated_s": round(generated, 1),
+              "video_frames_decoded": decoded,
+              "frames_encoded": frames, "end_to_end_fps": round(e2e, 2), "bare_forward_fps": round(bare, 2),
+              "bare_frames": bare_frames, "ratio": round(e2e / bare, 3), "peak_rss_mb": round(peak / 2**20, 1),
+              "extraction_s": round(wall, 2)}
+    print(json.dumps(result, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    return result
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() else 1)
