@@ -10,9 +10,11 @@ of the native layout -- then, in one run:
    second;
 2. bare: the frozen encoder's batched forward (``encode``) alone on the same frames, decoded and
    preprocessed beforehand and held in memory: frames per second;
-3. the process's peak memory (``ru_maxrss``) after the extraction.
+3. the process's peak memory (``ru_maxrss``) after the extraction (before the bare forward's frames
+   are held).
 
-The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
+``--rounds`` alternates the two (the best of each is reported: the load of a shared machine varies
+within a run). The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
 frozen vision encoder), ``--threads`` torch threads, ``--json FILE`` also writes the numbers. Run it
 niced on a shared machine: ``nice -n 10 python benchmarks/bench_decode.py --trials 10``. """
 
@@ -77,19 +79,31 @@ def write_recordings(root: Path, trials: int, seconds: float, fps: float, size: 
     return root
 
 
-def bare_rate(rs: NativeDataset, enc, batch: int, n_trials: int) -> tuple[float, int]:
-    """Frames per second of ``enc.encode`` alone, in batches of ``batch``, on frames decoded and
-    preprocessed beforehand (the first ``n_trials`` trials)."""
+def preprocessed(rs: NativeDataset, enc, n_trials: int) -> np.ndarray:
+    """The first ``n_trials`` trials' frames decoded, resampled and preprocessed, in memory."""
     timing = rs.timing("squeeze")
     size = getattr(enc, "input_size", None)
-    pre = [enc.preprocess(c) for t in rs.trials("squeeze")[:n_trials]
-           for c in rs.read_frames(t, "camera", timing.video_frames, size)]
-    x = np.concatenate(pre)
-    enc.encode(x[:batch])  # warm-up
+    return np.concatenate([enc.preprocess(c) for t in rs.trials("squeeze")[:n_trials]
+                           for c in rs.read_frames(t, "camera", timing.video_frames, size)])
+
+
+def bare_rate(enc, x: np.ndarray, batch: int) -> float:
+    """Frames per second of ``enc.encode`` alone on ``x``, in batches of ``batch`` (the
+    extractor's)."""
     start = time.perf_counter()
     for i in range(0, len(x), batch):
         enc.encode(x[i:i + batch])
-    return len(x) / (time.perf_counter() - start), len(x)
+    return len(x) / (time.perf_counter() - start)
+
+
+def end_to_end_rate(root: Path, enc, cache: Path) -> tuple[float, int]:
+    """Frames per second of the camera's extraction (cold cache), and the frames encoded."""
+    rs = NativeDataset(root)
+    start = time.perf_counter()
+    out = extract(rs, vision_encoder=enc, cache_dir=cache, opts=ExtractOptions(progress=False, modalities=("camera",)))
+    wall = time.perf_counter() - start
+    frames = int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
+    return frames / wall, frames
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -101,6 +115,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--encoder", default="efficientnet-lite0")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.add_argument("--bare-trials", type=int, default=5, help="trials whose frames the bare forward encodes")
+    p.add_argument("--rounds", type=int, default=2, help="end to end and bare, alternately, this many times (the "
+                   "best of each is reported: a shared machine's load varies)")
     p.add_argument("--json", help="also write the numbers here")
     args = p.parse_args(argv)
     if args.threads:
@@ -111,22 +127,25 @@ def main(argv: list[str] | None = None) -> dict:
         root = write_recordings(Path(tmp) / "data", args.trials, args.seconds, args.fps, size)
         generated = time.perf_counter() - t0
         enc = load_frozen_encoder(args.encoder, "vision")
-        opts = ExtractOptions(progress=False, modalities=("camera",))
         rs = NativeDataset(root)
-        start = time.perf_counter()
-        out = extract(rs, vision_encoder=enc, cache_dir=Path(tmp) / "cache", opts=opts)
-        wall = time.perf_counter() - start
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        frames = int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
         decoded = sum(rs.length(t, "camera") for t in rs.trials("squeeze"))
-        bare, bare_frames = bare_rate(NativeDataset(root), enc, ExtractOptions().batch_size, args.bare_trials)
-    e2e = frames / wall
+        e2e, bare, peak = [], [], 0
+        x = None
+        for r in range(args.rounds):
+            rate, frames = end_to_end_rate(root, enc, Path(tmp) / f"cache{r}")
+            e2e.append(rate)
+            peak = max(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)  # before x is held
+            if x is None:
+                x = preprocessed(rs, enc, args.bare_trials)
+                enc.encode(x[:4])  # warm-up
+            bare.append(bare_rate(enc, x, ExtractOptions().batch_size))
     result = {"trials": args.trials, "camera": f"{args.size} {args.fps:g} fps {args.seconds:g} s H.264",
               "encoder": enc.id, "torch_threads": torch.get_num_threads(), "generated_s": round(generated, 1),
-              "video_frames_decoded": decoded,
-              "frames_encoded": frames, "end_to_end_fps": round(e2e, 2), "bare_forward_fps": round(bare, 2),
-              "bare_frames": bare_frames, "ratio": round(e2e / bare, 3), "peak_rss_mb": round(peak / 2**20, 1),
-              "extraction_s": round(wall, 2)}
+              "video_frames_decoded": decoded, "frames_encoded": frames,
+              "end_to_end_fps": round(max(e2e), 2), "bare_forward_fps": round(max(bare), 2), "bare_frames": len(x),
+              "ratio": round(max(e2e) / max(bare), 3), "rounds": {"end_to_end_fps": [round(v, 2) for v in e2e],
+                                                                  "bare_forward_fps": [round(v, 2) for v in bare]},
+              "peak_rss_mb_extraction": round(peak / 2**20, 1)}
     print(json.dumps(result, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))

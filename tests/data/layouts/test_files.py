@@ -255,3 +255,16 @@ def test_data_preview_writes_a_contact_sheet_of_one_trial(both, fake_encoders, t
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(["data", "preview", str(both["files"]), "--trial", "anvil_t1", "--out", str(out)])
     assert rc != 0 and "no usable trial 'anvil_t1'" in err.getvalue() and "brick_1_t1" in err.getvalue()
+
+
+def test_data_check_reports_durations_rates_dropped_frames_and_clipping(both) -> None:
+    from mosaic.data.loading import LAYOUTS
+
+    report, rc = check_dataset("native", both["files"])
+    cam = report["behaviors"]["squeeze"]["modalities"]["camera"]
+    mic = report["behaviors"]["squeeze"]["modalities"]["mic"]
+    assert rc == 0 and cam["declared_rate"] == 30 and cam["found_rates"] == [30.0, 30.0]
+    assert cam["dropped_frames"] == 0 and 1.6 <= cam["mean_seconds"] <= 2.4 and mic["clipped_samples"] == 0
+    text = LAYOUTS.get("native").format_check(report)
+    assert "camera (mean length" in text and "at 30/s declared, 30/s found, 0 dropped frames" in text
+    assert "0 clipped samples" in text

@@ -35,6 +35,15 @@ from mosaic.data.decode.video import (
     probe_images,
     probe_video,
 )
+from mosaic.data.layouts.recordings import (
+    LayoutIssues,
+    RecordingError,
+    Source,
+    Trial,
+    duration_problem,
+    files_identity,
+    stat_identity,
+)
 from mosaic.data.layouts.spec import ModalitySpec
 
 #: the file extensions of each kind, in the order they are looked for
@@ -202,7 +211,67 @@ def is_file_trial(root: Path, specs: dict[str, ModalitySpec], behavior: str, obj
 def identity(rec: FileRecording) -> str:
     """A file recording's content identity for the feature cache: path, size and mtime (an image
     folder's names, sizes and mtimes), and its trial window."""
-    from mosaic.data.layouts.recordings import files_identity, stat_identity
-
     base = files_identity(image_files(rec.path)) if rec.path.is_dir() else stat_identity(rec.path)
     return base + (f":window={rec.window[0]:g}-{rec.window[1]:g}" if rec.window else "")
+
+
+class FileTrials:
+    """What a layout of file trials adds to a :class:`~mosaic.data.layouts.recordings.RecordingSet`
+    (the native layout): indexing a trial's files from their headers, streamed frames, the decode
+    parameters in the cache keys, ``data check``'s statistics. Expects ``root``, ``specs``,
+    ``_files``, ``_shapes``, ``_rate_confirmed``, ``_array_problem`` and ``_durations``."""
+
+    def _index_files(self, behavior: str, obj: str, k: int, mods: list[str], window, issues: LayoutIssues
+                     ) -> Trial | None:
+        """A file trial (one file per modality, ``mosaic.data.layouts.files``), checked from its
+        headers as an ``.npz`` trial is; None (named in ``issues``) when it cannot be used."""
+        recs, missing, bad = index_trial(self.root, self.specs, behavior, obj, k, mods,
+                                         None if window is None else tuple(window))
+        name = f"{obj}_t{k}"
+        if missing:
+            where = trial_folder(self.root, behavior, obj, k).relative_to(self.root)
+            issues.missing.append(f"{name} ({', '.join(missing)} missing in {where})")
+            return None
+        shapes = {m: r.shape for m, r in recs.items()}
+        bad += [f"{recs[m].path}: {why}" for m, shp in shapes.items()
+                if (why := self._array_problem(m, shp, np.dtype(np.uint8 if recs[m].kind == "frames"
+                                                                else np.float32)))]
+        why = None if bad else duration_problem(self._durations(shapes))
+        if bad or why:
+            issues.defective.append(f"{name} ({'; '.join(bad) or why})")
+            return None
+        srcs = {}
+        for m, r in recs.items():
+            src = Source(r.path, identity(r), m)
+            self._files[src.identity] = r
+            srcs[m] = src
+        self._shapes[trial_folder(self.root, behavior, obj, k)] = shapes
+        if len(self._durations(shapes)) > 1:
+            self._rate_confirmed.update(self._durations(shapes))
+        return Trial(behavior, obj, k, srcs)
+
+    def read_frames(self, trial: Trial, modality: str, n_frames: int, size: int | None = None,
+                    antialias: bool = True):
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is None:
+            yield from super().read_frames(trial, modality, n_frames, size, antialias)
+            return
+        try:
+            yield from stream_frames(rec, self.specs[modality], n_frames, size, antialias)
+        except DecodeError as e:
+            raise RecordingError(str(e), "corrupt") from e
+
+    def decode_params(self, trial: Trial, modality: str, size: int | None) -> dict:
+        if trial.sources[modality].identity not in self._files:
+            return {}
+        return {"stream": "pyav-bilinear-1", "size": size}
+
+    def recording_stats(self, trial: Trial, modality: str) -> dict | None:
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is None:
+            return None
+        try:
+            return check_stats(rec, self.specs[modality])
+        except DecodeError as e:
+            raise RecordingError(str(e), "corrupt") from e
+

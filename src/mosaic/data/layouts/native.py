@@ -31,15 +31,7 @@ import numpy as np
 from mosaic.catalog import Catalog, load_catalog
 from mosaic.catalog.names import cy101_behavior_modalities, cy101_order
 from mosaic.data.decode import DecodeError
-from mosaic.data.layouts.files import (
-    FileRecording,
-    check_stats,
-    identity,
-    index_trial,
-    is_file_trial,
-    stream_frames,
-    trial_folder,
-)
+from mosaic.data.layouts.files import FileRecording, FileTrials, is_file_trial
 from mosaic.data.layouts.files import read as read_file
 from mosaic.data.layouts.recordings import (
     MAX_MEMBER_BYTES,
@@ -145,7 +137,7 @@ def npy_member_header(zf: zipfile.ZipFile, member: str) -> tuple[tuple[int, ...]
     return tuple(shape), dtype
 
 
-class NativeDataset(RecordingSet):
+class NativeDataset(FileTrials, RecordingSet):
     """A dataset in the native layout."""
 
     format = "native"
@@ -262,60 +254,6 @@ class NativeDataset(RecordingSet):
                         for m in mods}
                 out.append(Trial(behavior, obj, k, srcs))
         return out
-
-    def _index_files(self, behavior: str, obj: str, k: int, mods: list[str], window, issues: LayoutIssues
-                     ) -> Trial | None:
-        """A file trial (one file per modality, ``mosaic.data.layouts.files``), checked from its
-        headers as an ``.npz`` trial is; None (named in ``issues``) when it cannot be used."""
-        recs, missing, bad = index_trial(self.root, self.specs, behavior, obj, k, mods,
-                                         None if window is None else tuple(window))
-        name = f"{obj}_t{k}"
-        if missing:
-            where = trial_folder(self.root, behavior, obj, k).relative_to(self.root)
-            issues.missing.append(f"{name} ({', '.join(missing)} missing in {where})")
-            return None
-        shapes = {m: r.shape for m, r in recs.items()}
-        bad += [f"{recs[m].path}: {why}" for m, shp in shapes.items()
-                if (why := self._array_problem(m, shp, np.dtype(np.uint8 if recs[m].kind == "frames"
-                                                                else np.float32)))]
-        why = None if bad else duration_problem(self._durations(shapes))
-        if bad or why:
-            issues.defective.append(f"{name} ({'; '.join(bad) or why})")
-            return None
-        srcs = {}
-        for m, r in recs.items():
-            src = Source(r.path, identity(r), m)
-            self._files[src.identity] = r
-            srcs[m] = src
-        self._shapes[trial_folder(self.root, behavior, obj, k)] = shapes
-        if len(self._durations(shapes)) > 1:
-            self._rate_confirmed.update(self._durations(shapes))
-        return Trial(behavior, obj, k, srcs)
-
-    def read_frames(self, trial: Trial, modality: str, n_frames: int, size: int | None = None,
-                    antialias: bool = True):
-        rec = self._files.get(trial.sources[modality].identity)
-        if rec is None:
-            yield from super().read_frames(trial, modality, n_frames, size, antialias)
-            return
-        try:
-            yield from stream_frames(rec, self.specs[modality], n_frames, size, antialias)
-        except DecodeError as e:
-            raise RecordingError(str(e), "corrupt") from e
-
-    def decode_params(self, trial: Trial, modality: str, size: int | None) -> dict:
-        if trial.sources[modality].identity not in self._files:
-            return {}
-        return {"stream": "pyav-bilinear-1", "size": size}
-
-    def recording_stats(self, trial: Trial, modality: str) -> dict | None:
-        rec = self._files.get(trial.sources[modality].identity)
-        if rec is None:
-            return None
-        try:
-            return check_stats(rec, self.specs[modality])
-        except DecodeError as e:
-            raise RecordingError(str(e), "corrupt") from e
 
     def notes(self, behavior: str) -> list[str]:
         """A behavior whose only timed modality's declared rate no trial confirms (no behavior
