@@ -257,7 +257,7 @@ def test_data_preview_writes_a_contact_sheet_of_one_trial(both, fake_encoders, t
     assert rc != 0 and "no usable trial 'anvil_t1'" in err.getvalue() and "brick_1_t1" in err.getvalue()
 
 
-def test_data_check_reports_durations_rates_dropped_frames_and_clipping(both) -> None:
+def test_data_check_reports_durations_rates_dropped_frames_and_clipping(both, fake_encoders) -> None:
     from mosaic.data.loading import LAYOUTS
 
     report, rc = check_dataset("native", both["files"])
