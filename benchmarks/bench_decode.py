@@ -10,11 +10,12 @@ of the native layout -- then, in one run:
    second;
 2. bare: the frozen encoder's batched forward (``encode``) alone on the same frames, decoded and
    preprocessed beforehand and held in memory: frames per second;
-3. the process's peak memory (``ru_maxrss``) after the extraction (before the bare forward's frames
-   are held).
+3. the process's peak memory (``ru_maxrss``) over the extractions.
 
-``--rounds`` alternates the two (the best of each is reported: the load of a shared machine varies
-within a run). The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
+The trials go in rounds of ``--per-round``: each round extracts its trials end to end, then runs the
+bare forward on the same frames, so the two are paired in time (the load of a shared machine varies
+within a run); the rates are over all rounds, ``ratio_per_round`` and ``median_ratio`` per round.
+The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
 frozen vision encoder), ``--threads`` torch threads, ``--json FILE`` also writes the numbers. Run it
 niced on a shared machine: ``nice -n 10 python benchmarks/bench_decode.py --trials 10``. """
 
@@ -79,31 +80,36 @@ def write_recordings(root: Path, trials: int, seconds: float, fps: float, size: 
     return root
 
 
-def preprocessed(rs: NativeDataset, enc, n_trials: int) -> np.ndarray:
-    """The first ``n_trials`` trials' frames decoded, resampled and preprocessed, in memory."""
+def subset(root: Path, objects: list[str]) -> NativeDataset:
+    """The dataset at ``root`` restricted to ``objects`` (one round's trials)."""
+    meta = json.loads((root / METADATA).read_text())
+    meta["behaviors"]["squeeze"]["objects"] = objects
+    meta["objects"] = {o: meta["objects"][o] for o in objects}
+    return NativeDataset(root, metadata=meta)
+
+
+def preprocessed(rs: NativeDataset, enc) -> np.ndarray:
+    """The trials' frames decoded, resampled and preprocessed, in memory."""
     timing = rs.timing("squeeze")
     size = getattr(enc, "input_size", None)
-    return np.concatenate([enc.preprocess(c) for t in rs.trials("squeeze")[:n_trials]
+    return np.concatenate([enc.preprocess(c) for t in rs.trials("squeeze")
                            for c in rs.read_frames(t, "camera", timing.video_frames, size)])
 
 
-def bare_rate(enc, x: np.ndarray, batch: int) -> float:
-    """Frames per second of ``enc.encode`` alone on ``x``, in batches of ``batch`` (the
-    extractor's)."""
+def bare_seconds(enc, x: np.ndarray, batch: int) -> float:
+    """Seconds of ``enc.encode`` alone on ``x``, in batches of ``batch`` (the extractor's)."""
     start = time.perf_counter()
     for i in range(0, len(x), batch):
         enc.encode(x[i:i + batch])
-    return len(x) / (time.perf_counter() - start)
+    return time.perf_counter() - start
 
 
-def end_to_end_rate(root: Path, enc, cache: Path) -> tuple[float, int]:
-    """Frames per second of the camera's extraction (cold cache), and the frames encoded."""
-    rs = NativeDataset(root)
+def end_to_end(rs: NativeDataset, enc, cache: Path) -> tuple[float, int]:
+    """Seconds of the camera's extraction (cold cache) and the frames encoded."""
     start = time.perf_counter()
     out = extract(rs, vision_encoder=enc, cache_dir=cache, opts=ExtractOptions(progress=False, modalities=("camera",)))
     wall = time.perf_counter() - start
-    frames = int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
-    return frames / wall, frames
+    return wall, int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -114,9 +120,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--size", default="640x480", help="WxH of the camera")
     p.add_argument("--encoder", default="efficientnet-lite0")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    p.add_argument("--bare-trials", type=int, default=5, help="trials whose frames the bare forward encodes")
-    p.add_argument("--rounds", type=int, default=2, help="end to end and bare, alternately, this many times (the "
-                   "best of each is reported: a shared machine's load varies)")
+    p.add_argument("--per-round", type=int, default=2, help="trials per round: each round extracts its trials end "
+                   "to end, then runs the bare forward on the same frames (paired in time: a shared machine's load "
+                   "varies)")
     p.add_argument("--json", help="also write the numbers here")
     args = p.parse_args(argv)
     if args.threads:
@@ -127,24 +133,28 @@ def main(argv: list[str] | None = None) -> dict:
         root = write_recordings(Path(tmp) / "data", args.trials, args.seconds, args.fps, size)
         generated = time.perf_counter() - t0
         enc = load_frozen_encoder(args.encoder, "vision")
-        rs = NativeDataset(root)
-        decoded = sum(rs.length(t, "camera") for t in rs.trials("squeeze"))
-        e2e, bare, peak = [], [], 0
-        x = None
-        for r in range(args.rounds):
-            rate, frames = end_to_end_rate(root, enc, Path(tmp) / f"cache{r}")
-            e2e.append(rate)
-            peak = max(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)  # before x is held
-            if x is None:
-                x = preprocessed(rs, enc, args.bare_trials)
-                enc.encode(x[:4])  # warm-up
-            bare.append(bare_rate(enc, x, ExtractOptions().batch_size))
+        enc.encode(enc.preprocess(np.zeros((4, size[1], size[0], 3), np.uint8)))  # warm-up
+        objects = sorted(json.loads((root / METADATA).read_text())["objects"])
+        whole = NativeDataset(root)
+        decoded = sum(whole.length(t, "camera") for t in whole.trials("squeeze"))
+        rounds, peak = [], 0
+        for r in range(0, len(objects), args.per_round):
+            part = objects[r:r + args.per_round]
+            if len(part) < 2:  # a round of one object has no folds: it joins the one before
+                break
+            wall, frames = end_to_end(subset(root, part), enc, Path(tmp) / f"cache{r}")
+            peak = max(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+            x = preprocessed(subset(root, part), enc)
+            rounds.append((frames, wall, bare_seconds(enc, x, ExtractOptions().batch_size)))
+            del x
+    frames = sum(f for f, _, _ in rounds)
+    e2e, bare = frames / sum(w for _, w, _ in rounds), frames / sum(b for _, _, b in rounds)
+    ratios = [b / w for _, w, b in rounds]
     result = {"trials": args.trials, "camera": f"{args.size} {args.fps:g} fps {args.seconds:g} s H.264",
               "encoder": enc.id, "torch_threads": torch.get_num_threads(), "generated_s": round(generated, 1),
-              "video_frames_decoded": decoded, "frames_encoded": frames,
-              "end_to_end_fps": round(max(e2e), 2), "bare_forward_fps": round(max(bare), 2), "bare_frames": len(x),
-              "ratio": round(max(e2e) / max(bare), 3), "rounds": {"end_to_end_fps": [round(v, 2) for v in e2e],
-                                                                  "bare_forward_fps": [round(v, 2) for v in bare]},
+              "video_frames_decoded": decoded, "frames_encoded": frames, "end_to_end_fps": round(e2e, 2),
+              "bare_forward_fps": round(bare, 2), "ratio": round(e2e / bare, 3),
+              "ratio_per_round": [round(v, 3) for v in ratios], "median_ratio": round(float(np.median(ratios)), 3),
               "peak_rss_mb_extraction": round(peak / 2**20, 1)}
     print(json.dumps(result, indent=1))
     if args.json:

@@ -74,10 +74,13 @@ def stream_resample(frames: Iterable[np.ndarray], n_in: int, pos: np.ndarray,
     opened = done = 0
     length = len(pos)
     j = -1
+    tmp = None
     for j, frame in enumerate(frames):
         if j >= n_in:
             break
         f = np.asarray(frame, np.float32)
+        if tmp is None or tmp.shape != f.shape:
+            tmp = np.empty_like(f)
         while opened < length and first[opened] <= j:
             acc[opened] = np.zeros_like(f)
             opened += 1
@@ -85,8 +88,8 @@ def stream_resample(frames: Iterable[np.ndarray], n_in: int, pos: np.ndarray,
             if acc[i].shape != f.shape:
                 raise ValueError(f"frame {j} has shape {f.shape}, earlier ones {acc[i].shape}")
             k = j - first[i]
-            if k < weights.shape[1] and weights[i, k]:
-                acc[i] += np.float32(weights[i, k]) * f
+            if k < weights.shape[1] and weights[i, k]:  # in place: no temporary frame per blend
+                acc[i] += np.multiply(f, np.float32(weights[i, k]), out=tmp)
         while done < opened and last[done] <= j:
             yield acc.pop(done)
             done += 1
