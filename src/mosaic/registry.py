@@ -259,6 +259,7 @@ LAYOUTS: Registry = _builtin(Registry("dataset layout", "mosaic.layouts"), {
     "raw": "mosaic.data.loading:RAW",
     "hdf5": "mosaic.data.loading:HDF5",
     "rosbag": "mosaic.data.loading:ROSBAG",
+    "lerobot": "mosaic.data.loading:LEROBOT",
 })
 
 #: live trackers of a run (``RunConfig.log``, ``--log KIND[:WHERE]``): ``cls(where, run)`` with

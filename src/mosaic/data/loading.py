@@ -270,6 +270,12 @@ def _native_new_objects(root: Path, spec: dict) -> RecordingSet:
     return NativeDataset(root, spec_catalog(root / METADATA, meta, splits=False), metadata=meta)
 
 
+def _lerobot(root: Path, catalog: Catalog | None) -> RecordingSet:
+    from mosaic.data.layouts.lerobot import LeRobotDataset
+
+    return LeRobotDataset(root, catalog)
+
+
 def _catalog_of(module: str, function: str) -> Callable[[DatasetConfig], Catalog]:
     def catalog(config: DatasetConfig) -> Catalog:
         import importlib
@@ -289,3 +295,5 @@ RAW = recordings_layout("raw", _raw, _catalog_of("mosaic.data.layouts.cy101_raw"
 HDF5 = recordings_layout("hdf5", _hdf5, *_mapped("mosaic.data.layouts.hdf5", "Hdf5Dataset"))
 # ROS 2 bags (sqlite3, mcap) and MCAP files by a mapping file (mosaic_rosbag.yaml)
 ROSBAG = recordings_layout("rosbag", _rosbag, *_mapped("mosaic.data.layouts.rosbag", "RosbagDataset"))
+# a LeRobot dataset folder (v2.1, v3.0) + mosaic_lerobot.json mapping its episodes and keys
+LEROBOT = recordings_layout("lerobot", _lerobot, _catalog_of("mosaic.data.layouts.lerobot", "lerobot_catalog"))

@@ -30,6 +30,9 @@ import numpy as np
 
 from mosaic.catalog import Catalog, load_catalog
 from mosaic.catalog.names import cy101_behavior_modalities, cy101_order
+from mosaic.data.decode import DecodeError
+from mosaic.data.layouts.files import FileRecording, FileTrials, is_file_trial
+from mosaic.data.layouts.files import read as read_file
 from mosaic.data.layouts.recordings import (
     MAX_MEMBER_BYTES,
     MAX_RATE,
@@ -134,7 +137,7 @@ def npy_member_header(zf: zipfile.ZipFile, member: str) -> tuple[tuple[int, ...]
     return tuple(shape), dtype
 
 
-class NativeDataset(RecordingSet):
+class NativeDataset(FileTrials, RecordingSet):
     """A dataset in the native layout."""
 
     format = "native"
@@ -152,6 +155,7 @@ class NativeDataset(RecordingSet):
         super().__init__(root, catalog)
         self._shapes: dict[Path, dict[str, tuple[int, ...]]] = {}
         self._rate_confirmed: set[str] = set()  # timed modalities a trial's other modality agreed with
+        self._files: dict[str, FileRecording] = {}  # file trials' recordings, by their sources' identity
 
     def behaviors(self) -> list[str]:
         if self.version == 2:
@@ -208,8 +212,16 @@ class NativeDataset(RecordingSet):
         for obj in sorted(map(str, entry["objects"])):
             if not self.keep_object(obj, issues, obj):
                 continue
-            for k in sorted(self._trial_numbers(behavior, entry)):
+            ks = self._trial_numbers(behavior, entry)
+            windows = dict(zip(ks, (entry.get("windows") or {}).get(obj, []), strict=False))
+            for k in sorted(ks):
                 path = trial_file(self.root, behavior, obj, k)
+                if not path.is_file() and self.version == 2 and (
+                        k in windows or is_file_trial(self.root, self.specs, behavior, obj, k, mods)):
+                    trial = self._index_files(behavior, obj, k, mods, windows.get(k), issues)
+                    if trial is not None:
+                        out.append(trial)
+                    continue
                 if not path.is_file():
                     issues.missing.append(f"{obj}_t{k} ({path.name} missing)")
                     continue
@@ -287,6 +299,12 @@ class NativeDataset(RecordingSet):
 
     def read(self, trial: Trial, modality: str) -> np.ndarray:
         src = trial.sources[modality]
+        rec = self._files.get(src.identity)
+        if rec is not None:
+            try:
+                return read_file(rec, self.specs[modality])
+            except DecodeError as e:
+                raise RecordingError(str(e), "corrupt") from e
         try:
             with zipfile.ZipFile(src.path) as zf:  # its header bounded again: the file may have changed since
                 npy_member_shape(zf, f"{modality}.npy")
@@ -300,6 +318,9 @@ class NativeDataset(RecordingSet):
         return a
 
     def length(self, trial: Trial, modality: str) -> int:
+        rec = self._files.get(trial.sources[modality].identity)
+        if rec is not None:
+            return rec.length
         shape = self._shapes[trial.sources[modality].path][modality]
         return int(shape[0]) if shape else 0
 
@@ -350,6 +371,7 @@ def discover_metadata(root: Path, spec: dict) -> dict:
             objects.update({o: {"category": UNKNOWN_CATEGORY, "properties": {}} for o in found})
     if not behaviors:
         raise FileNotFoundError(f"{root}: no {METADATA} and no trials laid out as <behavior>/<object>/trial_<k>.npz "
+                                f"(or trial_<k>/ folders of files) "
                                 f"for the behaviors {', '.join(spec['behaviors'])}")
     meta = {"format": FORMAT, "version": 2, "name": root.name, "modalities": spec["modalities"],
             "behaviors": behaviors, "objects": objects}
@@ -367,7 +389,8 @@ def _trials_of(root: Path, behavior: str) -> dict[str, list[int]]:
         return {}
     out = {}
     for d in sorted(p for p in folder.iterdir() if p.is_dir() and inside(p, root)):
-        ks = sorted(int(f.stem[6:]) for f in d.glob("trial_*.npz") if f.stem[6:].isdigit())
+        ks = sorted({int(f.stem[6:]) for f in d.glob("trial_*") if f.stem[6:].isdigit()
+                     and ((f.suffix == ".npz" and f.is_file()) or (f.is_dir() and not f.suffix))})
         if ks:
             out[d.name] = ks
     return out

@@ -83,6 +83,7 @@ class ClipVisionEncoder:
     id = "clip-vit-b32"
     modality = "vision"
     front_end = "pil-bicubic-floor-crop"  # in the feature cache keys: features of another front end are not reused
+    input_size = IMAGE_SIZE  # frames are decoded to this shorter side (the resize preprocess makes)
 
     def __init__(self, path: str | Path | None = None, model_id: str = MODEL_ID, cache_dir: str | Path | None = None,
                  random_init: bool = False, seed: int = 0, batch_size: int = 32,

@@ -38,6 +38,7 @@ class EfficientNetLite0Encoder:
     classifier)."""
 
     id = "efficientnet-lite0"
+    input_size = IMAGE_SIZE  # frames are decoded to this shorter side (the resize preprocess makes)
     modality = "vision"
     dim = 1280
     front_end = "pil-bilinear-round-crop"  # in the feature cache keys: features of another front end are not reused
