@@ -39,7 +39,8 @@ def test_cli_run_beats_chance_and_writes_the_run_directory(three_categories, tmp
 def test_features_layout_is_refused_with_a_clear_error(tmp_path, capsys) -> None:
     # every recordings layout is taken (a plugin's too), so the choice is checked against the registry's
     assert main(["baseline", "tatiya2019", "--dataset", "features", "--out", str(tmp_path / "r")]) == 2
-    assert "reads raw recordings (binary, hdf5, native, raw, rosbag), not 'features'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "reads raw recordings (binary, hdf5, lerobot, native, raw, rosbag), not 'features'" in err
     with pytest.raises(ValueError, match="reads raw recordings"):
         run_tatiya2019("features", tmp_path, tmp_path / "r")
 

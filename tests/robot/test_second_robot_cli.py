@@ -183,10 +183,10 @@ def test_evaluate_category_prints_a_row_per_behavior(evaluated) -> None:
 
 
 def test_evaluate_fetch_scores_the_datasets_property_types(evaluated) -> None:
-    levels = {r[3] for r in table_rows(evaluated["fetch"])}
+    levels = {r[4] for r in table_rows(evaluated["fetch"])}
     assert {f"L5/{t}" for t in robot.PROPERTY_TYPES} <= levels, levels
     assert not any(t in levels for t in ("L5/Color", "L5/Weight", "L5/Material"))
-    conditions = {r[2] for r in table_rows(evaluated["fetch"])}
+    conditions = {r[3] for r in table_rows(evaluated["fetch"])}
     assert "look" not in conditions and "interactive" in conditions  # no behavior of this robot only looks
 
 
@@ -194,7 +194,7 @@ def test_evaluate_fetch_condition_of_the_dataset(run, tmp_path) -> None:
     run = Path(shutil.copytree(run, tmp_path / "run"))  # each evaluation rewrites RUN/results/fetch.json
     out = ok("evaluate", "fetch", "--run", run, "--condition", "interactive")
     rows = table_rows(out)
-    assert rows and {r[2] for r in rows} == {"interactive"}, out
+    assert rows and {r[3] for r in rows} == {"interactive"}, out
     # this robot has no behavior outside 'interactive': 'look' is no condition of it, and saying so
     # beats an empty table
     rc, out, err = cli("evaluate", "fetch", "--run", run, "--condition", "look")

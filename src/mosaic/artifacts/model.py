@@ -344,7 +344,7 @@ def candidates_of(embedded: dict[str, Embedded]) -> dict[str, dict[str, np.ndarr
 
 
 def load_model(path: str | Path, revision: str | None = None, cache_dir: str | Path | None = None,
-               local_files_only: bool = False, token: str | bool | None = None,
+               local_files_only: bool = False, token: str | bool | None = None, *,
                encoder_paths: dict[str, str | Path] | None = None, hub_cache: str | Path | None = None,
                allow_download: bool = False) -> Model:
     """The bundle written by ``mosaic export`` / :func:`export_model` / :meth:`Model.save_pretrained`.

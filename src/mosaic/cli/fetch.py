@@ -28,8 +28,8 @@ def _fetch_model(args) -> int:
         raise ValueError("--model needs --trials PATH... (folders of recordings in the native layout)")
     from mosaic.artifacts import candidates_of
 
-    model = mosaic.load_model(args.model, _encoder_paths(args.encoder_path), args.hub_cache,
-                              bool(args.allow_download))
+    model = mosaic.load_model(args.model, encoder_paths=_encoder_paths(args.encoder_path),
+                              hub_cache=args.hub_cache, allow_download=bool(args.allow_download))
     candidates: dict = {}
     for path in args.trials:  # the objects of every folder: a folder's object named again replaces it
         candidates.update(candidates_of(model.embed(path)))
