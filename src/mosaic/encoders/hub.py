@@ -12,7 +12,6 @@ The optional libraries (``transformers``, ``huggingface_hub``, ``sentence-transf
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import re
@@ -23,6 +22,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from mosaic.encoders.weights import model_weight_files, weights_hash
+from mosaic.extras import require as require_extra
 
 #: the extra that installs the Hugging Face libraries
 EXTRA = "hf"
@@ -34,11 +34,7 @@ M = TypeVar("M")
 def require(module: str, attr: str | None = None) -> Any:
     """``module`` (or its ``attr``), imported now; an ImportError naming the ``[hf]`` extra when it
     is not installed."""
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as e:
-        raise ImportError(f"{module} is not installed; it is needed for this encoder: "
-                          f"pip install 'mosaic-multisensory[{EXTRA}]' ({e})") from e
+    mod = require_extra(module, EXTRA, "this encoder")
     return getattr(mod, attr) if attr else mod
 
 

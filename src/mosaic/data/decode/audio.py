@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.data.decode.errors import DecodeError
+from mosaic.extras import require
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg")
 #: a sample at or beyond this magnitude is clipped (16-bit full scale is 32767 / 32768)
@@ -33,7 +34,7 @@ def probe_audio(path: Path) -> AudioInfo:
     Raises:
         DecodeError: not an audio file soundfile reads, naming it.
     """
-    import soundfile as sf
+    sf = require("soundfile", "data", "reading audio files")
 
     try:
         info = sf.info(str(path))
@@ -59,7 +60,7 @@ def read_audio(info: AudioInfo, window: tuple[float, float] | None = None) -> np
     Raises:
         DecodeError: the data cannot be read (a truncated or corrupt file), naming it.
     """
-    import soundfile as sf
+    sf = require("soundfile", "data", "reading audio files")
 
     start, stop = window_frames(info, window)
     try:
@@ -79,7 +80,7 @@ def clipped_samples(a: np.ndarray) -> int:
 
 def write_audio(path: Path, samples: np.ndarray, rate: int, subtype: str = "PCM_16") -> Path:
     """Write float samples in [-1, 1] as an audio file (16-bit WAV by default)."""
-    import soundfile as sf
+    sf = require("soundfile", "data", "reading audio files")
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.data.decode.errors import DecodeError
+from mosaic.extras import require
 
 TABLE_EXTENSIONS = (".csv", ".parquet")
 TIMESTAMP = "timestamp"
@@ -24,7 +25,7 @@ def read_table(path: Path, channels: tuple[str, ...]) -> tuple[np.ndarray, np.nd
         DecodeError: unreadable, a declared channel missing (naming it and the columns there are),
         a non-numeric column, or timestamps that are not increasing; each naming the file.
     """
-    import pyarrow as pa
+    pa = require("pyarrow", "data", "reading CSV and Parquet tables")
 
     path = Path(path)
     try:
@@ -71,7 +72,7 @@ def on_grid(values: np.ndarray, times: np.ndarray | None, rate: float,
 
 def write_csv(path: Path, values: np.ndarray, channels: list[str], times: np.ndarray | None = None) -> Path:
     """Write a time series as a CSV with a header (and a ``timestamp`` column when ``times``)."""
-    import pyarrow as pa
+    pa = require("pyarrow", "data", "reading CSV and Parquet tables")
     import pyarrow.csv as pcsv
 
     path = Path(path)

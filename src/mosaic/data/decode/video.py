@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mosaic.data.decode.errors import DecodeError
+from mosaic.extras import require
 
 VIDEO_EXTENSIONS = (".mp4", ".webm", ".mkv", ".avi", ".mov")
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png")
@@ -74,7 +75,7 @@ def _window(times: np.ndarray, window: tuple[float, float] | None, rate: float, 
 
 
 def _open(path: Path):
-    import av
+    av = require("av", "data", "reading video files")
 
     try:
         container = av.open(str(path))
@@ -89,7 +90,7 @@ def _open(path: Path):
 def probe_video(path: Path, rate: float, window: tuple[float, float] | None = None) -> StreamInfo:
     """A video file's frame times from its packets (demuxed, not decoded); ``rate``: the declared
     one (used where the file has a single frame)."""
-    import av
+    av = require("av", "data", "reading video files")
 
     path = Path(path)
     container = _open(path)
@@ -124,7 +125,7 @@ def iter_video(info: StreamInfo, size: int | None = None, threads: bool = True) 
     Raises:
         DecodeError: the file cannot be decoded (truncated, corrupt), naming it.
     """
-    import av
+    av = require("av", "data", "reading video files")
 
     container = _open(info.path)
     w, h = target_size(info.width, info.height, size)
@@ -199,7 +200,7 @@ def write_video(path: Path, frames, rate: float, codec: str = "libx264", bitrate
     options)."""
     import fractions
 
-    import av
+    av = require("av", "data", "reading video files")
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

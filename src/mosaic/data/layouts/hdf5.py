@@ -33,6 +33,7 @@ from mosaic.data.layouts.recordings import (
     inside,
     stat_identity,
 )
+from mosaic.extras import require
 
 FORMAT = "hdf5"
 
@@ -64,7 +65,7 @@ class Hdf5Dataset(MappedDataset):
         return f"{group}/{key}" if group else key
 
     def _check_sources(self) -> list[str]:
-        import h5py
+        h5py = require("h5py", "data", "the hdf5 layout")
 
         defects: list[str] = []
         for m, src in self.sources.items():
@@ -98,7 +99,7 @@ class Hdf5Dataset(MappedDataset):
         return defects
 
     def _check_episode(self, h, ep: Episode) -> list[str]:
-        import h5py
+        h5py = require("h5py", "data", "the hdf5 layout")
 
         group = _group(ep)
         if group and group not in h:
@@ -118,7 +119,7 @@ class Hdf5Dataset(MappedDataset):
 
     def _find_unmapped(self) -> None:
         """Per behavior, the demos of its files that no episode maps (reported as excluded)."""
-        import h5py
+        h5py = require("h5py", "data", "the hdf5 layout")
 
         mapped = {(ep.source["file"], _group(ep)) for ep in self.episodes}
         for ep in self.episodes:
@@ -135,7 +136,7 @@ class Hdf5Dataset(MappedDataset):
         return super()._index(behavior, issues)
 
     def _probe(self, ep: Episode, modality: str) -> Probe:
-        import h5py
+        h5py = require("h5py", "data", "the hdf5 layout")
 
         with h5py.File(self._file(ep), "r") as h:
             ds = h[self._key(ep, modality)]
@@ -172,7 +173,7 @@ class Hdf5Dataset(MappedDataset):
         return None
 
     def _read(self, ep: Episode, modality: str) -> np.ndarray:
-        import h5py
+        h5py = require("h5py", "data", "the hdf5 layout")
 
         with h5py.File(self._file(ep), "r") as h:
             ds = h[self._key(ep, modality)]

@@ -36,6 +36,7 @@ from mosaic.data.layouts.recordings import (
     stat_identity,
 )
 from mosaic.data.layouts.spec import modality_specs, spec_catalog
+from mosaic.extras import require
 
 
 class LeRobotDataset(RecordingSet):
@@ -111,7 +112,7 @@ class LeRobotDataset(RecordingSet):
     def _episode_rows(self, ep, key: str) -> np.ndarray:
         """The episode's rows of column ``key`` ``(rows, channels)`` float32 (its data file read
         once)."""
-        import pyarrow as pa
+        pa = require("pyarrow", "data", "the lerobot layout")
         import pyarrow.parquet as pq
 
         if not ep.data.is_file():

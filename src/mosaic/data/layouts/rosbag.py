@@ -32,6 +32,7 @@ import numpy as np
 from mosaic.data.layouts.mapping import Episode, MappedDataset, Probe, measured_rate
 from mosaic.data.layouts.recordings import RecordingError, Source, inside, stat_identity
 from mosaic.data.layouts.spec import SpecError
+from mosaic.extras import require
 
 FORMAT = "rosbag"
 #: the message types each kind reads (the short name, package left out)
@@ -47,9 +48,7 @@ def _short(msgtype: str) -> str:
 
 
 def _open(path: Path):
-    from rosbags.highlevel import AnyReader
-
-    return AnyReader([path])
+    return require("rosbags.highlevel", "data", "the rosbag layout").AnyReader([path])
 
 
 def _image(msg, msgtype: str) -> np.ndarray:
