@@ -30,6 +30,7 @@ from mosaic.data.layouts.recordings import (
     RecordingError,
     RecordingSet,
     Source,
+    SpecDescribed,
     Trial,
     duration_problem,
     refuse_outside,
@@ -39,7 +40,7 @@ from mosaic.data.layouts.spec import modality_specs, spec_catalog
 from mosaic.extras import require
 
 
-class LeRobotDataset(RecordingSet):
+class LeRobotDataset(SpecDescribed, RecordingSet):
     """A LeRobot dataset with its mapping file."""
 
     format = "lerobot"
@@ -56,23 +57,9 @@ class LeRobotDataset(RecordingSet):
         self._tables: dict[Path, dict] = {}
         self._rows: dict[str, np.ndarray] = {}
 
-    def behaviors(self) -> list[str]:
-        return list(self.spec["behaviors"])
-
-    def modalities(self, behavior: str) -> list[str]:
-        return list(self.spec["behaviors"][behavior]["modalities"])
-
-    def modality_kind(self, modality: str) -> str:
-        return self.specs[modality].kind
-
-    def rate(self, modality: str) -> float | None:
-        return self.specs[modality].rate
-
-    def channels(self, modality: str) -> int:
-        return self.specs[modality].shape[1]
-
-    def frozen_encoder(self, modality: str) -> str | None:
-        return self.specs[modality].encoder
+    @property
+    def described(self) -> dict:
+        return self.spec
 
     def _index(self, behavior: str, issues: LayoutIssues) -> list[Trial]:
         out = []

@@ -33,6 +33,7 @@ from mosaic.data.layouts.recordings import (
     RecordingError,
     RecordingSet,
     Source,
+    SpecDescribed,
     Trial,
     duration_problem,
     inside,
@@ -206,7 +207,7 @@ def build_meta(path: Path, doc: dict, spec_mods: dict, episodes: list[Episode]) 
     return meta
 
 
-class MappedDataset(RecordingSet):
+class MappedDataset(SpecDescribed, RecordingSet):
     """A dataset read through a mapping file; subclasses say where each modality of an episode is
     (``_probe``, ``_read``) and check the sources before anything runs (``_check_sources``)."""
 
@@ -265,23 +266,9 @@ class MappedDataset(RecordingSet):
         raise NotImplementedError
 
     # --- the spec
-    def behaviors(self) -> list[str]:
-        return list(self.meta["behaviors"])
-
-    def modalities(self, behavior: str) -> list[str]:
-        return list(self.meta["behaviors"][behavior]["modalities"])
-
-    def modality_kind(self, modality: str) -> str:
-        return self.specs[modality].kind
-
-    def rate(self, modality: str) -> float | None:
-        return self.specs[modality].rate
-
-    def channels(self, modality: str) -> int:
-        return self.specs[modality].shape[1]
-
-    def frozen_encoder(self, modality: str) -> str | None:
-        return self.specs[modality].encoder
+    @property
+    def described(self) -> dict:
+        return self.meta
 
     def audio_rate(self, trial: Trial) -> int:
         m = next(m for m in trial.sources if self.specs[m].kind == "audio")

@@ -162,6 +162,33 @@ def files_identity(paths: list[Path]) -> str:
     return f"{root}:{len(paths)}:{h.hexdigest()[:32]}"
 
 
+class SpecDescribed:
+    """The behaviors and modalities of a dataset described by a version-2 spec (its ``described``
+    document and ``specs``, ``{modality: ModalitySpec}``): what the adapters share. Listed before
+    :class:`RecordingSet` among a layout's bases."""
+
+    described: dict
+    specs: dict
+
+    def behaviors(self) -> list[str]:
+        return list(self.described["behaviors"])
+
+    def modalities(self, behavior: str) -> list[str]:
+        return list(self.described["behaviors"][behavior]["modalities"])
+
+    def modality_kind(self, modality: str) -> str:
+        return self.specs[modality].kind
+
+    def rate(self, modality: str) -> float | None:
+        return self.specs[modality].rate
+
+    def channels(self, modality: str) -> int:
+        return self.specs[modality].shape[1]
+
+    def frozen_encoder(self, modality: str) -> str | None:
+        return self.specs[modality].encoder
+
+
 class RecordingSet(ABC):
     """A dataset on disk in one layout; subclasses index it and read single recordings."""
 
