@@ -6,6 +6,9 @@ The fakes are registered only while a test uses the ``fake_encoders`` fixture
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import numpy as np
 
 from mosaic.config import DatasetConfig
@@ -77,3 +80,41 @@ def exit_unless_in(pid: int) -> int:
     if os.getpid() != pid:
         os._exit(3)
     return pid
+
+
+@contextlib.contextmanager
+def fake_encoders_registered():
+    """The fake frozen encoders registered for the block (those already registered left as they
+    are)."""
+    from mosaic.registry import FROZEN_ENCODERS
+
+    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS.names()]
+    for name in added:
+        FROZEN_ENCODERS.register(name, FAKE_ENCODERS[name])
+    try:
+        yield
+    finally:
+        for name in added:
+            FROZEN_ENCODERS.unregister(name)
+
+
+def cli(*argv) -> tuple[int, str, str]:
+    """``mosaic ARGV...`` in this process: (exit code, stdout, stderr); argparse's exits are exit
+    codes."""
+    from mosaic.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main([str(a) for a in argv])
+        except SystemExit as e:
+            rc = e.code if isinstance(e.code, int) else 1
+    return rc, out.getvalue(), err.getvalue()
+
+
+def ok(*argv) -> str:
+    """``mosaic ARGV...`` in this process, asserted to exit 0 (else what it printed is shown); its
+    stdout."""
+    rc, out, err = cli(*argv)
+    assert rc == 0, f"mosaic {' '.join(map(str, argv))} exited {rc}:\n{err[-3000:]}\n{out[-2000:]}"
+    return out

@@ -7,17 +7,12 @@ messages; plain ``.mcap`` files without their rosbag2 folders). Through the CLI:
 
 from __future__ import annotations
 
-import contextlib
-import io
-
 import lab_files as lf
 import numpy as np
 import pytest
-from fakes import FAKE_ENCODERS, FAKES
+from fakes import FAKES, fake_encoders_registered, ok
 
 from mosaic import load_model
-from mosaic.cli import main
-from mosaic.registry import FROZEN_ENCODERS
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
 
@@ -31,26 +26,12 @@ WRITERS = {
 }
 
 
-def ok(*argv) -> str:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in argv])
-        except SystemExit as e:
-            rc = e.code if isinstance(e.code, int) else 1
-    shown = f"{err.getvalue()[-3000:]}\n{out.getvalue()[-2000:]}"
-    assert rc == 0, f"mosaic {' '.join(map(str, argv))} exited {rc}:\n{shown}"
-    return out.getvalue()
 
 
 @pytest.fixture(scope="module")
 def fakes():
-    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS]
-    for n in added:
-        FROZEN_ENCODERS.register(n, FAKE_ENCODERS[n])
-    yield
-    for n in added:
-        FROZEN_ENCODERS.unregister(n)
+    with fake_encoders_registered():
+        yield
 
 
 @pytest.fixture(scope="module", params=list(WRITERS))

@@ -7,46 +7,27 @@ The frozen frame and audio encoders are the tests' fakes (no weights), named in 
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from pathlib import Path
 
 import pytest
 import yaml
-from fakes import FAKE_ENCODERS
+from fakes import fake_encoders_registered, ok
 
 import mosaic
-from mosaic.cli import main
 from mosaic.data.layouts.native import METADATA
 from mosaic.data.synthetic.robot import write_robot_dataset
-from mosaic.registry import FROZEN_ENCODERS
 
 KW = {"objects_per_category": 3, "trials": 4, "vision_encoder": "raw-fake-vision", "mic": True,
       "audio_encoder": "raw-fake-audio"}
 
 
-def ok(*argv) -> str:
-    """Run ``mosaic ARGV...`` in this process, assert it exits 0 (else show what it printed); its
-    stdout."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in argv])
-        except SystemExit as e:
-            rc = e.code if isinstance(e.code, int) else 1
-    assert rc == 0, f"mosaic {' '.join(map(str, argv))} exited {rc}:\n{err.getvalue()[-4000:]}"
-    return out.getvalue()
 
 
 @pytest.fixture(scope="module")
 def fakes_registered():
-    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS.names()]
-    for name in added:
-        FROZEN_ENCODERS.register(name, FAKE_ENCODERS[name])
-    yield
-    for name in added:
-        FROZEN_ENCODERS.unregister(name)
+    with fake_encoders_registered():
+        yield
 
 
 def _train(tmp: Path, name: str, data: Path) -> tuple[Path, dict]:

@@ -15,25 +15,19 @@ import json
 import numpy as np
 import pytest
 import yaml
-from fakes import FAKE_ENCODERS, load_fake
-from test_files_cli import ok
+from fakes import fake_encoders_registered, load_fake, ok
 
 import mosaic
 from mosaic.data.layouts.lerobot import LeRobotDataset
 from mosaic.data.layouts.spec import SpecError
 from mosaic.data.loading import check_dataset
 from mosaic.data.synthetic.lerobot import write_lerobot_dataset
-from mosaic.registry import FROZEN_ENCODERS
 
 
 @pytest.fixture(scope="module")
 def fakes_registered():
-    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS.names()]
-    for name in added:
-        FROZEN_ENCODERS.register(name, FAKE_ENCODERS[name])
-    yield
-    for name in added:
-        FROZEN_ENCODERS.unregister(name)
+    with fake_encoders_registered():
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,6 @@ audio encoders are the tests' fakes (no weights), named in the dataset's spec. "
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import re
@@ -24,10 +22,7 @@ from pathlib import Path
 import pytest
 import second_robot as robot
 import yaml
-from fakes import FAKE_ENCODERS, FAKES
-
-from mosaic.cli import main
-from mosaic.registry import FROZEN_ENCODERS
+from fakes import FAKES, cli, fake_encoders_registered, ok
 
 CY101_BEHAVIORS = ("crush", "lift_slow", "low_drop", "poke", "push", "grasp", "shake")
 CY101_TYPES = ("Deformability", "Material", "Hardness", "Transparency")
@@ -37,23 +32,8 @@ HEAVY = "bring an object that is heavy"
 # --- running the CLI
 # ---------------------------------------------------------------------------------------
 
-def cli(*argv) -> tuple[int, str, str]:
-    """``mosaic ARGV...`` in this process: (exit code, stdout, stderr); argparse's exits are exit
-    codes."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in argv])
-        except SystemExit as e:
-            rc = e.code if isinstance(e.code, int) else 1
-    return rc, out.getvalue(), err.getvalue()
 
 
-def ok(*argv) -> str:
-    """Run ``mosaic ARGV...``, assert it exits 0 (else show what it printed); its stdout."""
-    rc, out, err = cli(*argv)
-    assert rc == 0, f"mosaic {' '.join(map(str, argv))} exited {rc}:\n{err[-4000:]}\n{out[-2000:]}"
-    return out
 
 
 def table_rows(text: str) -> list[list[str]]:
@@ -79,12 +59,8 @@ def cy101_words(text: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def fakes_registered():
-    added = [n for n in FAKE_ENCODERS if n not in FROZEN_ENCODERS.names()]
-    for name in added:
-        FROZEN_ENCODERS.register(name, FAKE_ENCODERS[name])
-    yield
-    for name in added:
-        FROZEN_ENCODERS.unregister(name)
+    with fake_encoders_registered():
+        yield
 
 
 @pytest.fixture(scope="module")
