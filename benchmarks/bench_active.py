@@ -55,6 +55,7 @@ def main() -> None:
     ap.add_argument("run")
     ap.add_argument("--out", required=True)
     ap.add_argument("--confidence", default="0.9")
+    ap.add_argument("--budget", type=int, default=None, help="active fetch's budget of interactions (default: none)")
     ap.add_argument("--min-gain", type=float, default=None,
                     help="active fetch's min_gain (default: the run's, RunConfig.min_gain)")
     ap.add_argument("--no-curves", action="store_true")
@@ -70,7 +71,8 @@ def main() -> None:
     rows = []
     for name, kw in [("sum", {"scorer": "sum"}), ("calibrated", {"scorer": "calibrated", "policy": "all"})] + [
             (f"active@{c}", {"scorer": "calibrated", "policy": "active", "confidence": float(c),
-                             "min_gain": args.min_gain, "condition": args.active_condition})
+                             "min_gain": args.min_gain, "budget": args.budget,
+                             "condition": args.active_condition})
             for c in args.confidence.split(",")]:
         t = time.time()
         rows += [{"setting": name, **r} for r in evaluate_fetch(work, **kw)]
