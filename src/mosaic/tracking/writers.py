@@ -11,6 +11,7 @@ from one thread at a time (``mosaic.tracking.live``). """
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import time
@@ -61,8 +62,13 @@ def result_values(task: str, rows: list[dict]) -> dict[str, float]:
     raise ValueError(f"unknown task {task!r}; use category or fetch")
 
 
-def _missing(library: str, kind: str, e: ImportError) -> ImportError:
-    return ImportError(f"--log {kind} needs {library}: {EXTRA}")
+def _need(module: str, library: str, kind: str) -> None:
+    """Import ``module``; an ImportError naming ``--log KIND``, ``library`` and the extra when it is
+    missing."""
+    try:
+        importlib.import_module(module)
+    except ImportError as e:
+        raise ImportError(f"--log {kind} needs {library}: {EXTRA}") from e
 
 
 class TensorBoardTracker:
@@ -74,10 +80,7 @@ class TensorBoardTracker:
 
     @classmethod
     def require(cls) -> None:
-        try:
-            from torch.utils.tensorboard import SummaryWriter  # noqa: F401
-        except ImportError as e:  # torch's writer needs the tensorboard package
-            raise _missing("the tensorboard package", cls.kind, e) from e
+        _need("torch.utils.tensorboard", "the tensorboard package", cls.kind)  # torch's writer needs it
 
     def __init__(self, where: str | None, run: TrackedRun) -> None:
         self.require()
@@ -121,10 +124,7 @@ class WandbTracker:
 
     @classmethod
     def require(cls) -> None:
-        try:
-            import wandb  # noqa: F401
-        except ImportError as e:
-            raise _missing("wandb", cls.kind, e) from e
+        _need("wandb", "wandb", cls.kind)
 
     def __init__(self, where: str | None, run: TrackedRun) -> None:
         self.require()
@@ -173,10 +173,7 @@ class MlflowTracker:
 
     @classmethod
     def require(cls) -> None:
-        try:
-            import mlflow  # noqa: F401
-        except ImportError as e:
-            raise _missing("mlflow", cls.kind, e) from e
+        _need("mlflow", "mlflow", cls.kind)
 
     def __init__(self, where: str | None, run: TrackedRun) -> None:
         self.require()

@@ -119,14 +119,20 @@ TOP_FIELDS = frozenset({"format", "name", "modalities", "behaviors", "property_t
                         "splits", "interactive", "episodes"})
 
 
+def refuse_unknown(path: Path, where: str, entry: dict, known: frozenset[str]) -> None:
+    """A SpecError naming ``entry``'s fields that are not ``known`` (and the known ones), at
+    ``where`` in the mapping file ``path``."""
+    unknown = sorted(map(str, set(entry) - known))
+    if unknown:
+        raise SpecError(f"{path}: {where}: unknown fields {', '.join(unknown)} (known: "
+                        f"{', '.join(sorted(known))})")
+
+
 def split_modalities(path: Path, doc: dict, source_fields: frozenset[str],
                      top_fields: frozenset[str] = frozenset()) -> tuple[dict, dict]:
     """``(v2 modality entries, {modality: its source fields})``; a field neither the spec's nor the
     adapter's (top level, modality) is an error naming it."""
-    unknown = sorted(set(doc) - TOP_FIELDS - top_fields)
-    if unknown:
-        raise SpecError(f"{path}: (top level): unknown fields {', '.join(map(str, unknown))} (known: "
-                        f"{', '.join(sorted(TOP_FIELDS | top_fields))})")
+    refuse_unknown(path, "(top level)", doc, TOP_FIELDS | top_fields)
     mods = doc.get("modalities")
     if not isinstance(mods, dict) or not mods:
         raise SpecError(f"{path}: modalities: must map modality names to {{kind, rate, channels, "
@@ -135,10 +141,7 @@ def split_modalities(path: Path, doc: dict, source_fields: frozenset[str],
     for m, e in mods.items():
         if not isinstance(e, dict):
             raise SpecError(f"{path}: modalities.{m}: must be a mapping")
-        unknown = sorted(set(e) - SPEC_MODALITY_FIELDS - source_fields)
-        if unknown:
-            raise SpecError(f"{path}: modalities.{m}: unknown fields {', '.join(unknown)} (known: "
-                            f"{', '.join(sorted(SPEC_MODALITY_FIELDS | source_fields))})")
+        refuse_unknown(path, f"modalities.{m}", e, SPEC_MODALITY_FIELDS | source_fields)
         spec[m] = {k: v for k, v in e.items() if k in SPEC_MODALITY_FIELDS}
         sources[m] = {k: v for k, v in e.items() if k in source_fields}
     return spec, sources
@@ -156,10 +159,7 @@ def episodes_of(path: Path, entries, source_fields: frozenset[str], describe) ->
         where = f"episodes[{i}]"
         if not isinstance(e, dict):
             raise SpecError(f"{path}: {where}: must be a mapping, got {e!r:.60}")
-        unknown = sorted(set(e) - EPISODE_FIELDS - source_fields)
-        if unknown:
-            raise SpecError(f"{path}: {where}: unknown fields {', '.join(unknown)} (known: "
-                            f"{', '.join(sorted(EPISODE_FIELDS | source_fields))})")
+        refuse_unknown(path, where, e, EPISODE_FIELDS | source_fields)
         where = f"{where} ({describe(e)})"
         missing = sorted(EPISODE_FIELDS - set(e))
         if missing:
