@@ -50,12 +50,42 @@ def choose_scorer(rows: list[dict], seeds: int, conditions=("interactive", "all"
     return out
 
 
+def level_summary(rows: list[dict], setting: str, condition: str = "interactive") -> list[dict]:
+    """Per wording and level (L5: its property types pooled, weighted by their commands): Algorithm
+    2's accuracy, ``setting``'s and its mean interactions against every interaction's count, and
+    whether it is within 3 points with at most a third of the interactions (issue 36's target)."""
+    def group(level: str) -> str:
+        return "L5" if level.startswith("L5/") else level
+
+    by: dict[tuple[str, str, str], list[dict]] = {}
+    for r in rows:
+        if r["condition"] == condition and r["method"] != "text-reference":
+            by.setdefault((r["setting"], r["wording"], group(r["level"])), []).append(r)
+
+    def mean(rs: list[dict], key: str) -> float:
+        n = [len(r["samples"]) for r in rs]
+        return float(np.average([r[key] for r in rs], weights=n))
+
+    out = []
+    for (st, w, lv), rs in sorted(by.items()):
+        if st != setting or ("sum", w, lv) not in by or ("calibrated", w, lv) not in by:
+            continue
+        alg2, every = mean(by[("sum", w, lv)], "target"), mean(by[("calibrated", w, lv)], "interactions")
+        acc, used = mean(rs, "target"), mean(rs, "interactions")
+        out.append({"wording": w, "level": lv, "algorithm2": round(alg2, 2), setting: round(acc, 2),
+                    "interactions": round(used, 2), "of": round(every, 1),
+                    "within_3_points": acc >= alg2 - 3.0, "at_most_a_third": used <= every / 3 + 1e-9})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run")
     ap.add_argument("--out", required=True)
     ap.add_argument("--confidence", default="0.9")
     ap.add_argument("--budget", type=int, default=None, help="active fetch's budget of interactions (default: none)")
+    ap.add_argument("--budget-share", type=float, default=None,
+                    help="active fetch's cap, a share of every interaction (default: the run's budget_share)")
     ap.add_argument("--min-gain", type=float, default=None,
                     help="active fetch's min_gain (default: the run's, RunConfig.min_gain)")
     ap.add_argument("--no-curves", action="store_true")
@@ -71,7 +101,7 @@ def main() -> None:
     rows = []
     for name, kw in [("sum", {"scorer": "sum"}), ("calibrated", {"scorer": "calibrated", "policy": "all"})] + [
             (f"active@{c}", {"scorer": "calibrated", "policy": "active", "confidence": float(c),
-                             "min_gain": args.min_gain, "budget": args.budget,
+                             "min_gain": args.min_gain, "budget": args.budget, "budget_share": args.budget_share,
                              "condition": args.active_condition})
             for c in args.confidence.split(",")]:
         t = time.time()
@@ -79,6 +109,7 @@ def main() -> None:
         timing[f"{name}_s"] = round(time.time() - t, 1)
     seeds = len(rows[0]["samples"]) // len(rows[0]["folds"])
     doc = {"run": str(args.run), "rows": rows, "seconds": timing, "choice": choose_scorer(rows, seeds),
+           "levels": {f"active@{c}": level_summary(rows, f"active@{c}") for c in args.confidence.split(",")},
            "curves": [] if args.no_curves else interaction_curves(work, wordings=args.curve_wordings.split(","))}
     Path(args.out + ".json").write_text(json.dumps(doc, indent=1))
     with open(args.out + ".csv", "w", newline="") as f:

@@ -252,15 +252,19 @@ class RunConfig(Options):
                                    "dataset)", low=1, high=10, flag="--calibration-repeats")
     policy: str = opt("all", help="which interactions fetch and category recognition perform: all (every behavior "
                       "on every candidate / object) or active (the largest expected information gain next, until "
-                      "--confidence or --budget; fetch: the calibrated scorer)", choices=("all", "active"),
-                      flag="--policy")
-    budget: int = opt(0, help="active fetch: most interactions per command (0: every interaction)", low=0,
+                      "--confidence, --budget or --budget-share; fetch: the calibrated scorer)",
+                      choices=("all", "active"), flag="--policy")
+    budget: int = opt(0, help="active fetch: most interactions per command (0: no count)", low=0,
                       high=100000, flag="--budget")
-    confidence: float = opt(0.9, help="active policy: stop once the top posterior reaches it", low=0.0, high=1.0,
-                            flag="--confidence")
-    # chosen on CY101's validation folds (--validation 1) among confidence 0.8-0.95 x min_gain 0.0025-0.04
-    min_gain: float = opt(0.01, help="active fetch: also stop once no interaction is expected to raise the top "
-                          "posterior by more than this", low=0.0, high=1.0, flag="--min-gain")
+    # the cost asked of active fetch: a third of Algorithm 2's interactions
+    budget_share: float = opt(1 / 3, help="active fetch: most interactions per command, as a share of "
+                              "every interaction there is (Algorithm 2's count; 1: no cap)", low=0.001, high=1.0,
+                              flag="--budget-share")
+    confidence: float = opt(0.9, help="active policy: stop once the top posterior reaches it", low=0.0,
+                            high=1.0, flag="--confidence")
+    # chosen on CY101's validation folds (--validation 1) among confidence 0.85-0.95 x min_gain 0.0025-0.04
+    min_gain: float = opt(0.01, help="active fetch: also stop once no interaction is expected to raise the "
+                          "top posterior by more than this", low=0.0, high=1.0, flag="--min-gain")
     text_cache: str | None = opt(None, help="text-embedding cache folder", path=True, shown="$MOSAIC_CACHE/text")
     compute: ComputeConfig = opt(ComputeConfig, help="device and engine (not part of the results)")
     all_objects: bool = opt(False, help="train on every object (one fold, no test objects): a model to deploy")

@@ -107,7 +107,7 @@ class FetchRow:
         fold; ``samples`` every (fold, seed) outcome. centred: whether it was scored centred.
         scorer, policy: set for the calibrated scorer (``calibrated``; ``all`` or ``active``), with
         ``interactions`` the mean interactions per command and the active stopping rule (``budget``,
-        ``confidence``); None for Algorithm 2's sum.
+        ``confidence``, ``min_gain``, ``budget_share``); None for Algorithm 2's sum.
     """
 
     method: str
@@ -127,6 +127,7 @@ class FetchRow:
     budget: int | None = None
     confidence: float | None = None
     min_gain: float | None = None
+    budget_share: float | None = None
 
     def to_json(self) -> dict:
         out = {"method": self.method, "condition": self.condition, "level": self.level, "wording": self.wording,
@@ -138,4 +139,6 @@ class FetchRow:
                         "budget": self.budget, "confidence": self.confidence})
             if self.min_gain is not None:
                 out["min_gain"] = self.min_gain
+            if self.budget_share is not None:
+                out["budget_share"] = self.budget_share
         return out

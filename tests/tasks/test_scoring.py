@@ -8,7 +8,7 @@ import pytest
 
 import mosaic.text.commands as commands_module
 from mosaic.catalog import Catalog, get_fold
-from mosaic.tasks.active import information_gain, run_episode, score_fold
+from mosaic.tasks.active import CONTENTION, StopRule, information_gain, run_episode, score_fold
 from mosaic.tasks.calibration import command_log_ratios, encode_commands, fit_fold, fold_side
 from mosaic.tasks.scoring import ANY, CATEGORY, asked_types, calibration_catalog
 from mosaic.tasks.trials import ObjectReps, draw_trials
@@ -144,9 +144,56 @@ def test_information_gain_prefers_an_informative_interaction() -> None:
 def test_an_episode_stops_at_the_confidence_or_the_budget() -> None:
     truth = {(0, 0): 3.0, (1, 0): -3.0, (0, 1): 0.0, (1, 1): 0.0}
     sep, spread = np.array([6.0, 0.0]), np.array([1.0, 1.0])
-    ep = run_episode(lambda i, b: truth[(i, b)], 2, sep, spread, "active", None, 0.9)
-    assert ep.pick == 0 and ep.stopped == 1 and ep.actions[0][1] == 0  # the separating behavior first
-    assert run_episode(lambda i, b: truth[(i, b)], 2, sep, spread, "random", 1, 1.0,
+    every = StopRule(budget_share=1.0, confidence=0.9)
+    ep = run_episode(lambda i, b: truth[(i, b)], 2, sep, spread, "active", every)
+    # one sweep: the separating behavior on both candidates, the rule checked after it
+    assert ep.pick == 0 and ep.stopped == 2 and ep.actions == [(0, 0), (1, 0)]
+    greedy = run_episode(lambda i, b: truth[(i, b)], 2, sep, spread, "greedy", every)
+    assert greedy.pick == 0 and greedy.stopped == 1 and greedy.actions[0][1] == 0
+    assert run_episode(lambda i, b: truth[(i, b)], 2, sep, spread, "random", StopRule(budget=1, confidence=1.0),
                        np.random.default_rng(0)).stopped == 1
     with pytest.raises(ValueError, match="unknown policy"):
         score_fold(np.zeros((1, 2, 1)), np.ones((1, 1, 2), bool), [2], np.ones((1, 1)), np.ones((1, 1)), 1.0, "greedy")
+    with pytest.raises(ValueError, match="unknown order"):
+        run_episode(lambda i, b: 0.0, 2, sep, spread, "best")
+
+
+def test_the_budget_share_caps_an_episode_at_a_share_of_every_interaction() -> None:
+    assert [StopRule().cap(n) for n in (18, 27, 17, 2)] == [6, 9, 5, 1]
+    assert StopRule(budget=4).cap(27) == 4 and StopRule(budget=12, budget_share=1.0).cap(27) == 12
+    assert StopRule(budget_share=1.0).cap(27) == 27
+    for bad in ({"budget_share": 0.0}, {"budget_share": 1.5}, {"confidence": 1.2}, {"budget": 0}):
+        with pytest.raises(ValueError):
+            StopRule(**bad)
+    seen = []
+    ep = run_episode(lambda i, b: seen.append((i, b)) or 0.1, 3, np.ones(9), np.ones(9), "active",
+                     StopRule(confidence=1.0, min_gain=0.0), stop=True)
+    assert len(seen) == len(ep.actions) == 9
+
+
+def test_a_sweep_performs_one_behavior_on_every_candidate_in_contention() -> None:
+    sep, spread = np.array([3.0, 2.0, 0.5]), np.ones(3)
+    order: list[tuple[int, int]] = []
+
+    def observe(i: int, b: int) -> float:
+        order.append((i, b))
+        return {0: 0.5, 1: -0.5, 2: -8.0}[i] if b == 0 else 0.0  # candidate 2 is ruled out by behavior 0
+
+    run_episode(observe, 3, sep, spread, "active", StopRule(budget_share=1.0, confidence=1.0, min_gain=0.0))
+    assert sorted(order[:3]) == [(0, 0), (1, 0), (2, 0)]  # the best behavior on all three first
+    second = order[3:5]
+    assert {b for _, b in second} == {1} and {i for i, _ in second} == {0, 1}  # 2 is out of contention
+    assert np.exp(-8.0) / (1 + np.exp(-8.0)) < CONTENTION
+
+
+def test_a_policy_cannot_learn_the_target_from_the_candidate_order() -> None:
+    # every interaction says the same of every candidate: the target is found at chance, not by
+    # coming first (the llr's candidate 0)
+    n_cmd, n, n_b = 600, 3, 2
+    llr = np.full((n_cmd, n, n_b), 0.5)
+    llr += np.random.default_rng(0).normal(0, 1e-3, llr.shape)  # no ties
+    has = np.ones((n_cmd, n_b, n), bool)
+    sep, spread = np.ones((n_cmd, n_b)), np.ones((n_cmd, n_b))
+    res = score_fold(llr, has, [n] * n_cmd, sep, spread, 1.0, "active", StopRule(budget=1), curves=("active",))
+    assert 0.25 < (res.won == 0).mean() < 0.42
+    assert 0.25 < res.curves["active"][:, 1].mean() < 0.42

@@ -371,7 +371,8 @@ def load_model(path: str | Path, revision: str | None = None, cache_dir: str | P
 def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str, Embedded] | list[str],
           models: Model, text_cache: str | Path | None = None, centre: bool | None = None, *, policy: str = "all",
           perform: Callable[[str, str], np.ndarray | dict | None] | None = None, budget: int | None = None,
-          confidence: float = 0.9, min_gain: float = 0.01) -> list[dict]:
+          confidence: float | None = None, min_gain: float | None = None,
+          budget_share: float | None = None) -> list[dict]:
     """Rank ``candidates`` for ``command``: per behavior, the mean cosine similarity of the object's
     trials to the command's embedding; the total over behaviors orders them (best first).
 
@@ -386,10 +387,11 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
             whether the bundle carries a centring).
 
         policy: ``all`` (every behavior's trials, Algorithm 2) or ``active``: the bundle's
-            calibrated score model (exported from a run with calibration models) chooses one
-            (candidate, behavior) interaction at a time by expected information gain until the
-            target's posterior reaches ``confidence``, ``budget`` interactions were made, or no
-            interaction is expected to raise the top posterior by ``min_gain``.
+            calibrated score model (exported from a run with calibration models) chooses the
+            interactions by expected information gain (``mosaic.tasks.active``) until the top
+            posterior reaches ``confidence``, ``budget`` interactions or ``budget_share`` of every
+            one were made, or no interaction is expected to raise the top posterior by
+            ``min_gain`` (None: ``mosaic.tasks.active.StopRule``'s defaults, the CLI's).
         perform: active only: ``(candidate, behavior) -> trial`` performs an interaction (a robot):
             the trial's unified representation ``(dim,)``, or its model inputs ``{modality:
             array}`` (one trial, embedded by the behavior's unit), or None (it cannot be done).
@@ -407,7 +409,11 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
     if policy not in ("all", "active"):
         raise ValueError(f"unknown policy {policy!r}; known: all, active")
     if policy == "active":
-        return _active(command, candidates, models, text_cache, perform, budget, confidence, min_gain)
+        from mosaic.tasks.active import StopRule
+
+        given = {"budget": budget, "budget_share": budget_share, "confidence": confidence, "min_gain": min_gain}
+        return _active(command, candidates, models, text_cache, perform,
+                       StopRule(**{k: v for k, v in given.items() if v is not None}))
     if perform is not None:
         raise ValueError("perform is the active policy's: fetch with policy='active'")
     centring = models.centring if centre is None or centre else None
@@ -436,8 +442,7 @@ def fetch(command: str, candidates: dict[str, dict[str, np.ndarray]] | dict[str,
     return sorted(rows, key=lambda r: -r["total"])
 
 
-def _active(command: str, candidates, models: Model, text_cache, perform, budget: int | None,
-            confidence: float, min_gain: float) -> list[dict]:
+def _active(command: str, candidates, models: Model, text_cache, perform, rule) -> list[dict]:
     """``fetch``'s active policy (``mosaic.artifacts.scoring.active_fetch``)."""
     from mosaic.artifacts.scoring import active_fetch
 
@@ -465,8 +470,7 @@ def _active(command: str, candidates, models: Model, text_cache, perform, budget
         return np.asarray(rows[read[o][b] - 1], np.float64)
 
     q = np.asarray(models.text_encoder(text_cache).encode([command])[0], np.float64)
-    return active_fetch(command, q, names, models.behaviors, models.scoring, models.catalog, trial, budget,
-                        confidence, min_gain)
+    return active_fetch(command, q, names, models.behaviors, models.scoring, models.catalog, trial, rule)
 
 
 # --- writing

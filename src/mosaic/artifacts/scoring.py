@@ -103,17 +103,17 @@ def _unit(x: np.ndarray) -> np.ndarray:
 
 
 def active_fetch(command: str, q: np.ndarray, names: list[str], behaviors: list[str], scoring: BundleScoring,
-                 catalog, trial: Callable[[str, str], np.ndarray | None], budget: int | None = None,
-                 confidence: float = 0.9, min_gain: float = 0.01) -> list[dict]:
+                 catalog, trial: Callable[[str, str], np.ndarray | None], rule=None) -> list[dict]:
     """Active fetch over ``names``: each chosen (candidate, behavior) is asked of ``trial`` (a
-    unified representation, or None: it cannot be performed).
+    unified representation, or None: it cannot be performed), until ``rule`` stops it
+    (``mosaic.tasks.active.StopRule``; None: its defaults).
 
     Returns:
         ``[{"object", "posterior", "total", "behaviors": {behavior: log ratio}}]``, best first
         (``total``: the summed log ratio times the temperature); the performed interactions are
         each row's ``behaviors``, in order.
     """
-    from mosaic.tasks.active import run_episode
+    from mosaic.tasks.active import StopRule, run_episode
 
     key = asked_types(command, catalog)
     q_raw = _unit(q)
@@ -137,8 +137,8 @@ def active_fetch(command: str, q: np.ndarray, names: list[str], behaviors: list[
         performed[names[i]][b] = round(value, 6)
         return value
 
-    run_episode(observe, len(names), sep, spread, "active", budget, confidence, temperature=scoring.temperature,
-                stop=True, min_gain=min_gain)
+    run_episode(observe, len(names), sep, spread, "active", rule or StopRule(), temperature=scoring.temperature,
+                stop=True)
     totals = np.array([scoring.temperature * sum(performed[o].values()) for o in names])
     post = np.exp(totals - totals.max())
     post /= post.sum()

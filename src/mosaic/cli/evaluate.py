@@ -105,7 +105,8 @@ def _fetch(args) -> int:
         _calibration_models(args.run)
     rows = evaluate_fetch(args.run, args.commands, args.condition, ceiling=args.ceiling, centre_scores=args.centre,
                           command_seeds=args.command_seeds, partial=args.partial, scorer=scorer, policy=args.policy,
-                          budget=args.budget, confidence=args.confidence, min_gain=args.min_gain)
+                          budget=args.budget, confidence=args.confidence, min_gain=args.min_gain,
+                          budget_share=args.budget_share)
     text = markdown_table(["wording", "method", "scorer", "condition", "level", "target % (95% interval)",
                            "interactions", "distractors %"],
                           [[r["wording"], r["method"], _scoring(r), r["condition"], r["level"], fetch_cell(r),

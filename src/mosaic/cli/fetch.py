@@ -7,7 +7,7 @@ import argparse
 
 from mosaic.catalog.objects import CONDITION_NAMES
 from mosaic.cli import emit
-from mosaic.cli.options import add_flags
+from mosaic.cli.options import ACTIVE_OPTIONS, add_flags
 
 
 def _encoder_paths(items: list[str] | None) -> dict[str, str]:
@@ -35,8 +35,8 @@ def _fetch_model(args) -> int:
         candidates.update(candidates_of(model.embed(path)))
     policy = args.policy or "all"
     active = {} if policy == "all" else {"policy": "active", "budget": args.budget or None,
-                                         "confidence": 0.9 if args.confidence is None else args.confidence,
-                                         "min_gain": 0.01 if args.min_gain is None else args.min_gain}
+                                         "confidence": args.confidence, "min_gain": args.min_gain,
+                                         "budget_share": args.budget_share}
     ranking = mosaic.fetch(args.command, candidates, model, centre=args.centre, **active)
     centred = model.centring is not None if args.centre is None else args.centre
     how = f"active, {sum(len(r['behaviors']) for r in ranking)} interactions" if active else (
@@ -108,6 +108,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="score as the run's fetch evaluation does, without the mean training target and "
                         "generic-command embedding (default: as the run, or the exported model, was evaluated)")
     # --policy active: with --model, a bundle exported with calibration models
-    add_flags(q, lambda f: f.paths[0] in ("policy", "budget", "confidence", "min_gain"))
+    add_flags(q, lambda f: f.paths[0] in ACTIVE_OPTIONS)
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_fetch)

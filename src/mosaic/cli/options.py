@@ -27,8 +27,9 @@ from mosaic.config import (
 )
 
 #: the options of ``mosaic evaluate fetch``'s flags
-FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", "policy", "budget",
-                 "confidence", "min_gain")
+#: active fetch's stopping rule's options
+ACTIVE_OPTIONS = ("policy", "budget", "budget_share", "confidence", "min_gain")
+FETCH_OPTIONS = ("fetch_centre", "command_seeds", "fetch_scorer", *ACTIVE_OPTIONS)
 
 
 @dataclasses.dataclass(frozen=True)

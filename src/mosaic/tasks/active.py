@@ -1,24 +1,34 @@
-"""Active fetch: the robot chooses, one at a time, the (candidate, behavior) interaction with the
-largest expected information gain about which candidate is the target, under the calibrated score
-model's likelihoods (``mosaic.tasks.scoring``), performs it, updates the posterior and stops at a
-confidence or a budget.
+"""Active fetch: the robot chooses what to perform next by the expected information gain about
+which candidate is the target, under the calibrated score model's likelihoods
+(``mosaic.tasks.scoring``), performs it, updates the posterior and stops at a confidence, a budget
+or a share of every interaction.
 
-An interaction's outcome is its log ratio ``l``: under "this candidate is the target"
-``N(+sep/2, spread)``, else ``N(-sep/2, spread)`` (the fit's, in log-ratio units, times the
-temperature); the expected entropy of the posterior after it is computed by Gauss-Hermite
-quadrature over both. Policies: ``active`` (that rule), ``random`` (a random order of the same
-interactions), ``all`` (every interaction, Algorithm 2's information). """
+It performs *sweeps*: the behavior of the largest expected gain summed over the candidates still in
+contention, performed on each of them, so that candidates are compared on the same behaviors (a
+candidate observed by one behavior is not set against one observed by another through a
+likelihood that is only approximately calibrated). An interaction's outcome is its log ratio
+``l``: under "this candidate is the target" ``N(+sep/2, spread)``, else ``N(-sep/2, spread)`` (the
+fit's, in log-ratio units, times the temperature); the expected entropy of the posterior after it
+is computed by Gauss-Hermite quadrature over both. Policies: ``active`` (sweeps), ``all`` (every
+interaction, Algorithm 2's information); orders for curves: ``active``, ``greedy`` (one
+interaction of the largest gain at a time), ``random``. """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from mosaic.config import RunConfig
+
 POLICIES = ("all", "active")
 #: the policies a benchmark compares (``random``: a seeded random order)
 ORDERS = ("active", "random")
+#: a candidate whose posterior is below it is out of contention: a sweep passes it by (chosen on
+#: CY101's validation folds among 0.02, 0.05 and 0.1)
+CONTENTION = 0.1
 #: quadrature nodes per outcome distribution
 NODES = 16
 _X, _W = np.polynomial.hermite.hermgauss(NODES)
@@ -76,6 +86,41 @@ def gains(logits: np.ndarray, candidate: np.ndarray, sep: np.ndarray, spread: np
     return np.where(informative, np.maximum(gain, 0.0), 0.0), np.where(informative, np.maximum(decision, 0.0), 0.0)
 
 
+#: the stopping rule's defaults: ``mosaic evaluate fetch``'s options (``RunConfig``)
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(RunConfig)
+             if f.name in ("budget_share", "confidence", "min_gain")}
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When active fetch stops: the top posterior reached ``confidence``; ``budget`` interactions
+    made (None: no count); ``budget_share`` of every interaction there is made (Algorithm 2's count: a
+    third of 18 is 6); or no interaction expected to raise the top posterior by ``min_gain``.
+    The defaults are ``RunConfig``'s (the CLI's)."""
+
+    budget: int | None = None
+    budget_share: float = _DEFAULTS["budget_share"]
+    confidence: float = _DEFAULTS["confidence"]
+    min_gain: float = _DEFAULTS["min_gain"]
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.budget_share <= 1.0:
+            raise ValueError(f"the budget share must lie in (0, 1], got {self.budget_share}")
+        if not 0.0 <= self.confidence <= 1.0:
+            raise ValueError(f"confidence must lie in [0, 1], got {self.confidence}")
+        if self.budget is not None and self.budget < 1:
+            raise ValueError(f"budget must be at least 1 interaction (None: no count), got {self.budget}")
+
+    def cap(self, total: int) -> int:
+        """Most interactions of an episode with ``total`` possible ones."""
+        by_share = total if self.budget_share >= 1.0 else max(1, int(self.budget_share * total + 1e-9))
+        return min(total, by_share, total if self.budget is None else self.budget)
+
+
+#: no stopping and no cap: every interaction, in the order's order (the curves')
+EVERY = StopRule(None, 1.0, 1.0, 0.0)
+
+
 @dataclass
 class Episode:
     """One command's interactions: the picked candidate after each (None: a tie), the actions in
@@ -95,54 +140,83 @@ def _pick(logits: np.ndarray) -> int | None:
     return int(winners[0]) if len(winners) == 1 else None
 
 
+def _sweep(logits: np.ndarray, cand: np.ndarray, beh: np.ndarray, gain: np.ndarray) -> tuple[int, list[int]]:
+    """The next sweep: the behavior of the largest expected gain summed over the candidates in
+    contention (posterior above ``CONTENTION``; every candidate where none of them has a gain
+    left), and the candidates in contention it can be performed on, the most probable first."""
+    p = _posterior(logits)
+    live = p[cand] > CONTENTION
+    total = np.zeros(int(beh.max()) + 1)
+    np.add.at(total, beh[live], gain[live])
+    if total.max() <= 0:
+        live[:] = True
+        np.add.at(total, beh, gain)
+    b = int(np.argmax(total))
+    on = set(cand[live & (beh == b)].tolist())
+    return b, [int(i) for i in np.argsort(-p, kind="stable") if int(i) in on]
+
+
 def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, sep: np.ndarray, spread: np.ndarray,
-                order: str = "active", budget: int | None = None, confidence: float = 1.0,
-                rng: np.random.Generator | None = None, available: np.ndarray | None = None,
-                temperature: float = 1.0, stop: bool = False, min_gain: float = 0.0) -> Episode:
-    """Interactions on one command's candidates until the budget is spent (the whole curve is
-    kept) and where the confidence stopped it.
+                order: str = "active", rule: StopRule = StopRule(), rng: np.random.Generator | None = None,
+                available: np.ndarray | None = None, temperature: float = 1.0, stop: bool = False) -> Episode:
+    """Interactions on one command's candidates until the rule's cap is spent (the whole curve is
+    kept) and where the rule stopped it.
+
+    Orders: ``active`` performs sweeps: the behavior of the largest expected information gain
+    over the candidates in contention, performed on each of them (the candidates are compared on
+    the same behaviors), the stopping rule checked between sweeps. ``greedy``: the one
+    interaction of the largest expected gain at a time. ``random``: a random order.
 
     Args:
         observe: ``(candidate, behavior) -> log ratio`` of performing it (None: it cannot be
             performed; not asked again).
         n_candidates: how many candidates. sep, spread: ``(behaviors,)`` the outcome model per
             behavior (log-ratio units, before the temperature).
-        order: ``active`` (largest expected information gain) or ``random``. budget: most
-            interactions (default: every one). confidence: stop once the top posterior reaches it.
+        order: ``ORDERS`` or ``greedy``. rule: the stopping rule and cap (``StopRule``).
         available: ``(candidates, behaviors)`` the interactions that exist (default: all).
-        temperature: the score model's factor on summed log ratios. stop: end at the confidence
-            (else go on to the budget, keeping the whole curve). min_gain: also stop (``active``)
-            once no interaction is expected to raise the top posterior by more than it.
+        temperature: the score model's factor on summed log ratios. stop: end where the rule stops
+            (else go on to its cap, keeping the whole curve).
 
     Returns:
         The ``Episode``: ``picks[n]`` the pick after ``n`` interactions.
     """
-    n_b = len(sep)
-    avail = np.ones((n_candidates, n_b), bool) if available is None else available.copy()
-    budget = int(avail.sum()) if budget is None else min(budget, int(avail.sum()))
+    if order not in (*ORDERS, "greedy"):
+        raise ValueError(f"unknown order {order!r}; known: {', '.join((*ORDERS, 'greedy'))}")
+    avail = np.ones((n_candidates, len(sep)), bool) if available is None else available.copy()
+    cap = rule.cap(int(avail.sum()))
     rng = rng or np.random.default_rng(0)
     logits = np.zeros(n_candidates)
     picks, actions, stopped = [_pick(logits)], [], None
-    while len(actions) < budget:
-        if stopped is None and _posterior(logits).max() >= confidence:
-            stopped = len(actions)
-            if stop:
-                break
-        cand, beh = np.nonzero(avail)
-        if not len(cand):
-            break
-        if order == "active":
-            gain, decision = gains(logits, cand, temperature * sep[beh], temperature * spread[beh])
-            if gain.max() <= 0:
-                break
-            if stopped is None and decision.max() < min_gain:
+    queue: list[int] = []
+    b = -1
+    while len(actions) < cap:
+        if not queue:
+            if stopped is None and _posterior(logits).max() >= rule.confidence:
                 stopped = len(actions)
                 if stop:
                     break
-            a = int(np.argmax(gain))
-        else:
-            a = int(rng.integers(len(cand)))
-        i, b = int(cand[a]), int(beh[a])
+            cand, beh = np.nonzero(avail)
+            if not len(cand):
+                break
+            if order == "random":
+                a = int(rng.integers(len(cand)))
+                b, queue = int(beh[a]), [int(cand[a])]
+            else:
+                gain, decision = gains(logits, cand, temperature * sep[beh], temperature * spread[beh])
+                if gain.max() <= 0:
+                    break
+                if stopped is None and decision.max() < rule.min_gain:
+                    stopped = len(actions)
+                    if stop:
+                        break
+                if order == "greedy":
+                    a = int(np.argmax(gain))
+                    b, queue = int(beh[a]), [int(cand[a])]
+                else:
+                    b, queue = _sweep(logits, cand, beh, gain)
+        i = queue.pop(0)
+        if not avail[i, b]:
+            continue
         avail[i, b] = False
         value = observe(i, b)
         if value is None:
@@ -165,20 +239,22 @@ class FoldScores:
 
 
 def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.ndarray, spread: np.ndarray,
-               temperature: float, policy: str = "all", budget: int | None = None, confidence: float = 1.0,
-               curves: tuple[str, ...] = (), seed: int = 0, min_gain: float = 0.0) -> FoldScores:
-    """The calibrated picks of a fold's commands.
+               temperature: float, policy: str = "all", rule: StopRule = StopRule(), curves: tuple[str, ...] = (),
+               seed: int = 0) -> FoldScores:
+    """The calibrated picks of a fold's commands. Each command's candidates are shuffled (seeded)
+    before its episode: the target comes first in ``llr``, and a policy must not learn that from
+    the order (a tie among equal gains goes to the first candidate).
 
     Args:
         llr: ``(commands, candidates, behaviors)`` each drawn trial's log ratio; has: ``(commands,
             behaviors, candidates)`` whether there is one (``mosaic.tasks.trials.TrialPlan.has``).
         lengths: candidates per command. sep, spread: ``(commands, behaviors)`` the outcome model.
-        policy: ``all`` (every interaction) or ``active``. budget, confidence, min_gain: the active
-            stopping rule. curves: orders (``ORDERS``) whose accuracy after every number of interactions is
-            kept (no stopping). seed: the random order's.
+        policy: ``all`` (every interaction) or ``active``. rule: active fetch's stopping rule.
+            curves: orders (``ORDERS``) whose accuracy after every number of interactions is kept
+            (no stopping). seed: the shuffles' and the random order's.
 
     Returns:
-        ``FoldScores``.
+        ``FoldScores``; ``won`` and the curves name candidates in ``llr``'s order (0: the target).
     """
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
@@ -186,24 +262,25 @@ def score_fold(llr: np.ndarray, has: np.ndarray, lengths: list[int], sep: np.nda
     won, used = np.full(n_cmd, -1), np.zeros(n_cmd)
     most = int(has.sum((1, 2)).max(initial=0))
     kept = {o: np.zeros((n_cmd, most + 1), bool) for o in curves}
-    rng = np.random.default_rng(seed)
+    rng, shuffle = np.random.default_rng(seed), np.random.default_rng([seed, 1])
     for c, n in enumerate(lengths):
-        avail = has[c].T[:n]  # (candidates, behaviors)
+        perm = shuffle.permutation(n)  # position j holds candidate perm[j]
+        avail = has[c].T[:n][perm]  # (candidates, behaviors)
 
-        def observe(i: int, b: int, c: int = c) -> float:
-            return float(llr[c, i, b])
+        def observe(j: int, b: int, c: int = c, perm: np.ndarray = perm) -> float:
+            return float(llr[c, perm[j], b])
 
         if policy == "all" or sep[c].max() <= 0:  # nothing to choose by: every interaction
             p = _pick(llr[c, :n].sum(1))
             used[c] = avail.sum()
         else:
-            ep = run_episode(observe, n, sep[c], spread[c], "active", budget, confidence, available=avail,
-                             temperature=temperature, stop=True, min_gain=min_gain)
-            p, used[c] = ep.pick, ep.stopped
+            ep = run_episode(observe, n, sep[c], spread[c], "active", rule, available=avail,
+                             temperature=temperature, stop=True)
+            p, used[c] = (None if ep.pick is None else int(perm[ep.pick])), ep.stopped
         won[c] = -1 if p is None else p
         for o in curves:
-            ep = run_episode(observe, n, sep[c], spread[c], o, None, 1.0, rng, avail, temperature)
-            hits = np.array([q == 0 for q in ep.picks])
+            ep = run_episode(observe, n, sep[c], spread[c], o, EVERY, rng, avail, temperature)
+            hits = np.array([q is not None and perm[q] == 0 for q in ep.picks])
             kept[o][c, :len(hits)] = hits
             kept[o][c, len(hits):] = hits[-1]
     return FoldScores(won, used, kept)

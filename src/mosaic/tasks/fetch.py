@@ -235,7 +235,8 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
                    seed: int | None = None, ceiling: bool = False, centre_scores: bool | None = None,
                    command_seeds: int | None = None, partial: bool = False, *, scorer: str | None = None,
                    policy: str | None = None, budget: int | None = None,
-                   confidence: float | None = None, min_gain: float | None = None) -> list[dict]:
+                   confidence: float | None = None, min_gain: float | None = None,
+                   budget_share: float | None = None) -> list[dict]:
     """Target and distractor selection rates per wording, method, condition and level (command set),
     mean over folds x command seeds; written to ``RUN/results/fetch*.{json,csv}``. The run is locked
     meanwhile.
@@ -254,17 +255,18 @@ def evaluate_fetch(run_path: str | Path, commands: str | Path | None = None, con
         generated command sets (default: the run's). partial: evaluate a run whose planned units are
         not all trained (its rows say ``"partial": true``);
             else such a run is refused (``mosaic.rundir.evaluating``).
-        scorer, policy, budget, confidence, min_gain: ``sum`` or ``calibrated``; ``all`` or
-            ``active`` (the calibrated scorer's interactions by expected information gain until
-            ``confidence``, ``budget``, or no interaction is expected to raise the top posterior by
-            ``min_gain``); default: the run's. The calibrated scorer needs the run's
+        scorer, policy, budget, confidence, min_gain, budget_share: ``sum`` or ``calibrated``;
+            ``all`` or ``active`` (the calibrated scorer's interactions by expected information gain
+            until ``confidence``, ``budget`` interactions or ``budget_share`` of every one, or no
+            interaction is expected to raise the top posterior by ``min_gain``,
+            ``mosaic.tasks.active.StopRule``); default: the run's. The calibrated scorer needs the run's
             calibration models (``mosaic.pipeline.train_calibration``).
 
     Returns:
         The rows (``mosaic.records.FetchRow.to_json``), as saved.
     """
     with evaluating(run_path, partial) as (run, cfg):
-        how = Scoring.of(cfg, scorer, policy, budget, confidence, min_gain)
+        how = Scoring.of(cfg, scorer, policy, budget, confidence, min_gain, budget_share)
         rows = _evaluate_fetch(run, cfg, commands, condition, seed, ceiling, centre_scores, command_seeds, how)
         if partial:
             rows = [{**r, "partial": True} for r in rows]

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mosaic.rundir import RunDir
-from mosaic.tasks.active import POLICIES, score_fold
+from mosaic.tasks.active import POLICIES, StopRule, score_fold
 from mosaic.tasks.calibration import CalibratedRun, encode_commands
 from mosaic.tasks.scoring import calibration_dir, calibration_dirs
 from mosaic.tasks.trials import FetchOutcome, draw_trials
@@ -26,22 +26,22 @@ SCORERS = ("sum", "calibrated")
 @dataclass(frozen=True)
 class Scoring:
     """How fetch scores: ``scorer`` (``SCORERS``), ``policy`` (``POLICIES``) and the active
-    stopping rule."""
+    stopping rule (``StopRule``)."""
 
     scorer: str = "sum"
     policy: str = "all"
-    budget: int | None = None
-    confidence: float = 0.9
-    min_gain: float = 0.01
+    rule: StopRule = StopRule()
 
     @classmethod
     def of(cls, cfg, scorer: str | None = None, policy: str | None = None, budget: int | None = None,
-           confidence: float | None = None, min_gain: float | None = None) -> Scoring:
-        """The run config's ``fetch_*`` settings with the arguments given on top; an active policy
-        implies the calibrated scorer.
+           confidence: float | None = None, min_gain: float | None = None,
+           budget_share: float | None = None) -> Scoring:
+        """The run config's fetch settings with the arguments given on top; an active policy
+        implies the calibrated scorer. A budget of 0 is no count.
 
         Raises:
-            ValueError: an unknown scorer or policy, or the active policy with the sum scorer named.
+            ValueError: an unknown scorer or policy, the active policy with the sum scorer named,
+                or a stopping rule out of range.
         """
         policy = policy or getattr(cfg, "policy", "all")
         scorer = scorer or ("calibrated" if policy == "active" else getattr(cfg, "fetch_scorer", "sum"))
@@ -51,23 +51,27 @@ class Scoring:
             raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
         if policy == "active" and scorer == "sum":
             raise ValueError("the active policy chooses by the calibrated likelihoods: use --scorer calibrated")
-        budget = (getattr(cfg, "budget", 0) if budget is None else budget) or None  # 0: every interaction
-        confidence = getattr(cfg, "confidence", 0.9) if confidence is None else confidence
-        if not 0.0 <= confidence <= 1.0:
-            raise ValueError(f"confidence must lie in [0, 1], got {confidence}")
+        default = StopRule()
+
+        def given(value, name):
+            return getattr(cfg, name, getattr(default, name)) if value is None else value
+
+        budget = given(budget, "budget")
         if budget is not None and budget < 0:
-            raise ValueError(f"budget must be at least 0 (every interaction), got {budget}")
-        min_gain = getattr(cfg, "min_gain", 0.01) if min_gain is None else min_gain
-        return cls(scorer, policy, budget, confidence, float(min_gain))
+            raise ValueError(f"budget must be at least 0 (no count), got {budget}")
+        rule = StopRule(budget or None, float(given(budget_share, "budget_share")),
+                        float(given(confidence, "confidence")), float(given(min_gain, "min_gain")))
+        return cls(scorer, policy, rule)
 
     def row_fields(self, outcomes: list[FetchOutcome]) -> dict:
         """The result row's scorer, policy and mean interactions (``mosaic.records.FetchRow``)."""
         used = [o.interactions for o in outcomes if o.interactions is not None]
         active = self.policy == "active"
+        r = self.rule
         return {"scorer": self.scorer, "policy": self.policy,
                 "interactions": round(float(np.mean(used)), 2) if used else None,
-                "budget": self.budget if active else None, "confidence": self.confidence if active else None,
-                **({"min_gain": self.min_gain} if active else {})}
+                "budget": r.budget if active else None, "confidence": r.confidence if active else None,
+                **({"min_gain": r.min_gain, "budget_share": round(r.budget_share, 6)} if active else {})}
 
     def calibrated_run(self, run: RunDir, cfg, encoder, targets) -> CalibratedRun:
         """The run's ``CalibratedRun`` (its calibration models must be trained)."""
@@ -116,7 +120,7 @@ def calibrated_outcome(cmds: list[Command], emb: dict[str, np.ndarray], calibrat
     q_raw, q_centred = encode_commands(lambda qs: np.stack([emb[q] for q in qs]), cmds, calibrated.command_mean)
     llr, sep, spread = command_log_ratios(model, side, plan, cmds, q_raw, q_centred, calibrated.catalog)
     res = score_fold(llr, plan.has, plan.lengths, sep, spread, model.temperature(list(reps)), how.policy,
-                     how.budget, how.confidence, curves, seed, how.min_gain)
+                     how.rule, curves, seed)
     n, n_d = len(cmds), max(len(c.distractors) for c in cmds)
     picked = [float((res.won == d + 1).sum()) / n for d in range(n_d)]
     out = FetchOutcome(float((res.won == 0).sum()) / n, picked, n, float(res.interactions.mean()))
