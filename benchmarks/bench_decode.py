@@ -10,29 +10,34 @@ of the native layout -- then, in one run:
    second;
 2. bare: the frozen encoder's batched forward (``encode``) alone on the same frames, decoded and
    preprocessed beforehand and held in memory: frames per second;
-3. the process's peak memory (``ru_maxrss``) over the extractions.
+3. the process's peak resident memory while it extracts (sampled every 20 ms), and how much the
+   first round's extraction added to the memory before it (later rounds' peaks also hold what the
+   bare forward's frames left in the heap).
 
 The trials go in rounds of ``--per-round``: each round extracts its trials end to end, then runs the
 bare forward on the same frames, so the two are paired in time (the load of a shared machine varies
 within a run); the rates are over all rounds, ``ratio_per_round`` and ``median_ratio`` per round.
 The target is end to end >= 0.8x bare. ``--encoder`` (default ``efficientnet-lite0``, the default
-frozen vision encoder), ``--threads`` torch threads, ``--json FILE`` also writes the numbers. Run it
-niced on a shared machine: ``nice -n 10 python benchmarks/bench_decode.py --trials 10``. """
+frozen vision encoder), ``--threads`` torch threads, ``--malloc`` the allocator policy both run
+under (``mosaic.allocator``; default ``retain``, extraction's), ``--json FILE`` also writes the
+numbers. Run it on a quiet machine: ``python benchmarks/bench_decode.py --threads 1``. """
 
 from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from mosaic import allocator
 from mosaic.data.decode.audio import write_audio
 from mosaic.data.decode.tables import write_csv
 from mosaic.data.decode.video import write_video
@@ -89,11 +94,20 @@ def subset(root: Path, objects: list[str]) -> NativeDataset:
 
 
 def preprocessed(rs: NativeDataset, enc) -> np.ndarray:
-    """The trials' frames decoded, resampled and preprocessed, in memory."""
+    """The trials' frames decoded, resampled and preprocessed, in memory: one array, filled chunk by
+    chunk (one mapping, handed back whole when freed, whatever the allocator's policy)."""
     timing = rs.timing("squeeze")
     size = getattr(enc, "input_size", None)
-    return np.concatenate([enc.preprocess(c) for t in rs.trials("squeeze")
-                           for c in rs.read_frames(t, "camera", timing.video_frames, size)])
+    trials = list(rs.trials("squeeze"))
+    out, i = None, 0
+    for t in trials:
+        for c in rs.read_frames(t, "camera", timing.video_frames, size):
+            x = enc.preprocess(c)
+            if out is None:
+                out = np.empty((len(trials) * timing.video_frames, *x.shape[1:]), x.dtype)
+            out[i:i + len(x)] = x
+            i += len(x)
+    return out[:i]
 
 
 def bare_seconds(enc, x: np.ndarray, batch: int) -> float:
@@ -104,12 +118,40 @@ def bare_seconds(enc, x: np.ndarray, batch: int) -> float:
     return time.perf_counter() - start
 
 
-def end_to_end(rs: NativeDataset, enc, cache: Path) -> tuple[float, int]:
-    """Seconds of the camera's extraction (cold cache) and the frames encoded."""
-    start = time.perf_counter()
-    out = extract(rs, vision_encoder=enc, cache_dir=cache, opts=ExtractOptions(progress=False, modalities=("camera",)))
-    wall = time.perf_counter() - start
-    return wall, int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames)
+def rss_bytes() -> int:
+    """The process's resident memory now (Linux ``/proc/self/statm``)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+class PeakRSS:
+    """The largest resident memory seen while the block runs (sampled every 20 ms)."""
+
+    def __enter__(self) -> PeakRSS:
+        self.peak, self._stop = rss_bytes(), threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.02):
+            self.peak = max(self.peak, rss_bytes())
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, rss_bytes())
+
+
+def end_to_end(rs: NativeDataset, enc, cache: Path, malloc: str = "retain") -> tuple[float, int, int]:
+    """Seconds of the camera's extraction (cold cache), the frames encoded and the peak resident
+    memory (bytes) meanwhile."""
+    opts = ExtractOptions(progress=False, modalities=("camera",), malloc=malloc)
+    with PeakRSS() as mem:
+        start = time.perf_counter()
+        out = extract(rs, vision_encoder=enc, cache_dir=cache, opts=opts)
+        wall = time.perf_counter() - start
+    return wall, int(out["squeeze"].report.trials * rs.timing("squeeze").video_frames), mem.peak
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -120,7 +162,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--size", default="640x480", help="WxH of the camera")
     p.add_argument("--encoder", default="efficientnet-lite0")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    p.add_argument("--per-round", type=int, default=2, help="trials per round: each round extracts its trials end "
+    p.add_argument("--malloc", default="retain", choices=allocator.POLICIES, help="the allocator policy both run under")
+    p.add_argument("--per-round", type=int, default=10, help="trials per round: each round extracts its trials end "
                    "to end, then runs the bare forward on the same frames (paired in time: a shared machine's load "
                    "varies)")
     p.add_argument("--json", help="also write the numbers here")
@@ -132,18 +175,20 @@ def main(argv: list[str] | None = None) -> dict:
         t0 = time.perf_counter()
         root = write_recordings(Path(tmp) / "data", args.trials, args.seconds, args.fps, size)
         generated = time.perf_counter() - t0
+        allocator.apply(args.malloc)  # the bare forward runs under extraction's policy too
         enc = load_frozen_encoder(args.encoder, "vision")
         enc.encode(enc.preprocess(np.zeros((4, size[1], size[0], 3), np.uint8)))  # warm-up
+        before = rss_bytes()
         objects = sorted(json.loads((root / METADATA).read_text())["objects"])
         whole = NativeDataset(root)
         decoded = sum(whole.length(t, "camera") for t in whole.trials("squeeze"))
-        rounds, peak = [], 0
+        rounds, peak, first = [], 0, None
         for r in range(0, len(objects), args.per_round):
             part = objects[r:r + args.per_round]
             if len(part) < 2:  # a round of one object has no folds: it joins the one before
                 break
-            wall, frames = end_to_end(subset(root, part), enc, Path(tmp) / f"cache{r}")
-            peak = max(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+            wall, frames, top = end_to_end(subset(root, part), enc, Path(tmp) / f"cache{r}", args.malloc)
+            peak, first = max(peak, top), top if first is None else first
             x = preprocessed(subset(root, part), enc)
             rounds.append((frames, wall, bare_seconds(enc, x, ExtractOptions().batch_size)))
             del x
@@ -155,7 +200,8 @@ def main(argv: list[str] | None = None) -> dict:
               "video_frames_decoded": decoded, "frames_encoded": frames, "end_to_end_fps": round(e2e, 2),
               "bare_forward_fps": round(bare, 2), "ratio": round(e2e / bare, 3),
               "ratio_per_round": [round(v, 3) for v in ratios], "median_ratio": round(float(np.median(ratios)), 3),
-              "peak_rss_mb_extraction": round(peak / 2**20, 1)}
+              "malloc": args.malloc, "peak_rss_mb_extraction": round(peak / 2**20, 1),
+              "rss_growth_mb_first_round": round((first - before) / 2**20, 1)}
     print(json.dumps(result, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))

@@ -209,6 +209,10 @@ class ComputeConfig(Options):
                                flag="--allow-download")
     hub_cache: str | None = opt(None, help="the Hugging Face cache the hf: encoders read (and download into)",
                                 path=True, flag="--hub-cache", shown="huggingface_hub's default")
+    malloc: str = opt("retain", help="while frozen encoders run: retain (keep freed blocks up to 32 MiB, and up to 1 "
+                      "GiB of free heap, in the process: a CPU forward stops page-faulting its activations in "
+                      "again; glibc only) or system (the C library's default)", choices=("retain", "system"),
+                      flag="--malloc")
 
     def __post_init__(self) -> None:  # checked when built: a ComputeConfig travels to workers on its own
         check_device(self.device)

@@ -193,7 +193,7 @@ def recordings_layout(name: str, opener: Callable[[Path, Catalog | None], Record
         rs = open_recordings(name, config.root, catalog)
         opts = ExtractOptions(vision_params=dict(config.vision_params), audio_params=dict(config.audio_params),
                               antialias=config.antialias, batch_size=config.batch_size, progress=progress,
-                              device=compute.device, half=compute.half, hub=hub_options(compute),
+                              device=compute.device, half=compute.half, hub=hub_options(compute), malloc=compute.malloc,
                               modalities=None if config.modalities is None else tuple(config.modalities))
         if config.modalities is not None:  # checked before anything is extracted
             check_modality_choice({b: rs.modalities(b) for b in rs.select(behaviors)}, config.modalities)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from mosaic import allocator
 from mosaic.data.behavior_data import BehaviorData, BehaviorReport, assemble
 from mosaic.data.layouts.recordings import RecordingError, RecordingSet, Trial
 from mosaic.data.raw.prefetch import prefetch
@@ -49,6 +50,7 @@ class ExtractOptions:
     half: bool = False  # float16 on a CUDA GPU (in the keys, as "precision", when it is used)
     modalities: tuple[str, ...] | None = None  # only these are read and encoded (None: all; not in the keys)
     hub: dict[str, Any] = field(default_factory=dict)  # where Hub weights come from (not in the keys: hashed)
+    malloc: str = "retain"  # the C allocator's policy while encoding (mosaic.allocator; not in the keys)
 
 
 def _preprocess(enc: FrozenEncoder, x: np.ndarray, params: dict[str, Any], **auto: Any) -> np.ndarray:
@@ -181,6 +183,9 @@ def _audio_timing(rs: RecordingSet, modality: str, timing: BehaviorTiming) -> Be
                    audio_rate=int(rate))
 
 
+#: encoder batches read and preprocessed ahead of the encoder (it never waits for the reader
+#: between batches; frames: 3 x 64 preprocessed 224 px frames, about 115 MB)
+PREFETCH_BATCHES = 3
 #: per frozen modality kind (frames, audio): how to read a recording (chunks), its cache key, its
 #: batch size, the unit its progress counts, and the automatic ``preprocess`` arguments
 _FROZEN = {
@@ -212,6 +217,7 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
             acc.values.setdefault(t.name, {})[modality] = v
     if not todo:
         return
+    allocator.apply(opts.malloc)
 
     def chunks():  # (trial, preprocessed chunk | None at its end | the trial's RecordingError)
         for t in todo:
@@ -227,7 +233,8 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
     parts: dict[str, list[np.ndarray]] = {}
     bar = tqdm(total=len(todo), desc=f"{todo[0].behavior}: {enc.id}", unit=unit, file=sys.stderr,
                disable=not opts.progress, leave=False)
-    for t, x in prefetch(chunks()):
+    ahead = PREFETCH_BATCHES * batcher.size  # rows: the encoder's next batches wait ready for it
+    for t, x in prefetch(chunks(), weight=_rows, limit=ahead):
         if isinstance(x, RecordingError):
             acc.fail(t, modality, x)
             bar.update()
@@ -240,6 +247,12 @@ def _extract_frozen(rs: RecordingSet, modality: str, trials: list[Trial], enc: F
     batcher.flush()
     _drain(batcher, cache, modality, keys, acc, parts)
     bar.close()
+
+
+def _rows(item: tuple) -> int:
+    """A prefetched chunk's rows (a marker or an error: 0)."""
+    x = item[1]
+    return len(x) if isinstance(x, np.ndarray) else 0
 
 
 def _drain(batcher: _Batcher, cache: FeatureCache, modality: str, keys: dict[str, CacheKey], acc: _Acc,
