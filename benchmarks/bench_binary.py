@@ -4,7 +4,7 @@ default settings (full-width haptic ResNet-18, both fusions, 5 folds, every beha
 phases reproduce records, and how long the frozen-feature extraction took inside training (the time
 to the first training unit).
 
-    python benchmarks/bench_binary.py [--keep DIR]
+    python benchmarks/bench_binary.py [--keep DIR] [--malloc system]
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from mosaic.rundir import cpu_model
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--keep", help="folder to keep the data, cache and run in (default: a temporary one)")
+    ap.add_argument("--malloc", default="retain", help="reproduce's --malloc (mosaic.allocator)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep or tmp)
@@ -37,8 +38,8 @@ def main() -> None:
         synth = time.time() - t
         t = time.time()
         proc = subprocess.Popen([sys.executable, "-m", "mosaic", "reproduce", "--dataset", "binary", "--data",
-                                 str(data), "--out", str(run)], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)  # the tables are read from the run below
+                                 str(data), "--out", str(run), "--malloc", args.malloc], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # tables: the run
         first_unit = None
         err = []
         for line in proc.stderr:  # the progress output: note when training starts (extraction is done)
