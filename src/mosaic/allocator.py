@@ -6,10 +6,8 @@ the heap is trimmed once 2 x that threshold is free. A CPU forward allocates and
 activations layer by layer, so it page-faults them in again on every batch; and while another
 thread of the process works (the decoder that feeds the frozen encoder), every unmapping interrupts
 that thread's core as well (a TLB shootdown). :func:`retain_freed_memory` keeps blocks up to
-:data:`MMAP_THRESHOLD` in the heap and up to :data:`TRIM_THRESHOLD` of free heap top: measured by
-``benchmarks/bench_decode.py`` (docs/results.md), the frozen encoder's forward alone runs about 15%
-faster, and with the decoder beside it end-to-end extraction reaches the bare forward's rate.
-The cost: up to :data:`TRIM_THRESHOLD` of freed memory stays with the process. """
+:data:`MMAP_THRESHOLD` in the heap and up to :data:`TRIM_THRESHOLD` of free heap top, which then
+stays with the process (figures: docs/scale.md, "Raw recordings on a CPU"). """
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import FAKE_ENCODERS
+from fakes import fake_encoders_registered
 from huggingface_hub import ModelCard
 from huggingface_hub.utils import filter_repo_objects
 
@@ -20,7 +20,6 @@ from mosaic.cli import main
 from mosaic.config import DatasetConfig, ModelConfig, ProbeConfig, RunConfig, TrainConfig
 from mosaic.data.synthetic.robot import write_robot_dataset
 from mosaic.pipeline import train_run
-from mosaic.registry import FROZEN_ENCODERS
 from mosaic.rundir import RunDir
 from mosaic.tasks.category import evaluate_category
 from mosaic.tasks.fetch import evaluate_fetch
@@ -30,11 +29,8 @@ COMMIT = "0123456789abcdef0123456789abcdef01234567"
 
 @pytest.fixture(scope="module", autouse=True)
 def _fake_encoders():
-    for name, cls in FAKE_ENCODERS.items():
-        FROZEN_ENCODERS.register(name, cls)
-    yield
-    for name in FAKE_ENCODERS:
-        FROZEN_ENCODERS.unregister(name)
+    with fake_encoders_registered():
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,8 @@ from mosaic.config import RunConfig
 POLICIES = ("all", "active")
 #: the policies a benchmark compares (``random``: a seeded random order)
 ORDERS = ("active", "random")
+#: every order an episode takes (``greedy``: one interaction of the largest gain at a time)
+EPISODE_ORDERS = (*ORDERS, "greedy")
 #: a candidate whose posterior is below it is out of contention: a sweep passes it by (chosen on
 #: CY101's validation folds among 0.02, 0.05 and 0.1)
 CONTENTION = 0.1
@@ -172,7 +174,7 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
             performed; not asked again).
         n_candidates: how many candidates. sep, spread: ``(behaviors,)`` the outcome model per
             behavior (log-ratio units, before the temperature).
-        order: ``ORDERS`` or ``greedy``. rule: the stopping rule and cap (``StopRule``).
+        order: one of ``EPISODE_ORDERS``. rule: the stopping rule and cap (``StopRule``).
         available: ``(candidates, behaviors)`` the interactions that exist (default: all).
         temperature: the score model's factor on summed log ratios. stop: end where the rule stops
             (else go on to its cap, keeping the whole curve).
@@ -180,8 +182,8 @@ def run_episode(observe: Callable[[int, int], float | None], n_candidates: int, 
     Returns:
         The ``Episode``: ``picks[n]`` the pick after ``n`` interactions.
     """
-    if order not in (*ORDERS, "greedy"):
-        raise ValueError(f"unknown order {order!r}; known: {', '.join((*ORDERS, 'greedy'))}")
+    if order not in EPISODE_ORDERS:
+        raise ValueError(f"unknown order {order!r}; known: {', '.join(EPISODE_ORDERS)}")
     avail = np.ones((n_candidates, len(sep)), bool) if available is None else available.copy()
     cap = rule.cap(int(avail.sum()))
     rng = rng or np.random.default_rng(0)
